@@ -1,0 +1,1 @@
+"""jawgauge.calibration"""

@@ -1,0 +1,341 @@
+"""Whole-or-nothing output and strict, line-aware CSV input.
+
+Every file jawgauge writes goes through :func:`atomic_write_bytes` (temp file in
+the same folder + ``os.replace``), so a crash never leaves half a file behind.
+Every CSV it reads goes through :func:`read_csv_columns`, which names the file,
+the line and the fix for anything it cannot take as it is.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+import tempfile
+from collections.abc import Callable, Mapping, Sequence
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+
+__all__ = [
+    "InputError",
+    "atomic_write_bytes",
+    "atomic_write_text",
+    "write_json",
+    "write_csv",
+    "atomic_directory",
+    "read_csv_columns",
+    "read_json",
+    "format_csv",
+]
+
+
+class InputError(ValueError):
+    """Bad input: the message names the file, the line (or frame) and the fix."""
+
+    def __init__(self, path, problem: str, fix: str, line: int | None = None, what: str = "line"):
+        self.path = Path(path) if path is not None else None
+        self.line = line
+        self.problem = problem
+        self.fix = fix
+        where = f"{self.path}" if self.path is not None else "<input>"
+        if line is not None:
+            where += f", {what} {line}"
+        super().__init__(f"{where}: {problem}. Fix: {fix}")
+
+
+# --------------------------------------------------------------------- output
+def atomic_write_bytes(path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` whole or not at all (temp file + rename)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def atomic_write_text(path, text: str) -> Path:
+    return atomic_write_bytes(path, text.encode("utf-8"))
+
+
+def _json_default(obj):
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, Path):
+        return str(obj)
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+
+def _finite_or_none(obj):
+    """JSON has no NaN/inf: write them as null rather than emitting invalid JSON."""
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    if isinstance(obj, dict):
+        return {k: _finite_or_none(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_finite_or_none(v) for v in obj]
+    return obj
+
+
+def write_json(path, obj) -> Path:
+    """Write ``obj`` as indented, strictly valid JSON (NaN/inf become null)."""
+    text = json.dumps(json.loads(json.dumps(obj, default=_json_default)), indent=2)
+    # the round trip above turns numpy scalars into floats; now drop non-finite values
+    text = json.dumps(_finite_or_none(json.loads(text)), indent=2, allow_nan=False)
+    return atomic_write_text(path, text + "\n")
+
+
+def format_csv(columns: Mapping[str, Sequence], formats: Mapping[str, str] | None = None) -> str:
+    """Format equal-length columns as CSV text; ``None``/NaN cells are left empty."""
+    names = list(columns)
+    if not names:
+        raise ValueError("no columns to write")
+    arrays = [np.asarray(columns[n]) for n in names]
+    n = len(arrays[0])
+    if any(len(a) != n for a in arrays):
+        raise ValueError("columns differ in length: " + ", ".join(f"{k}={len(a)}" for k, a in zip(names, arrays)))
+    formats = dict(formats or {})
+    cols_txt = []
+    for name, a in zip(names, arrays):
+        fmt = formats.get(name)
+        if a.dtype.kind in "iub":
+            cols_txt.append(a.astype(np.int64).astype(str))
+        elif a.dtype.kind == "f":
+            fmt = fmt or "%.10g"
+            txt = np.char.mod(fmt, a)
+            txt[~np.isfinite(a)] = ""
+            cols_txt.append(txt)
+        else:
+            cols_txt.append(np.array(["" if v is None else str(v) for v in a]))
+    body = "\n".join(",".join(row) for row in zip(*cols_txt)) if n else ""
+    return ",".join(names) + "\n" + (body + "\n" if n else "")
+
+
+def write_csv(path, columns: Mapping[str, Sequence], formats: Mapping[str, str] | None = None) -> Path:
+    """Write equal-length columns to ``path`` as CSV, atomically."""
+    return atomic_write_text(path, format_csv(columns, formats))
+
+
+@contextmanager
+def atomic_directory(path, overwrite: bool = False):
+    """Build a folder under a temporary name and rename it into place on success.
+
+    Yields the temporary folder. If the block raises, the temporary folder is
+    removed and ``path`` is left as it was.
+    """
+    path = Path(path)
+    if path.exists() and not overwrite:
+        raise InputError(path, "the output folder already exists", "choose a new output path or remove the folder first")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+    try:
+        yield tmp
+        if path.exists():
+            shutil.rmtree(path)
+        os.replace(tmp, path)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+# ---------------------------------------------------------------------- input
+def read_json(path) -> dict:
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise InputError(path, "the file does not exist", "check the path") from None
+    except UnicodeDecodeError:
+        raise InputError(path, "the file is not UTF-8 text", "write it as UTF-8 JSON") from None
+    try:
+        obj = json.loads(text)
+    except json.JSONDecodeError as exc:
+        raise InputError(path, f"invalid JSON ({exc.msg})", "repair or regenerate the file", line=exc.lineno) from None
+    if not isinstance(obj, dict):
+        raise InputError(path, "the top level is not a JSON object", "write a JSON object {...}")
+    return obj
+
+
+def _split_unit(name: str) -> tuple[str, str]:
+    base, _, unit = name.rpartition("_")
+    return (base, unit) if base else (name, "")
+
+
+def read_csv_columns(
+    path,
+    required: Sequence[str],
+    optional: Sequence[str] = (),
+    integer: Sequence[str] = (),
+    allow_empty_cells: Sequence[str] = (),
+    increasing: str | None = None,
+    allow_empty: bool = False,
+    known_extra: Callable[[str], bool] | None = None,
+) -> dict[str, np.ndarray]:
+    """Read a header-first CSV into float (or int) columns, strictly.
+
+    Parameters
+    ----------
+    path : path-like
+        The CSV file.
+    required, optional : sequence of str
+        Column names with their unit suffix (``t_s``, ``motor_angle_deg``).
+        A column whose base name matches but whose unit differs (``t_ms``)
+        is reported as an unknown unit; a missing required column is reported
+        with the columns that were found.
+    integer : sequence of str
+        Columns parsed as integers.
+    allow_empty_cells : sequence of str
+        Columns where an empty cell means "no value" (NaN); elsewhere an
+        empty cell is an error.
+    increasing : str, optional
+        Column that must be strictly increasing (timestamps, frame numbers).
+    allow_empty : bool
+        Accept a file with a header and no rows.
+
+    Returns
+    -------
+    dict of str to ndarray
+        One array per column that is present.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> p = pathlib.Path(tempfile.mkdtemp()) / "jaw.csv"
+    >>> _ = p.write_text("t_s,jaw_angle_deg\\n0,1.5\\n0.001,1.6\\n")
+    >>> read_csv_columns(p, ["t_s", "jaw_angle_deg"], increasing="t_s")["jaw_angle_deg"]
+    array([1.5, 1.6])
+    """
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise InputError(path, "the file does not exist", "check the path, or write the file") from None
+    except IsADirectoryError:
+        raise InputError(path, "expected a CSV file but found a folder", "point to the CSV file") from None
+    try:
+        text = raw.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = raw[: exc.start].count(b"\n") + 1
+        raise InputError(path, "the file is not UTF-8 text", "save it as UTF-8 CSV", line=line) from None
+    if "\x00" in text:
+        line = text[: text.index("\x00")].count("\n") + 1
+        raise InputError(path, "the file contains NUL bytes (binary or corrupt)", "regenerate the CSV file", line=line)
+    lines = text.split("\n")
+    if lines and lines[-1] == "":
+        lines.pop()
+    lines = [ln.rstrip("\r") for ln in lines]
+    if not lines or not lines[0].strip():
+        raise InputError(path, "the file is empty (no header line)", "write a header line: " + ",".join(required), line=1)
+    header = [h.strip() for h in lines[0].split(",")]
+    if len(set(header)) != len(header):
+        dup = sorted({h for h in header if header.count(h) > 1})
+        raise InputError(path, f"duplicate column names {dup}", "give each column a unique name", line=1)
+    wanted = list(required) + list(optional)
+    by_base = {}
+    for h in header:
+        by_base.setdefault(_split_unit(h)[0], []).append(h)
+    for name in wanted:
+        if name in header:
+            continue
+        base, unit = _split_unit(name)
+        candidates = [h for h in by_base.get(base, []) if h != name]
+        if candidates:
+            got_unit = _split_unit(candidates[0])[1]
+            raise InputError(
+                path,
+                f"column '{candidates[0]}' has unit '{got_unit}', which jawgauge does not know here",
+                f"convert it to '{unit}' and name the column '{name}'",
+                line=1,
+            )
+        if name in required:
+            raise InputError(
+                path,
+                f"required column '{name}' is missing (found: {', '.join(header)})",
+                f"add a '{name}' column",
+                line=1,
+            )
+    idx = {name: header.index(name) for name in wanted if name in header}
+    rows = lines[1:]
+    if not rows and not allow_empty:
+        raise InputError(path, "the stream is empty (a header but no data rows)", "record at least one sample, or leave the file out", line=2)
+    ncol = len(header)
+    cells = []
+    for i, ln in enumerate(rows):
+        parts = ln.split(",")
+        if len(parts) != ncol:
+            lineno = i + 2
+            last = lineno == len(lines)
+            problem = f"{len(parts)} fields where the header has {ncol}"
+            if last and len(parts) < ncol:
+                problem += " (the file looks truncated)"
+            raise InputError(path, problem, "complete or remove this row; every row needs one value per column", line=lineno)
+        cells.append(parts)
+    out: dict[str, np.ndarray] = {}
+    for name, j in idx.items():
+        col = [c[j].strip() for c in cells]
+        is_int = name in integer
+        out[name] = _parse_column(path, name, col, is_int, name in allow_empty_cells)
+    if increasing is not None and increasing in out and len(out[increasing]) > 1:
+        d = np.diff(out[increasing])
+        bad = np.flatnonzero(d <= 0)
+        if bad.size:
+            i = int(bad[0]) + 1
+            kind = "duplicate" if d[bad[0]] == 0 else "decreasing"
+            raise InputError(
+                path,
+                f"'{increasing}' is not strictly increasing: {kind} value {out[increasing][i]!r} after {out[increasing][i - 1]!r}",
+                "sort the rows by time and drop repeated samples",
+                line=i + 2,
+            )
+    return out
+
+
+def _parse_column(path, name, col, is_int, empty_ok):
+    """Convert one column of strings; fast path first, exact diagnosis on failure."""
+    if not is_int:
+        try:
+            values = np.asarray(col, dtype=np.float64) if col else np.empty(0)
+            finite = np.isfinite(values)
+            if finite.all():
+                return values
+        except ValueError:
+            pass
+    values = np.empty(len(col), dtype=np.int64 if is_int else np.float64)
+    for i, s in enumerate(col):
+        if s == "" and empty_ok and not is_int:
+            values[i] = np.nan
+            continue
+        try:
+            v = int(s) if is_int else float(s)
+        except ValueError:
+            if is_int:
+                try:
+                    fv = float(s)
+                except ValueError:
+                    fv = None
+                if fv is not None and fv.is_integer():
+                    values[i] = int(fv)
+                    continue
+            raise InputError(
+                path,
+                f"column '{name}' holds '{s}', which is not {'an integer' if is_int else 'a number'}",
+                "write a plain decimal number",
+                line=i + 2,
+            ) from None
+        if not is_int and not math.isfinite(v):
+            raise InputError(path, f"column '{name}' holds a non-finite value '{s}'", "remove the sample or replace it with a measured value", line=i + 2)
+        values[i] = v
+    return values

@@ -1,0 +1,36 @@
+"""Progress bars that show on a terminal and stay quiet in CI or in a pipe."""
+
+from __future__ import annotations
+
+import os
+import sys
+
+from tqdm.auto import tqdm
+
+__all__ = ["progress"]
+
+
+def _interactive() -> bool:
+    return sys.stderr.isatty() and not os.environ.get("CI")
+
+
+def progress(iterable=None, *, desc: str = "", total: int | None = None, unit: str = "it", enabled: bool | None = None):
+    """Wrap ``iterable`` in a progress bar on an interactive terminal only.
+
+    Parameters
+    ----------
+    iterable : iterable, optional
+        What to iterate over; ``None`` gives a manual bar (use ``.update``).
+    desc, total, unit :
+        Passed to tqdm.
+    enabled : bool, optional
+        Force the bar on or off; by default it shows only when stderr is a
+        terminal and ``CI`` is not set.
+
+    Examples
+    --------
+    >>> sum(progress(range(3), desc="adding", enabled=False))
+    3
+    """
+    show = _interactive() if enabled is None else enabled
+    return tqdm(iterable, desc=desc, total=total, unit=unit, disable=not show, leave=False, file=sys.stderr)

@@ -1,0 +1,1 @@
+"""Small shipped data: the built-in sample recording."""
