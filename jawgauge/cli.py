@@ -17,7 +17,13 @@ from .io import InputError
 # Commands in the order `jawgauge --help` lists them; each is a module in
 # jawgauge.commands exposing register(subparsers).
 COMMANDS = (
+    "simulate",
     "info",
+    "measure",
+    "view",
+    "calibrate",
+    "import",
+    "sync",
 )
 
 
@@ -30,7 +36,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for name in COMMANDS:
-        importlib.import_module(f".commands.{name}", __package__).register(sub)
+        module = "import_" if name == "import" else name  # `import` is a Python keyword
+        importlib.import_module(f".commands.{module}", __package__).register(sub)
     return parser
 
 

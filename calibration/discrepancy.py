@@ -1,0 +1,977 @@
+"""Where model and measurement disagree, and which physical effect is missing.
+
+The workflow of DESIGN.md ("Physics of the discrepancy workflow"):
+
+1. Fit the baseline ``rigid`` model to a recording: jaw = motor + offset in the
+   angle channel, current = a·θ̈m + b·θ̇m + c in the current channel (linear
+   least squares).
+2. Analyse the residuals of both channels: where they live (after reversals,
+   with velocity, acceleration, amplitude, at high frequency, everywhere),
+   whiteness (autocorrelation, Ljung–Box) and cross-correlation with the input.
+3. Fit one candidate per vocabulary entry (``backlash``, ``coulomb_friction``,
+   ``cable_elasticity``, ``time_delay``, ``hysteresis``, ``scale_error``), each a
+   model term built from the simulator's own operators in
+   :mod:`jawgauge.control.effects`, its parameters fitted by
+   :func:`scipy.optimize.least_squares` on the *training* cycles.
+4. Compare the candidates on the *held-out* cycles (every other motion cycle)
+   by a held-out BIC with an effective sample size taken from the residual
+   autocorrelation, plus a noise-relative significance margin, so that clean
+   data gives ``none``.
+5. Add the winner, refit everything, and look again until nothing significant
+   remains.
+
+The model a diagnosis ends with is plain data (:func:`model_to_dict`) and can be
+passed back as the starting model of a later diagnosis.
+
+Model structure
+---------------
+The jaw is the motor angle passed through the angle effects in the order of the
+transmission: ``scale_error`` (a pulley radius off) → ``backlash`` (play
+operator) → ``hysteresis`` (Bouc–Wen) → ``cable_elasticity`` (second-order lag);
+``time_delay`` delays only the *measured* jaw. The current is linear in
+``[θ̈m, θ̇m, 1]``, plus ``[θ̈j, θ̇j]`` of the modelled true jaw when an effect
+makes the jaw move differently from the motor (the jaw's share of inertia and
+viscous load follows the jaw, so it is absent while the play is open), plus
+``coulomb_current(θ̇j, 1)`` times F for ``coulomb_friction``.
+
+Examples
+--------
+>>> import numpy as np
+>>> t = np.arange(0, 12, 1e-3)
+>>> rng = np.random.default_rng(0)
+>>> motor = 30 * np.sin(2 * np.pi * 0.5 * t)
+>>> jaw = motor + 1.0 + rng.normal(0, 0.01, t.size)
+>>> cur = 1e-3 * np.gradient(motor, t) + rng.normal(0, 0.01, t.size)
+>>> d = diagnose_signals(t, motor, cur, t, jaw)   # doctest: +SKIP
+>>> d["verdict"]                                  # doctest: +SKIP
+'none'
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from scipy import ndimage, optimize, signal, stats
+
+__all__ = [
+    "FORMAT",
+    "EFFECT_ORDER",
+    "DiagnosisData",
+    "Model",
+    "prepare_data",
+    "noise_level",
+    "motion_cycles",
+    "predict",
+    "fit_model",
+    "score_model",
+    "analyse_residual",
+    "diagnose_signals",
+    "diagnose_recording",
+    "model_to_dict",
+    "model_from_dict",
+]
+
+FORMAT = "jawgauge-diagnosis/1"
+BASELINE = "rigid"
+
+# Angle effects in the order of the transmission; coulomb_friction acts on the current only.
+ANGLE_CHAIN = ("scale_error", "backlash", "hysteresis", "cable_elasticity", "time_delay")
+EFFECT_ORDER = ("backlash", "coulomb_friction", "cable_elasticity", "time_delay", "hysteresis", "scale_error")
+# Effects that make the true jaw move unlike the motor, so the jaw's share of the current follows the jaw.
+_JAW_DYNAMICS = ("backlash", "hysteresis", "cable_elasticity")
+
+# Nonlinear parameters of each candidate: (name, lower, upper, log-scaled).
+# The first is the vocabulary parameter (DESIGN.md); extra ones are nuisance
+# parameters of the same physics (the lag's damping ratio).
+_PARAMS = {
+    "backlash": (("width_deg", 1e-4, 60.0, True),),
+    "coulomb_friction": (),  # its force is linear: solved with the current coefficients
+    "cable_elasticity": (("natural_hz", 0.05, 500.0, True), ("damping_ratio", 0.02, 5.0, True)),
+    "time_delay": (("delay_s", 1e-6, 1.0, True),),
+    "hysteresis": (("amplitude_deg", 1e-4, 60.0, True),),
+    "scale_error": (("gain", -10.0, 10.0, False),),
+}
+
+# Selection thresholds (see select_effect): a held-out BIC gain of 10 is
+# "very strong" evidence (Kass & Raftery 1995); the noise-relative margin
+# asks a candidate to remove at least a tenth of the noise variance from the
+# held-out residual, so that a statistically real but physically negligible
+# improvement (a model a hair better than rigid) is not named as an effect.
+BIC_MARGIN = 10.0
+NOISE_MARGIN = 0.1
+
+
+def _ops():
+    """The simulator's physics operators (one implementation of the physics)."""
+    from jawgauge.control import effects
+
+    return effects
+
+
+# ------------------------------------------------------------------ data
+@dataclass(frozen=True)
+class DiagnosisData:
+    """Signals prepared for the diagnosis, on the drive clock.
+
+    The angle channel is sampled at ``jaw_t_s`` (possibly a camera rate), the
+    current channel at ``t_s``. ``*_train``/``*_test`` are boolean masks of the
+    fitting and the held-out cycles; samples before the first reversal are in
+    neither (the play and hysteresis states are unknown there).
+    """
+
+    t_s: np.ndarray
+    motor_deg: np.ndarray
+    current_A: np.ndarray
+    motor_vel_deg_s: np.ndarray
+    motor_acc_deg_s2: np.ndarray
+    cycle: np.ndarray
+    train: np.ndarray
+    test: np.ndarray
+    reversal_s: np.ndarray
+    sigma_current_A: float
+    jaw_t_s: np.ndarray | None = None
+    jaw_deg: np.ndarray | None = None
+    jaw_train: np.ndarray | None = None
+    jaw_test: np.ndarray | None = None
+    sigma_angle_deg: float = float("nan")
+    use_angle: bool = True
+    use_current: bool = True
+    smooth_s: float = 0.03
+    notes: tuple = ()
+
+    @property
+    def dt_s(self) -> float:
+        return float(np.median(np.diff(self.t_s)))
+
+
+def noise_level(x, *, order: int = 3) -> float:
+    """Robust white-noise level of a sampled signal from its high-order differences.
+
+    For white noise of standard deviation σ, the ``order``-th difference has
+    variance σ²·C(2·order, order); a smooth signal sampled fast contributes
+    almost nothing to it. The median absolute deviation keeps isolated jumps
+    (reversals, steps) from inflating the estimate.
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(1)
+    >>> x = np.sin(np.linspace(0, 6, 20000)) + rng.normal(0, 0.05, 20000)
+    >>> round(noise_level(x), 2)
+    0.05
+    """
+    d = np.diff(np.asarray(x, dtype=float), n=order)
+    if d.size < 10:
+        return float("nan")
+    mad = np.median(np.abs(d - np.median(d))) * 1.4826
+    sigma = mad / math.sqrt(math.comb(2 * order, order))
+    if sigma == 0.0:  # quantised signal that rarely changes: fall back to the plain std
+        sigma = float(np.std(d)) / math.sqrt(math.comb(2 * order, order))
+    return float(sigma)
+
+
+@functools.lru_cache(maxsize=32)
+def _savgol_kernel(win: int, deriv: int, dt_s: float) -> np.ndarray:
+    return signal.savgol_coeffs(win, 3, deriv=deriv, delta=dt_s, use="conv")
+
+
+def _savgol(x, dt_s, smooth_s, deriv):
+    """Savitzky–Golay smoothing / derivative (cubic, window ``smooth_s``); edges are mirrored.
+
+    The diagnosis never scores the first and last window, where the mirror
+    distorts derivatives.
+    """
+    x = np.asarray(x, float)
+    win = max(5, int(round(smooth_s / dt_s)) | 1)
+    if win >= len(x):
+        win = max(5, (len(x) - 2) | 1)
+    return ndimage.convolve1d(x, _savgol_kernel(win, deriv, float(dt_s)), mode="mirror")
+
+
+def motion_cycles(t_s, motor_deg, *, smooth_s: float = 0.03, min_cycles: int = 4):
+    """Split a motion into cycles between every second reversal of the motor.
+
+    Returns ``(cycle, reversal_s)``: the cycle index of each sample (−1 before
+    the first reversal) and the reversal times. A reversal is a sign change of
+    the smoothed velocity with a hysteresis of a few per cent of the peak
+    speed, so encoder noise does not make false reversals. With fewer than
+    ``min_cycles`` full cycles the motion is split into ``2·min_cycles`` equal
+    time blocks instead (a slow, non-periodic motion).
+    """
+    t_s = np.asarray(t_s, float)
+    dt = float(np.median(np.diff(t_s)))
+    v = _savgol(np.asarray(motor_deg, float), dt, max(smooth_s, 5 * dt), 1)
+    thr = 0.05 * np.percentile(np.abs(v), 95)
+    state = 0
+    rev = []
+    last_dir_change = 0
+    for_sign = np.where(v > thr, 1, np.where(v < -thr, -1, 0))
+    nz = np.flatnonzero(for_sign)
+    if nz.size:
+        s = for_sign[nz]
+        ch = np.flatnonzero(np.diff(s) != 0)
+        for k in ch:
+            # the reversal is where the velocity crosses zero between the two runs
+            a, b = nz[k], nz[k + 1]
+            seg = v[a : b + 1]
+            z = a + int(np.argmin(np.abs(seg)))
+            rev.append(z)
+    del state, last_dir_change
+    rev = np.asarray(rev, dtype=int)
+    cycle = np.full(t_s.size, -1, dtype=int)
+    if rev.size >= 2 * min_cycles + 1:
+        bounds = rev[::2]
+        for i in range(len(bounds)):
+            end = bounds[i + 1] if i + 1 < len(bounds) else t_s.size
+            cycle[bounds[i] : end] = i
+    else:
+        start = rev[0] if rev.size else 0
+        start = min(start, t_s.size // 10)
+        edges = np.linspace(start, t_s.size, 2 * min_cycles + 1).astype(int)
+        for i in range(2 * min_cycles):
+            cycle[edges[i] : edges[i + 1]] = i
+    return cycle, t_s[rev] if rev.size else np.zeros(0)
+
+
+def prepare_data(t_s, motor_deg, current_A, jaw_t_s=None, jaw_deg=None, *, smooth_s: float = 0.03) -> DiagnosisData:
+    """Derivatives, cycles, held-out split and noise levels of a recording's signals.
+
+    Parameters
+    ----------
+    t_s, motor_deg, current_A : array
+        Drive clock, jaw-equivalent motor angle and motor current.
+    jaw_t_s, jaw_deg : array, optional
+        The measured jaw angle on the drive clock (any rate inside the drive's
+        time range). Without it only the current channel is analysed.
+    smooth_s : float
+        Savitzky–Golay window for the motor's velocity and acceleration.
+
+    Every other cycle (odd cycle numbers) is held out from the fit.
+    """
+    t_s = np.asarray(t_s, float)
+    motor = np.asarray(motor_deg, float)
+    cur = np.asarray(current_A, float)
+    dt = float(np.median(np.diff(t_s)))
+    smooth_s = max(smooth_s, 5 * dt)
+    vel = _savgol(motor, dt, smooth_s, 1)
+    acc = _savgol(motor, dt, smooth_s, 2)
+    cycle, rev_s = motion_cycles(t_s, motor, smooth_s=smooth_s)
+    # skip a smoothing window at both ends (filter edge effects)
+    edge = int(round(smooth_s / dt))
+    valid = cycle >= 0
+    valid[:edge] = False
+    valid[len(valid) - edge :] = False
+    train = valid & (cycle % 2 == 0)
+    test = valid & (cycle % 2 == 1)
+    notes = []
+    sig_c = noise_level(cur)
+    use_current = bool(np.isfinite(sig_c) and np.ptp(cur) > 0)
+    if not use_current:
+        notes.append("the current is constant: the current channel carries no information")
+    kw = {}
+    if jaw_deg is not None:
+        jt = np.asarray(jaw_t_s, float)
+        jaw = np.asarray(jaw_deg, float)
+        inside = (jt >= t_s[0]) & (jt <= t_s[-1]) & np.isfinite(jaw)
+        jt, jaw = jt[inside], jaw[inside]
+        idx = np.clip(np.searchsorted(t_s, jt), 0, t_s.size - 1)
+        jtrain, jtest = train[idx].copy(), test[idx].copy()
+        # the angle noise is what the rigid residual shows at high frequency: jaw sensor plus encoder
+        motor_at_jaw = np.interp(jt, t_s, motor)
+        sig_a = noise_level(jaw - motor_at_jaw)
+        if not np.isfinite(sig_a):
+            sig_a = 0.0
+        use_angle = bool(np.ptp(jaw - motor_at_jaw) > 1e-9 * max(1.0, np.ptp(motor)))
+        if not use_angle:
+            notes.append("the jaw angle equals the motor angle exactly (one sensor plays both): the angle channel carries no information")
+        if use_angle and sig_a == 0.0:
+            sig_a = 1e-9 * max(1.0, np.ptp(motor))
+        kw = dict(jaw_t_s=jt, jaw_deg=jaw, jaw_train=jtrain, jaw_test=jtest, sigma_angle_deg=float(sig_a), use_angle=use_angle)
+    else:
+        kw = dict(use_angle=False)
+        notes.append("no jaw angle in the recording: only the current channel is analysed")
+    return DiagnosisData(
+        t_s=t_s, motor_deg=motor, current_A=cur, motor_vel_deg_s=vel, motor_acc_deg_s2=acc,
+        cycle=cycle, train=train, test=test, reversal_s=rev_s, sigma_current_A=float(sig_c),
+        use_current=use_current, smooth_s=smooth_s, notes=tuple(notes), **kw,
+    )
+
+
+# ------------------------------------------------------------------ model
+@dataclass(frozen=True)
+class Model:
+    """A fitted model: the rigid baseline plus named effects.
+
+    ``effects`` maps effect name → its nonlinear parameters (dict). The linear
+    part is ``offset_deg`` (angle) and ``current_coef`` (name → coefficient of
+    the current regressors ``motor_acc``, ``motor_vel``, ``const``,
+    ``jaw_acc``, ``jaw_vel``, ``coulomb``).
+    """
+
+    effects: dict = field(default_factory=dict)
+    offset_deg: float = 0.0
+    current_coef: dict = field(default_factory=dict)
+
+    @property
+    def names(self) -> tuple:
+        return tuple(e for e in EFFECT_ORDER if e in self.effects)
+
+    def with_effect(self, name, params) -> "Model":
+        eff = dict(self.effects)
+        eff[name] = dict(params)
+        return replace(self, effects=eff)
+
+
+def _jaw_true(model_effects: dict, d: DiagnosisData) -> np.ndarray:
+    ops = _ops()
+    x = d.motor_deg
+    for name in ANGLE_CHAIN:
+        p = model_effects.get(name)
+        if p is None or name == "time_delay":
+            continue
+        if name == "scale_error":
+            x = ops.scale_signal(x, p["gain"])
+        elif name == "backlash":
+            x = ops.play_operator(x, p["width_deg"])
+        elif name == "hysteresis":
+            x = ops.bouc_wen(d.t_s, x, p["amplitude_deg"])
+        elif name == "cable_elasticity":
+            x = ops.second_order_lag(d.t_s, x, p["natural_hz"], p["damping_ratio"])
+    return np.asarray(x, float)
+
+
+def _jaw_measured(model_effects: dict, d: DiagnosisData, jaw_true) -> np.ndarray:
+    if "time_delay" in model_effects:
+        jaw_true = _ops().delay_signal(d.t_s, jaw_true, model_effects["time_delay"]["delay_s"])
+    return np.asarray(jaw_true, float)
+
+
+def _current_design(model_effects: dict, d: DiagnosisData, jaw_true):
+    cols = {"motor_acc": d.motor_acc_deg_s2, "motor_vel": d.motor_vel_deg_s, "const": np.ones_like(d.t_s)}
+    jaw_moves_own_way = any(n in model_effects for n in _JAW_DYNAMICS)
+    if jaw_moves_own_way or "coulomb_friction" in model_effects:
+        jv = _savgol(jaw_true, d.dt_s, d.smooth_s, 1)
+    if jaw_moves_own_way:
+        cols["jaw_acc"] = _savgol(jaw_true, d.dt_s, d.smooth_s, 2)
+        cols["jaw_vel"] = jv
+    if "coulomb_friction" in model_effects:
+        cols["coulomb"] = np.asarray(_ops().coulomb_current(jv, 1.0), float)
+    return cols
+
+
+def predict(model: Model, d: DiagnosisData):
+    """Model output: ``(jaw_pred_deg at d.jaw_t_s or None, current_pred_A, jaw_true_deg)``."""
+    jt = _jaw_true(model.effects, d)
+    jaw_pred = None
+    if d.jaw_deg is not None:
+        jm = _jaw_measured(model.effects, d, jt)
+        jaw_pred = np.interp(d.jaw_t_s, d.t_s, jm) + model.offset_deg
+    cols = _current_design(model.effects, d, jt)
+    cur = np.zeros_like(d.t_s)
+    for k, v in cols.items():
+        cur = cur + model.current_coef.get(k, 0.0) * v
+    if "coulomb_friction" in model.effects:
+        # the force is kept in the effect's params, the design column is for a unit force
+        cur = cur - model.current_coef.get("coulomb", 0.0) * cols["coulomb"] + model.effects["coulomb_friction"]["current_A"] * cols["coulomb"]
+    return jaw_pred, cur, jt
+
+
+def _solve_linear(effects: dict, d: DiagnosisData, mask_name: str = "train"):
+    """Offset and current coefficients by linear least squares on the given cycles."""
+    jt = _jaw_true(effects, d)
+    offset = 0.0
+    jaw_res = None
+    if d.jaw_deg is not None:
+        jm = np.interp(d.jaw_t_s, d.t_s, _jaw_measured(effects, d, jt))
+        m = d.jaw_train if mask_name == "train" else (d.jaw_train | d.jaw_test)
+        offset = float(np.mean((d.jaw_deg - jm)[m])) if m.any() else 0.0
+        jaw_res = d.jaw_deg - jm - offset
+    cols = _current_design(effects, d, jt)
+    names = list(cols)
+    X = np.column_stack([cols[k] for k in names])
+    m = d.train if mask_name == "train" else (d.train | d.test)
+    # scale columns for a well-conditioned solve
+    # normal equations on unit-scaled columns: a few regressors, thousands of rows
+    Xm = X[m]
+    scale = np.maximum(np.sqrt(np.mean(Xm**2, axis=0)), 1e-300)
+    Xs = Xm / scale
+    G = Xs.T @ Xs
+    rhs = Xs.T @ d.current_A[m]
+    try:
+        beta = np.linalg.solve(G + 1e-12 * np.trace(G) * np.eye(G.shape[0]), rhs)
+    except np.linalg.LinAlgError:
+        beta, *_ = np.linalg.lstsq(Xs, d.current_A[m], rcond=None)
+    beta = beta / scale
+    coef = dict(zip(names, map(float, beta)))
+    cur_res = d.current_A - X @ beta
+    return offset, coef, jaw_res, cur_res
+
+
+def _finish(effects: dict, d: DiagnosisData) -> Model:
+    offset, coef, _, _ = _solve_linear(effects, d)
+    eff = {k: dict(v) for k, v in effects.items()}
+    if "coulomb_friction" in eff:
+        eff["coulomb_friction"] = {"current_A": float(coef.get("coulomb", 0.0))}
+    return Model(effects=eff, offset_deg=offset, current_coef=coef)
+
+
+def _weighted_residual(effects: dict, d: DiagnosisData, mask: str = "train"):
+    try:
+        with np.errstate(all="ignore"):
+            _, _, jr, cr = _solve_linear(effects, d)
+    except (ValueError, np.linalg.LinAlgError):
+        jr, cr = None, None
+    if (jr is not None and not np.all(np.isfinite(jr))) or cr is None or not np.all(np.isfinite(cr)):
+        # an operator driven outside its range: a large, finite cost keeps the optimiser away
+        n = (int(d.jaw_train.sum()) if d.use_angle and d.jaw_train is not None else 0) + (int(d.train.sum()) if d.use_current else 0)
+        return np.full(max(n, 1), 1e6)
+    parts = []
+    if d.use_angle and jr is not None:
+        m = d.jaw_train if mask == "train" else d.jaw_test
+        parts.append(jr[m] / d.sigma_angle_deg)
+    if d.use_current:
+        m = d.train if mask == "train" else d.test
+        parts.append(cr[m] / d.sigma_current_A)
+    return np.concatenate(parts) if parts else np.zeros(1)
+
+
+def _free_params(effects: dict, only=None):
+    """The nonlinear parameters to fit, as a list of (effect, name, lo, hi, log)."""
+    out = []
+    for e in EFFECT_ORDER:
+        if e in effects and (only is None or e == only):
+            for (name, lo, hi, log) in _PARAMS[e]:
+                out.append((e, name, lo, hi, log))
+    return out
+
+
+def _pack(effects, free):
+    v = []
+    for e, n, lo, hi, log in free:
+        x = float(np.clip(effects[e][n], lo, hi))
+        v.append(math.log(x) if log else x)
+    return np.asarray(v)
+
+
+def _unpack(vec, effects, free):
+    eff = {k: dict(v) for k, v in effects.items()}
+    for x, (e, n, lo, hi, log) in zip(vec, free):
+        eff[e][n] = float(math.exp(x) if log else x)
+    return eff
+
+
+def _start_values(name: str, d: DiagnosisData, effects: dict):
+    """Grid of starting values for a new candidate's parameters (multi-start against local minima)."""
+    amp = float(np.percentile(d.motor_deg, 98) - np.percentile(d.motor_deg, 2)) / 2 or 1.0
+    if name in ("backlash", "hysteresis"):
+        key = "width_deg" if name == "backlash" else "amplitude_deg"
+        return [{key: float(v)} for v in amp * np.logspace(-4, -0.5, 6)]
+    if name == "time_delay":
+        return [{"delay_s": float(v)} for v in np.logspace(-4, -0.7, 6)]
+    if name == "cable_elasticity":
+        rate = 1.0 / d.dt_s
+        return [{"natural_hz": float(f), "damping_ratio": 0.5} for f in np.logspace(0, math.log10(rate / 8), 6)]
+    if name == "scale_error":
+        g0 = 1.0
+        if d.jaw_deg is not None:
+            mt = np.interp(d.jaw_t_s, d.t_s, d.motor_deg)
+            c = np.cov(mt, d.jaw_deg)
+            g0 = float(c[0, 1] / c[0, 0]) if c[0, 0] > 0 else 1.0
+        return [{"gain": g0}]
+    if name == "coulomb_friction":
+        return [{"current_A": 0.0}]
+    raise ValueError(name)
+
+
+def fit_model(d: DiagnosisData, effects: dict | None = None, new_effect: str | None = None, *, refit_all: bool = True) -> Model:
+    """Fit a model with the given effects (plus ``new_effect``) on the training cycles.
+
+    Nonlinear parameters by :func:`scipy.optimize.least_squares` (bounded, log
+    scale for positive quantities) from the best of a grid of starting values
+    for the new effect; the linear part (offset, current coefficients,
+    Coulomb force) is solved exactly inside every residual evaluation
+    (variable projection). With ``refit_all=False`` only the new effect's
+    parameters move (the quick screening of candidates).
+    """
+    effects = {k: dict(v) for k, v in (effects or {}).items()}
+    starts = [effects]
+    if new_effect is not None:
+        starts = [{**effects, new_effect: s} for s in _start_values(new_effect, d, effects)]
+    free = _free_params(starts[0], only=None if (refit_all or new_effect is None) else new_effect)
+    if not free:
+        return _finish(starts[0], d)
+    # pick the best start by training cost
+    costs = [float(np.sum(_weighted_residual(s, d) ** 2)) for s in starts]
+    best = starts[int(np.argmin(costs))]
+    x0 = _pack(best, free)
+    lo = np.array([math.log(f[2]) if f[4] else f[2] for f in free])
+    hi = np.array([math.log(f[3]) if f[4] else f[3] for f in free])
+    x0 = np.clip(x0, lo + 1e-9, hi - 1e-9)
+    try:
+        sol = optimize.least_squares(
+            lambda v: _weighted_residual(_unpack(v, best, free), d), x0, bounds=(lo, hi),
+            x_scale=1.0, diff_step=1e-3, max_nfev=30 * len(free), method="trf", ftol=1e-6, xtol=1e-6,
+        )
+        xbest = sol.x if sol.cost <= 0.5 * min(costs) + 1e-12 else x0
+    except (ValueError, np.linalg.LinAlgError):
+        xbest = x0
+    return _finish(_unpack(xbest, best, free), d)
+
+
+def _train_cost(model: Model, d: DiagnosisData) -> float:
+    return float(np.sum(_weighted_residual(model.effects, d) ** 2))
+
+
+def _polish(model: Model, d: DiagnosisData) -> Model:
+    """Refit all nonlinear parameters of ``model`` from where they are; keep the better fit.
+
+    Run on every model that is adopted, so that a later candidate is never
+    credited with the improvement a longer refit of the same model would give.
+    """
+    if not _free_params(model.effects):
+        return model
+    again = fit_model(d, model.effects)
+    return again if _train_cost(again, d) < _train_cost(model, d) else model
+
+
+# ------------------------------------------------------------------ scores
+def _residuals(model: Model, d: DiagnosisData):
+    jp, cp, _ = predict(model, d)
+    jr = None if jp is None else d.jaw_deg - jp
+    return jr, d.current_A - cp
+
+
+def _n_eff(r: np.ndarray) -> float:
+    """Effective number of independent samples of a residual (initial positive sequence of its ACF)."""
+    n = r.size
+    if n < 8:
+        return float(n)
+    r = r - r.mean()
+    f = np.fft.rfft(r, 2 * n)
+    ac = np.fft.irfft(f * np.conj(f))[: min(n, 5000)]
+    if ac[0] <= 0:
+        return float(n)
+    rho = ac / ac[0]
+    s = 0.0
+    for k in range(1, rho.size):
+        if rho[k] <= 0.0:
+            break
+        s += rho[k]
+    return float(max(2.0, n / (1.0 + 2.0 * s)))
+
+
+def score_model(model: Model, d: DiagnosisData) -> dict:
+    """Held-out gaps (RMS residual per channel on the held-out cycles) and MSEs."""
+    jr, cr = _residuals(model, d)
+    out = {"angle_rms_deg": None, "current_rms_A": None, "_mse": {}, "_n": {}, "_res": {}}
+    if jr is not None and d.jaw_test.any():
+        r = jr[d.jaw_test]
+        out["angle_rms_deg"] = float(np.sqrt(np.mean(r**2)))
+        if d.use_angle:
+            out["_mse"]["angle"], out["_n"]["angle"], out["_res"]["angle"] = float(np.mean(r**2)), r.size, r
+    if d.test.any():
+        r = cr[d.test]
+        out["current_rms_A"] = float(np.sqrt(np.mean(r**2)))
+        if d.use_current:
+            out["_mse"]["current"], out["_n"]["current"], out["_res"]["current"] = float(np.mean(r**2)), r.size, r
+    return out
+
+
+def _n_params(model: Model) -> int:
+    return len(_free_params(model.effects)) + len(model.current_coef) + 1
+
+
+def compare(base: Model, cand: Model, d: DiagnosisData, sb: dict | None = None) -> dict:
+    """Held-out evidence that ``cand`` is better than ``base``.
+
+    ``bic_gain`` = Σ_channels n_eff·log(MSE_base / MSE_cand) − Δk·log(n_eff):
+    the held-out BIC difference, with the number of samples replaced by the
+    effective number of independent samples of the base model's held-out
+    residual (a smooth systematic residual has far fewer independent samples
+    than its sample count). ``noise_gain`` = Σ_channels (MSE_base − MSE_cand)/σ²:
+    how much of the noise variance the candidate removes.
+    """
+    sb = sb or score_model(base, d)
+    sc = score_model(cand, d)
+    sig = {"angle": d.sigma_angle_deg, "current": d.sigma_current_A}
+    bic, noise_gain, n_tot, per_channel = 0.0, 0.0, 0.0, {}
+    for ch, mb in sb["_mse"].items():
+        mc = sc["_mse"][ch]
+        ne = _n_eff(sb["_res"][ch])
+        n_tot += ne
+        g = (mb - mc) / sig[ch] ** 2
+        llr = ne * math.log(max(mb, 1e-300) / max(mc, 1e-300))
+        per_channel[ch] = {"noise_gain": float(g), "n_eff": ne, "log_ratio_term": float(llr)}
+        # a channel the candidate improves by less than the noise margin is not evidence for it:
+        # an extra smooth regressor always soaks up a few per cent of the velocity/acceleration estimates' noise
+        if g > NOISE_MARGIN or llr < 0:
+            bic += llr
+            noise_gain += g
+    dk = _n_params(cand) - _n_params(base)
+    bic -= dk * math.log(max(n_tot, 2.0))
+    return {"bic_gain": float(bic), "noise_gain": float(noise_gain), "channels": per_channel, "score": sc}
+
+
+# ------------------------------------------------------------------ where
+def _ljung_box(r, lags=20):
+    n = r.size
+    r = r - r.mean()
+    den = float(np.sum(r * r))
+    if den <= 0 or n <= lags + 1:
+        return float("nan"), float("nan")
+    ac = np.array([np.sum(r[k:] * r[:-k]) / den for k in range(1, lags + 1)])
+    q = n * (n + 2) * np.sum(ac**2 / (n - np.arange(1, lags + 1)))
+    return float(q), float(stats.chi2.sf(q, lags))
+
+
+def _r2(r, x):
+    x = x - x.mean()
+    r = r - r.mean()
+    den = float(np.sum(x * x) * np.sum(r * r))
+    return float(np.sum(r * x) ** 2 / den) if den > 0 else 0.0
+
+
+def analyse_residual(t_s, r, *, sigma, motor_deg, vel_deg_s, acc_deg_s2, reversal_s, unit: str, channel: str) -> dict:
+    """Where a residual lives, in numbers and in words.
+
+    Returns a dict with ``rms``, ``noise``, ``excess`` (RMS above the noise),
+    ``after_reversal`` (share of residual energy in the time right after motor
+    reversals, and the share of time those windows take), ``r2`` of the
+    residual against direction, velocity, acceleration and motor angle,
+    ``high_freq_share`` (residual power above 10× the motion frequency, minus
+    the white-noise share), ``ljung_box`` (Q, p), ``input_xcorr`` (largest
+    |cross-correlation| with the motor velocity within ±0.5 s, and its 99 %
+    band) and ``words``.
+    """
+    t_s = np.asarray(t_s, float)
+    r = np.asarray(r, float)
+    rms = float(np.sqrt(np.mean(r**2)))
+    excess = float(math.sqrt(max(rms**2 - sigma**2, 0.0)))
+    out = {"channel": channel, "rms": rms, "noise": float(sigma), "excess": excess}
+    dt = float(np.median(np.diff(t_s))) if t_s.size > 1 else 1.0
+    # after reversals: the first 10 % of each half cycle
+    if reversal_s.size >= 2:
+        half = float(np.median(np.diff(reversal_s)))
+    else:
+        half = float(t_s[-1] - t_s[0]) / 2
+    win = max(0.1 * half, 3 * dt)
+    k = np.searchsorted(reversal_s, t_s, side="right") - 1
+    since = np.where(k >= 0, t_s - reversal_s[np.clip(k, 0, None)] if reversal_s.size else np.inf, np.inf)
+    after = since < win
+    e = r - r.mean()
+    e2 = e**2
+    tot = float(np.sum(e2)) or 1e-300
+    share_e = float(np.sum(e2[after]) / tot)
+    share_t = float(np.mean(after))
+    out["after_reversal"] = {"energy_share": share_e, "time_share": share_t, "window_s": win}
+    out["r2"] = {
+        "direction": _r2(r, np.sign(vel_deg_s)),
+        "velocity": _r2(r, vel_deg_s),
+        "acceleration": _r2(r, acc_deg_s2),
+        "amplitude": _r2(r, motor_deg),
+    }
+    f_motion = 1.0 / (2 * half) if half > 0 else 0.0
+    f_hf = 10 * f_motion
+    nyq = 0.5 / dt
+    if r.size > 64 and f_hf < nyq:
+        f, p = signal.welch(e, fs=1 / dt, nperseg=min(4096, r.size))
+        share = float(np.sum(p[f >= f_hf]) / max(np.sum(p), 1e-300))
+        white_share = (nyq - f_hf) / nyq * min(1.0, sigma**2 / max(rms**2, 1e-300))
+        out["high_freq_share"] = float(max(share - white_share, 0.0))
+        out["high_freq_hz"] = f_hf
+    else:
+        out["high_freq_share"], out["high_freq_hz"] = 0.0, f_hf
+    q, p = _ljung_box(r)
+    out["ljung_box"] = {"q": q, "p": p, "lags": 20, "white": bool(p > 0.01) if np.isfinite(p) else None}
+    # cross-correlation with the input (motor velocity) within ±0.5 s
+    L = int(min(0.5 / dt, r.size // 4))
+    v = vel_deg_s - vel_deg_s.mean()
+    den = math.sqrt(float(np.sum(e2)) * float(np.sum(v * v))) or 1e-300
+    xc = signal.correlate(e, v, mode="full", method="fft")[r.size - 1 - L : r.size + L] / den
+    i = int(np.argmax(np.abs(xc)))
+    band = 2.58 / math.sqrt(r.size)
+    out["input_xcorr"] = {"max_abs": float(abs(xc[i])), "lag_s": float((i - L) * dt), "band_99": band, "correlated": bool(abs(xc[i]) > band)}
+    out["words"] = _words(out, unit)
+    return out
+
+
+def _fmt(x, unit):
+    if x == 0:
+        return f"0 {unit}"
+    digits = max(0, 2 - int(math.floor(math.log10(abs(x)))))
+    return f"{x:.{digits}f} {unit}"
+
+
+def _words(a: dict, unit: str) -> str:
+    ch = a["channel"]
+    head = f"{ch}: {_fmt(a['rms'], unit)} RMS against {_fmt(a['noise'], unit)} noise"
+    lb = a["ljung_box"]
+    if a["excess"] < 0.3 * a["noise"] or (lb["white"] and not a["input_xcorr"]["correlated"]):
+        p = lb["p"]
+        if not np.isfinite(p):
+            return head + ", within the noise"
+        return head + (f", within the noise (white: Ljung-Box p = {p:.2f})" if p > 0.01 else f", within the noise (a little colour: Ljung-Box p = {p:.1g})")
+    parts = []
+    ar = a["after_reversal"]
+    if ar["time_share"] > 0 and ar["energy_share"] > 2 * ar["time_share"]:
+        parts.append(
+            (ar["energy_share"], f"right after motor reversals ({100 * ar['energy_share']:.0f} % of the residual energy in the "
+             f"{1e3 * ar['window_s']:.0f} ms after each reversal, {100 * ar['time_share']:.0f} % of the time)")
+        )
+    label = {"direction": "with the direction of motion (sign of velocity)", "velocity": "with velocity",
+             "acceleration": "with acceleration", "amplitude": "with the motor angle (amplitude)"}
+    for k, r2 in a["r2"].items():
+        if r2 > 0.25:
+            parts.append((r2, f"{label[k]} (explains {100 * r2:.0f} %)"))
+    if a["high_freq_share"] > 0.3:
+        parts.append((a["high_freq_share"], f"at high frequency ({100 * a['high_freq_share']:.0f} % of its power above {a['high_freq_hz']:.1f} Hz)"))
+    parts.sort(key=lambda p: -p[0])
+    body = "; ".join(p[1] for p in parts) if parts else "everywhere, with no pattern in reversals, velocity, acceleration or amplitude"
+    xc = a["input_xcorr"]
+    tail = f"; not white (Ljung-Box p = {lb['p']:.1g})" if lb["p"] is not None and np.isfinite(lb["p"]) else ""
+    if xc["correlated"]:
+        tail += f", correlated with the motor velocity (|rho| = {xc['max_abs']:.2f} at lag {1e3 * xc['lag_s']:.0f} ms)"
+    return f"{head}, {body}{tail}"
+
+
+def analyse_model(model: Model, d: DiagnosisData) -> dict:
+    """Residual analysis of both channels of ``model`` over the fitted and held-out cycles."""
+    jr, cr = _residuals(model, d)
+    out = {}
+    m = d.train | d.test
+    if jr is not None and d.use_angle:
+        mj = d.jaw_train | d.jaw_test
+        tt = d.jaw_t_s[mj]
+        out["angle"] = analyse_residual(
+            tt, jr[mj], sigma=d.sigma_angle_deg, motor_deg=np.interp(tt, d.t_s, d.motor_deg),
+            vel_deg_s=np.interp(tt, d.t_s, d.motor_vel_deg_s), acc_deg_s2=np.interp(tt, d.t_s, d.motor_acc_deg_s2),
+            reversal_s=d.reversal_s, unit="deg", channel="angle",
+        )
+    if d.use_current:
+        out["current"] = analyse_residual(
+            d.t_s[m], cr[m], sigma=d.sigma_current_A, motor_deg=d.motor_deg[m], vel_deg_s=d.motor_vel_deg_s[m],
+            acc_deg_s2=d.motor_acc_deg_s2[m], reversal_s=d.reversal_s, unit="A", channel="current",
+        )
+    return out
+
+
+# ------------------------------------------------------------------ plain data
+def model_to_dict(model: Model) -> dict:
+    """The model as plain JSON data (passable back to :func:`model_from_dict`)."""
+    return {
+        "baseline": BASELINE,
+        "effects": [{"effect": e, "params": dict(model.effects[e])} for e in model.names],
+        "offset_deg": float(model.offset_deg),
+        "current_coef": {k: float(v) for k, v in model.current_coef.items()},
+        "structure": "jaw = " + " -> ".join(["motor"] + [e for e in ANGLE_CHAIN if e in model.effects]) + " + offset_deg; "
+        "current = sum(current_coef[k] * regressor_k), regressors motor_acc, motor_vel, const, jaw_acc, jaw_vel, coulomb",
+    }
+
+
+def model_from_dict(data: dict, *, source=None) -> Model:
+    """Read a model written by :func:`model_to_dict` (a diagnosis.json ``model``)."""
+    from jawgauge.io import InputError
+
+    if "model" in data and "effects" not in data:
+        data = data["model"]
+    if data.get("baseline") != BASELINE:
+        raise InputError(source, f"model baseline is {data.get('baseline')!r}, not 'rigid'", "pass the `model` of a jawgauge-diagnosis/1 file")
+    eff = {}
+    for item in data.get("effects", []):
+        name = item.get("effect")
+        if name not in _PARAMS:
+            raise InputError(source, f"unknown effect {name!r}", f"use one of {', '.join(EFFECT_ORDER)}")
+        need = [p[0] for p in _PARAMS[name]] + (["current_A"] if name == "coulomb_friction" else [])
+        params = item.get("params", {})
+        missing = [p for p in need if p not in params]
+        if missing:
+            raise InputError(source, f"effect {name} lacks parameter(s) {missing}", "write every parameter of the effect")
+        eff[name] = {k: float(v) for k, v in params.items()}
+    coef = {k: float(v) for k, v in data.get("current_coef", {}).items()}
+    if "coulomb_friction" in eff:
+        coef["coulomb"] = eff["coulomb_friction"]["current_A"]
+    return Model(effects=eff, offset_deg=float(data.get("offset_deg", 0.0)), current_coef=coef)
+
+
+def _public_params(name: str, params: dict) -> dict:
+    return {k: float(v) for k, v in params.items()}
+
+
+def _gap(score: dict) -> dict:
+    return {"angle_rms_deg": score["angle_rms_deg"], "current_rms_A": score["current_rms_A"]}
+
+
+# ------------------------------------------------------------------ the loop
+def select_effect(model: Model, d: DiagnosisData, candidates=EFFECT_ORDER, progress=None):
+    """Fit every candidate not yet in ``model``; return ``(winner or None, table)``."""
+    sb = score_model(model, d)
+    table = {}
+    for name in candidates:
+        if name in model.effects:
+            continue
+        if not d.use_angle and name in ("time_delay", "scale_error"):
+            continue  # angle-only effects cannot be seen without an angle channel
+        cand = fit_model(d, model.effects, new_effect=name, refit_all=False)
+        c = compare(model, cand, d, sb)
+        c["significant"] = bool(c["bic_gain"] > BIC_MARGIN and c["noise_gain"] > NOISE_MARGIN)
+        c["model"] = cand
+        table[name] = c
+        if progress is not None:
+            progress(name)
+    sig = [n for n, c in table.items() if c["significant"]]
+    if not sig:
+        return None, table
+    return max(sig, key=lambda n: table[n]["bic_gain"]), table
+
+
+def diagnose_signals(t_s, motor_deg, current_A, jaw_t_s=None, jaw_deg=None, *, model: Model | None = None,
+                     max_effects: int = 3, smooth_s: float = 0.03, progress=None) -> dict:
+    """The diagnosis of a set of signals (see :func:`diagnose_recording`)."""
+    d = prepare_data(t_s, motor_deg, current_A, jaw_t_s, jaw_deg, smooth_s=smooth_s)
+    return _diagnose(d, model=model, max_effects=max_effects, progress=progress)
+
+
+def _cap_noise(d: DiagnosisData, model: Model) -> DiagnosisData:
+    """The noise cannot exceed what the starting model leaves: cap the difference-based estimates.
+
+    (A drive's controller colours the current noise, which biases the
+    difference estimator upwards.)
+    """
+    jr, cr = _residuals(model, d)
+    m = d.train | d.test
+    sc = min(d.sigma_current_A, float(np.std(cr[m]))) if d.use_current else d.sigma_current_A
+    sa = d.sigma_angle_deg
+    if d.use_angle:
+        mj = d.jaw_train | d.jaw_test
+        sa = min(sa, float(np.std(jr[mj]))) or sa
+    return replace(d, sigma_current_A=sc or d.sigma_current_A, sigma_angle_deg=sa)
+
+
+def _diagnose(d: DiagnosisData, *, model=None, max_effects=3, progress=None) -> dict:
+    # Thousands of tiny matrix operations (the lag's discretisation, 5×5 solves):
+    # a multi-threaded BLAS only adds thread hand-over to each, so run them on one thread.
+    from threadpoolctl import threadpool_limits
+
+    with threadpool_limits(limits=1):
+        return _diagnose_loop(d, model=model, max_effects=max_effects, progress=progress)
+
+
+def _diagnose_loop(d: DiagnosisData, *, model=None, max_effects=3, progress=None) -> dict:
+    if not d.test.any() or not d.train.any():
+        raise ValueError("the recording is too short to hold out cycles from the fit")
+    baseline = model if model is not None else fit_model(d)
+    d = _cap_noise(d, baseline)
+    base_score = score_model(baseline, d)
+    current = baseline
+    found, rounds = [], []
+    for _ in range(max_effects):
+        analysis = analyse_model(current, d)
+        winner, table = select_effect(current, d, progress=progress)
+        rounds.append({
+            n: {"bic_gain": c["bic_gain"], "noise_gain": c["noise_gain"], "significant": c["significant"],
+                "params": _public_params(n, c["model"].effects[n]), "gap": _gap(c["score"])}
+            for n, c in table.items()
+        })
+        if winner is None:
+            break
+        cand = _polish(table[winner]["model"], d)
+        if cand is not table[winner]["model"]:
+            table[winner] = {**table[winner], **compare(current, cand, d), "model": cand}
+        before = score_model(current, d)
+        found.append({
+            "effect": winner,
+            "params": _public_params(winner, cand.effects[winner]),
+            "where": "; ".join(a["words"] for a in analysis.values()) or "no channel to analyse",
+            "gap_before": _gap(before),
+            "gap_after": _gap(table[winner]["score"]),
+            "evidence": {"bic_gain": table[winner]["bic_gain"], "noise_gain": table[winner]["noise_gain"]},
+        })
+        current = cand
+    final_analysis = analyse_model(current, d)
+    return {
+        "format": FORMAT,
+        "baseline": BASELINE,
+        "verdict": found[0]["effect"] if found else "none",
+        "found": found,
+        "model": model_to_dict(current),
+        "start_model": model_to_dict(baseline),
+        "noise": {"angle_deg": d.sigma_angle_deg if d.use_angle else None, "current_A": d.sigma_current_A if d.use_current else None},
+        "baseline_gap": _gap(base_score),
+        "final_gap": _gap(score_model(current, d)),
+        "where_after": "; ".join(a["words"] for a in final_analysis.values()),
+        "candidates": rounds,
+        "held_out": {"cycles_fit": int(len(np.unique(d.cycle[d.train]))), "cycles_held_out": int(len(np.unique(d.cycle[d.test]))),
+                     "rule": "every other motion cycle (odd cycle numbers) is held out from the fit"},
+        "selection": {"bic_margin": BIC_MARGIN, "noise_margin": NOISE_MARGIN,
+                      "rule": "held-out BIC gain (effective sample size) > bic_margin and removed noise variance > noise_margin"},
+        "notes": list(d.notes),
+        "_data": d,
+        "_baseline_model": baseline,
+        "_final_model": current,
+    }
+
+
+def recording_signals(recording):
+    """``(t_s, motor_deg, current_A, jaw_t_s, jaw_deg, source)`` of a loaded recording.
+
+    The jaw angle comes from ``jaw.csv``. A recording with frames but no
+    ``jaw.csv`` needs ``jawgauge measure`` and ``jawgauge sync`` first (they
+    write ``jaw.csv``); until then only the current channel is diagnosed.
+    """
+    dr = recording.drive
+    if recording.jaw is not None:
+        return dr.t_s, dr.motor_angle_deg, dr.motor_current_A, recording.jaw.t_s, recording.jaw.jaw_angle_deg, "jaw.csv"
+    src = "none (frames present: run `jawgauge measure` and `jawgauge sync` to write jaw.csv)" if recording.frames is not None else "none"
+    return dr.t_s, dr.motor_angle_deg, dr.motor_current_A, None, None, src
+
+
+def diagnose_recording(recording, model=None, *, max_effects: int = 3, smooth_s: float = 0.03, progress=None) -> dict:
+    """Diagnose a recording: baseline ``rigid``, residual analysis, missing effects.
+
+    Parameters
+    ----------
+    recording : jawgauge.recording.Recording or path
+        The recording (drive.csv; jaw.csv for the angle channel).
+    model : dict or Model, optional
+        Starting model instead of the fitted rigid baseline: a previous
+        diagnosis.json ``model`` (or the whole diagnosis). Its parameters are
+        used as given for ``gap_before``; added effects refit everything.
+    max_effects : int
+        At most this many effects are added one after another.
+
+    Returns
+    -------
+    dict
+        The ``jawgauge-diagnosis/1`` content (see DESIGN.md) plus ``noise``,
+        ``baseline_gap``, ``final_gap``, ``candidates`` (every candidate's
+        held-out evidence per round) and private ``_data``/``_*_model`` keys
+        (arrays, dropped when written to JSON).
+
+    Examples
+    --------
+    >>> from jawgauge.recording import load_recording          # doctest: +SKIP
+    >>> diagnose_recording(load_recording("rec"))["verdict"]     # doctest: +SKIP
+    'backlash'
+    """
+    from pathlib import Path
+
+    from jawgauge.recording import load_recording
+
+    if isinstance(recording, (str, Path)):
+        recording = load_recording(recording)
+    if isinstance(model, dict):
+        model = model_from_dict(model)
+    t, m, c, jt, j, src = recording_signals(recording)
+    d = prepare_data(t, m, c, jt, j, smooth_s=smooth_s)
+    if jt is None and recording.frames is not None:
+        d = replace(d, notes=d.notes + (f"jaw angle source: {src}",))
+    out = _diagnose(d, model=model, max_effects=max_effects, progress=progress)
+    out["jaw_source"] = src
+    return out
+
+
+def public(diagnosis: dict) -> dict:
+    """The diagnosis without its private (array) keys, ready for JSON."""
+    return {k: v for k, v in diagnosis.items() if not k.startswith("_")}

@@ -1,0 +1,274 @@
+"""Feedforward backlash compensation (seed 000, Fig. 8, Eq. 11–14) as 1 kHz controllers.
+
+Every controller has ``reset()`` and ``step(k, t_s, expected_deg,
+motor_angle_deg, motor_current_A) -> command_deg`` (the plant simulator's
+``controller`` hook) and returns θc = θe + θf (Eq. 13).
+
+The law (Eq. 14) and how we read it
+------------------------------------
+The seed writes θf = θer·sgn(current) while ξ = 0 and θf(t) = θf(t−1) while
+ξ = ±1. Taken literally (θf *equal to* θer, restarting from zero at each
+reversal) the feedforward only ever adds a fraction of the play: if the motor
+follows the command, engagement comes when the motor has crossed the play w,
+i.e. when θer + θf − θf(t_k) = w, and holding θf from then on leaves a residual
+of about w/4 on every stroke. What makes physical sense, and what we implement:
+
+1. At a current reversal (Schmitt trigger, see :mod:`.features`) remember
+   θf(t_k), θek, θmk and the new direction s = sgn(current).
+2. While ξ = 0 (the motor is in the play, the jaw at rest) *drive* the motor
+   across the play: θf = θf(t_k) + s·K·|θer| with the gain K = ``gap_gain``
+   (K = 1 is the seed's literal term; a larger K crosses the play faster, so
+   the jaw waits less). The excursion is capped at ``cap_factor`` times the
+   play measured at the previous engagements, so a stage classifier that
+   misses an engagement cannot run the motor away.
+3. When ξ turns to ±1 (confirmed for ``confirm_samples`` samples), the jaw has
+   just started to move: the motor has crossed exactly the play, which the
+   encoder measured as θmr (Eq. 11) at the first engaged sample. Set
+   θf = θf(t_k) + θmr — after a steady reversal θf(t_k) = −s·w/2 and θmr = s·w,
+   so θf = +s·w/2, which is precisely the offset that puts the jaw on θe while
+   it is driven in direction s — and hold it (ξ = ±1) until the next reversal.
+   A flicker of ξ back to 0 within the same stroke does not restart step 2.
+
+The same law runs on three stage sources: the SVM (:class:`SvmCompensator`,
+streaming features + :class:`~.stage.StageModel`), the simulator's true stage
+(:class:`OracleCompensator`, an upper bound for the law), and none at all.
+:class:`InverseCompensator` is the classic model-based alternative:
+θc = θe + (ŵ/2)·sgn(θ̇e) with the play width ŵ identified from data.
+
+Examples
+--------
+>>> c = NoCompensation(); c.reset(); c.step(0, 0.0, 1.5, 0.0, 0.0)
+1.5
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .features import FeatureConfig, StreamingFeatures
+
+__all__ = [
+    "CompensatorConfig",
+    "NoCompensation",
+    "StageFeedforward",
+    "SvmCompensator",
+    "OracleCompensator",
+    "InverseCompensator",
+    "make_compensator",
+    "COMPENSATORS",
+]
+
+COMPENSATORS = ("none", "svm", "oracle", "inverse")
+
+
+class CompensatorConfig:
+    """Parameters of the Eq. 14 law (plain object, read-only by convention)."""
+
+    __slots__ = ("gap_gain", "confirm_samples", "cap_factor", "max_play_deg", "play_memory", "play_tolerance")
+
+    def __init__(self, gap_gain: float = 20.0, confirm_samples: int = 3, cap_factor: float = 1.0, max_play_deg: float = 20.0, play_memory: int = 5, play_tolerance: float = 0.3):
+        if not (gap_gain > 0 and confirm_samples >= 1 and cap_factor >= 1 and max_play_deg > 0 and play_memory >= 1 and play_tolerance > 0):
+            raise ValueError("need gap_gain > 0, confirm_samples >= 1, cap_factor >= 1, max_play_deg > 0, play_memory >= 1, play_tolerance > 0")
+        self.gap_gain = float(gap_gain)
+        self.confirm_samples = int(confirm_samples)
+        self.cap_factor = float(cap_factor)
+        self.max_play_deg = float(max_play_deg)
+        self.play_memory = int(play_memory)
+        self.play_tolerance = float(play_tolerance)
+
+    def to_dict(self) -> dict:
+        return {k: getattr(self, k) for k in self.__slots__}
+
+
+class NoCompensation:
+    """θc = θe."""
+
+    name = "none"
+
+    def reset(self) -> None:
+        self.stage_log = []
+
+    def step(self, k, t_s, expected_deg, motor_angle_deg, motor_current_A) -> float:
+        return float(expected_deg)
+
+
+class StageFeedforward:
+    """The Eq. 13–14 law on a stage source ``stage_at(k, row, direction) -> ξ``.
+
+    Subclasses provide :meth:`stage_at`. ``stage_log`` (ξ used each tick) and
+    ``play_log_deg`` (play measured at each engagement) are kept for reports.
+    """
+
+    name = "feedforward"
+
+    def __init__(self, feature_config: FeatureConfig = FeatureConfig(), config: CompensatorConfig | None = None):
+        self.feature_config = feature_config
+        self.config = config or CompensatorConfig()
+        self._features = StreamingFeatures(feature_config)
+        self.reset()
+
+    def stage_at(self, k: int, row: np.ndarray, direction: int) -> int:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def reset(self) -> None:
+        self._features.reset()
+        self._dir = 0
+        self._strokes = 0
+        self._theta_f = 0.0
+        self._theta_f_k = 0.0
+        self._engaged = False
+        self._run = 0
+        self._run_play = 0.0
+        self._turn = 0.0
+        self._plays: list[float] = []
+        self._rejected: list[float] = []
+        self.play_log_deg = []
+        self.stage_log = []
+
+    @property
+    def play_deg(self) -> float:
+        """Present play estimate ŵ (median of the last accepted plays), nan before the first."""
+        return float(np.median(self._plays[-self.config.play_memory :])) if self._plays else math.nan
+
+    def _accept_play(self, play: float) -> None:
+        w = self.play_deg
+        if math.isnan(w) or abs(play - w) <= self.config.play_tolerance * w:
+            self._plays.append(play)
+            self._rejected.clear()
+        else:
+            self._rejected.append(play)
+            if len(self._rejected) >= self.config.play_memory:
+                # the play really changed (or the first estimate was wrong): start over from the new values
+                self._plays = list(self._rejected)
+                self._rejected.clear()
+        self.play_log_deg.append(play)
+
+    def step(self, k, t_s, expected_deg, motor_angle_deg, motor_current_A) -> float:
+        row = self._features.update(motor_current_A, motor_angle_deg, expected_deg)
+        s = self._features.direction
+        m = float(motor_angle_deg)
+        if s != self._dir:  # a reversal: a new stroke begins
+            self._dir = s
+            self._strokes += 1
+            self._theta_f_k = self._theta_f
+            self._engaged = False
+            self._run = 0
+            self._turn = m
+        xi = self.stage_at(k, row, s)
+        self.stage_log.append(xi)
+        if s == 0:
+            return float(expected_deg) + self._theta_f
+        # the motor's turning point: the play is crossed from there, not from
+        # where the motor was when θe turned (it lags a little)
+        self._turn = min(self._turn, m) if s > 0 else max(self._turn, m)
+        w = self.play_deg
+        if not self._engaged:
+            if xi == s:  # driven in the new direction (−s: still coasting the old way)
+                if self._run == 0:
+                    self._run_play = abs(m - self._turn)
+                self._run += 1
+            else:
+                self._run = 0
+            if self._run >= self.config.confirm_samples:
+                self._engaged = True
+                if self._strokes > 1:  # the first stroke starts from an unknown place in the play
+                    self._accept_play(self._run_play)
+                w = self.play_deg
+                if not math.isnan(w):
+                    self._theta_f = 0.5 * s * w
+            else:
+                limit = self.config.max_play_deg if math.isnan(w) else w
+                target = self._theta_f_k + s * self.config.gap_gain * abs(row[5])
+                bound = 0.5 * self.config.cap_factor * limit
+                self._theta_f = min(max(target, -bound), bound)
+        return float(expected_deg) + self._theta_f
+
+
+class SvmCompensator(StageFeedforward):
+    """Eq. 14 on the streaming SVM stage (:class:`~.stage.StageModel`)."""
+
+    name = "svm"
+
+    def __init__(self, model, config: CompensatorConfig | None = None):
+        self.model = model
+        fc = FeatureConfig(**model.feature_config) if model.feature_config else FeatureConfig()
+        super().__init__(fc, config)
+
+    def stage_at(self, k, row, direction):
+        return self.model.predict_one(row, direction)
+
+
+class OracleCompensator(StageFeedforward):
+    """Eq. 14 on the simulator's true stage (the law's upper bound).
+
+    The plant reports its true stage after each tick through
+    :meth:`observe_truth` (``simulate_plant`` calls a controller's
+    ``observe_truth(k, stage)`` when it has one); the oracle uses it at the next
+    tick, one tick late, as any real sensor would be.
+    """
+
+    name = "oracle"
+
+    def __init__(self, feature_config: FeatureConfig = FeatureConfig(), config: CompensatorConfig | None = None):
+        super().__init__(feature_config, config)
+
+    def reset(self) -> None:
+        super().reset()
+        self._truth = 0
+
+    def observe_truth(self, k: int, stage: int) -> None:
+        self._truth = int(stage)
+
+    def stage_at(self, k, row, direction):
+        return self._truth
+
+
+class InverseCompensator:
+    """Classic backlash inverse: θc = θe + (ŵ/2)·sgn(θ̇e).
+
+    The sign of θ̇e comes from the expected trajectory's last change larger
+    than ``deadband_deg`` (held through pauses), and ``centre_deg`` is an
+    optional offset of the play's centre (identified from data, 0 for a
+    centred play).
+    """
+
+    name = "inverse"
+
+    def __init__(self, width_deg: float, centre_deg: float = 0.0, deadband_deg: float = 1e-6):
+        if not (width_deg >= 0 and math.isfinite(width_deg)):
+            raise ValueError("width_deg must be a finite number >= 0")
+        self.width_deg = float(width_deg)
+        self.centre_deg = float(centre_deg)
+        self.deadband_deg = float(deadband_deg)
+        self.reset()
+
+    def reset(self) -> None:
+        self._prev = None
+        self._sign = 0
+        self.stage_log = []
+
+    def step(self, k, t_s, expected_deg, motor_angle_deg, motor_current_A) -> float:
+        e = float(expected_deg)
+        if self._prev is not None and abs(e - self._prev) > self.deadband_deg:
+            self._sign = 1 if e > self._prev else -1
+        self._prev = e
+        return e + self.centre_deg + 0.5 * self.width_deg * self._sign
+
+
+def make_compensator(name: str, *, model=None, width_deg=None, feature_config=None, config=None):
+    """Build a controller by name (one of :data:`COMPENSATORS`)."""
+    if name == "none":
+        return NoCompensation()
+    if name == "svm":
+        if model is None:
+            raise ValueError("the svm compensator needs a trained model")
+        return SvmCompensator(model, config)
+    if name == "oracle":
+        return OracleCompensator(feature_config or FeatureConfig(), config)
+    if name == "inverse":
+        if width_deg is None:
+            raise ValueError("the inverse compensator needs the identified play width")
+        return InverseCompensator(width_deg)
+    raise ValueError(f"unknown compensator {name!r}; use one of {COMPENSATORS}")

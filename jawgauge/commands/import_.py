@@ -1,0 +1,48 @@
+"""``jawgauge import mrd FILE.TXT OUT`` / ``jawgauge import emps FILE.mat OUT``: real bench data → recording.
+
+The module is ``import_`` because ``import`` is a Python keyword; the CLI name is ``import``.
+"""
+
+from __future__ import annotations
+
+import sys
+
+from ..calibration.importers import import_emps, import_mrd
+
+
+def register(sub):
+    p = sub.add_parser("import", help="convert real bench data (MRD da Vinci tool, EMPS) into a recording folder")
+    kinds = p.add_subparsers(dest="kind", metavar="KIND")
+    kinds.required = True
+    m = kinds.add_parser(
+        "mrd",
+        help="an MRD da Vinci tool bench file (XY.TXT, MRDLab/mis-tool-characterization)",
+        description="drive.csv from the spindle encoder (jaw-equivalent, ratio estimated from the data), the motor current and the "
+        "trajectory target; jaw.csv from the jaw encoder. Start-up transients are reported and trimmed unless --keep-glitches.",
+    )
+    m.add_argument("file", help="the XY.TXT bench file")
+    m.add_argument("out", help="recording folder to create")
+    m.add_argument("--gain", type=float, default=None, help="jaw/spindle gain to use instead of the estimate (e.g. -0.89)")
+    m.add_argument("--keep-glitches", action="store_true", help="keep detected start transients in the data (they are still reported)")
+    m.add_argument("--overwrite", action="store_true", help="replace OUT if it exists")
+    m.set_defaults(func=run)
+    e = kinds.add_parser(
+        "emps",
+        help="the EMPS benchmark's DATA_EMPS.mat (position in mm as motor and jaw, force in N as current)",
+    )
+    e.add_argument("file", help="DATA_EMPS.mat")
+    e.add_argument("out", help="recording folder to create")
+    e.add_argument("--overwrite", action="store_true", help="replace OUT if it exists")
+    e.set_defaults(func=run)
+
+
+def run(args) -> int:
+    if args.kind == "mrd":
+        res = import_mrd(args.file, args.out, jaw_per_motor=args.gain, trim_glitches=not args.keep_glitches, overwrite=args.overwrite)
+    else:
+        res = import_emps(args.file, args.out, overwrite=args.overwrite)
+    for w in res.warnings:
+        print(f"import {args.kind}: warning: {w}", file=sys.stderr)
+    # the machine-readable result is the recording's meta.json (glitches, trimmed, transmission)
+    print(res.summary())
+    return 0

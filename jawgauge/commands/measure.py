@@ -1,0 +1,110 @@
+"""``jawgauge measure INPUT``: the jaw edge's angle in every frame, to a CSV."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..io import InputError
+
+_EPILOG = """\
+INPUT is a recording folder (timestamps from frames.csv), a video file (mp4, avi,
+mkv) or a folder of images named by frame number (000123.png). The CSV has the
+columns frame, time_s, angle_deg, theta_deg, sigma_deg, ok; a frame without a
+trustworthy edge has ok = 0 and empty angle cells. angle_deg is the edge's
+orientation in the image (or in the joint plane with --camera), counter-clockwise
+positive, in (-90, 90]; theta_deg is relative to the zero frame.
+"""
+
+
+def register(sub):
+    p = sub.add_parser(
+        "measure",
+        help="measure the jaw edge angle in every frame (sub-pixel edges, robust line fit)",
+        description="Measure the jaw edge's angle in every frame of a recording, video or image folder.",
+        epilog=_EPILOG,
+    )
+    p.add_argument("input", help="recording folder, video file, or folder of images")
+    p.add_argument("--roi", metavar="X,Y,W,H", help="only look inside this box (pixels)")
+    p.add_argument("--edge", choices=("auto", "lower", "upper"), default="auto", help="which straight edge: the longest (auto, tracked), or the lowest/highest long edge on screen")
+    p.add_argument("--fps", type=float, help="frame rate for time_s where the input has no timestamps (image folders; videos default to their own rate)")
+    p.add_argument("--out", help="output CSV (default ./<input-name>_angles.csv; the input is never modified)")
+    p.add_argument("--rrd", metavar="FILE", help="also write a Rerun recording with the frames, edge points and line")
+    p.add_argument("--camera", metavar="camera.json", help="camera model (jawgauge-camera/1): undistort and measure in the joint plane")
+    p.add_argument("--zero-frame", type=int, help="frame number whose angle is theta = 0 (default: the first ok frame)")
+    p.add_argument("--sigma-px", type=float, help="derivative filter in pixels (default: chosen from the image noise)")
+    p.add_argument("--min-length-px", type=float, default=40.0, help="shortest edge accepted (pixels, default 40)")
+    p.set_defaults(func=run)
+
+
+def default_out(input_path: Path) -> Path:
+    """``./<input-name>_angles.csv`` in the working folder: never inside the input."""
+    name = input_path.resolve().name or "input"
+    stem = input_path.stem if input_path.is_file() else name
+    return Path.cwd() / f"{stem}_angles.csv"
+
+
+def run(args) -> int:
+    from jawgauge.vision.measure import MeasureConfig, measure_frames, parse_roi
+    from jawgauge.vision.sources import open_source
+
+    src_path = Path(args.input)
+    roi = None
+    if args.roi:
+        try:
+            roi = parse_roi(args.roi)
+        except ValueError as exc:
+            raise InputError(None, f"--roi {args.roi!r}: {exc}", "give --roi X,Y,W,H in pixels, e.g. --roi 100,50,400,300") from None
+    camera = None
+    if args.camera:
+        from jawgauge.vision.camera import CameraModel
+
+        camera = CameraModel.from_json(args.camera)
+    if args.sigma_px is not None and not args.sigma_px > 0.3:
+        raise InputError(None, f"--sigma-px {args.sigma_px} is too small", "give a filter of more than 0.3 px, or leave it out")
+    out = Path(args.out) if args.out else default_out(src_path)
+    resolved_in = src_path.resolve()
+    if out.resolve() == resolved_in or (resolved_in.is_dir() and resolved_in in out.resolve().parents):
+        raise InputError(out, "the output would be written inside the input", "choose --out outside the input (the input is never modified)")
+    rrd = None
+    if args.rrd:
+        rrd = Path(args.rrd)
+        if rrd.suffix != ".rrd":
+            raise InputError(rrd, "a Rerun recording file ends in .rrd", "name it e.g. measure.rrd")
+    config = MeasureConfig(
+        roi_px=roi, edge=args.edge, camera=camera, zero_frame=args.zero_frame,
+        sigma_px=args.sigma_px, min_edge_length_px=args.min_length_px, keep_overlays=rrd is not None,
+    )
+    source = open_source(src_path, fps=args.fps)
+    if rrd is None:
+        result = measure_frames(source, config, total=source.n_frames)
+    else:
+        result = _measure_with_rerun(source, config, rrd)
+    result.to_csv(out)
+    print(f"measure: {src_path.name}: {result.summary()} -> {out}")
+    return 0
+
+
+def _measure_with_rerun(source, config, rrd: Path):
+    """Measure, logging each frame with its overlays into one Rerun recording."""
+    import numpy as np
+
+    from jawgauge.rerun_log import open_run_log
+    from jawgauge.vision.measure import measure_frames
+
+    with open_run_log(rrd) as log:
+        count = [0]
+
+        def log_one(image, m):
+            img = np.asarray(image)
+            if img.dtype == np.uint16:  # the viewer gets 8 bit; the measurement used all 16
+                img = (img >> 8).astype(np.uint8)
+            elif img.dtype != np.uint8:
+                img = np.clip(np.asarray(img, float) * 255.0, 0, 255).astype(np.uint8)
+            t = m.time_s if np.isfinite(m.time_s) else float(count[0])
+            log.log_frame(m.frame, t, img, edge_points_px=m.edge_points_px, edge_line_px=m.line_px if m.ok else None)
+            count[0] += 1
+
+        result = measure_frames(source, config, total=source.n_frames, on_frame=log_one)
+        t = np.where(np.isfinite(result.time_s), result.time_s, np.arange(len(result), dtype=float))
+        log.log_jaw_angle(t, result.angle_deg, sigma_deg=result.sigma_deg, frame=result.frame)
+    return result

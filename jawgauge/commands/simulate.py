@@ -1,0 +1,63 @@
+"""``jawgauge simulate OUT``: a synthetic recording with known truth."""
+
+from __future__ import annotations
+
+import time
+
+from ..simulation import SimulationSpec, simulate_recording
+
+
+def register(sub):
+    p = sub.add_parser(
+        "simulate",
+        help="simulate the seed instrument and a synthetic camera into a recording folder",
+        description=(
+            "Simulate the cable-pulley instrument (1 kHz drive clock) and a synthetic camera looking at its jaw. "
+            "Without --effect the seed-realistic backlash instrument is simulated; with --effect the clean instrument "
+            "plus exactly the named effects (DESIGN.md vocabulary; 'none' for a clean instrument)."
+        ),
+    )
+    p.add_argument("out", help="output recording folder (must not exist)")
+    p.add_argument("--profile", default="sine", choices=("sine", "uniform", "accel", "variable", "mixed"), help="motion profile of the expected angle θe (seed Fig. 12)")
+    p.add_argument("--duration", type=float, default=20.0, metavar="S", help="duration in seconds (default 20)")
+    p.add_argument("--seed", type=int, default=0, metavar="N", help="random seed (default 0)")
+    p.add_argument("--effect", action="append", default=None, metavar="NAME=VALUE", help="switch an effect on, e.g. backlash=2.5, time_delay=0.02; repeat to combine")
+    p.add_argument("--camera-fps", type=float, default=20.0, metavar="F", help="camera frame rate (default 20, the seed camera's)")
+    p.add_argument("--no-video", action="store_true", help="write no frames; jaw.csv then holds an ideal external angle sensor's reading")
+    p.add_argument("--video-format", default="png", choices=("png", "mkv", "mp4"), help="frames as a lossless PNG folder (default), lossless FFV1 .mkv, or lossy mp4v .mp4")
+    p.add_argument("--image-size", default="640x480", metavar="WxH", help="camera image size (default 640x480)")
+    p.add_argument("--clock-offset", type=float, default=0.0123, metavar="S", help="camera clock offset against the drive clock, seconds")
+    p.add_argument("--clock-drift", type=float, default=35.0, metavar="PPM", help="camera clock drift, ppm")
+    p.add_argument("--clock-jitter", type=float, default=50e-6, metavar="S", help="timestamp jitter (1-sigma), seconds")
+    p.add_argument("--drop-rate", type=float, default=0.01, metavar="P", help="probability that a frame is dropped")
+    p.add_argument("--trigger", action="store_true", help="log camera trigger edges in drive.csv (hardware-triggered camera)")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    w, _, h = args.image_size.lower().partition("x")
+    spec = SimulationSpec(
+        profile=args.profile,
+        duration_s=args.duration,
+        seed=args.seed,
+        effects=None if args.effect is None else tuple(args.effect),
+        camera_fps=args.camera_fps,
+        video=not args.no_video,
+        video_format=args.video_format,
+        image_size=(int(w), int(h)),
+        clock_offset_s=args.clock_offset,
+        clock_drift_ppm=args.clock_drift,
+        clock_jitter_s=args.clock_jitter,
+        drop_probability=args.drop_rate,
+        trigger=args.trigger,
+    )
+    t0 = time.perf_counter()
+    rec, timing = simulate_recording(args.out, spec)
+    s = rec.summary()["streams"]
+    frames = f", {s['frames']['samples']} frames @ {args.camera_fps:g} fps" if "frames" in s else ""
+    effects = ", ".join(rec.meta["simulation"]["effects"]) or "none"
+    print(
+        f"simulate: {rec.path}: {args.profile} {args.duration:g} s, {s['drive']['samples']} drive samples{frames}; "
+        f"effects: {effects}; {time.perf_counter() - t0:.1f} s"
+    )
+    return 0

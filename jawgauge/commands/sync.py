@@ -1,0 +1,40 @@
+"""``jawgauge sync RECORDING``: camera clock → drive clock; writes jaw.csv and sync.json."""
+
+from __future__ import annotations
+
+from ..calibration.timesync import SyncConfig, sync_recording
+
+
+def register(sub):
+    p = sub.add_parser(
+        "sync",
+        help="estimate camera-to-drive clock offset and drift; write jaw.csv (drive clock) and sync.json",
+        description=(
+            "Align the measured jaw angle (camera clock) with the motor angle (drive clock) where the transmission "
+            "moves normally, or use the camera trigger edges when drive.csv has a trigger column. Model: "
+            "t_drive = t_cam*(1 + drift_ppm*1e-6) + offset_s. Adds jaw.csv and sync.json to the recording folder "
+            "(or --out DIR); measures the frames first when there is no angles.csv."
+        ),
+    )
+    p.add_argument("recording", help="recording folder (jawgauge-recording/1) with frames")
+    p.add_argument("--angles", metavar="CSV", help="measured angles (jawgauge measure output); default RECORDING/angles.csv, else measure now")
+    p.add_argument("--out", metavar="DIR", help="write jaw.csv and sync.json here instead of into the recording")
+    p.add_argument("--method", default="auto", choices=("auto", "angle", "trigger"), help="auto: trigger edges when drive.csv has them, else angles")
+    p.add_argument("--force", action="store_true", help="replace an existing jaw.csv / sync.json")
+    p.add_argument("--no-gain", action="store_true", help="do not fit a jaw/motor scale (assume 1)")
+    p.add_argument("--trigger-reference", default="rise", choices=("rise", "centre"),
+                   help="frame time = rising edge + exposure/2 (rise) or the pulse centre (centre)")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    cfg = SyncConfig(method=args.method, fit_gain=not args.no_gain, trigger_reference=args.trigger_reference)
+    res, doc = sync_recording(args.recording, out_path=args.out, force=args.force, angles=args.angles, config=cfg)
+    for note in doc["notes"]:
+        print(f"  note: {note}")
+    print(
+        f"sync: {args.recording}: {res.method}, offset {res.offset_s * 1e3:.4f} ± {res.offset_sigma_s * 1e3:.4f} ms, "
+        f"drift {res.drift_ppm:.2f} ± {res.drift_sigma_ppm:.2f} ppm, {res.n_used}/{res.n_frames} frames used, "
+        f"residual {res.residual_rms_deg:.4f} deg; wrote jaw.csv ({doc['jaw_rows']} rows) and sync.json"
+    )
+    return 0

@@ -1,0 +1,212 @@
+"""The front door's ``simulate``: control's plant + vision's synthetic camera → a recording.
+
+The plant runs on the 1 kHz drive clock; the camera runs on its own clock
+(offset, drift, jitter, dropped frames) and renders the jaw angle that an
+external observer sees (the ``time_delay`` effect applied) over each exposure.
+
+Examples
+--------
+>>> import tempfile, pathlib
+>>> out = pathlib.Path(tempfile.mkdtemp()) / "rec"
+>>> rec, timing = simulate_recording(out, SimulationSpec(duration_s=1.0, video=False))
+>>> rec.drive.rate_hz, rec.jaw is not None, rec.frames is None
+(1000.0, True, True)
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .io import InputError
+from .progress import progress
+from .recording import DriveStream, FramesStream, JawStream, Recording, TruthStream, load_recording, write_recording
+from .control.effects import Effect, parse_effect
+from .control.plant import PlantConfig, PlantResult, simulate_plant
+from .control.profiles import PROFILES, motion_profile
+from .vision.camera import CameraModel
+from .vision.framesio import write_image_folder, write_video
+from .vision.render import CameraClock, RenderConfig, camera_timestamps, render_frames
+
+__all__ = ["SimulationSpec", "simulate_recording", "simulate_streams", "render_config_for", "SimulationTiming"]
+
+_VIDEO = {"png": None, "mkv": ("video.mkv", "FFV1"), "mp4": ("video.mp4", "mp4v")}
+
+
+@dataclass(frozen=True)
+class SimulationSpec:
+    """What to simulate. ``effects=None`` is the seed instrument; a tuple is the clean instrument plus those effects."""
+
+    profile: str = "sine"
+    duration_s: float = 20.0
+    seed: int = 0
+    effects: tuple | None = None
+    camera_fps: float = 20.0
+    video: bool = True
+    video_format: str = "png"
+    image_size: tuple[int, int] = (640, 480)
+    exposure_s: float = 0.005
+    blur_px: float = 0.8
+    bit_depth: int = 8
+    clock_offset_s: float = 0.0123
+    clock_drift_ppm: float = 35.0
+    clock_jitter_s: float = 50e-6
+    drop_probability: float = 0.01
+    trigger: bool = False
+    jaw_noise_deg: float = 0.01
+    amplitude_deg: float = 30.0
+    frequency_hz: float = 0.47
+
+    def __post_init__(self):
+        if self.profile not in PROFILES:
+            raise InputError(None, f"unknown profile {self.profile!r}", f"use one of {', '.join(PROFILES)}")
+        if not (self.duration_s > 0 and np.isfinite(self.duration_s)):
+            raise InputError(None, f"duration {self.duration_s!r} s is not positive", "give --duration in seconds, e.g. 20")
+        if self.video and not (self.camera_fps > 0):
+            raise InputError(None, f"camera rate {self.camera_fps!r} fps is not positive", "give --camera-fps, e.g. 20")
+        if self.video_format not in _VIDEO:
+            raise InputError(None, f"unknown video format {self.video_format!r}", "use png, mkv or mp4")
+        if self.effects is not None:
+            object.__setattr__(self, "effects", tuple(e if isinstance(e, Effect) else parse_effect(str(e)) for e in self.effects))
+
+    def plant_config(self) -> PlantConfig:
+        if self.effects is None:
+            return PlantConfig.seed_instrument()
+        return PlantConfig.clean(effects=tuple(e for e in self.effects if e.name != "none"))
+
+    def camera_clock(self) -> CameraClock:
+        return CameraClock(
+            rate_hz=self.camera_fps,
+            offset_s=self.clock_offset_s,
+            drift_ppm=self.clock_drift_ppm,
+            jitter_s=self.clock_jitter_s,
+            drop_probability=self.drop_probability,
+            exposure_s=self.exposure_s,
+        )
+
+    def to_dict(self) -> dict:
+        d = dataclasses.asdict(self)
+        d["effects"] = None if self.effects is None else [str(e) for e in self.effects]
+        d["image_size"] = list(self.image_size)
+        return d
+
+
+@dataclass(frozen=True)
+class SimulationTiming:
+    """Wall-clock seconds of each part of a simulation."""
+
+    plant_s: float
+    camera_s: float
+    write_s: float
+
+    @property
+    def total_s(self) -> float:
+        return self.plant_s + self.camera_s + self.write_s
+
+
+def render_config_for(spec: SimulationSpec) -> RenderConfig:
+    """The synthetic camera of a simulation: an ideal pinhole looking straight at the joint plane."""
+    return RenderConfig(
+        camera=CameraModel.ideal(image_size=tuple(spec.image_size)),
+        bit_depth=spec.bit_depth,
+        blur_px=spec.blur_px,
+        exposure_s=spec.exposure_s,
+    )
+
+
+def simulate_streams(spec: SimulationSpec) -> tuple[PlantResult, Recording]:
+    """Run the plant and build the drive, truth (and, without video, jaw) streams."""
+    rng = np.random.default_rng(spec.seed)
+    plant_rng, jaw_rng = rng.spawn(2)
+    t, expected = motion_profile(spec.profile, duration_s=spec.duration_s, amplitude_deg=spec.amplitude_deg, frequency_hz=spec.frequency_hz)
+    config = spec.plant_config()
+    res = simulate_plant(t, expected, config, rng=plant_rng)
+    drive = DriveStream(**res.drive_columns())
+    truth = TruthStream(**res.truth_columns())
+    jaw = None
+    if not spec.video:
+        # an ideal external angle sensor (as the jaw encoder of a bench): what the
+        # observer sees (time_delay applied) plus white noise of jaw_noise_deg
+        noise = jaw_rng.normal(0.0, spec.jaw_noise_deg, len(t)) if spec.jaw_noise_deg > 0 else 0.0
+        jaw = JawStream(t_s=t, jaw_angle_deg=res.jaw_measured_deg + noise, sigma_deg=np.full(len(t), spec.jaw_noise_deg))
+    meta = {
+        "generator": f"jawgauge {__version__} simulate",
+        "synthetic": True,
+        "notes": "Synthetic recording: drive on the 1 kHz drive clock, frames on the camera clock; truth.csv holds the true jaw angle and stage.",
+        "rates_hz": {"drive": float(config.rate_hz), **({"camera": spec.camera_fps} if spec.video else {})},
+        "simulation": {**spec.to_dict(), "effects": [str(e) for e in config.effects]},
+        "true_parameters": {"plant": config.to_dict(), "effective": config.effective_parameters()},
+    }
+    if not spec.video:
+        meta["jaw_source"] = f"ideal external angle sensor, white noise {spec.jaw_noise_deg} deg (1-sigma), time_delay effect applied"
+    return res, Recording(meta=meta, drive=drive, truth=truth, jaw=jaw)
+
+
+def simulate_recording(out, spec: SimulationSpec = SimulationSpec(), *, overwrite: bool = False) -> tuple[Recording, SimulationTiming]:
+    """Simulate ``spec`` into the recording folder ``out``, whole or not at all.
+
+    Returns
+    -------
+    (Recording, SimulationTiming)
+        The recording as loaded back from ``out`` and the time each part took.
+    """
+    out = Path(out)
+    if out.exists() and not overwrite:
+        raise InputError(out, "the output folder already exists", "choose a new output path or remove the folder first")
+    t0 = time.perf_counter()
+    res, rec = simulate_streams(spec)
+    plant_s = time.perf_counter() - t0
+    timings = {"camera_s": 0.0}
+    frame_writer = None
+    if spec.video:
+        clock = spec.camera_clock()
+        cam_rng, noise_rng = np.random.default_rng([spec.seed, 1]).spawn(2)
+        numbers, t_cam, t_drive = camera_timestamps(spec.duration_s, clock, cam_rng)
+        cfg = render_config_for(spec)
+        frames = FramesStream(frame=numbers, t_s=t_cam, exposure_s=np.full(len(numbers), spec.exposure_s), image_dir=Path("frames"))
+        rec = rec.replace(
+            frames=frames,
+            meta={
+                **rec.meta,
+                "camera": {
+                    "render": cfg.to_dict(),
+                    "clock": dataclasses.asdict(clock),
+                    "sync_model": "t_drive = t_cam*(1 + drift_ppm*1e-6) + offset_s",
+                    "true_offset_s": clock.offset_s,
+                    "true_drift_ppm": clock.drift_ppm,
+                    "cramer_rao_sigma_deg": {e: cfg.cramer_rao_sigma_deg(e) for e in ("lower", "upper")},
+                },
+            },
+        )
+        if spec.trigger:
+            rec = rec.replace(drive=dataclasses.replace(rec.drive, trigger=_trigger_column(rec.drive.t_s, t_drive, spec.exposure_s)))
+
+        def frame_writer(folder: Path):
+            tc = time.perf_counter()
+            it = render_frames(t_drive, (res.t_s, res.jaw_measured_deg), cfg, noise_rng)
+            it = progress(it, desc="rendering frames", total=len(numbers), unit="frame")
+            if _VIDEO[spec.video_format] is None:
+                write_image_folder(folder / "frames", it, numbers)
+            else:
+                name, codec = _VIDEO[spec.video_format]
+                write_video(folder / name, it, spec.camera_fps, codec=codec, total=len(numbers))
+            timings["camera_s"] = time.perf_counter() - tc
+
+    tw = time.perf_counter()
+    write_recording(out, rec, overwrite=overwrite, frame_writer=frame_writer)
+    write_s = time.perf_counter() - tw - timings["camera_s"]
+    return load_recording(out), SimulationTiming(plant_s=plant_s, camera_s=timings["camera_s"], write_s=write_s)
+
+
+def _trigger_column(t_drive_s: np.ndarray, frame_mid_drive_s: np.ndarray, exposure_s: float) -> np.ndarray:
+    """1 on the drive tick at which each exposure starts (a hardware trigger line), else 0."""
+    trig = np.zeros(len(t_drive_s), dtype=np.int64)
+    starts = frame_mid_drive_s - exposure_s / 2
+    idx = np.searchsorted(t_drive_s, starts)
+    trig[idx[(idx >= 0) & (idx < len(trig))]] = 1
+    return trig

@@ -1,0 +1,293 @@
+"""Per-frame measurement, tracking, quality flags, frame sources and `jawgauge measure`."""
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+from scipy.special import erf
+
+from jawgauge.cli import main as cli_main
+from jawgauge.io import InputError, read_csv_columns
+from jawgauge.vision.measure import MeasureConfig, measure_frames, measure_image, measure_path
+from jawgauge.vision.sources import open_source
+
+
+def bar_image(angle_deg, *, h=480, w=640, length_px=300.0, width_px=80.0, blur_px=1.0, contrast=150.0,
+              base=40.0, noise=0.0, rng=None, centre=(320.0, 240.0), dtype=np.uint8):
+    """A bright bar (a jaw-like plate) on a dark ground: two long straight edges at
+    ``angle_deg`` (CCW, screen y up) and two short ends; Gaussian blur, sensor noise."""
+    y, x = np.mgrid[0:h, 0:w].astype(float)
+    a = np.radians(angle_deg)
+    t = (x - centre[0]) * np.cos(a) - (y - centre[1]) * np.sin(a)
+    d = (x - centre[0]) * np.sin(a) + (y - centre[1]) * np.cos(a)
+    s = blur_px * np.sqrt(2)
+    phi = lambda z: 0.5 * (1 + erf(z / s))  # noqa: E731
+    img = base + contrast * phi(width_px / 2 - d) * phi(width_px / 2 + d) * phi(length_px / 2 - t) * phi(length_px / 2 + t)
+    if noise:
+        img = img + rng.normal(0, noise, img.shape)
+    if dtype == np.uint8:
+        return np.clip(np.rint(img), 0, 255).astype(np.uint8)
+    return img.astype(dtype)
+
+
+def crb_deg(contrast, noise, blur_px, length_px):
+    """DESIGN.md's bound: sqrt(12) sigma_x / L^1.5, sigma_x = 1.88 (sigma/A) sqrt(sigma_b)."""
+    return float(np.degrees(np.sqrt(12) * 1.88 * (noise / contrast) * np.sqrt(blur_px) / length_px**1.5))
+
+
+# ----------------------------------------------------------------- accuracy
+@pytest.mark.parametrize("angle_deg", [0.0, 0.3, 17.0, 45.0, -60.0])
+def test_angle_within_the_bound(angle_deg):
+    rng = np.random.default_rng(11)
+    noise = 3.0
+    errs = []
+    for _ in range(6):
+        m = measure_image(bar_image(angle_deg, noise=noise, rng=rng), MeasureConfig(edge="lower"))
+        assert m.ok, m.reason
+        errs.append(m.angle_deg - angle_deg)
+    # quantisation adds 1/12 DN^2 to the noise; ~290 px survive the end trims
+    bound = crb_deg(150.0, np.hypot(noise, np.sqrt(1 / 12)), 1.0, 290.0)
+    # 6 frames: each within 4x the bound (a 4-sigma event at the 1.0x efficiency we reach)
+    assert np.max(np.abs(errs)) < 4 * 1.5 * bound
+    assert np.sqrt(np.mean(np.square(errs))) < 2.5 * bound
+
+
+def test_clean_640x480_frames_reach_0005_deg():
+    rng = np.random.default_rng(5)
+    truth = np.linspace(-30, 30, 12) + 0.123
+    frames = [(k, k / 30, bar_image(a, noise=0.5, rng=rng)) for k, a in enumerate(truth)]
+    r = measure_frames(frames, MeasureConfig(edge="lower"))
+    assert r.ok.all()
+    rmse = float(np.sqrt(np.mean((r.angle_deg - truth) ** 2)))
+    assert rmse < 0.005
+    np.testing.assert_allclose(r.theta_deg, truth - truth[0], atol=0.005)
+
+
+def test_sigma_deg_is_calibrated():
+    rng = np.random.default_rng(2)
+    errs, sig = [], []
+    for _ in range(25):
+        m = measure_image(bar_image(12.0, noise=6.0, rng=rng, contrast=120.0, blur_px=1.5), MeasureConfig(edge="upper"))
+        errs.append(m.angle_deg - 12.0)
+        sig.append(m.sigma_deg)
+    # 25 trials know the spread to ~15 %: sigma_deg must be within a factor 1.5
+    ratio = np.sqrt(np.mean(np.square(errs))) / np.median(sig)
+    assert 1 / 1.5 < ratio < 1.5
+
+
+def test_jaw_from_the_synthetic_camera_with_clutter():
+    render = pytest.importorskip("jawgauge.vision.render")
+    from jawgauge.vision.camera import CameraModel
+
+    cfg = render.RenderConfig(camera=CameraModel.ideal((640, 480)), clutter_shapes=6, clutter_seed=3)
+    r = render.FrameRenderer(cfg)
+    rng = np.random.default_rng(4)
+    truth = np.array([-20.0, -5.0, 0.0, 3.0, 15.0, 30.0])
+    frames = [(k, k * 0.02, r.render(a, rng)) for k, a in enumerate(truth)]
+    res = measure_frames(frames, MeasureConfig(edge="lower"))
+    expect = np.array([render.expected_image_angle_deg(a, cfg, "lower") for a in truth])
+    assert res.ok.all(), res.reasons
+    # the rounded tip, the clevis and six clutter shapes must not pull the line:
+    # every frame within 5 of its own sigmas (and sigma near the renderer's bound)
+    assert np.all(np.abs(res.angle_deg - expect) < 5 * res.sigma_deg)
+    assert np.median(res.sigma_deg) < 2 * cfg.cramer_rao_sigma_deg("lower")
+
+
+def test_camera_maps_to_the_joint_plane():
+    render = pytest.importorskip("jawgauge.vision.render")
+    from jawgauge.vision.camera import CameraModel, plane_pose
+
+    cam0 = CameraModel.ideal((640, 480))
+    cam = cam0.with_plane(*plane_pose(cam0, (200, 240), 0.1, tilt_x_deg=25.0))
+    cfg = render.RenderConfig(camera=cam)
+    off = cfg.geometry.edge_angle_offset_deg("lower")
+    rng = np.random.default_rng(8)
+    for a in (0.0, 20.0):
+        img = render.render_frame(a, cfg, rng)
+        in_image = measure_image(img, MeasureConfig(edge="lower"))
+        in_plane = measure_image(img, MeasureConfig(edge="lower", camera=cam))
+        assert in_plane.ok
+        assert abs(in_plane.angle_deg - (a + off)) < 5 * in_plane.sigma_deg
+        # the tilt makes the image angle differ from the plane angle
+        assert abs(in_image.angle_deg - (a + off)) > 10 * in_plane.sigma_deg or a == 0.0
+
+
+# ------------------------------------------------------------ quality flags
+def test_blank_frame_and_frame_without_jaw_are_flagged():
+    rng = np.random.default_rng(0)
+    blank = np.clip(np.rint(100 + rng.normal(0, 2, (480, 640))), 0, 255).astype(np.uint8)
+    m = measure_image(blank)
+    assert not m.ok and np.isnan(m.angle_deg) and m.reason
+    # clutter only: round blobs, no straight edge
+    img = blank.copy()
+    for cx, cy, rad in ((150, 150, 40), (400, 300, 60), (520, 120, 25)):
+        cv2.circle(img, (cx, cy), rad, 200, -1, lineType=cv2.LINE_AA)
+    img = cv2.GaussianBlur(img, (0, 0), 1.0)
+    m = measure_image(img)
+    assert not m.ok and np.isnan(m.angle_deg), m
+
+
+def test_short_edge_saturation_and_residuals_flagged():
+    m = measure_image(bar_image(10.0, length_px=30.0, width_px=20.0))
+    assert not m.ok and "too short" in m.reason
+    clipped = bar_image(10.0, contrast=400.0, blur_px=2.0, dtype=np.float64)
+    m = measure_image(np.clip(np.rint(clipped), 0, 255).astype(np.uint8))
+    assert not m.ok and "saturated" in m.reason
+    # a gently curved "edge": a large disc arc is not straight enough
+    y, x = np.mgrid[0:480, 0:640].astype(float)
+    r = np.hypot(x - 320, y - 900)
+    arc = (40 + 150 * 0.5 * (1 + erf((700 - r) / np.sqrt(2)))).astype(np.uint8)
+    m = measure_image(arc, MeasureConfig(max_residual_px=0.5))
+    assert not m.ok
+
+
+def test_occlusion_in_a_sequence_is_flagged_not_guessed():
+    rng = np.random.default_rng(9)
+    frames = []
+    for k in range(8):
+        img = bar_image(5.0 + 0.1 * k, noise=1.0, rng=rng)
+        if k == 5:  # a dark tool covers most of the lower edge
+            cv2.rectangle(img, (180, 250), (440, 330), 40, -1)
+        frames.append((k, k / 30, img))
+    r = measure_frames(frames, MeasureConfig(edge="lower"))
+    assert list(r.ok) == [True] * 5 + [False] + [True] * 2
+    assert "occluded" in r.reasons[5] or "gone" in r.reasons[5]
+    assert np.isnan(r.angle_deg[5])
+
+
+# ----------------------------------------------------- sequences and the CSV
+def test_theta_unwraps_through_90_deg_and_zero_frame():
+    angles = np.array([84.0, 87.0, 89.5, 92.0, 95.0])  # image angles wrap to (-90, 90]
+    frames = [(10 + k, 0.1 * k, bar_image(a, noise=0.0)) for k, a in enumerate(angles)]
+    r = measure_frames(frames, MeasureConfig(edge="lower", zero_frame=11))
+    assert r.ok.all()
+    assert r.angle_deg[3] < 0  # 92 deg is the line at -88
+    np.testing.assert_allclose(r.theta_deg, angles - 87.0, atol=0.01)
+    with pytest.raises(InputError):
+        measure_frames(frames, MeasureConfig(zero_frame=99))
+
+
+def test_csv_has_exactly_the_contract_columns(tmp_path):
+    rng = np.random.default_rng(1)
+    blank = np.full((480, 640), 90, np.uint8)
+    frames = [(0, 0.0, bar_image(3.0, noise=1, rng=rng)), (1, 0.04, blank), (2, 0.08, bar_image(4.0, noise=1, rng=rng))]
+    r = measure_frames(frames, MeasureConfig(track=False))
+    out = r.to_csv(tmp_path / "angles.csv")
+    header = out.read_text().splitlines()[0]
+    assert header == "frame,time_s,angle_deg,theta_deg,sigma_deg,ok"
+    row1 = out.read_text().splitlines()[2].split(",")
+    assert row1[0] == "1" and row1[2:5] == ["", "", ""] and row1[5] == "0"
+    cols = read_csv_columns(out, ["frame", "time_s", "angle_deg", "theta_deg", "sigma_deg", "ok"], integer=["frame", "ok"], allow_empty_cells=["angle_deg", "theta_deg", "sigma_deg"])
+    assert list(cols["ok"]) == [1, 0, 1]
+    assert abs(cols["theta_deg"][2] - 1.0) < 0.01
+    s = r.summary()
+    assert "3 frames" in s and "2 ok" in s and "frames/s" in s
+
+
+# ------------------------------------------------------------------ sources
+def test_image_folders_8_16_bit_and_colour(tmp_path):
+    a = 7.0
+    img8 = bar_image(a, noise=0.0)
+    img16 = (img8.astype(np.uint16) * 257)
+    colour = cv2.cvtColor(img8, cv2.COLOR_GRAY2BGR)
+    for name, img, ext in (("g8", img8, ".png"), ("g16", img16, ".tif"), ("c8", colour, ".png")):
+        d = tmp_path / name
+        d.mkdir()
+        for n in (3, 4, 6):  # frame 5 dropped: numbers come from the names
+            cv2.imwrite(str(d / f"{n:06d}{ext}"), img)
+        r = measure_path(d, MeasureConfig(edge="lower"), fps=20.0)
+        assert list(r.frame) == [3, 4, 6]
+        np.testing.assert_allclose(r.time_s, [0.15, 0.2, 0.3])
+        assert r.ok.all() and np.all(np.abs(r.angle_deg - a) < 0.005)
+    src = open_source(tmp_path / "g16")
+    assert next(iter(src))[2].dtype == np.uint16
+
+
+def test_recording_folder_uses_frames_csv(tmp_path):
+    rec = tmp_path / "rec"
+    (rec / "frames").mkdir(parents=True)
+    (rec / "meta.json").write_text('{"format": "jawgauge-recording/1"}')
+    (rec / "frames.csv").write_text("frame,t_s\n0,10.000\n2,10.080\n")
+    for n, a in ((0, 2.0), (2, 3.0)):
+        cv2.imwrite(str(rec / "frames" / f"{n:06d}.png"), bar_image(a))
+    r = measure_path(rec, MeasureConfig(edge="lower"))
+    assert list(r.frame) == [0, 2] and list(r.time_s) == [10.0, 10.08]
+    np.testing.assert_allclose(r.theta_deg, [0.0, 1.0], atol=0.005)
+
+
+def _write_video(path, frames, fourcc, fps=30.0):
+    h, w = frames[0].shape[:2]
+    vw = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*fourcc), fps, (w, h), isColor=True)
+    assert vw.isOpened(), f"OpenCV cannot write {fourcc}"
+    for f in frames:
+        vw.write(cv2.cvtColor(f, cv2.COLOR_GRAY2BGR))
+    vw.release()
+
+
+def test_mp4_round_trip_and_its_loss(tmp_path):
+    rng = np.random.default_rng(6)
+    truth = np.array([5.0, 5.5, 6.0, 6.5, 7.0, 7.5])
+    frames = [bar_image(a, noise=1.0, rng=rng) for a in truth]
+    lossless = measure_frames([(k, 0.0, f) for k, f in enumerate(frames)], MeasureConfig(edge="lower"))
+    _write_video(tmp_path / "jaw.mp4", frames, "mp4v")
+    r = measure_path(tmp_path / "jaw.mp4", MeasureConfig(edge="lower"))
+    assert len(r) == len(truth) and r.ok.all()
+    np.testing.assert_allclose(r.time_s, np.arange(6) / 30.0, atol=1e-6)
+    loss = np.sqrt(np.mean((r.angle_deg - lossless.angle_deg) ** 2))
+    # MPEG-4 part 2 at OpenCV's default quality: the compression error is the
+    # price; it must stay well below the 0.01 deg a ground-truth sensor needs
+    print(f"mp4v round trip: RMS change {loss:.5f} deg vs lossless frames (sigma {np.median(lossless.sigma_deg):.5f})")
+    assert loss < 0.01
+
+
+def test_bad_videos_raise_input_error_naming_file_and_frame(tmp_path):
+    empty = tmp_path / "empty.mp4"
+    empty.write_bytes(b"")
+    with pytest.raises(InputError, match="empty"):
+        measure_path(empty)
+    junk = tmp_path / "junk.avi"
+    junk.write_bytes(np.random.default_rng(0).integers(0, 255, 5000, dtype=np.uint8).tobytes())
+    with pytest.raises(InputError, match="junk.avi"):
+        measure_path(junk)
+    frames = [bar_image(5.0 + k) for k in range(10)]
+    _write_video(tmp_path / "full.mkv", frames, "FFV1")
+    data = (tmp_path / "full.mkv").read_bytes()
+    (tmp_path / "cut.mkv").write_bytes(data[: len(data) // 2])
+    with pytest.raises(InputError, match=r"cut\.mkv, frame \d+: the video ends after"):
+        measure_path(tmp_path / "cut.mkv")
+    # a recording whose frames.csv promises more frames than its video holds
+    rec = tmp_path / "rec"
+    rec.mkdir()
+    (rec / "meta.json").write_text('{"format": "jawgauge-recording/1"}')
+    (rec / "frames.csv").write_text("frame,t_s\n" + "".join(f"{k},{k / 30:.6f}\n" for k in range(12)))
+    (rec / "video.mkv").write_bytes(data)
+    with pytest.raises(InputError, match="frame 10"):
+        measure_path(rec)
+    bad_png = tmp_path / "imgs"
+    bad_png.mkdir()
+    cv2.imwrite(str(bad_png / "000000.png"), frames[0])
+    (bad_png / "000001.png").write_bytes(b"not a png")
+    with pytest.raises(InputError, match="frame 1"):
+        measure_path(bad_png)
+
+
+# --------------------------------------------------------------------- CLI
+def test_cli_measure_writes_csv_outside_the_input(tmp_path, monkeypatch, capsys):
+    d = tmp_path / "shots"
+    d.mkdir()
+    for n in range(3):
+        cv2.imwrite(str(d / f"{n:06d}.png"), bar_image(10.0 + n))
+    monkeypatch.chdir(tmp_path)
+    assert cli_main(["measure", str(d), "--edge", "lower", "--fps", "10"]) == 0
+    out = tmp_path / "shots_angles.csv"
+    assert out.exists() and sorted(p.name for p in d.iterdir()) == ["000000.png", "000001.png", "000002.png"]
+    assert "3 frames, 3 ok" in capsys.readouterr().out
+    cols = read_csv_columns(out, ["frame", "time_s", "angle_deg", "theta_deg", "sigma_deg", "ok"], integer=["frame", "ok"])
+    np.testing.assert_allclose(cols["theta_deg"], [0, 1, 2], atol=0.005)
+    assert cli_main(["measure", str(d), "--roi", "1,2,3"]) == 2
+    assert cli_main(["measure", str(d), "--out", str(d / "a.csv")]) == 2
+    assert cli_main(["measure", str(tmp_path / "missing")]) == 2
+    assert cli_main(["measure", str(d), "--roi", "0,0,640,100", "--out", "roi.csv"]) == 0  # the bar is below: all flagged
+    cols = read_csv_columns(tmp_path / "roi.csv", ["frame", "time_s", "angle_deg", "theta_deg", "sigma_deg", "ok"], integer=["frame", "ok"], allow_empty_cells=["time_s", "angle_deg", "theta_deg", "sigma_deg"])
+    assert list(cols["ok"]) == [0, 0, 0]

@@ -1,0 +1,722 @@
+"""Straight edges from sub-pixel edge points: segmentation, target selection and
+a robust total-least-squares line fit with a covariance.
+
+Angles follow the project convention: degrees, counter-clockwise positive with
+the screen y axis up (image rows go down, so image ``dy`` is negated), and a
+line's orientation lies in (-90, 90].
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = [
+    "LineFit",
+    "Segment",
+    "fit_line",
+    "line_angle_deg",
+    "wrap_line_deg",
+    "straight_segments",
+    "select_segment",
+    "correlation_factor",
+    "ProfileFit",
+    "fit_edge_profile",
+]
+
+_MAD_TO_SIGMA = 1.4826
+
+
+def wrap_line_deg(angle_deg):
+    """Wrap a line orientation into (-90, 90] degrees.
+
+    Examples
+    --------
+    >>> [float(a) for a in wrap_line_deg(np.array([-90.0, 90.0, 135.0, -135.0, 0.0]))]
+    [90.0, 90.0, -45.0, 45.0, 0.0]
+    """
+    a = np.mod(np.asarray(angle_deg, dtype=float) + 90.0, 180.0) - 90.0  # [-90, 90)
+    return np.where(a <= -90.0, a + 180.0, a)
+
+
+def line_angle_deg(direction, *, y_down: bool = True) -> float:
+    """Orientation of a direction vector, CCW-positive, in (-90, 90].
+
+    Parameters
+    ----------
+    direction : (2,) array
+        ``(dx, dy)``; with ``y_down`` (image coordinates) dy is negated first.
+
+    Examples
+    --------
+    >>> line_angle_deg([1.0, -1.0])  # up and to the right on screen
+    45.0
+    """
+    dx, dy = float(direction[0]), float(direction[1])
+    if y_down:
+        dy = -dy
+    return float(wrap_line_deg(np.degrees(np.arctan2(dy, dx))))
+
+
+def correlation_factor(sigma_px: float, spacing_px: float = 1.0) -> float:
+    """Variance inflation of a line fit to edge points whose noise is
+    correlated along the edge by a Gaussian filter of ``sigma_px``.
+
+    Neighbouring points share noise through the filter: their correlation at
+    distance d is ``exp(-d**2 / (4 sigma**2))``; the slope variance of a long
+    fit grows by the sum of the correlations over the point spacing.
+
+    Examples
+    --------
+    >>> round(correlation_factor(1.0), 3)
+    3.545
+    """
+    if sigma_px <= 0:
+        return 1.0
+    k = np.arange(-int(np.ceil(8 * sigma_px / spacing_px)) - 1, int(np.ceil(8 * sigma_px / spacing_px)) + 2)
+    return float(max(1.0, np.sum(np.exp(-((k * spacing_px) ** 2) / (4.0 * sigma_px**2)))))
+
+
+@dataclass(frozen=True)
+class LineFit:
+    """A fitted straight line.
+
+    Attributes
+    ----------
+    point_px : (2,) centroid of the inliers (weighted)
+    direction : (2,) unit direction (pointing to +x, or to screen-up when vertical)
+    normal : (2,) unit normal, ``direction`` turned by +90° in image axes
+    angle_deg : orientation, CCW-positive with screen y up, in (-90, 90]
+    sigma_deg : 1-σ uncertainty of ``angle_deg`` from the fit's covariance
+    sigma_offset_px : 1-σ uncertainty of the line's position at the centroid
+    scale_px : robust residual scale (1.4826 · MAD of the final residuals)
+    rms_px : weighted RMS residual of the inliers
+    length_px : extent of the inliers along the line
+    endpoints_px : (2, 2) the inliers' extreme projections onto the line
+    inliers : (N,) bool, points with non-zero final weight
+    weights : (N,) final robust weights
+    n_iter : IRLS iterations used
+    """
+
+    point_px: np.ndarray
+    direction: np.ndarray
+    normal: np.ndarray
+    angle_deg: float
+    sigma_deg: float
+    sigma_offset_px: float
+    scale_px: float
+    rms_px: float
+    length_px: float
+    endpoints_px: np.ndarray
+    inliers: np.ndarray
+    weights: np.ndarray
+    n_iter: int
+
+    @property
+    def n_inliers(self) -> int:
+        return int(np.count_nonzero(self.inliers))
+
+    def distance_px(self, xy) -> np.ndarray:
+        """Signed distance of points to the line (along ``normal``)."""
+        return (np.asarray(xy, float) - self.point_px) @ self.normal
+
+
+def _tls(xy, w):
+    sw = w.sum()
+    c = (w[:, None] * xy).sum(0) / sw
+    d = xy - c
+    sxx = np.sum(w * d[:, 0] ** 2)
+    syy = np.sum(w * d[:, 1] ** 2)
+    sxy = np.sum(w * d[:, 0] * d[:, 1])
+    # principal axis of the 2x2 scatter matrix in closed form
+    theta = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
+    u = np.array([np.cos(theta), np.sin(theta)])
+    return c, u
+
+
+def fit_line(
+    xy,
+    *,
+    weights=None,
+    loss: str = "tukey",
+    tukey_c: float = 4.685,
+    max_iter: int = 30,
+    min_scale_px: float = 1e-4,
+    corr_factor: float = 1.0,
+    y_down: bool = True,
+) -> LineFit:
+    """Total-least-squares line through points with iterative robust weights.
+
+    Parameters
+    ----------
+    xy : (N, 2) array
+        Points, N >= 3.
+    weights : (N,) array, optional
+        Prior weights (e.g. inverse variances); default all ones.
+    loss : {"tukey", "none"}
+        ``"tukey"``: Tukey's biweight on residuals scaled by the MAD, re-weighted
+        until the weights settle (IRLS); ``"none"``: one plain TLS fit.
+    tukey_c : float
+        Biweight cut-off in robust sigmas (4.685: 95 % efficiency for Gaussian noise).
+    max_iter : int
+        Maximum IRLS iterations.
+    min_scale_px : float
+        Floor of the robust scale, so noise-free points do not reject each other.
+    corr_factor : float
+        Variance inflation for noise correlated between neighbouring points
+        (see :func:`correlation_factor`); 1 for independent points.
+    y_down : bool
+        True for image coordinates (rows down); False for a y-up plane.
+
+    Returns
+    -------
+    LineFit
+
+    Notes
+    -----
+    The angle variance is the sandwich estimate of weighted least squares for
+    the slope, ``s^2 * sum(w^2 t^2) / (sum(w t^2))^2`` times ``corr_factor``,
+    with ``t`` the position along the line and ``s^2`` the weighted residual
+    variance with two degrees of freedom removed.
+
+    Examples
+    --------
+    >>> t = np.linspace(-50, 50, 101)
+    >>> xy = np.stack([t, -0.5 * t + 3.0], axis=1)   # rises to the right on screen
+    >>> xy[10, 1] += 40.0                             # one gross outlier
+    >>> fit = fit_line(xy)
+    >>> round(fit.angle_deg, 6), bool(fit.inliers[10])
+    (26.565051, False)
+    """
+    xy = np.asarray(xy, dtype=np.float64)
+    n = len(xy)
+    if xy.ndim != 2 or xy.shape[1] != 2 or n < 3:
+        raise ValueError(f"need an (N, 2) array with N >= 3 points, got shape {xy.shape}")
+    w0 = np.ones(n) if weights is None else np.asarray(weights, dtype=np.float64)
+    w = w0.copy()
+    c, u = _tls(xy, w)
+    it = 0
+    if loss == "tukey":
+        # scale from the MAD of the first fit's residuals, refreshed every few
+        # iterations: re-estimating it each time costs a median per iteration
+        scale = None
+        refresh = True
+        for it in range(1, max_iter + 1):
+            nrm = np.array([-u[1], u[0]])
+            r = (xy - c) @ nrm
+            if refresh:
+                act = w > 0
+                ra = r[act]
+                new_scale = max(_MAD_TO_SIGMA * float(np.median(np.abs(ra - np.median(ra)))), min_scale_px)
+                if scale is not None and abs(new_scale - scale) <= 0.05 * scale:
+                    break  # weights settled and the scale agrees with them
+                scale = new_scale
+            z = r / (tukey_c * scale)
+            w_new = w0 * np.where(np.abs(z) < 1.0, (1.0 - z**2) ** 2, 0.0)
+            if np.count_nonzero(w_new) < 3:
+                break
+            c_new, u_new = _tls(xy, w_new)
+            if np.dot(u_new, u) < 0:
+                u_new = -u_new
+            # re-estimate the scale only once the weights have settled for it
+            refresh = np.max(np.abs(w_new - w)) < 1e-2
+            c, u, w = c_new, u_new, w_new
+    elif loss != "none":
+        raise ValueError(f"loss must be 'tukey' or 'none', got {loss!r}")
+    # orient: towards +x, or towards screen-up for a vertical line
+    if u[0] < -1e-12 or (abs(u[0]) <= 1e-12 and (u[1] > 0 if y_down else u[1] < 0)):
+        u = -u
+    nrm = np.array([-u[1], u[0]])
+    d = xy - c
+    t = d @ u
+    r = d @ nrm
+    inl = w > 0
+    sw = w[inl].sum()
+    dof = max(np.count_nonzero(inl) - 2, 1)
+    s2 = float(np.sum(w[inl] * r[inl] ** 2) / sw * np.count_nonzero(inl) / dof)
+    stt = float(np.sum(w * t**2))
+    var_slope = s2 * float(np.sum(w**2 * t**2)) / stt**2 * corr_factor if stt > 0 else np.inf
+    var_off = s2 * float(np.sum(w**2)) / sw**2 * corr_factor
+    act = inl
+    scale = _MAD_TO_SIGMA * float(np.median(np.abs(r[act] - np.median(r[act]))))
+    t_in = t[inl]
+    ends = c + np.outer([t_in.min(), t_in.max()], u)
+    return LineFit(
+        point_px=c,
+        direction=u,
+        normal=nrm,
+        angle_deg=line_angle_deg(u, y_down=y_down),
+        sigma_deg=float(np.degrees(np.sqrt(var_slope))),
+        sigma_offset_px=float(np.sqrt(var_off)),
+        scale_px=scale,
+        rms_px=float(np.sqrt(np.sum(w[inl] * r[inl] ** 2) / sw)),
+        length_px=float(t_in.max() - t_in.min()),
+        endpoints_px=ends,
+        inliers=inl,
+        weights=w,
+        n_iter=it,
+    )
+
+
+@dataclass(frozen=True)
+class Segment:
+    """A straight run of edge points.
+
+    Attributes
+    ----------
+    fit : LineFit of the run's (end-trimmed) points
+    index : indices of the run's points into the EdgePoints it came from
+    polarity : (2,) mean unit gradient direction of the run (dark → bright)
+    length_px : extent of the run along the line (before trimming)
+    mean_xy_px : mean position of the run's points
+    run_endpoints_px : (2, 2) the run's untrimmed ends, projected on the line
+    """
+
+    fit: LineFit
+    index: np.ndarray
+    polarity: np.ndarray
+    length_px: float
+    mean_xy_px: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    run_endpoints_px: np.ndarray = field(default_factory=lambda: np.full((2, 2), np.nan))
+
+
+def _accumulate(phi_deg, rho, phi_bin, rho_bin, rho_min, n_rho):
+    n_phi = int(round(360 / phi_bin))
+    ip = np.floor(phi_deg / phi_bin).astype(np.int64) % n_phi
+    ir = np.clip(np.floor((rho - rho_min) / rho_bin).astype(np.int64), 0, n_rho - 1)
+    acc = np.bincount(ip * n_rho + ir, minlength=n_phi * n_rho).reshape(n_phi, n_rho).astype(np.float64)
+    # 3x3 box sum (wrapping in angle) so a line on a bin border still peaks
+    acc = acc + np.roll(acc, 1, 0) + np.roll(acc, -1, 0)
+    out = acc.copy()
+    out[:, 1:] += acc[:, :-1]
+    out[:, :-1] += acc[:, 1:]
+    return out, n_phi
+
+
+def straight_segments(
+    xy_px,
+    normal,
+    *,
+    min_length_px: float = 20.0,
+    angle_tol_deg: float = 6.0,
+    gather_px: float = 1.5,
+    max_gap_px: float = 4.0,
+    end_trim_px: float = 3.0,
+    max_segments: int = 8,
+    corr_factor: float = 1.0,
+) -> list[Segment]:
+    """Split edge points into straight segments, longest first.
+
+    Parameters
+    ----------
+    xy_px : (N, 2) array
+        Edge point positions (image axes).
+    normal : (N, 2) array
+        Unit gradient directions; edges of opposite polarity never merge.
+    min_length_px : float
+        Shortest segment reported.
+    angle_tol_deg : float
+        How far a point's normal may turn from the line's normal.
+    gather_px : float
+        Distance from the line within which points join it (at least; also
+        at least 4 robust sigmas of the first fit).
+    max_gap_px : float
+        A gap longer than this along the line splits it into separate runs.
+    end_trim_px : float
+        Points this close to a run's ends are left out of its fit: the
+        derivative filter mixes corners and tips into them.
+    max_segments : int
+        Stop after this many segments.
+    corr_factor : float
+        Passed to :func:`fit_line` for the covariance.
+
+    Returns
+    -------
+    list of Segment
+
+    Notes
+    -----
+    A Hough vote on (normal angle, distance) — with the normal taken from
+    the gradient (O'Gorman & Clowes), every point votes once — finds the
+    strongest line; the points close to it in position and normal are
+    gathered, split at gaps into runs along the line, and each long run is
+    fitted by :func:`fit_line`. The gathered points leave the pool and the
+    vote repeats. A curved edge (clevis, rounded tip) spreads its normals
+    over many angle bins, so only a short piece of it can gather, and it is
+    dropped as too short or is down-weighted by the robust fit.
+
+    Examples
+    --------
+    >>> t = np.arange(100.0)
+    >>> xy = np.stack([t, 0.2 * t + 10], 1)
+    >>> nrm = np.tile([-0.2, 1.0] / np.hypot(0.2, 1.0), (100, 1))
+    >>> segs = straight_segments(xy, nrm)
+    >>> len(segs), round(segs[0].fit.angle_deg, 4)
+    (1, -11.3099)
+    """
+    xy = np.asarray(xy_px, dtype=np.float64)
+    nv = np.asarray(normal, dtype=np.float64)
+    n = len(xy)
+    if n < 3:
+        return []
+    origin = xy.mean(0)
+    rel = xy - origin
+    phi = np.degrees(np.arctan2(nv[:, 1], nv[:, 0])) % 360.0
+    rho = rel[:, 0] * nv[:, 0] + rel[:, 1] * nv[:, 1]
+    phi_bin, rho_bin = 2.0, 2.0
+    rmax = float(np.max(np.abs(rho))) + rho_bin
+    n_rho = int(np.ceil(2 * rmax / rho_bin)) + 1
+    cos_tol = np.cos(np.radians(angle_tol_deg))
+    pool = np.ones(n, bool)
+    segments: list[Segment] = []
+    for _ in range(4 * max_segments):
+        if len(segments) >= max_segments or np.count_nonzero(pool) < max(3, min_length_px / 2):
+            break
+        acc, n_phi = _accumulate(phi[pool], rho[pool], phi_bin, rho_bin, -rmax, n_rho)
+        k = int(np.argmax(acc))
+        if acc.flat[k] < max(3.0, 0.5 * min_length_px):
+            break
+        ip, ir = divmod(k, n_rho)
+        phi0 = (ip + 0.5) * phi_bin
+        rho0 = -rmax + (ir + 0.5) * rho_bin
+        dphi = np.abs((phi - phi0 + 180.0) % 360.0 - 180.0)
+        cand = pool & (dphi <= 1.5 * phi_bin + angle_tol_deg / 2) & (np.abs(rho - rho0) <= 1.5 * rho_bin + gather_px)
+        if np.count_nonzero(cand) < 3:
+            pool &= ~cand
+            continue
+        first = fit_line(xy[cand], max_iter=3)
+        # gather every pool point near the line with a matching normal
+        pol = np.mean(nv[cand], 0)
+        nl = first.normal if np.dot(first.normal, pol) >= 0 else -first.normal
+        dist = np.abs((xy - first.point_px) @ nl)
+        gate = max(gather_px, 4.0 * first.scale_px)
+        near = pool & (dist <= gate) & (nv @ nl >= cos_tol)
+        if np.count_nonzero(near) < 3:
+            pool &= ~cand
+            continue
+        pool &= ~near
+        idx = np.flatnonzero(near)
+        t = (xy[idx] - first.point_px) @ first.direction
+        order = np.argsort(t)
+        idx, t = idx[order], t[order]
+        breaks = np.flatnonzero(np.diff(t) > max_gap_px) + 1
+        for run_idx, run_t in zip(np.split(idx, breaks), np.split(t, breaks)):
+            length = float(run_t[-1] - run_t[0]) if len(run_t) else 0.0
+            if length < min_length_px:
+                continue
+            inner = (run_t >= run_t[0] + end_trim_px) & (run_t <= run_t[-1] - end_trim_px)
+            use = run_idx[inner] if np.count_nonzero(inner) >= 3 else run_idx
+            fit = fit_line(xy[use], corr_factor=corr_factor)
+            p = np.mean(nv[run_idx], 0)
+            p /= max(np.linalg.norm(p), 1e-12)
+            ends = fit.point_px + np.outer((xy[run_idx[[0, -1]]] - fit.point_px) @ fit.direction, fit.direction)
+            segments.append(Segment(fit=fit, index=use, polarity=p, length_px=length, mean_xy_px=xy[run_idx].mean(0), run_endpoints_px=ends))
+    segments.sort(key=lambda s: -s.length_px)
+    return segments
+
+
+def select_segment(
+    segments,
+    edge: str = "auto",
+    previous: LineFit | None = None,
+    *,
+    previous_polarity=None,
+    long_share: float = 0.5,
+    max_turn_deg: float = 10.0,
+    max_shift_px: float = 30.0,
+) -> Segment | None:
+    """Pick the target edge among straight segments.
+
+    Parameters
+    ----------
+    segments : list of Segment
+    edge : {"auto", "lower", "upper"}
+        ``"auto"``: the longest segment, or — given ``previous`` — the one that
+        continues it (same polarity, angle within ``max_turn_deg``, passing
+        within ``max_shift_px`` of the previous centre), longest first.
+        ``"lower"`` / ``"upper"``: among the segments at least ``long_share``
+        of the longest, the one lowest / highest on screen (largest / smallest
+        mean image y), as seed 000 measures "the bottom edge of the tip".
+    previous : LineFit, optional
+        The edge found in the previous frame.
+
+    Returns
+    -------
+    Segment or None
+        None when nothing qualifies.
+    """
+    if edge not in ("auto", "lower", "upper"):
+        raise ValueError(f"edge must be 'auto', 'lower' or 'upper', got {edge!r}")
+    if not segments:
+        return None
+    if previous is not None:
+        def continues(s):
+            turn = abs(float(wrap_line_deg(s.fit.angle_deg - previous.angle_deg)))
+            shift = abs(float(s.fit.distance_px(previous.point_px[None, :])[0]))
+            same_pol = previous_polarity is None or float(np.dot(s.polarity, previous_polarity)) > 0
+            return turn <= max_turn_deg and shift <= max_shift_px and same_pol
+        segments = [s for s in segments if continues(s)]
+        if not segments:
+            return None
+    longest = max(s.length_px for s in segments)
+    if edge == "auto":
+        return max(segments, key=lambda s: s.length_px)
+    long = [s for s in segments if s.length_px >= long_share * longest]
+    key = (lambda s: s.mean_xy_px[1]) if edge == "lower" else (lambda s: -s.mean_xy_px[1])
+    return max(long, key=key)
+
+
+def _robust_scale(r) -> float:
+    """Noise sigma from the 90 % smallest squared residuals.
+
+    Unlike the MAD it does not collapse to zero on quantised images, where
+    most residuals of a flat area are exactly 0. For Gaussian noise the
+    mean square below the 90 % quantile is 0.6231 sigma^2.
+    """
+    r = np.asarray(r, float)
+    r2 = r * r
+    k = max(int(0.9 * len(r2)), 1)
+    part = np.partition(r2, k - 1)[:k]
+    return float(np.sqrt(np.mean(part) / 0.6231))
+
+
+def _band_pixels(c, u, n, t0, t1, band, w, h):
+    """Integer pixel coordinates within ``band`` of the line stretch c + t u, t in [t0, t1].
+
+    Walks the line's major axis (one column, or one row, at a time) and takes
+    the pixels across it, so the cost follows the band, not its bounding box.
+    """
+    major = 0 if abs(u[0]) >= abs(u[1]) else 1
+    minor = 1 - major
+    p0, p1 = c + t0 * u, c + t1 * u
+    lo, hi = sorted((p0[major], p1[major]))
+    a = np.arange(int(np.ceil(lo)), int(np.floor(hi)) + 1)
+    size = (w, h)
+    a = a[(a >= 0) & (a < size[major])]
+    if a.size == 0:
+        return np.zeros(0, int), np.zeros(0, int)
+    # the line's minor coordinate at each major coordinate; the band spans band/|n_minor|
+    centre = c[minor] + (a - c[major]) * (u[minor] / u[major])
+    half = band / max(abs(n[minor]), 1e-6)
+    k = int(np.ceil(half))
+    off = np.arange(-k - 1, k + 2)
+    b = np.rint(centre)[:, None].astype(int) + off[None, :]
+    A = np.broadcast_to(a[:, None], b.shape)
+    pts = np.empty(b.shape + (2,))
+    pts[..., major] = A
+    pts[..., minor] = b
+    d = (pts - c) @ n
+    t = (pts - c) @ u
+    ok = (np.abs(d) <= band) & (t >= t0) & (t <= t1) & (b >= 0) & (b < size[minor])
+    xy = pts[ok].astype(int)
+    return xy[:, 0], xy[:, 1]
+
+
+@dataclass(frozen=True)
+class ProfileFit:
+    """A straight blurred step fitted to the pixel intensities (see :func:`fit_edge_profile`).
+
+    Attributes
+    ----------
+    point_px, direction, normal : line through ``point_px`` (image axes);
+        ``normal`` points from dark to bright
+    angle_deg, sigma_deg : orientation (CCW-positive, screen y up) and its 1-σ
+    sigma_offset_px : 1-σ of the line's position across the edge
+    contrast : fitted step height (image intensity units)
+    blur_px : fitted Gaussian blur of the step (pixels)
+    noise : robust residual scale (intensity units)
+    n_pixels : pixels used (non-zero weight)
+    endpoints_px : (2, 2) ends of the fitted stretch
+    converged : whether Gauss–Newton settled
+    """
+
+    point_px: np.ndarray
+    direction: np.ndarray
+    normal: np.ndarray
+    angle_deg: float
+    sigma_deg: float
+    sigma_offset_px: float
+    contrast: float
+    blur_px: float
+    noise: float
+    n_pixels: int
+    endpoints_px: np.ndarray
+    converged: bool
+
+
+def fit_edge_profile(
+    image,
+    line: LineFit,
+    *,
+    t_range_px: tuple[float, float] | None = None,
+    blur_px: float = 1.0,
+    band_px: float | None = None,
+    max_iter: int = 12,
+    tukey_c: float = 4.685,
+) -> ProfileFit | None:
+    """Refine a line by fitting a blurred step to the raw pixels around it.
+
+    The model is ``I = B + A * Phi(d / s)`` with ``d`` the signed distance of
+    a pixel centre from the line and ``Phi`` the normal CDF: a straight
+    step edge blurred by a Gaussian of ``s`` pixels. Its five parameters
+    (normal angle, offset, A, B, s) are found by Gauss–Newton with Tukey
+    weights on the residuals (MAD scale), so clutter pixels in the band lose
+    their say. This is the maximum-likelihood estimate under white Gaussian
+    noise, so its angle error reaches the Cramér–Rao bound that the edge
+    points' line fit (which sees each pixel only through a filter) misses by
+    a factor of about two.
+
+    Parameters
+    ----------
+    image : 2-D float array
+        The grey image (any intensity scale).
+    line : LineFit
+        Starting line (from :func:`fit_line` on edge points).
+    t_range_px : (float, float), optional
+        Stretch along the line, relative to ``line.point_px``; default the
+        line's inlier extent.
+    blur_px : float
+        Starting blur (e.g. the edge points' profile width).
+    band_px : float, optional
+        Half-width of the band of pixels used; default ``3 * blur_px + 1.5``.
+
+    Returns
+    -------
+    ProfileFit, or None when the band holds too few pixels or the fit fails.
+
+    Examples
+    --------
+    >>> from scipy.special import erf
+    >>> y, x = np.mgrid[0:80, 0:120].astype(float)
+    >>> a = np.radians(20.0)
+    >>> d = (x - 60) * np.sin(a) + (y - 40) * np.cos(a)
+    >>> img = 0.2 + 0.5 * 0.5 * (1 + erf(d / (1.3 * np.sqrt(2))))
+    >>> start = fit_line(np.array([[40.0, 40 + 20 * np.tan(a)], [80.0, 40 - 20 * np.tan(a)], [60.0, 40.0]]), loss="none")
+    >>> p = fit_edge_profile(img, start, t_range_px=(-40, 40), blur_px=1.0)
+    >>> round(p.angle_deg, 6), round(p.blur_px, 4), round(p.contrast, 4)
+    (20.0, 1.3, 0.5)
+    """
+    from scipy.special import erf
+
+    img = np.asarray(image, dtype=np.float64 if np.asarray(image).dtype == np.float64 else np.float32)
+    h, w = img.shape
+    u0 = np.asarray(line.direction, float)
+    n0 = np.asarray(line.normal, float)
+    c = np.asarray(line.point_px, float)
+    if t_range_px is None:
+        t_in = (line.endpoints_px - c) @ u0
+        t_range_px = (float(t_in.min()), float(t_in.max()))
+    t0, t1 = float(min(t_range_px)), float(max(t_range_px))
+    band = float(band_px) if band_px is not None else 3.0 * float(blur_px) + 1.5
+    xx, yy = _band_pixels(c, u0, n0, t0, t1, band, w, h)
+    if xx.size < 20:
+        return None
+    px = xx - c[0]
+    py = yy - c[1]
+    val = img[yy, xx].astype(np.float64)
+    # parameters: normal angle phi (image axes), offset rho, contrast A, base B, log blur
+    phi = float(np.arctan2(n0[1], n0[0]))
+    rho = 0.0
+    d = px * np.cos(phi) + py * np.sin(phi)
+    lo, hi = val[d < -band / 2], val[d > band / 2]
+    B = float(np.median(lo)) if lo.size else float(val.min())
+    A = (float(np.median(hi)) if hi.size else float(val.max())) - B
+    ls = float(np.log(max(blur_px, 0.3)))
+    sqrt2 = np.sqrt(2.0)
+
+    def residuals(q):
+        phi_, rho_, A_, B_, ls_ = q
+        cphi, sphi = np.cos(phi_), np.sin(phi_)
+        s_ = np.exp(ls_)
+        z = (px * cphi + py * sphi - rho_) / s_
+        cdf = 0.5 * (1.0 + erf(z / sqrt2))
+        r_ = val - (B_ + A_ * cdf)
+        return r_, z, cdf, cphi, sphi, s_
+
+    def jacobian(q, z, cdf, cphi, sphi, s_):
+        g = q[2] * np.exp(-0.5 * z * z) / np.sqrt(2 * np.pi) / s_  # dI/dd
+        # columns: d/dphi, d/drho, d/dA, d/dB, d/dlog(s)
+        return np.stack([g * (-px * sphi + py * cphi), -g, cdf, np.ones_like(cdf), -g * z * s_], axis=1)
+
+    q = np.array([phi, 0.0, A, B, ls])
+    wts = np.ones_like(val)
+    lam = 1e-3
+    converged = False
+    r, z, cdf, cphi, sphi, s_ = residuals(q)
+    for it in range(max_iter):
+        if 0 < it <= 2:  # re-weight a few times, then hold the weights so the fit settles
+            scale = max(_robust_scale(r), 1e-9 * max(abs(q[2]), 1e-9))
+            u_ = r / (tukey_c * scale)
+            wts = np.where(np.abs(u_) < 1, (1 - u_ * u_) ** 2, 0.0)
+        cost = float(np.sum(wts * r * r))
+        J = jacobian(q, z, cdf, cphi, sphi, s_)
+        JW = J * wts[:, None]
+        H = JW.T @ J
+        grad = JW.T @ r
+        noise2 = cost / max(float(np.sum(wts)), 1e-12)
+        # Levenberg-Marquardt: damp until the weighted cost goes down
+        for _ in range(12):
+            try:
+                step = np.linalg.solve(H + lam * np.diag(np.diag(H)), grad)
+            except np.linalg.LinAlgError:
+                return None
+            q_try = q + step
+            r_try, *rest = residuals(q_try)
+            if float(np.sum(wts * r_try * r_try)) <= cost:
+                lam = max(lam / 10.0, 1e-9)
+                break
+            lam *= 10.0
+        else:
+            converged = True  # no step lowers the cost: at the minimum
+            break
+        try:
+            sd = np.sqrt(np.maximum(np.diag(np.linalg.inv(H)) * noise2, 1e-30))
+        except np.linalg.LinAlgError:
+            return None
+        q = q_try
+        r, z, cdf, cphi, sphi, s_ = r_try, *rest
+        # settled: every step a small fraction of its own uncertainty
+        if it >= 3 and np.all((np.abs(step) < 0.02 * sd) | (np.abs(step) < 1e-12)):
+            converged = True
+            break
+    phi, rho, A, B, ls = (float(v) for v in q)
+    if not np.isfinite(phi) or not np.isfinite(rho) or abs(A) < 1e-12 or not np.isfinite(ls):
+        return None
+    # final residuals, weights and covariance (sandwich, with the final weights)
+    r, z, cdf, cphi, sphi, s = residuals(q)
+    J = jacobian(q, z, cdf, cphi, sphi, s)
+    JW = J * wts[:, None]
+    used = wts > 0
+    scale = max(_robust_scale(r[used]), 1e-12)
+    dof = max(int(np.count_nonzero(used)) - 5, 1)
+    s2 = float(np.sum(wts * r * r) / np.sum(wts) * np.count_nonzero(used) / dof)
+    try:
+        Hinv = np.linalg.inv(JW.T @ J)
+    except np.linalg.LinAlgError:
+        return None
+    cov = s2 * Hinv @ ((J * (wts**2)[:, None]).T @ J) @ Hinv
+    if A < 0:  # keep the normal pointing from dark to bright
+        phi += np.pi
+        rho, A, B = -rho, -A, B + A
+    nrm = np.array([np.cos(phi), np.sin(phi)])
+    u = np.array([nrm[1], -nrm[0]])
+    if u[0] < -1e-12 or (abs(u[0]) <= 1e-12 and u[1] > 0):
+        u = -u
+    point = c + rho * nrm
+    tu = (np.stack([px, py], 1) - rho * nrm) @ u
+    ends = point + np.outer([tu[used].min(), tu[used].max()], u)
+    return ProfileFit(
+        point_px=point,
+        direction=u,
+        normal=nrm,
+        angle_deg=line_angle_deg(u, y_down=True),
+        sigma_deg=float(np.degrees(np.sqrt(max(cov[0, 0], 0.0)))),
+        sigma_offset_px=float(np.sqrt(max(cov[1, 1], 0.0))),
+        contrast=float(A),
+        blur_px=float(s),
+        noise=scale,
+        n_pixels=int(np.count_nonzero(used)),
+        endpoints_px=ends,
+        converged=converged,
+    )
