@@ -4,8 +4,10 @@ For 640×480 and 1600×1200 frames (ideal camera, default geometry/noise) it
 prints the milliseconds per frame of ``vision.render`` (edge tiles + erf
 profile + closed-form motion blur) for: still jaw, still + noise, motion blur
 at 100 °/s and 400 °/s over a 5 ms exposure, motion blur + noise; next to a
-naive renderer that supersamples the silhouette S×S per pixel, Gaussian-blurs
-the result (cv2.GaussianBlur) and averages sub-frames for motion blur.
+naive renderer that fills the silhouette's polygons (cv2.fillPoly, sub-pixel
+vertices) on an 8× (1600×1200: 4×) canvas, area-downsamples, Gaussian-blurs
+the result (cv2.GaussianBlur) and averages sub-frames (0.5 px apart at the tip)
+for motion blur.
 
 Exactness is the largest error of the noise-free edge position (px) on the
 middle of the straight lower edge, read back by inverting the edge profile;
@@ -44,38 +46,54 @@ def timed(fn, reps):
 
 
 class NaiveRenderer:
-    """Baseline: S×S point samples per pixel inside/outside the silhouette, box average, Gaussian blur."""
+    """Baseline: the silhouette as polygons filled by cv2.fillPoly on an S× canvas, area-downsampled, blurred."""
 
     def __init__(self, config: RenderConfig, supersample: int):
-        self.r = FrameRenderer(config)  # only for its geometry (same SDF) and levels
+        self.cfg = config
         self.S = supersample
-        w, h = config.camera.image_size
-        offs = (np.arange(supersample) + 0.5) / supersample - 0.5
-        pivot = config.pivot_image_px()
-        xs = (np.arange(w)[:, None] + offs[None, :]).ravel() - pivot[0]
-        ys = -((np.arange(h)[:, None] + offs[None, :]).ravel() - pivot[1])
-        self.X, self.Y = np.meshgrid(xs.astype(np.float32), ys.astype(np.float32))
-        self.h, self.w = h, w
-        self.blur = config.blur_px
+        self.w, self.h = config.camera.image_size
+        self.pivot = config.pivot_image_px()
+        self.px_per_mm = 1.0 / config.mm_per_px_at_pivot()
+        self.reach_px = FrameRenderer(config).reach_px
+        g = config.geometry
+        xc, rc = g.tip_circle
+        s = g.taper_slope
+        # body: lower edge, round tip (arc from the lower to the upper tangent point), upper edge (jaw frame, mm)
+        a_lo = math.atan2(-1.0, s)  # direction from the tip centre to the lower tangent point
+        arc = [(xc + rc * math.cos(t), rc * math.sin(t)) for t in np.linspace(a_lo, -a_lo, 64)]
+        h0 = g.root_width_mm / 2
+        self.body = np.array([(0.0, -h0)] + arc + [(0.0, h0)])
+        t = np.linspace(0, 2 * math.pi, 256, endpoint=False)
+        self.clevis = np.c_[g.clevis_radius_mm * np.cos(t), g.clevis_radius_mm * np.sin(t)]
         bg, jaw = config.levels_dn()
         self.bg, self.jaw = bg, jaw
 
     def coverage(self, angle_deg):
         a = math.radians(angle_deg)
-        c, s = np.float32(math.cos(a)), np.float32(math.sin(a))
-        inside = self.r._sdf(c * self.X + s * self.Y, c * self.Y - s * self.X) < 0
-        S = self.S
-        return inside.reshape(self.h, S, self.w, S).mean(axis=(1, 3), dtype=np.float32)
+        R = np.array([[math.cos(a), -math.sin(a)], [math.sin(a), math.cos(a)]])
+        S, shift = self.S, 8
+        canvas = np.zeros((self.h * S, self.w * S), np.uint8)
+        polys = []
+        for poly in (self.body, self.clevis):
+            p = poly @ R.T * self.px_per_mm
+            # image coords of the supersampled canvas: pixel centre (i + 0.5)·S - 0.5
+            x = (self.pivot[0] + p[:, 0] + 0.5) * S - 0.5
+            y = (self.pivot[1] - p[:, 1] + 0.5) * S - 0.5
+            polys.append(np.round(np.c_[x, y] * (1 << shift)).astype(np.int32))
+        for poly in polys:  # one call each: a single call would XOR their overlap
+            cv2.fillPoly(canvas, [poly], 255, lineType=cv2.LINE_8, shift=shift)
+        small = cv2.resize(canvas, (self.w, self.h), interpolation=cv2.INTER_AREA)
+        return small.astype(np.float32) / 255.0
 
-    def mean_image(self, angle_deg, angles_during_exposure_deg=None, step_px=0.25):
+    def mean_image(self, angle_deg, angles_during_exposure_deg=None, step_px=0.5):
         if angles_during_exposure_deg is None:
             cov = self.coverage(angle_deg)
         else:
             a0, a1 = angles_during_exposure_deg[0], angles_during_exposure_deg[-1]
-            n = max(1, math.ceil(abs(math.radians(a1 - a0)) * self.r.reach_px / step_px))
+            n = max(1, math.ceil(abs(math.radians(a1 - a0)) * self.reach_px / step_px))
             cov = np.mean([self.coverage(a0 + (k + 0.5) / n * (a1 - a0)) for k in range(n)], axis=0)
-        if self.blur > 0:
-            cov = cv2.GaussianBlur(cov, (0, 0), self.blur)
+        if self.cfg.blur_px > 0:
+            cov = cv2.GaussianBlur(cov, (0, 0), self.cfg.blur_px)
         return self.bg + (self.jaw - self.bg) * cov
 
 
@@ -104,12 +122,12 @@ def main(argv=None):
     reps = 5 if args.quick else 15
     exposure_s = 0.005
     angle = 12.0
-    print(f"{'frame':>10} {'case':<28} {'render ms cpu/wall':>20} {'naive S=8 ms cpu/wall':>24} {'render err':>12} {'naive err':>12}")
+    print(f"{'frame':>10} {'case':<28} {'render ms cpu/wall':>20} {'naive ms cpu/wall':>24} {'render err':>12} {'naive err':>12}")
     for size, focal in (((640, 480), 800.0), ((1600, 1200), 2000.0)):
         cfg = RenderConfig(camera=CameraModel.ideal(size, focal_px=focal), exposure_s=exposure_s)
         r = FrameRenderer(cfg)
         run_naive = not (args.quick and size[0] > 640)
-        naive = NaiveRenderer(cfg, 8) if run_naive else None
+        naive = NaiveRenderer(cfg, 8 if size[0] <= 640 else 4) if run_naive else None
         rng = np.random.default_rng(0)
         cases = [("still, noise-free", None, False), ("still + noise", None, True)]
         for speed in (100.0, 400.0):

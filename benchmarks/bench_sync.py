@@ -198,8 +198,10 @@ def mrd_real(n_seeds: int):
 
     The jaw encoder and spindle share one clock, so the imposed camera clock is
     the truth up to the real transmission's own lag, measured by the same fit on
-    the 1 kHz data itself (identity clock). Reports the error against
-    imposed − lag: what sampling, jitter, drops and the real backlash loop cost.
+    the 1 kHz data itself (identity clock), which also shows an apparent drift
+    (the real loop changes during the run). Reports the error against the
+    imposed clock plus those apparent values: what 20 fps sampling, jitter,
+    drops and the real loop cost on top of the model error.
     """
     from pathlib import Path
 
@@ -222,9 +224,9 @@ def mrd_real(n_seeds: int):
             theta = np.interp(tdr, td, jaw)
             r = estimate_clock_sync(tc, theta, None, td, spindle)
             true_ref = r.t_ref_cam_s * 35e-6 + 0.0123
-            errs.append((r.offset_ref_s - true_ref + lag, r.drift_ppm - 35.0, r.offset_ref_sigma_s, r.drift_sigma_ppm,
+            errs.append((r.offset_ref_s - true_ref + lag, r.drift_ppm - 35.0 - ref.drift_ppm, r.offset_ref_sigma_s, r.drift_sigma_ppm,
                          r.jaw_motor_gain, r.play_deg, r.n_used, r.n_frames, r.condition_number))
-        out.append((name, lag, ref.jaw_motor_gain, ref.play_deg, np.array(errs)))
+        out.append((name, lag, ref.jaw_motor_gain, ref.play_deg, np.array(errs), ref.drift_ppm, ref.drift_sigma_ppm))
     return out
 
 
@@ -296,8 +298,10 @@ def main(argv=None):
     if mrd is None:
         print("real MRD bench data: ../shared/data/mrd-davinci-tool4-left absent, skipped")
     else:
-        for name, lag, g, play, e in mrd:
-            print(f"real MRD {name}: spindle→jaw lag {lag * 1e6:.0f} us, gain {g:.3f}, loop {play:.2f}°; jaw encoder as 20 fps camera, "
+        for name, lag, g, play, e, rd, rsd in mrd:
+            print(f"real MRD {name}: same-clock fit: apparent lag {lag * 1e6:.0f} us, apparent drift {rd:.1f} ± {rsd:.1f} ppm "
+                  f"(model error of rigid+play on this transmission), gain {g:.3f}, loop {play:.2f}°; "
+                  f"jaw encoder as 20 fps camera, errors vs imposed clock + those apparent values, "
                   f"{len(e)} clocks: |offset err| mean {np.mean(np.abs(e[:, 0])) * 1e6:.1f} us (max {np.max(np.abs(e[:, 0])) * 1e6:.1f}, "
                   f"σ̂ {np.mean(e[:, 2]) * 1e6:.1f}), |drift err| mean {np.mean(np.abs(e[:, 1])):.2f} ppm (max {np.max(np.abs(e[:, 1])):.2f}, "
                   f"σ̂ {np.mean(e[:, 3]):.2f}), frames used {int(np.mean(e[:, 6]))}/{int(np.mean(e[:, 7]))}, "

@@ -78,24 +78,27 @@ FORMAT = "jawgauge-diagnosis/1"
 BASELINE = "rigid"
 
 # Angle effects in the order of the transmission; coulomb_friction acts on the current only.
-ANGLE_CHAIN = ("scale_error", "backlash", "hysteresis", "cable_elasticity", "time_delay")
+ANGLE_CHAIN = ("scale_error", "backlash", "hysteresis", "coulomb_friction", "cable_elasticity", "time_delay")
 EFFECT_ORDER = ("backlash", "coulomb_friction", "cable_elasticity", "time_delay", "hysteresis", "scale_error")
 # Effects that make the true jaw move unlike the motor, so the jaw's share of the current follows the jaw.
-_JAW_DYNAMICS = ("backlash", "hysteresis", "cable_elasticity")
+_JAW_DYNAMICS = ("backlash", "hysteresis", "coulomb_friction", "cable_elasticity")
 
 # Nonlinear parameters of each candidate: (name, lower, upper, log-scaled).
 # The first is the vocabulary parameter (DESIGN.md); extra ones are nuisance
 # parameters of the same physics (the lag's damping ratio).
 _PARAMS = {
     "backlash": (("width_deg", 1e-4, 60.0, True),),
-    "coulomb_friction": (),  # its force is linear: solved with the current coefficients
+    # the force current_A is linear (solved with the current coefficients); the friction
+    # moment stretches a compliant cable, so the motor travels stretch_deg = 2F/k before
+    # the jaw breaks away after a reversal (0 for a rigid cable: the angles are unchanged)
+    "coulomb_friction": (("stretch_deg", 1e-5, 60.0, True),),
     "cable_elasticity": (("natural_hz", 0.05, 500.0, True), ("damping_ratio", 0.02, 5.0, True)),
     "time_delay": (("delay_s", 1e-6, 1.0, True),),
     "hysteresis": (("amplitude_deg", 1e-4, 60.0, True),),
     "scale_error": (("gain", -10.0, 10.0, False),),
 }
 
-# Selection thresholds (see select_effect): a held-out BIC gain of 10 is
+# Selection thresholds (see compare, select_effect): a held-out BIC gain of 10 is
 # "very strong" evidence (Kass & Raftery 1995); the noise-relative margin
 # asks a candidate to remove at least a tenth of the noise variance from the
 # held-out residual, so that a statistically real but physically negligible
@@ -194,31 +197,48 @@ def motion_cycles(t_s, motor_deg, *, smooth_s: float = 0.03, min_cycles: int = 4
     """Split a motion into cycles between every second reversal of the motor.
 
     Returns ``(cycle, reversal_s)``: the cycle index of each sample (−1 before
-    the first reversal) and the reversal times. A reversal is a sign change of
-    the smoothed velocity with a hysteresis of a few per cent of the peak
-    speed, so encoder noise does not make false reversals. With fewer than
+    the first reversal) and the reversal times. A reversal is an extreme of the
+    smoothed motor angle from which the motor comes back by a tenth of its
+    range, so dwelling and encoder noise at a turn do not make false reversals. With fewer than
     ``min_cycles`` full cycles the motion is split into ``2·min_cycles`` equal
     time blocks instead (a slow, non-periodic motion).
     """
     t_s = np.asarray(t_s, float)
     dt = float(np.median(np.diff(t_s)))
-    v = _savgol(np.asarray(motor_deg, float), dt, max(smooth_s, 5 * dt), 1)
-    thr = 0.05 * np.percentile(np.abs(v), 95)
-    state = 0
+    x = _savgol(np.asarray(motor_deg, float), dt, max(smooth_s, 5 * dt), 0)
+    # zig-zag turning points: a reversal counts once the motor has come back
+    # a tenth of its range from the extreme, so dwelling and encoder noise at
+    # a turn do not make false reversals
+    h = 0.1 * float(np.percentile(x, 98) - np.percentile(x, 2))
     rev = []
-    last_dir_change = 0
-    for_sign = np.where(v > thr, 1, np.where(v < -thr, -1, 0))
-    nz = np.flatnonzero(for_sign)
-    if nz.size:
-        s = for_sign[nz]
-        ch = np.flatnonzero(np.diff(s) != 0)
-        for k in ch:
-            # the reversal is where the velocity crosses zero between the two runs
-            a, b = nz[k], nz[k + 1]
-            seg = v[a : b + 1]
-            z = a + int(np.argmin(np.abs(seg)))
-            rev.append(z)
-    del state, last_dir_change
+    if h > 0:
+        xs = x.tolist()
+        ext_i, ext_v, direction = 0, xs[0], 0
+        lo_i, lo_v, hi_i, hi_v = 0, xs[0], 0, xs[0]
+        for i, xi in enumerate(xs):
+            if direction == 0:
+                if xi > hi_v:
+                    hi_i, hi_v = i, xi
+                if xi < lo_v:
+                    lo_i, lo_v = i, xi
+                if hi_v - xi > h and hi_i > 0:
+                    rev.append(hi_i)
+                    direction, ext_i, ext_v = -1, i, xi
+                elif xi - lo_v > h and lo_i > 0:
+                    rev.append(lo_i)
+                    direction, ext_i, ext_v = 1, i, xi
+            elif direction > 0:
+                if xi > ext_v:
+                    ext_i, ext_v = i, xi
+                elif ext_v - xi > h:
+                    rev.append(ext_i)
+                    direction, ext_i, ext_v = -1, i, xi
+            else:
+                if xi < ext_v:
+                    ext_i, ext_v = i, xi
+                elif xi - ext_v > h:
+                    rev.append(ext_i)
+                    direction, ext_i, ext_v = 1, i, xi
     rev = np.asarray(rev, dtype=int)
     cycle = np.full(t_s.size, -1, dtype=int)
     if rev.size >= 2 * min_cycles + 1:
@@ -257,7 +277,12 @@ def prepare_data(t_s, motor_deg, current_A, jaw_t_s=None, jaw_deg=None, *, smoot
     smooth_s = max(smooth_s, 5 * dt)
     vel = _savgol(motor, dt, smooth_s, 1)
     acc = _savgol(motor, dt, smooth_s, 2)
-    cycle, rev_s = motion_cycles(t_s, motor, smooth_s=smooth_s)
+    # the models see the motor angle through the same cubic smoother as its derivatives:
+    # the encoder's quantisation noise would otherwise pass into the model's jaw, and a
+    # low-pass candidate (cable_elasticity) would win by filtering it, not by physics
+    motor_raw = motor
+    motor = _savgol(motor_raw, dt, smooth_s, 0)
+    cycle, rev_s = motion_cycles(t_s, motor_raw, smooth_s=smooth_s)
     # skip a smoothing window at both ends (filter edge effects)
     edge = int(round(smooth_s / dt))
     valid = cycle >= 0
@@ -279,8 +304,8 @@ def prepare_data(t_s, motor_deg, current_A, jaw_t_s=None, jaw_deg=None, *, smoot
         idx = np.clip(np.searchsorted(t_s, jt), 0, t_s.size - 1)
         jtrain, jtest = train[idx].copy(), test[idx].copy()
         # the angle noise is what the rigid residual shows at high frequency: jaw sensor plus encoder
-        motor_at_jaw = np.interp(jt, t_s, motor)
-        sig_a = noise_level(jaw - motor_at_jaw)
+        motor_at_jaw = np.interp(jt, t_s, motor_raw)
+        sig_a = noise_level(jaw - np.interp(jt, t_s, motor))
         if not np.isfinite(sig_a):
             sig_a = 0.0
         use_angle = bool(np.ptp(jaw - motor_at_jaw) > 1e-9 * max(1.0, np.ptp(motor)))
@@ -324,9 +349,18 @@ class Model:
         return replace(self, effects=eff)
 
 
-def _jaw_true(model_effects: dict, d: DiagnosisData) -> np.ndarray:
+def _jaw_chain(model_effects: dict, d: DiagnosisData):
+    """The modelled true jaw and, with ``coulomb_friction``, the friction's unit current.
+
+    The friction's share of the current is ``F·u``: while the jaw slips,
+    ``u = coulomb_current(θ̇j, 1)`` (±1 with the jaw's direction); while it
+    sticks after a reversal and the motor stretches the cable through the
+    ``stretch_deg`` band, the cable's spring force ramps ``u`` linearly from
+    one sign to the other (seed Fig. 6 stage II: rising current).
+    """
     ops = _ops()
     x = d.motor_deg
+    basis = None
     for name in ANGLE_CHAIN:
         p = model_effects.get(name)
         if p is None or name == "time_delay":
@@ -337,9 +371,24 @@ def _jaw_true(model_effects: dict, d: DiagnosisData) -> np.ndarray:
             x = ops.play_operator(x, p["width_deg"])
         elif name == "hysteresis":
             x = ops.bouc_wen(d.t_s, x, p["amplitude_deg"])
+        elif name == "coulomb_friction":
+            w = float(p.get("stretch_deg", 0.0))
+            y = ops.play_operator(x, w)
+            slip = np.asarray(ops.coulomb_current(_savgol(y, d.dt_s, d.smooth_s, 1), 1.0), float)
+            if w > 0:
+                ramp = np.clip(2.0 * (x - y) / w, -1.0, 1.0)
+                stick = np.abs(x - y) < 0.5 * w * (1 - 1e-9)
+                basis = np.where(stick, ramp, slip)
+            else:
+                basis = slip
+            x = y
         elif name == "cable_elasticity":
             x = ops.second_order_lag(d.t_s, x, p["natural_hz"], p["damping_ratio"])
-    return np.asarray(x, float)
+    return np.asarray(x, float), basis
+
+
+def _jaw_true(model_effects: dict, d: DiagnosisData) -> np.ndarray:
+    return _jaw_chain(model_effects, d)[0]
 
 
 def _jaw_measured(model_effects: dict, d: DiagnosisData, jaw_true) -> np.ndarray:
@@ -348,27 +397,24 @@ def _jaw_measured(model_effects: dict, d: DiagnosisData, jaw_true) -> np.ndarray
     return np.asarray(jaw_true, float)
 
 
-def _current_design(model_effects: dict, d: DiagnosisData, jaw_true):
+def _current_design(model_effects: dict, d: DiagnosisData, jaw_true, coulomb_basis=None):
     cols = {"motor_acc": d.motor_acc_deg_s2, "motor_vel": d.motor_vel_deg_s, "const": np.ones_like(d.t_s)}
-    jaw_moves_own_way = any(n in model_effects for n in _JAW_DYNAMICS)
-    if jaw_moves_own_way or "coulomb_friction" in model_effects:
-        jv = _savgol(jaw_true, d.dt_s, d.smooth_s, 1)
-    if jaw_moves_own_way:
+    if any(n in model_effects for n in _JAW_DYNAMICS):
         cols["jaw_acc"] = _savgol(jaw_true, d.dt_s, d.smooth_s, 2)
-        cols["jaw_vel"] = jv
+        cols["jaw_vel"] = _savgol(jaw_true, d.dt_s, d.smooth_s, 1)
     if "coulomb_friction" in model_effects:
-        cols["coulomb"] = np.asarray(_ops().coulomb_current(jv, 1.0), float)
+        cols["coulomb"] = coulomb_basis
     return cols
 
 
 def predict(model: Model, d: DiagnosisData):
     """Model output: ``(jaw_pred_deg at d.jaw_t_s or None, current_pred_A, jaw_true_deg)``."""
-    jt = _jaw_true(model.effects, d)
+    jt, basis = _jaw_chain(model.effects, d)
     jaw_pred = None
     if d.jaw_deg is not None:
         jm = _jaw_measured(model.effects, d, jt)
         jaw_pred = np.interp(d.jaw_t_s, d.t_s, jm) + model.offset_deg
-    cols = _current_design(model.effects, d, jt)
+    cols = _current_design(model.effects, d, jt, basis)
     cur = np.zeros_like(d.t_s)
     for k, v in cols.items():
         cur = cur + model.current_coef.get(k, 0.0) * v
@@ -380,7 +426,7 @@ def predict(model: Model, d: DiagnosisData):
 
 def _solve_linear(effects: dict, d: DiagnosisData, mask_name: str = "train"):
     """Offset and current coefficients by linear least squares on the given cycles."""
-    jt = _jaw_true(effects, d)
+    jt, basis = _jaw_chain(effects, d)
     offset = 0.0
     jaw_res = None
     if d.jaw_deg is not None:
@@ -388,7 +434,7 @@ def _solve_linear(effects: dict, d: DiagnosisData, mask_name: str = "train"):
         m = d.jaw_train if mask_name == "train" else (d.jaw_train | d.jaw_test)
         offset = float(np.mean((d.jaw_deg - jm)[m])) if m.any() else 0.0
         jaw_res = d.jaw_deg - jm - offset
-    cols = _current_design(effects, d, jt)
+    cols = _current_design(effects, d, jt, basis)
     names = list(cols)
     X = np.column_stack([cols[k] for k in names])
     m = d.train if mask_name == "train" else (d.train | d.test)
@@ -400,7 +446,8 @@ def _solve_linear(effects: dict, d: DiagnosisData, mask_name: str = "train"):
     G = Xs.T @ Xs
     rhs = Xs.T @ d.current_A[m]
     try:
-        beta = np.linalg.solve(G + 1e-12 * np.trace(G) * np.eye(G.shape[0]), rhs)
+        # a whisker of ridge keeps nearly collinear columns (a jaw that moves like the motor) stable
+        beta = np.linalg.solve(G + 1e-9 * np.trace(G) * np.eye(G.shape[0]), rhs)
     except np.linalg.LinAlgError:
         beta, *_ = np.linalg.lstsq(Xs, d.current_A[m], rcond=None)
     beta = beta / scale
@@ -413,7 +460,7 @@ def _finish(effects: dict, d: DiagnosisData) -> Model:
     offset, coef, _, _ = _solve_linear(effects, d)
     eff = {k: dict(v) for k, v in effects.items()}
     if "coulomb_friction" in eff:
-        eff["coulomb_friction"] = {"current_A": float(coef.get("coulomb", 0.0))}
+        eff["coulomb_friction"] = {"current_A": float(coef.get("coulomb", 0.0)), "stretch_deg": float(eff["coulomb_friction"].get("stretch_deg", 0.0))}
     return Model(effects=eff, offset_deg=offset, current_coef=coef)
 
 
@@ -437,12 +484,18 @@ def _weighted_residual(effects: dict, d: DiagnosisData, mask: str = "train"):
     return np.concatenate(parts) if parts else np.zeros(1)
 
 
-def _free_params(effects: dict, only=None):
-    """The nonlinear parameters to fit, as a list of (effect, name, lo, hi, log)."""
+def _free_params(effects: dict, only=None, angle: bool = True):
+    """The nonlinear parameters to fit, as a list of (effect, name, lo, hi, log).
+
+    Without an angle channel the cable stretch of Coulomb friction is not
+    identifiable and stays at its start (a rigid cable).
+    """
     out = []
     for e in EFFECT_ORDER:
         if e in effects and (only is None or e == only):
             for (name, lo, hi, log) in _PARAMS[e]:
+                if name == "stretch_deg" and not angle:
+                    continue
                 out.append((e, name, lo, hi, log))
     return out
 
@@ -481,7 +534,9 @@ def _start_values(name: str, d: DiagnosisData, effects: dict):
             g0 = float(c[0, 1] / c[0, 0]) if c[0, 0] > 0 else 1.0
         return [{"gain": g0}]
     if name == "coulomb_friction":
-        return [{"current_A": 0.0}]
+        if not d.use_angle:
+            return [{"current_A": 0.0, "stretch_deg": 1e-5}]
+        return [{"current_A": 0.0, "stretch_deg": float(v)} for v in (1e-5, amp * 1e-4, amp * 1e-3, amp * 1e-2)]
     raise ValueError(name)
 
 
@@ -499,7 +554,7 @@ def fit_model(d: DiagnosisData, effects: dict | None = None, new_effect: str | N
     starts = [effects]
     if new_effect is not None:
         starts = [{**effects, new_effect: s} for s in _start_values(new_effect, d, effects)]
-    free = _free_params(starts[0], only=None if (refit_all or new_effect is None) else new_effect)
+    free = _free_params(starts[0], only=None if (refit_all or new_effect is None) else new_effect, angle=d.use_angle)
     if not free:
         return _finish(starts[0], d)
     # pick the best start by training cost
@@ -583,34 +638,35 @@ def _n_params(model: Model) -> int:
     return len(_free_params(model.effects)) + len(model.current_coef) + 1
 
 
-def compare(base: Model, cand: Model, d: DiagnosisData, sb: dict | None = None) -> dict:
+def compare(base: Model, cand: Model, d: DiagnosisData, sb: dict | None = None, sc: dict | None = None) -> dict:
     """Held-out evidence that ``cand`` is better than ``base``.
 
-    ``bic_gain`` = Σ_channels n_eff·log(MSE_base / MSE_cand) − Δk·log(n_eff):
-    the held-out BIC difference, with the number of samples replaced by the
-    effective number of independent samples of the base model's held-out
-    residual (a smooth systematic residual has far fewer independent samples
-    than its sample count). ``noise_gain`` = Σ_channels (MSE_base − MSE_cand)/σ²:
-    how much of the noise variance the candidate removes.
+    With the noise level σ of each channel estimated from the data, the
+    Gaussian log-likelihood ratio of the held-out cycles is
+    ``(RSS_base − RSS_cand) / (2σ²)``. ``bic_gain`` is twice that, summed over
+    the channels, minus ``Δk·log(n)`` (n held-out samples, Δk extra
+    parameters): the held-out BIC difference. ``noise_gain`` =
+    Σ_channels (MSE_base − MSE_cand)/σ² says how much of the noise variance
+    the candidate removes. A channel the candidate improves by less than
+    :data:`NOISE_MARGIN` is not counted as evidence for it (an extra smooth
+    regressor always soaks up a little of the derivative estimates' noise),
+    while a channel it makes worse always counts against it.
     """
     sb = sb or score_model(base, d)
-    sc = score_model(cand, d)
+    sc = sc or score_model(cand, d)
     sig = {"angle": d.sigma_angle_deg, "current": d.sigma_current_A}
-    bic, noise_gain, n_tot, per_channel = 0.0, 0.0, 0.0, {}
+    bic, noise_gain, n_tot, per_channel = 0.0, 0.0, 0, {}
     for ch, mb in sb["_mse"].items():
         mc = sc["_mse"][ch]
-        ne = _n_eff(sb["_res"][ch])
-        n_tot += ne
+        n = sb["_n"][ch]
+        n_tot += n
         g = (mb - mc) / sig[ch] ** 2
-        llr = ne * math.log(max(mb, 1e-300) / max(mc, 1e-300))
-        per_channel[ch] = {"noise_gain": float(g), "n_eff": ne, "log_ratio_term": float(llr)}
-        # a channel the candidate improves by less than the noise margin is not evidence for it:
-        # an extra smooth regressor always soaks up a few per cent of the velocity/acceleration estimates' noise
-        if g > NOISE_MARGIN or llr < 0:
-            bic += llr
+        per_channel[ch] = {"noise_gain": float(g), "n": int(n)}
+        if g > NOISE_MARGIN or g < 0:
+            bic += n * g
             noise_gain += g
     dk = _n_params(cand) - _n_params(base)
-    bic -= dk * math.log(max(n_tot, 2.0))
+    bic -= dk * math.log(max(n_tot, 2))
     return {"bic_gain": float(bic), "noise_gain": float(noise_gain), "channels": per_channel, "score": sc}
 
 
@@ -804,26 +860,60 @@ def _gap(score: dict) -> dict:
 
 
 # ------------------------------------------------------------------ the loop
+def _swap_start(model: Model, name: str):
+    """Starting effects in which ``name`` takes over the dead band an adopted effect explains.
+
+    Backlash and the cable stretch of Coulomb friction are both play operators:
+    a greedy search that adopted one cannot hand the band to the other by
+    adding it next to it, only by a joint refit from a swapped start.
+    """
+    eff = {k: dict(v) for k, v in model.effects.items()}
+    if name == "backlash" and "coulomb_friction" in eff and eff["coulomb_friction"].get("stretch_deg", 0) > 1e-4:
+        w = eff["coulomb_friction"]["stretch_deg"]
+        eff["coulomb_friction"]["stretch_deg"] = 1e-5
+        return {**eff, "backlash": {"width_deg": w}}
+    if name == "coulomb_friction" and "backlash" in eff and eff["backlash"]["width_deg"] > 1e-4:
+        w = eff["backlash"]["width_deg"]
+        eff["backlash"]["width_deg"] = 1e-4
+        return {**eff, "coulomb_friction": {"current_A": 0.0, "stretch_deg": w}}
+    return None
+
+
 def select_effect(model: Model, d: DiagnosisData, candidates=EFFECT_ORDER, progress=None):
     """Fit every candidate not yet in ``model``; return ``(winner or None, table)``."""
     sb = score_model(model, d)
-    table = {}
+    fitted = {}
     for name in candidates:
         if name in model.effects:
             continue
         if not d.use_angle and name in ("time_delay", "scale_error"):
             continue  # angle-only effects cannot be seen without an angle channel
-        cand = fit_model(d, model.effects, new_effect=name, refit_all=False)
-        c = compare(model, cand, d, sb)
+        # every parameter is refit with the new effect: an adopted effect that absorbed part of
+        # a second one gives it back only in a joint fit
+        cand = fit_model(d, model.effects, new_effect=name, refit_all=True)
+        swap = _swap_start(model, name)
+        if swap is not None:
+            # plays in series add their widths, so a play already taken by one effect can
+            # only pass to another by a joint refit from the swapped start
+            alt = fit_model(d, swap)
+            if _train_cost(alt, d) < _train_cost(cand, d):
+                cand = alt
+        fitted[name] = (cand, score_model(cand, d))
+        if progress is not None:
+            progress(name)
+    table = {}
+    for name, (cand, sc) in fitted.items():
+        c = compare(model, cand, d, sb, sc=sc)
         c["significant"] = bool(c["bic_gain"] > BIC_MARGIN and c["noise_gain"] > NOISE_MARGIN)
         c["model"] = cand
         table[name] = c
-        if progress is not None:
-            progress(name)
     sig = [n for n, c in table.items() if c["significant"]]
     if not sig:
         return None, table
-    return max(sig, key=lambda n: table[n]["bic_gain"]), table
+    # parsimony: a candidate with more parameters must beat a simpler one by the margin
+    top = max(table[n]["bic_gain"] for n in sig)
+    close = [n for n in sig if table[n]["bic_gain"] > top - BIC_MARGIN]
+    return min(close, key=lambda n: (_n_params(table[n]["model"]), -table[n]["bic_gain"])), table
 
 
 def diagnose_signals(t_s, motor_deg, current_A, jaw_t_s=None, jaw_deg=None, *, model: Model | None = None,
@@ -865,10 +955,13 @@ def _diagnose_loop(d: DiagnosisData, *, model=None, max_effects=3, progress=None
     d = _cap_noise(d, baseline)
     base_score = score_model(baseline, d)
     current = baseline
-    found, rounds = [], []
-    for _ in range(max_effects):
+    found, rounds, dropped = [], [], []
+    for _ in range(max_effects + 2):
+        if len(current.effects) - len(baseline.effects) >= max_effects:
+            break
         analysis = analyse_model(current, d)
-        winner, table = select_effect(current, d, progress=progress)
+        skip = tuple(x["effect"] for x in dropped)
+        winner, table = select_effect(current, d, candidates=tuple(e for e in EFFECT_ORDER if e not in skip), progress=progress)
         rounds.append({
             n: {"bic_gain": c["bic_gain"], "noise_gain": c["noise_gain"], "significant": c["significant"],
                 "params": _public_params(n, c["model"].effects[n]), "gap": _gap(c["score"])}
@@ -889,11 +982,27 @@ def _diagnose_loop(d: DiagnosisData, *, model=None, max_effects=3, progress=None
             "evidence": {"bic_gain": table[winner]["bic_gain"], "noise_gain": table[winner]["noise_gain"]},
         })
         current = cand
+        # backward step: an effect adopted earlier that the new one makes redundant is dropped
+        for f in list(found[:-1]):
+            name = f["effect"]
+            if name not in current.effects or name in baseline.effects:
+                continue
+            without = _polish(fit_model(d, {k: v for k, v in current.effects.items() if k != name}), d)
+            keep = compare(without, current, d)
+            if not (keep["bic_gain"] > BIC_MARGIN and keep["noise_gain"] > NOISE_MARGIN):
+                found.remove(f)
+                dropped.append({"effect": name, "params": f["params"],
+                                "reason": f"redundant once {winner} was added (held-out BIC gain of keeping it {keep['bic_gain']:.1f})"})
+                current = without
+    for f in found:
+        # later joint refits move earlier effects' parameters: report the final ones
+        f["params_at_step"] = f["params"]
+        f["params"] = _public_params(f["effect"], current.effects[f["effect"]])
     final_analysis = analyse_model(current, d)
     return {
         "format": FORMAT,
         "baseline": BASELINE,
-        "verdict": found[0]["effect"] if found else "none",
+        "verdict": max(found, key=lambda f: f["evidence"]["bic_gain"])["effect"] if found else "none",
         "found": found,
         "model": model_to_dict(current),
         "start_model": model_to_dict(baseline),
@@ -902,6 +1011,7 @@ def _diagnose_loop(d: DiagnosisData, *, model=None, max_effects=3, progress=None
         "final_gap": _gap(score_model(current, d)),
         "where_after": "; ".join(a["words"] for a in final_analysis.values()),
         "candidates": rounds,
+        "dropped": dropped,
         "held_out": {"cycles_fit": int(len(np.unique(d.cycle[d.train]))), "cycles_held_out": int(len(np.unique(d.cycle[d.test]))),
                      "rule": "every other motion cycle (odd cycle numbers) is held out from the fit"},
         "selection": {"bic_margin": BIC_MARGIN, "noise_margin": NOISE_MARGIN,

@@ -460,8 +460,9 @@ def _fit_angle(tc, th, sig, drive: _Drive, t_ref, o_ref0, drift0_ppm, cfg: SyncC
         tau = predict(o_ref, dppm)
         inside = (tau >= lo_t) & (tau <= hi_t)
         m, v, direction, travel = drive.at(tau)
-        play = (c[1] - c[0]) / g if (present.all() and g != 0) else 0.0
-        excl = cfg.exclusion_factor * max(play, 0.0) + cfg.exclusion_margin_deg + drive.threshold_deg
+        if it <= cfg.max_iter // 2:  # afterwards frozen, so that the sample set cannot oscillate
+            play = (c[1] - c[0]) / g if (present.all() and g != 0) else 0.0
+            excl = cfg.exclusion_factor * max(play, 0.0) + cfg.exclusion_margin_deg + drive.threshold_deg
         engaged = inside & (direction != 0) & (travel > excl)
         if engaged.sum() < 10:
             raise ValueError(
@@ -502,14 +503,21 @@ def _fit_angle(tc, th, sig, drive: _Drive, t_ref, o_ref0, drift0_ppm, cfg: SyncC
         cc = c.copy()
         cc[keep[-2:]] += step[j:]
         c = cc
-        small = abs(step[0]) < 1e-9 and abs(step[1]) < 1e-4
+        # converged when the timing steps are tiny in absolute terms or against their
+        # own 1-σ (noisy real data never settle to 1 ns: weights and exclusions flicker)
+        An = A / scale
+        try:
+            sig_step = np.sqrt(np.abs(np.diag(np.linalg.inv(An.T @ An))))[:2] / scale[:2] * s
+        except np.linalg.LinAlgError:
+            sig_step = np.zeros(2)
+        small = (abs(step[0]) < max(1e-9, 1e-3 * sig_step[0])) and (abs(step[1]) < max(1e-4, 1e-3 * sig_step[1]))
         if small:
             if stage == 0 and cfg.model_jitter:
                 # noise model: r² ≈ a σ² + b (g v)² over the inliers, then refit with it
                 inl = engaged & (w_tukey > 0)
                 Xn = np.stack([base_var[inl], (g * v[inl]) ** 2], axis=1)
                 coef, _ = optimize.nnls(Xn / base_var[inl, None], r[inl] ** 2 / base_var[inl])
-                # nnls on E[r²]; a biweight-trimmed sample underestimates, rescale by its own fit
+                # (non-negative least squares on r²/σ²; b is the timestamp jitter², in s²)
                 if coef[0] <= 0 and coef[1] <= 0:
                     coef = np.array([1.0, 0.0])
                 noise_a, noise_b = float(coef[0]), float(coef[1])
@@ -590,51 +598,58 @@ def _trigger_edges(drive_t, trigger, reference, half_exposure_s):
 
 
 def _fit_trigger(tc, frame, edge_lo, edge_hi, tick_s, min_overlap, offset_hint_s=None, slope_prior=None):
-    """Match frames to edges (edge index = frame − frame[0] + shift), then a line fit.
+    """Match frames to edges, then fit the clock line to the edge intervals.
 
-    A regular frame rate makes every shift fit equally well (the offset is then
-    known only modulo the frame period), so the shift is chosen by
-    ``offset_hint_s`` (t_drive − t_cam from the angles, at the mean frame time) when given,
-    else by assuming that the frame numbers count trigger edges from the first
-    edge in the drive log (edge index = frame number).
+    Two ways a camera can lose frames: the frame was triggered but lost in
+    transfer (its edge is in drive.csv: edge index = frame number + shift), or
+    it was never triggered (no edge: edge index = row + shift). Both are tried;
+    with drops only the right one fits. A regular frame rate makes every shift
+    fit equally well (the offset is then known only modulo the frame period),
+    so the shift is chosen by ``offset_hint_s`` (t_drive − t_cam from the
+    angles, at the mean frame time) when given, else by assuming that the
+    first edge in the drive log belongs to frame 0 (or to the first row).
     """
-    f = np.asarray(frame, np.int64) - int(frame[0])
+    f_num = np.asarray(frame, np.int64) - int(frame[0])
     edge_t = 0.5 * (edge_lo + edge_hi)
-    ne, nf = edge_t.size, f.size
+    ne, nf = edge_t.size, f_num.size
     if ne < 3:
         raise ValueError(f"only {ne} trigger edges in drive.csv")
     need = max(3, int(math.ceil(min_overlap * min(nf, ne))))
     t_mid = float(np.mean(tc))
+    modes = {"frame numbers": (f_num, int(frame[0]))}
+    if f_num[-1] != nf - 1:  # gaps: the dropped frames may not have fired at all
+        modes["rows"] = (np.arange(nf), 0)
     cands = []
-    for shift in range(-int(f[-1]), ne):
-        j = f + shift
-        valid = (j >= 0) & (j < ne)
-        if valid.sum() < need:
-            continue
-        x = tc[valid]
-        y = edge_t[j[valid]]
-        A = np.stack([np.ones_like(x), x], axis=1)
-        sol, *_ = np.linalg.lstsq(A, y, rcond=None)
-        rms = float(np.sqrt(np.mean((y - A @ sol) ** 2)))
-        cands.append((shift, rms, float(sol[0] + (sol[1] - 1.0) * t_mid)))
+    for mode, (f, _) in modes.items():
+        for shift in range(-int(f[-1]), ne):
+            j = f + shift
+            valid = (j >= 0) & (j < ne)
+            if valid.sum() < need:
+                continue
+            x = tc[valid]
+            y = edge_t[j[valid]]
+            A = np.stack([np.ones_like(x), x], axis=1)
+            sol, *_ = np.linalg.lstsq(A, y, rcond=None)
+            rms = float(np.sqrt(np.mean((y - A @ sol) ** 2)))
+            cands.append((mode, shift, rms, float(sol[0] + (sol[1] - 1.0) * t_mid)))
     if not cands:
         raise ValueError("no alignment of frame numbers and trigger edges overlaps enough")
-    rms_min = min(c[1] for c in cands)
-    good = [c for c in cands if c[1] <= 1.5 * rms_min + tick_s]
-    ambiguous = len(good) > 1
+    rms_min = min(c[2] for c in cands)
+    good = [c for c in cands if c[2] <= 1.5 * rms_min + tick_s]
     how = "unique"
-    if not ambiguous:
-        shift = good[0][0]
+    if len(good) == 1:
+        mode, shift = good[0][:2]
     elif offset_hint_s is not None:
-        shift = min(good, key=lambda c: abs(c[2] - offset_hint_s))[0]
+        mode, shift = min(good, key=lambda c: abs(c[3] - offset_hint_s))[:2]
         how = "angles"
     else:
-        by_number = [c for c in good if c[0] == int(frame[0])]
-        if not by_number:
-            raise ValueError("the frame period makes the edge-to-frame match ambiguous and frame numbers do not index "
-                             "the edges; provide measured angles to resolve it")
-        shift = by_number[0][0]
-        how = "frame numbers"
+        default = [c for c in good if c[1] == modes[c[0]][1]]
+        if not default:
+            raise ValueError("the frame period makes the edge-to-frame match ambiguous and the first edge does not "
+                             "belong to the first frame; provide measured angles to resolve it")
+        mode, shift = default[0][:2]
+        how = "first edge = first frame"
+    f = modes[mode][0]
     j = f + shift
     valid = (j >= 0) & (j < ne)
     x = tc[valid]
@@ -646,7 +661,7 @@ def _fit_trigger(tc, frame, edge_lo, edge_hi, tick_s, min_overlap, offset_hint_s
     used[np.flatnonzero(valid)[fit["inlier"]]] = True
     return dict(t_ref=t_ref, intercept=fit["a"], slope=fit["b"], cov=fit["cov"], used=used, n=int(fit["inlier"].sum()),
                 resid_rms=fit["resid_rms"], sigma_s=fit["s"], shift=shift, n_edges=ne, match=how, n_ambiguous=len(good),
-                slope_from_angles=fit["slope_from_prior"])
+                slope_from_angles=fit["slope_from_prior"], index_mode=mode)
 
 
 def _feasible_box(x, lo, hi, b_bounds=(None, None)):
@@ -965,6 +980,8 @@ def estimate_clock_sync(
     if tf["n_ambiguous"] > 1:
         notes.append(f"frame-to-edge match chosen by {tf['match']} among {tf['n_ambiguous']} equally good shifts "
                      "(a regular frame rate leaves the offset ambiguous by whole frame periods)")
+    notes.append("trigger edges indexed by " + ("frame number (dropped frames fired the trigger)" if tf["index_mode"] == "frame numbers"
+                                                 else "row (dropped frames never fired)"))
     t_ref = tf["t_ref"]
     cov = tf["cov"]
     if tf["resid_rms"] > 5 * tick + 1e-3:
@@ -1174,13 +1191,13 @@ def sync_recording(recording, out_path=None, *, force: bool = False, angles=None
     rec_path = Path(rec.path)
     out_dir = Path(out_path) if out_path is not None else rec_path
     jaw_out, sync_out = out_dir / "jaw.csv", out_dir / "sync.json"
+    if rec.frames is None:
+        raise InputError(rec_path / "frames.csv", "the recording has no camera frames to sync",
+                         "add frames.csv with the frames (camera clock); a recording whose jaw.csv is already on the drive clock needs no sync")
     replaced = [p.name for p in (jaw_out, sync_out) if p.exists()]
     if replaced and not force:
         raise InputError(jaw_out if jaw_out.exists() else sync_out, f"{' and '.join(replaced)} already exist",
                          "pass --force to replace them (a jaw.csv from a jaw encoder would be lost), or --out elsewhere")
-    if rec.frames is None:
-        raise InputError(rec_path / "frames.csv", "the recording has no camera frames to sync",
-                         "add frames.csv with the frames (camera clock); a recording whose jaw.csv is already on the drive clock needs no sync")
     if angles is not None:
         source = Path(angles)
         ang = load_angles(source)

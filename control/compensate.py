@@ -13,21 +13,28 @@ follows the command, engagement comes when the motor has crossed the play w,
 i.e. when θer + θf − θf(t_k) = w, and holding θf from then on leaves a residual
 of about w/4 on every stroke. What makes physical sense, and what we implement:
 
-1. At a current reversal (Schmitt trigger, see :mod:`.features`) remember
-   θf(t_k), θek, θmk and the new direction s = sgn(current).
-2. While ξ = 0 (the motor is in the play, the jaw at rest) *drive* the motor
+1. A stroke begins at a reversal (by default of θe, which the feedforward
+   controller plans; ``FeatureConfig(reversal_source="current")`` uses the
+   current's sign as in the seed, see :mod:`.features` for why θe is the
+   default). Remember θf(t_k) and the direction s.
+2. While ξ = 0 (the motor in the play, the jaw at rest) *drive* the motor
    across the play: θf = θf(t_k) + s·K·|θer| with the gain K = ``gap_gain``
-   (K = 1 is the seed's literal term; a larger K crosses the play faster, so
-   the jaw waits less). The excursion is capped at ``cap_factor`` times the
-   play measured at the previous engagements, so a stage classifier that
-   misses an engagement cannot run the motor away.
-3. When ξ turns to ±1 (confirmed for ``confirm_samples`` samples), the jaw has
-   just started to move: the motor has crossed exactly the play, which the
-   encoder measured as θmr (Eq. 11) at the first engaged sample. Set
-   θf = θf(t_k) + θmr — after a steady reversal θf(t_k) = −s·w/2 and θmr = s·w,
-   so θf = +s·w/2, which is precisely the offset that puts the jaw on θe while
-   it is driven in direction s — and hold it (ξ = ±1) until the next reversal.
-   A flicker of ξ back to 0 within the same stroke does not restart step 2.
+   (K = 1 is the seed's literal term; K = 4 by default crosses the play about
+   five times faster than θe would, without the impact that launches the jaw
+   off the motor at K ≳ 10), clamped to ±``cap_factor``·ŵ/2 so that a
+   classifier that misses the engagement cannot run the motor away.
+3. When ξ turns to s (confirmed by ``confirm_samples`` hits; short flickers
+   while the jaw bounces at contact do not restart the count), the jaw has
+   just started to move: the motor has crossed the play, which the encoder
+   measures as its travel from the stroke's turning point (θmr of Eq. 11,
+   taken from where the motor actually turned) at the sample before the
+   first hit (the stage seen is a tick old). That play updates the estimate ŵ
+   (median of the last ``play_memory`` plays within ``play_tolerance`` of the
+   present one; the trained play seeds it; outliers are counted as
+   misdetections), and θf = s·ŵ/2 is held (ξ = ±1) until the next reversal:
+   with the jaw centred in the play at rest, jaw = motor − s·w/2 while driven
+   in s, so this offset puts the jaw on θe. ``play_bias_deg`` removes the
+   classifier's systematic early/late detection measured on training runs.
 
 The same law runs on three stage sources: the SVM (:class:`SvmCompensator`,
 streaming features + :class:`~.stage.StageModel`), the simulator's true stage
@@ -68,7 +75,7 @@ class CompensatorConfig:
 
     __slots__ = ("gap_gain", "confirm_samples", "cap_factor", "max_play_deg", "play_memory", "play_tolerance")
 
-    def __init__(self, gap_gain: float = 20.0, confirm_samples: int = 3, cap_factor: float = 1.0, max_play_deg: float = 20.0, play_memory: int = 5, play_tolerance: float = 0.3):
+    def __init__(self, gap_gain: float = 4.0, confirm_samples: int = 3, cap_factor: float = 1.0, max_play_deg: float = 20.0, play_memory: int = 5, play_tolerance: float = 0.3):
         if not (gap_gain > 0 and confirm_samples >= 1 and cap_factor >= 1 and max_play_deg > 0 and play_memory >= 1 and play_tolerance > 0):
             raise ValueError("need gap_gain > 0, confirm_samples >= 1, cap_factor >= 1, max_play_deg > 0, play_memory >= 1, play_tolerance > 0")
         self.gap_gain = float(gap_gain)
@@ -103,9 +110,11 @@ class StageFeedforward:
 
     name = "feedforward"
 
-    def __init__(self, feature_config: FeatureConfig = FeatureConfig(), config: CompensatorConfig | None = None):
+    def __init__(self, feature_config: FeatureConfig = FeatureConfig(), config: CompensatorConfig | None = None, play_bias_deg: float = 0.0, prior_play_deg: float | None = None):
         self.feature_config = feature_config
         self.config = config or CompensatorConfig()
+        self.play_bias_deg = float(play_bias_deg)
+        self.prior_play_deg = None if prior_play_deg is None or not math.isfinite(prior_play_deg) else float(prior_play_deg)
         self._features = StreamingFeatures(feature_config)
         self.reset()
 
@@ -122,33 +131,41 @@ class StageFeedforward:
         self._run = 0
         self._run_play = 0.0
         self._turn = 0.0
-        self._plays: list[float] = []
-        self._rejected: list[float] = []
+        self._prev_m = None
+        self._last_hit = -(10**9)
+        # the play identified in training (if known) seeds the estimate, so the
+        # first strokes are compensated and misdetections are judged against it
+        self._plays: list[float] = [] if self.prior_play_deg is None else [self.prior_play_deg + self.play_bias_deg]
+        self.rejected_plays = 0
         self.play_log_deg = []
         self.stage_log = []
 
-    @property
-    def play_deg(self) -> float:
-        """Present play estimate ŵ (median of the last accepted plays), nan before the first."""
+    def _median_play(self) -> float:
         return float(np.median(self._plays[-self.config.play_memory :])) if self._plays else math.nan
 
+    @property
+    def play_deg(self) -> float:
+        """Present play estimate ŵ: median of the last accepted engagement plays
+        less the detection bias (nan before the first)."""
+        return self._median_play() - self.play_bias_deg
+
     def _accept_play(self, play: float) -> None:
-        w = self.play_deg
+        """Keep a measured play if it is within ``play_tolerance`` of the present
+        median (which starts at the trained play); others are misdetections of
+        the engagement and are only counted. A real change of the play beyond
+        the tolerance needs retraining."""
+        w = self._median_play()
         if math.isnan(w) or abs(play - w) <= self.config.play_tolerance * w:
             self._plays.append(play)
-            self._rejected.clear()
         else:
-            self._rejected.append(play)
-            if len(self._rejected) >= self.config.play_memory:
-                # the play really changed (or the first estimate was wrong): start over from the new values
-                self._plays = list(self._rejected)
-                self._rejected.clear()
+            self.rejected_plays += 1
         self.play_log_deg.append(play)
 
     def step(self, k, t_s, expected_deg, motor_angle_deg, motor_current_A) -> float:
         row = self._features.update(motor_current_A, motor_angle_deg, expected_deg)
         s = self._features.direction
         m = float(motor_angle_deg)
+        prev_m, self._prev_m = (m if self._prev_m is None else self._prev_m), m
         if s != self._dir:  # a reversal: a new stroke begins
             self._dir = s
             self._strokes += 1
@@ -166,11 +183,15 @@ class StageFeedforward:
         w = self.play_deg
         if not self._engaged:
             if xi == s:  # driven in the new direction (−s: still coasting the old way)
-                if self._run == 0:
-                    self._run_play = abs(m - self._turn)
+                # a hit after a longer pause than the confirmation span starts a new
+                # run; short flickers (the jaw bouncing at contact) do not
+                if self._run == 0 or k - self._last_hit > 2 * self.config.confirm_samples:
+                    self._run = 0
+                    # the stage seen now is that of the last tick (the current is a
+                    # tick old): the play ended at the previous encoder sample
+                    self._run_play = abs(prev_m - self._turn)
                 self._run += 1
-            else:
-                self._run = 0
+                self._last_hit = k
             if self._run >= self.config.confirm_samples:
                 self._engaged = True
                 if self._strokes > 1:  # the first stroke starts from an unknown place in the play
@@ -191,10 +212,12 @@ class SvmCompensator(StageFeedforward):
 
     name = "svm"
 
-    def __init__(self, model, config: CompensatorConfig | None = None):
+    def __init__(self, model, config: CompensatorConfig | None = None, play_bias_deg: float | None = None):
         self.model = model
         fc = FeatureConfig(**model.feature_config) if model.feature_config else FeatureConfig()
-        super().__init__(fc, config)
+        if play_bias_deg is None:
+            play_bias_deg = float(model.info.get("play_bias_deg") or 0.0)
+        super().__init__(fc, config, play_bias_deg, model.info.get("width_deg"))
 
     def stage_at(self, k, row, direction):
         return self.model.predict_one(row, direction)
@@ -211,8 +234,8 @@ class OracleCompensator(StageFeedforward):
 
     name = "oracle"
 
-    def __init__(self, feature_config: FeatureConfig = FeatureConfig(), config: CompensatorConfig | None = None):
-        super().__init__(feature_config, config)
+    def __init__(self, feature_config: FeatureConfig = FeatureConfig(), config: CompensatorConfig | None = None, play_bias_deg: float = 0.0, prior_play_deg: float | None = None):
+        super().__init__(feature_config, config, play_bias_deg, prior_play_deg)
 
     def reset(self) -> None:
         super().reset()
@@ -257,16 +280,18 @@ class InverseCompensator:
         return e + self.centre_deg + 0.5 * self.width_deg * self._sign
 
 
-def make_compensator(name: str, *, model=None, width_deg=None, feature_config=None, config=None):
+def make_compensator(name: str, *, model=None, width_deg=None, feature_config=None, config=None, play_bias_deg=None):
     """Build a controller by name (one of :data:`COMPENSATORS`)."""
     if name == "none":
         return NoCompensation()
     if name == "svm":
         if model is None:
             raise ValueError("the svm compensator needs a trained model")
-        return SvmCompensator(model, config)
+        return SvmCompensator(model, config, play_bias_deg)
     if name == "oracle":
-        return OracleCompensator(feature_config or FeatureConfig(), config)
+        fc = feature_config or (FeatureConfig(**model.feature_config) if model is not None and model.feature_config else FeatureConfig())
+        prior = width_deg if width_deg is not None else (model.info.get("width_deg") if model is not None else None)
+        return OracleCompensator(fc, config, play_bias_deg or 0.0, prior)
     if name == "inverse":
         if width_deg is None:
             raise ValueError("the inverse compensator needs the identified play width")

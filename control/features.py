@@ -67,7 +67,7 @@ FEATURE_NAMES = (
     "theta_er_deg",
     "theta_mr_deg",
 )
-_SEED_SYMBOL = {  # the seed's names, for tables
+SEED_SYMBOLS = {  # the seed's names, for tables
     "F1_A": "F1",
     "F2_A_per_s": "F2",
     "F3_A_per_s2": "F3",

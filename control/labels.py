@@ -99,6 +99,12 @@ def stage_labels(
     if (vel > vmin).sum() < 5 or (vel < -vmin).sum() < 5:
         raise ValueError("the motor must move clearly in both directions to label stages")
     noise = _noise_sigma(j)
+    steps = np.abs(np.diff(j))
+    steps = steps[steps > 0]
+    if steps.size:
+        # a quantised encoder: its rounding noise q/√12 is a floor that the
+        # second differences (mostly zero between counts) do not see
+        noise = max(noise, float(np.min(steps)) / np.sqrt(12.0))
     # jaw = gain·motor + offset + half·σ on engaged samples, σ = motor direction;
     # samples crossing the play are outliers of this fit and are dropped in turn
     keep = moving.copy()

@@ -12,13 +12,18 @@ crossed. One RBF classifier is trained per direction; ξ = s·[normal].
 Scalable training. An exact RBF SVC costs O(n²)–O(n³) in the samples, far too
 slow for the seed's 200 000 examples on two cores. Two paths are offered:
 
-``method="nystroem"`` (default)
-    StandardScaler → Nystroem RBF feature map with ``n_components`` landmarks
-    → LinearSVC on all training samples. Hyper-parameters (C, γ) are searched
-    by 3-fold cross-validation of an exact SVC on a stratified subsample.
-``method="exact"``
+``method="exact"`` (default)
     StandardScaler → exact RBF SVC on a stratified subsample of at most
-    ``max_exact_samples`` (the reference the scalable path is compared with).
+    ``max_exact_samples`` (20 000), support vectors kept. The stages are nearly
+    separable, so the SVC keeps few support vectors and trains in seconds; the
+    rest of the samples add little (see benchmarks/bench_control.py).
+``method="nystroem"``
+    StandardScaler → Nystroem RBF feature map with ``n_components`` landmarks
+    → LinearSVC on all training samples: every sample is used, at a cost
+    linear in their number.
+
+In both, the hyper-parameters (C, γ) are searched by 3-fold cross-validation
+of an exact SVC on a stratified subsample (``max_search_samples``).
 
 Both end in the same form, ``f(z) = Σ_i α_i·exp(−γ‖z − c_i‖²) + b`` on the
 standardised features ``z``: for the SVC ``c_i`` are the support vectors and
@@ -335,12 +340,12 @@ class StageClassifier(ClassifierMixin, BaseEstimator):
         self,
         feature_names=None,
         features="auto",
-        method="nystroem",
+        method="exact",
         n_components=300,
         C_grid=(1.0, 10.0, 100.0),
         gamma_grid=(0.3, 1.0, 3.0),
         max_search_samples=4000,
-        max_exact_samples=10000,
+        max_exact_samples=20000,
         mi_keep_fraction=0.25,
         mi_samples=20000,
         seed=0,

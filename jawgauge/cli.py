@@ -24,6 +24,9 @@ COMMANDS = (
     "calibrate",
     "import",
     "sync",
+    "train",
+    "evaluate",
+    "diagnose",
 )
 
 

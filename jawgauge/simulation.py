@@ -24,16 +24,15 @@ import numpy as np
 
 from . import __version__
 from .io import InputError
-from .progress import progress
 from .recording import DriveStream, FramesStream, JawStream, Recording, TruthStream, load_recording, write_recording
-from .control.effects import Effect, parse_effect
+from .control.effects import Effect, delay_signal, parse_effect
 from .control.plant import PlantConfig, PlantResult, simulate_plant
 from .control.profiles import PROFILES, motion_profile
 from .vision.camera import CameraModel
 from .vision.framesio import write_image_folder, write_video
 from .vision.render import CameraClock, RenderConfig, camera_timestamps, render_frames
 
-__all__ = ["SimulationSpec", "simulate_recording", "simulate_streams", "render_config_for", "SimulationTiming"]
+__all__ = ["SimulationSpec", "SimulationTiming", "simulate_recording", "simulate_streams", "add_camera", "observed_jaw_deg", "render_config_for"]
 
 _VIDEO = {"png": None, "mkv": ("video.mkv", "FFV1"), "mp4": ("video.mp4", "mp4v")}
 
@@ -89,6 +88,20 @@ class SimulationSpec:
             exposure_s=self.exposure_s,
         )
 
+    @classmethod
+    def from_dict(cls, d: dict) -> "SimulationSpec":
+        """Rebuild from :meth:`to_dict` (meta.json's ``simulation``); unknown keys are an error."""
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(d) - names)
+        if unknown:
+            raise InputError(None, f"unknown simulation settings {unknown}", f"use only {sorted(names)}")
+        d = dict(d)
+        if "image_size" in d:
+            d["image_size"] = tuple(d["image_size"])
+        if d.get("effects") is not None:
+            d["effects"] = tuple(d["effects"])
+        return cls(**d)
+
     def to_dict(self) -> dict:
         d = dataclasses.asdict(self)
         d["effects"] = None if self.effects is None else [str(e) for e in self.effects]
@@ -139,7 +152,9 @@ def simulate_streams(spec: SimulationSpec) -> tuple[PlantResult, Recording]:
         "synthetic": True,
         "notes": "Synthetic recording: drive on the 1 kHz drive clock, frames on the camera clock; truth.csv holds the true jaw angle and stage.",
         "rates_hz": {"drive": float(config.rate_hz), **({"camera": spec.camera_fps} if spec.video else {})},
-        "simulation": {**spec.to_dict(), "effects": [str(e) for e in config.effects]},
+        "simulation": spec.to_dict(),
+        "instrument": "seed" if spec.effects is None else "clean",
+        "effects": [str(e) for e in config.effects],
         "true_parameters": {"plant": config.to_dict(), "effective": config.effective_parameters()},
     }
     if not spec.video:
@@ -159,48 +174,75 @@ def simulate_recording(out, spec: SimulationSpec = SimulationSpec(), *, overwrit
     if out.exists() and not overwrite:
         raise InputError(out, "the output folder already exists", "choose a new output path or remove the folder first")
     t0 = time.perf_counter()
-    res, rec = simulate_streams(spec)
+    _, rec = simulate_streams(spec)
     plant_s = time.perf_counter() - t0
-    timings = {"camera_s": 0.0}
-    frame_writer = None
     if spec.video:
-        clock = spec.camera_clock()
-        cam_rng, noise_rng = np.random.default_rng([spec.seed, 1]).spawn(2)
-        numbers, t_cam, t_drive = camera_timestamps(spec.duration_s, clock, cam_rng)
-        cfg = render_config_for(spec)
-        frames = FramesStream(frame=numbers, t_s=t_cam, exposure_s=np.full(len(numbers), spec.exposure_s), image_dir=Path("frames"))
-        rec = rec.replace(
-            frames=frames,
-            meta={
-                **rec.meta,
-                "camera": {
-                    "render": cfg.to_dict(),
-                    "clock": dataclasses.asdict(clock),
-                    "sync_model": "t_drive = t_cam*(1 + drift_ppm*1e-6) + offset_s",
-                    "true_offset_s": clock.offset_s,
-                    "true_drift_ppm": clock.drift_ppm,
-                    "cramer_rao_sigma_deg": {e: cfg.cramer_rao_sigma_deg(e) for e in ("lower", "upper")},
-                },
-            },
-        )
-        if spec.trigger:
-            rec = rec.replace(drive=dataclasses.replace(rec.drive, trigger=_trigger_column(rec.drive.t_s, t_drive, spec.exposure_s)))
+        rec, timing = add_camera(rec, out, spec, overwrite=overwrite)
+        return rec, dataclasses.replace(timing, plant_s=plant_s)
+    tw = time.perf_counter()
+    write_recording(out, rec, overwrite=overwrite)
+    return load_recording(out), SimulationTiming(plant_s=plant_s, camera_s=0.0, write_s=time.perf_counter() - tw)
 
-        def frame_writer(folder: Path):
-            tc = time.perf_counter()
-            it = render_frames(t_drive, (res.t_s, res.jaw_measured_deg), cfg, noise_rng)
-            it = progress(it, desc="rendering frames", total=len(numbers), unit="frame")
-            if _VIDEO[spec.video_format] is None:
-                write_image_folder(folder / "frames", it, numbers)
-            else:
-                name, codec = _VIDEO[spec.video_format]
-                write_video(folder / name, it, spec.camera_fps, codec=codec, total=len(numbers))
-            timings["camera_s"] = time.perf_counter() - tc
+
+def observed_jaw_deg(rec: Recording) -> np.ndarray:
+    """The jaw angle an external observer sees: the truth, late by the ``time_delay`` effect if the instrument has one."""
+    plant = rec.meta.get("true_parameters", {}).get("plant", {})
+    delay = sum(e.get("delay_s", 0.0) for e in plant.get("effects", []) if e.get("effect") == "time_delay")
+    return delay_signal(rec.truth.t_s, rec.truth.jaw_angle_deg, delay)
+
+
+def add_camera(rec: Recording, out, spec: SimulationSpec, *, overwrite: bool = False) -> tuple[Recording, SimulationTiming]:
+    """Film a simulated recording with the synthetic camera of ``spec`` into ``out``.
+
+    ``rec`` needs its truth stream (a simulated recording). The frames show
+    :func:`observed_jaw_deg` over each exposure on the camera clock of
+    ``spec``; a ``jaw.csv`` of ``rec`` is left out, because the camera takes
+    the place of the ideal angle sensor.
+    """
+    if rec.truth is None:
+        raise InputError(rec.path, "the recording has no truth.csv to film", "use a recording made by `jawgauge simulate`")
+    clock = spec.camera_clock()
+    cam_rng, noise_rng = np.random.default_rng([spec.seed, 1]).spawn(2)
+    duration_s = float(rec.drive.t_s[-1] - rec.drive.t_s[0])
+    numbers, t_cam, t_drive = camera_timestamps(duration_s, clock, cam_rng)
+    t_drive = t_drive + rec.drive.t_s[0]
+    cfg = render_config_for(spec)
+    frames = FramesStream(frame=numbers, t_s=t_cam, exposure_s=np.full(len(numbers), spec.exposure_s), image_dir=Path("frames"))
+    meta = {
+        **rec.meta,
+        "rates_hz": {**rec.meta.get("rates_hz", {}), "camera": spec.camera_fps},
+        "camera": {
+            "render": cfg.to_dict(),
+            "clock": dataclasses.asdict(clock),
+            "sync_model": "t_drive = t_cam*(1 + drift_ppm*1e-6) + offset_s",
+            "true_offset_s": clock.offset_s + float(rec.drive.t_s[0]),
+            "true_drift_ppm": clock.drift_ppm,
+            "cramer_rao_sigma_deg": {e: cfg.cramer_rao_sigma_deg(e) for e in ("lower", "upper")},
+            "video_format": spec.video_format,
+        },
+    }
+    meta.pop("jaw_source", None)
+    drive = rec.drive
+    if spec.trigger:
+        drive = dataclasses.replace(drive, trigger=_trigger_column(drive.t_s, t_drive, spec.exposure_s))
+    filmed = rec.replace(frames=frames, meta=meta, drive=drive, jaw=None)
+    observed = observed_jaw_deg(rec)
+    timings = {"camera_s": 0.0}
+
+    def frame_writer(folder: Path):
+        tc = time.perf_counter()
+        it = render_frames(t_drive, (rec.truth.t_s, observed), cfg, noise_rng)
+        if _VIDEO[spec.video_format] is None:
+            write_image_folder(folder / "frames", it, numbers)
+        else:
+            name, codec = _VIDEO[spec.video_format]
+            write_video(folder / name, it, spec.camera_fps, codec=codec, total=len(numbers))
+        timings["camera_s"] = time.perf_counter() - tc
 
     tw = time.perf_counter()
-    write_recording(out, rec, overwrite=overwrite, frame_writer=frame_writer)
+    write_recording(out, filmed, overwrite=overwrite, frame_writer=frame_writer)
     write_s = time.perf_counter() - tw - timings["camera_s"]
-    return load_recording(out), SimulationTiming(plant_s=plant_s, camera_s=timings["camera_s"], write_s=write_s)
+    return load_recording(out), SimulationTiming(plant_s=0.0, camera_s=timings["camera_s"], write_s=write_s)
 
 
 def _trigger_column(t_drive_s: np.ndarray, frame_mid_drive_s: np.ndarray, exposure_s: float) -> np.ndarray:

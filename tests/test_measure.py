@@ -85,7 +85,7 @@ def test_jaw_from_the_synthetic_camera_with_clutter():
     rng = np.random.default_rng(4)
     truth = np.array([-20.0, -5.0, 0.0, 3.0, 15.0, 30.0])
     frames = [(k, k * 0.02, r.render(a, rng)) for k, a in enumerate(truth)]
-    res = measure_frames(frames, MeasureConfig(edge="lower"))
+    res = measure_frames(frames, MeasureConfig(edge="lower", track=False))  # jumps of 15 deg: no tracking
     expect = np.array([render.expected_image_angle_deg(a, cfg, "lower") for a in truth])
     assert res.ok.all(), res.reasons
     # the rounded tip, the clevis and six clutter shapes must not pull the line:
@@ -152,7 +152,7 @@ def test_occlusion_in_a_sequence_is_flagged_not_guessed():
         frames.append((k, k / 30, img))
     r = measure_frames(frames, MeasureConfig(edge="lower"))
     assert list(r.ok) == [True] * 5 + [False] + [True] * 2
-    assert "occluded" in r.reasons[5] or "gone" in r.reasons[5]
+    assert any(word in r.reasons[5] for word in ("occluded", "gone", "too short")), r.reasons[5]
     assert np.isnan(r.angle_deg[5])
 
 
@@ -291,3 +291,29 @@ def test_cli_measure_writes_csv_outside_the_input(tmp_path, monkeypatch, capsys)
     assert cli_main(["measure", str(d), "--roi", "0,0,640,100", "--out", "roi.csv"]) == 0  # the bar is below: all flagged
     cols = read_csv_columns(tmp_path / "roi.csv", ["frame", "time_s", "angle_deg", "theta_deg", "sigma_deg", "ok"], integer=["frame", "ok"], allow_empty_cells=["time_s", "angle_deg", "theta_deg", "sigma_deg"])
     assert list(cols["ok"]) == [0, 0, 0]
+
+
+def test_cli_measure_rrd_holds_frames_overlays_and_angles(tmp_path):
+    rerun_log = pytest.importorskip("jawgauge.rerun_log")
+    d = tmp_path / "shots"
+    d.mkdir()
+    for n in range(3):
+        cv2.imwrite(str(d / f"{n:06d}.png"), bar_image(10.0 + n))
+    cv2.imwrite(str(d / "000003.png"), np.full((480, 640), 90, np.uint8))  # a blank frame: ok = 0
+    rrd = tmp_path / "m.rrd"
+    assert cli_main(["measure", str(d), "--fps", "10", "--out", str(tmp_path / "a.csv"), "--rrd", str(rrd)]) == 0
+    data = rerun_log.read_rrd(rrd)
+    assert data["camera/image"].rows == 4 and data["camera/edge_points"].rows == 4
+    assert list(data["camera/edge_line"].frame) == [0, 1, 2, 3]
+    angle = data["jaw/angle"].scalars
+    np.testing.assert_allclose(angle[:3], [10.0, 11.0, 12.0], atol=0.01)
+
+
+def test_tracking_follows_a_sudden_start_and_reversal():
+    # a jaw at rest that starts at 3 deg/frame and turns back (backlash-like)
+    truth = np.array([5.0, 5.05, 8.0, 11.0, 14.0, 14.0, 14.0, 11.0, 8.0])
+    rng = np.random.default_rng(12)
+    frames = [(k, k / 30, bar_image(a, noise=1.0, rng=rng)) for k, a in enumerate(truth)]
+    r = measure_frames(frames, MeasureConfig(edge="lower"))
+    assert r.ok.all(), r.reasons
+    np.testing.assert_allclose(r.angle_deg, truth, atol=0.005)

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 import pytest
-from scipy.special import erfcinv
+from scipy.special import erfc, erfcinv
 
 from jawgauge.vision.camera import CameraModel, image_to_plane, plane_pose
 from jawgauge.vision.framesio import read_image_folder, read_video, write_image_folder, write_video
@@ -31,23 +31,30 @@ def _observed_distance_px(mean, cfg):
         return math.sqrt(2.0) * cfg.effective_blur_px() * erfcinv(2.0 * cov)
 
 
-def _true_lower_edge_distance_px(cfg, angle_deg, shape):
-    """Signed distance (px, > 0 below/outside the lower edge) of every pixel centre to the lower edge's line."""
-    p = edge_segment_px(angle_deg, cfg, "lower")  # float64 projection of the geometry
+def _true_lower_edge_distance_px(cfg, angle_deg, shape, edge="lower"):
+    """Signed distance (px, > 0 outside the jaw) of every pixel centre to the line of the straight ``edge``."""
+    p = edge_segment_px(angle_deg, cfg, edge)  # float64 projection of the geometry
     t = (p[1] - p[0]) / np.linalg.norm(p[1] - p[0])
-    n = np.array([-t[1], t[0]])  # in image coords (rows down) this points away from the jaw body
+    n = np.array([-t[1], t[0]])  # in image coords (rows down) this points away from the jaw body for the lower edge
+    if edge == "upper":
+        n = -n
     yy, xx = np.mgrid[0 : shape[0], 0 : shape[1]].astype(np.float64)
     along = (xx - p[0, 0]) * t[0] + (yy - p[0, 1]) * t[1]
     dist = (xx - p[0, 0]) * n[0] + (yy - p[0, 1]) * n[1]
     return dist, along, float(np.linalg.norm(p[1] - p[0]))
 
 
-@pytest.mark.parametrize("angle_deg", [0.0, 45.0, -30.0, 12.345, 80.0])
-def test_noise_free_edge_lies_on_the_geometry(angle_deg):
-    cfg = RenderConfig(camera=SMALL, pivot_px=(100.0, 120.0))
+@pytest.mark.parametrize(
+    "angle_deg,edge,bright_jaw",
+    [(0.0, "lower", False), (45.0, "lower", False), (-30.0, "lower", False), (12.345, "lower", False), (80.0, "lower", False),
+     (0.0, "upper", False), (-52.5, "upper", False), (33.0, "lower", True)],
+)
+def test_noise_free_edge_lies_on_the_geometry(angle_deg, edge, bright_jaw):
+    levels = {"background_dn": 30.0, "jaw_dn": 220.0} if bright_jaw else {}
+    cfg = RenderConfig(camera=SMALL, pivot_px=(100.0, 120.0), **levels)
     mean = render_frame(angle_deg, cfg, quantize=False)
     d_obs = _observed_distance_px(mean, cfg)
-    d_true, along, length = _true_lower_edge_distance_px(cfg, angle_deg, mean.shape)
+    d_true, along, length = _true_lower_edge_distance_px(cfg, angle_deg, mean.shape, edge)
     sigma = cfg.effective_blur_px()
     # pixels on the middle of the lower edge, away from the clevis, the tip and the upper edge
     sel = (np.abs(d_true) < 2.0 * sigma) & (along > 0.2 * length) & (along < 0.8 * length)
@@ -63,10 +70,10 @@ def test_noise_free_edge_lies_on_the_geometry(angle_deg):
     normal = coef[:2] / np.linalg.norm(coef[:2])
     direction_img = np.array([normal[1], -normal[0]])
     measured = math.degrees(math.atan2(-direction_img[1], direction_img[0]))
-    expected = angle_deg + cfg.geometry.edge_angle_offset_deg("lower")
+    expected = angle_deg + cfg.geometry.edge_angle_offset_deg(edge)
     diff = (measured - expected + 90.0) % 180.0 - 90.0
     assert abs(diff) < 1e-4
-    assert abs(expected_image_angle_deg(angle_deg, cfg) - ((expected + 90) % 180 - 90)) < 1e-9
+    assert abs(expected_image_angle_deg(angle_deg, cfg, edge) - ((expected + 90) % 180 - 90)) < 1e-9
 
 
 def test_anti_aliasing_is_mirror_symmetric():
@@ -77,23 +84,20 @@ def test_anti_aliasing_is_mirror_symmetric():
         up = r.mean_image(a)
         down = r.mean_image(-a)
         k = np.arange(1, 120)  # rows 120 ± k
-        assert np.max(np.abs(up[120 - k] - down[120 + k])) < 1e-3  # float32 rounding only
+        # float32 rounding only: a few ulps of ~200 DN (the mirrored pixels see rounded, not equal, coordinates)
+        assert np.max(np.abs(up[120 - k] - down[120 + k])) < 2e-4
     # and the edge profile is symmetric: coverage at +d equals 1 - coverage at -d
     mean = r.mean_image(20.0)
     d_true, along, length = _true_lower_edge_distance_px(cfg, 20.0, mean.shape)
     bg, jaw = cfg.levels_dn()
     cov = (mean - bg) / (jaw - bg)
     sel = (along > 0.2 * length) & (along < 0.8 * length) & (np.abs(d_true) < 3)
-    from scipy.special import erfc
-
     model = 0.5 * erfc(d_true[sel] / (math.sqrt(2) * cfg.effective_blur_px()))
     assert np.max(np.abs(cov[sel] - model)) < 1e-5
 
 
 def test_tilted_distorted_camera_edge_follows_the_projection():
-    cam = CameraModel.ideal((320, 240), focal_px=400.0, dist=[-0.2, 0.05, 0.001, -0.0005, 0.0])
-    rvec, tvec = plane_pose(cam, (110.0, 125.0), 0.05, tilt_x_deg=25.0, tilt_y_deg=-15.0)
-    cfg = RenderConfig(camera=cam.with_plane(rvec, tvec))
+    cfg = RenderConfig(camera=_tilted_small())
     assert not FrameRenderer(cfg).uniform
     angle = 17.0
     mean = render_frame(angle, cfg, quantize=False)
@@ -130,6 +134,22 @@ def test_tilted_distorted_camera_edge_follows_the_projection():
         y_obs = r0 + da / (da - db)
         errors.append(y_obs - y_true)
     assert np.max(np.abs(errors)) < 2e-3
+
+
+def _tilted_small():
+    cam = CameraModel.ideal((320, 240), focal_px=400.0, dist=[-0.2, 0.05, 0.001, -0.0005, 0.0])
+    return cam.with_plane(*plane_pose(cam, (110.0, 125.0), 0.05, tilt_x_deg=25.0, tilt_y_deg=-15.0))
+
+
+def test_motion_blur_matches_the_time_average_tilted_and_distorted():
+    cfg = RenderConfig(camera=_tilted_small())
+    r = FrameRenderer(cfg)
+    blurred = r.mean_image(11.5, angles_during_exposure_deg=[10.0, 13.0])
+    n = 400
+    reference = np.mean([r.mean_image(a) for a in 10.0 + (np.arange(n) + 0.5) / n * 3.0], axis=0)
+    # same bound as the ideal camera's whole-image one (reach ~150 px here, the reference's step 0.02 px)
+    slope = cfg.contrast_dn() / (math.sqrt(2 * math.pi) * cfg.effective_blur_px())
+    assert np.max(np.abs(blurred - reference)) < slope * 0.035
 
 
 def test_motion_blur_matches_the_time_average():

@@ -416,3 +416,28 @@ def test_end_to_end_rendered_frames(tmp_path):
     assert abs(res.offset_s - 0.0123) < max(OFFSET_TARGET_S * math.sqrt(30 / T), Z_MAX * res.offset_sigma_s)
     assert abs(res.drift_ppm - 35.0) < max(DRIFT_TARGET_PPM * (30 / T) ** 1.5, Z_MAX * res.drift_sigma_ppm)
     assert res.jaw_motor_gain == pytest.approx(1.0, abs=0.01)
+
+
+def test_simulated_recording_with_trigger_seed_instrument(tmp_path):
+    """`jawgauge simulate --trigger` (seed instrument: elastic cable) → `jawgauge sync`.
+
+    The angles alone see the clock late by the cable's lag (~0.6 ms, above the target);
+    the trigger edges give the clock itself, and sync.json reports the lag.
+    """
+    sim = pytest.importorskip("jawgauge.simulation")
+    pytest.importorskip("jawgauge.vision.measure")
+    from jawgauge.cli import main
+
+    spec = sim.SimulationSpec(profile="mixed", duration_s=8.0, seed=4, image_size=(320, 240), trigger=True, drop_probability=0.05)
+    sim.simulate_recording(tmp_path / "rec", spec)
+    assert main(["sync", str(tmp_path / "rec")]) == 0
+    sj = json.loads((tmp_path / "rec" / "sync.json").read_text())
+    meta = json.loads((tmp_path / "rec" / "meta.json").read_text())["camera"]
+    assert sj["method"] == "trigger"
+    true_ref = sj["t_ref_cam_s"] * meta["true_drift_ppm"] * 1e-6 + meta["true_offset_s"]
+    err = sj["offset_ref_s"] - true_ref
+    # within the drive tick's quantisation and within the reported σ
+    assert abs(err) < 1e-3 / math.sqrt(12) and abs(err) <= Z_MAX * sj["offset_ref_sigma_s"]
+    assert abs(sj["drift_ppm"] - meta["true_drift_ppm"]) <= max(Z_MAX * sj["drift_sigma_ppm"], DRIFT_TARGET_PPM)
+    # the jaw trails the motor through the elastic cable: a positive lag, well above the trigger's σ
+    assert sj["apparent_transmission_lag_s"] > 3 * sj["offset_ref_sigma_s"]

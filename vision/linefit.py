@@ -8,6 +8,7 @@ line's orientation lies in (-90, 90].
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -59,6 +60,7 @@ def line_angle_deg(direction, *, y_down: bool = True) -> float:
     return float(wrap_line_deg(np.degrees(np.arctan2(dy, dx))))
 
 
+@functools.lru_cache(maxsize=256)
 def correlation_factor(sigma_px: float, spacing_px: float = 1.0) -> float:
     """Variance inflation of a line fit to edge points whose noise is
     correlated along the edge by a Gaussian filter of ``sigma_px``.
@@ -268,9 +270,11 @@ class Segment:
     fit : LineFit of the run's (end-trimmed) points
     index : indices of the run's points into the EdgePoints it came from
     polarity : (2,) mean unit gradient direction of the run (dark → bright)
-    length_px : extent of the run along the line (before trimming)
+    length_px : length of line the run's pieces cover (gaps bridged, not counted)
     mean_xy_px : mean position of the run's points
     run_endpoints_px : (2, 2) the run's untrimmed ends, projected on the line
+    pieces_px : (k, 2, 2) ends of the gap-free pieces the run is made of
+    contrast : median step height of the run's points (NaN if not given)
     """
 
     fit: LineFit
@@ -279,6 +283,8 @@ class Segment:
     length_px: float
     mean_xy_px: np.ndarray = field(default_factory=lambda: np.zeros(2))
     run_endpoints_px: np.ndarray = field(default_factory=lambda: np.full((2, 2), np.nan))
+    pieces_px: np.ndarray = field(default_factory=lambda: np.full((1, 2, 2), np.nan))
+    contrast: float = float("nan")
 
 
 def _accumulate(phi_deg, rho, phi_bin, rho_bin, rho_min, n_rho):
@@ -302,9 +308,11 @@ def straight_segments(
     angle_tol_deg: float = 6.0,
     gather_px: float = 1.5,
     max_gap_px: float = 4.0,
+    bridge_gap_px: float = 25.0,
     end_trim_px: float = 3.0,
     max_segments: int = 8,
     corr_factor: float = 1.0,
+    contrast=None,
 ) -> list[Segment]:
     """Split edge points into straight segments, longest first.
 
@@ -322,7 +330,10 @@ def straight_segments(
         Distance from the line within which points join it (at least; also
         at least 4 robust sigmas of the first fit).
     max_gap_px : float
-        A gap longer than this along the line splits it into separate runs.
+        A gap longer than this along the line splits it into pieces.
+    bridge_gap_px : float
+        Pieces closer than this join into one run (a speck or a crossing
+        shadow should not halve the edge); its length counts only the pieces.
     end_trim_px : float
         Points this close to a run's ends are left out of its fit: the
         derivative filter mixes corners and tips into them.
@@ -330,6 +341,9 @@ def straight_segments(
         Stop after this many segments.
     corr_factor : float
         Passed to :func:`fit_line` for the covariance.
+    contrast : (N,) array, optional
+        Step height of each point; the segment keeps its median (used to
+        pair the jaw's two sides in :func:`select_segment`).
 
     Returns
     -------
@@ -401,17 +415,35 @@ def straight_segments(
         order = np.argsort(t)
         idx, t = idx[order], t[order]
         breaks = np.flatnonzero(np.diff(t) > max_gap_px) + 1
-        for run_idx, run_t in zip(np.split(idx, breaks), np.split(t, breaks)):
-            length = float(run_t[-1] - run_t[0]) if len(run_t) else 0.0
-            if length < min_length_px:
+        pieces = list(zip(np.split(idx, breaks), np.split(t, breaks)))
+        # bridge short gaps (a crossing shadow, a speck, a clutter corner):
+        # the pieces lie on one line by construction
+        runs, cur = [], [pieces[0]]
+        for pc in pieces[1:]:
+            if pc[1][0] - cur[-1][1][-1] <= bridge_gap_px:
+                cur.append(pc)
+            else:
+                runs.append(cur)
+                cur = [pc]
+        runs.append(cur)
+        for run in runs:
+            covered = float(sum(pt[-1] - pt[0] for _, pt in run))
+            if covered < min_length_px:
                 continue
-            inner = (run_t >= run_t[0] + end_trim_px) & (run_t <= run_t[-1] - end_trim_px)
-            use = run_idx[inner] if np.count_nonzero(inner) >= 3 else run_idx
+            # trim every piece at both ends: the filter bends points near corners and gaps
+            use = np.concatenate([pi[(pt >= pt[0] + end_trim_px) & (pt <= pt[-1] - end_trim_px)] for pi, pt in run])
+            run_idx = np.concatenate([pi for pi, _ in run])
+            if len(use) < 3:
+                use = run_idx
             fit = fit_line(xy[use], corr_factor=corr_factor)
             p = np.mean(nv[run_idx], 0)
             p /= max(np.linalg.norm(p), 1e-12)
-            ends = fit.point_px + np.outer((xy[run_idx[[0, -1]]] - fit.point_px) @ fit.direction, fit.direction)
-            segments.append(Segment(fit=fit, index=use, polarity=p, length_px=length, mean_xy_px=xy[run_idx].mean(0), run_endpoints_px=ends))
+            proj = lambda q: fit.point_px + np.outer((q - fit.point_px) @ fit.direction, fit.direction)  # noqa: E731
+            ends = proj(xy[run_idx[[0, -1]]])
+            intervals = np.stack([proj(xy[pi[[0, -1]]]) for pi, _ in run])
+            con = float(np.median(np.asarray(contrast)[run_idx])) if contrast is not None else float("nan")
+            segments.append(Segment(fit=fit, index=use, polarity=p, length_px=covered, mean_xy_px=xy[run_idx].mean(0),
+                                    run_endpoints_px=ends, pieces_px=intervals, contrast=con))
     segments.sort(key=lambda s: -s.length_px)
     return segments
 
@@ -425,6 +457,8 @@ def select_segment(
     long_share: float = 0.5,
     max_turn_deg: float = 10.0,
     max_shift_px: float = 30.0,
+    max_pair_deg: float = 30.0,
+    max_contrast_change: float = 0.3,
 ) -> Segment | None:
     """Pick the target edge among straight segments.
 
@@ -432,12 +466,19 @@ def select_segment(
     ----------
     segments : list of Segment
     edge : {"auto", "lower", "upper"}
-        ``"auto"``: the longest segment, or — given ``previous`` — the one that
-        continues it (same polarity, angle within ``max_turn_deg``, passing
-        within ``max_shift_px`` of the previous centre), longest first.
-        ``"lower"`` / ``"upper"``: among the segments at least ``long_share``
-        of the longest, the one lowest / highest on screen (largest / smallest
-        mean image y), as seed 000 measures "the bottom edge of the tip".
+        ``"auto"``: the most salient segment (length × contrast), or — given
+        ``previous`` — the one that continues it (same polarity, angle within
+        ``max_turn_deg``, passing within ``max_shift_px`` of the previous
+        centre), most salient first.
+        ``"lower"`` / ``"upper"``: the jaw's two long sides are the most
+        salient segment and the nearest segment of opposite polarity that is at least
+        ``long_share`` of its length and runs within ``max_pair_deg`` of it;
+        of the two, the one lower / higher on screen (seed 000 measures "the
+        bottom edge of the tip"). The partner must also have the same contrast
+        (within ``max_contrast_change``): the jaw's two sides separate the same
+        two levels, a clutter edge beside the jaw does not. Without such a
+        partner: the longest.
+        Given ``previous``, the segment that continues it (any ``edge``).
     previous : LineFit, optional
         The edge found in the previous frame.
 
@@ -459,12 +500,40 @@ def select_segment(
         segments = [s for s in segments if continues(s)]
         if not segments:
             return None
-    longest = max(s.length_px for s in segments)
-    if edge == "auto":
-        return max(segments, key=lambda s: s.length_px)
-    long = [s for s in segments if s.length_px >= long_share * longest]
-    key = (lambda s: s.mean_xy_px[1]) if edge == "lower" else (lambda s: -s.mean_xy_px[1])
-    return max(long, key=key)
+    def salience(s):  # a long, strong edge; clutter is usually fainter than the jaw
+        return s.length_px * (s.contrast if np.isfinite(s.contrast) else 1.0)
+
+    anchor = max(segments, key=salience)
+    if edge == "auto" or previous is not None:
+        return anchor
+    # the jaw's two long sides: the longest edge and the nearest long edge of
+    # opposite polarity running within max_pair_deg of it. Clutter elsewhere
+    # in the frame, however low or high, is not part of the pair.
+    def partners_of(check_contrast):
+        return [
+            s for s in segments
+            if s is not anchor and s.length_px >= long_share * anchor.length_px
+            and float(np.dot(s.polarity, anchor.polarity)) < 0
+            and abs(float(wrap_line_deg(s.fit.angle_deg - anchor.fit.angle_deg))) <= max_pair_deg
+            # both sides of one jaw step between the same two levels: equal contrast
+            and not (check_contrast and abs(np.log(s.contrast / anchor.contrast)) > np.log(1.0 + max_contrast_change))
+        ]
+
+    # equal contrast first; a side seen partly against clutter may differ, so relax
+    partners = partners_of(True) or partners_of(False)
+    if not partners:
+        return anchor
+    partner = min(partners, key=lambda s: abs(float(anchor.fit.distance_px(s.mean_xy_px[None, :])[0])))
+    pair = (anchor, partner)
+    # screen-lowest = largest image y where the two lines pass the pair's middle
+    mid = 0.5 * (anchor.mean_xy_px + partner.mean_xy_px)
+    def y_at_mid(s):
+        u = s.fit.direction
+        if abs(u[0]) < 1e-9:
+            return s.mean_xy_px[1]
+        return s.fit.point_px[1] + (mid[0] - s.fit.point_px[0]) * u[1] / u[0]
+    ys = [y_at_mid(s) for s in pair]
+    return pair[int(np.argmax(ys))] if edge == "lower" else pair[int(np.argmin(ys))]
 
 
 def _robust_scale(r) -> float:
@@ -554,13 +623,17 @@ def fit_edge_profile(
     band_px: float | None = None,
     max_iter: int = 12,
     tukey_c: float = 4.685,
+    block_px: float = 1e9,
+    check_px: float = 24.0,
 ) -> ProfileFit | None:
     """Refine a line by fitting a blurred step to the raw pixels around it.
 
-    The model is ``I = B + A * Phi(d / s)`` with ``d`` the signed distance of
-    a pixel centre from the line and ``Phi`` the normal CDF: a straight
-    step edge blurred by a Gaussian of ``s`` pixels. Its five parameters
-    (normal angle, offset, A, B, s) are found by Gauss–Newton with Tukey
+    The model is ``I = B_k + A_k * Phi(d / s)`` with ``d`` the signed distance
+    of a pixel centre from the line, ``Phi`` the normal CDF and ``k`` the
+    block (``block_px`` long) along the line: a straight step edge blurred by
+    a Gaussian of ``s`` pixels, whose levels may change along the edge. Its
+    parameters (normal angle, offset, s, and A_k, B_k) are found by
+    Levenberg–Marquardt with Tukey
     weights on the residuals (MAD scale), so clutter pixels in the band lose
     their say. This is the maximum-likelihood estimate under white Gaussian
     noise, so its angle error reaches the Cramér–Rao bound that the edge
@@ -573,13 +646,23 @@ def fit_edge_profile(
         The grey image (any intensity scale).
     line : LineFit
         Starting line (from :func:`fit_line` on edge points).
-    t_range_px : (float, float), optional
-        Stretch along the line, relative to ``line.point_px``; default the
-        line's inlier extent.
+    t_range_px : (float, float) or list of them, optional
+        Stretch(es) along the line, relative to ``line.point_px``; default the
+        line's inlier extent. Several stretches skip the gaps between them.
     blur_px : float
         Starting blur (e.g. the edge points' profile width).
     band_px : float, optional
         Half-width of the band of pixels used; default ``3 * blur_px + 1.5``.
+    block_px : float
+        Length of the blocks along the line that get their own contrast and
+        base level (the line and the blur are shared by all). Own levels cost
+        efficiency (a local shift and a level change look alike), so by
+        default the levels are shared and stretches whose levels disagree are
+        dropped instead (see ``check_px``).
+    check_px : float
+        After the first fit, stretches of this length whose mean residual on
+        either side of the edge is off by more than 5 standard errors (and 2 %
+        of the contrast) are left out, and the fit is repeated once.
 
     Returns
     -------
@@ -607,26 +690,48 @@ def fit_edge_profile(
     if t_range_px is None:
         t_in = (line.endpoints_px - c) @ u0
         t_range_px = (float(t_in.min()), float(t_in.max()))
-    t0, t1 = float(min(t_range_px)), float(max(t_range_px))
+    ranges = np.atleast_2d(np.asarray(t_range_px, dtype=float))
+    ranges = np.sort(ranges, axis=1)
+    ranges = ranges[ranges[:, 1] > ranges[:, 0]]
+    if len(ranges) == 0:
+        return None
+    t0, t1 = float(ranges[:, 0].min()), float(ranges[:, 1].max())
     band = float(band_px) if band_px is not None else 3.0 * float(blur_px) + 1.5
     xx, yy = _band_pixels(c, u0, n0, t0, t1, band, w, h)
+    if len(ranges) > 1:
+        tb = (xx - c[0]) * u0[0] + (yy - c[1]) * u0[1]
+        keep = np.any((tb[:, None] >= ranges[None, :, 0]) & (tb[:, None] <= ranges[None, :, 1]), axis=1)
+        xx, yy = xx[keep], yy[keep]
     if xx.size < 20:
         return None
     px = xx - c[0]
     py = yy - c[1]
     val = img[yy, xx].astype(np.float64)
-    # parameters: normal angle phi (image axes), offset rho, contrast A, base B, log blur
+    # parameters: normal angle phi (image axes), offset rho, log blur, and a
+    # contrast A_k and base B_k per block of block_px along the line, so that a
+    # background that changes along the edge (clutter behind it, vignetting,
+    # uneven light) does not tilt the line
     phi = float(np.arctan2(n0[1], n0[0]))
-    rho = 0.0
+    tt = px * u0[0] + py * u0[1]
+    blk = np.floor((tt - t0) / max(block_px, 1.0)).astype(np.int64)
+    _, blk = np.unique(blk, return_inverse=True)
+    nb = int(blk.max()) + 1
     d = px * np.cos(phi) + py * np.sin(phi)
-    lo, hi = val[d < -band / 2], val[d > band / 2]
-    B = float(np.median(lo)) if lo.size else float(val.min())
-    A = (float(np.median(hi)) if hi.size else float(val.max())) - B
+    A0 = np.empty(nb)
+    B0 = np.empty(nb)
+    for k in range(nb):  # a loop over ~10 blocks, not pixels
+        vk, dk = val[blk == k], d[blk == k]
+        lo, hi = vk[dk < -band / 2], vk[dk > band / 2]
+        B0[k] = np.median(lo) if lo.size else vk.min()
+        A0[k] = (np.median(hi) if hi.size else vk.max()) - B0[k]
     ls = float(np.log(max(blur_px, 0.3)))
     sqrt2 = np.sqrt(2.0)
+    rows = np.arange(len(val))
+    n_par = 3 + 2 * nb
 
     def residuals(q):
-        phi_, rho_, A_, B_, ls_ = q
+        phi_, rho_, ls_ = q[:3]
+        A_, B_ = q[3:3 + nb][blk], q[3 + nb:][blk]
         cphi, sphi = np.cos(phi_), np.sin(phi_)
         s_ = np.exp(ls_)
         z = (px * cphi + py * sphi - rho_) / s_
@@ -635,53 +740,79 @@ def fit_edge_profile(
         return r_, z, cdf, cphi, sphi, s_
 
     def jacobian(q, z, cdf, cphi, sphi, s_):
-        g = q[2] * np.exp(-0.5 * z * z) / np.sqrt(2 * np.pi) / s_  # dI/dd
-        # columns: d/dphi, d/drho, d/dA, d/dB, d/dlog(s)
-        return np.stack([g * (-px * sphi + py * cphi), -g, cdf, np.ones_like(cdf), -g * z * s_], axis=1)
+        g = q[3:3 + nb][blk] * np.exp(-0.5 * z * z) / np.sqrt(2 * np.pi) / s_  # dI/dd
+        J = np.zeros((len(val), n_par))
+        J[:, 0] = g * (-px * sphi + py * cphi)  # d/dphi
+        J[:, 1] = -g  # d/drho
+        J[:, 2] = -g * z * s_  # d/dlog(s)
+        J[rows, 3 + blk] = cdf  # d/dA_k
+        J[rows, 3 + nb + blk] = 1.0  # d/dB_k
+        return J
 
-    q = np.array([phi, 0.0, A, B, ls])
-    wts = np.ones_like(val)
-    lam = 1e-3
-    converged = False
-    r, z, cdf, cphi, sphi, s_ = residuals(q)
-    for it in range(max_iter):
-        if 0 < it <= 2:  # re-weight a few times, then hold the weights so the fit settles
-            scale = max(_robust_scale(r), 1e-9 * max(abs(q[2]), 1e-9))
-            u_ = r / (tukey_c * scale)
-            wts = np.where(np.abs(u_) < 1, (1 - u_ * u_) ** 2, 0.0)
-        cost = float(np.sum(wts * r * r))
-        J = jacobian(q, z, cdf, cphi, sphi, s_)
-        JW = J * wts[:, None]
-        H = JW.T @ J
-        grad = JW.T @ r
-        noise2 = cost / max(float(np.sum(wts)), 1e-12)
-        # Levenberg-Marquardt: damp until the weighted cost goes down
-        for _ in range(12):
-            try:
-                step = np.linalg.solve(H + lam * np.diag(np.diag(H)), grad)
-            except np.linalg.LinAlgError:
-                return None
-            q_try = q + step
-            r_try, *rest = residuals(q_try)
-            if float(np.sum(wts * r_try * r_try)) <= cost:
-                lam = max(lam / 10.0, 1e-9)
+    def solve(q, keep_px):
+        wts = keep_px.astype(float)
+        lam = 1e-3
+        converged = False
+        r, z, cdf, cphi, sphi, s_ = residuals(q)
+        for it in range(max_iter):
+            if it == 1:  # re-weight once, then hold the weights so the fit settles
+                scale = max(_robust_scale(r), 1e-9 * max(float(np.max(np.abs(q[3:3 + nb]))), 1e-9))
+                u_ = r / (tukey_c * scale)
+                wts = np.where(np.abs(u_) < 1, (1 - u_ * u_) ** 2, 0.0) * keep_px
+            cost = float(np.sum(wts * r * r))
+            J = jacobian(q, z, cdf, cphi, sphi, s_)
+            JW = J * wts[:, None]
+            H = JW.T @ J
+            grad = JW.T @ r
+            noise2 = cost / max(float(np.sum(wts)), 1e-12)
+            # Levenberg-Marquardt: damp until the weighted cost goes down
+            for _ in range(12):
+                try:
+                    step = np.linalg.solve(H + lam * np.diag(np.diag(H)) + 1e-12 * np.eye(n_par), grad)
+                except np.linalg.LinAlgError:
+                    return None, None, False
+                q_try = q + step
+                r_try, *rest = residuals(q_try)
+                if float(np.sum(wts * r_try * r_try)) <= cost:
+                    lam = max(lam / 10.0, 1e-9)
+                    break
+                lam *= 10.0
+            else:
+                converged = True  # no step lowers the cost: at the minimum
                 break
-            lam *= 10.0
-        else:
-            converged = True  # no step lowers the cost: at the minimum
-            break
-        try:
-            sd = np.sqrt(np.maximum(np.diag(np.linalg.inv(H)) * noise2, 1e-30))
-        except np.linalg.LinAlgError:
-            return None
-        q = q_try
-        r, z, cdf, cphi, sphi, s_ = r_try, *rest
-        # settled: every step a small fraction of its own uncertainty
-        if it >= 3 and np.all((np.abs(step) < 0.02 * sd) | (np.abs(step) < 1e-12)):
-            converged = True
-            break
-    phi, rho, A, B, ls = (float(v) for v in q)
-    if not np.isfinite(phi) or not np.isfinite(rho) or abs(A) < 1e-12 or not np.isfinite(ls):
+            try:
+                sd = np.sqrt(np.maximum(np.diag(np.linalg.inv(H + 1e-12 * np.eye(n_par))) * noise2, 1e-30))
+            except np.linalg.LinAlgError:
+                return None, None, False
+            q = q_try
+            r, z, cdf, cphi, sphi, s_ = r_try, *rest
+            # settled: every step a small fraction of its own uncertainty
+            if it >= 2 and np.all((np.abs(step) < 0.03 * sd) | (np.abs(step) < 1e-12)):
+                converged = True
+                break
+        return q, wts, converged
+
+    q, wts, converged = solve(np.concatenate([[phi, 0.0, ls], A0, B0]), np.ones(len(val), bool))
+    if q is None:
+        return None
+    # a stretch whose levels differ from the rest (clutter behind the edge, a
+    # shadow) would tilt the shared-level fit: drop such stretches and refit
+    r, z, *_ = residuals(q)
+    chk = np.floor((tt - t0) / check_px).astype(np.int64)
+    chk = np.clip(chk, 0, None)  # bins from t0: no relabelling needed
+    noise = _robust_scale(r[wts > 0]) if np.any(wts > 0) else 0.0
+    bad = np.zeros(int(chk.max()) + 1, bool)
+    for side in (z < -1.0, z > 1.0):
+        n_k = np.bincount(chk[side], minlength=bad.size)
+        m_k = np.bincount(chk[side], weights=r[side], minlength=bad.size) / np.maximum(n_k, 1)
+        bad |= (n_k >= 5) & (np.abs(m_k) > 5.0 * noise / np.sqrt(np.maximum(n_k, 1)) + 0.02 * abs(float(np.median(q[3:3 + nb]))))
+    if np.any(bad) and np.count_nonzero(~bad[chk]) >= 20:
+        q2, wts2, conv2 = solve(q.copy(), ~bad[chk])
+        if q2 is not None:
+            q, wts, converged = q2, wts2, conv2
+    phi, rho, ls = (float(v) for v in q[:3])
+    A = float(np.median(q[3:3 + nb]))
+    if not np.all(np.isfinite(q)) or abs(A) < 1e-12 or np.any(np.sign(q[3:3 + nb]) != np.sign(A)):
         return None
     # final residuals, weights and covariance (sandwich, with the final weights)
     r, z, cdf, cphi, sphi, s = residuals(q)
@@ -689,7 +820,7 @@ def fit_edge_profile(
     JW = J * wts[:, None]
     used = wts > 0
     scale = max(_robust_scale(r[used]), 1e-12)
-    dof = max(int(np.count_nonzero(used)) - 5, 1)
+    dof = max(int(np.count_nonzero(used)) - n_par, 1)
     s2 = float(np.sum(wts * r * r) / np.sum(wts) * np.count_nonzero(used) / dof)
     try:
         Hinv = np.linalg.inv(JW.T @ J)
@@ -698,7 +829,7 @@ def fit_edge_profile(
     cov = s2 * Hinv @ ((J * (wts**2)[:, None]).T @ J) @ Hinv
     if A < 0:  # keep the normal pointing from dark to bright
         phi += np.pi
-        rho, A, B = -rho, -A, B + A
+        rho, A = -rho, -A
     nrm = np.array([np.cos(phi), np.sin(phi)])
     u = np.array([nrm[1], -nrm[0]])
     if u[0] < -1e-12 or (abs(u[0]) <= 1e-12 and u[1] > 0):

@@ -67,7 +67,10 @@ class MeasureConfig:
     track_margin_px : float
         Margin around the last edge's bounding box, plus the last motion.
     max_turn_deg, max_shift_px : float
-        How far the tracked edge may turn / move between frames.
+        How far the tracked edge may turn / move between frames at most; once
+        it was found in two frames running the gates shrink to a few times
+        its last motion (2x turn + 4°, 3x shift + 10 px), so an occluder's
+        edge cannot take over.
     occlusion_share : float
         ``ok = False`` ("occluded") when the edge is shorter than this share of
         its median length over the previous ok frames.
@@ -132,6 +135,8 @@ class TrackState:
     polarity: np.ndarray | None = None
     lengths_px: tuple = ()
     motion_px: float = 0.0
+    turn_deg: float = 0.0
+    motion_known: bool = False
     lost: int = 0
     sigma_px: float | None = None
 
@@ -271,25 +276,35 @@ def _clipped_share(img, pts_xy, normal, width, saturation):
     return share
 
 
-def _refine(img, fit, width_px, sigma_px, run_ends_px):
+def _refine(img, fit, width_px, sigma_px, pieces_px):
     """Fit the blurred-step model to the pixels along the edge (see fit_edge_profile).
 
-    The stretch is the straight run less three blur widths at each end,
-    where the corner or tip starts to bend the profile."""
+    The stretches are the run's gap-free pieces less three blur widths at
+    each end, where a corner, the tip or a crossing starts to bend the profile.
+    """
     width = float(np.median(width_px))
     blur0 = float(np.sqrt(max(width**2 - sigma_px**2, 0.09)))
-    t_in = (run_ends_px - fit.point_px) @ fit.direction
-    if not np.all(np.isfinite(t_in)):
-        t_in = (fit.endpoints_px - fit.point_px) @ fit.direction
-    shrink = min(3.0 * blur0 + 1.0, 0.25 * float(t_in.max() - t_in.min()))
-    prof = fit_edge_profile(img, fit, t_range_px=(float(t_in.min()) + shrink, float(t_in.max()) - shrink), blur_px=blur0)
+    if not np.all(np.isfinite(pieces_px)):
+        pieces_px = fit.endpoints_px[None]
+    t = (np.asarray(pieces_px) - fit.point_px) @ fit.direction  # (k, 2)
+    t = np.sort(t, axis=1)
+    shrink = np.minimum(3.0 * blur0 + 1.0, 0.25 * (t[:, 1] - t[:, 0]))
+    ranges = np.stack([t[:, 0] + shrink, t[:, 1] - shrink], axis=1)
+    ranges = ranges[ranges[:, 1] - ranges[:, 0] >= 2.0]
+    if len(ranges) == 0:
+        return None
+    prof = fit_edge_profile(img, fit, t_range_px=ranges, blur_px=blur0)
     if prof is None or not prof.converged or not np.isfinite(prof.sigma_deg):
-        return None
-    # the pixel fit must agree with the edge points: otherwise trust neither more
+        return None, ""
+    # the pixel fit must agree with the edge points: if not, something (a
+    # crossing edge, clutter merging into the edge) fools one of them
     turn = abs(float(wrap_line_deg(prof.angle_deg - fit.angle_deg)))
-    if turn > 8.0 * float(np.hypot(fit.sigma_deg, prof.sigma_deg)) + 0.02 or not (0.1 < prof.blur_px < 4.0 * width + 1.0):
-        return None
-    return prof
+    limit = 8.0 * float(np.hypot(fit.sigma_deg, prof.sigma_deg)) + 0.02
+    if turn > limit:
+        return None, f"edge profile and edge points disagree ({turn:.3f} deg > {limit:.3f} deg)"
+    if not (0.1 < prof.blur_px < 4.0 * width + 1.0):
+        return None, ""
+    return prof, ""
 
 
 def _plane_angle(profile, camera, image_to_plane):
@@ -314,6 +329,7 @@ def _fail(reason, state, search, sigma_px, pts=None):
     lost = TrackState(
         fit=state.fit if state else None, polarity=state.polarity if state else None,
         lengths_px=state.lengths_px if state else (), motion_px=state.motion_px if state else 0.0,
+        turn_deg=state.turn_deg if state else 0.0,
         lost=(state.lost + 1) if state else 1, sigma_px=sigma_px,
     )
     return FrameMeasurement(-1, float("nan"), float("nan"), float("nan"), False, reason,
@@ -325,7 +341,7 @@ def _segments(pts, config, sigma_px, max_segments=8):
     return straight_segments(
         pts.xy_px, pts.normal, min_length_px=min(config.min_edge_length_px, 20.0) / 2.0,
         angle_tol_deg=config.angle_tol_deg, max_gap_px=config.max_gap_px, end_trim_px=trim,
-        corr_factor=correlation_factor(sigma_px, 1.0), max_segments=max_segments,
+        corr_factor=correlation_factor(sigma_px, 1.0), max_segments=max_segments, contrast=pts.contrast,
     )
 
 
@@ -368,39 +384,56 @@ def measure_image(image, config: MeasureConfig = MeasureConfig(), state: TrackSt
     >>> m.ok, abs(m.angle_deg - 12.0) < 0.01
     (True, True)
     """
-    img, saturation = to_float_image(image)
-    search, tracked = _search_box(img.shape, config, state)
+    raw = np.asarray(image)
+    if raw.ndim not in (2, 3) or raw.size == 0:
+        raise ValueError(f"expected a 2-D grey or 3-D colour image, got shape {raw.shape}")
+    search, tracked = _search_box(raw.shape[:2], config, state)
+    # convert only the search region (plus room for the widest filter and the
+    # profile band): tracking then costs what the region costs, not the frame
+    pad = int(np.ceil(4 * _SIGMA_CHOICES_PX[-1])) + 4
+    sx, sy, sw, sh = search
+    ox, oy = max(0, sx - pad), max(0, sy - pad)
+    img, saturation = to_float_image(raw[oy:min(raw.shape[0], sy + sh + pad), ox:min(raw.shape[1], sx + sw + pad)])
+    off = np.array([ox, oy], dtype=float)
+    box = (sx - ox, sy - oy, sw, sh)
     prev = state.fit if (state is not None and (tracked or state.lost <= 10)) else None
     if state is not None and state.fit is not None and not tracked and state.lost > 10:
         state = TrackState(sigma_px=state.sigma_px)  # lost for long: start afresh
     sigma = config.sigma_px or (state.sigma_px if state is not None else None)
     if sigma is None:
-        pts = _edge_points(img, search, config, _SIGMA_CHOICES_PX[0])
+        pts = _edge_points(img, box, config, _SIGMA_CHOICES_PX[0]).shifted(ox, oy)
         sigma = _choose_sigma(pts, _segments(pts, config, _SIGMA_CHOICES_PX[0]) if len(pts) >= 3 else [])
         if sigma != _SIGMA_CHOICES_PX[0]:
-            pts = _edge_points(img, search, config, sigma)
+            pts = _edge_points(img, box, config, sigma).shifted(ox, oy)
     else:
-        pts = _edge_points(img, search, config, sigma)
+        pts = _edge_points(img, box, config, sigma).shifted(ox, oy)
     if len(pts) < 3:
         return _fail("no edge in the search region", state, search, config.sigma_px or None)
+    lost_scale = 1 + (state.lost if state is not None else 0)
+    shift_gate, turn_gate = config.max_shift_px * lost_scale, config.max_turn_deg * lost_scale
+    if state is not None and state.lost == 0 and state.motion_known:
+        # the edge moved motion_px / turned turn_deg between the last two frames:
+        # allow a few times that and a little, so an occluder's edge nearby
+        # cannot take its place
+        shift_gate = min(shift_gate, 10.0 + 3.0 * state.motion_px)
+        turn_gate = min(turn_gate, 4.0 + 2.0 * state.turn_deg)
     if prev is not None and config.track and tracked:
         # tracking: only points near the last edge, with its polarity, can continue it
-        near = np.abs(prev.distance_px(pts.xy_px)) <= config.max_shift_px
+        near = np.abs(prev.distance_px(pts.xy_px)) <= shift_gate + 2.0 * state.motion_px
         if state.polarity is not None:
-            near &= pts.normal @ state.polarity >= np.cos(np.radians(config.max_turn_deg + config.angle_tol_deg))
+            near &= pts.normal @ state.polarity >= np.cos(np.radians(turn_gate + config.angle_tol_deg))
         pts = pts.take(near)
         if len(pts) < 3:
             return _fail("the tracked edge is gone (no edge points near it)", state, search, sigma)
-        segs = _segments(pts, config, sigma, max_segments=2)
+        segs = _segments(pts, config, sigma, max_segments=1)
     else:
         segs = _segments(pts, config, sigma)
     if not segs:
         return _fail("no straight edge found", state, search, config.sigma_px or None, pts.xy_px[:0])
-    lost_scale = 1 + (state.lost if state is not None else 0)
     seg = select_segment(
         segs, config.edge, previous=prev if config.track else None,
         previous_polarity=state.polarity if (state is not None and config.track) else None,
-        max_turn_deg=config.max_turn_deg * lost_scale, max_shift_px=config.max_shift_px * lost_scale,
+        max_turn_deg=turn_gate, max_shift_px=shift_gate,
     )
     if seg is None:
         return _fail("the tracked edge is gone (no straight edge continues it)", state, search, sigma)
@@ -409,7 +442,7 @@ def measure_image(image, config: MeasureConfig = MeasureConfig(), state: TrackSt
     inl = fit.inliers
     # points sit one per row or column: their spacing sets how many share noise
     spacing = fit.length_px / max(np.count_nonzero(inl) - 1, 1)
-    corr = correlation_factor(sigma, max(spacing, 0.5))
+    corr = correlation_factor(float(sigma), round(max(spacing, 0.5), 2))
     corr0 = correlation_factor(sigma, 1.0)
     if corr != corr0:  # the segment was fitted assuming unit spacing: rescale its sigma
         fit = dataclasses.replace(fit, sigma_deg=fit.sigma_deg * np.sqrt(corr / corr0), sigma_offset_px=fit.sigma_offset_px * np.sqrt(corr / corr0))
@@ -428,7 +461,7 @@ def measure_image(image, config: MeasureConfig = MeasureConfig(), state: TrackSt
             return fail(f"edge occluded or cut short ({seg.length_px:.0f} px of usual {ref:.0f} px)")
     if fit.rms_px > config.max_residual_px:
         return fail(f"residuals too large ({fit.rms_px:.2f} px > {config.max_residual_px:.2f} px)")
-    clipped = _clipped_share(img, xy_in, used.normal[inl], used.width_px[inl], saturation)
+    clipped = _clipped_share(img, xy_in - off, used.normal[inl], used.width_px[inl], saturation)
     if clipped > config.saturation_share:
         return fail(f"saturated: {100 * clipped:.0f} % of the samples beside the edge are clipped")
 
@@ -436,8 +469,12 @@ def measure_image(image, config: MeasureConfig = MeasureConfig(), state: TrackSt
     profile = None
     cam = config.camera
     if config.refine and (cam is None or not cam.has_distortion):
-        profile = _refine(img, fit, used.width_px[inl], sigma, seg.run_endpoints_px)
+        fit_c = dataclasses.replace(fit, point_px=fit.point_px - off, endpoints_px=fit.endpoints_px - off)
+        profile, disagree = _refine(img, fit_c, used.width_px[inl], sigma, seg.pieces_px - off)
+        if disagree:
+            return fail(disagree)
         if profile is not None:
+            profile = dataclasses.replace(profile, point_px=profile.point_px + off, endpoints_px=profile.endpoints_px + off)
             angle, sigma_deg, line_px = profile.angle_deg, profile.sigma_deg, profile.endpoints_px
             contrast = profile.contrast
     if cam is not None:
@@ -451,12 +488,14 @@ def measure_image(image, config: MeasureConfig = MeasureConfig(), state: TrackSt
             pfit = fit_line(plane, weights=fit.weights[inl], loss="none", corr_factor=corr, y_down=False)
             angle, sigma_deg = pfit.angle_deg, pfit.sigma_deg
 
-    motion = 0.0
+    motion, turn, known = 0.0, 0.0, False
     if state is not None and state.fit is not None and state.lost == 0:
         motion = float(np.max(np.abs(fit.distance_px(state.fit.endpoints_px))))
+        turn = abs(float(wrap_line_deg(fit.angle_deg - state.fit.angle_deg)))
+        known = True
     new_state = TrackState(
         fit=fit, polarity=seg.polarity, lengths_px=(tuple(state.lengths_px) if state else ())[-9:] + (seg.length_px,),
-        motion_px=motion, lost=0, sigma_px=sigma,
+        motion_px=motion, turn_deg=turn, motion_known=known, lost=0, sigma_px=sigma,
     )
     return FrameMeasurement(
         frame=-1, time_s=float("nan"), angle_deg=float(angle), sigma_deg=float(sigma_deg), ok=True, reason="",

@@ -18,13 +18,21 @@ pixels, with an optional tilt of the plane and lens distortion. Each frame is
    each piece is integrated in closed form, so a fast sweep costs a few
    pieces, not dozens of sub-frames;
 4. background (optional clutter shapes) and jaw levels, vignetting, then
-   Poisson–Gaussian noise and quantisation to 8, 12 or 16 bit.
+   Poisson–Gaussian noise (variance ``gain·S + read²`` about the expected
+   level ``S``; Gaussian by Box–Muller, or true Poisson electron counts with
+   ``exact_poisson``) and rounding/clipping to 8, 12 or 16 bit.
+
+Pixel coordinates are OpenCV's: ``(u, v)`` = (column, row), the centre of the
+top-left pixel at ``(0, 0)``; a pixel's value is its centre's profile value.
 
 Angle convention (contract): the jaw angle θ is counter-clockwise positive as
 seen by the camera, measured in the joint plane from plane x (image right for a
 fronto-parallel plane) towards plane y (image **up**). With an ideal camera
 and a fronto-parallel plane the jaw axis at θ points along
-``(du, dv) = (cos θ, -sin θ)`` in pixels (rows go down).
+``(du, dv) = (cos θ, -sin θ)`` in pixels (rows go down), and the straight
+lower edge has the image orientation ``θ + geometry.edge_angle_offset_deg("lower")``
+(CCW-positive). Tilt and distortion change the image orientation
+(:func:`expected_image_angle_deg` gives it); calibration removes that.
 
 Examples
 --------
@@ -44,7 +52,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.special import erfc
 
-from .camera import CameraModel, image_angle_deg, image_to_plane, plane_pose, project_plane_points
+from .camera import CameraModel, image_to_plane, plane_pose, project_plane_points
 
 __all__ = [
     "JawGeometry",
@@ -62,8 +70,12 @@ _TILE = 16
 #: half-width of the evaluated edge band in units of σ_eff: Φ(-7) ≈ 1.3e-12, below float32 resolution
 _BAND_SIGMAS = 7.0
 _MAX_SEGMENTS = 512
+#: how many times a tile may cut the exposure pieces (rounded up to one of these)
+_PIECE_LEVELS = np.unique(np.r_[np.arange(1, 9), np.round(np.geomspace(8, _MAX_SEGMENTS, 19))]).astype(int)
 #: tiles evaluated at once (bounds the memory of long motion sweeps)
 _CHUNK = 64
+#: share of (tile, piece) pairs touching an edge above which a chunk is evaluated densely
+_DENSE_SHARE = 0.5
 
 
 # ======================================================================= geometry
@@ -212,20 +224,25 @@ class RenderConfig:
         ``gain·S``. 0 switches shot noise off.
     exact_poisson : bool
         Draw true Poisson electron counts (slower) instead of a Gaussian with
-        the same mean and variance (indistinguishable above a few tens of e⁻).
+        the same mean and variance (indistinguishable above a few tens of e⁻;
+        the Gaussian is Box–Muller on float32 uniforms, tails cut at 5.77σ).
     vignetting : float
         Relative light fall-off at the image corners,
         ``V(r) = 1 - vignetting·(r / r_corner)²`` about the principal point.
     clutter_shapes, clutter_seed : int
         Number of static background shapes (discs and bars at intermediate
         levels, anti-aliased), placed reproducibly from ``clutter_seed``.
-    motion_tolerance_px, motion_max_step_px : float
+    motion_tolerance_px : float
         Accuracy of the motion blur: the exposure is cut into pieces over which
-        a straight edge's motion past each pixel is linear to within
-        ``motion_tolerance_px`` and the silhouette's farthest point moves at most
-        ``motion_max_step_px``; each piece is integrated in closed form. Straight
-        edges are then exact to the tolerance; near the round tip and the
-        corners the error grows as ``step²/(8·radius)``.
+        each pixel's distance to the edge changes linearly to within this many
+        pixels, and each piece is integrated in closed form. For a straight
+        edge this bounds ``reach·Δθ²/8``; near the round tip (radius ρ) the
+        pieces there are cut until ``step²/(8ρ)`` meets it too.
+    motion_corner_step_px : float
+        Near a corner (where an edge meets the clevis, a square tip's corners)
+        the distance field has a kink and the error of a piece grows like its
+        length, not its square: the pieces there are cut to at most this
+        travel (error ≲ step/8 px on the few pixels next to the corner).
     """
 
     camera: CameraModel = field(default_factory=CameraModel.ideal)
@@ -244,7 +261,7 @@ class RenderConfig:
     clutter_shapes: int = 0
     clutter_seed: int = 0
     motion_tolerance_px: float = 0.002
-    motion_max_step_px: float = 1.0
+    motion_corner_step_px: float = 0.1
 
     def __post_init__(self):
         if self.bit_depth not in (8, 12, 16):
@@ -264,8 +281,8 @@ class RenderConfig:
             raise ValueError("read_noise_dn, gain_dn_per_e, blur_px and exposure_s must be non-negative")
         if not (0 <= self.vignetting < 1):
             raise ValueError("vignetting must lie in [0, 1)")
-        if self.motion_tolerance_px <= 0 or self.motion_max_step_px <= 0:
-            raise ValueError("motion_tolerance_px and motion_max_step_px must be positive")
+        if self.motion_tolerance_px <= 0 or self.motion_corner_step_px <= 0:
+            raise ValueError("motion_tolerance_px and motion_corner_step_px must be positive")
         if self.clutter_shapes < 0:
             raise ValueError("clutter_shapes must be >= 0")
 
@@ -368,7 +385,7 @@ class RenderConfig:
             "clutter_shapes": self.clutter_shapes,
             "clutter_seed": self.clutter_seed,
             "motion_tolerance_px": self.motion_tolerance_px,
-            "motion_max_step_px": self.motion_max_step_px,
+            "motion_corner_step_px": self.motion_corner_step_px,
             "noise_sigma_dn": self.noise_sigma_dn(),
             "edge_angle_offset_deg": {e: self.geometry.edge_angle_offset_deg(e) for e in ("lower", "upper")},
             "edge_length_px": {e: self.edge_length_px(e) for e in ("lower", "upper")},
@@ -376,9 +393,38 @@ class RenderConfig:
 
 
 # ======================================================================= renderer
+# Abramowitz & Stegun 7.1.26: erfc(x) = t·(a1 + t·(a2 + ...))·exp(-x²), t = 1/(1 + p·x), x >= 0, |error| <= 1.5e-7
+_AS_P = np.float32(0.3275911)
+_AS_A = tuple(np.float32(a) for a in (1.061405429, -1.453152027, 1.421413741, -0.284496736, 0.254829592))
+
+
+def _half_erfc_and_gauss(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(erfc(x)/2, exp(-x²))`` for float32 ``x``, to 4e-7 absolute, ~4× faster than scipy's erfc here.
+
+    Built odd-symmetric (``erfc(-x) = 2 - erfc(x)``), so a coverage ``erfc(x)/2``
+    is exactly ``1 - `` its mirror and the 50 % level sits at ``x = 0`` (to 5e-10).
+    """
+    ax = np.abs(x)
+    t = ax * _AS_P
+    t += np.float32(1.0)
+    np.reciprocal(t, out=t)
+    poly = t * _AS_A[0]
+    for a in _AS_A[1:]:
+        poly += a
+        poly *= t
+    g = np.multiply(x, x)
+    np.negative(g, out=g)
+    np.exp(g, out=g)
+    poly *= g
+    poly *= np.float32(0.5)  # erfc(|x|)/2
+    neg = x < 0
+    np.subtract(np.float32(1.0), poly, out=poly, where=neg)
+    return poly, g
+
+
 def _phi_upper(d_px: np.ndarray, sigma_px: float) -> np.ndarray:
     """Coverage ``Φ(-d/σ) = erfc(d / (σ√2)) / 2`` (1 inside, 0 outside)."""
-    return 0.5 * erfc(d_px * np.float32(1.0 / (sigma_px * math.sqrt(2.0))))
+    return _half_erfc_and_gauss(d_px * np.float32(1.0 / (sigma_px * math.sqrt(2.0))))[0]
 
 
 class FrameRenderer:
@@ -434,8 +480,11 @@ class FrameRenderer:
             a = du_c**2 + dv_c**2
             b = du_c * du_r + dv_c * dv_r
             c = du_r**2 + dv_r**2
-            sv = np.sqrt(0.5 * (a + c) + np.sqrt(0.25 * (a - c) ** 2 + b * b))
+            root = np.sqrt(0.25 * (a - c) ** 2 + b * b)
+            sv = np.sqrt(0.5 * (a + c) + root)
             smax = self._to_tiles(sv).max(axis=(2, 3)).reshape(self._ny, self._nx) * 1.02
+            # smallest mm-per-px per tile: the most pixels a millimetre of the jaw can span there
+            smin = self._to_tiles(np.sqrt(np.maximum(0.5 * (a + c) - root, 1e-30))).min(axis=(2, 3)).ravel() / 1.02
             self.units_per_px = None
         self._scale = scale  # map units per mm
         ut = self._to_tiles(np.asarray(u, dtype=np.float64))
@@ -459,14 +508,29 @@ class FrameRenderer:
         xc, rc = geo.tip_circle
         self._xc, self._rc = xc * scale, rc * scale
         self._round = geo.tip == "round"
-        px_per_unit = 1.0 if self.uniform else 1.0 / self._min_mm_per_px()
+        if self.uniform:
+            px_per_unit = 1.0
+        else:
+            near_jaw = np.hypot(self._uc, self._vc) <= geo.reach_mm + self._tile_radius
+            px_per_unit = float(np.max(1.0 / smin[near_jaw])) if near_jaw.any() else 1.0 / self._min_mm_per_px()
         self.reach_px = geo.reach_mm * scale * px_per_unit
-        # tiles where the distance field is curved and moves (round tip / tip corners, edge–clevis junctions)
-        r_tile = np.hypot(self._uc, self._vc)
-        tip_start = (self._xc - self._rc) if self._round else self._L
-        ring_hi = max(self._R, self._h0)
-        self._curved = (r_tile >= tip_start - self._lim) | ((r_tile >= self._R - self._lim) & (r_tile <= ring_hi + self._lim))
-        self._far_px = (r_tile + self._tile_radius) * px_per_unit
+        self._px_per_unit = px_per_unit
+        self._far_px = (np.hypot(self._uc, self._vc) + self._tile_radius) * px_per_unit  # tile's farthest pixel from the pivot
+        # where the distance field is not a rotating straight line: (x, y, radius) in the jaw frame (map units)
+        # and the longest travel per piece allowed there (px). The clevis disc turns into itself: not listed.
+        cfg = config
+        corner_step = cfg.motion_corner_step_px
+        feats = []
+        for edge in ("lower", "upper"):
+            x0, y0 = geo.edge_endpoints_mm(edge)[0] * scale  # the edge leaves the clevis (or the root corner)
+            feats.append((x0, y0, 0.0, corner_step))
+        if self._round:
+            rho_px = max(self._rc * px_per_unit - 3.0 * self.sigma_px, self.sigma_px)
+            feats.append((self._xc, 0.0, self._rc, math.sqrt(8.0 * cfg.motion_tolerance_px * rho_px)))
+        else:
+            for sgn in (-1.0, 1.0):
+                feats.append((self._L, sgn * geo.tip_width_mm / 2.0 * scale, 0.0, corner_step))
+        self._features = feats
 
         # levels, padded to whole tiles: background B and jaw J (with vignetting), and J - B
         bg_map, jaw_map = self._levels_maps()
@@ -475,6 +539,7 @@ class FrameRenderer:
         self._J = np.zeros((H, W), dtype=np.float32)
         self._J[:h, :w] = jaw_map
         self._Bt = self._B.reshape(self._ny, T, self._nx, T)  # views: [ty, :, tx, :] is one tile
+        self._work = None
         self._Jt = self._J.reshape(self._ny, T, self._nx, T)
 
     # ----------------------------------------------------------------- helpers
@@ -519,19 +584,16 @@ class FrameRenderer:
 
     # ---------------------------------------------------------------- exposure
     def exposure_segments(self, angles_deg) -> tuple[np.ndarray, np.ndarray]:
-        """Split the exposure into pieces over which each pixel's distance to the edge is linear in time.
+        """The exposure as pieces over which the jaw angle is linear in time.
 
         ``angles_deg`` are the jaw angles at evenly spaced instants from the start
         to the end of the exposure; θ(t) is their linear interpolant. Returns
-        the boundary angles ``theta_deg`` (n + 1) and the time weights ``w``
-        (n, summing to 1); a still jaw gives one angle and no weights. The
-        knots are thinned (Douglas–Peucker) where θ(t) is straight to within
-        ``motion_tolerance_px`` at the silhouette's reach; each piece is then
-        cut so that the rotation's departure from a linear motion of a
-        straight edge, ``reach·Δθ²/8``, stays below the same tolerance. Tiles
-        near the round tip and the corners, where the distance field is
-        curved, cut these pieces further so that they move at most
-        ``motion_max_step_px`` per piece (see :meth:`tile_coverage`).
+        the knot angles ``theta_deg`` (n + 1) and the time weights ``w`` (n,
+        summing to 1); a still jaw gives one angle and no weights. Knots are
+        dropped (Douglas–Peucker) where θ(t) is straight to within
+        ``motion_tolerance_px`` at the silhouette's reach. :meth:`tile_coverage`
+        then cuts each piece, tile by tile, until the motion past every pixel
+        is linear to the tolerance.
         """
         a = np.atleast_1d(np.asarray(angles_deg, dtype=np.float64)).ravel()
         if a.size == 0 or not np.all(np.isfinite(a)):
@@ -542,12 +604,7 @@ class FrameRenderer:
         tau = np.linspace(0.0, 1.0, a.size)
         rad = np.deg2rad(a)
         keep = _douglas_peucker(tau, rad, cfg.motion_tolerance_px / self.reach_px)
-        step_rad = math.sqrt(8.0 * cfg.motion_tolerance_px / self.reach_px)
-        pieces = np.maximum(1, np.ceil(np.abs(np.diff(rad[keep])) / step_rad)).astype(int)
-        if pieces.sum() > _MAX_SEGMENTS:  # an extreme sweep: coarser pieces rather than unbounded work
-            pieces = np.maximum(1, np.floor(pieces * (_MAX_SEGMENTS / pieces.sum()))).astype(int)
-        taus = np.concatenate([[0.0]] + [np.linspace(tau[i], tau[j], k + 1)[1:] for i, j, k in zip(keep[:-1], keep[1:], pieces)])
-        return np.interp(taus, tau, a), np.diff(taus)
+        return a[keep], np.diff(tau[keep])
 
     # ---------------------------------------------------------------- coverage
     def _distance_px(self, tile_idx: np.ndarray, ang_rad: np.ndarray) -> np.ndarray:
@@ -579,10 +636,21 @@ class FrameRenderer:
         if w.size == 0:
             return self._static_coverage(math.radians(float(theta_deg[0])))
         theta = np.deg2rad(theta_deg)
-        # Near the round tip and the corners the distance field is curved, so a piece there must also be
-        # short in pixels: those tiles get their pieces cut m times (m from their own speed), the rest not.
-        step_px = np.max(np.abs(np.diff(theta))) * self._far_px
-        m = np.where(self._curved, np.maximum(1, np.ceil(step_px / self.config.motion_max_step_px)), 1).astype(int)
+        # Each tile cuts the pieces m times so that, for its pixels, the motion past them is linear:
+        # rotation bends a straight edge's path by r·Δθ²/8 (r: the pixel's distance from the pivot); near the
+        # round tip (radius ρ) the curved field adds step²/(8ρ), near a corner the kink adds ~step/8.
+        cfg = self.config
+        dth = float(np.max(np.abs(np.diff(theta))))
+        m = np.ceil(dth / np.sqrt(8.0 * cfg.motion_tolerance_px / np.maximum(self._far_px, 1.0)))
+        c, s = np.cos(theta)[:, None], np.sin(theta)[:, None]
+        for fx, fy, frad, max_step_px in self._features:
+            arm = math.hypot(fx, fy)
+            px, py = c * fx - s * fy, s * fx + c * fy  # the feature at each knot angle
+            dist = np.sqrt(np.min((self._uc - px) ** 2 + (self._vc - py) ** 2, axis=0))
+            near = dist <= self._lim + frad + 0.5 * dth * arm
+            m[near] = np.maximum(m[near], math.ceil(dth * (arm + frad) * self._px_per_unit / max_step_px))
+        # a few group sizes only (each group is one vectorised pass); extreme sweeps are capped
+        m = _PIECE_LEVELS[np.searchsorted(_PIECE_LEVELS, np.clip(m, 1, _MAX_SEGMENTS))]
         parts = []
         for k in np.unique(m):
             subset = np.flatnonzero(m == k)
@@ -623,38 +691,46 @@ class FrameRenderer:
         const_local = np.flatnonzero((const > 0) & ~seg.any(axis=0))
         edge_idx = subset[edge_local]
         cov = np.empty((edge_idx.size, _TILE, _TILE), dtype=np.float32)
-        inv = np.float32(1.0 / (sig * math.sqrt(2.0)))
-        norm = np.float32(sig / math.sqrt(2.0 * math.pi))
-        half_inv_s2 = np.float32(-0.5 / sig**2)
         w32 = w.astype(np.float32)
-        for i0 in range(0, edge_idx.size, _CHUNK):
-            local = edge_local[i0 : i0 + _CHUNK]
+        step = max(1, (8 * _CHUNK) // (n + 1))  # tiles per chunk: bounds the (tiles, boundaries, 16, 16) arrays
+        for i0 in range(0, edge_idx.size, step):
+            local = edge_local[i0 : i0 + step]
             tiles = subset[local]
             sub = seg[:, local]  # (n, m)
+            if sub.mean() > _DENSE_SHARE:
+                # most pieces touch these tiles (a short sweep): evaluate every boundary, pieces are plain slices
+                nb = n + 1
+                dpx = self._distance_px(np.repeat(tiles, nb), np.tile(theta, tiles.size)).reshape(tiles.size, nb, _TILE, _TILE)
+                phi, gt = self._profile_terms(dpx)
+                avg = _piece_average(dpx[:, :-1], dpx[:, 1:], phi[:, :-1], phi[:, 1:], gt[:, :-1], gt[:, 1:])
+                cov[i0 : i0 + step] = np.einsum("mnij,n->mij", avg, w32)
+                continue
+            # a long sweep: each tile meets the edge during a few pieces only; the rest are constant
             need = np.zeros((n + 1, tiles.size), dtype=bool)
             need[:-1] |= sub
             need[1:] |= sub
             bk, bt = np.nonzero(need)
             dpx = self._distance_px(tiles[bt], theta[bk])
-            phi = 0.5 * erfc(dpx * inv)
-            inside = dpx < 0
-            gt = dpx * (phi - inside) - norm * np.exp(dpx * dpx * half_inv_s2)
+            phi, gt = self._profile_terms(dpx)
             pos = np.full(need.shape, -1)
             pos[bk, bt] = np.arange(bk.size)
             st, sk = np.nonzero(sub.T)  # grouped by tile
             ia, ib = pos[sk, st], pos[sk + 1, st]
-            da, db = dpx[ia], dpx[ib]
-            dd = db - da
-            add = np.abs(dd)
-            small = add < 0.01  # there the trapezoid rule is exact to ~1e-6 and safer than the quotient
-            safe = np.where(small, np.float32(1.0), dd)
-            na, nb = inside[ia], inside[ib]
-            share_in = np.where(na == nb, na.astype(np.float32), np.where(na, -da, -db) / np.where(small, np.float32(1.0), add))
-            avg = np.where(small, 0.5 * (phi[ia] + phi[ib]), (gt[ib] - gt[ia]) / safe + share_in)
+            avg = _piece_average(dpx[ia], dpx[ib], phi[ia], phi[ib], gt[ia], gt[ib])
             avg *= w32[sk][:, None, None]
             starts = np.flatnonzero(np.r_[True, st[1:] != st[:-1]])  # every tile here has >= 1 piece
-            cov[i0 : i0 + _CHUNK] = np.add.reduceat(avg, starts, axis=0) + const[local].astype(np.float32)[:, None, None]
+            cov[i0 : i0 + step] = np.add.reduceat(avg, starts, axis=0) + const[local].astype(np.float32)[:, None, None]
         return subset[const_local], const[const_local].astype(np.float32), edge_idx, cov
+
+    def _profile_terms(self, dpx: np.ndarray):
+        """``Φ(-d/σ)`` and ``G~(d) = d·(Φ(-d/σ) - [d < 0]) - σ·φ(d/σ)`` (float32)."""
+        sig = self.sigma_px
+        phi, e = _half_erfc_and_gauss(dpx * np.float32(1.0 / (sig * math.sqrt(2.0))))  # e = exp(-d²/2σ²)
+        gt = phi - (dpx < 0)
+        gt *= dpx
+        e *= np.float32(sig / math.sqrt(2.0 * math.pi))
+        gt -= e
+        return phi, gt
 
     def coverage(self, angles_deg) -> np.ndarray:
         """Mean jaw coverage (0..1) as a float32 image; see :meth:`exposure_segments`."""
@@ -668,17 +744,21 @@ class FrameRenderer:
         return img[: self._h, : self._w]
 
     # ------------------------------------------------------------------ render
-    def mean_image(self, angle_deg: float, *, angles_during_exposure_deg=None) -> np.ndarray:
-        """Noise-free expected image in DN (float32, unquantised)."""
-        a = angle_deg if angles_during_exposure_deg is None else angles_during_exposure_deg
-        const_idx, const_cov, edge_idx, edge_cov = self.tile_coverage(a)
-        img = self._B.copy()
+    def _mean_into(self, img: np.ndarray, angles_deg) -> np.ndarray:
+        """Write the expected image (padded, float32) into ``img``; returns the (h, w) view."""
+        const_idx, const_cov, edge_idx, edge_cov = self.tile_coverage(angles_deg)
+        np.copyto(img, self._B)
         view = img.reshape(self._ny, _TILE, self._nx, _TILE)
         for idx, cov in ((const_idx, const_cov[:, None, None]), (edge_idx, edge_cov)):
             ty, tx = np.divmod(idx, self._nx)
             b = self._Bt[ty, :, tx, :]
             view[ty, :, tx, :] = b + (self._Jt[ty, :, tx, :] - b) * cov
         return img[: self._h, : self._w]
+
+    def mean_image(self, angle_deg: float, *, angles_during_exposure_deg=None) -> np.ndarray:
+        """Noise-free expected image in DN (float32, unquantised, a new array)."""
+        a = angle_deg if angles_during_exposure_deg is None else angles_during_exposure_deg
+        return np.ascontiguousarray(self._mean_into(np.empty_like(self._B), a))
 
     def render(
         self,
@@ -689,26 +769,81 @@ class FrameRenderer:
         quantize: bool = True,
     ) -> np.ndarray:
         """One frame; see :func:`render_frame`."""
-        img = self.mean_image(angle_deg, angles_during_exposure_deg=angles_during_exposure_deg)
+        a = angle_deg if angles_during_exposure_deg is None else angles_during_exposure_deg
+        if self._work is None:  # scratch images reused frame after frame (no page faults per frame)
+            self._work = (np.empty_like(self._B), np.empty((self._h, self._w), np.float32), np.empty((self._h, self._w), np.float32))
+        pad, tmp, z = self._work
+        img = self._mean_into(pad, a)
         if rng is not None:
-            img = _add_noise(img, self.config, np.random.default_rng(rng))
+            _add_noise_inplace(img, self.config, np.random.default_rng(rng), tmp, z)
         if not quantize:
-            return np.ascontiguousarray(img)
-        out = np.rint(img)
-        np.clip(out, 0, self.config.full_scale_dn, out=out)
-        return out.astype(self.config.dtype)
+            return np.array(img)  # a copy: the scratch image is reused
+        np.rint(img, out=img)
+        np.clip(img, 0, self.config.full_scale_dn, out=img)
+        return img.astype(self.config.dtype)
 
 
-def _add_noise(mean: np.ndarray, cfg: RenderConfig, rng: np.random.Generator) -> np.ndarray:
+def _piece_average(da, db, phi_a, phi_b, gt_a, gt_b) -> np.ndarray:
+    """Time average of ``Φ(-d/σ)`` while ``d`` moves linearly from ``da`` to ``db``.
+
+    ``(G(db) - G(da)) / (db - da)`` with ``G = G~ + min(d, 0)``: the ``G~`` part is
+    bounded (no cancellation in float32) and the ``min(d, 0)`` part is the share
+    of the piece spent inside. Where ``|db - da| < 0.01`` px the trapezoid rule
+    (exact to ~1e-6 there) replaces the quotient.
+    """
+    dd = db - da
+    add = np.abs(dd)
+    small = add < 0.01
+    one = np.float32(1.0)
+    na, nb = da < 0, db < 0
+    share_in = np.where(na == nb, na.astype(np.float32), np.where(na, -da, -db) / np.where(small, one, add))
+    quotient = (gt_b - gt_a) / np.where(small, one, dd)
+    quotient += share_in
+    return np.where(small, np.float32(0.5) * (phi_a + phi_b), quotient)
+
+
+def _standard_normal_f32(rng: np.random.Generator, out: np.ndarray) -> None:
+    """Fill ``out`` (float32, C-contiguous) with N(0, 1) by Box–Muller on float32 uniforms.
+
+    About 3× faster than ``Generator.standard_normal(dtype=float32)`` (ziggurat) here; exact in
+    distribution except that 24-bit uniforms cut the tails at 5.77σ (probability 8e-9 per pixel).
+    """
+    flat = out.reshape(-1)
+    n = flat.size
+    half = (n + 1) // 2
+    u = rng.random(half, dtype=np.float32)
+    v = rng.random(half, dtype=np.float32)
+    np.subtract(np.float32(1.0), u, out=u)  # (0, 1]: log is finite
+    np.log(u, out=u)
+    u *= np.float32(-2.0)
+    np.sqrt(u, out=u)
+    v *= np.float32(2.0 * math.pi)
+    np.multiply(u, np.cos(v), out=flat[:half])
+    np.sin(v, out=v)
+    np.multiply(u[: n - half], v[: n - half], out=flat[half:])
+
+
+def _add_noise_inplace(img: np.ndarray, cfg: RenderConfig, rng: np.random.Generator, tmp: np.ndarray, z: np.ndarray) -> None:
+    """Poisson–Gaussian noise added to the expected image ``img`` (DN) in place; ``tmp``, ``z`` are scratch."""
     read, gain = cfg.noise_params()
     if gain > 0 and cfg.exact_poisson:
-        electrons = rng.poisson(np.maximum(mean, 0) / gain).astype(np.float32)
-        img = electrons * np.float32(gain)
+        np.maximum(img, 0, out=tmp)
+        tmp /= np.float32(gain)
+        img[...] = rng.poisson(tmp)  # electrons
+        img *= np.float32(gain)
         if read > 0:
-            img += rng.standard_normal(mean.shape, dtype=np.float32) * np.float32(read)
-        return img
-    var = np.maximum(mean, 0) * np.float32(gain) + np.float32(read * read)
-    return mean + np.sqrt(var) * rng.standard_normal(mean.shape, dtype=np.float32)
+            _standard_normal_f32(rng, z)
+            z *= np.float32(read)
+            img += z
+        return
+    # Gaussian with the Poisson–Gaussian variance gain·S + read²
+    np.multiply(img, np.float32(gain), out=tmp)
+    tmp += np.float32(read * read)
+    np.maximum(tmp, 0, out=tmp)
+    np.sqrt(tmp, out=tmp)
+    _standard_normal_f32(rng, z)
+    tmp *= z
+    img += tmp
 
 
 def _clutter(background: np.ndarray, cfg: RenderConfig, bg: float, jaw: float, sigma_px: float) -> np.ndarray:

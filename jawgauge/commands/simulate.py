@@ -55,9 +55,14 @@ def run(args) -> int:
     rec, timing = simulate_recording(args.out, spec)
     s = rec.summary()["streams"]
     frames = f", {s['frames']['samples']} frames @ {args.camera_fps:g} fps" if "frames" in s else ""
-    effects = ", ".join(rec.meta["simulation"]["effects"]) or "none"
+    effects = rec.meta["effects"]
+    if args.effect is None:
+        clearance = rec.meta["true_parameters"]["plant"]["clearance_deg"]
+        instrument = f"seed instrument (clearance {clearance:g} deg)"
+    else:
+        instrument = "clean instrument + " + (", ".join(effects) or "no effect")
     print(
         f"simulate: {rec.path}: {args.profile} {args.duration:g} s, {s['drive']['samples']} drive samples{frames}; "
-        f"effects: {effects}; {time.perf_counter() - t0:.1f} s"
+        f"{instrument}; {time.perf_counter() - t0:.1f} s"
     )
     return 0

@@ -24,11 +24,15 @@ def register(sub):
     p.add_argument("--no-gain", action="store_true", help="do not fit a jaw/motor scale (assume 1)")
     p.add_argument("--trigger-reference", default="rise", choices=("rise", "centre"),
                    help="frame time = rising edge + exposure/2 (rise) or the pulse centre (centre)")
+    p.add_argument("--transmission-lag", type=float, default=0.0, metavar="S",
+                   help="known lag of the jaw behind the motor (e.g. apparent_transmission_lag_s from a triggered run); "
+                        "the angle method adds it to the offset")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
-    cfg = SyncConfig(method=args.method, fit_gain=not args.no_gain, trigger_reference=args.trigger_reference)
+    cfg = SyncConfig(method=args.method, fit_gain=not args.no_gain, trigger_reference=args.trigger_reference,
+                     transmission_lag_s=args.transmission_lag)
     res, doc = sync_recording(args.recording, out_path=args.out, force=args.force, angles=args.angles, config=cfg)
     for note in doc["notes"]:
         print(f"  note: {note}")

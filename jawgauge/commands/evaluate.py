@@ -1,0 +1,85 @@
+"""``jawgauge evaluate [RECORDING | --simulate] [--model DIR] --out DIR``.
+
+Closed-loop evaluation of the compensators (none, svm, oracle, inverse) on the
+simulated instrument, θa measured through the vision pipeline (default) from
+rendered frames; writes ``DIR/cycles.csv`` and ``DIR/evaluation.json``.
+A synthetic RECORDING names the instrument (its ``meta.json`` true
+parameters) and, without ``--model``, is the training data.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..io import InputError, atomic_directory, write_csv, write_json
+
+
+def register(sub):
+    p = sub.add_parser("evaluate", help="closed-loop per-cycle error of the compensators (none, svm, oracle, inverse)")
+    p.add_argument("recording", nargs="?", help="a synthetic recording: its instrument is evaluated (and, without --model, trained on)")
+    p.add_argument("--simulate", action="store_true", help="evaluate on the built-in simulated instrument")
+    p.add_argument("--model", help="folder with model.json from `jawgauge train` (default: train first)")
+    p.add_argument("--out", required=True, help="output folder for cycles.csv and evaluation.json")
+    p.add_argument("--profile", action="append", default=None, help="motion profile(s): sine (default), uniform, accel, variable, mixed; repeat for several")
+    p.add_argument("--cycles", type=int, default=11, help="cycles per run (the first is warm-up; default 11)")
+    p.add_argument("--measured-by", choices=("vision", "truth"), default="vision", help="θa from rendered frames measured by the vision pipeline (default) or the simulator's truth")
+    p.add_argument("--camera-fps", type=float, default=50.0, help="camera rate for --measured-by vision (default 50)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    from ..control.plant import PlantConfig
+    from ..control.stage import load_model
+    from ..evaluation import evaluate_closed_loop, train_recordings
+    from ..recording import load_recording
+
+    if bool(args.recording) == bool(args.simulate):
+        raise InputError(None, "give either a RECORDING or --simulate", "e.g. `jawgauge evaluate --simulate --out eval/`")
+    if args.cycles < 2:
+        raise InputError(None, "--cycles must be at least 2 (the first is warm-up)", "give --cycles 11 (the seed's experiment has about 10)")
+    if not (args.camera_fps > 0):
+        raise InputError(None, "--camera-fps must be positive", "give e.g. --camera-fps 50")
+    profiles = tuple(args.profile or ["sine"])
+    model = load_model(args.model) if args.model else None
+    plant = None
+    if args.recording:
+        rec = load_recording(args.recording)
+        params = rec.meta.get("true_parameters", {}).get("plant")
+        if params is None:
+            raise InputError(
+                Path(args.recording) / "meta.json",
+                "the recording names no simulated instrument (true_parameters.plant): a closed loop cannot be run on recorded data",
+                "train on it with `jawgauge train RECORDING --out M`, then evaluate with `jawgauge evaluate --simulate --model M --out DIR`",
+            )
+        plant = PlantConfig.from_dict(params)
+        if model is None:
+            print(f"evaluate: training on {args.recording} first (no --model given)")
+            model, _ = train_recordings([rec])
+    res = evaluate_closed_loop(model, profiles=profiles, cycles=args.cycles, seed=args.seed, measured_by=args.measured_by, camera_fps=args.camera_fps, plant_config=plant, log=lambda m: print(f"evaluate: {m}"))
+    head = res["profiles"][profiles[0]]
+    n = head["cycles"]
+    cols = {"cycle": np.arange(1, n + 1), "warmup": (np.arange(1, n + 1) <= res["warmup_cycles"]).astype(np.int64)}
+    for name in ("none", "svm", "oracle", "inverse"):
+        if name in head:
+            cols[f"{name}_mae_deg"] = np.asarray(head[name]["mae_deg"]["per_cycle"], dtype=float)
+    for prof in profiles[1:]:
+        d = res["profiles"][prof]
+        if d["cycles"] == n:
+            for name in ("none", "svm", "oracle", "inverse"):
+                cols[f"{prof}_{name}_mae_deg"] = np.asarray(d[name]["mae_deg"]["per_cycle"], dtype=float)
+    out = Path(args.out)
+    with atomic_directory(out, overwrite=args.overwrite) as tmp:
+        write_csv(tmp / "cycles.csv", cols, {"cycle": "%d"})
+        write_json(tmp / "evaluation.json", res)
+    ve = res["vision_error_deg"]
+    ve_txt = f", vision error {ve:.4f} deg RMS at {res['camera_fps']:g} fps" if res["measured_by"] == "vision" and ve is not None else ""
+    print(
+        f"evaluate: {profiles[0]}, {n} cycles, measured by {res['measured_by']}{ve_txt}: "
+        + ", ".join(f"{k} MAE {res[k]['mae_deg']['overall']:.3f} deg ERR {res[k]['err']:.3f}" for k in ("none", "svm", "oracle", "inverse"))
+        + f" -> {out / 'evaluation.json'}"
+    )
+    return 0

@@ -1,0 +1,63 @@
+"""``jawgauge train RECORDING ... --out DIR``: train the movement-stage classifier.
+
+Labels ξ come from each recording's measured, synchronised jaw angle
+(``jaw.csv``) and its drive streams (``drive.csv``); the model is written as
+plain JSON (``DIR/model.json``) beside ``DIR/report.json`` (Table 1 mutual
+information, Table 2 error rates, timings).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from ..io import InputError, atomic_directory, write_json
+
+
+def register(sub):
+    p = sub.add_parser("train", help="train the SVM movement-stage classifier on recordings with a measured jaw angle")
+    p.add_argument("recordings", nargs="+", help="recording folders with jaw.csv (run `jawgauge sync` first)")
+    p.add_argument("--out", required=True, help="output folder for model.json and report.json")
+    p.add_argument("--method", choices=("exact", "nystroem"), default="exact", help="exact RBF SVC on a stratified subsample (default) or Nystroem + LinearSVC on all samples")
+    p.add_argument("--features", default=None, help="comma-separated feature names, or 'auto' (mutual-information ranking); default F1_A,F2_A_per_s,F3_A_per_s2,theta_mr_deg")
+    p.add_argument("--max-samples", type=int, default=None, help="use at most this many samples")
+    p.add_argument("--seed", type=int, default=0, help="seed of the 70/30 split and subsampling")
+    p.add_argument("--jaw-span-s", type=float, default=0.01, help="span of the jaw-velocity difference used for the labels (longer for a coarse jaw encoder, e.g. 0.05 for MRD's 4000 counts/rev); default 0.01")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
+    p.set_defaults(func=run)
+
+
+def _pct(x):
+    return "n/a" if x is None or x != x else f"{100 * x:.3f}%"
+
+
+def run(args) -> int:
+    from ..control.features import FEATURE_NAMES
+    from ..evaluation import DEFAULT_FEATURES, train_recordings
+    from ..control.stage import save_model
+
+    features = DEFAULT_FEATURES
+    if args.features:
+        features = "auto" if args.features.strip() == "auto" else tuple(f.strip() for f in args.features.split(",") if f.strip())
+        if features != "auto":
+            bad = [f for f in features if f not in FEATURE_NAMES]
+            if bad:
+                raise InputError(None, f"unknown feature(s) {', '.join(bad)}", f"use names from {', '.join(FEATURE_NAMES)} or 'auto'")
+    if args.max_samples is not None and args.max_samples < 100:
+        raise InputError(None, "--max-samples must be at least 100", "give a larger number")
+    if not (0 < args.jaw_span_s <= 1.0):
+        raise InputError(None, "--jaw-span-s must be in (0, 1] seconds", "give e.g. --jaw-span-s 0.05")
+    model, report = train_recordings(
+        [Path(r) for r in args.recordings], features=features, method=args.method, max_samples=args.max_samples, seed=args.seed, label_params={"jaw_span_s": args.jaw_span_s}
+    )
+    out = Path(args.out)
+    with atomic_directory(out, overwrite=args.overwrite) as tmp:
+        save_model(model, tmp)
+        write_json(tmp / "report.json", report)
+    te = report["error_rates"]["test"]
+    print(
+        f"train: {report['n_samples']} samples, features {', '.join(model.features)}, "
+        f"test B->N {_pct(te['B->N']['positive'])}/{_pct(te['B->N']['negative'])}, "
+        f"N->B {_pct(te['N->B']['positive'])}/{_pct(te['N->B']['negative'])} (positive/negative), "
+        f"trained in {report['train_seconds']:.1f} s -> {out / 'model.json'}"
+    )
+    return 0

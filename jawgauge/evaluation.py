@@ -1,0 +1,547 @@
+"""Train the movement-stage classifier and evaluate the compensators in closed loop.
+
+The front door for ``jawgauge train`` and ``jawgauge evaluate``:
+
+* :func:`train_recordings` — recordings (or in-memory runs) with a measured,
+  synchronised jaw angle → labels ξ (:mod:`jawgauge.control.labels`) →
+  streaming-equal features (:mod:`jawgauge.control.features`) → MI ranking,
+  70/30 split, RBF classifier (:mod:`jawgauge.control.stage`) → a
+  :class:`~jawgauge.control.stage.StageModel` and the report dict.
+* :func:`evaluate_closed_loop` — for each motion profile and compensator
+  (``none``, ``svm``, ``oracle``, ``inverse``) the simulated instrument runs in
+  closed loop with the compensator at 1 kHz; θa is then obtained **through
+  the vision pipeline** (frames of the jaw trajectory rendered at the camera
+  rate by :mod:`jawgauge.vision.render`, measured by
+  :mod:`jawgauge.vision.measure`) or from the simulator's truth, and compared
+  with θe cycle by cycle (:mod:`jawgauge.control.evaluate`).
+
+Examples
+--------
+>>> runs = [simulated_run("sine", duration_s=6.0, seed=1)]
+>>> model, report = train_recordings(runs, seed=0)
+>>> sorted(report["error_rates"])
+['test', 'train']
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .io import InputError
+from .progress import progress
+from .recording import Recording, load_recording
+
+from .control.compensate import COMPENSATORS, CompensatorConfig, make_compensator
+from .control.evaluate import cycle_bounds, cycle_errors, error_reduction
+from .control.features import SEED_SYMBOLS, FeatureConfig, batch_features
+from .control.labels import label_agreement, stage_labels
+from .control.plant import PlantConfig, simulate_plant
+from .control.profiles import PROFILES, motion_profile
+from .control.stage import StageClassifier, StageModel, error_rates, normal_target
+
+__all__ = [
+    "TrainingRun",
+    "simulated_run",
+    "run_from_recording",
+    "train_recordings",
+    "train_simulated",
+    "evaluate_closed_loop",
+    "engagement_plays",
+]
+
+DEFAULT_FEATURES = ("F1_A", "F2_A_per_s", "F3_A_per_s2", "theta_mr_deg")
+
+
+@dataclass(frozen=True)
+class TrainingRun:
+    """One contiguous run of drive streams with the jaw angle on the drive clock.
+
+    ``jaw_angle_deg`` is the measured, synchronised jaw angle resampled onto
+    ``t_s``; ``true_stage`` is the simulator's (None for real data).
+    """
+
+    name: str
+    t_s: np.ndarray
+    motor_angle_deg: np.ndarray
+    motor_current_A: np.ndarray
+    expected_deg: np.ndarray
+    jaw_angle_deg: np.ndarray
+    true_stage: np.ndarray | None = None
+    rate_hz: float = 1000.0
+    closed_loop: bool = False
+
+
+def simulated_run(profile="mixed", *, duration_s=40.0, seed=0, plant_config=None, controller=None, name=None) -> TrainingRun:
+    """A simulated run (open loop unless ``controller``) with the plant's measured jaw angle."""
+    t, e = motion_profile(profile, duration_s=duration_s)
+    r = simulate_plant(t, e, plant_config or PlantConfig.seed_instrument(), rng=np.random.default_rng(seed), controller=controller)
+    return TrainingRun(
+        name=name or f"sim:{profile}:{seed}",
+        t_s=r.t_s,
+        motor_angle_deg=r.motor_angle_deg,
+        motor_current_A=r.motor_current_A,
+        expected_deg=r.expected_deg,
+        jaw_angle_deg=r.jaw_measured_deg,
+        true_stage=np.asarray(r.stage, dtype=np.int64),
+        rate_hz=float(1.0 / np.median(np.diff(r.t_s))),
+        closed_loop=controller is not None,
+    )
+
+
+def run_from_recording(rec) -> TrainingRun:
+    """A :class:`TrainingRun` from a recording folder (path or :class:`Recording`).
+
+    The jaw angle comes from ``jaw.csv`` (measured, on the drive clock),
+    linearly interpolated onto the drive samples inside its time range; θe is
+    ``expected_deg`` if present, else ``command_deg``.
+
+    Raises
+    ------
+    InputError
+        Without ``jaw.csv`` (the fix: run ``jawgauge sync`` first).
+    """
+    if not isinstance(rec, Recording):
+        rec = load_recording(rec)
+    where = rec.path if rec.path is not None else Path("<recording>")
+    if rec.jaw is None:
+        raise InputError(
+            Path(where) / "jaw.csv",
+            "the recording has no measured jaw angle (jaw.csv) to label the movement stages from",
+            "run `jawgauge sync RECORDING` first (it measures the frames and writes jaw.csv on the drive clock)",
+        )
+    d = rec.drive
+    t = np.asarray(d.t_s)
+    inside = (t >= rec.jaw.t_s[0]) & (t <= rec.jaw.t_s[-1])
+    if inside.sum() < 100:
+        raise InputError(Path(where) / "jaw.csv", "jaw.csv overlaps fewer than 100 drive samples", "check the clocks: jaw.csv must be on the drive clock (jawgauge sync)")
+    # one contiguous block: the longest stretch inside the jaw's range
+    idx = np.flatnonzero(inside)
+    idx = idx[(idx >= idx[0]) & (idx <= idx[-1])]
+    sl = slice(int(idx[0]), int(idx[-1]) + 1)
+    jaw = np.interp(t[sl], rec.jaw.t_s, rec.jaw.jaw_angle_deg)
+    expected = d.expected_deg if d.expected_deg is not None else d.command_deg
+    stage = None
+    if rec.truth is not None and rec.truth.stage is not None and len(rec.truth.t_s) == len(t):
+        stage = np.asarray(rec.truth.stage)[sl]
+    return TrainingRun(
+        name=str(where),
+        t_s=t[sl],
+        motor_angle_deg=np.asarray(d.motor_angle_deg)[sl],
+        motor_current_A=np.asarray(d.motor_current_A)[sl],
+        expected_deg=np.asarray(expected)[sl],
+        jaw_angle_deg=jaw,
+        true_stage=stage,
+        rate_hz=float(d.rate_hz),
+    )
+
+
+def engagement_plays(motor_angle_deg, direction, xi, *, confirm_samples=3) -> np.ndarray:
+    """Motor travel from each stroke's turning point to its confirmed engagement.
+
+    The same measurement the compensator makes online (see
+    :class:`~jawgauge.control.compensate.StageFeedforward`), run offline on a
+    recorded run: a stroke starts where ``direction`` changes; the motor's
+    turning point is its running extreme against the new direction; a run of
+    ξ = s starts at a hit after a pause longer than ``2·confirm_samples`` and is
+    confirmed at its ``confirm_samples``-th hit; the play is read at the
+    encoder sample before the run's first hit. The first stroke (unknown start
+    inside the play) is skipped.
+    """
+    m = np.asarray(motor_angle_deg, float).tolist()
+    d = np.asarray(direction).tolist()
+    x = np.asarray(xi).tolist()
+    plays = []
+    cur, turn, run, last, play, done, strokes = 0, 0.0, 0, -(10**9), 0.0, True, 0
+    for k in range(len(m)):
+        s = d[k]
+        if s != cur:
+            cur, turn, run, done = s, m[k], 0, False
+            strokes += 1
+        if s == 0 or done:
+            continue
+        turn = min(turn, m[k]) if s > 0 else max(turn, m[k])
+        if x[k] == s:
+            if run == 0 or k - last > 2 * confirm_samples:
+                run = 0
+                play = abs(m[k - 1 if k else 0] - turn)
+            run += 1
+            last = k
+            if run >= confirm_samples:
+                done = True
+                if strokes > 1:
+                    plays.append(play)
+    return np.array(plays, dtype=float)
+
+
+def _split(n, rng, test_fraction=0.3):
+    perm = rng.permutation(n)
+    k = int(round(test_fraction * n))
+    test = np.zeros(n, dtype=bool)
+    test[perm[:k]] = True
+    return ~test, test
+
+
+def train_recordings(
+    recordings,
+    *,
+    feature_config: FeatureConfig | None = None,
+    features=DEFAULT_FEATURES,
+    method: str = "exact",
+    max_samples: int | None = None,
+    seed: int = 0,
+    classifier_params: dict | None = None,
+    label_params: dict | None = None,
+):
+    """Train the stage classifier on recordings (or :class:`TrainingRun` objects).
+
+    Parameters
+    ----------
+    recordings : iterable of recording paths, :class:`Recording` or :class:`TrainingRun`.
+    feature_config : defaults to :class:`FeatureConfig` at the drive rate.
+    features : feature names for the classifier, or ``"auto"`` (MI ranking,
+        see :class:`StageClassifier`). The default keeps the seed's current
+        features F1–F3 and replaces θer by θmr: in the compensated loop the
+        motor no longer follows θe through the play, so θer stops telling how
+        far the play has been crossed, while θmr (the encoder) still does.
+    method : ``"exact"`` (RBF SVC on a stratified subsample, support vectors
+        kept) or ``"nystroem"`` (Nystroem map + LinearSVC on all samples).
+    max_samples : use at most this many samples (evenly thinned per run).
+    seed : split, subsampling and MI seed.
+    classifier_params : extra :class:`StageClassifier` parameters.
+    label_params : extra :func:`stage_labels` parameters (e.g. a longer
+        ``jaw_span_s`` for a coarse jaw encoder).
+
+    Returns
+    -------
+    model : StageModel (with ``info`` holding the identified play width and the
+        detection bias the compensator corrects with).
+    report : dict — ``n_samples``, ``train_seconds``, ``features`` (Table 1),
+        ``error_rates`` (Table 2), ``labels`` (agreement with the true stage
+        where known), ``split``, ``hyper_parameters``.
+    """
+    t_all = time.perf_counter()
+    runs = [r if isinstance(r, TrainingRun) else run_from_recording(r) for r in recordings]
+    if not runs:
+        raise ValueError("no recordings to train on")
+    rates = {round(r.rate_hz, 6) for r in runs}
+    if len(rates) > 1:
+        raise InputError(None, f"the recordings have different drive rates {sorted(rates)}", "train on recordings of one drive rate")
+    fc = feature_config or FeatureConfig(rate_hz=runs[0].rate_hz)
+    Fs, xs, ds, truth_parts, info_runs = [], [], [], [], []
+    widths = []
+    for r in runs:
+        try:
+            xi, info = stage_labels(r.motor_angle_deg, r.jaw_angle_deg, rate_hz=r.rate_hz, **(label_params or {}))
+        except ValueError as exc:
+            raise InputError(r.name, f"cannot label movement stages ({exc})", "record a run in which the motor reverses several times") from None
+        F, d = batch_features(r.motor_current_A, r.motor_angle_deg, r.expected_deg, fc)
+        Fs.append(F)
+        xs.append(xi)
+        ds.append(d)
+        widths.append(info["width_deg"])
+        entry = {"name": r.name, "samples": int(len(xi)), "width_deg": info["width_deg"], "gain": info["gain"], "shares": info["shares"]}
+        if r.true_stage is not None:
+            entry["agreement_with_true_stage"] = label_agreement(xi, r.true_stage)
+            truth_parts.append((xi, r.true_stage))
+        info_runs.append(entry)
+    F = np.vstack(Fs)
+    xi = np.concatenate(xs)
+    d = np.concatenate(ds)
+    keep = d != 0  # before the first reversal there is no stroke to classify
+    if max_samples is not None and keep.sum() > max_samples:
+        step = keep.sum() / max_samples
+        idx = np.flatnonzero(keep)[np.floor(np.arange(max_samples) * step).astype(np.int64)]
+        keep = np.zeros_like(keep)
+        keep[idx] = True
+    Fk, xk, dk = F[keep], xi[keep], d[keep]
+    rng = np.random.default_rng(seed)
+    tr, te = _split(len(xk), rng)
+    params = dict(classifier_params or {})
+    clf = StageClassifier(features=features, method=method, seed=seed, feature_config=fc.to_dict(), **params)
+    t0 = time.perf_counter()
+    clf.fit(Fk[tr], xk[tr], dk[tr])
+    train_seconds = time.perf_counter() - t0
+    model = clf.model_
+    rates_out = {}
+    for part, sel in (("train", tr), ("test", te)):
+        rates_out[part] = error_rates(normal_target(xk[sel], dk[sel]), model.normal(Fk[sel], dk[sel]), dk[sel])
+    # play width (labels' fit) and the bias of the classifier's engagement detection
+    width = float(np.median(widths))
+    # the detection bias is taken from compensated runs when there are any: the
+    # compensator drives the motor through the play faster than θe, which is
+    # what the classifier will meet in use
+    use = [r.closed_loop for r in runs] if any(r.closed_loop for r in runs) else [True] * len(runs)
+    plays_pred, plays_label, plays_true = [], [], []
+    for F_r, x_r, d_r, r, u in zip(Fs, xs, ds, runs, use):
+        if not u:
+            continue
+        plays_pred.append(engagement_plays(r.motor_angle_deg, d_r, model.predict(F_r, d_r)))
+        plays_label.append(engagement_plays(r.motor_angle_deg, d_r, x_r))
+        if r.true_stage is not None:
+            plays_true.append(engagement_plays(r.motor_angle_deg, d_r, r.true_stage))
+    pp = np.concatenate(plays_pred) if plays_pred else np.array([])
+    pl = np.concatenate(plays_label) if plays_label else np.array([])
+    pt = np.concatenate(plays_true) if plays_true else np.array([])
+    bias_svm = float(np.median(pp) - width) if pp.size else 0.0
+    bias_true = float(np.median(pt) - width) if pt.size else None
+    info = {
+        "n_train_samples": int(tr.sum()),
+        "width_deg": width,
+        "play_bias_deg": bias_svm,
+        "play_bias_from": "closed-loop runs" if any(r.closed_loop for r in runs) else "all runs",
+        "true_stage_play_bias_deg": bias_true,
+        "engagement_play_deg": {"svm": float(np.median(pp)) if pp.size else None, "labels": float(np.median(pl)) if pl.size else None},
+        "trained_on": [r.name for r in runs],
+    }
+    model = StageModel(
+        feature_config=model.feature_config,
+        all_features=model.all_features,
+        features=model.features,
+        decisions=model.decisions,
+        method=model.method,
+        hyper_parameters=model.hyper_parameters,
+        info=info,
+    )
+    selected = set(model.features)
+    table1 = [
+        {**row, "symbol": SEED_SYMBOLS.get(row["name"], row["name"]), "selected": row["name"] in selected}
+        for row in clf.mutual_information_
+    ]
+    agreement = None
+    if truth_parts:
+        agreement = label_agreement(np.concatenate([a for a, _ in truth_parts]), np.concatenate([b for _, b in truth_parts]))
+    report = {
+        "n_samples": int(len(xk)),
+        "train_seconds": float(train_seconds),
+        "total_seconds": float(time.perf_counter() - t_all),
+        "features": table1,
+        "selected_features": list(model.features),
+        "error_rates": rates_out,
+        "split": {"train": int(tr.sum()), "test": int(te.sum()), "test_fraction": 0.3, "seed": int(seed)},
+        "method": method,
+        "hyper_parameters": model.hyper_parameters,
+        "labels": {"runs": info_runs, "agreement_with_true_stage": agreement},
+        "play": info,
+        "feature_config": fc.to_dict(),
+    }
+    return model, report
+
+
+def train_simulated(
+    *,
+    seed=0,
+    duration_s=40.0,
+    rounds=2,
+    closed_loop_profiles=("mixed", "sine", "uniform", "accel", "variable"),
+    closed_loop_duration_s=15.0,
+    plant_config=None,
+    compensator_config=None,
+    method="exact",
+    features=DEFAULT_FEATURES,
+    max_samples=None,
+    log=None,
+):
+    """Train on separate simulated runs: open loop first, then closed-loop runs with the model itself.
+
+    The compensator changes how the motor crosses the play (it drives it
+    faster than θe), so a classifier trained on open-loop runs alone meets
+    features it has not seen. Each extra round runs the instrument in closed
+    loop with the latest model, labels the run from its measured jaw angle like
+    any recording, and retrains on everything so far (data aggregation). The
+    seeds differ from any evaluation seed by construction (``seed`` + 1000…).
+    """
+    runs = [
+        simulated_run("mixed", duration_s=duration_s, seed=seed + 1000, plant_config=plant_config),
+        simulated_run("sine", duration_s=duration_s / 2, seed=seed + 1001, plant_config=plant_config),
+    ]
+    model, report = train_recordings(runs, seed=seed, method=method, features=features, max_samples=max_samples)
+    for k in range(1, rounds):
+        for j, prof in enumerate(closed_loop_profiles):
+            c = make_compensator("svm", model=model, config=compensator_config)
+            runs.append(simulated_run(prof, duration_s=closed_loop_duration_s, seed=seed + 1000 + 10 * k + j, plant_config=plant_config, controller=c, name=f"sim:{prof}:closed-loop-round{k}"))
+        model, report = train_recordings(runs, seed=seed, method=method, features=features, max_samples=max_samples)
+        if log:
+            log(f"training round {k + 1}: {report['n_samples']} samples")
+    report["training_runs"] = [r.name for r in runs]
+    return model, report
+
+
+# ------------------------------------------------------------- closed loop
+def _run_closed_loop(t, e, cfg, controller, seed, oracle=False):
+    """Run the plant with ``controller``; the oracle must have been shown the true stage.
+
+    ``simulate_plant`` reports the true stage after each tick to a controller
+    that has ``observe_truth(k, stage)``; the oracle uses it one tick late.
+    """
+    calls = {"n": 0}
+    if oracle:
+        inner = controller.observe_truth
+
+        def counted(k, stage):
+            calls["n"] += 1
+            inner(k, stage)
+
+        controller.observe_truth = counted
+    r = simulate_plant(t, e, cfg, rng=np.random.default_rng(seed), controller=controller)
+    if oracle and calls["n"] == 0:
+        raise RuntimeError("simulate_plant did not report the true stage (controller.observe_truth): the oracle cannot run")
+    return r, 1
+
+
+def _vision_theta(t_s, jaw_deg, *, camera_fps, seed, render_config=None, measure_config=None):
+    """θa through the vision pipeline: render frames of the jaw at the camera rate, measure them."""
+    from .vision.measure import MeasureConfig, measure_frames
+    from .vision.render import CameraClock, RenderConfig, camera_timestamps, render_frames
+
+    clock = CameraClock(rate_hz=camera_fps, exposure_s=min(0.002, 0.5 / camera_fps))
+    duration = float(t_s[-1] - t_s[0])
+    n, t_cam, t_drive = camera_timestamps(duration, clock, rng=np.random.default_rng(seed))
+    # a reference frame of the jaw at rest at the start (its zero, as an
+    # experimenter takes one before the motion), then the run's frames
+    t_drive = np.concatenate([[0.0], t_drive]) + float(t_s[0])
+    n = np.arange(len(t_drive))
+    rcfg = render_config or RenderConfig(exposure_s=clock.exposure_s)
+    frames = render_frames(t_drive, (np.asarray(t_s), np.asarray(jaw_deg)), rcfg, rng=np.random.default_rng(seed + 1))
+    items = ((int(k), float(td), img) for k, td, img in zip(n, t_drive, frames))
+    # every frame measured on its own (no frame-to-frame tracking): after the
+    # jaw's dwell in the play it jumps by several degrees between frames at
+    # 25–50 fps and the tracker loses the edge for good; the lower edge is the
+    # one the seed measures (Fig. 13b)
+    res = measure_frames(items, measure_config or MeasureConfig(track=False, edge="lower"), total=len(n))
+    # θ is relative to the reference frame: the jaw starts at rest at 0°
+    # (θe(0) = 0, the motor inside the play)
+    if not res.ok[0]:
+        raise RuntimeError("the vision pipeline found no edge in the reference frame of the jaw at rest")
+    theta = np.asarray(res.theta_deg, dtype=float) + float(jaw_deg[0])
+    truth = np.interp(res.time_s, t_s, jaw_deg)
+    ok = res.ok & np.isfinite(theta)
+    return res.time_s, theta, ok, truth, res
+
+
+def evaluate_closed_loop(
+    model: StageModel | None = None,
+    *,
+    profiles=("sine",),
+    cycles: int = 11,
+    frequency_hz: float = 0.47,
+    amplitude_deg: float = 30.0,
+    seed: int = 0,
+    measured_by: str = "vision",
+    camera_fps: float = 50.0,
+    plant_config: PlantConfig | None = None,
+    compensators=COMPENSATORS,
+    compensator_config: CompensatorConfig | None = None,
+    inverse_width_deg: float | None = None,
+    warmup_cycles: int = 1,
+    train_kwargs: dict | None = None,
+    log=None,
+) -> dict:
+    """Closed-loop evaluation of the compensators on the simulated instrument.
+
+    Parameters
+    ----------
+    model : trained :class:`StageModel`; None trains one first on separate
+        simulated runs (:func:`train_simulated`).
+    profiles : motion profiles (:data:`PROFILES`); the first is the headline
+        (the seed's θe = 30·sin(2π·0.47 t) for ``"sine"``).
+    cycles : cycles per run (the first ``warmup_cycles`` are not in ``overall``).
+    measured_by : ``"vision"`` (rendered frames measured by the vision
+        pipeline, at ``camera_fps``) or ``"truth"`` (the simulator's jaw angle
+        at 1 kHz).
+    inverse_width_deg : play width for the classic inverse; default the width
+        identified from the training data's labels (``model.info``).
+
+    Returns
+    -------
+    dict in the evaluation.json contract for the first profile, plus
+    ``profiles`` (the same per profile), ``truth_mae_deg`` (truth-sampled
+    figures beside the vision ones), ``model`` info and timings.
+    """
+    if measured_by not in ("vision", "truth"):
+        raise ValueError("measured_by must be 'vision' or 'truth'")
+    unknown = [p for p in profiles if p not in PROFILES]
+    if unknown:
+        raise ValueError(f"unknown profiles {unknown}; use {PROFILES}")
+    say = log or (lambda msg: None)
+    cfg = plant_config or PlantConfig.seed_instrument()
+    trained_here = model is None and ("svm" in compensators or inverse_width_deg is None)
+    train_report = None
+    if model is None and ("svm" in compensators or inverse_width_deg is None):
+        say("no --model given: training first on separate simulated runs (open loop + closed-loop rounds)")
+        model, train_report = train_simulated(seed=seed, plant_config=cfg, compensator_config=compensator_config, **(train_kwargs or {}))
+    info = model.info if model is not None else {}
+    width = inverse_width_deg if inverse_width_deg is not None else info.get("width_deg")
+    bias_true = info.get("true_stage_play_bias_deg")
+    duration = (cycles + 0.05) / frequency_hz  # the crossing that closes the last cycle must be inside
+    out_profiles = {}
+    timings = {}
+    for pi, prof in enumerate(progress(list(profiles), desc="profiles", unit="profile")):
+        t, e = motion_profile(prof, duration_s=duration, amplitude_deg=amplitude_deg, frequency_hz=frequency_hz)
+        bounds = cycle_bounds(t, e)
+        res = {}
+        vision_err = []
+        for name in compensators:
+            t0 = time.perf_counter()
+            c = make_compensator(name, model=model, width_deg=width, config=compensator_config, play_bias_deg=(bias_true or 0.0) if name == "oracle" else None)
+            r, _ = _run_closed_loop(t, e, cfg, c, seed + 17 * pi, oracle=(name == "oracle"))
+            sim_s = time.perf_counter() - t0
+            truth_mae = cycle_errors(t, e, t, r.jaw_angle_deg, bounds, warmup_cycles=warmup_cycles)
+            entry = {"truth_mae_deg": {"overall": truth_mae["overall"], "per_cycle": truth_mae["per_cycle"]}}
+            if measured_by == "vision":
+                t1 = time.perf_counter()
+                ta, theta, ok, truth_at, mres = _vision_theta(t, r.jaw_angle_deg, camera_fps=camera_fps, seed=seed + 101 * pi + 7)
+                m = cycle_errors(t, e, ta, theta, bounds, warmup_cycles=warmup_cycles, valid=ok)
+                dv = theta[ok] - truth_at[ok]
+                vision_err.append(dv)
+                entry["vision"] = {"frames": int(len(ta)), "ok_frames": int(ok.sum()), "rms_error_deg": float(np.sqrt(np.mean(dv**2))) if dv.size else None, "seconds": time.perf_counter() - t1}
+                # the same figure sampled at the frame times from the truth, to separate sampling from vision error
+                mt = cycle_errors(t, e, ta, truth_at, bounds, warmup_cycles=warmup_cycles)
+                entry["truth_at_frames_mae_deg"] = {"overall": mt["overall"], "per_cycle": mt["per_cycle"]}
+            else:
+                m = truth_mae
+            entry["mae_deg"] = {"overall": m["overall"], "per_cycle": m["per_cycle"]}
+            if name in ("svm", "oracle"):
+                used = np.asarray(c.stage_log[: len(r.stage)])
+                true = np.asarray(r.stage)
+                # the oracle sees the stage of the previous tick
+                entry["stage_agreement"] = float(np.mean(used[1:] == true[:-1])) if name == "oracle" else float(np.mean(used == true))
+                entry["play_deg"] = c.play_deg
+                entry["plays_measured"] = len(c.play_log_deg)
+                entry["plays_rejected"] = c.rejected_plays
+            entry["simulation_seconds"] = sim_s
+            res[name] = entry
+        none = res.get("none", {}).get("mae_deg", {}).get("overall")
+        for name, entry in res.items():
+            entry["err"] = error_reduction(entry["mae_deg"]["overall"], none) if none is not None else None
+            if "truth_mae_deg" in entry and "none" in res:
+                entry["truth_err"] = error_reduction(entry["truth_mae_deg"]["overall"], res["none"]["truth_mae_deg"]["overall"])
+        ve = np.concatenate(vision_err) if vision_err else np.array([])
+        out_profiles[prof] = {
+            **res,
+            "cycles": int(len(bounds) - 1),
+            "cycle_start_s": [float(t[i]) for i in bounds[:-1]],
+            "vision_error_deg": float(np.sqrt(np.mean(ve**2))) if ve.size else (0.0 if measured_by == "truth" else None),
+        }
+        say(f"{prof}: " + ", ".join(f"{k} MAE {v['mae_deg']['overall']:.3f}° ERR {v['err']:.3f}" for k, v in res.items() if v.get("err") is not None))
+    head = out_profiles[profiles[0]]
+    result = {name: {"mae_deg": head[name]["mae_deg"], "err": head[name]["err"]} for name in compensators}
+    result.update(
+        {
+            "measured_by": measured_by,
+            "vision_error_deg": head["vision_error_deg"],
+            "camera_fps": camera_fps if measured_by == "vision" else None,
+            "profile": profiles[0],
+            "profiles": out_profiles,
+            "warmup_cycles": warmup_cycles,
+            "trajectory": {"amplitude_deg": amplitude_deg, "frequency_hz": frequency_hz, "cycles": cycles},
+            "model": None if model is None else {"trained_here": trained_here, "features": list(model.features), "method": model.method, **model.info},
+            "inverse_width_deg": width,
+        }
+    )
+    if train_report is not None:
+        result["training"] = {k: train_report[k] for k in ("n_samples", "train_seconds", "error_rates", "training_runs") if k in train_report}
+    return result

@@ -1,0 +1,130 @@
+"""`jawgauge simulate`: plant + synthetic camera into a valid recording with known truth."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from jawgauge.cli import main
+from jawgauge.recording import load_recording
+from jawgauge.simulation import SimulationSpec, simulate_recording
+
+
+def test_simulate_with_frames_writes_a_valid_recording(tmp_path, capsys):
+    out = tmp_path / "rec"
+    assert main(["simulate", str(out), "--duration", "2", "--seed", "3", "--camera-fps", "20", "--image-size", "320x240"]) == 0
+    line = capsys.readouterr().out.strip().splitlines()[-1]
+    assert line.startswith("simulate: ") and "frames @ 20 fps" in line
+    rec = load_recording(out)
+    assert rec.drive.rate_hz == pytest.approx(1000.0)
+    assert rec.frames is not None and rec.truth is not None and rec.jaw is None
+    meta = rec.meta
+    clock = meta["camera"]["clock"]
+    assert clock["offset_s"] == pytest.approx(0.0123) and clock["drift_ppm"] == pytest.approx(35.0)
+    assert meta["simulation"]["seed"] == 3 and meta["synthetic"] is True
+    # frames are 8-bit images of the requested size, one per row of frames.csv
+    import cv2
+
+    img = cv2.imread(str(rec.frames.image_path(int(rec.frames.frame[0]))), cv2.IMREAD_UNCHANGED)
+    assert img.shape == (240, 320) and img.dtype == np.uint8
+    # camera clock rows: nominal 1/fps spacing on the camera clock, frame numbers skip where dropped
+    assert np.allclose(np.diff(rec.frames.t_s) / np.diff(rec.frames.frame), 1 / 20)
+    # truth holds the true stage with all three values on a sine with reversals
+    assert set(np.unique(rec.truth.stage)) == {-1, 0, 1}
+
+
+def test_same_seed_reproduces_and_other_seed_differs(tmp_path):
+    spec = SimulationSpec(duration_s=1.5, seed=11, video=False)
+    a, _ = simulate_recording(tmp_path / "a", spec)
+    b, _ = simulate_recording(tmp_path / "b", spec)
+    c, _ = simulate_recording(tmp_path / "c", SimulationSpec(duration_s=1.5, seed=12, video=False))
+    assert (tmp_path / "a" / "drive.csv").read_bytes() == (tmp_path / "b" / "drive.csv").read_bytes()
+    assert not np.array_equal(a.drive.motor_current_A, c.drive.motor_current_A)
+    np.testing.assert_array_equal(a.truth.jaw_angle_deg, b.truth.jaw_angle_deg)
+
+
+def test_no_video_jaw_sensor_follows_truth_within_its_noise(tmp_path):
+    rec, _ = simulate_recording(tmp_path / "r", SimulationSpec(duration_s=3, seed=1, video=False, jaw_noise_deg=0.01))
+    err = rec.jaw.jaw_angle_deg - rec.truth.jaw_angle_deg
+    # white noise of 0.01 deg over 3000 samples: the sample std is within ±5 % (≈ 4 standard errors)
+    assert np.std(err) == pytest.approx(0.01, rel=0.05)
+    assert abs(np.mean(err)) < 4 * 0.01 / np.sqrt(len(err))
+
+
+def test_effects_from_the_command_line(tmp_path):
+    clean = tmp_path / "clean"
+    delayed = tmp_path / "delayed"
+    assert main(["simulate", str(clean), "--duration", "2", "--no-video", "--effect", "none"]) == 0
+    assert main(["simulate", str(delayed), "--duration", "2", "--no-video", "--effect", "time_delay=0.05", "--effect", "scale_error=1.02"]) == 0
+    c, d = load_recording(clean), load_recording(delayed)
+    assert c.meta["effects"] == [] and c.meta["instrument"] == "clean"
+    assert sorted(d.meta["effects"]) == ["scale_error=1.02", "time_delay=0.05"]
+    # scale error: truth is 1.02 x motor on the clean instrument (within the encoder's quantisation)
+    ratio = np.polyfit(d.drive.motor_angle_deg, d.truth.jaw_angle_deg, 1)[0]
+    assert ratio == pytest.approx(1.02, abs=2e-3)
+    # time delay: the measured jaw angle lags the truth by 50 ms; the truth itself is not delayed
+    t = d.truth.t_s
+    delays = np.arange(0, 0.1, 0.001)
+    rms = [np.sqrt(np.mean((d.jaw.jaw_angle_deg - np.interp(t - dl, t, d.truth.jaw_angle_deg))[t > 0.1] ** 2)) for dl in delays]
+    assert delays[int(np.argmin(rms))] == pytest.approx(0.05, abs=1e-9)
+    assert min(rms) < 0.012  # what is left is the sensor's 0.01 deg white noise
+    # the clean instrument has (nearly) no tracking error: jaw follows motor
+    assert np.sqrt(np.mean((c.truth.jaw_angle_deg - c.drive.motor_angle_deg) ** 2)) < 0.05
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--effect", "gravity=3"], "gravity"),
+    (["--effect", "backlash=-1"], "backlash"),
+    (["--duration", "0"], "duration"),
+])
+def test_bad_arguments_exit_2_with_a_fix(tmp_path, capsys, argv, message):
+    assert main(["simulate", str(tmp_path / "x"), "--no-video"] + argv) == 2
+    err = capsys.readouterr().err
+    assert message in err and "Fix:" in err
+    assert not (tmp_path / "x").exists()
+
+
+def test_existing_output_is_refused(tmp_path, capsys):
+    out = tmp_path / "rec"
+    out.mkdir()
+    (out / "keep.txt").write_text("mine")
+    assert main(["simulate", str(out), "--duration", "1", "--no-video"]) == 2
+    assert "already exists" in capsys.readouterr().err
+    assert (out / "keep.txt").read_text() == "mine" and len(list(out.iterdir())) == 1
+
+
+def test_trigger_edges_mark_each_delivered_exposure(tmp_path):
+    rec, _ = simulate_recording(tmp_path / "r", SimulationSpec(duration_s=1.0, camera_fps=20, image_size=(160, 120), trigger=True, drop_probability=0.0))
+    edges = np.flatnonzero(rec.drive.trigger)
+    assert len(edges) == len(rec.frames)
+    # one edge per frame period of the camera clock, stretched by the drift
+    period = np.diff(rec.drive.t_s[edges])
+    assert np.all(np.abs(period - 0.05) <= 1.5e-3)
+
+
+def test_meta_holds_the_true_parameters(tmp_path):
+    rec, _ = simulate_recording(tmp_path / "r", SimulationSpec(duration_s=1.0, video=False, effects=("backlash=2.5",)))
+    meta = json.loads((tmp_path / "r" / "meta.json").read_text())
+    assert meta["true_parameters"]["plant"]["effects"] == [{"effect": "backlash", "width_deg": 2.5}]
+    assert rec.meta["effects"] == ["backlash=2.5"] and rec.meta["simulation"]["effects"] == ["backlash=2.5"]
+    # the meta's plant parameters rebuild the same instrument
+    from jawgauge.control.plant import PlantConfig
+
+    assert PlantConfig.from_dict(meta["true_parameters"]["plant"]) == PlantConfig.clean(effects=("backlash=2.5",))
+
+
+def test_filming_a_recording_later_shows_the_same_observed_jaw(tmp_path):
+    from jawgauge.simulation import add_camera, observed_jaw_deg, simulate_streams
+
+    spec = SimulationSpec(duration_s=1.0, video=False, effects=("time_delay=0.02",), seed=4)
+    res, rec = simulate_streams(spec)
+    # the camera stage re-derives what the plant's observer saw from truth + the true delay
+    np.testing.assert_allclose(observed_jaw_deg(rec), res.jaw_measured_deg, atol=1e-12)
+    filmed, timing = add_camera(rec, tmp_path / "filmed", SimulationSpec.from_dict({**spec.to_dict(), "video": True, "image_size": [160, 120]}))
+    assert filmed.jaw is None and filmed.frames is not None and len(filmed.frames) >= 18
+    assert filmed.meta["camera"]["true_offset_s"] == pytest.approx(0.0123)
+    assert SimulationSpec.from_dict(spec.to_dict()) == spec
+    seed_spec = SimulationSpec(duration_s=1.0)
+    assert SimulationSpec.from_dict(seed_spec.to_dict()).plant_config() == seed_spec.plant_config()
