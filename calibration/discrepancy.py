@@ -105,6 +105,12 @@ _PARAMS = {
 # improvement (a model a hair better than rigid) is not named as an effect.
 BIC_MARGIN = 10.0
 NOISE_MARGIN = 0.1
+# Between candidates that explain the data about equally (a second-order lag far above
+# the motion band is a pure delay; a cable stretch with no friction force is a play),
+# the one with fewer parameters is named unless the other removes 2 % of the noise
+# variance more on the held-out cycles (measured: nested look-alikes differ by
+# <= 0.006, a 50 Hz lag and a delay by 0.04 on a 0.47 Hz sine).
+PARSIMONY_MARGIN = 0.02
 
 
 def _ops():
@@ -910,9 +916,10 @@ def select_effect(model: Model, d: DiagnosisData, candidates=EFFECT_ORDER, progr
     sig = [n for n, c in table.items() if c["significant"]]
     if not sig:
         return None, table
-    # parsimony: a candidate with more parameters must beat a simpler one by the margin
-    top = max(table[n]["bic_gain"] for n in sig)
-    close = [n for n in sig if table[n]["bic_gain"] > top - BIC_MARGIN]
+    # parsimony: a candidate with more parameters must remove PARSIMONY_MARGIN of the noise
+    # variance more than a simpler one to be preferred
+    top = max(sig, key=lambda n: table[n]["bic_gain"])
+    close = [n for n in sig if table[n]["noise_gain"] > table[top]["noise_gain"] - PARSIMONY_MARGIN]
     return min(close, key=lambda n: (_n_params(table[n]["model"]), -table[n]["bic_gain"])), table
 
 
@@ -1014,8 +1021,9 @@ def _diagnose_loop(d: DiagnosisData, *, model=None, max_effects=3, progress=None
         "dropped": dropped,
         "held_out": {"cycles_fit": int(len(np.unique(d.cycle[d.train]))), "cycles_held_out": int(len(np.unique(d.cycle[d.test]))),
                      "rule": "every other motion cycle (odd cycle numbers) is held out from the fit"},
-        "selection": {"bic_margin": BIC_MARGIN, "noise_margin": NOISE_MARGIN,
-                      "rule": "held-out BIC gain (effective sample size) > bic_margin and removed noise variance > noise_margin"},
+        "selection": {"bic_margin": BIC_MARGIN, "noise_margin": NOISE_MARGIN, "parsimony_margin": PARSIMONY_MARGIN,
+                      "rule": "significant: held-out BIC gain (noise level from the data) > bic_margin and removed noise variance > noise_margin; "
+                              "among candidates within parsimony_margin of the best removed noise variance, the fewest parameters wins"},
         "notes": list(d.notes),
         "_data": d,
         "_baseline_model": baseline,

@@ -343,6 +343,7 @@ def train_simulated(
     method="exact",
     features=DEFAULT_FEATURES,
     max_samples=None,
+    feature_config=None,
     log=None,
 ):
     """Train on separate simulated runs: open loop first, then closed-loop runs with the model itself.
@@ -358,12 +359,12 @@ def train_simulated(
         simulated_run("mixed", duration_s=duration_s, seed=seed + 1000, plant_config=plant_config),
         simulated_run("sine", duration_s=duration_s / 2, seed=seed + 1001, plant_config=plant_config),
     ]
-    model, report = train_recordings(runs, seed=seed, method=method, features=features, max_samples=max_samples)
+    model, report = train_recordings(runs, seed=seed, method=method, features=features, max_samples=max_samples, feature_config=feature_config)
     for k in range(1, rounds):
         for j, prof in enumerate(closed_loop_profiles):
             c = make_compensator("svm", model=model, config=compensator_config)
             runs.append(simulated_run(prof, duration_s=closed_loop_duration_s, seed=seed + 1000 + 10 * k + j, plant_config=plant_config, controller=c, name=f"sim:{prof}:closed-loop-round{k}"))
-        model, report = train_recordings(runs, seed=seed, method=method, features=features, max_samples=max_samples)
+        model, report = train_recordings(runs, seed=seed, method=method, features=features, max_samples=max_samples, feature_config=feature_config)
         if log:
             log(f"training round {k + 1}: {report['n_samples']} samples")
     report["training_runs"] = [r.name for r in runs]

@@ -128,3 +128,15 @@ def test_filming_a_recording_later_shows_the_same_observed_jaw(tmp_path):
     assert SimulationSpec.from_dict(spec.to_dict()) == spec
     seed_spec = SimulationSpec(duration_s=1.0)
     assert SimulationSpec.from_dict(seed_spec.to_dict()).plant_config() == seed_spec.plant_config()
+
+
+def test_simulate_rrd_holds_the_run(tmp_path):
+    from jawgauge.rerun_log import CAMERA_IMAGE, DRIVE_CURRENT, JAW_TRUTH, read_rrd
+
+    out, rrd = tmp_path / "rec", tmp_path / "run.rrd"
+    assert main(["simulate", str(out), "--duration", "1", "--image-size", "160x120", "--drop-rate", "0", "--rrd", str(rrd)]) == 0
+    rec = load_recording(out)
+    data = read_rrd(rrd)
+    assert data[DRIVE_CURRENT].rows == len(rec.drive) and data[JAW_TRUTH].rows == len(rec.truth)
+    assert data[CAMERA_IMAGE].rows == len(rec.frames)
+    np.testing.assert_allclose(data[DRIVE_CURRENT].scalars, rec.drive.motor_current_A)

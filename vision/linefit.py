@@ -124,6 +124,14 @@ class LineFit:
         return (np.asarray(xy, float) - self.point_px) @ self.normal
 
 
+def _median(a) -> float:
+    """Median of a 1-D array (np.partition, without np.median's overhead)."""
+    n = len(a)
+    k = n // 2
+    p = np.partition(a, (k - 1, k) if n % 2 == 0 and n > 1 else k)
+    return float(0.5 * (p[k - 1] + p[k])) if n % 2 == 0 and n > 1 else float(p[k])
+
+
 def _tls(xy, w):
     sw = w.sum()
     c = (w[:, None] * xy).sum(0) / sw
@@ -210,7 +218,9 @@ def fit_line(
             if refresh:
                 act = w > 0
                 ra = r[act]
-                new_scale = max(_MAD_TO_SIGMA * float(np.median(np.abs(ra - np.median(ra)))), min_scale_px)
+                # residuals of a TLS line through the weighted centroid are
+                # centred: the MAD is the median of |r|
+                new_scale = max(_MAD_TO_SIGMA * _median(np.abs(ra)), min_scale_px)
                 if scale is not None and abs(new_scale - scale) <= 0.05 * scale:
                     break  # weights settled and the scale agrees with them
                 scale = new_scale
@@ -241,7 +251,7 @@ def fit_line(
     var_slope = s2 * float(np.sum(w**2 * t**2)) / stt**2 * corr_factor if stt > 0 else np.inf
     var_off = s2 * float(np.sum(w**2)) / sw**2 * corr_factor
     act = inl
-    scale = _MAD_TO_SIGMA * float(np.median(np.abs(r[act] - np.median(r[act]))))
+    scale = _MAD_TO_SIGMA * _median(np.abs(r[act]))
     t_in = t[inl]
     ends = c + np.outer([t_in.min(), t_in.max()], u)
     return LineFit(
@@ -652,7 +662,8 @@ def fit_edge_profile(
     blur_px : float
         Starting blur (e.g. the edge points' profile width).
     band_px : float, optional
-        Half-width of the band of pixels used; default ``3 * blur_px + 1.5``.
+        Half-width of the band of pixels used; default ``2.5 * blur_px + 1``
+        (beyond 2.5 blur sigmas a pixel says next to nothing about the edge).
     block_px : float
         Length of the blocks along the line that get their own contrast and
         base level (the line and the blur are shared by all). Own levels cost
@@ -696,7 +707,7 @@ def fit_edge_profile(
     if len(ranges) == 0:
         return None
     t0, t1 = float(ranges[:, 0].min()), float(ranges[:, 1].max())
-    band = float(band_px) if band_px is not None else 3.0 * float(blur_px) + 1.5
+    band = float(band_px) if band_px is not None else 2.5 * float(blur_px) + 1.0
     xx, yy = _band_pixels(c, u0, n0, t0, t1, band, w, h)
     if len(ranges) > 1:
         tb = (xx - c[0]) * u0[0] + (yy - c[1]) * u0[1]
@@ -713,25 +724,29 @@ def fit_edge_profile(
     # uneven light) does not tilt the line
     phi = float(np.arctan2(n0[1], n0[0]))
     tt = px * u0[0] + py * u0[1]
-    blk = np.floor((tt - t0) / max(block_px, 1.0)).astype(np.int64)
-    _, blk = np.unique(blk, return_inverse=True)
+    if block_px >= t1 - t0:
+        blk = np.zeros(len(val), np.int64)
+    else:
+        blk = np.floor((tt - t0) / max(block_px, 1.0)).astype(np.int64)
+        _, blk = np.unique(blk, return_inverse=True)
     nb = int(blk.max()) + 1
     d = px * np.cos(phi) + py * np.sin(phi)
     A0 = np.empty(nb)
     B0 = np.empty(nb)
     for k in range(nb):  # a loop over ~10 blocks, not pixels
-        vk, dk = val[blk == k], d[blk == k]
+        vk, dk = (val, d) if nb == 1 else (val[blk == k], d[blk == k])
         lo, hi = vk[dk < -band / 2], vk[dk > band / 2]
-        B0[k] = np.median(lo) if lo.size else vk.min()
-        A0[k] = (np.median(hi) if hi.size else vk.max()) - B0[k]
+        B0[k] = _median(lo) if lo.size else vk.min()
+        A0[k] = (_median(hi) if hi.size else vk.max()) - B0[k]
     ls = float(np.log(max(blur_px, 0.3)))
     sqrt2 = np.sqrt(2.0)
     rows = np.arange(len(val))
+    ones = np.ones(len(val))
     n_par = 3 + 2 * nb
 
     def residuals(q):
         phi_, rho_, ls_ = q[:3]
-        A_, B_ = q[3:3 + nb][blk], q[3 + nb:][blk]
+        A_, B_ = (q[3], q[4]) if nb == 1 else (q[3:3 + nb][blk], q[3 + nb:][blk])
         cphi, sphi = np.cos(phi_), np.sin(phi_)
         s_ = np.exp(ls_)
         z = (px * cphi + py * sphi - rho_) / s_
@@ -740,7 +755,10 @@ def fit_edge_profile(
         return r_, z, cdf, cphi, sphi, s_
 
     def jacobian(q, z, cdf, cphi, sphi, s_):
-        g = q[3:3 + nb][blk] * np.exp(-0.5 * z * z) / np.sqrt(2 * np.pi) / s_  # dI/dd
+        amp = q[3] if nb == 1 else q[3:3 + nb][blk]
+        g = amp * np.exp(-0.5 * z * z) * (1.0 / (np.sqrt(2 * np.pi) * s_))  # dI/dd
+        if nb == 1:  # shared levels: five dense columns
+            return np.column_stack([g * (-px * sphi + py * cphi), -g, -g * z * s_, cdf, ones])
         J = np.zeros((len(val), n_par))
         J[:, 0] = g * (-px * sphi + py * cphi)  # d/dphi
         J[:, 1] = -g  # d/drho

@@ -25,6 +25,7 @@ def register(sub):
     m.add_argument("--gain", type=float, default=None, help="jaw/spindle gain to use instead of the estimate (e.g. -0.89)")
     m.add_argument("--keep-glitches", action="store_true", help="keep detected start transients in the data (they are still reported)")
     m.add_argument("--overwrite", action="store_true", help="replace OUT if it exists")
+    m.add_argument("--rrd", metavar="FILE", help="also write a Rerun recording of the imported streams")
     m.set_defaults(func=run)
     e = kinds.add_parser(
         "emps",
@@ -33,6 +34,7 @@ def register(sub):
     e.add_argument("file", help="DATA_EMPS.mat")
     e.add_argument("out", help="recording folder to create")
     e.add_argument("--overwrite", action="store_true", help="replace OUT if it exists")
+    e.add_argument("--rrd", metavar="FILE", help="also write a Rerun recording of the imported streams")
     e.set_defaults(func=run)
 
 
@@ -41,6 +43,11 @@ def run(args) -> int:
         res = import_mrd(args.file, args.out, jaw_per_motor=args.gain, trim_glitches=not args.keep_glitches, overwrite=args.overwrite)
     else:
         res = import_emps(args.file, args.out, overwrite=args.overwrite)
+    if args.rrd:
+        from ..recording import load_recording
+        from ..rerun_log import log_recording_rrd
+
+        log_recording_rrd(args.rrd, load_recording(args.out), name=f"import {args.kind}", notes=[f"warning: {w}" for w in res.warnings])
     for w in res.warnings:
         print(f"import {args.kind}: warning: {w}", file=sys.stderr)
     # the machine-readable result is the recording's meta.json (glitches, trimmed, transmission)

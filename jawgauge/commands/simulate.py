@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import time
 
+from ..rerun_log import log_recording_rrd
 from ..simulation import SimulationSpec, simulate_recording
 
 
@@ -31,6 +32,7 @@ def register(sub):
     p.add_argument("--clock-jitter", type=float, default=50e-6, metavar="S", help="timestamp jitter (1-sigma), seconds")
     p.add_argument("--drop-rate", type=float, default=0.01, metavar="P", help="probability that a frame is dropped")
     p.add_argument("--trigger", action="store_true", help="log camera trigger edges in drive.csv (hardware-triggered camera)")
+    p.add_argument("--rrd", metavar="FILE", help="also write a Rerun recording of the run (drive, truth, stages, frames)")
     p.set_defaults(func=run)
 
 
@@ -53,6 +55,8 @@ def run(args) -> int:
     )
     t0 = time.perf_counter()
     rec, timing = simulate_recording(args.out, spec)
+    if args.rrd:
+        log_recording_rrd(args.rrd, rec, name=f"simulate {rec.path.name}")
     s = rec.summary()["streams"]
     frames = f", {s['frames']['samples']} frames @ {args.camera_fps:g} fps" if "frames" in s else ""
     effects = rec.meta["effects"]

@@ -27,6 +27,7 @@ def register(sub):
     p.add_argument("--transmission-lag", type=float, default=0.0, metavar="S",
                    help="known lag of the jaw behind the motor (e.g. apparent_transmission_lag_s from a triggered run); "
                         "the angle method adds it to the offset")
+    p.add_argument("--rrd", metavar="FILE", help="also write a Rerun recording: drive streams, the synced jaw angle, truth if any, frames")
     p.set_defaults(func=run)
 
 
@@ -34,6 +35,18 @@ def run(args) -> int:
     cfg = SyncConfig(method=args.method, fit_gain=not args.no_gain, trigger_reference=args.trigger_reference,
                      transmission_lag_s=args.transmission_lag)
     res, doc = sync_recording(args.recording, out_path=args.out, force=args.force, angles=args.angles, config=cfg)
+    if args.rrd:
+        from pathlib import Path
+
+        from ..recording import load_recording
+        from ..rerun_log import log_recording_rrd
+
+        rec = load_recording(args.recording)
+        if args.out:
+            from ..recording import load_jaw
+
+            rec = rec.replace(jaw=load_jaw(Path(args.out) / "jaw.csv"))
+        log_recording_rrd(args.rrd, rec, name=f"sync {rec.path.name}", clock=res, notes=[f"sync: {res.method}, offset {res.offset_s:.6f} s, drift {res.drift_ppm:.3f} ppm"])
     for note in doc["notes"]:
         print(f"  note: {note}")
     print(
