@@ -14,11 +14,12 @@ The workflow of DESIGN.md ("Physics of the discrepancy workflow"):
    :mod:`jawgauge.control.effects`, its parameters fitted by
    :func:`scipy.optimize.least_squares` on the *training* cycles.
 4. Compare the candidates on the *held-out* cycles (every other motion cycle)
-   by a held-out BIC with an effective sample size taken from the residual
-   autocorrelation, plus a noise-relative significance margin, so that clean
-   data gives ``none``.
-5. Add the winner, refit everything, and look again until nothing significant
-   remains.
+   by a held-out BIC (Gaussian likelihood with the noise level of each channel
+   estimated from the data) plus a noise-relative significance margin, so that
+   clean data gives ``none``; between look-alikes the one with fewer
+   parameters wins unless the other is better by a margin.
+5. Add the winner, refit everything, drop an earlier effect the new one made
+   redundant, and look again until nothing significant remains.
 
 The model a diagnosis ends with is plain data (:func:`model_to_dict`) and can be
 passed back as the starting model of a later diagnosis.
@@ -27,12 +28,17 @@ Model structure
 ---------------
 The jaw is the motor angle passed through the angle effects in the order of the
 transmission: ``scale_error`` (a pulley radius off) → ``backlash`` (play
-operator) → ``hysteresis`` (Bouc–Wen) → ``cable_elasticity`` (second-order lag);
-``time_delay`` delays only the *measured* jaw. The current is linear in
+operator) → ``hysteresis`` (Bouc–Wen) → ``coulomb_friction`` (a play of
+``stretch_deg``: the friction moment stretching a compliant cable, 0 for a
+rigid cable) → ``cable_elasticity`` (second-order lag); ``time_delay`` delays
+only the *measured* jaw. The current is linear in
 ``[θ̈m, θ̇m, 1]``, plus ``[θ̈j, θ̇j]`` of the modelled true jaw when an effect
 makes the jaw move differently from the motor (the jaw's share of inertia and
 viscous load follows the jaw, so it is absent while the play is open), plus
-``coulomb_current(θ̇j, 1)`` times F for ``coulomb_friction``.
+F times the friction's unit current for ``coulomb_friction`` (±1 by
+``coulomb_current`` while the jaw slips, a linear ramp while the cable
+stretches at a reversal). The motor angle the models see is smoothed by the
+same Savitzky–Golay window as its derivatives.
 
 Examples
 --------
@@ -63,6 +69,7 @@ __all__ = [
     "Model",
     "prepare_data",
     "noise_level",
+    "quantisation_noise",
     "motion_cycles",
     "predict",
     "fit_model",
@@ -162,7 +169,10 @@ def noise_level(x, *, order: int = 3) -> float:
     For white noise of standard deviation σ, the ``order``-th difference has
     variance σ²·C(2·order, order); a smooth signal sampled fast contributes
     almost nothing to it. The median absolute deviation keeps isolated jumps
-    (reversals, steps) from inflating the estimate.
+    (reversals, steps) from inflating the estimate. A quantised signal whose
+    samples rarely change (a coarse encoder moving slowly) is floored at its
+    quantisation noise, step/√12 (the step: the 1st percentile of its nonzero
+    sample-to-sample changes).
 
     Examples
     --------
@@ -171,14 +181,36 @@ def noise_level(x, *, order: int = 3) -> float:
     >>> round(noise_level(x), 2)
     0.05
     """
-    d = np.diff(np.asarray(x, dtype=float), n=order)
+    x = np.asarray(x, dtype=float)
+    d = np.diff(x, n=order)
     if d.size < 10:
         return float("nan")
+    q_floor = quantisation_noise(x)
     mad = np.median(np.abs(d - np.median(d))) * 1.4826
     sigma = mad / math.sqrt(math.comb(2 * order, order))
     if sigma == 0.0:  # quantised signal that rarely changes: fall back to the plain std
         sigma = float(np.std(d)) / math.sqrt(math.comb(2 * order, order))
-    return float(sigma)
+    return float(max(sigma, q_floor))
+
+
+def quantisation_noise(x) -> float:
+    """Noise floor step/√12 of a quantised signal (0 when it is not visibly quantised).
+
+    The step is the 1st percentile of the nonzero sample-to-sample changes;
+    a signal counts as quantised when its changes take few distinct values
+    (at most a tenth as many as there are changes).
+
+    Examples
+    --------
+    >>> round(quantisation_noise(np.round(np.linspace(0, 50, 5000))), 3)
+    0.289
+    """
+    x = np.asarray(x, dtype=float)
+    steps = np.abs(np.diff(x))
+    steps = steps[steps > 1e-12 * max(1.0, float(np.max(np.abs(x))) if x.size else 1.0)]
+    if steps.size < 100 or np.unique(np.round(steps / steps.min(), 6)).size > steps.size // 10:
+        return 0.0
+    return float(np.percentile(steps, 1)) / math.sqrt(12.0)
 
 
 @functools.lru_cache(maxsize=32)
@@ -311,7 +343,9 @@ def prepare_data(t_s, motor_deg, current_A, jaw_t_s=None, jaw_deg=None, *, smoot
         jtrain, jtest = train[idx].copy(), test[idx].copy()
         # the angle noise is what the rigid residual shows at high frequency: jaw sensor plus encoder
         motor_at_jaw = np.interp(jt, t_s, motor_raw)
-        sig_a = noise_level(jaw - np.interp(jt, t_s, motor))
+        # the angle residual's noise: jaw sensor plus what is left of the encoder after smoothing,
+        # at least a quantised jaw encoder's step/sqrt(12)
+        sig_a = max(noise_level(jaw - np.interp(jt, t_s, motor)), quantisation_noise(jaw))
         if not np.isfinite(sig_a):
             sig_a = 0.0
         use_angle = bool(np.ptp(jaw - motor_at_jaw) > 1e-9 * max(1.0, np.ptp(motor)))

@@ -269,11 +269,9 @@ def _log_stages(log, rec, model):
 
 
 def _log_cycle_errors(log, evaluation):
-    ends = evaluation.get("cycle_end_s")
+    head = evaluation["profiles"][evaluation["profile"]]
     per = {k: evaluation[k]["mae_deg"]["per_cycle"] for k in ("none", "svm", "oracle", "inverse")}
-    if ends is None:
-        ends = np.arange(1, len(per["none"]) + 1) / 0.47
-    log.log_cycle_errors(np.asarray(ends, float), per)
+    log.log_cycle_errors(np.asarray(head["cycle_end_s"], float), per)
 
 
 def format_summary(s: dict) -> str:

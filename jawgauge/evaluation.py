@@ -31,7 +31,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .io import InputError
+from .io import InputError, atomic_directory, write_csv, write_json
 from .progress import progress
 from .recording import Recording, load_recording
 
@@ -525,6 +525,7 @@ def evaluate_closed_loop(
             **res,
             "cycles": int(len(bounds) - 1),
             "cycle_start_s": [float(t[i]) for i in bounds[:-1]],
+            "cycle_end_s": [float(t[i]) for i in bounds[1:]],
             "vision_error_deg": float(np.sqrt(np.mean(ve**2))) if ve.size else (0.0 if measured_by == "truth" else None),
         }
         say(f"{prof}: " + ", ".join(f"{k} MAE {v['mae_deg']['overall']:.3f}° ERR {v['err']:.3f}" for k, v in res.items() if v.get("err") is not None))
@@ -546,3 +547,43 @@ def evaluate_closed_loop(
     if train_report is not None:
         result["training"] = {k: train_report[k] for k in ("n_samples", "train_seconds", "error_rates", "training_runs") if k in train_report}
     return result
+
+
+def evaluation_columns(res: dict) -> dict:
+    """The ``cycles.csv`` columns of an evaluation: cycle, warm-up flag, MAE per compensator (and per extra profile)."""
+    profiles = list(res["profiles"])
+    head = res["profiles"][profiles[0]]
+    n = head["cycles"]
+    cols = {"cycle": np.arange(1, n + 1), "warmup": (np.arange(1, n + 1) <= res["warmup_cycles"]).astype(np.int64)}
+    for name in COMPENSATORS:
+        if name in head:
+            cols[f"{name}_mae_deg"] = np.asarray(head[name]["mae_deg"]["per_cycle"], dtype=float)
+    for prof in profiles[1:]:
+        d = res["profiles"][prof]
+        if d["cycles"] == n:
+            for name in COMPENSATORS:
+                if name in d:
+                    cols[f"{prof}_{name}_mae_deg"] = np.asarray(d[name]["mae_deg"]["per_cycle"], dtype=float)
+    return cols
+
+
+def write_evaluation(out, res: dict, *, overwrite: bool = False) -> Path:
+    """Write ``out/cycles.csv`` and ``out/evaluation.json`` (whole folder or nothing)."""
+    out = Path(out)
+    with atomic_directory(out, overwrite=overwrite) as tmp:
+        write_csv(tmp / "cycles.csv", evaluation_columns(res), {"cycle": "%d"})
+        write_json(tmp / "evaluation.json", res)
+    return out
+
+
+def predict_recording_stages(model: StageModel, recording) -> tuple[np.ndarray, np.ndarray]:
+    """The classifier's movement stage ξ on every drive sample of a recording (batch features, as streaming gives).
+
+    Returns ``(t_s, xi)``. θe is ``expected_deg`` if present, else ``command_deg``.
+    """
+    rec = recording if isinstance(recording, Recording) else load_recording(recording)
+    d = rec.drive
+    expected = d.expected_deg if d.expected_deg is not None else d.command_deg
+    fc = FeatureConfig(**model.feature_config) if model.feature_config else FeatureConfig(rate_hz=d.rate_hz)
+    F, direction = batch_features(d.motor_current_A, d.motor_angle_deg, expected, fc)
+    return np.asarray(d.t_s), np.asarray(model.predict(F, direction), dtype=np.int64)

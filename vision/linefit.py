@@ -451,7 +451,7 @@ def straight_segments(
             proj = lambda q: fit.point_px + np.outer((q - fit.point_px) @ fit.direction, fit.direction)  # noqa: E731
             ends = proj(xy[run_idx[[0, -1]]])
             intervals = np.stack([proj(xy[pi[[0, -1]]]) for pi, _ in run])
-            con = float(np.median(np.asarray(contrast)[run_idx])) if contrast is not None else float("nan")
+            con = _median(np.asarray(contrast)[run_idx]) if contrast is not None else float("nan")
             segments.append(Segment(fit=fit, index=use, polarity=p, length_px=covered, mean_xy_px=xy[run_idx].mean(0),
                                     run_endpoints_px=ends, pieces_px=intervals, contrast=con))
     segments.sort(key=lambda s: -s.length_px)
@@ -823,13 +823,13 @@ def fit_edge_profile(
     for side in (z < -1.0, z > 1.0):
         n_k = np.bincount(chk[side], minlength=bad.size)
         m_k = np.bincount(chk[side], weights=r[side], minlength=bad.size) / np.maximum(n_k, 1)
-        bad |= (n_k >= 5) & (np.abs(m_k) > 5.0 * noise / np.sqrt(np.maximum(n_k, 1)) + 0.02 * abs(float(np.median(q[3:3 + nb]))))
+        bad |= (n_k >= 5) & (np.abs(m_k) > 5.0 * noise / np.sqrt(np.maximum(n_k, 1)) + 0.02 * abs(_median(q[3:3 + nb])))
     if np.any(bad) and np.count_nonzero(~bad[chk]) >= 20:
         q2, wts2, conv2 = solve(q.copy(), ~bad[chk])
         if q2 is not None:
             q, wts, converged = q2, wts2, conv2
     phi, rho, ls = (float(v) for v in q[:3])
-    A = float(np.median(q[3:3 + nb]))
+    A = _median(q[3:3 + nb])
     if not np.all(np.isfinite(q)) or abs(A) < 1e-12 or np.any(np.sign(q[3:3 + nb]) != np.sign(A)):
         return None
     # final residuals, weights and covariance (sandwich, with the final weights)

@@ -18,7 +18,7 @@ from jawgauge.io import InputError, write_csv
 from jawgauge.progress import progress
 
 from .edges import EdgePoints, _gaussian_kernels, subpixel_edges, to_float_image
-from .linefit import LineFit, correlation_factor, fit_edge_profile, fit_line, select_segment, straight_segments, wrap_line_deg
+from .linefit import LineFit, _median, correlation_factor, fit_edge_profile, fit_line, select_segment, straight_segments, wrap_line_deg
 
 __all__ = [
     "MeasureConfig",
@@ -264,7 +264,7 @@ def _clipped_share(img, pts_xy, normal, width, saturation):
     if not np.isfinite(saturation) or len(pts_xy) == 0:
         return 0.0
     h, w = img.shape
-    off = np.clip(np.median(width), 0.8, 4.0)
+    off = np.clip(_median(np.asarray(width, float)), 0.8, 4.0)
     share = 0.0
     for sgn, level in ((1.0, saturation), (-1.0, 0.0)):
         q = np.rint(pts_xy + sgn * off * normal).astype(int)
@@ -282,7 +282,7 @@ def _refine(img, fit, width_px, sigma_px, pieces_px):
     The stretches are the run's gap-free pieces less three blur widths at
     each end, where a corner, the tip or a crossing starts to bend the profile.
     """
-    width = float(np.median(width_px))
+    width = _median(np.asarray(width_px, float))
     blur0 = float(np.sqrt(max(width**2 - sigma_px**2, 0.09)))
     if not np.all(np.isfinite(pieces_px)):
         pieces_px = fit.endpoints_px[None]
@@ -447,7 +447,7 @@ def measure_image(image, config: MeasureConfig = MeasureConfig(), state: TrackSt
     if corr != corr0:  # the segment was fitted assuming unit spacing: rescale its sigma
         fit = dataclasses.replace(fit, sigma_deg=fit.sigma_deg * np.sqrt(corr / corr0), sigma_offset_px=fit.sigma_offset_px * np.sqrt(corr / corr0))
     xy_in = used.xy_px[inl]
-    contrast = float(np.median(used.contrast[inl]))
+    contrast = _median(used.contrast[inl])
 
     def fail(reason):
         m = _fail(reason, state, search, sigma, xy_in)
@@ -456,7 +456,7 @@ def measure_image(image, config: MeasureConfig = MeasureConfig(), state: TrackSt
     if seg.length_px < config.min_edge_length_px:
         return fail(f"edge too short ({seg.length_px:.0f} px < {config.min_edge_length_px:.0f} px)")
     if state is not None and len(state.lengths_px) >= 3:
-        ref = float(np.median(state.lengths_px))
+        ref = _median(np.asarray(state.lengths_px, float))
         if seg.length_px < config.occlusion_share * ref:
             return fail(f"edge occluded or cut short ({seg.length_px:.0f} px of usual {ref:.0f} px)")
     if fit.rms_px > config.max_residual_px:

@@ -11,9 +11,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-
-from ..io import InputError, atomic_directory, write_csv, write_json
+from ..io import InputError
 
 
 def register(sub):
@@ -34,7 +32,7 @@ def register(sub):
 def run(args) -> int:
     from ..control.plant import PlantConfig
     from ..control.stage import load_model
-    from ..evaluation import evaluate_closed_loop, train_recordings
+    from ..evaluation import evaluate_closed_loop, train_recordings, write_evaluation
     from ..recording import load_recording
 
     if bool(args.recording) == bool(args.simulate):
@@ -43,6 +41,8 @@ def run(args) -> int:
         raise InputError(None, "--cycles must be at least 2 (the first is warm-up)", "give --cycles 11 (the seed's experiment has about 10)")
     if not (args.camera_fps > 0):
         raise InputError(None, "--camera-fps must be positive", "give e.g. --camera-fps 50")
+    if Path(args.out).exists() and not args.overwrite:
+        raise InputError(args.out, "the output folder already exists", "choose a new --out or pass --overwrite")
     profiles = tuple(args.profile or ["sine"])
     model = load_model(args.model) if args.model else None
     plant = None
@@ -62,19 +62,7 @@ def run(args) -> int:
     res = evaluate_closed_loop(model, profiles=profiles, cycles=args.cycles, seed=args.seed, measured_by=args.measured_by, camera_fps=args.camera_fps, plant_config=plant, log=lambda m: print(f"evaluate: {m}"))
     head = res["profiles"][profiles[0]]
     n = head["cycles"]
-    cols = {"cycle": np.arange(1, n + 1), "warmup": (np.arange(1, n + 1) <= res["warmup_cycles"]).astype(np.int64)}
-    for name in ("none", "svm", "oracle", "inverse"):
-        if name in head:
-            cols[f"{name}_mae_deg"] = np.asarray(head[name]["mae_deg"]["per_cycle"], dtype=float)
-    for prof in profiles[1:]:
-        d = res["profiles"][prof]
-        if d["cycles"] == n:
-            for name in ("none", "svm", "oracle", "inverse"):
-                cols[f"{prof}_{name}_mae_deg"] = np.asarray(d[name]["mae_deg"]["per_cycle"], dtype=float)
-    out = Path(args.out)
-    with atomic_directory(out, overwrite=args.overwrite) as tmp:
-        write_csv(tmp / "cycles.csv", cols, {"cycle": "%d"})
-        write_json(tmp / "evaluation.json", res)
+    out = write_evaluation(args.out, res, overwrite=args.overwrite)
     ve = res["vision_error_deg"]
     ve_txt = f", vision error {ve:.4f} deg RMS at {res['camera_fps']:g} fps" if res["measured_by"] == "vision" and ve is not None else ""
     print(
