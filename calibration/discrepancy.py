@@ -202,7 +202,7 @@ def quantisation_noise(x) -> float:
 
     Examples
     --------
-    >>> round(quantisation_noise(np.round(np.linspace(0, 50, 5000))), 3)
+    >>> round(quantisation_noise(np.round(100 * np.sin(np.linspace(0, 20, 20000)))), 3)
     0.289
     """
     x = np.asarray(x, dtype=float)
@@ -636,25 +636,6 @@ def _residuals(model: Model, d: DiagnosisData):
     jp, cp, _ = predict(model, d)
     jr = None if jp is None else d.jaw_deg - jp
     return jr, d.current_A - cp
-
-
-def _n_eff(r: np.ndarray) -> float:
-    """Effective number of independent samples of a residual (initial positive sequence of its ACF)."""
-    n = r.size
-    if n < 8:
-        return float(n)
-    r = r - r.mean()
-    f = np.fft.rfft(r, 2 * n)
-    ac = np.fft.irfft(f * np.conj(f))[: min(n, 5000)]
-    if ac[0] <= 0:
-        return float(n)
-    rho = ac / ac[0]
-    s = 0.0
-    for k in range(1, rho.size):
-        if rho[k] <= 0.0:
-            break
-        s += rho[k]
-    return float(max(2.0, n / (1.0 + 2.0 * s)))
 
 
 def score_model(model: Model, d: DiagnosisData) -> dict:

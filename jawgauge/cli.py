@@ -17,6 +17,7 @@ from .io import InputError
 # Commands in the order `jawgauge --help` lists them; each is a module in
 # jawgauge.commands exposing register(subparsers).
 COMMANDS = (
+    "demo",
     "simulate",
     "info",
     "measure",

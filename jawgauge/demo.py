@@ -27,7 +27,7 @@ from .progress import progress
 from .recording import load_recording
 from .rerun_log import RunLog
 
-__all__ = ["sample_path", "run_demo", "DemoResult"]
+__all__ = ["sample_path", "run_demo", "DemoConfig", "DemoResult", "format_summary", "SAMPLE_COMMAND"]
 
 SAMPLE = "seed_sine"
 #: how the shipped sample was made (tests check that it reproduces bit for bit)
@@ -151,7 +151,16 @@ def _log_frames(log, rec, m, sync_result, *, every: int = 1):
         log.log_frame(n, float(t[i]), img, edge_points_px=pts, edge_line_px=line)
 
 
-def run_demo(out, *, sample: Path | None = None, show_progress: bool | None = None, rrd: Path | None = None) -> DemoResult:
+@dataclass(frozen=True)
+class DemoConfig:
+    """How much work the demo does (the defaults are the seed's experiment; tests use less)."""
+
+    cycles: int = 11
+    camera_fps: float | None = None  # None: the sample's camera rate
+    train_kwargs: dict | None = None  # for the closed-loop evaluation's classifier (train_simulated)
+
+
+def run_demo(out, *, sample: Path | None = None, config: DemoConfig = DemoConfig(), show_progress: bool | None = None, rrd: Path | None = None) -> DemoResult:
     """Run the whole pipeline on the built-in sample into the folder ``out``.
 
     Returns the summary (also written to ``out/summary.json``).
@@ -159,6 +168,7 @@ def run_demo(out, *, sample: Path | None = None, show_progress: bool | None = No
     from .calibration.discrepancy import diagnose_recording, public
     from .calibration.timesync import sync_recording
     from .commands.diagnose import log_diagnosis, plot_diagnosis
+    from .control.plant import PlantConfig
     from .control.stage import save_model
     from .evaluation import evaluate_closed_loop, train_recordings, write_evaluation
     from .simulation import SimulationSpec, add_camera
@@ -188,7 +198,7 @@ def run_demo(out, *, sample: Path | None = None, show_progress: bool | None = No
     with RunLog(rrd, recording_name="jawgauge demo") as log:
         # 1. simulate: the synthetic camera films the sample
         step("simulate")
-        spec = SimulationSpec.from_dict({**src.meta["simulation"], "video": True})
+        spec = SimulationSpec.from_dict({**src.meta["simulation"], "video": True, **({"camera_fps": config.camera_fps} if config.camera_fps else {})})
         rec, _ = add_camera(src, out / "recording", spec)
         done("simulate")
 
@@ -217,12 +227,22 @@ def run_demo(out, *, sample: Path | None = None, show_progress: bool | None = No
 
         # 5. evaluate the compensators in closed loop, θa measured by vision
         step("evaluate")
-        evaluation = evaluate_closed_loop(model, profiles=("sine",), cycles=11, measured_by="vision", camera_fps=spec.camera_fps, seed=spec.seed)
+        # The compensator's classifier is trained on simulated open- and closed-loop
+        # runs of the same instrument (evaluate's default): under compensation the
+        # motor crosses the play faster than in the open-loop sample, and a model
+        # trained on open-loop data alone misses the engagement there (its plays
+        # are then rejected and svm falls back to the trained play width).
+        evaluation = evaluate_closed_loop(None, profiles=("sine",), cycles=config.cycles, measured_by="vision", camera_fps=spec.camera_fps, seed=spec.seed,
+                                          plant_config=PlantConfig.from_dict(rec.meta["true_parameters"]["plant"]), train_kwargs=config.train_kwargs)
         write_evaluation(out / "evaluate", evaluation)
+        svm = evaluation["profiles"][evaluation["profile"]]["svm"]
         summary["evaluate"] = {
             "measured_by": evaluation["measured_by"],
             "vision_error_deg": evaluation["vision_error_deg"],
             **{k: {"mae_deg": evaluation[k]["mae_deg"]["overall"], "err": evaluation[k]["err"]} for k in ("none", "svm", "oracle", "inverse")},
+            "svm_stage_agreement": svm.get("stage_agreement"),
+            "svm_plays": {"measured": svm.get("plays_measured"), "rejected": svm.get("plays_rejected")},
+            "classifier_trained_on": "simulated open- and closed-loop runs of the sample's instrument",
         }
         done("evaluate")
 
@@ -299,6 +319,11 @@ def format_summary(s: dict) -> str:
     ]
     for k in ("none", "inverse", "svm", "oracle"):
         lines.append(f"         {k:8s} MAE {ev[k]['mae_deg']:.4f} deg   ERR {ev[k]['err']:.4f}")
+    plays = ev.get("svm_plays") or {}
+    lines.append(
+        f"         svm: stage agreement {ev.get('svm_stage_agreement') or float('nan'):.3f}, "
+        f"{plays.get('rejected')}/{plays.get('measured')} measured plays rejected (rejected plays fall back to the trained width)"
+    )
     dg = s["diagnose"]
     lines += ["", f"diagnose verdict: {dg['verdict']}"]
     for f in dg["found"]:

@@ -9,6 +9,7 @@ line's orientation lies in (-90, 90].
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -57,7 +58,9 @@ def line_angle_deg(direction, *, y_down: bool = True) -> float:
     dx, dy = float(direction[0]), float(direction[1])
     if y_down:
         dy = -dy
-    return float(wrap_line_deg(np.degrees(np.arctan2(dy, dx))))
+    # wrap_line_deg for one float, without the array round trip
+    a = (math.degrees(math.atan2(dy, dx)) + 90.0) % 180.0 - 90.0
+    return a + 180.0 if a <= -90.0 else a
 
 
 @functools.lru_cache(maxsize=256)
@@ -133,15 +136,13 @@ def _median(a) -> float:
 
 
 def _tls(xy, w):
+    """Weighted centroid and principal direction (closed form for the 2x2 scatter)."""
     sw = w.sum()
-    c = (w[:, None] * xy).sum(0) / sw
+    c = (w @ xy) / sw
     d = xy - c
-    sxx = np.sum(w * d[:, 0] ** 2)
-    syy = np.sum(w * d[:, 1] ** 2)
-    sxy = np.sum(w * d[:, 0] * d[:, 1])
-    # principal axis of the 2x2 scatter matrix in closed form
-    theta = 0.5 * np.arctan2(2.0 * sxy, sxx - syy)
-    u = np.array([np.cos(theta), np.sin(theta)])
+    s = (d.T * w) @ d  # weighted scatter matrix [[sxx, sxy], [sxy, syy]]
+    theta = 0.5 * math.atan2(2.0 * s[0, 1], s[0, 0] - s[1, 1])
+    u = np.array([math.cos(theta), math.sin(theta)])
     return c, u
 
 

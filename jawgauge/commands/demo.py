@@ -10,7 +10,7 @@ def register(sub):
         "demo",
         help="run the whole pipeline (simulate → measure → sync → train → evaluate → diagnose) on the built-in sample",
     )
-    p.add_argument("--out", default="jawgauge-demo", help="report folder (default ./jawgauge-demo; must be new or empty)")
+    p.add_argument("--out", default=None, help="report folder, new or empty (default ./jawgauge-demo, or -2, -3 ... if that is taken)")
     p.add_argument("--rrd", default=None, help="Rerun recording to write (default OUT/demo.rrd)")
     p.set_defaults(func=run)
 
@@ -18,7 +18,7 @@ def register(sub):
 def run(args) -> int:
     from ..demo import format_summary, run_demo
 
-    res = run_demo(Path(args.out), rrd=args.rrd)
+    res = run_demo(Path(args.out) if args.out else _free_folder(Path("jawgauge-demo")), rrd=args.rrd)
     print(format_summary(res.summary))
     ev = res.summary["evaluate"]
     print(
@@ -28,3 +28,12 @@ def run(args) -> int:
         f"{res.seconds:.0f} s; report in {res.out / 'report'}, Rerun: {res.summary['rrd']}"
     )
     return 0
+
+
+def _free_folder(base: Path) -> Path:
+    """``base`` if it is new or empty, else the first free ``base-2``, ``base-3``, ..."""
+    candidate, k = base, 1
+    while candidate.exists() and any(candidate.iterdir()):
+        k += 1
+        candidate = base.with_name(f"{base.name}-{k}")
+    return candidate

@@ -113,11 +113,26 @@ def plot_diagnosis(diag: dict) -> bytes:
     return buf.getvalue()
 
 
+def log_diagnosis(log, diag: dict) -> None:
+    """Log a diagnosis into an open :class:`jawgauge.rerun_log.RunLog`: residuals before/after, verdict.
+
+    ``diagnosis/<angle|current>/before`` is the starting (rigid) model's residual,
+    ``.../after`` the final model's, on the drive clock; the found effects and the
+    verdict go to the text log.
+    """
+    d, (jb, ja), (cb, ca) = _residual_series(diag)
+    if jb is not None:
+        log.log_residuals(d.jaw_t_s, "angle", jb, ja)
+    log.log_residuals(d.t_s, "current", cb, ca)
+    for f in diag["found"]:
+        log.log_text(f"found {f['effect']} {_params(f['params'])}: {f['where']}", t_s=float(d.t_s[-1]))
+    log.log_text(f"diagnosis verdict: {diag['verdict']}", t_s=float(d.t_s[-1]))
+
+
 def write_diagnosis_rrd(path, rec, diag: dict) -> Path:
     """One Rerun recording of the diagnosis: drive streams, jaw angle, residuals before/after, verdict."""
     from ..rerun_log import RunLog
 
-    d, (jb, ja), (cb, ca) = _residual_series(diag)
     dr = rec.drive
     with RunLog(path, recording_name=f"diagnose {rec.path.name if rec.path else ''}".strip()) as log:
         log.log_drive(dr.t_s, dr.motor_angle_deg, dr.motor_current_A, dr.command_deg, dr.expected_deg)
@@ -125,10 +140,5 @@ def write_diagnosis_rrd(path, rec, diag: dict) -> Path:
             log.log_jaw_angle(rec.jaw.t_s, rec.jaw.jaw_angle_deg, rec.jaw.sigma_deg)
         if rec.truth is not None:
             log.log_truth(rec.truth.t_s, rec.truth.jaw_angle_deg)
-        if jb is not None:
-            log.log_residuals(d.jaw_t_s, "angle", jb, ja)
-        log.log_residuals(d.t_s, "current", cb, ca)
-        for f in diag["found"]:
-            log.log_text(f"found {f['effect']} {_params(f['params'])}: {f['where']}", t_s=float(d.t_s[-1]))
-        log.log_text(f"verdict: {diag['verdict']}", t_s=float(d.t_s[-1]))
+        log_diagnosis(log, diag)
     return Path(path)
