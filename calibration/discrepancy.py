@@ -90,6 +90,13 @@ EFFECT_ORDER = ("backlash", "coulomb_friction", "cable_elasticity", "time_delay"
 # Effects that make the true jaw move unlike the motor, so the jaw's share of the current follows the jaw.
 _JAW_DYNAMICS = ("backlash", "hysteresis", "coulomb_friction", "cable_elasticity")
 
+# Largest dead band the cable stretch of Coulomb friction may take (deg). A stiff
+# surgical cable stretches by hundredths of a degree under the friction force (the
+# simulator's clean instrument: 0.019 deg); a wider band is play, i.e. backlash, and is
+# left to that candidate, which otherwise shares the band with this one (both are play
+# operators in series, so only their sum is seen in the angle channel).
+STRETCH_MAX_DEG = 0.05
+
 # Nonlinear parameters of each candidate: (name, lower, upper, log-scaled).
 # The first is the vocabulary parameter (DESIGN.md); extra ones are nuisance
 # parameters of the same physics (the lag's damping ratio).
@@ -97,8 +104,8 @@ _PARAMS = {
     "backlash": (("width_deg", 1e-4, 60.0, True),),
     # the force current_A is linear (solved with the current coefficients); the friction
     # moment stretches a compliant cable, so the motor travels stretch_deg = 2F/k before
-    # the jaw breaks away after a reversal (0 for a rigid cable: the angles are unchanged)
-    "coulomb_friction": (("stretch_deg", 1e-5, 60.0, True),),
+    # the jaw breaks away after a reversal (0 for a rigid cable: the angles are unchanged).
+    "coulomb_friction": (("stretch_deg", 1e-5, STRETCH_MAX_DEG, True),),
     "cable_elasticity": (("natural_hz", 0.05, 500.0, True), ("damping_ratio", 0.02, 5.0, True)),
     "time_delay": (("delay_s", 1e-6, 1.0, True),),
     "hysteresis": (("amplitude_deg", 1e-4, 60.0, True),),
@@ -576,7 +583,7 @@ def _start_values(name: str, d: DiagnosisData, effects: dict):
     if name == "coulomb_friction":
         if not d.use_angle:
             return [{"current_A": 0.0, "stretch_deg": 1e-5}]
-        return [{"current_A": 0.0, "stretch_deg": float(v)} for v in (1e-5, amp * 1e-4, amp * 1e-3, amp * 1e-2)]
+        return [{"current_A": 0.0, "stretch_deg": float(min(v, STRETCH_MAX_DEG))} for v in (1e-5, amp * 1e-4, amp * 1e-3, amp * 1e-2)]
     raise ValueError(name)
 
 

@@ -28,6 +28,7 @@ __all__ = [
 ]
 
 _MAD_TO_SIGMA = 1.4826
+_LONG = 512  # arrays from this length on are partitioned at two indices (see _median)
 
 
 def wrap_line_deg(angle_deg):
@@ -131,7 +132,10 @@ def _median(a) -> float:
     """Median of a 1-D array (np.partition, without np.median's overhead)."""
     n = len(a)
     k = n // 2
-    p = np.partition(a, (k - 1, k) if n % 2 == 0 and n > 1 else k)
+    # NumPy's partition at two indices runs several times faster than at one
+    # for long arrays (a different selection algorithm); both give exact order
+    # statistics
+    p = np.partition(a, (k - 1, k) if n > 1 and (n % 2 == 0 or n >= _LONG) else k)
     return float(0.5 * (p[k - 1] + p[k])) if n % 2 == 0 and n > 1 else float(p[k])
 
 
@@ -226,11 +230,14 @@ def fit_line(
                     break  # weights settled and the scale agrees with them
                 scale = new_scale
             z = r / (tukey_c * scale)
-            w_new = w0 * np.where(np.abs(z) < 1.0, (1.0 - z**2) ** 2, 0.0)
+            # Tukey's biweight (1 - z^2)^2 inside |z| < 1, zero outside
+            w_new = np.square(np.maximum(1.0 - z * z, 0.0))
+            if weights is not None:
+                w_new *= w0
             if np.count_nonzero(w_new) < 3:
                 break
             c_new, u_new = _tls(xy, w_new)
-            if np.dot(u_new, u) < 0:
+            if u_new @ u < 0:
                 u_new = -u_new
             # re-estimate the scale only once the weights have settled for it
             refresh = np.max(np.abs(w_new - w)) < 1e-2
@@ -245,26 +252,29 @@ def fit_line(
     t = d @ u
     r = d @ nrm
     inl = w > 0
-    sw = w[inl].sum()
-    dof = max(np.count_nonzero(inl) - 2, 1)
-    s2 = float(np.sum(w[inl] * r[inl] ** 2) / sw * np.count_nonzero(inl) / dof)
-    stt = float(np.sum(w * t**2))
-    var_slope = s2 * float(np.sum(w**2 * t**2)) / stt**2 * corr_factor if stt > 0 else np.inf
-    var_off = s2 * float(np.sum(w**2)) / sw**2 * corr_factor
-    act = inl
-    scale = _MAD_TO_SIGMA * _median(np.abs(r[act]))
+    n_in = int(np.count_nonzero(inl))
+    # zero weights add nothing: sums over all points are sums over the inliers
+    sw = float(w.sum())
+    wr2 = float(w @ (r * r))
+    s2 = wr2 / sw * n_in / max(n_in - 2, 1)
+    wt2 = w * (t * t)
+    stt = float(wt2.sum())
+    var_slope = s2 * float(w @ wt2) / stt**2 * corr_factor if stt > 0 else math.inf
+    var_off = s2 * float(w @ w) / sw**2 * corr_factor
+    scale = _MAD_TO_SIGMA * _median(np.abs(r[inl]))
     t_in = t[inl]
-    ends = c + np.outer([t_in.min(), t_in.max()], u)
+    t_lo, t_hi = float(t_in.min()), float(t_in.max())
+    ends = c + np.outer([t_lo, t_hi], u)
     return LineFit(
         point_px=c,
         direction=u,
         normal=nrm,
         angle_deg=line_angle_deg(u, y_down=y_down),
-        sigma_deg=float(np.degrees(np.sqrt(var_slope))),
-        sigma_offset_px=float(np.sqrt(var_off)),
+        sigma_deg=math.degrees(math.sqrt(var_slope)),
+        sigma_offset_px=math.sqrt(var_off),
         scale_px=scale,
-        rms_px=float(np.sqrt(np.sum(w[inl] * r[inl] ** 2) / sw)),
-        length_px=float(t_in.max() - t_in.min()),
+        rms_px=math.sqrt(wr2 / sw),
+        length_px=t_hi - t_lo,
         endpoints_px=ends,
         inliers=inl,
         weights=w,
@@ -557,12 +567,13 @@ def _robust_scale(r) -> float:
     r = np.asarray(r, float)
     r2 = r * r
     k = max(int(0.9 * len(r2)), 1)
-    part = np.partition(r2, k - 1)[:k]
+    part = np.partition(r2, (k - 2, k - 1) if 2 <= k and len(r2) >= _LONG else k - 1)[:k]  # see _median
     return float(np.sqrt(np.mean(part) / 0.6231))
 
 
 def _band_pixels(c, u, n, t0, t1, band, w, h):
-    """Integer pixel coordinates within ``band`` of the line stretch c + t u, t in [t0, t1].
+    """Integer pixel coordinates within ``band`` of the line stretch c + t u, t in [t0, t1],
+    and each pixel's position ``t`` along the line.
 
     Walks the line's major axis (one column, or one row, at a time) and takes
     the pixels across it, so the cost follows the band, not its bounding box.
@@ -575,22 +586,23 @@ def _band_pixels(c, u, n, t0, t1, band, w, h):
     size = (w, h)
     a = a[(a >= 0) & (a < size[major])]
     if a.size == 0:
-        return np.zeros(0, int), np.zeros(0, int)
+        return np.zeros(0, int), np.zeros(0, int), np.zeros(0)
     # the line's minor coordinate at each major coordinate; the band spans band/|n_minor|
     centre = c[minor] + (a - c[major]) * (u[minor] / u[major])
     half = band / max(abs(n[minor]), 1e-6)
     k = int(np.ceil(half))
     off = np.arange(-k - 1, k + 2)
-    b = np.rint(centre)[:, None].astype(int) + off[None, :]
-    A = np.broadcast_to(a[:, None], b.shape)
-    pts = np.empty(b.shape + (2,))
-    pts[..., major] = A
-    pts[..., minor] = b
-    d = (pts - c) @ n
-    t = (pts - c) @ u
+    b = np.rint(centre).astype(int)[:, None] + off[None, :]
+    # offsets from c along the major axis (one per row of b) and the minor axis
+    da = (a - c[major])[:, None]
+    db = b - c[minor]
+    d = da * n[major] + db * n[minor]
+    t = da * u[major] + db * u[minor]
     ok = (np.abs(d) <= band) & (t >= t0) & (t <= t1) & (b >= 0) & (b < size[minor])
-    xy = pts[ok].astype(int)
-    return xy[:, 0], xy[:, 1]
+    bb = b[ok]
+    aa = np.broadcast_to(a[:, None], b.shape)[ok]
+    xx, yy = (aa, bb) if major == 0 else (bb, aa)
+    return xx, yy, t[ok]
 
 
 @dataclass(frozen=True)
@@ -709,29 +721,29 @@ def fit_edge_profile(
         return None
     t0, t1 = float(ranges[:, 0].min()), float(ranges[:, 1].max())
     band = float(band_px) if band_px is not None else 2.5 * float(blur_px) + 1.0
-    xx, yy = _band_pixels(c, u0, n0, t0, t1, band, w, h)
+    xx, yy, tt = _band_pixels(c, u0, n0, t0, t1, band, w, h)
     if len(ranges) > 1:
-        tb = (xx - c[0]) * u0[0] + (yy - c[1]) * u0[1]
-        keep = np.any((tb[:, None] >= ranges[None, :, 0]) & (tb[:, None] <= ranges[None, :, 1]), axis=1)
-        xx, yy = xx[keep], yy[keep]
+        keep = np.any((tt[:, None] >= ranges[None, :, 0]) & (tt[:, None] <= ranges[None, :, 1]), axis=1)
+        xx, yy, tt = xx[keep], yy[keep], tt[keep]
     if xx.size < 20:
         return None
-    px = xx - c[0]
-    py = yy - c[1]
+    n_px = len(xx)
+    # pixel centres relative to c as two rows, so that one (2, 2) @ (2, N)
+    # product turns them into distances across and along a trial line
+    pxy = np.stack([xx - c[0], yy - c[1]])
     val = img[yy, xx].astype(np.float64)
     # parameters: normal angle phi (image axes), offset rho, log blur, and a
     # contrast A_k and base B_k per block of block_px along the line, so that a
     # background that changes along the edge (clutter behind it, vignetting,
     # uneven light) does not tilt the line
-    phi = float(np.arctan2(n0[1], n0[0]))
-    tt = px * u0[0] + py * u0[1]
+    phi = math.atan2(n0[1], n0[0])
     if block_px >= t1 - t0:
-        blk = np.zeros(len(val), np.int64)
+        blk = np.zeros(n_px, np.int64)
     else:
         blk = np.floor((tt - t0) / max(block_px, 1.0)).astype(np.int64)
         _, blk = np.unique(blk, return_inverse=True)
     nb = int(blk.max()) + 1
-    d = px * np.cos(phi) + py * np.sin(phi)
+    d = pxy[0] * math.cos(phi) + pxy[1] * math.sin(phi)
     A0 = np.empty(nb)
     B0 = np.empty(nb)
     for k in range(nb):  # a loop over ~10 blocks, not pixels
@@ -739,84 +751,100 @@ def fit_edge_profile(
         lo, hi = vk[dk < -band / 2], vk[dk > band / 2]
         B0[k] = _median(lo) if lo.size else vk.min()
         A0[k] = (_median(hi) if hi.size else vk.max()) - B0[k]
-    ls = float(np.log(max(blur_px, 0.3)))
-    sqrt2 = np.sqrt(2.0)
-    rows = np.arange(len(val))
-    ones = np.ones(len(val))
+    ls = math.log(max(blur_px, 0.3))
     n_par = 3 + 2 * nb
+    inv_sqrt2 = 1.0 / math.sqrt(2.0)
+    # Jacobian rows (parameters x pixels); the rows of the levels do not depend
+    # on the parameters except through the model's CDF
+    J = np.zeros((n_par, n_px))
+    if nb == 1:
+        J[4] = 1.0  # d/dB
+    else:
+        J[3 + nb + blk, np.arange(n_px)] = 1.0  # d/dB_k
+    diag = np.arange(n_par)
+
+    def levels(q):
+        return (q[3], q[4]) if nb == 1 else (q[3:3 + nb][blk], q[3 + nb:][blk])
 
     def residuals(q):
+        """Residuals and what the Jacobian needs: z = d/s, the CDF, t along the line, s."""
         phi_, rho_, ls_ = q[:3]
-        A_, B_ = (q[3], q[4]) if nb == 1 else (q[3:3 + nb][blk], q[3 + nb:][blk])
-        cphi, sphi = np.cos(phi_), np.sin(phi_)
-        s_ = np.exp(ls_)
-        z = (px * cphi + py * sphi - rho_) / s_
-        cdf = 0.5 * (1.0 + erf(z / sqrt2))
+        cphi, sphi = math.cos(phi_), math.sin(phi_)
+        s_ = math.exp(ls_)
+        dt = np.array([[cphi, sphi], [-sphi, cphi]]) @ pxy  # across, along
+        z = (dt[0] - rho_) / s_
+        cdf = 0.5 * (1.0 + erf(z * inv_sqrt2))
+        A_, B_ = levels(q)
         r_ = val - (B_ + A_ * cdf)
-        return r_, z, cdf, cphi, sphi, s_
+        return r_, (z, cdf, dt[1], s_)
 
-    def jacobian(q, z, cdf, cphi, sphi, s_):
-        amp = q[3] if nb == 1 else q[3:3 + nb][blk]
-        g = amp * np.exp(-0.5 * z * z) * (1.0 / (np.sqrt(2 * np.pi) * s_))  # dI/dd
-        if nb == 1:  # shared levels: five dense columns
-            return np.column_stack([g * (-px * sphi + py * cphi), -g, -g * z * s_, cdf, ones])
-        J = np.zeros((len(val), n_par))
-        J[:, 0] = g * (-px * sphi + py * cphi)  # d/dphi
-        J[:, 1] = -g  # d/drho
-        J[:, 2] = -g * z * s_  # d/dlog(s)
-        J[rows, 3 + blk] = cdf  # d/dA_k
-        J[rows, 3 + nb + blk] = 1.0  # d/dB_k
+    def jacobian(q, z, cdf, t_, s_):
+        amp = levels(q)[0]
+        g = amp * np.exp(-0.5 * z * z) * (1.0 / (math.sqrt(2 * math.pi) * s_))  # dI/dd
+        np.multiply(g, t_, out=J[0])  # d/dphi
+        np.negative(g, out=J[1])  # d/drho
+        np.multiply(J[1], z, out=J[2])
+        J[2] *= s_  # d/dlog(s)
+        if nb == 1:
+            J[3] = cdf  # d/dA
+        else:
+            J[3 + blk, np.arange(n_px)] = cdf  # d/dA_k
         return J
 
     def solve(q, keep_px):
         wts = keep_px.astype(float)
         lam = 1e-3
         converged = False
-        r, z, cdf, cphi, sphi, s_ = residuals(q)
+        r, aux = residuals(q)
         for it in range(max_iter):
             if it == 1:  # re-weight once, then hold the weights so the fit settles
                 scale = max(_robust_scale(r), 1e-9 * max(float(np.max(np.abs(q[3:3 + nb]))), 1e-9))
                 u_ = r / (tukey_c * scale)
                 wts = np.where(np.abs(u_) < 1, (1 - u_ * u_) ** 2, 0.0) * keep_px
-            cost = float(np.sum(wts * r * r))
-            J = jacobian(q, z, cdf, cphi, sphi, s_)
-            JW = J * wts[:, None]
-            H = JW.T @ J
-            grad = JW.T @ r
-            noise2 = cost / max(float(np.sum(wts)), 1e-12)
+            cost = float((wts * r) @ r)
+            JW = jacobian(q, *aux) * wts
+            H = JW @ J.T
+            grad = JW @ r
+            h_diag = H[diag, diag]
             # Levenberg-Marquardt: damp until the weighted cost goes down
             for _ in range(12):
+                damped = H.copy()
+                damped[diag, diag] = (h_diag + lam * h_diag) + 1e-12
                 try:
-                    step = np.linalg.solve(H + lam * np.diag(np.diag(H)) + 1e-12 * np.eye(n_par), grad)
+                    step = np.linalg.solve(damped, grad)
                 except np.linalg.LinAlgError:
-                    return None, None, False
+                    return None
                 q_try = q + step
-                r_try, *rest = residuals(q_try)
-                if float(np.sum(wts * r_try * r_try)) <= cost:
+                r_try, aux_try = residuals(q_try)
+                if float((wts * r_try) @ r_try) <= cost:
                     lam = max(lam / 10.0, 1e-9)
                     break
                 lam *= 10.0
             else:
                 converged = True  # no step lowers the cost: at the minimum
                 break
-            try:
-                sd = np.sqrt(np.maximum(np.diag(np.linalg.inv(H + 1e-12 * np.eye(n_par))) * noise2, 1e-30))
-            except np.linalg.LinAlgError:
-                return None, None, False
-            q = q_try
-            r, z, cdf, cphi, sphi, s_ = r_try, *rest
+            q, r, aux = q_try, r_try, aux_try
             # settled: every step a small fraction of its own uncertainty
-            if it >= 2 and np.all((np.abs(step) < 0.03 * sd) | (np.abs(step) < 1e-12)):
-                converged = True
-                break
-        return q, wts, converged
+            if it >= 2:
+                noise2 = cost / max(float(wts.sum()), 1e-12)
+                undamped = H.copy()
+                undamped[diag, diag] += 1e-12
+                try:
+                    sd = np.sqrt(np.maximum(np.linalg.inv(undamped)[diag, diag] * noise2, 1e-30))
+                except np.linalg.LinAlgError:
+                    return None
+                if np.all((np.abs(step) < 0.03 * sd) | (np.abs(step) < 1e-12)):
+                    converged = True
+                    break
+        return q, wts, converged, r, aux
 
-    q, wts, converged = solve(np.concatenate([[phi, 0.0, ls], A0, B0]), np.ones(len(val), bool))
-    if q is None:
+    fitted = solve(np.concatenate([[phi, 0.0, ls], A0, B0]), np.ones(n_px, bool))
+    if fitted is None:
         return None
+    q, wts, converged, r, aux = fitted
     # a stretch whose levels differ from the rest (clutter behind the edge, a
     # shadow) would tilt the shared-level fit: drop such stretches and refit
-    r, z, *_ = residuals(q)
+    z = aux[0]
     chk = np.floor((tt - t0) / check_px).astype(np.int64)
     chk = np.clip(chk, 0, None)  # bins from t0: no relabelling needed
     noise = _robust_scale(r[wts > 0]) if np.any(wts > 0) else 0.0
@@ -826,47 +854,48 @@ def fit_edge_profile(
         m_k = np.bincount(chk[side], weights=r[side], minlength=bad.size) / np.maximum(n_k, 1)
         bad |= (n_k >= 5) & (np.abs(m_k) > 5.0 * noise / np.sqrt(np.maximum(n_k, 1)) + 0.02 * abs(_median(q[3:3 + nb])))
     if np.any(bad) and np.count_nonzero(~bad[chk]) >= 20:
-        q2, wts2, conv2 = solve(q.copy(), ~bad[chk])
-        if q2 is not None:
-            q, wts, converged = q2, wts2, conv2
+        refit = solve(q.copy(), ~bad[chk])
+        if refit is not None:
+            q, wts, converged, r, aux = refit
     phi, rho, ls = (float(v) for v in q[:3])
     A = _median(q[3:3 + nb])
     if not np.all(np.isfinite(q)) or abs(A) < 1e-12 or np.any(np.sign(q[3:3 + nb]) != np.sign(A)):
         return None
-    # final residuals, weights and covariance (sandwich, with the final weights)
-    r, z, cdf, cphi, sphi, s = residuals(q)
-    J = jacobian(q, z, cdf, cphi, sphi, s)
-    JW = J * wts[:, None]
+    # final weights and covariance (sandwich, with the final weights)
+    s = aux[3]
+    JW = jacobian(q, *aux) * wts
     used = wts > 0
+    n_used = int(np.count_nonzero(used))
     scale = max(_robust_scale(r[used]), 1e-12)
-    dof = max(int(np.count_nonzero(used)) - n_par, 1)
-    s2 = float(np.sum(wts * r * r) / np.sum(wts) * np.count_nonzero(used) / dof)
+    dof = max(n_used - n_par, 1)
+    s2 = float((wts * r) @ r / np.sum(wts) * n_used / dof)
     try:
-        Hinv = np.linalg.inv(JW.T @ J)
+        Hinv = np.linalg.inv(JW @ J.T)
     except np.linalg.LinAlgError:
         return None
-    cov = s2 * Hinv @ ((J * (wts**2)[:, None]).T @ J) @ Hinv
+    cov = s2 * Hinv @ ((JW * wts) @ J.T) @ Hinv
     if A < 0:  # keep the normal pointing from dark to bright
         phi += np.pi
         rho, A = -rho, -A
-    nrm = np.array([np.cos(phi), np.sin(phi)])
+    nrm = np.array([math.cos(phi), math.sin(phi)])
     u = np.array([nrm[1], -nrm[0]])
     if u[0] < -1e-12 or (abs(u[0]) <= 1e-12 and u[1] > 0):
         u = -u
     point = c + rho * nrm
-    tu = (np.stack([px, py], 1) - rho * nrm) @ u
-    ends = point + np.outer([tu[used].min(), tu[used].max()], u)
+    # positions along the line from its point (u is normal to nrm: rho drops out)
+    tu = u @ pxy[:, used]
+    ends = point + np.outer([tu.min(), tu.max()], u)
     return ProfileFit(
         point_px=point,
         direction=u,
         normal=nrm,
         angle_deg=line_angle_deg(u, y_down=True),
-        sigma_deg=float(np.degrees(np.sqrt(max(cov[0, 0], 0.0)))),
-        sigma_offset_px=float(np.sqrt(max(cov[1, 1], 0.0))),
+        sigma_deg=math.degrees(math.sqrt(max(cov[0, 0], 0.0))),
+        sigma_offset_px=math.sqrt(max(cov[1, 1], 0.0)),
         contrast=float(A),
         blur_px=float(s),
         noise=scale,
-        n_pixels=int(np.count_nonzero(used)),
+        n_pixels=n_used,
         endpoints_px=ends,
         converged=converged,
     )
