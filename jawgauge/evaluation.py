@@ -440,6 +440,7 @@ def evaluate_closed_loop(
     warmup_cycles: int = 1,
     train_kwargs: dict | None = None,
     log=None,
+    run_log=None,
 ) -> dict:
     """Closed-loop evaluation of the compensators on the simulated instrument.
 
@@ -455,6 +456,11 @@ def evaluate_closed_loop(
         at 1 kHz).
     inverse_width_deg : play width for the classic inverse; default the width
         identified from the training data's labels (``model.info``).
+
+    run_log : jawgauge.rerun_log.RunLog, optional
+        Logs the headline profile's ``svm`` run on the contract paths (drive
+        streams, true and measured jaw angle, classifier stage, compensation
+        θf) and every compensator's per-cycle error.
 
     Returns
     -------
@@ -515,6 +521,8 @@ def evaluate_closed_loop(
                 entry["plays_rejected"] = c.rejected_plays
             entry["simulation_seconds"] = sim_s
             res[name] = entry
+            if run_log is not None and pi == 0 and name == "svm":
+                _log_closed_loop(run_log, r, c, (ta, theta, ok, truth_at) if measured_by == "vision" else None)
         none = res.get("none", {}).get("mae_deg", {}).get("overall")
         for name, entry in res.items():
             entry["err"] = error_reduction(entry["mae_deg"]["overall"], none) if none is not None else None
@@ -530,6 +538,8 @@ def evaluate_closed_loop(
         }
         say(f"{prof}: " + ", ".join(f"{k} MAE {v['mae_deg']['overall']:.3f}° ERR {v['err']:.3f}" for k, v in res.items() if v.get("err") is not None))
     head = out_profiles[profiles[0]]
+    if run_log is not None:
+        run_log.log_cycle_errors(np.asarray(head["cycle_end_s"]), {k: head[k]["mae_deg"]["per_cycle"] for k in compensators})
     result = {name: {"mae_deg": head[name]["mae_deg"], "err": head[name]["err"]} for name in compensators}
     result.update(
         {
@@ -587,3 +597,29 @@ def predict_recording_stages(model: StageModel, recording) -> tuple[np.ndarray, 
     fc = FeatureConfig(**model.feature_config) if model.feature_config else FeatureConfig(rate_hz=d.rate_hz)
     F, direction = batch_features(d.motor_current_A, d.motor_angle_deg, expected, fc)
     return np.asarray(d.t_s), np.asarray(model.predict(F, direction), dtype=np.int64)
+
+
+def _log_closed_loop(run_log, r, compensator, vision):
+    """One closed-loop run in the Rerun recording: drive, jaw (true, measured), stage, θf."""
+    run_log.log_drive(r.t_s, r.motor_angle_deg, r.motor_current_A, r.command_deg, expected_deg=r.expected_deg)
+    run_log.log_truth(r.t_s, r.jaw_angle_deg)
+    run_log.log_stage(r.t_s, np.asarray(r.stage), label="true")
+    xi = np.asarray(compensator.stage_log[: len(r.t_s)])
+    run_log.log_stage(r.t_s[: len(xi)], xi, label="svm")
+    run_log.log_compensation(r.t_s, np.asarray(r.command_deg) - np.asarray(r.expected_deg))
+    if vision is not None:
+        ta, theta, ok, truth_at = vision
+        # θ is relative to the zero frame: put it on the truth's zero for the plot
+        zero = float(np.mean(truth_at[ok] - theta[ok])) if ok.any() else 0.0
+        run_log.log_jaw_angle(ta[ok], theta[ok] + zero)
+
+
+def log_training(run_log, model: StageModel, recording, *, label_params: dict | None = None) -> None:
+    """A training recording in the Rerun recording: its streams, the labels ξ and the trained classifier's stage."""
+    rec = recording if isinstance(recording, Recording) else load_recording(recording)
+    run_log.log_recording(rec)
+    r = run_from_recording(rec)
+    xi, _ = stage_labels(r.motor_angle_deg, r.jaw_angle_deg, rate_hz=r.rate_hz, **(label_params or {}))
+    run_log.log_stage(r.t_s, xi, label="label")
+    t, predicted = predict_recording_stages(model, rec)
+    run_log.log_stage(t, predicted, label="svm")

@@ -61,7 +61,8 @@ def _rate(t_s: np.ndarray) -> float:
     """Median sample rate in Hz (nan for fewer than two samples)."""
     if len(t_s) < 2:
         return float("nan")
-    return float(1.0 / np.median(np.diff(t_s)))
+    # timestamps are stored to 1 ns; round away the representation noise of 1/dt
+    return float(np.round(1.0 / np.median(np.diff(t_s)), 6))
 
 
 def _freeze(arr, dtype=np.float64):

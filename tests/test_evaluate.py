@@ -12,6 +12,7 @@ from jawgauge.control.plant import PlantConfig, simulate_plant
 from jawgauge.control.profiles import motion_profile
 from jawgauge.control.stage import save_model
 from jawgauge.evaluation import engagement_plays, evaluate_closed_loop, simulated_run, train_recordings
+from jawgauge.recording import load_recording
 from jawgauge.io import InputError
 from jawgauge.recording import DriveStream, JawStream, Recording, TruthStream, write_recording
 
@@ -147,3 +148,23 @@ def test_train_and_evaluate_commands(tmp_path, capsys, small_model):
     assert head == "cycle,warmup,none_mae_deg,svm_mae_deg,oracle_mae_deg,inverse_mae_deg"
     # a recording that names no instrument cannot be run in closed loop
     assert main(["evaluate", "--out", str(tmp_path / "x")]) == 2
+
+
+def test_train_and_evaluate_write_rerun_recordings(tmp_path, small_model):
+    from jawgauge.rerun_log import CONTROL_COMPENSATION, CONTROL_STAGE, DRIVE_CURRENT, EVAL_CYCLE_ERROR, read_rrd, stage_path
+
+    rec = _recording(tmp_path)
+    assert main(["train", str(rec), "--out", str(tmp_path / "m"), "--max-samples", "6000", "--rrd", str(tmp_path / "train.rrd")]) == 0
+    data = read_rrd(tmp_path / "train.rrd")
+    n = len(load_recording(rec).drive)
+    assert data[DRIVE_CURRENT].rows == n and data[CONTROL_STAGE].rows == n and data[stage_path("label")].rows > 0.9 * n
+    assert set(np.unique(data[CONTROL_STAGE].scalars)) <= {-1.0, 0.0, 1.0}
+    model, _ = small_model
+    save_model(model, tmp_path / "m2")
+    assert main(["evaluate", "--simulate", "--model", str(tmp_path / "m2"), "--out", str(tmp_path / "e"), "--cycles", "3",
+                 "--measured-by", "truth", "--rrd", str(tmp_path / "eval.rrd")]) == 0
+    data = read_rrd(tmp_path / "eval.rrd")
+    ev = json.loads((tmp_path / "e" / "evaluation.json").read_text())
+    # per-cycle error: one row per cycle, one series per compensator
+    assert data[EVAL_CYCLE_ERROR].rows == len(ev["svm"]["mae_deg"]["per_cycle"])
+    assert data[CONTROL_COMPENSATION].rows == data[DRIVE_CURRENT].rows > 1000

@@ -8,10 +8,13 @@ Coordinates follow OpenCV: the centre of pixel (row r, column c) is at
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
+
+from .linefit import _median
 
 __all__ = ["EdgePoints", "to_float_image", "gaussian_gradients", "subpixel_edges"]
 
@@ -117,7 +120,10 @@ def to_float_image(image) -> tuple[np.ndarray, float]:
     return out, float("inf")
 
 
+@functools.lru_cache(maxsize=32)
 def _gaussian_kernels(sigma_px: float) -> tuple[np.ndarray, np.ndarray]:
+    """Smoothing and derivative kernels (cached: every frame uses the same few;
+    the arrays are read-only)."""
     r = int(np.ceil(4.0 * sigma_px))
     x = np.arange(-r, r + 1, dtype=np.float64)
     g = np.exp(-0.5 * (x / sigma_px) ** 2)
@@ -125,7 +131,17 @@ def _gaussian_kernels(sigma_px: float) -> tuple[np.ndarray, np.ndarray]:
     # correlation kernel of d/dx (G * image); scaled so a unit ramp gives exactly 1
     d = x * g
     d /= np.sum(x * d)
-    return g.astype(np.float32), d.astype(np.float32)
+    g, d = g.astype(np.float32), d.astype(np.float32)
+    g.flags.writeable = d.flags.writeable = False
+    return g, d
+
+
+@functools.lru_cache(maxsize=32)
+def _noise_gain(sigma_px: float) -> float:
+    """Standard deviation of each gradient component for unit white image noise:
+    ``sqrt(sum d^2 * sum g^2)`` of the separable derivative filter."""
+    g, d = _gaussian_kernels(sigma_px)
+    return float(np.sqrt(np.sum(d.astype(np.float64) ** 2) * np.sum(g.astype(np.float64) ** 2)))
 
 
 def gaussian_gradients(image, *, sigma_px: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
@@ -159,12 +175,10 @@ def gaussian_gradients(image, *, sigma_px: float = 1.0) -> tuple[np.ndarray, np.
 def _noise_from_gradient(mag: np.ndarray, sigma_px: float) -> float:
     """Image noise sigma from the median gradient magnitude (flat pixels dominate)."""
     step = max(1, int(np.sqrt(mag.size / 4000)))
-    grad_sigma = float(np.median(mag[::step, ::step])) / _RAYLEIGH_MEDIAN
+    grad_sigma = _median(mag[::step, ::step].ravel()) / _RAYLEIGH_MEDIAN
     # white noise of sigma s gives a derivative-of-Gaussian output of
     # s * sqrt(sum d^2 * sum g^2): undo that gain
-    g, d = _gaussian_kernels(sigma_px)
-    gain = float(np.sqrt(np.sum(d.astype(np.float64) ** 2) * np.sum(g.astype(np.float64) ** 2)))
-    return grad_sigma / gain
+    return grad_sigma / _noise_gain(sigma_px)
 
 
 def _local_maxima(gx, gy, mag, low):
@@ -212,9 +226,9 @@ def _hysteresis(idx, strength, high, shape):
     good[lab[strength >= high]] = True
     good[0] = False
     keep = good[lab]
-    # renumber the surviving chains 0..k-1
-    _, chain = np.unique(lab[keep], return_inverse=True)
-    return keep, chain.astype(np.int64)
+    # renumber the surviving chains 0..k-1, in label order
+    chain = np.cumsum(good, dtype=np.int64) - 1
+    return keep, chain[lab[keep]]
 
 
 def subpixel_edges(
@@ -300,9 +314,8 @@ def subpixel_edges(
     noise = float("nan")
     floor_high = min_contrast / (_SQRT_2PI * sigma_px * 2.0)
     if low_threshold is None or high_threshold is None:
-        noise = _noise_from_gradient(mag, sigma_px)
-        g, d = _gaussian_kernels(sigma_px)
-        grad_noise = noise * float(np.sqrt(np.sum(d.astype(np.float64) ** 2) * np.sum(g.astype(np.float64) ** 2)))
+        noise = _noise_from_gradient(mag, float(sigma_px))
+        grad_noise = noise * _noise_gain(float(sigma_px))
     if low_threshold is None:
         low_threshold = max(noise_k[0] * grad_noise, 0.5 * floor_high)
     if high_threshold is None:

@@ -26,6 +26,7 @@ def register(sub):
     p.add_argument("--camera-fps", type=float, default=50.0, help="camera rate for --measured-by vision (default 50)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
+    p.add_argument("--rrd", metavar="FILE", help="also write a Rerun recording: the svm run (drive, jaw, stage, compensation) and every compensator's per-cycle error")
     p.set_defaults(func=run)
 
 
@@ -34,6 +35,7 @@ def run(args) -> int:
     from ..control.stage import load_model
     from ..evaluation import evaluate_closed_loop, train_recordings, write_evaluation
     from ..recording import load_recording
+    from ..rerun_log import open_run_log
 
     if bool(args.recording) == bool(args.simulate):
         raise InputError(None, "give either a RECORDING or --simulate", "e.g. `jawgauge evaluate --simulate --out eval/`")
@@ -59,7 +61,9 @@ def run(args) -> int:
         if model is None:
             print(f"evaluate: training on {args.recording} first (no --model given)")
             model, _ = train_recordings([rec])
-    res = evaluate_closed_loop(model, profiles=profiles, cycles=args.cycles, seed=args.seed, measured_by=args.measured_by, camera_fps=args.camera_fps, plant_config=plant, log=lambda m: print(f"evaluate: {m}"))
+    with open_run_log(args.rrd, recording_name="evaluate") as run_log:
+        res = evaluate_closed_loop(model, profiles=profiles, cycles=args.cycles, seed=args.seed, measured_by=args.measured_by, camera_fps=args.camera_fps,
+                                   plant_config=plant, log=lambda m: print(f"evaluate: {m}"), run_log=None if args.rrd is None else run_log)
     head = res["profiles"][profiles[0]]
     n = head["cycles"]
     out = write_evaluation(args.out, res, overwrite=args.overwrite)

@@ -23,6 +23,7 @@ def register(sub):
     p.add_argument("--seed", type=int, default=0, help="seed of the 70/30 split and subsampling")
     p.add_argument("--jaw-span-s", type=float, default=0.01, help="span of the jaw-velocity difference used for the labels (longer for a coarse jaw encoder, e.g. 0.05 for MRD's 4000 counts/rev); default 0.01")
     p.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
+    p.add_argument("--rrd", metavar="FILE", help="also write a Rerun recording of the first recording: streams, labels and the classifier's stage")
     p.set_defaults(func=run)
 
 
@@ -53,6 +54,14 @@ def run(args) -> int:
     with atomic_directory(out, overwrite=args.overwrite) as tmp:
         save_model(model, tmp)
         write_json(tmp / "report.json", report)
+    if args.rrd:
+        from ..evaluation import log_training
+        from ..rerun_log import RunLog
+
+        with RunLog(args.rrd, recording_name=f"train {Path(args.recordings[0]).name}") as run_log:
+            log_training(run_log, model, Path(args.recordings[0]), label_params={"jaw_span_s": args.jaw_span_s})
+            if len(args.recordings) > 1:
+                run_log.log_text(f"trained on {len(args.recordings)} recordings; this file shows the first")
     te = report["error_rates"]["test"]
     print(
         f"train: {report['n_samples']} samples, features {', '.join(model.features)}, "
