@@ -156,3 +156,17 @@ def test_emps_real_drive_names_coulomb_friction(tmp_path):
     # published Fc = 20.39 N (Janot et al. 2019); "A" stands for N in this import
     assert f["params"]["current_A"] == pytest.approx(20.39, rel=0.15)
     assert f["gap_after"]["current_rms_A"] < 0.6 * f["gap_before"]["current_rms_A"]
+
+
+def test_frames_only_recording_is_measured_and_synced_first(tmp_path, capsys):
+    from jawgauge.simulation import SimulationSpec, simulate_recording
+
+    rec, _ = simulate_recording(tmp_path / "frames_only", SimulationSpec(duration_s=10.0, seed=3, camera_fps=25, image_size=(320, 240), effects=("backlash=2.0",)))
+    before = sorted(p.name for p in (tmp_path / "frames_only").iterdir())
+    assert main(["diagnose", str(tmp_path / "frames_only"), "--out", str(tmp_path / "d")]) == 0
+    assert "measured and synced them first" in capsys.readouterr().out
+    d = json.loads((tmp_path / "d" / "diagnosis.json").read_text())
+    assert d["verdict"] == "backlash"
+    assert d["found"][0]["params"]["width_deg"] == pytest.approx(2.0, rel=0.1)
+    assert (tmp_path / "d" / "jaw.csv").exists() and (tmp_path / "d" / "sync.json").exists()
+    assert sorted(p.name for p in (tmp_path / "frames_only").iterdir()) == before  # input untouched

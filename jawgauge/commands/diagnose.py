@@ -47,9 +47,18 @@ def run(args) -> int:
         model = model_from_dict(data, source=args.model)
     if args.max_effects < 0:
         raise InputError(None, "--max-effects is negative", "give 0 or more")
-    diag = diagnose_recording(rec, model=model, max_effects=args.max_effects)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    if rec.jaw is None and rec.frames is not None:
+        # only frames: measure and sync them first, into OUT (the recording is never modified)
+        from ..calibration.timesync import sync_recording
+        from ..recording import load_jaw
+
+        res, _ = sync_recording(rec, out_path=out, force=True)
+        rec = rec.replace(jaw=load_jaw(out / "jaw.csv"))
+        print(f"diagnose: the recording has frames but no jaw.csv: measured and synced them first ({res.method}, "
+              f"offset {res.offset_s * 1e3:.3f} ms, drift {res.drift_ppm:.2f} ppm) -> {out / 'jaw.csv'}, {out / 'sync.json'}")
+    diag = diagnose_recording(rec, model=model, max_effects=args.max_effects)
     rrd = Path(args.rrd) if args.rrd else out / "diagnosis.rrd"
     write_json(out / "diagnosis.json", public(diag))
     atomic_write_bytes(out / "diagnosis.png", plot_diagnosis(diag))
