@@ -62,6 +62,8 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from scipy import ndimage, optimize, signal, stats
 
+from jawgauge.robust import difference_noise_sigma
+
 __all__ = [
     "FORMAT",
     "EFFECT_ORDER",
@@ -193,8 +195,7 @@ def noise_level(x, *, order: int = 3) -> float:
     if d.size < 10:
         return float("nan")
     q_floor = quantisation_noise(x)
-    mad = np.median(np.abs(d - np.median(d))) * 1.4826
-    sigma = mad / math.sqrt(math.comb(2 * order, order))
+    sigma = difference_noise_sigma(x, order=order)
     if sigma == 0.0:  # quantised signal that rarely changes: fall back to the plain std
         sigma = float(np.std(d)) / math.sqrt(math.comb(2 * order, order))
     return float(max(sigma, q_floor))

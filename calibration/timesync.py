@@ -60,7 +60,8 @@ import numpy as np
 from scipy import optimize, signal
 from scipy.interpolate import CubicSpline
 
-from jawgauge.io import InputError, format_csv, read_csv_columns, atomic_write_bytes
+from jawgauge.io import InputError, atomic_write_bytes, format_csv, read_csv_columns
+from jawgauge.robust import difference_noise_sigma, mad_sigma
 
 __all__ = [
     "SyncConfig",
@@ -274,14 +275,10 @@ def _encoder_noise_deg(m: np.ndarray) -> float:
     """Robust noise of a densely sampled angle from its second differences."""
     if m.size < 5:
         return 0.0
-    d2 = np.diff(m, 2)
-    return float(1.4826 * np.median(np.abs(d2 - np.median(d2))) / math.sqrt(6))
+    return difference_noise_sigma(m, order=2)
 
 
-def _robust_sigma(r: np.ndarray) -> float:
-    if r.size == 0:
-        return float("nan")
-    return float(1.4826 * np.median(np.abs(r - np.median(r))))
+_robust_sigma = mad_sigma
 
 
 # ------------------------------------------------------------------ coarse search

@@ -39,16 +39,14 @@ from __future__ import annotations
 
 import numpy as np
 
+from jawgauge.robust import difference_noise_sigma, mad_sigma
+
 __all__ = ["stage_labels", "label_agreement"]
 
 
 def _noise_sigma(x: np.ndarray) -> float:
     """Robust white-noise σ from second differences (σ(Δ²x) = √6·σ)."""
-    if len(x) < 3:
-        return 0.0
-    d2 = np.diff(x, 2)
-    mad = np.median(np.abs(d2 - np.median(d2)))
-    return float(1.4826 * mad / np.sqrt(6.0))
+    return difference_noise_sigma(x, order=2) if len(x) >= 3 else 0.0
 
 
 def stage_labels(
@@ -114,7 +112,7 @@ def stage_labels(
         (gain, offset, half), *_ = np.linalg.lstsq(A, j[keep], rcond=None)
         r = j - (gain * m + offset + half * sigma_dir)
         rk = r[keep]
-        spread = 1.4826 * float(np.median(np.abs(rk - np.median(rk))))
+        spread = mad_sigma(rk)
         keep = moving & (np.abs(r) <= max(3.0 * spread, 4.0 * noise, 1e-9))
         if keep.sum() < 10:
             break
