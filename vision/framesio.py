@@ -24,6 +24,8 @@ from __future__ import annotations
 import os
 import tempfile
 from collections.abc import Iterable, Iterator
+from collections import deque
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import cv2
@@ -90,20 +92,33 @@ def write_image_folder(folder, frames_iter: Iterable[np.ndarray], frame_numbers,
     params = [cv2.IMWRITE_PNG_COMPRESSION, int(png_compression)]
     count = 0
     it = iter(frames_iter)
-    for i, n in enumerate(progress(numbers, desc="writing frames", unit="frame", enabled=show_progress)):
-        try:
-            img = next(it)
-        except StopIteration:
-            raise ValueError(f"{numbers.size} frame numbers but only {i} frames") from None
-        img = _check_frame(img, i)
-        ok, buf = cv2.imencode(".png", np.ascontiguousarray(img), params)
-        if not ok:
-            raise RuntimeError(f"PNG encoding of frame {n} failed")
-        atomic_write_bytes(folder / frame_filename(n), buf.tobytes())
-        count += 1
+    # PNG encoding and the file write release the GIL: do them on worker threads
+    # while the caller's iterator renders the next frame (a bounded queue keeps
+    # memory flat and surfaces the first error promptly)
+    pending: deque = deque()
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        for i, n in enumerate(progress(numbers, desc="writing frames", unit="frame", enabled=show_progress)):
+            try:
+                img = next(it)
+            except StopIteration:
+                raise ValueError(f"{numbers.size} frame numbers but only {i} frames") from None
+            img = np.array(_check_frame(img, i), copy=True, order="C")
+            pending.append(pool.submit(_write_png, folder / frame_filename(n), img, params, int(n)))
+            while len(pending) > 8:
+                pending.popleft().result()
+            count += 1
+        for job in pending:
+            job.result()
     if next(it, None) is not None:
         raise ValueError(f"more frames than the {numbers.size} frame numbers")
     return count
+
+
+def _write_png(path: Path, img: np.ndarray, params, n: int) -> None:
+    ok, buf = cv2.imencode(".png", img, params)
+    if not ok:
+        raise RuntimeError(f"PNG encoding of frame {n} failed")
+    atomic_write_bytes(path, buf.tobytes())
 
 
 def write_video(path, frames_iter: Iterable[np.ndarray], fps: float, codec: str = "FFV1", *, total: int | None = None, show_progress: bool | None = None) -> Path:
