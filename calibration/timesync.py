@@ -741,7 +741,6 @@ def _interval_line(xc, lo, hi, tick_s, slope_prior=None):
     # covariance of (a, b) from the numerical Hessian in the scaled parameters
     H = np.zeros((3, 3))
     eps = np.array([1e-3, 1e-3, 1e-3])
-    f0 = nll(p)
     for i in range(3):
         for k in range(i, 3):
             ei, ek = np.eye(3)[i] * eps[i], np.eye(3)[k] * eps[k]

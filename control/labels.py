@@ -116,7 +116,6 @@ def stage_labels(
         keep = moving & (np.abs(r) <= max(3.0 * spread, 4.0 * noise, 1e-9))
         if keep.sum() < 10:
             break
-    g = j - (gain * m + offset)
     lp, ln = float(half), float(-half)
     width = abs(lp - ln)
     # the jaw's velocity (central difference: labels are made offline) and the

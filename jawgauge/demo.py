@@ -13,7 +13,6 @@ into one report folder and one Rerun recording.
 
 from __future__ import annotations
 
-import dataclasses
 import io
 import time
 from dataclasses import dataclass

@@ -485,7 +485,6 @@ def evaluate_closed_loop(
     bias_true = info.get("true_stage_play_bias_deg")
     duration = (cycles + 0.05) / frequency_hz  # the crossing that closes the last cycle must be inside
     out_profiles = {}
-    timings = {}
     for pi, prof in enumerate(progress(list(profiles), desc="profiles", unit="profile")):
         t, e = motion_profile(prof, duration_s=duration, amplitude_deg=amplitude_deg, frequency_hz=frequency_hz)
         bounds = cycle_bounds(t, e)

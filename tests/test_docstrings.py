@@ -8,7 +8,6 @@ import pkgutil
 
 import pytest
 
-import jawgauge
 
 
 def _modules():

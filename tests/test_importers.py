@@ -123,7 +123,7 @@ def test_bad_mrd_files_raise_input_errors_naming_the_line(tmp_path, text, words)
 @pytest.mark.parametrize("run", RUNS)
 def test_shared_mrd_runs_import_cleanly(tmp_path, run):
     src = _mrd(run)
-    res = import_mrd(src, tmp_path / run)
+    import_mrd(src, tmp_path / run)
     rec = load_recording(tmp_path / run)
     tr = rec.meta["transmission"]
     # README: jaw vs spindle gain about -0.89

@@ -1,6 +1,5 @@
 """Per-frame measurement, tracking, quality flags, frame sources and `jawgauge measure`."""
 
-from pathlib import Path
 
 import cv2
 import numpy as np

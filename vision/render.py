@@ -681,7 +681,6 @@ class FrameRenderer:
         # G = G~ + min(x, 0), with G~(x) = x·(Φ(-x/σ) - [x < 0]) - σ·φ(x/σ) bounded by σ·φ(0), and the
         # min(x, 0) part as the share of the piece spent inside: no cancellation.
         n = w.size
-        sig = self.sigma_px
         D = self._centre_distance(theta, subset)  # (n + 1, n_subset)
         near = np.abs(D) <= self._lim[subset]
         neg = D < 0
