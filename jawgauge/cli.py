@@ -20,14 +20,14 @@ COMMANDS = (
     "demo",
     "simulate",
     "info",
-    "measure",
-    "view",
-    "calibrate",
     "import",
+    "calibrate",
+    "measure",
     "sync",
     "train",
     "evaluate",
     "diagnose",
+    "view",
 )
 
 
