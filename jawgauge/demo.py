@@ -123,8 +123,14 @@ def _plot_vision(rec, m, sync_result) -> bytes:
     ax[0].plot(t[ok], theta[ok] + zero, ".", ms=2.5, color="tab:orange", label="camera θa (synced)")
     ax[0].set_ylabel("angle [deg]")
     ax[0].legend(fontsize=8, loc="upper right")
-    ax[1].plot(t[ok], (theta[ok] + zero - truth_at[ok]) * 1e3, ".", ms=2.5, color="tab:orange")
+    cam = rec.meta["camera"]
+    t_true = np.asarray(m.time_s) * (1 + cam["true_drift_ppm"] * 1e-6) + cam["true_offset_s"]
+    truth_true = np.interp(t_true, rec.truth.t_s, rec.truth.jaw_angle_deg)
+    d_true = theta[ok] - truth_true[ok]
+    ax[1].plot(t[ok], (theta[ok] + zero - truth_at[ok]) * 1e3, ".", ms=2, color="0.6", label="on the synced clock (includes the sync's clock error)")
+    ax[1].plot(t[ok], (d_true - np.mean(d_true)) * 1e3, ".", ms=2.5, color="tab:orange", label="on the true clock (the vision error)")
     ax[1].set_ylabel("camera − truth [mdeg]")
+    ax[1].legend(fontsize=8, loc="upper right")
     ax[1].set_xlabel("drive clock [s]")
     for a in ax:
         a.grid(alpha=0.3)
