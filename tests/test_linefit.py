@@ -124,3 +124,49 @@ def test_profile_fit_reaches_the_cramer_rao_bound():
     assert rmse < 1.5 * bound
     assert np.median(sig) == pytest.approx(bound, rel=0.2)
     np.testing.assert_allclose(np.median(sig), np.std(errs), rtol=0.35)
+
+
+def test_median_helper_matches_numpy():
+    from jawgauge.vision.linefit import _median
+
+    rng = np.random.default_rng(3)
+    for n in (1, 2, 3, 10, 11, 600, 601):
+        for dtype in (np.float32, np.float64):
+            a = rng.normal(size=n).astype(dtype)
+            assert _median(a) == float(np.median(a))
+            assert _median(np.abs(a).round(1)) == float(np.median(np.abs(a).round(1)))  # ties
+
+
+def test_hough_votes_are_the_3x3_box_sum_wrapping_in_angle():
+    from jawgauge.vision.linefit import _accumulate
+
+    rng = np.random.default_rng(4)
+    n_rho = 12
+    phi = np.concatenate([rng.uniform(0, 360, 300), [0.0, 359.99, 1.99, 2.0, 358.0]])
+    rho = np.concatenate([rng.uniform(-14, 14, 300), [-30.0, 30.0, 0.0, -11.9, 11.9]])  # some beyond the range: clipped
+    acc, n_phi = _accumulate(phi, rho, 2.0, 2.0, -12.0, n_rho)
+    ip = np.floor(phi / 2.0).astype(int) % n_phi
+    ir = np.clip(np.floor((rho + 12.0) / 2.0).astype(int), 0, n_rho - 1)
+    votes = np.zeros((n_phi, n_rho))
+    np.add.at(votes, (ip, ir), 1.0)
+    box = votes + np.roll(votes, 1, 0) + np.roll(votes, -1, 0)
+    expect = box.copy()
+    expect[:, 1:] += box[:, :-1]
+    expect[:, :-1] += box[:, 1:]
+    np.testing.assert_array_equal(acc, expect)
+
+
+@pytest.mark.parametrize("block_px", [1e9, 40.0])
+def test_profile_fit_with_shared_or_own_levels_per_block(block_px):
+    # a noise-free step: shared levels and a level pair per 40 px block
+    # (the other code path) both find the edge exactly
+    y, x = np.mgrid[0:80, 0:200].astype(float)
+    a = np.radians(-14.0)
+    d = (x - 100) * np.sin(a) + (y - 40) * np.cos(a)
+    img = 0.2 + 0.5 * 0.5 * (1 + erf(d / (1.1 * np.sqrt(2))))
+    start_xy, _ = line_points(-14.2, n=3, spacing=40, origin=(100.0, 40.3))
+    p = fit_edge_profile(img, fit_line(start_xy, loss="none"), t_range_px=(-80, 80), blur_px=1.0, block_px=block_px)
+    assert p is not None and p.converged
+    assert abs(p.angle_deg + 14.0) < 1e-4
+    assert p.blur_px == pytest.approx(1.1, abs=1e-3)
+    assert p.contrast == pytest.approx(0.5, abs=1e-3)

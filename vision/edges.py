@@ -105,10 +105,11 @@ def to_float_image(image) -> tuple[np.ndarray, float]:
         raise ValueError(f"expected a 2-D grey or 3-D colour image, got shape {a.shape}")
     if a.size == 0:
         raise ValueError("the image is empty")
+    # one pass: the integers convert exactly to float32, then scale
     if a.dtype == np.uint8:
-        return a.astype(np.float32) * np.float32(1 / 255), 1.0
+        return np.multiply(a, np.float32(1 / 255), dtype=np.float32), 1.0
     if a.dtype == np.uint16:
-        return a.astype(np.float32) * np.float32(1 / 65535), 1.0
+        return np.multiply(a, np.float32(1 / 65535), dtype=np.float32), 1.0
     if a.dtype == np.bool_ or a.dtype.kind not in "fiu":
         raise ValueError(f"unsupported image dtype {a.dtype}")
     if a.dtype.kind in "iu":
@@ -303,9 +304,18 @@ def subpixel_edges(
     >>> bool(np.all(np.abs(pts.xy_px[:, 0] - 30.3) < 0.01))
     True
     """
+    img, _ = to_float_image(image)
+    return _subpixel_edges(
+        img, sigma_px=sigma_px, low_threshold=low_threshold, high_threshold=high_threshold,
+        min_contrast=min_contrast, noise_k=noise_k,
+    )
+
+
+def _subpixel_edges(img, *, sigma_px, low_threshold, high_threshold, min_contrast, noise_k=(4.0, 8.0)) -> EdgePoints:
+    """:func:`subpixel_edges` of an image already converted by :func:`to_float_image`
+    (the measurement converts each frame once and filters crops of it)."""
     if sigma_px <= 0.3:
         raise ValueError(f"sigma_px must be > 0.3 px, got {sigma_px}")
-    img, _ = to_float_image(image)
     if min(img.shape) < 3:
         raise ValueError(f"the image is too small for edge detection: {img.shape}")
     gx, gy = gaussian_gradients(img, sigma_px=sigma_px)

@@ -9,6 +9,7 @@ line's orientation lies in (-90, 90].
 from __future__ import annotations
 
 import functools
+import itertools
 import math
 from dataclasses import dataclass, field
 
@@ -28,7 +29,6 @@ __all__ = [
 ]
 
 _MAD_TO_SIGMA = 1.4826
-_LONG = 512  # arrays from this length on are partitioned at two indices (see _median)
 
 
 def wrap_line_deg(angle_deg):
@@ -41,6 +41,12 @@ def wrap_line_deg(angle_deg):
     """
     a = np.mod(np.asarray(angle_deg, dtype=float) + 90.0, 180.0) - 90.0  # [-90, 90)
     return np.where(a <= -90.0, a + 180.0, a)
+
+
+def _wrap_line_float(angle_deg: float) -> float:
+    """:func:`wrap_line_deg` of one float, without the array round trip."""
+    a = (angle_deg + 90.0) % 180.0 - 90.0
+    return a + 180.0 if a <= -90.0 else a
 
 
 def line_angle_deg(direction, *, y_down: bool = True) -> float:
@@ -59,9 +65,7 @@ def line_angle_deg(direction, *, y_down: bool = True) -> float:
     dx, dy = float(direction[0]), float(direction[1])
     if y_down:
         dy = -dy
-    # wrap_line_deg for one float, without the array round trip
-    a = (math.degrees(math.atan2(dy, dx)) + 90.0) % 180.0 - 90.0
-    return a + 180.0 if a <= -90.0 else a
+    return _wrap_line_float(math.degrees(math.atan2(dy, dx)))
 
 
 @functools.lru_cache(maxsize=256)
@@ -132,19 +136,19 @@ def _median(a) -> float:
     """Median of a 1-D array (np.partition, without np.median's overhead)."""
     n = len(a)
     k = n // 2
-    # NumPy's partition at two indices runs several times faster than at one
-    # for long arrays (a different selection algorithm); both give exact order
-    # statistics
-    p = np.partition(a, (k - 1, k) if n > 1 and (n % 2 == 0 or n >= _LONG) else k)
-    return float(0.5 * (p[k - 1] + p[k])) if n % 2 == 0 and n > 1 else float(p[k])
+    # one selection: partitioning at two indices costs nearly twice as much,
+    # and the largest of the lower half is the other middle value
+    p = np.partition(a, k)
+    return float(0.5 * (p[:k].max() + p[k])) if n % 2 == 0 and n > 1 else float(p[k])
 
 
-def _tls(xy, w):
-    """Weighted centroid and principal direction (closed form for the 2x2 scatter)."""
+def _tls(pts, w):
+    """Weighted centroid and principal direction of points given as rows
+    ``(2, N)`` (closed form for the 2x2 scatter matrix)."""
     sw = w.sum()
-    c = (w @ xy) / sw
-    d = xy - c
-    s = (d.T * w) @ d  # weighted scatter matrix [[sxx, sxy], [sxy, syy]]
+    c = (pts @ w) / sw
+    d = pts - c[:, None]
+    s = (d * w) @ d.T  # weighted scatter matrix [[sxx, sxy], [sxy, syy]]
     theta = 0.5 * math.atan2(2.0 * s[0, 1], s[0, 0] - s[1, 1])
     u = np.array([math.cos(theta), math.sin(theta)])
     return c, u
@@ -208,9 +212,12 @@ def fit_line(
     n = len(xy)
     if xy.ndim != 2 or xy.shape[1] != 2 or n < 3:
         raise ValueError(f"need an (N, 2) array with N >= 3 points, got shape {xy.shape}")
+    # the points as two rows: arithmetic along contiguous rows is several
+    # times faster than on (N, 2) columns
+    pts = np.ascontiguousarray(xy.T)
     w0 = np.ones(n) if weights is None else np.asarray(weights, dtype=np.float64)
     w = w0.copy()
-    c, u = _tls(xy, w)
+    c, u = _tls(pts, w)
     it = 0
     if loss == "tukey":
         # scale from the MAD of the first fit's residuals, refreshed every few
@@ -218,11 +225,9 @@ def fit_line(
         scale = None
         refresh = True
         for it in range(1, max_iter + 1):
-            nrm = np.array([-u[1], u[0]])
-            r = (xy - c) @ nrm
+            r = np.array([-u[1], u[0]]) @ (pts - c[:, None])
             if refresh:
-                act = w > 0
-                ra = r[act]
+                ra = r[w > 0]
                 # residuals of a TLS line through the weighted centroid are
                 # centred: the MAD is the median of |r|
                 new_scale = max(_MAD_TO_SIGMA * _median(np.abs(ra)), min_scale_px)
@@ -236,11 +241,11 @@ def fit_line(
                 w_new *= w0
             if np.count_nonzero(w_new) < 3:
                 break
-            c_new, u_new = _tls(xy, w_new)
+            c_new, u_new = _tls(pts, w_new)
             if u_new @ u < 0:
                 u_new = -u_new
             # re-estimate the scale only once the weights have settled for it
-            refresh = np.max(np.abs(w_new - w)) < 1e-2
+            refresh = np.abs(w_new - w).max() < 1e-2
             c, u, w = c_new, u_new, w_new
     elif loss != "none":
         raise ValueError(f"loss must be 'tukey' or 'none', got {loss!r}")
@@ -248,9 +253,7 @@ def fit_line(
     if u[0] < -1e-12 or (abs(u[0]) <= 1e-12 and (u[1] > 0 if y_down else u[1] < 0)):
         u = -u
     nrm = np.array([-u[1], u[0]])
-    d = xy - c
-    t = d @ u
-    r = d @ nrm
+    t, r = np.array([u, nrm]) @ (pts - c[:, None])  # along and across the line
     inl = w > 0
     n_in = int(np.count_nonzero(inl))
     # zero weights add nothing: sums over all points are sums over the inliers
@@ -264,7 +267,7 @@ def fit_line(
     scale = _MAD_TO_SIGMA * _median(np.abs(r[inl]))
     t_in = t[inl]
     t_lo, t_hi = float(t_in.min()), float(t_in.max())
-    ends = c + np.outer([t_lo, t_hi], u)
+    ends = c + np.array([[t_lo], [t_hi]]) * u
     return LineFit(
         point_px=c,
         direction=u,
@@ -309,16 +312,23 @@ class Segment:
 
 
 def _accumulate(phi_deg, rho, phi_bin, rho_bin, rho_min, n_rho):
+    """Hough votes in (angle, distance) bins, summed over each bin's 3x3
+    neighbourhood (wrapping in angle) so a line on a bin border still peaks."""
     n_phi = int(round(360 / phi_bin))
     ip = np.floor(phi_deg / phi_bin).astype(np.int64) % n_phi
-    ir = np.clip(np.floor((rho - rho_min) / rho_bin).astype(np.int64), 0, n_rho - 1)
-    acc = np.bincount(ip * n_rho + ir, minlength=n_phi * n_rho).reshape(n_phi, n_rho).astype(np.float64)
-    # 3x3 box sum (wrapping in angle) so a line on a bin border still peaks
-    acc = acc + np.roll(acc, 1, 0) + np.roll(acc, -1, 0)
-    out = acc.copy()
-    out[:, 1:] += acc[:, :-1]
-    out[:, :-1] += acc[:, 1:]
-    return out, n_phi
+    ir = np.floor((rho - rho_min) / rho_bin).astype(np.int64)
+    ir = np.minimum(np.maximum(ir, 0), n_rho - 1)
+    # the box sum of the votes = every point voting in the nine bins around its
+    # own (far cheaper than filtering the mostly empty accumulator), counted
+    # with a margin of one bin all round
+    stride = n_rho + 2
+    near = np.array([-1, 0, 1])
+    nine = (near[:, None] * stride + near).ravel()
+    own = (ip + 1) * stride + (ir + 1)
+    acc = np.bincount((own[:, None] + nine).ravel(), minlength=(n_phi + 2) * stride).reshape(n_phi + 2, stride)
+    acc[1] += acc[-1]  # angle wraps: the margin rows are the last and the first row
+    acc[-2] += acc[0]
+    return acc[1:-1, 1:-1], n_phi
 
 
 def straight_segments(
@@ -395,14 +405,14 @@ def straight_segments(
     n = len(xy)
     if n < 3:
         return []
-    origin = xy.mean(0)
+    origin = xy.sum(0) / n  # = xy.mean(0), without np.mean's overhead (also below)
     rel = xy - origin
     phi = np.degrees(np.arctan2(nv[:, 1], nv[:, 0])) % 360.0
     rho = rel[:, 0] * nv[:, 0] + rel[:, 1] * nv[:, 1]
     phi_bin, rho_bin = 2.0, 2.0
     rmax = float(np.max(np.abs(rho))) + rho_bin
     n_rho = int(np.ceil(2 * rmax / rho_bin)) + 1
-    cos_tol = np.cos(np.radians(angle_tol_deg))
+    cos_tol = math.cos(math.radians(angle_tol_deg))
     pool = np.ones(n, bool)
     segments: list[Segment] = []
     for _ in range(4 * max_segments):
@@ -422,7 +432,7 @@ def straight_segments(
             continue
         first = fit_line(xy[cand], max_iter=3)
         # gather every pool point near the line with a matching normal
-        pol = np.mean(nv[cand], 0)
+        pol = nv[cand].sum(0) / np.count_nonzero(cand)
         nl = first.normal if np.dot(first.normal, pol) >= 0 else -first.normal
         dist = np.abs((xy - first.point_px) @ nl)
         gate = max(gather_px, 4.0 * first.scale_px)
@@ -435,8 +445,8 @@ def straight_segments(
         t = (xy[idx] - first.point_px) @ first.direction
         order = np.argsort(t)
         idx, t = idx[order], t[order]
-        breaks = np.flatnonzero(np.diff(t) > max_gap_px) + 1
-        pieces = list(zip(np.split(idx, breaks), np.split(t, breaks)))
+        bounds = [0, *(np.flatnonzero(np.diff(t) > max_gap_px) + 1).tolist(), len(idx)]
+        pieces = [(idx[a:b], t[a:b]) for a, b in itertools.pairwise(bounds)]
         # bridge short gaps (a crossing shadow, a speck, a clutter corner):
         # the pieces lie on one line by construction
         runs, cur = [], [pieces[0]]
@@ -457,13 +467,13 @@ def straight_segments(
             if len(use) < 3:
                 use = run_idx
             fit = fit_line(xy[use], corr_factor=corr_factor)
-            p = np.mean(nv[run_idx], 0)
-            p /= max(np.linalg.norm(p), 1e-12)
+            p = nv[run_idx].sum(0) / len(run_idx)
+            p /= max(math.sqrt(p @ p), 1e-12)
             proj = lambda q: fit.point_px + np.outer((q - fit.point_px) @ fit.direction, fit.direction)  # noqa: E731
             ends = proj(xy[run_idx[[0, -1]]])
             intervals = np.stack([proj(xy[pi[[0, -1]]]) for pi, _ in run])
             con = _median(np.asarray(contrast)[run_idx]) if contrast is not None else float("nan")
-            segments.append(Segment(fit=fit, index=use, polarity=p, length_px=covered, mean_xy_px=xy[run_idx].mean(0),
+            segments.append(Segment(fit=fit, index=use, polarity=p, length_px=covered, mean_xy_px=xy[run_idx].sum(0) / len(run_idx),
                                     run_endpoints_px=ends, pieces_px=intervals, contrast=con))
     segments.sort(key=lambda s: -s.length_px)
     return segments
@@ -514,7 +524,7 @@ def select_segment(
         return None
     if previous is not None:
         def continues(s):
-            turn = abs(float(wrap_line_deg(s.fit.angle_deg - previous.angle_deg)))
+            turn = abs(_wrap_line_float(s.fit.angle_deg - previous.angle_deg))
             shift = abs(float(s.fit.distance_px(previous.point_px[None, :])[0]))
             same_pol = previous_polarity is None or float(np.dot(s.polarity, previous_polarity)) > 0
             return turn <= max_turn_deg and shift <= max_shift_px and same_pol
@@ -567,8 +577,8 @@ def _robust_scale(r) -> float:
     r = np.asarray(r, float)
     r2 = r * r
     k = max(int(0.9 * len(r2)), 1)
-    part = np.partition(r2, (k - 2, k - 1) if 2 <= k and len(r2) >= _LONG else k - 1)[:k]  # see _median
-    return float(np.sqrt(np.mean(part) / 0.6231))
+    part = np.partition(r2, k - 1)[:k]
+    return float(np.sqrt(part.sum() / k / 0.6231))
 
 
 def _band_pixels(c, u, n, t0, t1, band, w, h):
@@ -599,10 +609,11 @@ def _band_pixels(c, u, n, t0, t1, band, w, h):
     d = da * n[major] + db * n[minor]
     t = da * u[major] + db * u[minor]
     ok = (np.abs(d) <= band) & (t >= t0) & (t <= t1) & (b >= 0) & (b < size[minor])
-    bb = b[ok]
-    aa = np.broadcast_to(a[:, None], b.shape)[ok]
+    f = np.flatnonzero(ok)
+    aa = a[f // b.shape[1]]
+    bb = b.ravel()[f]
     xx, yy = (aa, bb) if major == 0 else (bb, aa)
-    return xx, yy, t[ok]
+    return xx, yy, t.ravel()[f]
 
 
 @dataclass(frozen=True)
@@ -704,7 +715,7 @@ def fit_edge_profile(
     >>> round(p.angle_deg, 6), round(p.blur_px, 4), round(p.contrast, 4)
     (20.0, 1.3, 0.5)
     """
-    from scipy.special import erf
+    from scipy.special import ndtr  # the standard normal CDF
 
     img = np.asarray(image, dtype=np.float64 if np.asarray(image).dtype == np.float64 else np.float32)
     h, w = img.shape
@@ -753,7 +764,6 @@ def fit_edge_profile(
         A0[k] = (_median(hi) if hi.size else vk.max()) - B0[k]
     ls = math.log(max(blur_px, 0.3))
     n_par = 3 + 2 * nb
-    inv_sqrt2 = 1.0 / math.sqrt(2.0)
     # Jacobian rows (parameters x pixels); the rows of the levels do not depend
     # on the parameters except through the model's CDF
     J = np.zeros((n_par, n_px))
@@ -761,7 +771,6 @@ def fit_edge_profile(
         J[4] = 1.0  # d/dB
     else:
         J[3 + nb + blk, np.arange(n_px)] = 1.0  # d/dB_k
-    diag = np.arange(n_par)
 
     def levels(q):
         return (q[3], q[4]) if nb == 1 else (q[3:3 + nb][blk], q[3 + nb:][blk])
@@ -773,7 +782,7 @@ def fit_edge_profile(
         s_ = math.exp(ls_)
         dt = np.array([[cphi, sphi], [-sphi, cphi]]) @ pxy  # across, along
         z = (dt[0] - rho_) / s_
-        cdf = 0.5 * (1.0 + erf(z * inv_sqrt2))
+        cdf = ndtr(z)
         A_, B_ = levels(q)
         r_ = val - (B_ + A_ * cdf)
         return r_, (z, cdf, dt[1], s_)
@@ -805,11 +814,11 @@ def fit_edge_profile(
             JW = jacobian(q, *aux) * wts
             H = JW @ J.T
             grad = JW @ r
-            h_diag = H[diag, diag]
+            h_diag = H.diagonal().copy()
             # Levenberg-Marquardt: damp until the weighted cost goes down
             for _ in range(12):
                 damped = H.copy()
-                damped[diag, diag] = (h_diag + lam * h_diag) + 1e-12
+                damped.flat[::n_par + 1] = (h_diag + lam * h_diag) + 1e-12
                 try:
                     step = np.linalg.solve(damped, grad)
                 except np.linalg.LinAlgError:
@@ -828,9 +837,9 @@ def fit_edge_profile(
             if it >= 2:
                 noise2 = cost / max(float(wts.sum()), 1e-12)
                 undamped = H.copy()
-                undamped[diag, diag] += 1e-12
+                undamped.flat[::n_par + 1] += 1e-12
                 try:
-                    sd = np.sqrt(np.maximum(np.linalg.inv(undamped)[diag, diag] * noise2, 1e-30))
+                    sd = np.sqrt(np.maximum(np.linalg.inv(undamped).diagonal() * noise2, 1e-30))
                 except np.linalg.LinAlgError:
                     return None
                 if np.all((np.abs(step) < 0.03 * sd) | (np.abs(step) < 1e-12)):
@@ -845,18 +854,24 @@ def fit_edge_profile(
     # a stretch whose levels differ from the rest (clutter behind the edge, a
     # shadow) would tilt the shared-level fit: drop such stretches and refit
     z = aux[0]
-    chk = np.floor((tt - t0) / check_px).astype(np.int64)
-    chk = np.clip(chk, 0, None)  # bins from t0: no relabelling needed
-    noise = _robust_scale(r[wts > 0]) if np.any(wts > 0) else 0.0
-    bad = np.zeros(int(chk.max()) + 1, bool)
-    for side in (z < -1.0, z > 1.0):
-        n_k = np.bincount(chk[side], minlength=bad.size)
-        m_k = np.bincount(chk[side], weights=r[side], minlength=bad.size) / np.maximum(n_k, 1)
-        bad |= (n_k >= 5) & (np.abs(m_k) > 5.0 * noise / np.sqrt(np.maximum(n_k, 1)) + 0.02 * abs(_median(q[3:3 + nb])))
+    chk = np.maximum(np.floor((tt - t0) / check_px).astype(np.int64), 0)  # bins from t0: no relabelling needed
+    n_chk = int(chk.max()) + 1
+    used = wts > 0
+    noise = _robust_scale(r[used]) if np.any(used) else 0.0
+    # per stretch, pixels and summed residuals on the dark side (z < -1, column
+    # 0) and the bright side (z > 1, column 1) of the edge; column 2 the rest
+    side = (z > 1.0) + 2 * (np.abs(z) <= 1.0)
+    key = 3 * chk + side
+    n_k = np.bincount(key, minlength=3 * n_chk).reshape(n_chk, 3)[:, :2]
+    m_k = np.bincount(key, weights=r, minlength=3 * n_chk).reshape(n_chk, 3)[:, :2] / np.maximum(n_k, 1)
+    level_tol = 0.02 * abs(_median(q[3:3 + nb]))
+    bad = np.any((n_k >= 5) & (np.abs(m_k) > 5.0 * noise / np.sqrt(np.maximum(n_k, 1)) + level_tol), axis=1)
+    refit = None
     if np.any(bad) and np.count_nonzero(~bad[chk]) >= 20:
         refit = solve(q.copy(), ~bad[chk])
         if refit is not None:
             q, wts, converged, r, aux = refit
+            used = wts > 0
     phi, rho, ls = (float(v) for v in q[:3])
     A = _median(q[3:3 + nb])
     if not np.all(np.isfinite(q)) or abs(A) < 1e-12 or np.any(np.sign(q[3:3 + nb]) != np.sign(A)):
@@ -864,11 +879,10 @@ def fit_edge_profile(
     # final weights and covariance (sandwich, with the final weights)
     s = aux[3]
     JW = jacobian(q, *aux) * wts
-    used = wts > 0
     n_used = int(np.count_nonzero(used))
-    scale = max(_robust_scale(r[used]), 1e-12)
+    scale = max(_robust_scale(r[used]) if refit is not None else noise, 1e-12)
     dof = max(n_used - n_par, 1)
-    s2 = float((wts * r) @ r / np.sum(wts) * n_used / dof)
+    s2 = float((wts * r) @ r / wts.sum() * n_used / dof)
     try:
         Hinv = np.linalg.inv(JW @ J.T)
     except np.linalg.LinAlgError:
@@ -883,8 +897,8 @@ def fit_edge_profile(
         u = -u
     point = c + rho * nrm
     # positions along the line from its point (u is normal to nrm: rho drops out)
-    tu = u @ pxy[:, used]
-    ends = point + np.outer([tu.min(), tu.max()], u)
+    tu = (u @ pxy)[used]
+    ends = point + np.array([[tu.min()], [tu.max()]]) * u
     return ProfileFit(
         point_px=point,
         direction=u,

@@ -17,8 +17,18 @@ import numpy as np
 from jawgauge.io import InputError, write_csv
 from jawgauge.progress import progress
 
-from .edges import EdgePoints, _gaussian_kernels, subpixel_edges, to_float_image
-from .linefit import LineFit, _median, correlation_factor, fit_edge_profile, fit_line, select_segment, straight_segments, wrap_line_deg
+from .edges import EdgePoints, _noise_gain, _subpixel_edges, to_float_image
+from .linefit import (
+    LineFit,
+    _median,
+    _wrap_line_float,
+    correlation_factor,
+    fit_edge_profile,
+    fit_line,
+    select_segment,
+    straight_segments,
+    wrap_line_deg,
+)
 
 __all__ = [
     "MeasureConfig",
@@ -209,22 +219,26 @@ def _search_box(shape, config: MeasureConfig, state: TrackState | None):
     return (box if box is not None else base), box is not None
 
 
-def _edge_points(img, box, config: MeasureConfig, sigma_px: float) -> EdgePoints:
-    """Edges in ``box``; the crop is padded so the filter sees real pixels at its border."""
+def _edge_points(img, box, config: MeasureConfig, sigma_px: float, origin=(0, 0)) -> EdgePoints:
+    """Edges in ``box`` (pixels of ``img``), in coordinates of the frame ``img``
+    was cut from at ``origin``; the crop is padded so the filter sees real
+    pixels at its border."""
     h, w = img.shape
     pad = int(np.ceil(4 * sigma_px)) + 2
     x, y, bw, bh = box
     xa, ya = max(0, x - pad), max(0, y - pad)
     xb, yb = min(w, x + bw + pad), min(h, y + bh + pad)
-    pts = subpixel_edges(
+    pts = _subpixel_edges(  # img is to_float_image's output: no second conversion
         img[ya:yb, xa:xb], sigma_px=sigma_px, low_threshold=config.low_threshold,
         high_threshold=config.high_threshold, min_contrast=config.min_contrast,
-    ).shifted(xa, ya)
+    )
     if len(pts) == 0:
-        return pts
+        return pts.shifted(xa + origin[0], ya + origin[1])
+    # the box in the coordinates of the filtered crop
+    x, y = x - xa, y - ya
     p = pts.xy_px
     inside = (p[:, 0] >= x - 0.5) & (p[:, 0] < x + bw - 0.5) & (p[:, 1] >= y - 0.5) & (p[:, 1] < y + bh - 0.5)
-    return pts.take(inside)
+    return (pts if inside.all() else pts.take(inside)).shifted(xa + origin[0], ya + origin[1])
 
 
 _SIGMA_CHOICES_PX = (1.0, 1.5, 2.0, 3.0, 4.0)
@@ -251,8 +265,7 @@ def _choose_sigma(pts: EdgePoints, segs) -> float:
         width = float(np.median(pts.width_px[strong]))
     blur = np.sqrt(max(width**2 - pts.sigma_px**2, 0.09))
     for s in _SIGMA_CHOICES_PX:
-        g, d = _gaussian_kernels(s)
-        gain = float(np.sqrt(np.sum(d.astype(float) ** 2) * np.sum(g.astype(float) ** 2)))
+        gain = _noise_gain(s)
         peak = contrast / (np.sqrt(2 * np.pi) * np.hypot(blur, s))
         if peak >= 25.0 * pts.noise * gain:
             return s
@@ -264,16 +277,14 @@ def _clipped_share(img, pts_xy, normal, width, saturation):
     if not np.isfinite(saturation) or len(pts_xy) == 0:
         return 0.0
     h, w = img.shape
-    off = np.clip(_median(np.asarray(width, float)), 0.8, 4.0)
-    share = 0.0
-    for sgn, level in ((1.0, saturation), (-1.0, 0.0)):
-        q = np.rint(pts_xy + sgn * off * normal).astype(int)
-        q[:, 0] = np.clip(q[:, 0], 0, w - 1)
-        q[:, 1] = np.clip(q[:, 1], 0, h - 1)
-        v = img[q[:, 1], q[:, 0]]
-        hit = v >= level - 1e-6 if sgn > 0 else v <= level + 1e-6
-        share = max(share, float(np.mean(hit)))
-    return share
+    off = min(max(_median(np.asarray(width, float)), 0.8), 4.0)
+    # the nearest pixels off the edge on its bright side (row 0) and dark side (row 1)
+    q = np.rint(pts_xy + np.array([off, -off])[:, None, None] * normal).astype(int)
+    v = img[np.minimum(np.maximum(q[..., 1], 0), h - 1), np.minimum(np.maximum(q[..., 0], 0), w - 1)]
+    n = len(pts_xy)
+    bright = np.count_nonzero(v[0] >= saturation - 1e-6) / n
+    dark = np.count_nonzero(v[1] <= 1e-6) / n
+    return max(0.0, bright, dark)
 
 
 def _refine(img, fit, width_px, sigma_px, pieces_px):
@@ -298,7 +309,7 @@ def _refine(img, fit, width_px, sigma_px, pieces_px):
         return None, ""
     # the pixel fit must agree with the edge points: if not, something (a
     # crossing edge, clutter merging into the edge) fools one of them
-    turn = abs(float(wrap_line_deg(prof.angle_deg - fit.angle_deg)))
+    turn = abs(_wrap_line_float(prof.angle_deg - fit.angle_deg))
     limit = 8.0 * float(np.hypot(fit.sigma_deg, prof.sigma_deg)) + 0.02
     if turn > limit:
         return None, f"edge profile and edge points disagree ({turn:.3f} deg > {limit:.3f} deg)"
@@ -400,13 +411,16 @@ def measure_image(image, config: MeasureConfig = MeasureConfig(), state: TrackSt
     if state is not None and state.fit is not None and not tracked and state.lost > 10:
         state = TrackState(sigma_px=state.sigma_px)  # lost for long: start afresh
     sigma = config.sigma_px or (state.sigma_px if state is not None else None)
+    chosen_segs = None  # the segments the filter was chosen by, if they are this frame's
     if sigma is None:
-        pts = _edge_points(img, box, config, _SIGMA_CHOICES_PX[0]).shifted(ox, oy)
-        sigma = _choose_sigma(pts, _segments(pts, config, _SIGMA_CHOICES_PX[0]) if len(pts) >= 3 else [])
+        pts = _edge_points(img, box, config, _SIGMA_CHOICES_PX[0], (ox, oy))
+        chosen_segs = _segments(pts, config, _SIGMA_CHOICES_PX[0]) if len(pts) >= 3 else []
+        sigma = _choose_sigma(pts, chosen_segs)
         if sigma != _SIGMA_CHOICES_PX[0]:
-            pts = _edge_points(img, box, config, sigma).shifted(ox, oy)
+            pts = _edge_points(img, box, config, sigma, (ox, oy))
+            chosen_segs = None
     else:
-        pts = _edge_points(img, box, config, sigma).shifted(ox, oy)
+        pts = _edge_points(img, box, config, sigma, (ox, oy))
     if len(pts) < 3:
         return _fail("no edge in the search region", state, search, config.sigma_px or None)
     lost_scale = 1 + (state.lost if state is not None else 0)
@@ -422,12 +436,13 @@ def measure_image(image, config: MeasureConfig = MeasureConfig(), state: TrackSt
         near = np.abs(prev.distance_px(pts.xy_px)) <= shift_gate + 2.0 * state.motion_px
         if state.polarity is not None:
             near &= pts.normal @ state.polarity >= np.cos(np.radians(turn_gate + config.angle_tol_deg))
-        pts = pts.take(near)
+        if not near.all():
+            pts = pts.take(near)
         if len(pts) < 3:
             return _fail("the tracked edge is gone (no edge points near it)", state, search, sigma)
         segs = _segments(pts, config, sigma, max_segments=1)
     else:
-        segs = _segments(pts, config, sigma)
+        segs = chosen_segs if chosen_segs is not None else _segments(pts, config, sigma)
     if not segs:
         return _fail("no straight edge found", state, search, config.sigma_px or None, pts.xy_px[:0])
     seg = select_segment(
@@ -438,7 +453,6 @@ def measure_image(image, config: MeasureConfig = MeasureConfig(), state: TrackSt
     if seg is None:
         return _fail("the tracked edge is gone (no straight edge continues it)", state, search, sigma)
     fit = seg.fit
-    used = pts.take(seg.index)
     inl = fit.inliers
     # points sit one per row or column: their spacing sets how many share noise
     spacing = fit.length_px / max(np.count_nonzero(inl) - 1, 1)
@@ -446,8 +460,10 @@ def measure_image(image, config: MeasureConfig = MeasureConfig(), state: TrackSt
     corr0 = correlation_factor(sigma, 1.0)
     if corr != corr0:  # the segment was fitted assuming unit spacing: rescale its sigma
         fit = dataclasses.replace(fit, sigma_deg=fit.sigma_deg * np.sqrt(corr / corr0), sigma_offset_px=fit.sigma_offset_px * np.sqrt(corr / corr0))
-    xy_in = used.xy_px[inl]
-    contrast = _median(used.contrast[inl])
+    sel = seg.index[inl]  # the points the line rests on
+    xy_in = pts.xy_px[sel]
+    width_in = pts.width_px[sel]
+    contrast = _median(pts.contrast[sel])
 
     def fail(reason):
         m = _fail(reason, state, search, sigma, xy_in)
@@ -461,7 +477,7 @@ def measure_image(image, config: MeasureConfig = MeasureConfig(), state: TrackSt
             return fail(f"edge occluded or cut short ({seg.length_px:.0f} px of usual {ref:.0f} px)")
     if fit.rms_px > config.max_residual_px:
         return fail(f"residuals too large ({fit.rms_px:.2f} px > {config.max_residual_px:.2f} px)")
-    clipped = _clipped_share(img, xy_in - off, used.normal[inl], used.width_px[inl], saturation)
+    clipped = _clipped_share(img, xy_in - off, pts.normal[sel], width_in, saturation)
     if clipped > config.saturation_share:
         return fail(f"saturated: {100 * clipped:.0f} % of the samples beside the edge are clipped")
 
@@ -470,7 +486,7 @@ def measure_image(image, config: MeasureConfig = MeasureConfig(), state: TrackSt
     cam = config.camera
     if config.refine and (cam is None or not cam.has_distortion):
         fit_c = dataclasses.replace(fit, point_px=fit.point_px - off, endpoints_px=fit.endpoints_px - off)
-        profile, disagree = _refine(img, fit_c, used.width_px[inl], sigma, seg.pieces_px - off)
+        profile, disagree = _refine(img, fit_c, width_in, sigma, seg.pieces_px - off)
         if disagree:
             return fail(disagree)
         if profile is not None:
@@ -491,7 +507,7 @@ def measure_image(image, config: MeasureConfig = MeasureConfig(), state: TrackSt
     motion, turn, known = 0.0, 0.0, False
     if state is not None and state.fit is not None and state.lost == 0:
         motion = float(np.max(np.abs(fit.distance_px(state.fit.endpoints_px))))
-        turn = abs(float(wrap_line_deg(fit.angle_deg - state.fit.angle_deg)))
+        turn = abs(_wrap_line_float(fit.angle_deg - state.fit.angle_deg))
         known = True
     new_state = TrackState(
         fit=fit, polarity=seg.polarity, lengths_px=(tuple(state.lengths_px) if state else ())[-9:] + (seg.length_px,),
