@@ -29,7 +29,7 @@ from pathlib import Path
 import numpy as np
 from scipy.ndimage import uniform_filter1d
 
-from jawgauge.io import InputError
+from jawgauge.io import InputError, read_input_bytes
 from jawgauge.recording import DriveStream, JawStream, Recording, write_recording
 
 __all__ = [
@@ -150,12 +150,7 @@ def read_mrd(txt_path) -> tuple[dict[str, np.ndarray], list[str]]:
         each naming the line.
     """
     path = Path(txt_path)
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise InputError(path, "the file does not exist", "check the path to the MRD .TXT file") from None
-    except IsADirectoryError:
-        raise InputError(path, "expected an MRD .TXT file but found a folder", "point to one XY.TXT file") from None
+    raw = read_input_bytes(path, "one MRD XY.TXT file", "check the path to the MRD .TXT file")
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError:

@@ -28,6 +28,7 @@ __all__ = [
     "atomic_directory",
     "read_csv_columns",
     "read_json",
+    "read_input_bytes",
     "format_csv",
 ]
 
@@ -177,6 +178,20 @@ def read_json(path) -> dict:
     return obj
 
 
+def read_input_bytes(path, what: str, fix_missing: str) -> bytes:
+    """The bytes of an input file, or :class:`InputError` if it is missing or a folder.
+
+    ``what`` names the expected file ("a CSV file"), ``fix_missing`` says what to do if it does not exist.
+    """
+    path = Path(path)
+    try:
+        return path.read_bytes()
+    except FileNotFoundError:
+        raise InputError(path, "the file does not exist", fix_missing) from None
+    except IsADirectoryError:
+        raise InputError(path, f"expected {what} but found a folder", f"point to {what}") from None
+
+
 def _split_unit(name: str) -> tuple[str, str]:
     base, _, unit = name.rpartition("_")
     return (base, unit) if base else (name, "")
@@ -227,12 +242,7 @@ def read_csv_columns(
     array([1.5, 1.6])
     """
     path = Path(path)
-    try:
-        raw = path.read_bytes()
-    except FileNotFoundError:
-        raise InputError(path, "the file does not exist", "check the path, or write the file") from None
-    except IsADirectoryError:
-        raise InputError(path, "expected a CSV file but found a folder", "point to the CSV file") from None
+    raw = read_input_bytes(path, "a CSV file", "check the path, or write the file")
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
