@@ -139,7 +139,17 @@ def speed(n_frames, seed):
             c0 = time.process_time()
             r = measure_frames(frames, MeasureConfig(edge="lower", track=track, keep_overlays=False))
             cpu = len(frames) / (time.process_time() - c0)
-            row.append(f"ours {'tracked' if track else 'full-frame'} {cpu:6.1f} fps cpu / {r.fps:6.1f} wall ({r.ok.mean():.0%} ok)")
+            cell = f"ours {'tracked' if track else 'full-frame'} {cpu:6.1f} fps cpu / {r.fps:6.1f} wall ({r.ok.mean():.0%} ok)"
+            if track:
+                # steady state: the first frame searches the whole image and picks the filter width
+                state, ticks = None, []
+                for _, _, img in frames:
+                    c1 = time.process_time()
+                    m = measure_image(img, MeasureConfig(edge="lower", track=True, keep_overlays=False), state=state)
+                    ticks.append(time.process_time() - c1)
+                    state = m.state
+                cell += f", steady state {1.0 / np.mean(ticks[1:]):6.1f} fps cpu (first frame {1e3 * ticks[0]:.1f} ms)"
+            row.append(cell)
         for name, f in (("AVM", avm_angle), ("Canny+fitLine", canny_fitline_angle)):
             t0, c0 = time.perf_counter(), time.process_time()
             for _, _, img in frames:
