@@ -35,6 +35,17 @@ of about w/4 on every stroke. What makes physical sense, and what we implement:
    with the jaw centred in the play at rest, jaw = motor − s·w/2 while driven
    in s, so this offset puts the jaw on θe. ``play_bias_deg`` removes the
    classifier's systematic early/late detection measured on training runs.
+   That bias depends on how fast the motor meets the drum: the current's
+   features (F1–F3) see the acceleration the drive needs to cross the play
+   quickly, so the faster the crossing, the earlier the classifier answers
+   (a model trained on the seed instrument: ≈ 0 at 90 °/s, ≈ −1° at 170 °/s). With
+   ``play_bias_curve=(speeds_deg_per_s, biases_deg)`` each stroke's travel is
+   corrected by the bias at its own motor speed |θ̇m| at the run's first hit
+   (linear interpolation, held beyond the ends) instead of by one number.
+   The bias also differs between the directions (one classifier each, each
+   with its own boundary: up to 0.9° apart at equal speed), and the median of
+   alternating strokes with two biases jumps between them, so a dict
+   ``{+1: curve, −1: curve}`` corrects each direction by its own curve.
 
 The same law runs on three stage sources: the SVM (:class:`SvmCompensator`,
 streaming features + :class:`~.stage.StageModel`), the simulator's true stage
@@ -110,10 +121,11 @@ class StageFeedforward:
 
     name = "feedforward"
 
-    def __init__(self, feature_config: FeatureConfig = FeatureConfig(), config: CompensatorConfig | None = None, play_bias_deg: float = 0.0, prior_play_deg: float | None = None):
+    def __init__(self, feature_config: FeatureConfig = FeatureConfig(), config: CompensatorConfig | None = None, play_bias_deg: float = 0.0, prior_play_deg: float | None = None, play_bias_curve=None):
         self.feature_config = feature_config
         self.config = config or CompensatorConfig()
         self.play_bias_deg = float(play_bias_deg)
+        self.play_bias_curve = _bias_curve(play_bias_curve)
         self.prior_play_deg = None if prior_play_deg is None or not math.isfinite(prior_play_deg) else float(prior_play_deg)
         self._features = StreamingFeatures(feature_config)
         self.reset()
@@ -130,12 +142,14 @@ class StageFeedforward:
         self._engaged = False
         self._run = 0
         self._run_play = 0.0
+        self._run_speed = 0.0
         self._turn = 0.0
         self._prev_m = None
         self._last_hit = -(10**9)
         # the play identified in training (if known) seeds the estimate, so the
-        # first strokes are compensated and misdetections are judged against it
-        self._plays: list[float] = [] if self.prior_play_deg is None else [self.prior_play_deg + self.play_bias_deg]
+        # first strokes are compensated and misdetections are judged against it;
+        # the list holds plays already corrected for the detection bias
+        self._plays: list[float] = [] if self.prior_play_deg is None else [self.prior_play_deg]
         self.rejected_plays = 0
         self.play_log_deg = []
         self.stage_log = []
@@ -145,21 +159,32 @@ class StageFeedforward:
 
     @property
     def play_deg(self) -> float:
-        """Present play estimate ŵ: median of the last accepted engagement plays
-        less the detection bias (nan before the first)."""
-        return self._median_play() - self.play_bias_deg
+        """Present play estimate ŵ: median of the last accepted engagement plays,
+        each less the detection bias (nan before the first)."""
+        return self._median_play()
 
-    def _accept_play(self, play: float) -> None:
+    def detection_bias_deg(self, speed_deg_per_s: float, direction: int = 0) -> float:
+        """The classifier's engagement-travel bias at motor speed |θ̇m| in a stroke direction."""
+        if self.play_bias_curve is None:
+            return self.play_bias_deg
+        curve = self.play_bias_curve.get(direction) or self.play_bias_curve.get(0)
+        if curve is None:
+            return self.play_bias_deg
+        v, b = curve
+        return float(np.interp(abs(speed_deg_per_s), v, b))
+
+    def _accept_play(self, travel: float, speed_deg_per_s: float = 0.0, direction: int = 0) -> None:
         """Keep a measured play if it is within ``play_tolerance`` of the present
         median (which starts at the trained play); others are misdetections of
         the engagement and are only counted. A real change of the play beyond
-        the tolerance needs retraining."""
+        the tolerance needs retraining. ``play_log_deg`` keeps the raw travel."""
+        play = travel - self.detection_bias_deg(speed_deg_per_s, direction)
         w = self._median_play()
         if math.isnan(w) or abs(play - w) <= self.config.play_tolerance * w:
             self._plays.append(play)
         else:
             self.rejected_plays += 1
-        self.play_log_deg.append(play)
+        self.play_log_deg.append(travel)
 
     def step(self, k, t_s, expected_deg, motor_angle_deg, motor_current_A) -> float:
         row = self._features.update(motor_current_A, motor_angle_deg, expected_deg)
@@ -190,12 +215,13 @@ class StageFeedforward:
                     # the stage seen now is that of the last tick (the current is a
                     # tick old): the play ended at the previous encoder sample
                     self._run_play = abs(prev_m - self._turn)
+                    self._run_speed = abs(row[3])
                 self._run += 1
                 self._last_hit = k
             if self._run >= self.config.confirm_samples:
                 self._engaged = True
                 if self._strokes > 1:  # the first stroke starts from an unknown place in the play
-                    self._accept_play(self._run_play)
+                    self._accept_play(self._run_play, self._run_speed, s)
                 w = self.play_deg
                 if not math.isnan(w):
                     self._theta_f = 0.5 * s * w
@@ -215,9 +241,15 @@ class SvmCompensator(StageFeedforward):
     def __init__(self, model, config: CompensatorConfig | None = None, play_bias_deg: float | None = None):
         self.model = model
         fc = FeatureConfig(**model.feature_config) if model.feature_config else FeatureConfig()
+        curve = None
         if play_bias_deg is None:
             play_bias_deg = float(model.info.get("play_bias_deg") or 0.0)
-        super().__init__(fc, config, play_bias_deg, model.info.get("width_deg"))
+            # the speed-aware bias measured in training, when the model has one
+            # (an explicit play_bias_deg overrides it with a constant)
+            pts = model.info.get("play_bias_curve")
+            if pts:
+                curve = {sd: (c["speed_deg_per_s"], c["bias_deg"]) for sd, key in ((0, "both"), (1, "positive"), (-1, "negative")) if (c := pts.get(key))}
+        super().__init__(fc, config, play_bias_deg, model.info.get("width_deg"), curve)
 
     def stage_at(self, k, row, direction):
         return self.model.predict_one(row, direction)
@@ -234,8 +266,8 @@ class OracleCompensator(StageFeedforward):
 
     name = "oracle"
 
-    def __init__(self, feature_config: FeatureConfig = FeatureConfig(), config: CompensatorConfig | None = None, play_bias_deg: float = 0.0, prior_play_deg: float | None = None):
-        super().__init__(feature_config, config, play_bias_deg, prior_play_deg)
+    def __init__(self, feature_config: FeatureConfig = FeatureConfig(), config: CompensatorConfig | None = None, play_bias_deg: float = 0.0, prior_play_deg: float | None = None, play_bias_curve=None):
+        super().__init__(feature_config, config, play_bias_deg, prior_play_deg, play_bias_curve)
 
     def reset(self) -> None:
         super().reset()
@@ -278,6 +310,27 @@ class InverseCompensator:
             self._sign = 1 if e > self._prev else -1
         self._prev = e
         return e + self.centre_deg + 0.5 * self.width_deg * self._sign
+
+
+def _bias_curve(curve):
+    """``{direction: (speeds, biases)}`` (direction 0 = both) from one curve or such a dict, validated."""
+    if curve is None:
+        return None
+    if isinstance(curve, dict):
+        out = {int(k): _one_curve(c) for k, c in curve.items()}
+        if not out or set(out) - {-1, 0, 1}:
+            raise ValueError("play_bias_curve keys must be the directions +1, -1 (and 0 for both)")
+        return out
+    return {0: _one_curve(curve)}
+
+
+def _one_curve(curve):
+    """Validate ``(speeds_deg_per_s, biases_deg)``: equal lengths ≥ 1, speeds increasing."""
+    v = np.asarray(curve[0], dtype=float)
+    b = np.asarray(curve[1], dtype=float)
+    if v.ndim != 1 or v.shape != b.shape or len(v) < 1 or not (np.all(np.isfinite(v)) and np.all(np.isfinite(b))) or np.any(np.diff(v) <= 0):
+        raise ValueError("play_bias_curve must be two equal-length finite 1-D sequences with increasing speeds")
+    return v, b
 
 
 def make_compensator(name: str, *, model=None, width_deg=None, feature_config=None, config=None, play_bias_deg=None):

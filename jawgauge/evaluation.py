@@ -51,6 +51,8 @@ __all__ = [
     "train_simulated",
     "evaluate_closed_loop",
     "engagement_plays",
+    "play_bias_curve",
+    "play_bias_curves",
 ]
 
 DEFAULT_FEATURES = ("F1_A", "F2_A_per_s", "F3_A_per_s2", "theta_mr_deg")
@@ -139,7 +141,7 @@ def run_from_recording(rec) -> TrainingRun:
     )
 
 
-def engagement_plays(motor_angle_deg, direction, xi, *, confirm_samples=3) -> np.ndarray:
+def engagement_plays(motor_angle_deg, direction, xi, *, confirm_samples=3, speed_deg_per_s=None):
     """Motor travel from each stroke's turning point to its confirmed engagement.
 
     The same measurement the compensator makes online (see
@@ -150,7 +152,16 @@ def engagement_plays(motor_angle_deg, direction, xi, *, confirm_samples=3) -> np
     confirmed at its ``confirm_samples``-th hit; the play is read at the
     encoder sample before the run's first hit. The first stroke (unknown start
     inside the play) is skipped.
+
+    With ``speed_deg_per_s`` (θ̇m per sample, e.g. the features' column) the
+    function returns ``(plays, speeds, directions)``: also |θ̇m| at each run's
+    first hit (the speed the compensator corrects the detection bias with) and
+    the stroke's direction.
     """
+    want_speed = speed_deg_per_s is not None
+    v = np.abs(np.asarray(speed_deg_per_s, float)).tolist() if want_speed else None
+    speeds, dirs = [], []
+    speed = 0.0
     m = np.asarray(motor_angle_deg, float).tolist()
     d = np.asarray(direction).tolist()
     x = np.asarray(xi).tolist()
@@ -168,13 +179,60 @@ def engagement_plays(motor_angle_deg, direction, xi, *, confirm_samples=3) -> np
             if run == 0 or k - last > 2 * confirm_samples:
                 run = 0
                 play = abs(m[k - 1 if k else 0] - turn)
+                speed = v[k] if want_speed else 0.0
             run += 1
             last = k
             if run >= confirm_samples:
                 done = True
                 if strokes > 1:
                     plays.append(play)
+                    speeds.append(speed)
+                    dirs.append(s)
+    if want_speed:
+        return np.array(plays, dtype=float), np.array(speeds, dtype=float), np.array(dirs, dtype=np.int64)
     return np.array(plays, dtype=float)
+
+
+def play_bias_curves(plays_deg, speeds_deg_per_s, directions, width_deg, **kw) -> dict | None:
+    """:func:`play_bias_curve` per stroke direction (one classifier per direction,
+    each with its own boundary) and for both together (the fallback of a
+    direction without enough strokes). None when even the pooled curve is."""
+    d = np.asarray(directions)
+    both = play_bias_curve(plays_deg, speeds_deg_per_s, width_deg, **kw)
+    if both is None:
+        return None
+    p, v = np.asarray(plays_deg, float), np.asarray(speeds_deg_per_s, float)
+    return {"both": both, **{name: play_bias_curve(p[d == sd], v[d == sd], width_deg, **kw) for name, sd in (("positive", 1), ("negative", -1))}}
+
+
+def play_bias_curve(plays_deg, speeds_deg_per_s, width_deg, *, tolerance=0.3, min_strokes=5, relative_gap=0.1):
+    """The classifier's engagement-travel bias as a function of motor speed.
+
+    Strokes whose travel is within ``tolerance``·width of the width (the
+    compensator's own acceptance rule; the rest are misdetections) are sorted
+    by speed and grouped where consecutive speeds differ by less than
+    ``relative_gap`` (the crossing speed is set by the motion and the
+    compensator's drive, so strokes come in clusters); each group of at least
+    ``min_strokes`` gives (median speed, median travel − width). Returns None
+    without such a group.
+    """
+    p = np.asarray(plays_deg, float)
+    v = np.asarray(speeds_deg_per_s, float)
+    ok = np.isfinite(p) & np.isfinite(v) & (np.abs(p - width_deg) <= tolerance * width_deg)
+    p, v = p[ok], v[ok]
+    if len(p) < min_strokes:
+        return None
+    order = np.argsort(v, kind="stable")
+    vs = v[order]
+    cuts = np.flatnonzero(vs[1:] > vs[:-1] * (1.0 + relative_gap)) + 1
+    groups = [g for g in np.split(order, cuts) if len(g) >= min_strokes]
+    if not groups:
+        return None
+    return {
+        "speed_deg_per_s": [float(np.median(v[g])) for g in groups],
+        "bias_deg": [float(np.median(p[g]) - width_deg) for g in groups],
+        "strokes": [int(len(g)) for g in groups],
+    }
 
 
 def _split(n, rng, test_fraction=0.3):
@@ -275,11 +333,14 @@ def train_recordings(
     # compensator drives the motor through the play faster than θe, which is
     # what the classifier will meet in use
     use = [r.closed_loop for r in runs] if any(r.closed_loop for r in runs) else [True] * len(runs)
-    plays_pred, plays_label, plays_true = [], [], []
+    plays_pred, speeds_pred, dirs_pred, plays_label, plays_true = [], [], [], [], []
     for F_r, x_r, d_r, r, u in zip(Fs, xs, ds, runs, use):
         if not u:
             continue
-        plays_pred.append(engagement_plays(r.motor_angle_deg, d_r, model.predict(F_r, d_r)))
+        pp_r, sp_r, dp_r = engagement_plays(r.motor_angle_deg, d_r, model.predict(F_r, d_r), speed_deg_per_s=F_r[:, 3])
+        plays_pred.append(pp_r)
+        speeds_pred.append(sp_r)
+        dirs_pred.append(dp_r)
         plays_label.append(engagement_plays(r.motor_angle_deg, d_r, x_r))
         if r.true_stage is not None:
             plays_true.append(engagement_plays(r.motor_angle_deg, d_r, r.true_stage))
@@ -287,12 +348,16 @@ def train_recordings(
     pl = np.concatenate(plays_label) if plays_label else np.array([])
     pt = np.concatenate(plays_true) if plays_true else np.array([])
     bias_svm = float(np.median(pp) - width) if pp.size else 0.0
+    curve = play_bias_curves(pp, np.concatenate(speeds_pred), np.concatenate(dirs_pred), width) if pp.size else None
     bias_true = float(np.median(pt) - width) if pt.size else None
     info = {
         "n_train_samples": int(tr.sum()),
         "width_deg": width,
         "play_bias_deg": bias_svm,
         "play_bias_from": "closed-loop runs" if any(r.closed_loop for r in runs) else "all runs",
+        # the same bias against the motor speed at detection (the compensator
+        # interpolates it per stroke, see control.compensate)
+        "play_bias_curve": curve,
         "true_stage_play_bias_deg": bias_true,
         "engagement_play_deg": {"svm": float(np.median(pp)) if pp.size else None, "labels": float(np.median(pl)) if pl.size else None},
         "trained_on": [r.name for r in runs],
@@ -367,8 +432,48 @@ def train_simulated(
         model, report = train_recordings(runs, seed=seed, method=method, features=features, max_samples=max_samples, feature_config=feature_config)
         if log:
             log(f"training round {k + 1}: {report['n_samples']} samples")
+    if rounds > 1:
+        model = _calibrate_play_bias(model, closed_loop_profiles, seed=seed + 1900, duration_s=closed_loop_duration_s, plant_config=plant_config, compensator_config=compensator_config)
+        report["play"] = model.info
     report["training_runs"] = [r.name for r in runs]
     return model, report
+
+
+def _calibrate_play_bias(model, profiles, *, seed, duration_s, plant_config, compensator_config):
+    """Measure the engagement-detection bias against speed in runs driven by ``model`` itself.
+
+    The closed-loop training runs were driven by the models of earlier rounds,
+    which engage at other moments and so meet the drum at other speeds; the
+    bias the final model needs is the one it shows when it drives. The travel
+    at the model's own detections (batch predictions, equal to the streaming
+    ones) is compared with the width identified from the training labels (the
+    measured jaw angle); the simulator's stage is never used, and these runs
+    are not trained on.
+    """
+    fc = FeatureConfig(**model.feature_config) if model.feature_config else FeatureConfig()
+    width = model.info["width_deg"]
+    plays, speeds, dirs = [], [], []
+    for j, prof in enumerate(profiles):
+        c = make_compensator("svm", model=model, config=compensator_config)
+        r = simulated_run(prof, duration_s=duration_s, seed=seed + j, plant_config=plant_config, controller=c, name=f"sim:{prof}:calibration")
+        F, d = batch_features(r.motor_current_A, r.motor_angle_deg, r.expected_deg, fc)
+        p, v, s = engagement_plays(r.motor_angle_deg, d, model.predict(F, d), speed_deg_per_s=F[:, 3])
+        plays.append(p)
+        speeds.append(v)
+        dirs.append(s)
+    curve = play_bias_curves(np.concatenate(plays), np.concatenate(speeds), np.concatenate(dirs), width)
+    if curve is None:
+        return model
+    info = {**model.info, "play_bias_curve": curve, "play_bias_curve_from": f"closed-loop calibration runs driven by this model ({', '.join(profiles)})"}
+    return StageModel(
+        feature_config=model.feature_config,
+        all_features=model.all_features,
+        features=model.features,
+        decisions=model.decisions,
+        method=model.method,
+        hyper_parameters=model.hyper_parameters,
+        info=info,
+    )
 
 
 # ------------------------------------------------------------- closed loop

@@ -91,3 +91,32 @@ def test_make_compensator_checks_its_inputs():
         make_compensator("magic")
     with pytest.raises(ValueError):
         CompensatorConfig(gap_gain=0)
+
+
+def test_speed_and_direction_aware_bias_correction_of_the_measured_plays():
+    # a detector that answers 1° early at 200 °/s and on time at 100 °/s in +,
+    # and 0.5° late at every speed in −: each stroke is corrected by its own bias
+    curve = {1: ([100.0, 200.0], [0.0, -1.0]), -1: ([150.0], [0.5])}
+    c = OracleCompensator(FeatureConfig(), CompensatorConfig(), prior_play_deg=WIDTH, play_bias_curve=curve)
+    assert c.detection_bias_deg(150.0, 1) == pytest.approx(-0.5)  # interpolated
+    assert c.detection_bias_deg(400.0, 1) == pytest.approx(-1.0)  # held beyond the ends
+    assert c.detection_bias_deg(-50.0, -1) == pytest.approx(0.5)  # |θ̇m|, one knot: constant
+    assert c.detection_bias_deg(150.0, 0) == pytest.approx(0.0)  # no curve for "both": the constant (0)
+    # alternating strokes whose raw travels differ by direction (bimodal): one
+    # constant bias leaves the median on one mode, the per-direction curve on WIDTH
+    for _ in range(3):
+        c._accept_play(WIDTH - 1.0, 200.0, 1)
+        c._accept_play(WIDTH + 0.5, 120.0, -1)
+    assert c.play_deg == pytest.approx(WIDTH, abs=1e-12)
+    assert c.play_log_deg[:2] == [WIDTH - 1.0, WIDTH + 0.5]  # the log keeps the raw travel
+    constant = OracleCompensator(FeatureConfig(), CompensatorConfig(), prior_play_deg=WIDTH, play_bias_deg=-0.25)
+    for _ in range(3):
+        constant._accept_play(WIDTH - 1.0, 200.0, 1)
+        constant._accept_play(WIDTH + 0.5, 120.0, -1)
+    assert abs(constant.play_deg - WIDTH) >= 0.5
+
+
+def test_bias_curve_is_validated():
+    for bad in (([1.0, 1.0], [0.0, 0.0]), ([1.0, 2.0], [0.0]), ([1.0, float("nan")], [0.0, 0.0]), {2: ([1.0], [0.0])}):
+        with pytest.raises(ValueError):
+            OracleCompensator(FeatureConfig(), CompensatorConfig(), play_bias_curve=bad)

@@ -168,3 +168,41 @@ def test_train_and_evaluate_write_rerun_recordings(tmp_path, small_model):
     # per-cycle error: one row per cycle, one series per compensator
     assert data[EVAL_CYCLE_ERROR].rows == len(ev["svm"]["mae_deg"]["per_cycle"])
     assert data[CONTROL_COMPENSATION].rows == data[DRIVE_CURRENT].rows > 1000
+
+
+def test_engagement_plays_report_speed_and_direction_at_the_first_hit():
+    t = np.arange(6000) * 1e-3
+    m = 20 * np.sin(2 * np.pi * 0.5 * t)
+    d = np.sign(np.diff(m, prepend=m[0])).astype(int)
+    jaw = np.empty_like(m)
+    j = 0.0
+    for k, v in enumerate(m):
+        j = min(max(j, v - 2.0), v + 2.0)
+        jaw[k] = j
+    xi = np.sign(np.diff(jaw, prepend=jaw[0])).astype(int)
+    speed = np.gradient(m, t)
+    plays, speeds, dirs = engagement_plays(m, d, xi, speed_deg_per_s=speed)
+    assert np.array_equal(plays, engagement_plays(m, d, xi))
+    assert set(dirs.tolist()) == {-1, 1} and np.all(dirs[1:] == -dirs[:-1])  # strokes alternate
+    # engagement after 4° of travel from a turning point of a 20° sine at 0.5 Hz:
+    # |θ̇| = 2π·0.5·20·sin(acos(1 − 4/20)) = 37.7 °/s
+    assert np.allclose(speeds, 2 * np.pi * 0.5 * 20 * np.sin(np.arccos(1 - 4 / 20)), rtol=0.02)
+
+
+def test_play_bias_curve_groups_strokes_by_speed_and_drops_misdetections():
+    from jawgauge.evaluation import play_bias_curve, play_bias_curves
+
+    w = 7.5
+    rng = np.random.default_rng(0)
+    v = np.concatenate([rng.normal(90, 1, 10), rng.normal(170, 2, 10), [300.0, 301.0]])
+    p = np.concatenate([np.full(10, w + 0.1), np.full(10, w - 1.0), [w, w]])
+    v = np.append(v, 90.0)
+    p = np.append(p, 0.7)  # a detection 0.7° into the play: a misdetection, not a bias
+    c = play_bias_curve(p, v, w)
+    assert c["strokes"] == [10, 10]  # the two-stroke group at 300 °/s is too small
+    assert c["bias_deg"] == pytest.approx([0.1, -1.0])
+    assert c["speed_deg_per_s"][0] == pytest.approx(90, abs=1) and c["speed_deg_per_s"][1] == pytest.approx(170, abs=2)
+    d = np.where(np.arange(len(p)) < 10, 1, -1)
+    cs = play_bias_curves(p, v, d, w)
+    assert cs["positive"]["bias_deg"] == pytest.approx([0.1]) and cs["negative"]["bias_deg"] == pytest.approx([-1.0])
+    assert play_bias_curve(p[:3], v[:3], w) is None
