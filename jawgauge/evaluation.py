@@ -26,7 +26,7 @@ Examples
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -362,15 +362,7 @@ def train_recordings(
         "engagement_play_deg": {"svm": float(np.median(pp)) if pp.size else None, "labels": float(np.median(pl)) if pl.size else None},
         "trained_on": [r.name for r in runs],
     }
-    model = StageModel(
-        feature_config=model.feature_config,
-        all_features=model.all_features,
-        features=model.features,
-        decisions=model.decisions,
-        method=model.method,
-        hyper_parameters=model.hyper_parameters,
-        info=info,
-    )
+    model = replace(model, info=info)
     selected = set(model.features)
     table1 = [
         {**row, "symbol": SEED_SYMBOLS.get(row["name"], row["name"]), "selected": row["name"] in selected}
@@ -465,15 +457,7 @@ def _calibrate_play_bias(model, profiles, *, seed, duration_s, plant_config, com
     if curve is None:
         return model
     info = {**model.info, "play_bias_curve": curve, "play_bias_curve_from": f"closed-loop calibration runs driven by this model ({', '.join(profiles)})"}
-    return StageModel(
-        feature_config=model.feature_config,
-        all_features=model.all_features,
-        features=model.features,
-        decisions=model.decisions,
-        method=model.method,
-        hyper_parameters=model.hyper_parameters,
-        info=info,
-    )
+    return replace(model, info=info)
 
 
 # ------------------------------------------------------------- closed loop

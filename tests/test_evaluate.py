@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from jawgauge.cli import main
+from jawgauge.control.effects import play_operator
 from jawgauge.control.evaluate import cycle_bounds, cycle_errors, error_reduction
 from jawgauge.control.plant import PlantConfig, simulate_plant
 from jawgauge.control.profiles import motion_profile
@@ -46,16 +47,18 @@ def test_cycle_errors_and_err():
     assert error_reduction(0.5, 2.0) == pytest.approx(0.75)
 
 
-def test_engagement_plays_of_an_ideal_play():
+def _ideal_play_run(width_deg=4.0):
+    """A 20 deg, 0.5 Hz sine through an ideal play: time, motor, its direction, the jaw's stage."""
     t = np.arange(6000) * 1e-3
     m = 20 * np.sin(2 * np.pi * 0.5 * t)
     d = np.sign(np.diff(m, prepend=m[0])).astype(int)
-    jaw = np.empty_like(m)
-    j = 0.0
-    for k, v in enumerate(m):
-        j = min(max(j, v - 2.0), v + 2.0)
-        jaw[k] = j
+    jaw = play_operator(m, width_deg, initial_deg=0.0)
     xi = np.sign(np.diff(jaw, prepend=jaw[0])).astype(int)
+    return t, m, d, xi
+
+
+def test_engagement_plays_of_an_ideal_play():
+    t, m, d, xi = _ideal_play_run()
     plays = engagement_plays(m, d, xi)
     assert len(plays) >= 3
     # one encoder-free sample of motor travel at most (the play is read a sample early)
@@ -171,15 +174,7 @@ def test_train_and_evaluate_write_rerun_recordings(tmp_path, small_model):
 
 
 def test_engagement_plays_report_speed_and_direction_at_the_first_hit():
-    t = np.arange(6000) * 1e-3
-    m = 20 * np.sin(2 * np.pi * 0.5 * t)
-    d = np.sign(np.diff(m, prepend=m[0])).astype(int)
-    jaw = np.empty_like(m)
-    j = 0.0
-    for k, v in enumerate(m):
-        j = min(max(j, v - 2.0), v + 2.0)
-        jaw[k] = j
-    xi = np.sign(np.diff(jaw, prepend=jaw[0])).astype(int)
+    t, m, d, xi = _ideal_play_run()
     speed = np.gradient(m, t)
     plays, speeds, dirs = engagement_plays(m, d, xi, speed_deg_per_s=speed)
     assert np.array_equal(plays, engagement_plays(m, d, xi))
