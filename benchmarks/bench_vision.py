@@ -24,11 +24,10 @@ import time  # noqa: E402
 
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
-from scipy.special import erf  # noqa: E402
-
 from jawgauge.vision.baselines import avm_angle, canny_fitline_angle  # noqa: E402
-from jawgauge.vision.linefit import wrap_line_deg  # noqa: E402
+from jawgauge.vision.linefit import edge_angle_bound_deg, wrap_line_deg  # noqa: E402
 from jawgauge.vision.measure import MeasureConfig, measure_frames, measure_image  # noqa: E402
+from scipy.special import erf  # noqa: E402
 
 cv2.setNumThreads(1)
 
@@ -58,8 +57,8 @@ def plate(angle_deg, *, contrast, noise, blur_px, length_px, motion_deg=0.0, rng
 
 
 def bound_deg(contrast, noise, blur_px, length_px):
-    sigma = np.hypot(noise, np.sqrt(1 / 12))
-    return float(np.degrees(np.sqrt(12) * 1.88 * (sigma / contrast) * np.sqrt(blur_px) / length_px**1.5))
+    # the 8-bit rounding adds 1/12 DN^2 of noise
+    return edge_angle_bound_deg(contrast=contrast, noise=float(np.hypot(noise, np.sqrt(1 / 12))), blur_px=blur_px, length_px=length_px)
 
 
 METHODS = {

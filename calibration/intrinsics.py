@@ -31,10 +31,12 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-
-from jawgauge.io import InputError, write_json
 from jawgauge.vision.camera import CAMERA_FORMAT, CameraModel
+
+from jawgauge.frames import read_image
+from jawgauge.io import InputError, write_json
 from jawgauge.progress import progress
+from jawgauge.recording import IMAGE_SUFFIXES
 
 __all__ = [
     "CAMERA_FORMAT",
@@ -53,10 +55,8 @@ __all__ = [
     "write_camera_json",
     "pixel_rays",
     "render_chessboard",
-    "IMAGE_SUFFIXES",
 ]
 
-IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".pgm", ".ppm")
 
 _SPEC_HELP = "write chessboard:COLSxROWS:SQUARE_M (inner corners, e.g. chessboard:9x6:0.025) or charuco:COLSxROWS:SQUARE_M:MARKER_M:DICT (squares, e.g. charuco:5x7:0.04:0.02:DICT_6X6_250)"
 
@@ -180,13 +180,7 @@ class ViewDetection:
 
 def load_gray(path) -> np.ndarray:
     """Read an image file as 8-bit grey; :class:`InputError` if it cannot be read."""
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(path, "the image does not exist", "check the path")
-    img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
-    if img is None:
-        raise InputError(path, "OpenCV cannot read this file as an image", "pass PNG/JPEG/TIFF/BMP images")
-    return img
+    return _to_gray(read_image(path))
 
 
 def _to_gray(image: np.ndarray) -> np.ndarray:

@@ -60,6 +60,7 @@ import numpy as np
 from scipy import optimize, signal
 from scipy.interpolate import CubicSpline
 
+from jawgauge.clock import CLOCK_MODEL, ClockModel
 from jawgauge.io import InputError, atomic_write_bytes, format_csv, read_csv_columns
 from jawgauge.robust import difference_noise_sigma, mad_sigma
 
@@ -77,7 +78,7 @@ __all__ = [
 ]
 
 SYNC_FORMAT = "jawgauge-sync/1"
-MODEL = "t_drive = t_cam*(1 + drift_ppm*1e-6) + offset_s"
+MODEL = CLOCK_MODEL
 
 
 # ------------------------------------------------------------------ config / result
@@ -174,6 +175,11 @@ class SyncResult:
     angle_offset_ref_sigma_s: float = float("nan")
     notes: tuple = ()
     used: np.ndarray | None = field(default=None, repr=False, compare=False)
+
+    @property
+    def clock(self) -> ClockModel:
+        """The fitted camera → drive clock model."""
+        return ClockModel(self.offset_s, self.drift_ppm)
 
     def to_dict(self) -> dict:
         """Plain data for sync.json (the ``used`` mask is left out)."""
@@ -1072,7 +1078,7 @@ def apply_sync(t_cam_s, sync: SyncResult):
     >>> apply_sync(np.array([0.0, 1.0]), r).round(6).tolist()
     [0.01, 1.01005]
     """
-    return np.asarray(t_cam_s, float) * (1.0 + sync.drift_ppm * 1e-6) + sync.offset_s
+    return sync.clock.to_drive(t_cam_s)
 
 
 def synced_jaw(t_cam_s, theta_deg, ok, sigma_deg, sync: SyncResult):

@@ -21,10 +21,12 @@ from pathlib import Path
 
 import numpy as np
 
+from .frames import open_frames
 from .io import InputError, atomic_write_bytes, write_json
 from .progress import progress
 from .recording import load_recording
 from .rerun_log import RunLog
+from .simulation import true_clock
 
 __all__ = ["sample_path", "run_demo", "DemoConfig", "DemoResult", "format_summary", "SAMPLE_COMMAND"]
 
@@ -65,7 +67,7 @@ def _clock_error(rec, sync) -> dict:
 def _vision_error(rec, m) -> dict:
     """Vision θ against the truth at each frame's true drive-clock instant (the zero reference removed)."""
     cam = rec.meta["camera"]
-    t_true = np.asarray(m.time_s) * (1 + cam["true_drift_ppm"] * 1e-6) + cam["true_offset_s"]
+    t_true = true_clock(rec).to_drive(m.time_s)
     truth = np.interp(t_true, rec.truth.t_s, rec.truth.jaw_angle_deg)
     ok = np.asarray(m.ok, bool)
     d = np.asarray(m.theta_deg)[ok] - truth[ok]
@@ -110,10 +112,8 @@ def _plot_vision(rec, m, sync_result) -> bytes:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .calibration.timesync import apply_sync
-
     ok = np.asarray(m.ok, bool)
-    t = apply_sync(np.asarray(m.time_s), sync_result)
+    t = sync_result.clock.to_drive(m.time_s)
     fig, ax = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
     ax[0].plot(rec.truth.t_s, rec.truth.jaw_angle_deg, color="0.5", lw=1, label="truth (simulator)")
     ax[0].plot(rec.drive.t_s, rec.drive.motor_angle_deg, color="tab:blue", lw=0.6, alpha=0.6, label="motor (jaw-equivalent)")
@@ -123,8 +123,7 @@ def _plot_vision(rec, m, sync_result) -> bytes:
     ax[0].plot(t[ok], theta[ok] + zero, ".", ms=2.5, color="tab:orange", label="camera θa (synced)")
     ax[0].set_ylabel("angle [deg]")
     ax[0].legend(fontsize=8, loc="upper right")
-    cam = rec.meta["camera"]
-    t_true = np.asarray(m.time_s) * (1 + cam["true_drift_ppm"] * 1e-6) + cam["true_offset_s"]
+    t_true = true_clock(rec).to_drive(m.time_s)
     truth_true = np.interp(t_true, rec.truth.t_s, rec.truth.jaw_angle_deg)
     d_true = theta[ok] - truth_true[ok]
     ax[1].plot(t[ok], (theta[ok] + zero - truth_at[ok]) * 1e3, ".", ms=2, color="0.6", label="on the synced clock (includes the sync's clock error)")
@@ -141,16 +140,12 @@ def _plot_vision(rec, m, sync_result) -> bytes:
     return buf.getvalue()
 
 
-def _log_frames(log, rec, m, sync_result, *, every: int = 1):
+def _log_frames(log, rec, m, sync_result):
     """Frames with their edge points and fitted line, on both timelines (drive clock after sync)."""
-    import cv2
-
-    from .calibration.timesync import apply_sync
-
-    t = apply_sync(np.asarray(m.time_s), sync_result)
-    for i in range(0, len(m.frame), every):
-        n = int(m.frame[i])
-        img = cv2.imread(str(rec.frames.image_path(n)), cv2.IMREAD_UNCHANGED)
+    t = sync_result.clock.to_drive(m.time_s)
+    row = {int(n): i for i, n in enumerate(m.frame)}
+    for n, _, img in open_frames(rec.frames):
+        i = row[int(n)]
         pts = m.edge_points_px[i] if m.edge_points_px is not None else None
         line = m.line_px[i] if m.line_px is not None and m.ok[i] else None
         log.log_frame(n, float(t[i]), img, edge_points_px=pts, edge_line_px=line)

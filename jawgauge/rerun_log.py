@@ -59,10 +59,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-
 import rerun as rr
 import rerun.blueprint as rrb
 
+from jawgauge.frames import open_frames
 from jawgauge.io import InputError
 
 __all__ = [
@@ -666,46 +666,23 @@ def open_run_log(path, **kwargs) -> RunLog | NullRunLog:
 def log_recording_rrd(path, recording, *, name: str | None = None, clock=None, notes=(), max_frames: int | None = None) -> Path:
     """Write one .rrd of a recording folder: its drive-clock streams and, if it has frames, the frames.
 
-    Frames sit on the camera clock; with ``clock`` (anything with ``offset_s``
-    and ``drift_ppm``, e.g. a sync result) they are placed on the drive clock
-    ``t_drive = t_cam·(1 + drift_ppm·1e-6) + offset_s``, otherwise at their
-    camera time (and a note says so).
+    Frames sit on the camera clock; with ``clock`` (a :class:`jawgauge.clock.ClockModel`,
+    e.g. a sync result's ``clock``) they are placed on the drive clock,
+    otherwise at their camera time (and a note says so).
     """
     with RunLog(path, recording_name=name) as log:
         log.log_recording(recording)
         fr = recording.frames
         if fr is not None:
-            t = np.asarray(fr.t_s, dtype=float)
-            if clock is not None:
-                t = t * (1 + clock.drift_ppm * 1e-6) + clock.offset_s
-            else:
+            if clock is None:
                 log.log_text("frames are placed at their camera-clock time (no sync yet)")
-            for i, (n, img) in enumerate(_iter_frames(fr)):
+            for i, (n, t_cam, img) in enumerate(open_frames(fr)):
                 if max_frames is not None and i >= max_frames:
                     break
-                log.log_frame(int(n), float(t[i]), img)
+                log.log_frame(int(n), float(clock.to_drive(t_cam)) if clock is not None else t_cam, img)
         for note in notes:
             log.log_text(note)
     return Path(path)
-
-
-def _iter_frames(frames):
-    """(frame number, image) of a recording's frames, from its image folder or video."""
-    import cv2
-
-    if frames.image_dir is not None:
-        for n in frames.frame:
-            yield int(n), cv2.imread(str(frames.image_path(int(n))), cv2.IMREAD_UNCHANGED)
-        return
-    cap = cv2.VideoCapture(str(frames.video))
-    try:
-        for n in frames.frame:
-            ok, img = cap.read()
-            if not ok:
-                break
-            yield int(n), img
-    finally:
-        cap.release()
 
 
 # -------------------------------------------------------------------- reader

@@ -15,10 +15,30 @@ import math
 
 import numpy as np
 
-__all__ = ["MAD_TO_SIGMA", "mad_sigma", "difference_noise_sigma"]
+__all__ = ["MAD_TO_SIGMA", "median", "mad_sigma", "difference_noise_sigma"]
 
 #: the median absolute deviation of a normal distribution is 0.6745 σ
 MAD_TO_SIGMA = 1.4826
+
+
+def median(a) -> float:
+    """Median of a non-empty 1-D array by one selection (``np.partition``).
+
+    The per-frame vision calls it many times on small arrays, where
+    ``np.median``'s overhead dominates.
+
+    Examples
+    --------
+    >>> median(np.array([3.0, 1.0, 2.0, 10.0]))
+    2.5
+    """
+    a = np.asarray(a)
+    n = len(a)
+    k = n // 2
+    # one selection: partitioning at two indices costs nearly twice as much,
+    # and the largest of the lower half is the other middle value
+    p = np.partition(a, k)
+    return float(0.5 * (p[:k].max() + p[k])) if n % 2 == 0 and n > 1 else float(p[k])
 
 
 def mad_sigma(x) -> float:

@@ -23,13 +23,14 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .io import InputError
-from .recording import DriveStream, FramesStream, JawStream, Recording, TruthStream, load_recording, write_recording
+from .clock import CLOCK_MODEL, ClockModel
 from .control.effects import Effect, delay_signal, parse_effect
 from .control.plant import PlantConfig, PlantResult, simulate_plant
 from .control.profiles import PROFILES, motion_profile
+from .frames import write_image_folder, write_video
+from .io import InputError
+from .recording import DriveStream, FramesStream, JawStream, Recording, TruthStream, load_recording, write_recording
 from .vision.camera import CameraModel
-from .vision.framesio import write_image_folder, write_video
 from .vision.render import CameraClock, RenderConfig, camera_timestamps, render_frames
 
 __all__ = ["SimulationSpec", "SimulationTiming", "simulate_recording", "simulate_streams", "add_camera", "observed_jaw_deg", "render_config_for"]
@@ -191,6 +192,12 @@ def observed_jaw_deg(rec: Recording) -> np.ndarray:
     return delay_signal(rec.truth.t_s, rec.truth.jaw_angle_deg, delay)
 
 
+def true_clock(rec: Recording) -> ClockModel:
+    """The true camera → drive clock of a simulated recording with frames (from its meta.json)."""
+    cam = rec.meta["camera"]
+    return ClockModel(cam["true_offset_s"], cam["true_drift_ppm"])
+
+
 def add_camera(rec: Recording, out, spec: SimulationSpec, *, overwrite: bool = False) -> tuple[Recording, SimulationTiming]:
     """Film a simulated recording with the synthetic camera of ``spec`` into ``out``.
 
@@ -214,7 +221,7 @@ def add_camera(rec: Recording, out, spec: SimulationSpec, *, overwrite: bool = F
         "camera": {
             "render": cfg.to_dict(),
             "clock": dataclasses.asdict(clock),
-            "sync_model": "t_drive = t_cam*(1 + drift_ppm*1e-6) + offset_s",
+            "sync_model": CLOCK_MODEL,
             "true_offset_s": clock.offset_s + float(rec.drive.t_s[0]),
             "true_drift_ppm": clock.drift_ppm,
             "cramer_rao_sigma_deg": {e: cfg.cramer_rao_sigma_deg(e) for e in ("lower", "upper")},

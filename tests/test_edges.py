@@ -5,6 +5,7 @@ import pytest
 from scipy.special import erf
 
 from jawgauge.vision.edges import gaussian_gradients, subpixel_edges, to_float_image
+from jawgauge.vision.linefit import edge_position_bound_px
 
 
 def step_image(h, w, angle_deg, cx, cy, blur_px, contrast=0.6, base=0.2):
@@ -48,7 +49,7 @@ def test_point_scatter_follows_the_noise():
     pts = subpixel_edges(img, sigma_px=1.0)
     inner = np.all((pts.xy_px > 15) & (pts.xy_px < 185), axis=1)
     d = distance_to_truth(pts, 10.0, 100.0, 100.0)[inner]
-    bound_px = 1.88 * (sigma_noise / contrast) * np.sqrt(blur)  # per-row Cramer-Rao bound
+    bound_px = edge_position_bound_px(contrast=contrast, noise=sigma_noise, blur_px=blur)  # per-row Cramer-Rao bound
     # the filter averages along the edge (over ~3.5 px): each point beats the
     # per-row bound, but not by more than the filter's averaging length allows
     assert bound_px / 3.0 < np.std(d) < bound_px

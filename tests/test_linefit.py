@@ -6,6 +6,7 @@ import pytest
 from scipy.special import erf
 
 from jawgauge.vision.linefit import (
+    edge_angle_bound_deg,
     fit_edge_profile,
     fit_line,
     line_angle_deg,
@@ -99,8 +100,7 @@ def test_select_lower_upper_auto():
 
 
 def crb_deg(contrast, noise, blur_px, length_px):
-    """DESIGN.md: sigma_theta = sqrt(12) sigma_x / L^1.5, sigma_x = 1.88 (sigma/A) sqrt(sigma_b)."""
-    return np.degrees(np.sqrt(12) * 1.88 * (noise / contrast) * np.sqrt(blur_px) / length_px**1.5)
+    return edge_angle_bound_deg(contrast=contrast, noise=noise, blur_px=blur_px, length_px=length_px)
 
 
 def test_profile_fit_reaches_the_cramer_rao_bound():
@@ -127,14 +127,14 @@ def test_profile_fit_reaches_the_cramer_rao_bound():
 
 
 def test_median_helper_matches_numpy():
-    from jawgauge.vision.linefit import _median
+    from jawgauge.robust import median
 
     rng = np.random.default_rng(3)
     for n in (1, 2, 3, 10, 11, 600, 601):
         for dtype in (np.float32, np.float64):
             a = rng.normal(size=n).astype(dtype)
-            assert _median(a) == float(np.median(a))
-            assert _median(np.abs(a).round(1)) == float(np.median(np.abs(a).round(1)))  # ties
+            assert median(a) == float(np.median(a))
+            assert median(np.abs(a).round(1)) == float(np.median(np.abs(a).round(1)))  # ties
 
 
 def test_hough_votes_are_the_3x3_box_sum_wrapping_in_angle():

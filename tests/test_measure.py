@@ -7,9 +7,10 @@ import pytest
 from scipy.special import erf
 
 from jawgauge.cli import main as cli_main
+from jawgauge.frames import open_source
 from jawgauge.io import InputError, read_csv_columns
+from jawgauge.vision.linefit import edge_angle_bound_deg
 from jawgauge.vision.measure import MeasureConfig, measure_frames, measure_image, measure_path
-from jawgauge.vision.sources import open_source
 
 
 def bar_image(angle_deg, *, h=480, w=640, length_px=300.0, width_px=80.0, blur_px=1.0, contrast=150.0,
@@ -31,8 +32,7 @@ def bar_image(angle_deg, *, h=480, w=640, length_px=300.0, width_px=80.0, blur_p
 
 
 def crb_deg(contrast, noise, blur_px, length_px):
-    """DESIGN.md's bound: sqrt(12) sigma_x / L^1.5, sigma_x = 1.88 (sigma/A) sqrt(sigma_b)."""
-    return float(np.degrees(np.sqrt(12) * 1.88 * (noise / contrast) * np.sqrt(blur_px) / length_px**1.5))
+    return edge_angle_bound_deg(contrast=contrast, noise=noise, blur_px=blur_px, length_px=length_px)
 
 
 # ----------------------------------------------------------------- accuracy

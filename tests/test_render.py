@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from scipy.special import erfc, erfcinv
 
+from jawgauge.frames import open_source, write_image_folder, write_video
 from jawgauge.vision.camera import CameraModel, image_to_plane, plane_pose
-from jawgauge.vision.framesio import read_image_folder, read_video, write_image_folder, write_video
 from jawgauge.vision.render import (
     FrameRenderer,
     JawGeometry,
@@ -305,15 +305,15 @@ def test_frames_round_trip_losslessly(tmp_path):
     for frames in (f8, f16):
         folder = tmp_path / f"png{frames[0].dtype}"
         assert write_image_folder(folder, frames, [0, 2, 7]) == 3
-        back = list(read_image_folder(folder))
-        assert [n for n, _ in back] == [0, 2, 7]
-        assert all(np.array_equal(a, b) and a.dtype == b.dtype for (_, a), b in zip(back, frames))
+        back = list(open_source(folder))
+        assert [n for n, _, _ in back] == [0, 2, 7]
+        assert all(np.array_equal(a, b) and a.dtype == b.dtype for (_, _, a), b in zip(back, frames))
         video = write_video(tmp_path / f"v{frames[0].dtype}.mkv", frames, fps=20.0)
-        decoded = list(read_video(video))
+        decoded = [im for _, _, im in open_source(video)]
         assert len(decoded) == 3
         assert all(np.array_equal(a, b) and a.dtype == b.dtype for a, b in zip(decoded, frames))
-    lossy = list(read_video(write_video(tmp_path / "v.mp4", f8, fps=20.0, codec="mp4v")))
-    assert len(lossy) == 3 and lossy[0].shape == f8[0].shape  # decodes, but mp4v is lossy by design
+    lossy = [im for _, _, im in open_source(write_video(tmp_path / "v.mp4", f8, fps=20.0, codec="mp4v"))]
+    assert len(lossy) == 3 and lossy[0].shape[:2] == f8[0].shape  # decodes (as BGR), but mp4v is lossy by design
     with pytest.raises(ValueError):
         write_video(tmp_path / "bad.mp4", f16, fps=20.0, codec="mp4v")
     assert not (tmp_path / "bad.mp4").exists()

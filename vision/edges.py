@@ -14,9 +14,9 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
-from .linefit import _median
+from jawgauge.robust import median
 
-__all__ = ["EdgePoints", "to_float_image", "gaussian_gradients", "subpixel_edges"]
+__all__ = ["EdgePoints", "to_float_image", "gaussian_gradients", "noise_gain", "subpixel_edges"]
 
 _SQRT_2PI = float(np.sqrt(2.0 * np.pi))
 # median of a Rayleigh distribution = sigma * sqrt(2 ln 2): turns the median
@@ -138,9 +138,15 @@ def _gaussian_kernels(sigma_px: float) -> tuple[np.ndarray, np.ndarray]:
 
 
 @functools.lru_cache(maxsize=32)
-def _noise_gain(sigma_px: float) -> float:
-    """Standard deviation of each gradient component for unit white image noise:
-    ``sqrt(sum d^2 * sum g^2)`` of the separable derivative filter."""
+def noise_gain(sigma_px: float) -> float:
+    """Standard deviation of each gradient component of :func:`gaussian_gradients`
+    for unit white image noise: ``sqrt(sum d^2 * sum g^2)`` of the separable filter.
+
+    Examples
+    --------
+    >>> round(noise_gain(1.0), 4)
+    0.1993
+    """
     g, d = _gaussian_kernels(sigma_px)
     return float(np.sqrt(np.sum(d.astype(np.float64) ** 2) * np.sum(g.astype(np.float64) ** 2)))
 
@@ -176,10 +182,10 @@ def gaussian_gradients(image, *, sigma_px: float = 1.0) -> tuple[np.ndarray, np.
 def _noise_from_gradient(mag: np.ndarray, sigma_px: float) -> float:
     """Image noise sigma from the median gradient magnitude (flat pixels dominate)."""
     step = max(1, int(np.sqrt(mag.size / 4000)))
-    grad_sigma = _median(mag[::step, ::step].ravel()) / _RAYLEIGH_MEDIAN
+    grad_sigma = median(mag[::step, ::step].ravel()) / _RAYLEIGH_MEDIAN
     # white noise of sigma s gives a derivative-of-Gaussian output of
     # s * sqrt(sum d^2 * sum g^2): undo that gain
-    return grad_sigma / _noise_gain(sigma_px)
+    return grad_sigma / noise_gain(sigma_px)
 
 
 def _local_maxima(gx, gy, mag, low):
@@ -305,15 +311,6 @@ def subpixel_edges(
     True
     """
     img, _ = to_float_image(image)
-    return _subpixel_edges(
-        img, sigma_px=sigma_px, low_threshold=low_threshold, high_threshold=high_threshold,
-        min_contrast=min_contrast, noise_k=noise_k,
-    )
-
-
-def _subpixel_edges(img, *, sigma_px, low_threshold, high_threshold, min_contrast, noise_k=(4.0, 8.0)) -> EdgePoints:
-    """:func:`subpixel_edges` of an image already converted by :func:`to_float_image`
-    (the measurement converts each frame once and filters crops of it)."""
     if sigma_px <= 0.3:
         raise ValueError(f"sigma_px must be > 0.3 px, got {sigma_px}")
     if min(img.shape) < 3:
@@ -325,7 +322,7 @@ def _subpixel_edges(img, *, sigma_px, low_threshold, high_threshold, min_contras
     floor_high = min_contrast / (_SQRT_2PI * sigma_px * 2.0)
     if low_threshold is None or high_threshold is None:
         noise = _noise_from_gradient(mag, float(sigma_px))
-        grad_noise = noise * _noise_gain(float(sigma_px))
+        grad_noise = noise * noise_gain(float(sigma_px))
     if low_threshold is None:
         low_threshold = max(noise_k[0] * grad_noise, 0.5 * floor_high)
     if high_threshold is None:

@@ -15,12 +15,16 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from jawgauge.robust import MAD_TO_SIGMA, median
+
 __all__ = [
     "LineFit",
     "Segment",
     "fit_line",
     "line_angle_deg",
     "wrap_line_deg",
+    "edge_position_bound_px",
+    "edge_angle_bound_deg",
     "straight_segments",
     "select_segment",
     "correlation_factor",
@@ -28,25 +32,55 @@ __all__ = [
     "fit_edge_profile",
 ]
 
-_MAD_TO_SIGMA = 1.4826
-
-
 def wrap_line_deg(angle_deg):
-    """Wrap a line orientation into (-90, 90] degrees.
+    """Wrap a line orientation into (-90, 90] degrees (a line turned by 180° is itself).
+
+    A Python or NumPy float gives a float (without an array round trip: the
+    per-frame code calls this often), anything else an array.
 
     Examples
     --------
     >>> [float(a) for a in wrap_line_deg(np.array([-90.0, 90.0, 135.0, -135.0, 0.0]))]
     [90.0, 90.0, -45.0, 45.0, 0.0]
+    >>> wrap_line_deg(-100.0)
+    80.0
     """
+    if isinstance(angle_deg, (float, int)):
+        a = (angle_deg + 90.0) % 180.0 - 90.0
+        return float(a + 180.0 if a <= -90.0 else a)
     a = np.mod(np.asarray(angle_deg, dtype=float) + 90.0, 180.0) - 90.0  # [-90, 90)
     return np.where(a <= -90.0, a + 180.0, a)
 
 
-def _wrap_line_float(angle_deg: float) -> float:
-    """:func:`wrap_line_deg` of one float, without the array round trip."""
-    a = (angle_deg + 90.0) % 180.0 - 90.0
-    return a + 180.0 if a <= -90.0 else a
+def edge_position_bound_px(*, contrast: float, noise: float, blur_px: float) -> float:
+    """Cramér–Rao bound of a blurred step's position along one pixel row or column.
+
+    ``σx ≈ 1.88·(σ/A)·√σb`` for a step of height ``contrast`` (A), white
+    noise ``noise`` (σ, same units) and a Gaussian blur of ``blur_px`` (σb).
+
+    Examples
+    --------
+    >>> round(edge_position_bound_px(contrast=100.0, noise=1.0, blur_px=1.0), 4)
+    0.0188
+    """
+    return 1.88 * (noise / contrast) * math.sqrt(blur_px)
+
+
+def edge_angle_bound_deg(*, contrast: float, noise: float, blur_px: float, length_px: float) -> float:
+    """Cramér–Rao bound of a straight edge's orientation from one frame, degrees.
+
+    ``σθ ≈ √12·σx / L^1.5`` with ``σx`` from :func:`edge_position_bound_px`
+    and ``L`` the edge length in pixels: every row (or column) the edge
+    crosses locates it to ``σx``, and a line through ``L`` such points has a
+    slope variance of ``12·σx²/L³``.
+
+    Examples
+    --------
+    >>> round(edge_angle_bound_deg(contrast=150.0, noise=2.0, blur_px=1.0, length_px=300.0), 6)
+    0.000957
+    """
+    sigma_x = edge_position_bound_px(contrast=contrast, noise=noise, blur_px=blur_px)
+    return math.degrees(math.sqrt(12.0) * sigma_x / length_px**1.5)
 
 
 def line_angle_deg(direction, *, y_down: bool = True) -> float:
@@ -65,7 +99,7 @@ def line_angle_deg(direction, *, y_down: bool = True) -> float:
     dx, dy = float(direction[0]), float(direction[1])
     if y_down:
         dy = -dy
-    return _wrap_line_float(math.degrees(math.atan2(dy, dx)))
+    return wrap_line_deg(math.degrees(math.atan2(dy, dx)))
 
 
 @functools.lru_cache(maxsize=256)
@@ -130,16 +164,6 @@ class LineFit:
     def distance_px(self, xy) -> np.ndarray:
         """Signed distance of points to the line (along ``normal``)."""
         return (np.asarray(xy, float) - self.point_px) @ self.normal
-
-
-def _median(a) -> float:
-    """Median of a 1-D array (np.partition, without np.median's overhead)."""
-    n = len(a)
-    k = n // 2
-    # one selection: partitioning at two indices costs nearly twice as much,
-    # and the largest of the lower half is the other middle value
-    p = np.partition(a, k)
-    return float(0.5 * (p[:k].max() + p[k])) if n % 2 == 0 and n > 1 else float(p[k])
 
 
 def _tls(pts, w):
@@ -230,7 +254,7 @@ def fit_line(
                 ra = r[w > 0]
                 # residuals of a TLS line through the weighted centroid are
                 # centred: the MAD is the median of |r|
-                new_scale = max(_MAD_TO_SIGMA * _median(np.abs(ra)), min_scale_px)
+                new_scale = max(MAD_TO_SIGMA * median(np.abs(ra)), min_scale_px)
                 if scale is not None and abs(new_scale - scale) <= 0.05 * scale:
                     break  # weights settled and the scale agrees with them
                 scale = new_scale
@@ -264,7 +288,7 @@ def fit_line(
     stt = float(wt2.sum())
     var_slope = s2 * float(w @ wt2) / stt**2 * corr_factor if stt > 0 else math.inf
     var_off = s2 * float(w @ w) / sw**2 * corr_factor
-    scale = _MAD_TO_SIGMA * _median(np.abs(r[inl]))
+    scale = MAD_TO_SIGMA * median(np.abs(r[inl]))
     t_in = t[inl]
     t_lo, t_hi = float(t_in.min()), float(t_in.max())
     ends = c + np.array([[t_lo], [t_hi]]) * u
@@ -472,7 +496,7 @@ def straight_segments(
             proj = lambda q: fit.point_px + np.outer((q - fit.point_px) @ fit.direction, fit.direction)  # noqa: E731
             ends = proj(xy[run_idx[[0, -1]]])
             intervals = np.stack([proj(xy[pi[[0, -1]]]) for pi, _ in run])
-            con = _median(np.asarray(contrast)[run_idx]) if contrast is not None else float("nan")
+            con = median(np.asarray(contrast)[run_idx]) if contrast is not None else float("nan")
             segments.append(Segment(fit=fit, index=use, polarity=p, length_px=covered, mean_xy_px=xy[run_idx].sum(0) / len(run_idx),
                                     run_endpoints_px=ends, pieces_px=intervals, contrast=con))
     segments.sort(key=lambda s: -s.length_px)
@@ -524,7 +548,7 @@ def select_segment(
         return None
     if previous is not None:
         def continues(s):
-            turn = abs(_wrap_line_float(s.fit.angle_deg - previous.angle_deg))
+            turn = abs(wrap_line_deg(s.fit.angle_deg - previous.angle_deg))
             shift = abs(float(s.fit.distance_px(previous.point_px[None, :])[0]))
             same_pol = previous_polarity is None or float(np.dot(s.polarity, previous_polarity)) > 0
             return turn <= max_turn_deg and shift <= max_shift_px and same_pol
@@ -760,8 +784,8 @@ def fit_edge_profile(
     for k in range(nb):  # a loop over ~10 blocks, not pixels
         vk, dk = (val, d) if nb == 1 else (val[blk == k], d[blk == k])
         lo, hi = vk[dk < -band / 2], vk[dk > band / 2]
-        B0[k] = _median(lo) if lo.size else vk.min()
-        A0[k] = (_median(hi) if hi.size else vk.max()) - B0[k]
+        B0[k] = median(lo) if lo.size else vk.min()
+        A0[k] = (median(hi) if hi.size else vk.max()) - B0[k]
     ls = math.log(max(blur_px, 0.3))
     n_par = 3 + 2 * nb
     # Jacobian rows (parameters x pixels); the rows of the levels do not depend
@@ -864,7 +888,7 @@ def fit_edge_profile(
     key = 3 * chk + side
     n_k = np.bincount(key, minlength=3 * n_chk).reshape(n_chk, 3)[:, :2]
     m_k = np.bincount(key, weights=r, minlength=3 * n_chk).reshape(n_chk, 3)[:, :2] / np.maximum(n_k, 1)
-    level_tol = 0.02 * abs(_median(q[3:3 + nb]))
+    level_tol = 0.02 * abs(median(q[3:3 + nb]))
     bad = np.any((n_k >= 5) & (np.abs(m_k) > 5.0 * noise / np.sqrt(np.maximum(n_k, 1)) + level_tol), axis=1)
     refit = None
     if np.any(bad) and np.count_nonzero(~bad[chk]) >= 20:
@@ -873,7 +897,7 @@ def fit_edge_profile(
             q, wts, converged, r, aux = refit
             used = wts > 0
     phi, rho, ls = (float(v) for v in q[:3])
-    A = _median(q[3:3 + nb])
+    A = median(q[3:3 + nb])
     if not np.all(np.isfinite(q)) or abs(A) < 1e-12 or np.any(np.sign(q[3:3 + nb]) != np.sign(A)):
         return None
     # final weights and covariance (sandwich, with the final weights)

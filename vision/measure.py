@@ -16,12 +16,11 @@ import numpy as np
 
 from jawgauge.io import InputError, write_csv
 from jawgauge.progress import progress
+from jawgauge.robust import median
 
-from .edges import EdgePoints, _noise_gain, _subpixel_edges, to_float_image
+from .edges import EdgePoints, noise_gain, subpixel_edges, to_float_image
 from .linefit import (
     LineFit,
-    _median,
-    _wrap_line_float,
     correlation_factor,
     fit_edge_profile,
     fit_line,
@@ -228,7 +227,7 @@ def _edge_points(img, box, config: MeasureConfig, sigma_px: float, origin=(0, 0)
     x, y, bw, bh = box
     xa, ya = max(0, x - pad), max(0, y - pad)
     xb, yb = min(w, x + bw + pad), min(h, y + bh + pad)
-    pts = _subpixel_edges(  # img is to_float_image's output: no second conversion
+    pts = subpixel_edges(
         img[ya:yb, xa:xb], sigma_px=sigma_px, low_threshold=config.low_threshold,
         high_threshold=config.high_threshold, min_contrast=config.min_contrast,
     )
@@ -265,7 +264,7 @@ def _choose_sigma(pts: EdgePoints, segs) -> float:
         width = float(np.median(pts.width_px[strong]))
     blur = np.sqrt(max(width**2 - pts.sigma_px**2, 0.09))
     for s in _SIGMA_CHOICES_PX:
-        gain = _noise_gain(s)
+        gain = noise_gain(s)
         peak = contrast / (np.sqrt(2 * np.pi) * np.hypot(blur, s))
         if peak >= 25.0 * pts.noise * gain:
             return s
@@ -277,7 +276,7 @@ def _clipped_share(img, pts_xy, normal, width, saturation):
     if not np.isfinite(saturation) or len(pts_xy) == 0:
         return 0.0
     h, w = img.shape
-    off = min(max(_median(np.asarray(width, float)), 0.8), 4.0)
+    off = min(max(median(np.asarray(width, float)), 0.8), 4.0)
     # the nearest pixels off the edge on its bright side (row 0) and dark side (row 1)
     q = np.rint(pts_xy + np.array([off, -off])[:, None, None] * normal).astype(int)
     v = img[np.minimum(np.maximum(q[..., 1], 0), h - 1), np.minimum(np.maximum(q[..., 0], 0), w - 1)]
@@ -293,7 +292,7 @@ def _refine(img, fit, width_px, sigma_px, pieces_px):
     The stretches are the run's gap-free pieces less three blur widths at
     each end, where a corner, the tip or a crossing starts to bend the profile.
     """
-    width = _median(np.asarray(width_px, float))
+    width = median(np.asarray(width_px, float))
     blur0 = float(np.sqrt(max(width**2 - sigma_px**2, 0.09)))
     if not np.all(np.isfinite(pieces_px)):
         pieces_px = fit.endpoints_px[None]
@@ -309,7 +308,7 @@ def _refine(img, fit, width_px, sigma_px, pieces_px):
         return None, ""
     # the pixel fit must agree with the edge points: if not, something (a
     # crossing edge, clutter merging into the edge) fools one of them
-    turn = abs(_wrap_line_float(prof.angle_deg - fit.angle_deg))
+    turn = abs(wrap_line_deg(prof.angle_deg - fit.angle_deg))
     limit = 8.0 * float(np.hypot(fit.sigma_deg, prof.sigma_deg)) + 0.02
     if turn > limit:
         return None, f"edge profile and edge points disagree ({turn:.3f} deg > {limit:.3f} deg)"
@@ -463,7 +462,7 @@ def measure_image(image, config: MeasureConfig = MeasureConfig(), state: TrackSt
     sel = seg.index[inl]  # the points the line rests on
     xy_in = pts.xy_px[sel]
     width_in = pts.width_px[sel]
-    contrast = _median(pts.contrast[sel])
+    contrast = median(pts.contrast[sel])
 
     def fail(reason):
         m = _fail(reason, state, search, sigma, xy_in)
@@ -472,7 +471,7 @@ def measure_image(image, config: MeasureConfig = MeasureConfig(), state: TrackSt
     if seg.length_px < config.min_edge_length_px:
         return fail(f"edge too short ({seg.length_px:.0f} px < {config.min_edge_length_px:.0f} px)")
     if state is not None and len(state.lengths_px) >= 3:
-        ref = _median(np.asarray(state.lengths_px, float))
+        ref = median(np.asarray(state.lengths_px, float))
         if seg.length_px < config.occlusion_share * ref:
             return fail(f"edge occluded or cut short ({seg.length_px:.0f} px of usual {ref:.0f} px)")
     if fit.rms_px > config.max_residual_px:
@@ -507,7 +506,7 @@ def measure_image(image, config: MeasureConfig = MeasureConfig(), state: TrackSt
     motion, turn, known = 0.0, 0.0, False
     if state is not None and state.fit is not None and state.lost == 0:
         motion = float(np.max(np.abs(fit.distance_px(state.fit.endpoints_px))))
-        turn = abs(_wrap_line_float(fit.angle_deg - state.fit.angle_deg))
+        turn = abs(wrap_line_deg(fit.angle_deg - state.fit.angle_deg))
         known = True
     new_state = TrackState(
         fit=fit, polarity=seg.polarity, lengths_px=(tuple(state.lengths_px) if state else ())[-9:] + (seg.length_px,),
@@ -667,9 +666,9 @@ def measure_path(path, config: MeasureConfig = MeasureConfig(), fps: float | Non
     Raises
     ------
     InputError
-        From :func:`jawgauge.vision.sources.open_source` and while reading.
+        From :func:`jawgauge.frames.open_source` and while reading.
     """
-    from .sources import open_source
+    from jawgauge.frames import open_source
 
     src = open_source(path, fps=fps)
     return measure_frames(src, config, show_progress=show_progress, total=src.n_frames)

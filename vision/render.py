@@ -52,7 +52,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.special import erfc
 
+from jawgauge.clock import ClockModel
+
 from .camera import CameraModel, image_to_plane, plane_pose, project_plane_points
+from .linefit import edge_angle_bound_deg, wrap_line_deg
 
 __all__ = [
     "JawGeometry",
@@ -358,9 +361,9 @@ class RenderConfig:
         return self.geometry.straight_edge_length_mm(edge) / self.mm_per_px_at_pivot()
 
     def cramer_rao_sigma_deg(self, edge: str = "lower") -> float:
-        """DESIGN.md's bound ``σθ ≈ √12·σx / L^1.5``, ``σx ≈ 1.88·(σ/A)·√σb`` (degrees, one frame)."""
-        sigma_x = 1.88 * (self.noise_sigma_dn() / self.contrast_dn()) * math.sqrt(self.effective_blur_px())
-        return math.degrees(math.sqrt(12.0) * sigma_x / self.edge_length_px(edge) ** 1.5)
+        """The edge-angle bound (:func:`~jawgauge.vision.linefit.edge_angle_bound_deg`) of this camera's ``edge``."""
+        return edge_angle_bound_deg(contrast=self.contrast_dn(), noise=self.noise_sigma_dn(),
+                                    blur_px=self.effective_blur_px(), length_px=self.edge_length_px(edge))
 
     def to_dict(self) -> dict:
         """Plain data (for ``meta.json``): every field, with the defaults resolved."""
@@ -1002,19 +1005,13 @@ def expected_image_angle_deg(angle_deg: float, config: RenderConfig, edge: str =
     p = edge_segment_px(angle_deg, config, edge)
     du, dv = p[1] - p[0]
     a = math.degrees(math.atan2(-dv, du))
-    return _wrap_line_deg(a)
-
-
-def _wrap_line_deg(a: float) -> float:
-    """Line orientation in (-90, 90]."""
-    a = (a + 90.0) % 180.0 - 90.0
-    return 90.0 if a == -90.0 else a
+    return wrap_line_deg(a)
 
 
 # ======================================================================= clock
 @dataclass(frozen=True)
 class CameraClock:
-    """The camera's clock against the drive clock (DESIGN.md sync model).
+    """The camera's clock against the drive clock (:class:`jawgauge.clock.ClockModel`).
 
     The camera stamps frame ``n`` with ``t_cam = n / rate_hz`` (exposure
     midpoint, camera clock). The true capture instant is late by a random
@@ -1040,16 +1037,20 @@ class CameraClock:
             raise ValueError("exposure_s is longer than the frame period")
         if not (0 <= self.drop_probability < 1):
             raise ValueError("drop_probability must lie in [0, 1)")
-        if not (math.isfinite(self.offset_s) and math.isfinite(self.drift_ppm)):
-            raise ValueError("offset_s and drift_ppm must be finite")
+        ClockModel(self.offset_s, self.drift_ppm)  # raises unless both are finite
+
+    @property
+    def model(self) -> ClockModel:
+        """The offset and drift as the shared clock model."""
+        return ClockModel(self.offset_s, self.drift_ppm)
 
     def to_drive(self, t_cam_s):
         """Camera-clock time → drive-clock time (no jitter)."""
-        return np.asarray(t_cam_s, dtype=np.float64) * (1.0 + self.drift_ppm * 1e-6) + self.offset_s
+        return self.model.to_drive(t_cam_s)
 
     def to_camera(self, t_drive_s):
         """Drive-clock time → camera-clock time: ``(t_drive - offset) / (1 + drift)``."""
-        return (np.asarray(t_drive_s, dtype=np.float64) - self.offset_s) / (1.0 + self.drift_ppm * 1e-6)
+        return self.model.to_camera(t_drive_s)
 
     def to_dict(self) -> dict:
         return dataclasses.asdict(self)

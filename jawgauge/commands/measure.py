@@ -44,8 +44,8 @@ def default_out(input_path: Path) -> Path:
 
 
 def run(args) -> int:
+    from jawgauge.frames import open_source
     from jawgauge.vision.measure import MeasureConfig, measure_frames, parse_roi
-    from jawgauge.vision.sources import open_source
 
     src_path = Path(args.input)
     roi = None

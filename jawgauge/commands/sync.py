@@ -46,7 +46,7 @@ def run(args) -> int:
             from ..recording import load_jaw
 
             rec = rec.replace(jaw=load_jaw(Path(args.out) / "jaw.csv"))
-        log_recording_rrd(args.rrd, rec, name=f"sync {rec.path.name}", clock=res, notes=[f"sync: {res.method}, offset {res.offset_s:.6f} s, drift {res.drift_ppm:.3f} ppm"])
+        log_recording_rrd(args.rrd, rec, name=f"sync {rec.path.name}", clock=res.clock, notes=[f"sync: {res.method}, offset {res.offset_s:.6f} s, drift {res.drift_ppm:.3f} ppm"])
     for note in doc["notes"]:
         print(f"  note: {note}")
     print(
