@@ -5,15 +5,9 @@ import numpy as np
 import pytest
 from scipy.special import erf
 
-from jawgauge.vision.linefit import (
-    edge_angle_bound_deg,
-    fit_edge_profile,
-    fit_line,
-    line_angle_deg,
-    select_segment,
-    straight_segments,
-    wrap_line_deg,
-)
+from jawgauge.vision.linefit import edge_angle_bound_deg, fit_line, line_angle_deg, wrap_line_deg
+from jawgauge.vision.profile import fit_edge_profile
+from jawgauge.vision.segments import select_segment, straight_segments
 
 
 def line_points(angle_deg, n=200, spacing=1.0, origin=(100.0, 80.0)):
@@ -138,7 +132,7 @@ def test_median_helper_matches_numpy():
 
 
 def test_hough_votes_are_the_3x3_box_sum_wrapping_in_angle():
-    from jawgauge.vision.linefit import _accumulate
+    from jawgauge.vision.segments import _accumulate
 
     rng = np.random.default_rng(4)
     n_rho = 12

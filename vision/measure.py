@@ -19,15 +19,9 @@ from jawgauge.progress import progress
 from jawgauge.robust import median
 
 from .edges import EdgePoints, noise_gain, subpixel_edges, to_float_image
-from .linefit import (
-    LineFit,
-    correlation_factor,
-    fit_edge_profile,
-    fit_line,
-    select_segment,
-    straight_segments,
-    wrap_line_deg,
-)
+from .linefit import LineFit, correlation_factor, fit_line, wrap_line_deg
+from .profile import fit_edge_profile
+from .segments import select_segment, straight_segments
 
 __all__ = [
     "MeasureConfig",
@@ -68,7 +62,7 @@ class MeasureConfig:
         Robust RMS distance of the edge points from the line above which the
         edge is not straight or not clean enough (``ok = False``).
     angle_tol_deg, max_gap_px, end_trim_px :
-        Segmentation (see :func:`jawgauge.vision.linefit.straight_segments`);
+        Segmentation (see :func:`jawgauge.vision.segments.straight_segments`);
         ``end_trim_px=None`` trims ``3 * sigma_px + 1``.
     track : bool
         Search the next frame only near the last edge (faster, and keeps
@@ -96,7 +90,7 @@ class MeasureConfig:
         Keep each frame's edge points and line in the result (for Rerun).
     refine : bool
         Refine the line by fitting a blurred step to the pixels along it
-        (:func:`jawgauge.vision.linefit.fit_edge_profile`): reaches the
+        (:func:`jawgauge.vision.profile.fit_edge_profile`): reaches the
         Cramér–Rao bound; without it the edge points' robust line is used.
         Skipped with a distorting camera (the edge points are undistorted
         and fitted in the plane instead).
@@ -376,10 +370,10 @@ def measure_image(image, config: MeasureConfig = MeasureConfig(), state: TrackSt
     -----
     Steps: search region (``roi_px``, narrowed to the last edge when
     tracking) → :func:`~jawgauge.vision.edges.subpixel_edges` →
-    :func:`~jawgauge.vision.linefit.straight_segments` →
-    :func:`~jawgauge.vision.linefit.select_segment` → quality checks (length,
+    :func:`~jawgauge.vision.segments.straight_segments` →
+    :func:`~jawgauge.vision.segments.select_segment` → quality checks (length,
     occlusion, residuals, clipping) → pixel-level refinement
-    (:func:`~jawgauge.vision.linefit.fit_edge_profile`) → joint-plane angle
+    (:func:`~jawgauge.vision.profile.fit_edge_profile`) → joint-plane angle
     when a camera is given. With ``sigma_px=None`` the derivative filter is
     chosen from the image's noise and contrast on the first frame and kept.
 
