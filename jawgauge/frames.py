@@ -266,6 +266,21 @@ class FrameSource:
             for n, t, f in zip(self._frames, self._times, self._files):
                 yield int(n), float(t), read_image(f, frame=int(n))
 
+    def sample(self, positions):
+        """The frames at ``positions`` (row indices, increasing) as ``(frame_number, time_s, image)``:
+        image files are read directly, a video is decoded up to the last position."""
+        wanted = sorted(set(int(p) for p in positions))
+        if self._video is None:
+            for i in wanted:
+                yield int(self._frames[i]), float(self._times[i]), read_image(self._files[i], frame=int(self._frames[i]))
+            return
+        want = set(wanted)
+        for k, item in enumerate(self):
+            if k in want:
+                yield item
+            if k >= wanted[-1]:
+                return
+
     def _iter_video(self):
         path = self._video
         cap = _open_video(path)

@@ -1,14 +1,19 @@
-"""Per-frame jaw-edge angle: sub-pixel edges → straight segments → target edge →
-robust line fit, with ROI tracking, a zero reference and quality flags.
+"""Per-frame jaw angle: sub-pixel edges → straight segments → the jaw's edge →
+robust line fit and pixel-profile refinement, with tracking, a zero reference
+and quality flags.
 
-A frame whose edge cannot be trusted is reported with ``ok = False``, a reason
-and a NaN angle; it is never given a made-up number.
+Over a sequence the jaw is the straight edge that turns (:mod:`.target`): the
+scene's static edges never win. A frame whose edge cannot be trusted is
+reported with ``ok = False``, a reason and a NaN angle; it is never given a
+made-up number.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import time
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -16,12 +21,23 @@ import numpy as np
 
 from jawgauge.io import InputError, write_csv
 from jawgauge.progress import progress
-from jawgauge.robust import median
 
-from .edges import EdgePoints, noise_gain, subpixel_edges, to_float_image
-from .linefit import LineFit, correlation_factor, fit_line, wrap_line_deg
-from .profile import fit_edge_profile
-from .segments import select_segment, straight_segments
+from .edges import to_float_image
+from .linefit import wrap_line_deg
+from .target import JawTarget, edge_line, find_jaw
+from .tracking import (
+    SIGMA_CHOICES_PX,
+    EdgeTrack,
+    SideResult,
+    choose_fresh,
+    choose_sigma,
+    continue_edge,
+    edge_points,
+    measure_segment,
+    search_box,
+    select_pair,
+    straight_candidates,
+)
 
 __all__ = [
     "MeasureConfig",
@@ -32,7 +48,12 @@ __all__ = [
     "measure_frames",
     "measure_path",
     "parse_roi",
+    "parse_point",
+    "EDGES",
 ]
+
+#: what ``edge`` may be
+EDGES = ("auto", "lower", "upper", "axis")
 
 
 @dataclass(frozen=True)
@@ -43,9 +64,18 @@ class MeasureConfig:
     ----------
     roi_px : (x, y, w, h), optional
         Only look inside this box (pixels); default the whole frame.
-    edge : {"auto", "lower", "upper"}
-        ``auto``: the longest straight edge, then the same edge frame to
-        frame; ``lower``/``upper``: the lowest/highest long edge on screen.
+    edge : {"auto", "lower", "upper", "axis"}
+        ``auto``: in a sequence the straight edge that turns (the jaw's side),
+        on one image the most salient (length × contrast), then the same edge
+        frame to frame; ``lower``/``upper``: of the jaw's two long sides the
+        one lower/higher on screen in the first frame, then tracked;
+        ``axis``: both sides, reporting their bisector (the jaw's axis: √2
+        less noise, and biases common to both sides cancel) and the taper
+        (the angle between them).
+    pivot_px : (x, y), optional
+        The jaw's hinge in the image, a hint: the jaw's straight sides keep
+        their distances from it whatever the angle. Default: fitted over the
+        sequence when the jaw turns enough.
     sigma_px : float, optional
         Gaussian derivative filter (pixels) for finding the edge. Default
         None: the smallest of 1, 1.5, 2, 3, 4 px at which the edge stands
@@ -66,7 +96,7 @@ class MeasureConfig:
         ``end_trim_px=None`` trims ``3 * sigma_px + 1``.
     track : bool
         Search the next frame only near the last edge (faster, and keeps
-        ``auto`` on the same edge).
+        the same edge).
     track_margin_px : float
         Margin around the last edge's bounding box, plus the last motion.
     max_turn_deg, max_shift_px : float
@@ -94,10 +124,16 @@ class MeasureConfig:
         Cramér–Rao bound; without it the edge points' robust line is used.
         Skipped with a distorting camera (the edge points are undistorted
         and fitted in the plane instead).
+    acquire_frames : int
+        How many frames of a sequence (spread over it) are searched for the
+        edge that turns before measuring (:func:`jawgauge.vision.target.find_jaw`).
+    min_turn_deg : float
+        An edge that turns less than this over those frames counts as still.
     """
 
     roi_px: tuple | None = None
     edge: str = "auto"
+    pivot_px: tuple | None = None
     sigma_px: float | None = None
     low_threshold: float | None = None
     high_threshold: float | None = None
@@ -117,31 +153,45 @@ class MeasureConfig:
     zero_frame: int | None = None
     keep_overlays: bool = True
     refine: bool = True
+    acquire_frames: int = 24
+    min_turn_deg: float = 1.0
 
     def __post_init__(self):
-        if self.edge not in ("auto", "lower", "upper"):
-            raise ValueError(f"edge must be 'auto', 'lower' or 'upper', got {self.edge!r}")
+        if self.edge not in EDGES:
+            raise ValueError(f"edge must be one of {', '.join(EDGES)}, got {self.edge!r}")
         if self.roi_px is not None:
             roi = tuple(int(v) for v in self.roi_px)
             if len(roi) != 4 or roi[2] <= 0 or roi[3] <= 0 or roi[0] < 0 or roi[1] < 0:
                 raise ValueError(f"roi_px must be (x, y, w, h) with w, h > 0 and x, y >= 0, got {self.roi_px}")
             object.__setattr__(self, "roi_px", roi)
+        if self.pivot_px is not None:
+            pivot = tuple(float(v) for v in self.pivot_px)
+            if len(pivot) != 2 or not all(np.isfinite(pivot)):
+                raise ValueError(f"pivot_px must be (x, y), got {self.pivot_px}")
+            object.__setattr__(self, "pivot_px", pivot)
         if self.sigma_px is not None and self.sigma_px <= 0.3:
             raise ValueError("sigma_px must be > 0.3 (or None: chosen from the image)")
+        if self.acquire_frames < 1:
+            raise ValueError("acquire_frames must be at least 1")
+
+    @property
+    def n_sides(self) -> int:
+        """How many edges each frame measures: 2 for the axis, else 1."""
+        return 2 if self.edge == "axis" else 1
 
 
 @dataclass(frozen=True)
 class TrackState:
-    """What one frame hands to the next: the last good edge and its history."""
+    """What one frame hands to the next: the tracked edge(s), the filter, the jaw."""
 
-    fit: LineFit | None = None
-    polarity: np.ndarray | None = None
-    lengths_px: tuple = ()
-    motion_px: float = 0.0
-    turn_deg: float = 0.0
-    motion_known: bool = False
-    lost: int = 0
+    sides: tuple = ()
     sigma_px: float | None = None
+    jaw: JawTarget | None = None
+
+    @property
+    def fit(self):
+        """The first side's last line (None when nothing is tracked)."""
+        return self.sides[0].fit if self.sides else None
 
 
 @dataclass(frozen=True)
@@ -150,7 +200,10 @@ class FrameMeasurement:
 
     ``angle_deg`` is NaN unless ``ok``; ``reason`` says why not (empty if ok).
     ``edge_points_px`` are the points the line was fitted to (image pixels),
-    ``line_px`` the line's two endpoints ((2, 2), image pixels; NaN if none).
+    ``line_px`` the line's two endpoints ((2, 2), image pixels; NaN if none);
+    for the axis, ``line_px`` is the bisector and ``taper_deg`` the angle
+    between the sides. ``note`` says which edge was taken when there was a
+    choice.
     """
 
     frame: int
@@ -167,6 +220,9 @@ class FrameMeasurement:
     search_px: tuple | None = None
     state: TrackState | None = field(default=None, repr=False)
     refined: bool = False
+    taper_deg: float = float("nan")
+    note: str = ""
+    lack_of_fit: float = float("nan")
 
 
 def parse_roi(text: str) -> tuple[int, int, int, int]:
@@ -187,178 +243,78 @@ def parse_roi(text: str) -> tuple[int, int, int, int]:
     return vals
 
 
-def _box_intersect(a, b):
-    x0, y0 = max(a[0], b[0]), max(a[1], b[1])
-    x1, y1 = min(a[0] + a[2], b[0] + b[2]), min(a[1] + a[3], b[1] + b[3])
-    if x1 <= x0 or y1 <= y0:
-        return None
-    return (x0, y0, x1 - x0, y1 - y0)
+def parse_point(text: str) -> tuple[float, float]:
+    """``"X,Y"`` → ``(x, y)`` in pixels.
 
-
-def _search_box(shape, config: MeasureConfig, state: TrackState | None):
-    h, w = shape
-    base = (0, 0, w, h)
-    if config.roi_px is not None:
-        base = _box_intersect(base, config.roi_px)
-        if base is None:
-            raise ValueError(f"the ROI {config.roi_px} lies outside the {w}x{h} image")
-    if not config.track or state is None or state.fit is None or state.lost > 0:
-        return base, False
-    e = state.fit.endpoints_px
-    m = config.track_margin_px + 2.0 * state.motion_px
-    x0, y0 = np.floor(e.min(0) - m).astype(int)
-    x1, y1 = np.ceil(e.max(0) + m).astype(int)
-    box = _box_intersect(base, (int(x0), int(y0), int(x1 - x0), int(y1 - y0)))
-    return (box if box is not None else base), box is not None
-
-
-def _edge_points(img, box, config: MeasureConfig, sigma_px: float, origin=(0, 0)) -> EdgePoints:
-    """Edges in ``box`` (pixels of ``img``), in coordinates of the frame ``img``
-    was cut from at ``origin``; the crop is padded so the filter sees real
-    pixels at its border."""
-    h, w = img.shape
-    pad = int(np.ceil(4 * sigma_px)) + 2
-    x, y, bw, bh = box
-    xa, ya = max(0, x - pad), max(0, y - pad)
-    xb, yb = min(w, x + bw + pad), min(h, y + bh + pad)
-    pts = subpixel_edges(
-        img[ya:yb, xa:xb], sigma_px=sigma_px, low_threshold=config.low_threshold,
-        high_threshold=config.high_threshold, min_contrast=config.min_contrast,
-    )
-    if len(pts) == 0:
-        return pts.shifted(xa + origin[0], ya + origin[1])
-    # the box in the coordinates of the filtered crop
-    x, y = x - xa, y - ya
-    p = pts.xy_px
-    inside = (p[:, 0] >= x - 0.5) & (p[:, 0] < x + bw - 0.5) & (p[:, 1] >= y - 0.5) & (p[:, 1] < y + bh - 0.5)
-    return (pts if inside.all() else pts.take(inside)).shifted(xa + origin[0], ya + origin[1])
-
-
-_SIGMA_CHOICES_PX = (1.0, 1.5, 2.0, 3.0, 4.0)
-
-
-def _choose_sigma(pts: EdgePoints, segs) -> float:
-    """Smallest derivative filter whose edge peak stands 25 gradient-noise sigmas
-    above the noise: below that, noise breaks the edge into fragments.
-
-    The step contrast C and blur come from the longest segment (or the
-    strongest points), the noise from the image: a step blurred by b gives a
-    peak of ``C / (sqrt(2 pi) sqrt(b^2 + s^2))``, the filter passes white
-    noise with gain ``sqrt(sum d^2 * sum g^2)``.
+    Examples
+    --------
+    >>> parse_point("212.5,240")
+    (212.5, 240.0)
     """
-    if not np.isfinite(pts.noise) or pts.noise <= 0 or len(pts) == 0:
-        return _SIGMA_CHOICES_PX[0]
-    if segs:
-        idx = segs[0].index
-        contrast = float(np.median(pts.contrast[idx]))
-        width = float(np.median(pts.width_px[idx]))
-    else:
-        strong = pts.strength >= np.quantile(pts.strength, 0.9)
-        contrast = float(np.median(pts.contrast[strong]))
-        width = float(np.median(pts.width_px[strong]))
-    blur = np.sqrt(max(width**2 - pts.sigma_px**2, 0.09))
-    for s in _SIGMA_CHOICES_PX:
-        gain = noise_gain(s)
-        peak = contrast / (np.sqrt(2 * np.pi) * np.hypot(blur, s))
-        if peak >= 25.0 * pts.noise * gain:
-            return s
-    return _SIGMA_CHOICES_PX[-1]
+    parts = [p.strip() for p in str(text).split(",")]
+    try:
+        vals = tuple(float(p) for p in parts)
+    except ValueError:
+        raise ValueError(f"a point is two numbers X,Y, got {text!r}") from None
+    if len(vals) != 2 or not all(np.isfinite(vals)):
+        raise ValueError(f"a point is two numbers X,Y, got {text!r}")
+    return vals
 
 
-def _clipped_share(img, pts_xy, normal, width, saturation):
-    """Share of samples just either side of the edge that sit at full scale or zero."""
-    if not np.isfinite(saturation) or len(pts_xy) == 0:
-        return 0.0
-    h, w = img.shape
-    off = min(max(median(np.asarray(width, float)), 0.8), 4.0)
-    # the nearest pixels off the edge on its bright side (row 0) and dark side (row 1)
-    q = np.rint(pts_xy + np.array([off, -off])[:, None, None] * normal).astype(int)
-    v = img[np.minimum(np.maximum(q[..., 1], 0), h - 1), np.minimum(np.maximum(q[..., 0], 0), w - 1)]
-    n = len(pts_xy)
-    bright = np.count_nonzero(v[0] >= saturation - 1e-6) / n
-    dark = np.count_nonzero(v[1] <= 1e-6) / n
-    return max(0.0, bright, dark)
+@dataclass(frozen=True)
+class _Crop:
+    """The part of a frame this frame's search needs, converted once to 0–1 floats."""
+
+    img: np.ndarray
+    saturation: float
+    off: np.ndarray  # frame coordinates of the crop's pixel (0, 0)
+    boxes: tuple  # per side: (search box in frame pixels, tracked)
 
 
-def _refine(img, fit, width_px, sigma_px, pieces_px):
-    """Fit the blurred-step model to the pixels along the edge (see fit_edge_profile).
-
-    The stretches are the run's gap-free pieces less three blur widths at
-    each end, where a corner, the tip or a crossing starts to bend the profile.
-    """
-    width = median(np.asarray(width_px, float))
-    blur0 = float(np.sqrt(max(width**2 - sigma_px**2, 0.09)))
-    if not np.all(np.isfinite(pieces_px)):
-        pieces_px = fit.endpoints_px[None]
-    t = (np.asarray(pieces_px) - fit.point_px) @ fit.direction  # (k, 2)
-    t = np.sort(t, axis=1)
-    shrink = np.minimum(3.0 * blur0 + 1.0, 0.25 * (t[:, 1] - t[:, 0]))
-    ranges = np.stack([t[:, 0] + shrink, t[:, 1] - shrink], axis=1)
-    ranges = ranges[ranges[:, 1] - ranges[:, 0] >= 2.0]
-    if len(ranges) == 0:
-        return None
-    prof = fit_edge_profile(img, fit, t_range_px=ranges, blur_px=blur0)
-    if prof is None or not prof.converged or not np.isfinite(prof.sigma_deg):
-        return None, ""
-    # the pixel fit must agree with the edge points: if not, something (a
-    # crossing edge, clutter merging into the edge) fools one of them
-    turn = abs(wrap_line_deg(prof.angle_deg - fit.angle_deg))
-    limit = 8.0 * float(np.hypot(fit.sigma_deg, prof.sigma_deg)) + 0.02
-    if turn > limit:
-        return None, f"edge profile and edge points disagree ({turn:.3f} deg > {limit:.3f} deg)"
-    if not (0.1 < prof.blur_px < 4.0 * width + 1.0):
-        return None, ""
-    return prof, ""
+def _crop(raw, config: MeasureConfig, state: TrackState | None) -> _Crop:
+    tracks = state.sides if state is not None and state.sides and config.track else (None,) * config.n_sides
+    boxes = tuple(search_box(raw.shape[:2], config, t) for t in tracks)
+    x0 = min(b[0][0] for b in boxes)
+    y0 = min(b[0][1] for b in boxes)
+    x1 = max(b[0][0] + b[0][2] for b in boxes)
+    y1 = max(b[0][1] + b[0][3] for b in boxes)
+    # convert only the search region (plus room for the widest filter and the
+    # profile band): tracking then costs what the region costs, not the frame
+    pad = int(np.ceil(4 * SIGMA_CHOICES_PX[-1])) + 4 + 26
+    ox, oy = max(0, x0 - pad), max(0, y0 - pad)
+    img, saturation = to_float_image(raw[oy:min(raw.shape[0], y1 + pad), ox:min(raw.shape[1], x1 + pad)])
+    return _Crop(img, saturation, np.array([ox, oy], float), boxes)
 
 
-def _plane_angle(profile, camera, image_to_plane):
-    """Plane angle of an image line (camera without distortion), and its 1-sigma."""
-    c = profile.point_px
-    half = 0.5 * float(np.linalg.norm(profile.endpoints_px[1] - profile.endpoints_px[0]))
-    a = np.radians(profile.angle_deg)
-
-    def plane_deg(a_rad):
-        u = np.array([np.cos(a_rad), -np.sin(a_rad)])  # image direction, y down
-        p = image_to_plane(np.array([c - half * u, c + half * u]), camera)
-        return float(np.degrees(np.arctan2(p[1, 1] - p[0, 1], p[1, 0] - p[0, 0])))
-
-    d = 1e-4
-    ang = float(wrap_line_deg(plane_deg(a)))
-    gain = abs(float(wrap_line_deg(plane_deg(a + d) - plane_deg(a - d)))) / np.degrees(2 * d)
-    return ang, profile.sigma_deg * gain
+def _local(box, off):
+    return (box[0] - int(off[0]), box[1] - int(off[1]), box[2], box[3])
 
 
-def _fail(reason, state, search, sigma_px, pts=None):
-    nan2 = np.full((2, 2), np.nan)
-    lost = TrackState(
-        fit=state.fit if state else None, polarity=state.polarity if state else None,
-        lengths_px=state.lengths_px if state else (), motion_px=state.motion_px if state else 0.0,
-        turn_deg=state.turn_deg if state else 0.0,
-        lost=(state.lost + 1) if state else 1, sigma_px=sigma_px,
-    )
-    return FrameMeasurement(-1, float("nan"), float("nan"), float("nan"), False, reason,
-                            np.zeros((0, 2)) if pts is None else pts, nan2, search_px=search, state=lost)
-
-
-def _segments(pts, config, sigma_px, max_segments=8):
-    trim = config.end_trim_px if config.end_trim_px is not None else 3.0 * sigma_px + 1.0
-    return straight_segments(
-        pts.xy_px, pts.normal, min_length_px=min(config.min_edge_length_px, 20.0) / 2.0,
-        angle_tol_deg=config.angle_tol_deg, max_gap_px=config.max_gap_px, end_trim_px=trim,
-        corr_factor=correlation_factor(sigma_px, 1.0), max_segments=max_segments, contrast=pts.contrast,
-    )
+def _filter_and_points(crop: _Crop, config, state, box):
+    """The derivative filter (chosen on the first frame) and the edge points in ``box``."""
+    sigma = config.sigma_px or (state.sigma_px if state is not None else None)
+    origin = (int(crop.off[0]), int(crop.off[1]))
+    if sigma is not None:
+        return sigma, edge_points(crop.img, _local(box, crop.off), config, sigma, origin), None
+    pts = edge_points(crop.img, _local(box, crop.off), config, SIGMA_CHOICES_PX[0], origin)
+    segs = straight_candidates(pts, config, SIGMA_CHOICES_PX[0]) if len(pts) >= 3 else []
+    sigma = choose_sigma(pts, segs)
+    if sigma != SIGMA_CHOICES_PX[0]:
+        return sigma, edge_points(crop.img, _local(box, crop.off), config, sigma, origin), None
+    return sigma, pts, segs
 
 
 def measure_image(image, config: MeasureConfig = MeasureConfig(), state: TrackState | None = None) -> FrameMeasurement:
-    """Measure the target edge's angle in one frame.
+    """Measure the jaw edge's angle in one frame.
 
     Parameters
     ----------
     image : 2-D (grey) or 3-D (BGR) array, uint8/uint16/float
     config : MeasureConfig
     state : TrackState, optional
-        The ``state`` of the previous frame's result (tracking); None for a
-        frame on its own.
+        The ``state`` of the previous frame's result (tracking), or the state
+        :func:`measure_frames` seeds from the sequence; None for a frame on
+        its own.
 
     Returns
     -------
@@ -368,14 +324,16 @@ def measure_image(image, config: MeasureConfig = MeasureConfig(), state: TrackSt
 
     Notes
     -----
-    Steps: search region (``roi_px``, narrowed to the last edge when
-    tracking) → :func:`~jawgauge.vision.edges.subpixel_edges` →
-    :func:`~jawgauge.vision.segments.straight_segments` →
-    :func:`~jawgauge.vision.segments.select_segment` → quality checks (length,
-    occlusion, residuals, clipping) → pixel-level refinement
-    (:func:`~jawgauge.vision.profile.fit_edge_profile`) → joint-plane angle
-    when a camera is given. With ``sigma_px=None`` the derivative filter is
-    chosen from the image's noise and contrast on the first frame and kept.
+    Steps (:mod:`jawgauge.vision.tracking`): search region (``roi_px``,
+    narrowed to the last edge when tracking) → sub-pixel edge points →
+    straight segments → the segment continuing the tracked edge (either
+    polarity: where something darker than the jaw lies behind it, the edge's
+    contrast flips) or, with nothing tracked, the choice among them (static
+    lines and lines off the pivot left out) → quality checks (length,
+    occlusion, residuals, clipping) → pixel-level refinement → joint-plane
+    angle when a camera is given. For the axis both sides go through these
+    steps. With ``sigma_px=None`` the derivative filter is chosen from the
+    image's noise and contrast on the first frame and kept.
 
     Examples
     --------
@@ -391,126 +349,89 @@ def measure_image(image, config: MeasureConfig = MeasureConfig(), state: TrackSt
     raw = np.asarray(image)
     if raw.ndim not in (2, 3) or raw.size == 0:
         raise ValueError(f"expected a 2-D grey or 3-D colour image, got shape {raw.shape}")
-    search, tracked = _search_box(raw.shape[:2], config, state)
-    # convert only the search region (plus room for the widest filter and the
-    # profile band): tracking then costs what the region costs, not the frame
-    pad = int(np.ceil(4 * _SIGMA_CHOICES_PX[-1])) + 4
-    sx, sy, sw, sh = search
-    ox, oy = max(0, sx - pad), max(0, sy - pad)
-    img, saturation = to_float_image(raw[oy:min(raw.shape[0], sy + sh + pad), ox:min(raw.shape[1], sx + sw + pad)])
-    off = np.array([ox, oy], dtype=float)
-    box = (sx - ox, sy - oy, sw, sh)
-    prev = state.fit if (state is not None and (tracked or state.lost <= 10)) else None
-    if state is not None and state.fit is not None and not tracked and state.lost > 10:
-        state = TrackState(sigma_px=state.sigma_px)  # lost for long: start afresh
-    sigma = config.sigma_px or (state.sigma_px if state is not None else None)
-    chosen_segs = None  # the segments the filter was chosen by, if they are this frame's
-    if sigma is None:
-        pts = _edge_points(img, box, config, _SIGMA_CHOICES_PX[0], (ox, oy))
-        chosen_segs = _segments(pts, config, _SIGMA_CHOICES_PX[0]) if len(pts) >= 3 else []
-        sigma = _choose_sigma(pts, chosen_segs)
-        if sigma != _SIGMA_CHOICES_PX[0]:
-            pts = _edge_points(img, box, config, sigma, (ox, oy))
-            chosen_segs = None
-    else:
-        pts = _edge_points(img, box, config, sigma, (ox, oy))
+    state = _restart_if_lost_long(state)
+    crop = _crop(raw, config, state)
+    jaw = state.jaw if state is not None else None
+    tracks = state.sides if state is not None and state.sides and config.track else ()
+    tracked = bool(tracks) and all(t for _, t in crop.boxes) and all(tr.lost == 0 for tr in tracks)
+    if tracked:
+        return _measure_tracked(crop, config, state, tracks, jaw)
+    return _measure_fresh(crop, config, state, tracks, jaw)
+
+
+def _restart_if_lost_long(state: TrackState | None) -> TrackState | None:
+    """After more than 10 lost frames the old edge says nothing any more: start afresh."""
+    if state is not None and state.sides and all(t.lost > 10 for t in state.sides):
+        return TrackState(sigma_px=state.sigma_px, jaw=state.jaw)
+    return state
+
+
+def _measure_tracked(crop: _Crop, config, state: TrackState, tracks, jaw) -> FrameMeasurement:
+    sides = []
+    sigma = state.sigma_px
+    for track, (box, _) in zip(tracks, crop.boxes):
+        sigma, pts, _ = _filter_and_points(crop, config, state, box)
+        seg, why, pts_near = continue_edge(pts, config, sigma, track, jaw)
+        if seg is None:
+            sides.append(SideResult(False, why, float("nan"), float("nan"), pts_near.xy_px[:0], np.full((2, 2), np.nan), track.lost_one_more()))
+            continue
+        sides.append(measure_segment(crop.img, crop.off, crop.saturation, pts_near, seg, config, sigma, track))
+    return _combine(sides, config, sigma, jaw, crop, "")
+
+
+def _measure_fresh(crop: _Crop, config, state: TrackState | None, tracks, jaw) -> FrameMeasurement:
+    box = crop.boxes[0][0]
+    sigma, pts, segs = _filter_and_points(crop, config, state, box)
     if len(pts) < 3:
-        return _fail("no edge in the search region", state, search, config.sigma_px or None)
-    lost_scale = 1 + (state.lost if state is not None else 0)
-    shift_gate, turn_gate = config.max_shift_px * lost_scale, config.max_turn_deg * lost_scale
-    if state is not None and state.lost == 0 and state.motion_known:
-        # the edge moved motion_px / turned turn_deg between the last two frames:
-        # allow a few times that and a little, so an occluder's edge nearby
-        # cannot take its place
-        shift_gate = min(shift_gate, 10.0 + 3.0 * state.motion_px)
-        turn_gate = min(turn_gate, 4.0 + 2.0 * state.turn_deg)
-    if prev is not None and config.track and tracked:
-        # tracking: only points near the last edge, with its polarity, can continue it
-        near = np.abs(prev.distance_px(pts.xy_px)) <= shift_gate + 2.0 * state.motion_px
-        if state.polarity is not None:
-            near &= pts.normal @ state.polarity >= np.cos(np.radians(turn_gate + config.angle_tol_deg))
-        if not near.all():
-            pts = pts.take(near)
-        if len(pts) < 3:
-            return _fail("the tracked edge is gone (no edge points near it)", state, search, sigma)
-        segs = _segments(pts, config, sigma, max_segments=1)
+        return _failed("no edge in the search region", config, sigma, jaw, tracks, crop)
+    if segs is None:
+        segs = straight_candidates(pts, config, sigma)
+    chosen, note = choose_fresh(segs, config, jaw, config.n_sides, previous=tracks)
+    if chosen is None:
+        return _failed(note, config, sigma, jaw, tracks, crop, pts.xy_px[:0])
+    if tracks and len(chosen) == len(tracks):
+        priors = tracks
     else:
-        segs = chosen_segs if chosen_segs is not None else _segments(pts, config, sigma)
-    if not segs:
-        return _fail("no straight edge found", state, search, config.sigma_px or None, pts.xy_px[:0])
-    seg = select_segment(
-        segs, config.edge, previous=prev if config.track else None,
-        previous_polarity=state.polarity if (state is not None and config.track) else None,
-        max_turn_deg=turn_gate, max_shift_px=shift_gate,
-    )
-    if seg is None:
-        return _fail("the tracked edge is gone (no straight edge continues it)", state, search, sigma)
-    fit = seg.fit
-    inl = fit.inliers
-    # points sit one per row or column: their spacing sets how many share noise
-    spacing = fit.length_px / max(np.count_nonzero(inl) - 1, 1)
-    corr = correlation_factor(float(sigma), round(max(spacing, 0.5), 2))
-    corr0 = correlation_factor(sigma, 1.0)
-    if corr != corr0:  # the segment was fitted assuming unit spacing: rescale its sigma
-        fit = dataclasses.replace(fit, sigma_deg=fit.sigma_deg * np.sqrt(corr / corr0), sigma_offset_px=fit.sigma_offset_px * np.sqrt(corr / corr0))
-    sel = seg.index[inl]  # the points the line rests on
-    xy_in = pts.xy_px[sel]
-    width_in = pts.width_px[sel]
-    contrast = median(pts.contrast[sel])
+        priors = (None,) * len(chosen)
+    sides = [measure_segment(crop.img, crop.off, crop.saturation, pts, seg, config, sigma, prior) for seg, prior in zip(chosen, priors)]
+    return _combine(sides, config, sigma, jaw, crop, note if not tracks else "")
 
-    def fail(reason):
-        m = _fail(reason, state, search, sigma, xy_in)
-        return dataclasses.replace(m, line_px=fit.endpoints_px, length_px=seg.length_px, rms_px=fit.rms_px, contrast=contrast)
 
-    if seg.length_px < config.min_edge_length_px:
-        return fail(f"edge too short ({seg.length_px:.0f} px < {config.min_edge_length_px:.0f} px)")
-    if state is not None and len(state.lengths_px) >= 3:
-        ref = median(np.asarray(state.lengths_px, float))
-        if seg.length_px < config.occlusion_share * ref:
-            return fail(f"edge occluded or cut short ({seg.length_px:.0f} px of usual {ref:.0f} px)")
-    if fit.rms_px > config.max_residual_px:
-        return fail(f"residuals too large ({fit.rms_px:.2f} px > {config.max_residual_px:.2f} px)")
-    clipped = _clipped_share(img, xy_in - off, pts.normal[sel], width_in, saturation)
-    if clipped > config.saturation_share:
-        return fail(f"saturated: {100 * clipped:.0f} % of the samples beside the edge are clipped")
+def _failed(reason, config, sigma, jaw, tracks, crop, pts=None) -> FrameMeasurement:
+    lost = tuple(t.lost_one_more() for t in tracks) if tracks else ()
+    return FrameMeasurement(-1, float("nan"), float("nan"), float("nan"), False, reason,
+                            np.zeros((0, 2)) if pts is None else pts, np.full((2, 2), np.nan),
+                            search_px=crop.boxes[0][0], state=TrackState(lost, sigma, jaw))
 
-    angle, sigma_deg, line_px = fit.angle_deg, fit.sigma_deg, fit.endpoints_px
-    profile = None
-    cam = config.camera
-    if config.refine and (cam is None or not cam.has_distortion):
-        fit_c = dataclasses.replace(fit, point_px=fit.point_px - off, endpoints_px=fit.endpoints_px - off)
-        profile, disagree = _refine(img, fit_c, width_in, sigma, seg.pieces_px - off)
-        if disagree:
-            return fail(disagree)
-        if profile is not None:
-            profile = dataclasses.replace(profile, point_px=profile.point_px + off, endpoints_px=profile.endpoints_px + off)
-            angle, sigma_deg, line_px = profile.angle_deg, profile.sigma_deg, profile.endpoints_px
-            contrast = profile.contrast
-    if cam is not None:
-        from .camera import image_to_plane
 
-        if profile is not None:
-            # no distortion: the image line maps to a straight plane line
-            angle, sigma_deg = _plane_angle(profile, cam, image_to_plane)
-        else:
-            plane = image_to_plane(xy_in, cam)
-            pfit = fit_line(plane, weights=fit.weights[inl], loss="none", corr_factor=corr, y_down=False)
-            angle, sigma_deg = pfit.angle_deg, pfit.sigma_deg
+def _combine(sides, config, sigma, jaw, crop, note) -> FrameMeasurement:
+    """One frame's measurement from its side(s): the side itself, or the axis of two."""
+    state = TrackState(tuple(s.track for s in sides), sigma, jaw)
+    search = crop.boxes[0][0]
+    points = np.concatenate([s.points_px for s in sides]) if len(sides) > 1 else sides[0].points_px
+    bad = [s for s in sides if not s.ok]
+    first = sides[0]
+    common = dict(length_px=min(s.length_px for s in sides), rms_px=max(s.rms_px for s in sides), contrast=first.contrast,
+                  search_px=search, state=state, note=note)
+    if bad:
+        reason = bad[0].reason if len(sides) == 1 else f"side {sides.index(bad[0]) + 1}: {bad[0].reason}"
+        return FrameMeasurement(-1, float("nan"), float("nan"), float("nan"), False, reason, points, first.line_px, **common)
+    if len(sides) == 1:
+        return FrameMeasurement(-1, float("nan"), first.angle_deg, first.sigma_deg, True, "", points, first.line_px,
+                                refined=first.refined, lack_of_fit=first.lack_of_fit, **common)
+    a, b = sides
+    half = wrap_line_deg(b.angle_deg - a.angle_deg) / 2.0
+    axis = wrap_line_deg(a.angle_deg + half)
+    line = 0.5 * (a.line_px + _same_order(a.line_px, b.line_px))
+    return FrameMeasurement(-1, float("nan"), float(axis), 0.5 * float(np.hypot(a.sigma_deg, b.sigma_deg)), True, "", points, line,
+                            refined=a.refined and b.refined, taper_deg=float(-2.0 * half),
+                            lack_of_fit=max(a.lack_of_fit, b.lack_of_fit), **common)
 
-    motion, turn, known = 0.0, 0.0, False
-    if state is not None and state.fit is not None and state.lost == 0:
-        motion = float(np.max(np.abs(fit.distance_px(state.fit.endpoints_px))))
-        turn = abs(wrap_line_deg(fit.angle_deg - state.fit.angle_deg))
-        known = True
-    new_state = TrackState(
-        fit=fit, polarity=seg.polarity, lengths_px=(tuple(state.lengths_px) if state else ())[-9:] + (seg.length_px,),
-        motion_px=motion, turn_deg=turn, motion_known=known, lost=0, sigma_px=sigma,
-    )
-    return FrameMeasurement(
-        frame=-1, time_s=float("nan"), angle_deg=float(angle), sigma_deg=float(sigma_deg), ok=True, reason="",
-        edge_points_px=xy_in, line_px=line_px, length_px=seg.length_px, rms_px=fit.rms_px,
-        contrast=contrast, search_px=search, state=new_state, refined=profile is not None,
-    )
+
+def _same_order(ref, other):
+    """``other``'s endpoints in the order that pairs them with ``ref``'s."""
+    swapped = other[::-1]
+    return other if np.sum((ref - other) ** 2) <= np.sum((ref - swapped) ** 2) else swapped
 
 
 @dataclass(frozen=True)
@@ -519,8 +440,10 @@ class MeasureResult:
 
     Arrays are one entry per frame. ``angle_deg`` / ``theta_deg`` /
     ``sigma_deg`` are NaN where ``ok`` is False; ``reasons`` says why.
-    ``fps`` is the measuring speed (frames per second of measurement time,
-    decoding excluded); ``wall_fps`` includes reading the frames.
+    ``taper_deg`` (the angle between the jaw's sides) is measured only for
+    ``edge="axis"`` (NaN otherwise). ``fps`` is the measuring speed (frames
+    per second of measurement time, decoding excluded); ``wall_fps``
+    includes reading the frames. ``note`` says how the jaw's edge was found.
     """
 
     frame: np.ndarray
@@ -536,13 +459,16 @@ class MeasureResult:
     edge_points_px: tuple | None = None
     line_px: np.ndarray | None = None
     length_px: np.ndarray | None = None
+    taper_deg: np.ndarray | None = None
+    note: str = ""
+    pivot_px: tuple | None = None
 
     def __len__(self) -> int:
         return len(self.frame)
 
     def columns(self) -> dict:
-        """The CSV columns, in contract order."""
-        return {
+        """The CSV columns, in contract order (``taper_deg`` last, for the axis)."""
+        cols = {
             "frame": self.frame.astype(np.int64),
             "time_s": self.time_s,
             "angle_deg": np.where(self.ok, self.angle_deg, np.nan),
@@ -550,18 +476,23 @@ class MeasureResult:
             "sigma_deg": np.where(self.ok, self.sigma_deg, np.nan),
             "ok": self.ok.astype(np.int64),
         }
+        if self.taper_deg is not None:
+            cols["taper_deg"] = np.where(self.ok, self.taper_deg, np.nan)
+        return cols
 
     def to_csv(self, path) -> Path:
-        """Write ``frame, time_s, angle_deg, theta_deg, sigma_deg, ok`` (empty cells where not ok)."""
-        return write_csv(path, self.columns(), formats={"time_s": "%.9f", "angle_deg": "%.6f", "theta_deg": "%.6f", "sigma_deg": "%.3e"})
+        """Write ``frame, time_s, angle_deg, theta_deg, sigma_deg, ok`` [``, taper_deg``] (empty cells where not ok)."""
+        return write_csv(path, self.columns(), formats={"time_s": "%.9f", "angle_deg": "%.6f", "theta_deg": "%.6f", "sigma_deg": "%.3e", "taper_deg": "%.6f"})
 
     def summary(self) -> str:
-        """One line: frames, ok share, median sigma, speed."""
+        """One line: frames, ok share, median sigma (and taper spread), speed."""
         n = len(self.frame)
         k = int(np.count_nonzero(self.ok))
         med = float(np.median(self.sigma_deg[self.ok])) if k else float("nan")
         share = 100.0 * k / n if n else 0.0
         line = f"{n} frames, {k} ok ({share:.1f} %), median sigma {med:.2g} deg, {self.fps:.0f} frames/s"
+        if self.taper_deg is not None and k > 1:
+            line += f", taper {np.mean(self.taper_deg[self.ok]):.3f} deg (spread {np.std(self.taper_deg[self.ok], ddof=1):.2g} deg)"
         if k < n:
             reasons = [r for r in self.reasons if r]
             common = max(set(reasons), key=reasons.count) if reasons else ""
@@ -575,9 +506,13 @@ def measure_frames(frames, config: MeasureConfig = MeasureConfig(), *, show_prog
     ``on_frame(image, measurement)``, if given, is called after each frame
     (e.g. to log it to Rerun without keeping the images).
 
-    The edge is tracked from frame to frame (``config.track``); ``theta_deg``
-    is the angle unwrapped over the sequence (a line turns by 180° to itself)
-    and taken relative to ``config.zero_frame`` or the first ok frame.
+    First the jaw is found: a sample of ``config.acquire_frames`` frames
+    spread over the sequence (the first ones, for a one-pass iterable) is
+    searched for the straight edge that turns (:func:`jawgauge.vision.target.find_jaw`);
+    the measurement starts from it in the first frame. Then the edge is
+    tracked from frame to frame (``config.track``); ``theta_deg`` is the
+    angle unwrapped over the sequence (a line turns by 180° to itself) and
+    taken relative to ``config.zero_frame`` or the first ok frame.
 
     Raises
     ------
@@ -597,10 +532,9 @@ def measure_frames(frames, config: MeasureConfig = MeasureConfig(), *, show_prog
     [0.0, 2.0]
     """
     total = total if total is not None else (len(frames) if hasattr(frames, "__len__") else None)
-    rows = []
-    state = None
-    busy = 0.0
     t_wall = time.perf_counter()
+    frames, state, busy = _acquire(frames, config, total)
+    rows = []
     for n, t, image in progress(frames, desc="measure", total=total, unit="frame", enabled=show_progress):
         t0 = time.perf_counter()
         try:
@@ -614,35 +548,23 @@ def measure_frames(frames, config: MeasureConfig = MeasureConfig(), *, show_prog
             on_frame(image, m)
         rows.append(m)
     wall = time.perf_counter() - t_wall
+    jaw = state.jaw if state is not None else None
+    return _result(rows, config, busy, wall, jaw)
+
+
+def _result(rows, config: MeasureConfig, busy: float, wall: float, jaw: JawTarget | None) -> MeasureResult:
     k = len(rows)
     frame = np.array([r.frame for r in rows], dtype=np.int64)
     ok = np.array([r.ok for r in rows], dtype=bool)
     angle = np.array([r.angle_deg for r in rows], dtype=float)
-    sigma = np.array([r.sigma_deg for r in rows], dtype=float)
-    theta = np.full(k, np.nan)
-    zero = None
-    if np.any(ok):
-        unwrapped = np.full(k, np.nan)
-        unwrapped[ok] = np.unwrap(angle[ok], period=180.0)
-        if config.zero_frame is not None:
-            hit = np.flatnonzero(frame == config.zero_frame)
-            if hit.size == 0:
-                raise InputError(None, f"the zero frame {config.zero_frame} is not among the frames", "choose a frame number that exists", line=config.zero_frame, what="frame")
-            if not ok[hit[0]]:
-                raise InputError(None, f"the zero frame {config.zero_frame} has no trustworthy edge ({rows[hit[0]].reason})", "choose another zero frame", line=config.zero_frame, what="frame")
-            zi = int(hit[0])
-        else:
-            zi = int(np.flatnonzero(ok)[0])
-        zero = int(frame[zi])
-        theta = unwrapped - unwrapped[zi]
-    elif config.zero_frame is not None and k:
-        raise InputError(None, f"the zero frame {config.zero_frame} has no trustworthy edge (no frame has one)", "check the ROI and the edge choice", line=config.zero_frame, what="frame")
+    theta, zero = _theta(frame, ok, angle, rows, config)
+    note = jaw.note if jaw is not None else (rows[0].note if rows else "")
     return MeasureResult(
         frame=frame,
         time_s=np.array([r.time_s for r in rows], dtype=float),
         angle_deg=angle,
         theta_deg=theta,
-        sigma_deg=sigma,
+        sigma_deg=np.array([r.sigma_deg for r in rows], dtype=float),
         ok=ok,
         reasons=tuple(r.reason for r in rows),
         fps=k / busy if busy > 0 else float("nan"),
@@ -651,7 +573,85 @@ def measure_frames(frames, config: MeasureConfig = MeasureConfig(), *, show_prog
         edge_points_px=tuple(r.edge_points_px for r in rows) if config.keep_overlays else None,
         line_px=np.array([r.line_px for r in rows]).reshape(k, 2, 2) if config.keep_overlays else None,
         length_px=np.array([r.length_px for r in rows], dtype=float),
+        taper_deg=np.array([r.taper_deg for r in rows], dtype=float) if config.edge == "axis" else None,
+        note=note,
+        pivot_px=tuple(float(v) for v in jaw.pivot_px) if jaw is not None and jaw.pivot_px is not None else None,
     )
+
+
+def _theta(frame, ok, angle, rows, config: MeasureConfig):
+    """The angle unwrapped over the sequence, relative to the zero frame; and that frame."""
+    k = len(frame)
+    if not np.any(ok):
+        if config.zero_frame is not None and k:
+            raise InputError(None, f"the zero frame {config.zero_frame} has no trustworthy edge (no frame has one)", "check the ROI and the edge choice", line=config.zero_frame, what="frame")
+        return np.full(k, np.nan), None
+    unwrapped = np.full(k, np.nan)
+    unwrapped[ok] = np.unwrap(angle[ok], period=180.0)
+    if config.zero_frame is not None:
+        hit = np.flatnonzero(frame == config.zero_frame)
+        if hit.size == 0:
+            raise InputError(None, f"the zero frame {config.zero_frame} is not among the frames", "choose a frame number that exists", line=config.zero_frame, what="frame")
+        if not ok[hit[0]]:
+            raise InputError(None, f"the zero frame {config.zero_frame} has no trustworthy edge ({rows[hit[0]].reason})", "choose another zero frame", line=config.zero_frame, what="frame")
+        zi = int(hit[0])
+    else:
+        zi = int(np.flatnonzero(ok)[0])
+    return unwrapped - unwrapped[zi], int(frame[zi])
+
+
+# ----------------------------------------------------------------- the jaw, over the sequence
+def _acquire(frames, config: MeasureConfig, total):
+    """Find the jaw over a sample of the sequence; return the frames to measure (a buffered
+    one-pass iterable is chained back), the state the first frame starts from, and the
+    measuring time spent."""
+    t0 = time.perf_counter()
+    if isinstance(frames, Sequence) or hasattr(frames, "sample"):
+        n = len(frames)
+        if n < 3:
+            return frames, None, 0.0
+        positions = np.unique(np.linspace(0, n - 1, min(n, config.acquire_frames)).round().astype(int))
+        sample = list(frames.sample(positions)) if hasattr(frames, "sample") else [frames[i] for i in positions]
+        rest = frames
+    else:
+        it = iter(frames)
+        buffered = list(itertools.islice(it, 2 * config.acquire_frames))
+        rest = itertools.chain(buffered, it)
+        if len(buffered) < 3:
+            return rest, None, 0.0
+        step = max(1, len(buffered) // config.acquire_frames)
+        sample = buffered[::step]
+    state = _jaw_state([img for _, _, img in sample], config)
+    return rest, state, time.perf_counter() - t0
+
+
+def _jaw_state(images, config: MeasureConfig) -> TrackState:
+    """The jaw found in ``images`` (the first is the sequence's first frame) and the
+    tracking state that starts the measurement on it."""
+    sigma = config.sigma_px
+    per_frame, first_segs = [], None
+    for img in images:
+        crop = _crop(np.asarray(img), config, None)
+        sig, pts, segs = _filter_and_points(crop, config, TrackState(sigma_px=sigma), crop.boxes[0][0])
+        sigma = sig
+        if segs is None:
+            segs = straight_candidates(pts, config, sig) if len(pts) >= 3 else []
+        if first_segs is None:
+            first_segs = segs
+        per_frame.append([edge_line(s, k) for k, s in enumerate(segs)])
+    jaw = find_jaw(per_frame, pivot_px=config.pivot_px, min_turn_deg=config.min_turn_deg)
+    if not jaw.first or not config.track:
+        return TrackState(sigma_px=sigma, jaw=jaw)
+    chosen = [first_segs[k] for k in jaw.first]
+    if config.n_sides == 2 or config.edge in ("lower", "upper"):
+        pair = select_pair(chosen) if len(chosen) == 2 else None
+        if pair is None:
+            return TrackState(sigma_px=sigma, jaw=jaw)  # the first frame chooses afresh
+        chosen = list(pair) if config.n_sides == 2 else [pair[0] if config.edge == "lower" else pair[1]]
+    else:
+        chosen = chosen[:1]
+    sides = tuple(EdgeTrack(fit=s.fit, polarity=s.polarity) for s in chosen)
+    return TrackState(sides=sides, sigma_px=sigma, jaw=jaw)
 
 
 def measure_path(path, config: MeasureConfig = MeasureConfig(), fps: float | None = None, *, show_progress: bool | None = None) -> MeasureResult:

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+
 from jawgauge.robust import median
 
 from .linefit import LineFit, line_angle_deg
@@ -73,14 +74,19 @@ class ProfileFit:
     ----------
     point_px, direction, normal : line through ``point_px`` (image axes);
         ``normal`` points from dark to bright
-    angle_deg, sigma_deg : orientation (CCW-positive, screen y up) and its 1-σ
+    angle_deg, sigma_deg : orientation (CCW-positive, screen y up) and its 1-σ,
+        which includes the lack of fit (``sigma_noise_deg * sqrt(lack_of_fit)``)
+    sigma_noise_deg : the 1-σ that the pixel noise alone explains
+    lack_of_fit : reduced χ² of the edge's local positions along its length
+        (blocks of ``block_px``) about the fitted line, floored at 1: above 1 the
+        pixels hold structure the model lacks (texture, compression, a bend)
     sigma_offset_px : 1-σ of the line's position across the edge
-    contrast : fitted step height (image intensity units)
+    contrast : fitted step height at the middle of the stretch (image units)
     blur_px : fitted Gaussian blur of the step (pixels)
     noise : robust residual scale (intensity units)
     n_pixels : pixels used (non-zero weight)
     endpoints_px : (2, 2) ends of the fitted stretch
-    converged : whether Gauss–Newton settled
+    converged : whether the fit settled
     """
 
     point_px: np.ndarray
@@ -95,6 +101,247 @@ class ProfileFit:
     n_pixels: int
     endpoints_px: np.ndarray
     converged: bool
+    sigma_noise_deg: float = float("nan")
+    lack_of_fit: float = 1.0
+
+
+@dataclass(frozen=True)
+class _Band:
+    """The pixels of the band around a starting line, as the fit needs them."""
+
+    pxy: np.ndarray  # (2, N) pixel centres relative to the starting point c
+    val: np.ndarray  # (N,) intensities
+    t: np.ndarray  # (N,) position along the starting line
+    basis: np.ndarray  # (k+1, N) level polynomial in tau = normalised position along the edge
+    c: np.ndarray
+    t0: float
+    owner: np.ndarray | None = None  # (N,) stretch of each pixel when stretches have levels of their own
+
+
+def _take_band(img, line: LineFit, ranges, band, level_order, own_levels=False) -> _Band | None:
+    h, w = img.shape
+    u0 = np.asarray(line.direction, float)
+    n0 = np.asarray(line.normal, float)
+    c = np.asarray(line.point_px, float)
+    t0, t1 = float(ranges[:, 0].min()), float(ranges[:, 1].max())
+    xx, yy, tt = _band_pixels(c, u0, n0, t0, t1, band, w, h)
+    where = np.zeros(tt.size, np.int64)
+    if len(ranges) > 1:
+        inside = (tt[:, None] >= ranges[None, :, 0]) & (tt[:, None] <= ranges[None, :, 1])
+        keep = np.any(inside, axis=1)
+        xx, yy, tt, where = xx[keep], yy[keep], tt[keep], np.argmax(inside[keep], axis=1)
+    if xx.size < 20:
+        return None
+    owner = None
+    if own_levels and len(ranges) > 1:
+        owner = where
+        # each stretch its own level polynomials: the contrast may change size or sign between them
+        lo, hi = ranges[where, 0], ranges[where, 1]
+        tau = (tt - 0.5 * (lo + hi)) / np.maximum(0.5 * (hi - lo), 1.0)
+        one = np.vander(tau, level_order + 1, increasing=True).T
+        basis = np.zeros((len(ranges) * (level_order + 1), tt.size))
+        for r in range(len(ranges)):  # a handful of stretches, not pixels
+            basis[r * (level_order + 1):(r + 1) * (level_order + 1), where == r] = one[:, where == r]
+    else:
+        tau = (tt - 0.5 * (t0 + t1)) / max(0.5 * (t1 - t0), 1.0)
+        basis = np.vander(tau, level_order + 1, increasing=True).T  # rows 1, tau, tau^2 ...
+    return _Band(np.stack([xx - c[0], yy - c[1]]), img[yy, xx].astype(np.float64), tt, np.ascontiguousarray(basis), c, t0, owner)
+
+
+class _StepModel:
+    """``I = B(tau) + A(tau)·Phi((d - rho)/s)``: a straight step blurred by a Gaussian of
+    ``s`` px whose levels change smoothly along the edge (polynomials in tau).
+
+    Parameters ``q = [phi, rho, log s, a_0..a_k, b_0..b_k]``, ``phi`` the
+    normal's angle in image axes, ``d`` a pixel's distance along that normal.
+    """
+
+    def __init__(self, band: _Band):
+        from scipy.special import ndtr  # the standard normal CDF
+
+        self.ndtr = ndtr
+        self.band = band
+        self.k = band.basis.shape[0]
+        self.n_par = 3 + 2 * self.k
+        self.J = np.zeros((self.n_par, band.val.size))
+        self.J[3 + self.k:] = band.basis  # d/db_j does not depend on q
+
+    def levels(self, q):
+        k = self.k
+        return q[3:3 + k] @ self.band.basis, q[3 + k:] @ self.band.basis
+
+    def residuals(self, q):
+        """Residuals and what the Jacobian needs: z = d/s, the CDF, t along the trial line, s."""
+        phi, rho, ls = q[:3]
+        cphi, sphi = math.cos(phi), math.sin(phi)
+        s = math.exp(ls)
+        dt = np.array([[cphi, sphi], [-sphi, cphi]]) @ self.band.pxy  # across, along
+        z = (dt[0] - rho) / s
+        cdf = self.ndtr(z)
+        A, B = self.levels(q)
+        return self.band.val - (B + A * cdf), (z, cdf, dt[1], s, A)
+
+    def jacobian(self, aux):
+        z, cdf, t, s, A = aux
+        J = self.J
+        g = A * np.exp(-0.5 * z * z) * (1.0 / (math.sqrt(2 * math.pi) * s))  # dI/dd
+        np.multiply(g, t, out=J[0])  # d/dphi
+        np.negative(g, out=J[1])  # d/drho
+        np.multiply(J[1], z, out=J[2])
+        J[2] *= s  # d/dlog(s)
+        np.multiply(self.band.basis, cdf, out=J[3:3 + self.k])  # d/da_j
+        return J
+
+
+def _start_levels(band: _Band, phi: float, half_band: float, k: int):
+    """Polynomial levels fitted to the pixels clearly on either side of the starting line."""
+    d = band.pxy[0] * math.cos(phi) + band.pxy[1] * math.sin(phi)
+    lo, hi = d < -half_band / 2, d > half_band / 2
+    V = band.basis.T
+    q = []
+    for side in (lo, hi):
+        if np.count_nonzero(side) > 3 * k:
+            coef, *_ = np.linalg.lstsq(V[side], band.val[side], rcond=None)
+        else:
+            coef = np.zeros(k)
+            coef[0] = band.val[side].mean() if side.any() else band.val.mean()
+        q.append(coef)
+    B, hi_lv = q
+    return hi_lv - B, B  # contrast A = bright - dark, base B
+
+
+def _lm_solve(model: _StepModel, q, keep_px, *, max_iter, tukey_c):
+    """Least squares to convergence, then Tukey weights from its residuals and the weighted
+    fit to convergence: weights taken from a fit that has not settled yet (a wrong start
+    blur, say) down-weight the pixels along the edge unevenly and tilt the line."""
+    plain = _lm_iterate(model, q, keep_px.astype(float), max_iter=max_iter)
+    if plain is None:
+        return None
+    q, _, r, _ = plain
+    scale = max(_robust_scale(r[keep_px]), 1e-9 * max(float(np.max(np.abs(q[3:]))), 1e-9))
+    u = r / (tukey_c * scale)
+    wts = np.where(np.abs(u) < 1, (1 - u * u) ** 2, 0.0) * keep_px
+    weighted = _lm_iterate(model, q, wts, max_iter=max_iter)
+    if weighted is None:
+        return None
+    q, converged, r, aux = weighted
+    return q, wts, converged, r, aux
+
+
+def _lm_iterate(model: _StepModel, q, wts, *, max_iter):
+    """Levenberg–Marquardt on the weighted residuals until every step is a small fraction of
+    its own uncertainty (or no step lowers the cost)."""
+    n_par = model.n_par
+    lam = 1e-3
+    converged = False
+    r, aux = model.residuals(q)
+    for it in range(max_iter):
+        cost = float((wts * r) @ r)
+        JW = model.jacobian(aux) * wts
+        H = JW @ model.J.T
+        grad = JW @ r
+        h_diag = H.diagonal().copy()
+        for _ in range(12):  # damp until the weighted cost goes down
+            damped = H.copy()
+            damped.flat[::n_par + 1] = (h_diag + lam * h_diag) + 1e-12
+            try:
+                step = np.linalg.solve(damped, grad)
+            except np.linalg.LinAlgError:
+                return None
+            q_try = q + step
+            r_try, aux_try = model.residuals(q_try)
+            if float((wts * r_try) @ r_try) <= cost:
+                lam = max(lam / 10.0, 1e-9)
+                break
+            lam *= 10.0
+        else:
+            converged = True  # no step lowers the cost: at the minimum
+            break
+        q, r, aux = q_try, r_try, aux_try
+        noise2 = cost / max(float(wts.sum()), 1e-12)
+        try:
+            sd = np.sqrt(np.maximum(np.linalg.inv(H + 1e-12 * np.eye(n_par)).diagonal() * noise2, 1e-30))
+        except np.linalg.LinAlgError:
+            return None
+        if np.all((np.abs(step) < 0.03 * sd) | (np.abs(step) < 1e-12)):
+            converged = True
+            break
+    return q, converged, r, aux
+
+
+def _inconsistent_stretches(band: _Band, model_contrast, r, z, wts, check_px):
+    """Stretches of ``check_px`` whose mean residual on either side of the edge is off by more
+    than 5 standard errors and 2 % of the contrast: clutter or a shadow behind the edge there."""
+    chk = np.maximum(np.floor((band.t - band.t0) / check_px).astype(np.int64), 0)
+    n_chk = int(chk.max()) + 1
+    used = wts > 0
+    noise = _robust_scale(r[used]) if np.any(used) else 0.0
+    # per stretch, pixels and summed residuals on the dark side (z < -1, column 0)
+    # and the bright side (z > 1, column 1) of the edge; column 2 the rest
+    side = (z > 1.0) + 2 * (np.abs(z) <= 1.0)
+    key = 3 * chk + side
+    n_k = np.bincount(key, minlength=3 * n_chk).reshape(n_chk, 3)[:, :2]
+    m_k = np.bincount(key, weights=r, minlength=3 * n_chk).reshape(n_chk, 3)[:, :2] / np.maximum(n_k, 1)
+    level_tol = 0.02 * median(np.abs(model_contrast))
+    bad = np.any((n_k >= 5) & (np.abs(m_k) > 5.0 * noise / np.sqrt(np.maximum(n_k, 1)) + level_tol), axis=1)
+    return bad[chk], noise
+
+
+def _covariance(model: _StepModel, q, wts, r, aux):
+    """Sandwich covariance of the parameters with the final weights, and the residual variance."""
+    J = model.J
+    JW = model.jacobian(aux) * wts
+    used = wts > 0
+    n_used = int(np.count_nonzero(used))
+    dof = max(n_used - model.n_par, 1)
+    s2 = float((wts * r) @ r / wts.sum() * n_used / dof)
+    Hinv = np.linalg.inv(JW @ J.T)
+    return s2 * Hinv @ ((JW * wts) @ J.T) @ Hinv, s2
+
+
+def _lack_of_fit(model: _StepModel, aux, wts, r, s2, block_px) -> float:
+    """Reduced χ² of the edge's local positions about the fitted line, floored at 1.
+
+    In each block of ``block_px`` along the edge, one Gauss–Newton step on the
+    offset alone gives the local position of the edge relative to the fitted
+    line and its variance under white noise. Noise alone gives a reduced χ² of
+    about 1; texture behind the edge, compression blocks or a bend give more,
+    and the angle's σ is scaled by its square root (a scale factor, as when
+    combining discrepant measurements).
+    """
+    band = model.band
+    g = model.jacobian(aux)[1]  # d/drho
+    blk = np.floor((band.t - band.t0) / block_px).astype(np.int64)
+    n_blk = int(blk.max()) + 1
+    if n_blk < 4:
+        return 1.0
+    gw = g * wts
+    info = np.bincount(blk, weights=gw * g, minlength=n_blk)
+    score = np.bincount(blk, weights=gw * r, minlength=n_blk)
+    tb = np.bincount(blk, weights=gw * g * band.t, minlength=n_blk)
+    good = info > 1e-12 * max(info.max(), 1e-300)
+    if np.count_nonzero(good) < 4:
+        return 1.0
+    delta = score[good] / info[good]  # local offset of the edge, px
+    var = s2 / info[good]
+    t_b = tb[good] / info[good]
+    # what is left of the local offsets once a line (offset + rotation) is taken out
+    X = np.stack([np.ones_like(t_b), t_b], axis=1) / np.sqrt(var)[:, None]
+    y = delta / np.sqrt(var)
+    coef, *_ = np.linalg.lstsq(X, y, rcond=None)
+    chi2 = float(np.sum((y - X @ coef) ** 2))
+    return max(1.0, chi2 / (len(delta) - 2))
+
+
+def _contrast_keeps_sign(A, band: _Band) -> bool:
+    """Within each stretch with levels of its own the fitted contrast never changes sign."""
+    if band.owner is None:
+        return bool(np.all(np.sign(A) == np.sign(A[0])))
+    for r in np.unique(band.owner):
+        a = A[band.owner == r]
+        if not np.all(np.sign(a) == np.sign(a[0])):
+            return False
+    return True
 
 
 def fit_edge_profile(
@@ -104,49 +351,57 @@ def fit_edge_profile(
     t_range_px: tuple[float, float] | None = None,
     blur_px: float = 1.0,
     band_px: float | None = None,
+    level_order: int = 2,
     max_iter: int = 12,
     tukey_c: float = 4.685,
-    block_px: float = 1e9,
     check_px: float = 24.0,
+    block_px: float = 24.0,
+    own_levels: bool = False,
 ) -> ProfileFit | None:
     """Refine a line by fitting a blurred step to the raw pixels around it.
 
-    The model is ``I = B_k + A_k * Phi(d / s)`` with ``d`` the signed distance
-    of a pixel centre from the line, ``Phi`` the normal CDF and ``k`` the
-    block (``block_px`` long) along the line: a straight step edge blurred by
-    a Gaussian of ``s`` pixels, whose levels may change along the edge. Its
-    parameters (normal angle, offset, s, and A_k, B_k) are found by
-    Levenberg–Marquardt with Tukey
-    weights on the residuals (MAD scale), so clutter pixels in the band lose
-    their say. This is the maximum-likelihood estimate under white Gaussian
-    noise, so its angle error reaches the Cramér–Rao bound that the edge
-    points' line fit (which sees each pixel only through a filter) misses by
-    a factor of about two.
+    The model is ``I = B(τ) + A(τ)·Φ(d / s)`` with ``d`` the signed distance
+    of a pixel centre from the line, ``Φ`` the normal CDF, ``s`` the blur and
+    ``τ`` the normalised position along the edge: a straight step edge
+    blurred by a Gaussian whose two levels may change smoothly along the edge
+    (polynomials of ``level_order`` in ``τ``), as vignetting, uneven light or
+    a shaded background make them do. Its parameters are found by
+    Levenberg–Marquardt with Tukey weights on the residuals, so clutter pixels
+    in the band lose their say. This is the maximum-likelihood estimate under
+    white Gaussian noise, so its angle error reaches the Cramér–Rao bound that
+    the edge points' line fit (which sees each pixel only through a filter)
+    misses by a factor of about two.
 
     Parameters
     ----------
     image : 2-D float array
         The grey image (any intensity scale).
     line : LineFit
-        Starting line (from :func:`fit_line` on edge points).
+        Starting line (from :func:`~jawgauge.vision.linefit.fit_line` on edge points).
     t_range_px : (float, float) or list of them, optional
         Stretch(es) along the line, relative to ``line.point_px``; default the
         line's inlier extent. Several stretches skip the gaps between them.
     blur_px : float
         Starting blur (e.g. the edge points' profile width).
     band_px : float, optional
-        Half-width of the band of pixels used; default ``2.5 * blur_px + 1``
-        (beyond 2.5 blur sigmas a pixel says next to nothing about the edge).
-    block_px : float
-        Length of the blocks along the line that get their own contrast and
-        base level (the line and the blur are shared by all). Own levels cost
-        efficiency (a local shift and a level change look alike), so by
-        default the levels are shared and stretches whose levels disagree are
-        dropped instead (see ``check_px``).
+        Half-width of the band of pixels used; default ``5 * blur_px + 6``:
+        the step itself lies within 3 blur sigmas, and a few pixels of level
+        beyond it on either side pin the levels, which a shift of the edge
+        would otherwise absorb.
+    level_order : int
+        Degree of the level polynomials along the edge (0: constant levels).
+        A linear term costs a little efficiency (a level tilt along the edge
+        and a rotation look partly alike); the band's plateaus keep that small.
     check_px : float
         After the first fit, stretches of this length whose mean residual on
         either side of the edge is off by more than 5 standard errors (and 2 %
         of the contrast) are left out, and the fit is repeated once.
+    block_px : float
+        Block length for the lack-of-fit test that scales ``sigma_deg``.
+    own_levels : bool
+        Give each stretch of ``t_range_px`` its own level polynomials, so the
+        contrast may change in size or sign from one to the next (the jaw's
+        edge passing in front of something darker than the jaw).
 
     Returns
     -------
@@ -165,201 +420,81 @@ def fit_edge_profile(
     >>> round(p.angle_deg, 6), round(p.blur_px, 4), round(p.contrast, 4)
     (20.0, 1.3, 0.5)
     """
-    from scipy.special import ndtr  # the standard normal CDF
-
     img = np.asarray(image, dtype=np.float64 if np.asarray(image).dtype == np.float64 else np.float32)
-    h, w = img.shape
-    u0 = np.asarray(line.direction, float)
-    n0 = np.asarray(line.normal, float)
-    c = np.asarray(line.point_px, float)
     if t_range_px is None:
-        t_in = (line.endpoints_px - c) @ u0
+        t_in = (line.endpoints_px - np.asarray(line.point_px, float)) @ np.asarray(line.direction, float)
         t_range_px = (float(t_in.min()), float(t_in.max()))
-    ranges = np.atleast_2d(np.asarray(t_range_px, dtype=float))
-    ranges = np.sort(ranges, axis=1)
+    ranges = np.sort(np.atleast_2d(np.asarray(t_range_px, dtype=float)), axis=1)
     ranges = ranges[ranges[:, 1] > ranges[:, 0]]
     if len(ranges) == 0:
         return None
-    t0, t1 = float(ranges[:, 0].min()), float(ranges[:, 1].max())
-    band = float(band_px) if band_px is not None else 2.5 * float(blur_px) + 1.0
-    xx, yy, tt = _band_pixels(c, u0, n0, t0, t1, band, w, h)
-    if len(ranges) > 1:
-        keep = np.any((tt[:, None] >= ranges[None, :, 0]) & (tt[:, None] <= ranges[None, :, 1]), axis=1)
-        xx, yy, tt = xx[keep], yy[keep], tt[keep]
-    if xx.size < 20:
+    half_band = float(band_px) if band_px is not None else 5.0 * float(blur_px) + 6.0
+    band = _take_band(img, line, ranges, half_band, int(level_order), own_levels)
+    if band is None:
         return None
-    n_px = len(xx)
-    # pixel centres relative to c as two rows, so that one (2, 2) @ (2, N)
-    # product turns them into distances across and along a trial line
-    pxy = np.stack([xx - c[0], yy - c[1]])
-    val = img[yy, xx].astype(np.float64)
-    # parameters: normal angle phi (image axes), offset rho, log blur, and a
-    # contrast A_k and base B_k per block of block_px along the line, so that a
-    # background that changes along the edge (clutter behind it, vignetting,
-    # uneven light) does not tilt the line
-    phi = math.atan2(n0[1], n0[0])
-    if block_px >= t1 - t0:
-        blk = np.zeros(n_px, np.int64)
-    else:
-        blk = np.floor((tt - t0) / max(block_px, 1.0)).astype(np.int64)
-        _, blk = np.unique(blk, return_inverse=True)
-    nb = int(blk.max()) + 1
-    d = pxy[0] * math.cos(phi) + pxy[1] * math.sin(phi)
-    A0 = np.empty(nb)
-    B0 = np.empty(nb)
-    for k in range(nb):  # a loop over ~10 blocks, not pixels
-        vk, dk = (val, d) if nb == 1 else (val[blk == k], d[blk == k])
-        lo, hi = vk[dk < -band / 2], vk[dk > band / 2]
-        B0[k] = median(lo) if lo.size else vk.min()
-        A0[k] = (median(hi) if hi.size else vk.max()) - B0[k]
-    ls = math.log(max(blur_px, 0.3))
-    n_par = 3 + 2 * nb
-    # Jacobian rows (parameters x pixels); the rows of the levels do not depend
-    # on the parameters except through the model's CDF
-    J = np.zeros((n_par, n_px))
-    if nb == 1:
-        J[4] = 1.0  # d/dB
-    else:
-        J[3 + nb + blk, np.arange(n_px)] = 1.0  # d/dB_k
-
-    def levels(q):
-        return (q[3], q[4]) if nb == 1 else (q[3:3 + nb][blk], q[3 + nb:][blk])
-
-    def residuals(q):
-        """Residuals and what the Jacobian needs: z = d/s, the CDF, t along the line, s."""
-        phi_, rho_, ls_ = q[:3]
-        cphi, sphi = math.cos(phi_), math.sin(phi_)
-        s_ = math.exp(ls_)
-        dt = np.array([[cphi, sphi], [-sphi, cphi]]) @ pxy  # across, along
-        z = (dt[0] - rho_) / s_
-        cdf = ndtr(z)
-        A_, B_ = levels(q)
-        r_ = val - (B_ + A_ * cdf)
-        return r_, (z, cdf, dt[1], s_)
-
-    def jacobian(q, z, cdf, t_, s_):
-        amp = levels(q)[0]
-        g = amp * np.exp(-0.5 * z * z) * (1.0 / (math.sqrt(2 * math.pi) * s_))  # dI/dd
-        np.multiply(g, t_, out=J[0])  # d/dphi
-        np.negative(g, out=J[1])  # d/drho
-        np.multiply(J[1], z, out=J[2])
-        J[2] *= s_  # d/dlog(s)
-        if nb == 1:
-            J[3] = cdf  # d/dA
-        else:
-            J[3 + blk, np.arange(n_px)] = cdf  # d/dA_k
-        return J
-
-    def solve(q, keep_px):
-        wts = keep_px.astype(float)
-        lam = 1e-3
-        converged = False
-        r, aux = residuals(q)
-        for it in range(max_iter):
-            if it == 1:  # re-weight once, then hold the weights so the fit settles
-                scale = max(_robust_scale(r), 1e-9 * max(float(np.max(np.abs(q[3:3 + nb]))), 1e-9))
-                u_ = r / (tukey_c * scale)
-                wts = np.where(np.abs(u_) < 1, (1 - u_ * u_) ** 2, 0.0) * keep_px
-            cost = float((wts * r) @ r)
-            JW = jacobian(q, *aux) * wts
-            H = JW @ J.T
-            grad = JW @ r
-            h_diag = H.diagonal().copy()
-            # Levenberg-Marquardt: damp until the weighted cost goes down
-            for _ in range(12):
-                damped = H.copy()
-                damped.flat[::n_par + 1] = (h_diag + lam * h_diag) + 1e-12
-                try:
-                    step = np.linalg.solve(damped, grad)
-                except np.linalg.LinAlgError:
-                    return None
-                q_try = q + step
-                r_try, aux_try = residuals(q_try)
-                if float((wts * r_try) @ r_try) <= cost:
-                    lam = max(lam / 10.0, 1e-9)
-                    break
-                lam *= 10.0
-            else:
-                converged = True  # no step lowers the cost: at the minimum
-                break
-            q, r, aux = q_try, r_try, aux_try
-            # settled: every step a small fraction of its own uncertainty
-            if it >= 2:
-                noise2 = cost / max(float(wts.sum()), 1e-12)
-                undamped = H.copy()
-                undamped.flat[::n_par + 1] += 1e-12
-                try:
-                    sd = np.sqrt(np.maximum(np.linalg.inv(undamped).diagonal() * noise2, 1e-30))
-                except np.linalg.LinAlgError:
-                    return None
-                if np.all((np.abs(step) < 0.03 * sd) | (np.abs(step) < 1e-12)):
-                    converged = True
-                    break
-        return q, wts, converged, r, aux
-
-    fitted = solve(np.concatenate([[phi, 0.0, ls], A0, B0]), np.ones(n_px, bool))
+    model = _StepModel(band)
+    n0 = np.asarray(line.normal, float)
+    phi0 = math.atan2(n0[1], n0[0])
+    A0, B0 = _start_levels(band, phi0, half_band, model.k)
+    q0 = np.concatenate([[phi0, 0.0, math.log(max(blur_px, 0.3))], A0, B0])
+    everything = np.ones(band.val.size, bool)
+    fitted = _lm_solve(model, q0, everything, max_iter=max_iter, tukey_c=tukey_c)
     if fitted is None:
         return None
     q, wts, converged, r, aux = fitted
     # a stretch whose levels differ from the rest (clutter behind the edge, a
-    # shadow) would tilt the shared-level fit: drop such stretches and refit
-    z = aux[0]
-    chk = np.maximum(np.floor((tt - t0) / check_px).astype(np.int64), 0)  # bins from t0: no relabelling needed
-    n_chk = int(chk.max()) + 1
-    used = wts > 0
-    noise = _robust_scale(r[used]) if np.any(used) else 0.0
-    # per stretch, pixels and summed residuals on the dark side (z < -1, column
-    # 0) and the bright side (z > 1, column 1) of the edge; column 2 the rest
-    side = (z > 1.0) + 2 * (np.abs(z) <= 1.0)
-    key = 3 * chk + side
-    n_k = np.bincount(key, minlength=3 * n_chk).reshape(n_chk, 3)[:, :2]
-    m_k = np.bincount(key, weights=r, minlength=3 * n_chk).reshape(n_chk, 3)[:, :2] / np.maximum(n_k, 1)
-    level_tol = 0.02 * abs(median(q[3:3 + nb]))
-    bad = np.any((n_k >= 5) & (np.abs(m_k) > 5.0 * noise / np.sqrt(np.maximum(n_k, 1)) + level_tol), axis=1)
-    refit = None
-    if np.any(bad) and np.count_nonzero(~bad[chk]) >= 20:
-        refit = solve(q.copy(), ~bad[chk])
-        if refit is not None:
-            q, wts, converged, r, aux = refit
-            used = wts > 0
-    phi, rho, ls = (float(v) for v in q[:3])
-    A = median(q[3:3 + nb])
-    if not np.all(np.isfinite(q)) or abs(A) < 1e-12 or np.any(np.sign(q[3:3 + nb]) != np.sign(A)):
+    # shadow) would tilt the fit: drop such stretches and refit
+    bad, noise = _inconsistent_stretches(band, aux[4], r, aux[0], wts, check_px)
+    refit = False
+    if np.any(bad) and np.count_nonzero(~bad) >= 20:
+        again = _lm_solve(model, q.copy(), ~bad, max_iter=max_iter, tukey_c=tukey_c)
+        if again is not None:
+            q, wts, converged, r, aux = again
+            refit = True
+    return _finish(model, q, wts, converged, r, aux, noise if not refit else None, block_px)
+
+
+def _finish(model: _StepModel, q, wts, converged, r, aux, noise, block_px) -> ProfileFit | None:
+    """The line, its covariance and the lack of fit, as a :class:`ProfileFit`."""
+    band = model.band
+    A = aux[4]
+    # the normal points from dark to bright where the edge's pixels mostly are
+    A_mid = float(np.median(A))
+    if not np.all(np.isfinite(q)) or abs(A_mid) < 1e-12 or not _contrast_keeps_sign(A, band):
         return None
-    # final weights and covariance (sandwich, with the final weights)
-    s = aux[3]
-    JW = jacobian(q, *aux) * wts
-    n_used = int(np.count_nonzero(used))
-    scale = max(_robust_scale(r[used]) if refit is not None else noise, 1e-12)
-    dof = max(n_used - n_par, 1)
-    s2 = float((wts * r) @ r / wts.sum() * n_used / dof)
+    used = wts > 0
     try:
-        Hinv = np.linalg.inv(JW @ J.T)
+        cov, s2 = _covariance(model, q, wts, r, aux)
     except np.linalg.LinAlgError:
         return None
-    cov = s2 * Hinv @ ((JW * wts) @ J.T) @ Hinv
-    if A < 0:  # keep the normal pointing from dark to bright
+    lof = _lack_of_fit(model, aux, wts, r, s2, block_px)
+    scale = max(_robust_scale(r[used]) if noise is None else noise, 1e-12)
+    phi, rho, ls = (float(v) for v in q[:3])
+    if A_mid < 0:  # keep the normal pointing from dark to bright
         phi += np.pi
-        rho, A = -rho, -A
+        rho, A_mid = -rho, -A_mid
     nrm = np.array([math.cos(phi), math.sin(phi)])
     u = np.array([nrm[1], -nrm[0]])
     if u[0] < -1e-12 or (abs(u[0]) <= 1e-12 and u[1] > 0):
         u = -u
-    point = c + rho * nrm
+    point = band.c + rho * nrm
     # positions along the line from its point (u is normal to nrm: rho drops out)
-    tu = (u @ pxy)[used]
+    tu = (u @ band.pxy)[used]
     ends = point + np.array([[tu.min()], [tu.max()]]) * u
+    sigma_noise = math.degrees(math.sqrt(max(cov[0, 0], 0.0)))
     return ProfileFit(
         point_px=point,
         direction=u,
         normal=nrm,
         angle_deg=line_angle_deg(u, y_down=True),
-        sigma_deg=math.degrees(math.sqrt(max(cov[0, 0], 0.0))),
-        sigma_offset_px=math.sqrt(max(cov[1, 1], 0.0)),
-        contrast=float(A),
-        blur_px=float(s),
+        sigma_deg=sigma_noise * math.sqrt(lof),
+        sigma_offset_px=math.sqrt(max(cov[1, 1], 0.0) * lof),
+        contrast=float(A_mid),
+        blur_px=float(math.exp(ls)),
         noise=scale,
-        n_pixels=n_used,
+        n_pixels=int(np.count_nonzero(used)),
         endpoints_px=ends,
         converged=converged,
+        sigma_noise_deg=sigma_noise,
+        lack_of_fit=lof,
     )

@@ -34,6 +34,8 @@ class Segment:
     run_endpoints_px : (2, 2) the run's untrimmed ends, projected on the line
     pieces_px : (k, 2, 2) ends of the gap-free pieces the run is made of
     contrast : median step height of the run's points (NaN if not given)
+    flipped : (len(index),) bool or None: points whose gradient opposes
+        ``polarity`` (only with ``fold_polarity``; None when there are none)
     """
 
     fit: LineFit
@@ -44,6 +46,7 @@ class Segment:
     run_endpoints_px: np.ndarray = field(default_factory=lambda: np.full((2, 2), np.nan))
     pieces_px: np.ndarray = field(default_factory=lambda: np.full((1, 2, 2), np.nan))
     contrast: float = float("nan")
+    flipped: np.ndarray | None = None
 
 
 def _accumulate(phi_deg, rho, phi_bin, rho_bin, rho_min, n_rho):
@@ -79,6 +82,7 @@ def straight_segments(
     max_segments: int = 8,
     corr_factor: float = 1.0,
     contrast=None,
+    fold_polarity: bool = False,
 ) -> list[Segment]:
     """Split edge points into straight segments, longest first.
 
@@ -87,7 +91,8 @@ def straight_segments(
     xy_px : (N, 2) array
         Edge point positions (image axes).
     normal : (N, 2) array
-        Unit gradient directions; edges of opposite polarity never merge.
+        Unit gradient directions; edges of opposite polarity never merge
+        unless ``fold_polarity``.
     min_length_px : float
         Shortest segment reported.
     angle_tol_deg : float
@@ -110,6 +115,10 @@ def straight_segments(
     contrast : (N,) array, optional
         Step height of each point; the segment keeps its median (used to
         pair the jaw's two sides in :func:`select_segment`).
+    fold_polarity : bool
+        Let points of either polarity along one line form one segment (a jaw
+        crossing something darker than itself behind it): the segment's
+        ``flipped`` marks the points whose gradient opposes its polarity.
 
     Returns
     -------
@@ -140,78 +149,139 @@ def straight_segments(
     n = len(xy)
     if n < 3:
         return []
-    origin = xy.sum(0) / n  # = xy.mean(0), without np.mean's overhead (also below)
-    rel = xy - origin
-    phi = np.degrees(np.arctan2(nv[:, 1], nv[:, 0])) % 360.0
-    rho = rel[:, 0] * nv[:, 0] + rel[:, 1] * nv[:, 1]
-    phi_bin, rho_bin = 2.0, 2.0
-    rmax = float(np.max(np.abs(rho))) + rho_bin
-    n_rho = int(np.ceil(2 * rmax / rho_bin)) + 1
+    vote_nv = nv
+    if fold_polarity:  # one normal per line: turn every normal into the half-plane of the first
+        vote_nv = nv * np.where(nv @ _fold_axis(nv) >= 0, 1.0, -1.0)[:, None]
+    hough = _Hough.of(xy, vote_nv)
     cos_tol = math.cos(math.radians(angle_tol_deg))
     pool = np.ones(n, bool)
     segments: list[Segment] = []
     for _ in range(4 * max_segments):
         if len(segments) >= max_segments or np.count_nonzero(pool) < max(3, min_length_px / 2):
             break
-        acc, n_phi = _accumulate(phi[pool], rho[pool], phi_bin, rho_bin, -rmax, n_rho)
-        k = int(np.argmax(acc))
-        if acc.flat[k] < max(3.0, 0.5 * min_length_px):
+        cand = hough.peak_points(pool, min_votes=max(3.0, 0.5 * min_length_px), gather_px=gather_px, angle_tol_deg=angle_tol_deg)
+        if cand is None:
             break
-        ip, ir = divmod(k, n_rho)
-        phi0 = (ip + 0.5) * phi_bin
-        rho0 = -rmax + (ir + 0.5) * rho_bin
-        dphi = np.abs((phi - phi0 + 180.0) % 360.0 - 180.0)
-        cand = pool & (dphi <= 1.5 * phi_bin + angle_tol_deg / 2) & (np.abs(rho - rho0) <= 1.5 * rho_bin + gather_px)
         if np.count_nonzero(cand) < 3:
             pool &= ~cand
             continue
-        first = fit_line(xy[cand], max_iter=3)
-        # gather every pool point near the line with a matching normal
-        pol = nv[cand].sum(0) / np.count_nonzero(cand)
-        nl = first.normal if np.dot(first.normal, pol) >= 0 else -first.normal
-        dist = np.abs((xy - first.point_px) @ nl)
-        gate = max(gather_px, 4.0 * first.scale_px)
-        near = pool & (dist <= gate) & (nv @ nl >= cos_tol)
-        if np.count_nonzero(near) < 3:
+        near, first = _gather(xy, vote_nv, pool, cand, gather_px, cos_tol)
+        if near is None:
             pool &= ~cand
             continue
         pool &= ~near
-        idx = np.flatnonzero(near)
-        t = (xy[idx] - first.point_px) @ first.direction
-        order = np.argsort(t)
-        idx, t = idx[order], t[order]
-        bounds = [0, *(np.flatnonzero(np.diff(t) > max_gap_px) + 1).tolist(), len(idx)]
-        pieces = [(idx[a:b], t[a:b]) for a, b in itertools.pairwise(bounds)]
-        # bridge short gaps (a crossing shadow, a speck, a clutter corner):
-        # the pieces lie on one line by construction
-        runs, cur = [], [pieces[0]]
-        for pc in pieces[1:]:
-            if pc[1][0] - cur[-1][1][-1] <= bridge_gap_px:
-                cur.append(pc)
-            else:
-                runs.append(cur)
-                cur = [pc]
-        runs.append(cur)
-        for run in runs:
-            covered = float(sum(pt[-1] - pt[0] for _, pt in run))
-            if covered < min_length_px:
-                continue
-            # trim every piece at both ends: the filter bends points near corners and gaps
-            use = np.concatenate([pi[(pt >= pt[0] + end_trim_px) & (pt <= pt[-1] - end_trim_px)] for pi, pt in run])
-            run_idx = np.concatenate([pi for pi, _ in run])
-            if len(use) < 3:
-                use = run_idx
-            fit = fit_line(xy[use], corr_factor=corr_factor)
-            p = nv[run_idx].sum(0) / len(run_idx)
-            p /= max(math.sqrt(p @ p), 1e-12)
-            proj = lambda q: fit.point_px + np.outer((q - fit.point_px) @ fit.direction, fit.direction)  # noqa: E731
-            ends = proj(xy[run_idx[[0, -1]]])
-            intervals = np.stack([proj(xy[pi[[0, -1]]]) for pi, _ in run])
-            con = median(np.asarray(contrast)[run_idx]) if contrast is not None else float("nan")
-            segments.append(Segment(fit=fit, index=use, polarity=p, length_px=covered, mean_xy_px=xy[run_idx].sum(0) / len(run_idx),
-                                    run_endpoints_px=ends, pieces_px=intervals, contrast=con))
+        for run in _runs_along(xy, near, first, max_gap_px, bridge_gap_px):
+            seg = _run_segment(run, xy, nv, first, min_length_px=min_length_px, end_trim_px=end_trim_px,
+                               corr_factor=corr_factor, contrast=contrast, fold_polarity=fold_polarity)
+            if seg is not None:
+                segments.append(seg)
     segments.sort(key=lambda s: -s.length_px)
     return segments
+
+
+def _fold_axis(nv) -> np.ndarray:
+    """A reference direction for folding normals: the principal axis of their directions."""
+    m = nv.T @ nv
+    w, v = np.linalg.eigh(m)
+    return v[:, -1]
+
+
+@dataclass(frozen=True)
+class _Hough:
+    """Each point's vote in (normal angle, distance), and the accumulator's geometry."""
+
+    phi: np.ndarray
+    rho: np.ndarray
+    rmax: float
+    n_rho: int
+    phi_bin: float = 2.0
+    rho_bin: float = 2.0
+
+    @classmethod
+    def of(cls, xy, nv):
+        origin = xy.sum(0) / len(xy)  # = xy.mean(0), without np.mean's overhead
+        rel = xy - origin
+        phi = np.degrees(np.arctan2(nv[:, 1], nv[:, 0])) % 360.0
+        rho = rel[:, 0] * nv[:, 0] + rel[:, 1] * nv[:, 1]
+        rmax = float(np.max(np.abs(rho))) + 2.0
+        return cls(phi, rho, rmax, int(np.ceil(2 * rmax / 2.0)) + 1)
+
+    def peak_points(self, pool, *, min_votes, gather_px, angle_tol_deg):
+        """The pool points in the strongest bin's neighbourhood, or None when no bin has ``min_votes``."""
+        acc, _ = _accumulate(self.phi[pool], self.rho[pool], self.phi_bin, self.rho_bin, -self.rmax, self.n_rho)
+        k = int(np.argmax(acc))
+        if acc.flat[k] < min_votes:
+            return None
+        ip, ir = divmod(k, self.n_rho)
+        phi0 = (ip + 0.5) * self.phi_bin
+        rho0 = -self.rmax + (ir + 0.5) * self.rho_bin
+        dphi = np.abs((self.phi - phi0 + 180.0) % 360.0 - 180.0)
+        return pool & (dphi <= 1.5 * self.phi_bin + angle_tol_deg / 2) & (np.abs(self.rho - rho0) <= 1.5 * self.rho_bin + gather_px)
+
+
+def _gather(xy, nv, pool, cand, gather_px, cos_tol):
+    """Every pool point near the candidates' line with a matching normal, and that first line."""
+    first = fit_line(xy[cand], max_iter=3)
+    pol = nv[cand].sum(0) / np.count_nonzero(cand)
+    nl = first.normal if np.dot(first.normal, pol) >= 0 else -first.normal
+    dist = np.abs((xy - first.point_px) @ nl)
+    gate = max(gather_px, 4.0 * first.scale_px)
+    near = pool & (dist <= gate) & (nv @ nl >= cos_tol)
+    if np.count_nonzero(near) < 3:
+        return None, first
+    return near, first
+
+
+def _runs_along(xy, near, first: LineFit, max_gap_px, bridge_gap_px):
+    """The gathered points as runs along the line: gap-free pieces ``(indices, t)``, with
+    gaps up to ``bridge_gap_px`` bridged (a crossing shadow, a speck, a clutter corner:
+    the pieces lie on one line by construction)."""
+    idx = np.flatnonzero(near)
+    t = (xy[idx] - first.point_px) @ first.direction
+    order = np.argsort(t)
+    idx, t = idx[order], t[order]
+    bounds = [0, *(np.flatnonzero(np.diff(t) > max_gap_px) + 1).tolist(), len(idx)]
+    pieces = [(idx[a:b], t[a:b]) for a, b in itertools.pairwise(bounds)]
+    runs, cur = [], [pieces[0]]
+    for pc in pieces[1:]:
+        if pc[1][0] - cur[-1][1][-1] <= bridge_gap_px:
+            cur.append(pc)
+        else:
+            runs.append(cur)
+            cur = [pc]
+    runs.append(cur)
+    return runs
+
+
+def _run_segment(run, xy, nv, first, *, min_length_px, end_trim_px, corr_factor, contrast, fold_polarity):
+    """The :class:`Segment` of one run, or None when its pieces cover less than ``min_length_px``."""
+    covered = float(sum(pt[-1] - pt[0] for _, pt in run))
+    if covered < min_length_px:
+        return None
+    # trim every piece at both ends: the filter bends points near corners and gaps
+    use = np.concatenate([pi[(pt >= pt[0] + end_trim_px) & (pt <= pt[-1] - end_trim_px)] for pi, pt in run])
+    run_idx = np.concatenate([pi for pi, _ in run])
+    if len(use) < 3:
+        use = run_idx
+    fit = fit_line(xy[use], corr_factor=corr_factor)
+    flipped = None
+    if fold_polarity:
+        # the polarity of the longest part (by points): the rest is flipped
+        sign = np.where(nv[run_idx] @ first.normal >= 0, 1.0, -1.0)
+        major = 1.0 if np.count_nonzero(sign > 0) >= sign.size / 2 else -1.0
+        p = major * first.normal
+        flipped = (nv[use] @ p) < 0
+        if not flipped.any():
+            flipped = None
+    else:
+        p = nv[run_idx].sum(0) / len(run_idx)
+        p /= max(math.sqrt(p @ p), 1e-12)
+    proj = lambda q: fit.point_px + np.outer((q - fit.point_px) @ fit.direction, fit.direction)  # noqa: E731
+    ends = proj(xy[run_idx[[0, -1]]])
+    intervals = np.stack([proj(xy[pi[[0, -1]]]) for pi, _ in run])
+    con = median(np.asarray(contrast)[run_idx]) if contrast is not None else float("nan")
+    return Segment(fit=fit, index=use, polarity=p, length_px=covered, mean_xy_px=xy[run_idx].sum(0) / len(run_idx),
+                   run_endpoints_px=ends, pieces_px=intervals, contrast=con, flipped=flipped)
 
 
 def select_segment(
