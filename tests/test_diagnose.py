@@ -146,7 +146,7 @@ def test_emps_real_drive_names_coulomb_friction(tmp_path):
     mat = DATA / "emps" / "DATA_EMPS.mat"
     if not mat.is_file():
         pytest.skip(f"real EMPS data not present at {mat}")
-    from jawgauge.calibration.importers import import_emps
+    from jawgauge.importers.emps import import_emps
 
     import_emps(mat, tmp_path / "emps")
     d = diagnose_recording(tmp_path / "emps", max_effects=1)

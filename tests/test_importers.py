@@ -7,8 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from jawgauge.calibration.importers import detect_mrd_glitches, estimate_transmission, import_emps, import_mrd, read_mrd
+from jawgauge.calibration.transmission import estimate_transmission
 from jawgauge.cli import main
+from jawgauge.importers.emps import import_emps
+from jawgauge.importers.mrd import detect_mrd_glitches, import_mrd, read_mrd
 from jawgauge.io import InputError
 from jawgauge.recording import load_recording
 

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import sys
 
-from ..calibration.importers import import_emps, import_mrd
+from ..importers import import_emps, import_mrd
 
 
 def register(sub):
