@@ -16,7 +16,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from jawgauge.simulation import SimulationSpec, simulate_recording
+from jawgauge.pipeline.simulate import SimulationSpec, simulate_recording
 
 
 def main():

@@ -23,10 +23,10 @@ import numpy as np
 
 from .frames import open_frames
 from .io import InputError, atomic_write_bytes, write_json
+from .pipeline.simulate import true_clock
 from .progress import progress
 from .recording import load_recording
 from .rerun_log import RunLog
-from .simulation import true_clock
 
 __all__ = ["sample_path", "run_demo", "DemoConfig", "DemoResult", "format_summary", "SAMPLE_COMMAND"]
 
@@ -171,7 +171,7 @@ def run_demo(out, *, sample: Path | None = None, config: DemoConfig = DemoConfig
     from .control.plant import PlantConfig
     from .control.stage import save_model
     from .evaluation import evaluate_closed_loop, train_recordings, write_evaluation
-    from .simulation import SimulationSpec, add_camera
+    from .pipeline.simulate import SimulationSpec, add_camera
     from .vision.measure import MeasureConfig, measure_path
 
     t_start = time.perf_counter()

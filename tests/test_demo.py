@@ -9,8 +9,8 @@ import pytest
 
 from jawgauge.cli import main
 from jawgauge.demo import SAMPLE_COMMAND, DemoConfig, format_summary, run_demo, sample_path
+from jawgauge.pipeline.simulate import SimulationSpec, simulate_recording
 from jawgauge.recording import load_recording
-from jawgauge.simulation import SimulationSpec, simulate_recording
 
 
 def test_sample_is_what_its_command_makes(tmp_path):

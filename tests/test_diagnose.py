@@ -159,7 +159,7 @@ def test_emps_real_drive_names_coulomb_friction(tmp_path):
 
 
 def test_frames_only_recording_is_measured_and_synced_first(tmp_path, capsys):
-    from jawgauge.simulation import SimulationSpec, simulate_recording
+    from jawgauge.pipeline.simulate import SimulationSpec, simulate_recording
 
     rec, _ = simulate_recording(tmp_path / "frames_only", SimulationSpec(duration_s=10.0, seed=3, camera_fps=25, image_size=(320, 240), effects=("backlash=2.0",)))
     before = sorted(p.name for p in (tmp_path / "frames_only").iterdir())

@@ -12,7 +12,7 @@ import pytest
 
 def _modules():
     names = []
-    for pkg in ("jawgauge", "jawgauge.importers", "jawgauge.vision", "jawgauge.control", "jawgauge.calibration"):
+    for pkg in ("jawgauge", "jawgauge.importers", "jawgauge.pipeline", "jawgauge.vision", "jawgauge.control", "jawgauge.calibration"):
         mod = importlib.import_module(pkg)
         names.append(pkg)
         names += [f"{pkg}.{m.name}" for m in pkgutil.iter_modules(mod.__path__) if m.name not in ("__main__",)]

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from jawgauge.cli import main
+from jawgauge.pipeline.simulate import SimulationSpec, simulate_recording
 from jawgauge.recording import load_recording
-from jawgauge.simulation import SimulationSpec, simulate_recording
 
 
 def test_simulate_with_frames_writes_a_valid_recording(tmp_path, capsys):
@@ -116,7 +116,7 @@ def test_meta_holds_the_true_parameters(tmp_path):
 
 
 def test_filming_a_recording_later_shows_the_same_observed_jaw(tmp_path):
-    from jawgauge.simulation import add_camera, observed_jaw_deg, simulate_streams
+    from jawgauge.pipeline.simulate import add_camera, observed_jaw_deg, simulate_streams
 
     spec = SimulationSpec(duration_s=1.0, video=False, effects=("time_delay=0.02",), seed=4)
     res, rec = simulate_streams(spec)

@@ -424,7 +424,7 @@ def test_simulated_recording_with_trigger_seed_instrument(tmp_path):
     The angles alone see the clock late by the cable's lag (~0.6 ms, above the target);
     the trigger edges give the clock itself, and sync.json reports the lag.
     """
-    sim = pytest.importorskip("jawgauge.simulation")
+    sim = pytest.importorskip("jawgauge.pipeline.simulate")
     pytest.importorskip("jawgauge.vision.measure")
     from jawgauge.cli import main
 

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import time
 
+from ..pipeline.simulate import SimulationSpec, simulate_recording
 from ..rerun_log import log_recording_rrd
-from ..simulation import SimulationSpec, simulate_recording
 
 
 def register(sub):

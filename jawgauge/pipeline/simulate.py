@@ -22,18 +22,18 @@ from pathlib import Path
 
 import numpy as np
 
-from . import __version__
-from .clock import CLOCK_MODEL, ClockModel
-from .control.effects import Effect, delay_signal, parse_effect
-from .control.plant import PlantConfig, PlantResult, simulate_plant
-from .control.profiles import PROFILES, motion_profile
-from .frames import write_image_folder, write_video
-from .io import InputError
-from .recording import DriveStream, FramesStream, JawStream, Recording, TruthStream, load_recording, write_recording
-from .vision.camera import CameraModel
-from .vision.render import CameraClock, RenderConfig, camera_timestamps, render_frames
+from .. import __version__
+from ..clock import CLOCK_MODEL, ClockModel
+from ..control.effects import Effect, delay_signal, parse_effect
+from ..control.plant import PlantConfig, PlantResult, simulate_plant
+from ..control.profiles import PROFILES, motion_profile
+from ..frames import write_image_folder, write_video
+from ..io import InputError
+from ..recording import DriveStream, FramesStream, JawStream, Recording, TruthStream, load_recording, write_recording
+from ..vision.camera import CameraModel
+from ..vision.render import CameraClock, RenderConfig, camera_timestamps, render_frames
 
-__all__ = ["SimulationSpec", "SimulationTiming", "simulate_recording", "simulate_streams", "add_camera", "observed_jaw_deg", "render_config_for"]
+__all__ = ["SimulationSpec", "SimulationTiming", "simulate_recording", "simulate_streams", "add_camera", "observed_jaw_deg", "true_clock", "render_config_for"]
 
 _VIDEO = {"png": None, "mkv": ("video.mkv", "FFV1"), "mp4": ("video.mp4", "mp4v")}
 
