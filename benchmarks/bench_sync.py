@@ -161,7 +161,7 @@ def end_to_end(n_seeds: int, duration_s: float, tmp_root):
     """Plant → rendered frames → vision.measure → sync, against the true clock (clean + 2° backlash)."""
     import cv2
 
-    from jawgauge.calibration.timesync import sync_recording
+    from jawgauge.pipeline.sync import sync_recording
     from jawgauge.recording import DriveStream, FramesStream, Recording, write_recording
     from jawgauge.vision.camera import CameraModel
     from jawgauge.vision.render import RenderConfig, render_frames

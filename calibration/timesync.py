@@ -36,6 +36,10 @@ a clock offset; the angle method reports their sum. The trigger method measures
 the clocks alone; with both available sync.json reports the difference as
 ``apparent_transmission_lag_s``.
 
+This module holds the estimators, on arrays; the ``jawgauge sync`` step that
+loads a recording, measures its frames and writes ``jaw.csv`` and
+``sync.json`` is :mod:`jawgauge.pipeline.sync`.
+
 Examples
 --------
 >>> import numpy as np
@@ -54,14 +58,12 @@ from __future__ import annotations
 import dataclasses
 import math
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 from scipy import optimize, signal
 from scipy.interpolate import CubicSpline
 
 from jawgauge.clock import CLOCK_MODEL, ClockModel
-from jawgauge.io import InputError, atomic_write_bytes, format_csv, read_csv_columns
 from jawgauge.robust import difference_noise_sigma, mad_sigma
 
 __all__ = [
@@ -72,8 +74,6 @@ __all__ = [
     "synced_jaw",
     "reversal_travel",
     "coarse_offset_xcorr",
-    "load_angles",
-    "sync_recording",
     "SYNC_FORMAT",
 ]
 
@@ -1102,158 +1102,3 @@ def synced_jaw(t_cam_s, theta_deg, ok, sigma_deg, sync: SyncResult):
         sg = np.where(bad, sync.residual_rms_deg, sg)
     zero = sync.jaw_zero_offset_deg if math.isfinite(sync.jaw_zero_offset_deg) else 0.0
     return apply_sync(tc[okm], sync), th[okm] + zero, sg[okm]
-
-
-# ------------------------------------------------------------------ recording level
-ANGLE_COLUMNS = ("frame", "time_s", "angle_deg", "theta_deg", "sigma_deg", "ok")
-
-
-def load_angles(path):
-    """Read a ``jawgauge measure`` CSV (frame, time_s, angle_deg, theta_deg, sigma_deg, ok)."""
-    c = read_csv_columns(path, ANGLE_COLUMNS, integer=("frame", "ok"),
-                         allow_empty_cells=("angle_deg", "theta_deg", "sigma_deg"), increasing="frame")
-    bad = np.flatnonzero(~np.isin(c["ok"], (0, 1)))
-    if bad.size:
-        raise InputError(path, f"ok is {c['ok'][bad[0]]}, not 0 or 1", "write ok as 0 or 1", line=int(bad[0]) + 2)
-    okm = c["ok"] == 1
-    missing = okm & ~np.isfinite(c["theta_deg"])
-    if missing.any():
-        raise InputError(path, "a frame marked ok has no theta_deg", "leave ok=0 for frames without an angle",
-                         line=int(np.flatnonzero(missing)[0]) + 2)
-    return c
-
-
-def _angles_from_measure(rec_path: Path, measure_config=None):
-    try:
-        from jawgauge.vision.measure import MeasureConfig, measure_path
-    except ImportError as exc:  # pragma: no cover - depends on the vision wing being installed
-        raise InputError(rec_path, f"no angles.csv and the vision measurement is unavailable ({exc})",
-                         "run `jawgauge measure RECORDING --out RECORDING/angles.csv` first, or pass --angles") from None
-    res = measure_path(rec_path, measure_config or MeasureConfig())
-    return {
-        "frame": np.asarray(res.frame, np.int64),
-        "time_s": np.asarray(res.time_s, float),
-        "theta_deg": np.asarray(res.theta_deg, float),
-        "sigma_deg": np.asarray(res.sigma_deg, float),
-        "ok": np.asarray(res.ok).astype(np.int64),
-    }
-
-
-def _join_angles(frames, ang, source):
-    """Angles by frame number onto frames.csv's camera times (frames.csv is authoritative)."""
-    fr = np.asarray(frames.frame)
-    pos = np.searchsorted(fr, ang["frame"])
-    pos_c = np.clip(pos, 0, fr.size - 1)
-    missing = fr[pos_c] != ang["frame"]
-    if missing.any():
-        i = int(np.flatnonzero(missing)[0])
-        raise InputError(source, f"frame {int(ang['frame'][i])} is not in frames.csv", "measure the recording's own frames",
-                         line=i + 2 if isinstance(source, Path) else None)
-    n = fr.size
-    theta = np.full(n, np.nan)
-    sigma = np.full(n, np.nan)
-    ok = np.zeros(n, bool)
-    theta[pos_c] = ang["theta_deg"]
-    sigma[pos_c] = ang["sigma_deg"]
-    ok[pos_c] = ang["ok"] == 1
-    dt = np.abs(np.asarray(ang["time_s"]) - np.asarray(frames.t_s)[pos_c])
-    agree = bool(np.all(dt[np.isfinite(dt)] < 1e-6))
-    return theta, sigma, ok, agree
-
-
-def sync_recording(recording, out_path=None, *, force: bool = False, angles=None, config: SyncConfig = SyncConfig(),
-                   measure_config=None) -> tuple[SyncResult, dict]:
-    """Sync a recording folder: write ``jaw.csv`` (drive clock) and ``sync.json``.
-
-    Parameters
-    ----------
-    recording : path-like or Recording
-        A ``jawgauge-recording/1`` folder with frames.csv.
-    out_path : path-like, optional
-        Folder for jaw.csv and sync.json; default the recording folder itself
-        (the contract: sync adds those two files and touches nothing else).
-    force : bool
-        Replace an existing jaw.csv / sync.json (otherwise refuse).
-    angles : path-like, optional
-        A ``jawgauge measure`` CSV; default ``RECORDING/angles.csv`` when it
-        exists, else the frames are measured now (vision.measure).
-    config : SyncConfig
-    measure_config : vision.measure.MeasureConfig, optional
-
-    Returns
-    -------
-    (SyncResult, dict)
-        The fit and the sync.json content that was written.
-    """
-    from jawgauge.recording import Recording, load_recording
-
-    rec = recording if isinstance(recording, Recording) else load_recording(recording)
-    if rec.path is None:
-        raise ValueError("the recording has no folder (load it with load_recording)")
-    rec_path = Path(rec.path)
-    out_dir = Path(out_path) if out_path is not None else rec_path
-    jaw_out, sync_out = out_dir / "jaw.csv", out_dir / "sync.json"
-    if rec.frames is None:
-        raise InputError(rec_path / "frames.csv", "the recording has no camera frames to sync",
-                         "add frames.csv with the frames (camera clock); a recording whose jaw.csv is already on the drive clock needs no sync")
-    replaced = [p.name for p in (jaw_out, sync_out) if p.exists()]
-    if replaced and not force:
-        raise InputError(jaw_out if jaw_out.exists() else sync_out, f"{' and '.join(replaced)} already exist",
-                         "pass --force to replace them (a jaw.csv from a jaw encoder would be lost), or --out elsewhere")
-    if angles is not None:
-        source = Path(angles)
-        ang = load_angles(source)
-        angle_source = str(source)
-    elif (rec_path / "angles.csv").exists():
-        source = rec_path / "angles.csv"
-        ang = load_angles(source)
-        angle_source = "angles.csv"
-    else:
-        source = rec_path
-        ang = _angles_from_measure(rec_path, measure_config)
-        angle_source = "measured now (vision.measure_path, default MeasureConfig)"
-    theta, sigma, ok, agree = _join_angles(rec.frames, ang, source)
-    tc = np.asarray(rec.frames.t_s)
-    sig_arg = sigma if np.isfinite(sigma[ok]).all() and ok.any() else None
-    try:
-        res = estimate_clock_sync(
-            tc, theta, ok, rec.drive.t_s, rec.drive.motor_angle_deg, sigma_deg=sig_arg,
-            trigger=rec.drive.trigger, frame=rec.frames.frame, exposure_s=rec.frames.exposure_s, config=config,
-        )
-    except ValueError as exc:
-        raise InputError(rec_path, f"cannot sync the clocks: {exc}",
-                         "check that the frames and drive.csv cover the same motion (the motor must move, with reversals and changing speed)") from None
-    t_s, jaw_deg, sg = synced_jaw(tc, theta, ok, sig_arg, res)
-    notes = list(res.notes)
-    if not agree:
-        notes.append("angles time_s differ from frames.csv t_s; frames.csv times were used")
-    if replaced:
-        notes.append(f"replaced existing {', '.join(replaced)} (--force)")
-    doc = res.to_dict()
-    doc["notes"] = notes
-    doc.update({
-        "recording": str(rec_path),
-        "angle_source": angle_source,
-        "jaw_rows": int(t_s.size),
-        "jaw_zero_offset_note": "jaw.csv jaw_angle_deg = vision theta_deg + jaw_zero_offset_deg: unscaled vision angle, "
-                                "zero set so the jaw is centred on the motor angle in normal motion (up/down offsets split evenly)",
-        "sigma_note": "jaw.csv sigma_deg is the vision 1-sigma per frame (the fit's residual RMS where the frame has none); "
-                      "clock uncertainty is not included",
-    })
-    jaw_bytes = format_csv({"t_s": t_s, "jaw_angle_deg": jaw_deg, "sigma_deg": sg},
-                           {"t_s": "%.9f", "jaw_angle_deg": "%.6f", "sigma_deg": "%.6g"}).encode()
-    from jawgauge.io import write_json
-
-    out_dir.mkdir(parents=True, exist_ok=True)
-    # sync.json first, then jaw.csv: each whole-or-nothing; undo sync.json if jaw.csv fails
-    old_sync = sync_out.read_bytes() if sync_out.exists() else None
-    write_json(sync_out, doc)
-    try:
-        atomic_write_bytes(jaw_out, jaw_bytes)
-    except BaseException:
-        if old_sync is None:
-            sync_out.unlink(missing_ok=True)
-        else:
-            atomic_write_bytes(sync_out, old_sync)
-        raise
-    return res, doc

@@ -166,12 +166,12 @@ def run_demo(out, *, sample: Path | None = None, config: DemoConfig = DemoConfig
     Returns the summary (also written to ``out/summary.json``).
     """
     from .calibration.discrepancy import diagnose_recording, public
-    from .calibration.timesync import sync_recording
     from .commands.diagnose import log_diagnosis, plot_diagnosis
     from .control.plant import PlantConfig
     from .control.stage import save_model
     from .evaluation import evaluate_closed_loop, train_recordings, write_evaluation
     from .pipeline.simulate import SimulationSpec, add_camera
+    from .pipeline.sync import sync_recording
     from .vision.measure import MeasureConfig, measure_path
 
     t_start = time.perf_counter()

@@ -1,4 +1,4 @@
-"""Clock sync (calibration.timesync, `jawgauge sync`): offset/drift on synthetic data with known values.
+"""Clock sync (calibration.timesync, pipeline.sync, `jawgauge sync`): offset/drift on synthetic data with known values.
 
 The synthetic cases here are self-contained (a play operator for backlash, a
 multi-sine motor so the motion has velocity variety, a camera clock with the
@@ -28,10 +28,10 @@ from jawgauge.calibration.timesync import (
     coarse_offset_xcorr,
     estimate_clock_sync,
     reversal_travel,
-    sync_recording,
     synced_jaw,
 )
 from jawgauge.io import InputError, write_csv
+from jawgauge.pipeline.sync import sync_recording
 from jawgauge.recording import DriveStream, FramesStream, Recording, load_recording, write_recording
 
 OFFSET_TARGET_S = 1e-4
@@ -361,6 +361,46 @@ def test_sync_without_frames_is_an_input_error(tmp_path):
     path = write_recording(tmp_path / "r", rec)
     with pytest.raises(InputError, match="no camera frames"):
         sync_recording(path)
+
+
+
+def test_bad_angles_csv_names_file_line_and_fix(tmp_path):
+    c = synthetic(17, duration_s=3.0)
+    path = _tiny_recording(tmp_path, c)
+    text = (path / "angles.csv").read_text().splitlines()
+    cases = (
+        (3, lambda row: row[:-1] + "2", r"angles\.csv, line 4: ok is 2, not 0 or 1\. Fix: write ok as 0 or 1"),
+        (2, lambda row: ",".join(row.split(",")[:2] + ["", "", ""] + ["1"]), r"angles\.csv, line 3: a frame marked ok has no theta_deg"),
+        (4, lambda row: "99999" + row[row.index(","):], r"bad\.csv, line 5: frame 99999 is not in frames\.csv"),
+    )
+    for k, edit, match in cases:
+        bad = tmp_path / "bad.csv"
+        rows = list(text)
+        rows[k] = edit(rows[k])
+        if "99999" in rows[k]:  # keep the frame numbers increasing: cut the rows after it
+            rows = rows[: k + 1]
+        bad.write_text("\n".join(rows) + "\n")
+        if "angles" in match:
+            (path / "angles.csv").write_text(bad.read_text())
+        with pytest.raises(InputError, match=match):
+            sync_recording(path, angles=None if "angles" in match else bad)
+        (path / "angles.csv").write_text("\n".join(text) + "\n")
+    assert not (path / "jaw.csv").exists() and not (path / "sync.json").exists()
+
+
+def test_cli_sync_rrd_with_out_holds_the_synced_jaw(tmp_path):
+    from jawgauge.cli import main
+    from jawgauge.rerun_log import DRIVE_MOTOR_ANGLE, JAW_ANGLE, read_rrd
+
+    c = synthetic(18, duration_s=4.0)
+    path = _tiny_recording(tmp_path, c)
+    out, rrd = tmp_path / "out", tmp_path / "sync.rrd"
+    assert main(["sync", str(path), "--out", str(out), "--rrd", str(rrd)]) == 0
+    data = read_rrd(rrd)
+    jaw = np.loadtxt(out / "jaw.csv", delimiter=",", skiprows=1)
+    assert data[JAW_ANGLE].rows == len(jaw) == c["tc"].size - 1
+    np.testing.assert_allclose(data[JAW_ANGLE].scalars, jaw[:, 1], atol=1e-6)
+    assert data[DRIVE_MOTOR_ANGLE].rows == c["td"].size
 
 
 # ------------------------------------------------------------------ with the other wings

@@ -51,7 +51,7 @@ def run(args) -> int:
     out.mkdir(parents=True, exist_ok=True)
     if rec.jaw is None and rec.frames is not None:
         # only frames: measure and sync them first, into OUT (the recording is never modified)
-        from ..calibration.timesync import sync_recording
+        from ..pipeline.sync import sync_recording
         from ..recording import load_jaw
 
         res, _ = sync_recording(rec, out_path=out, force=True)

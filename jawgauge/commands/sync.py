@@ -2,7 +2,8 @@
 
 from __future__ import annotations
 
-from ..calibration.timesync import SyncConfig, sync_recording
+from ..calibration.timesync import SyncConfig
+from ..pipeline.sync import sync_recording, write_sync_rrd
 
 
 def register(sub):
@@ -36,17 +37,7 @@ def run(args) -> int:
                      transmission_lag_s=args.transmission_lag)
     res, doc = sync_recording(args.recording, out_path=args.out, force=args.force, angles=args.angles, config=cfg)
     if args.rrd:
-        from pathlib import Path
-
-        from ..recording import load_recording
-        from ..rerun_log import log_recording_rrd
-
-        rec = load_recording(args.recording)
-        if args.out:
-            from ..recording import load_jaw
-
-            rec = rec.replace(jaw=load_jaw(Path(args.out) / "jaw.csv"))
-        log_recording_rrd(args.rrd, rec, name=f"sync {rec.path.name}", clock=res.clock, notes=[f"sync: {res.method}, offset {res.offset_s:.6f} s, drift {res.drift_ppm:.3f} ppm"])
+        write_sync_rrd(args.rrd, args.recording, res, out_path=args.out)
     for note in doc["notes"]:
         print(f"  note: {note}")
     print(

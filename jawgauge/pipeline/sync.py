@@ -1,0 +1,243 @@
+"""The front door's ``sync``: a recording's frames → measured angles → clock fit → ``jaw.csv`` and ``sync.json``.
+
+The estimators are :mod:`jawgauge.calibration.timesync`'s; this step loads the
+recording, takes the angles from a ``jawgauge measure`` CSV (or measures the
+frames now with :mod:`jawgauge.vision.measure`), joins them to frames.csv by
+frame number, fits the clock and writes the two files, each whole or not at
+all (DESIGN.md, contract: sync adds ``jaw.csv`` and ``sync.json`` and touches
+nothing else).
+
+Examples
+--------
+>>> import tempfile, pathlib
+>>> folder = pathlib.Path(tempfile.mkdtemp())
+>>> sync_recording(folder / "missing")
+Traceback (most recent call last):
+...
+jawgauge.io.InputError: .../missing: the recording folder does not exist. Fix: ...
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+
+from ..angles import read_angles_csv
+from ..calibration.timesync import SyncConfig, SyncResult, estimate_clock_sync, synced_jaw
+from ..io import InputError, atomic_write_bytes, format_csv, write_json
+from ..recording import Recording, load_jaw, load_recording
+
+__all__ = ["sync_recording", "measure_angles", "join_angles", "synced_recording", "write_sync_rrd"]
+
+#: what sync.json says about the two columns of jaw.csv beside the numbers
+JAW_ZERO_OFFSET_NOTE = ("jaw.csv jaw_angle_deg = vision theta_deg + jaw_zero_offset_deg: unscaled vision angle, "
+                        "zero set so the jaw is centred on the motor angle in normal motion (up/down offsets split evenly)")
+SIGMA_NOTE = ("jaw.csv sigma_deg is the vision 1-sigma per frame (the fit's residual RMS where the frame has none); "
+              "clock uncertainty is not included")
+
+
+def sync_recording(recording, out_path=None, *, force: bool = False, angles=None, config: SyncConfig = SyncConfig(),
+                   measure_config=None) -> tuple[SyncResult, dict]:
+    """Sync a recording folder: write ``jaw.csv`` (drive clock) and ``sync.json``.
+
+    Parameters
+    ----------
+    recording : path-like or Recording
+        A ``jawgauge-recording/1`` folder with frames.csv.
+    out_path : path-like, optional
+        Folder for jaw.csv and sync.json; default the recording folder itself
+        (the contract: sync adds those two files and touches nothing else).
+    force : bool
+        Replace an existing jaw.csv / sync.json (otherwise refuse).
+    angles : path-like, optional
+        A ``jawgauge measure`` CSV; default ``RECORDING/angles.csv`` when it
+        exists, else the frames are measured now (vision.measure).
+    config : SyncConfig
+    measure_config : vision.measure.MeasureConfig, optional
+
+    Returns
+    -------
+    (SyncResult, dict)
+        The fit and the sync.json content that was written.
+    """
+    rec = recording if isinstance(recording, Recording) else load_recording(recording)
+    if rec.path is None:
+        raise ValueError("the recording has no folder (load it with load_recording)")
+    rec_path = Path(rec.path)
+    out_dir = Path(out_path) if out_path is not None else rec_path
+    jaw_out, sync_out = out_dir / "jaw.csv", out_dir / "sync.json"
+    if rec.frames is None:
+        raise InputError(rec_path / "frames.csv", "the recording has no camera frames to sync",
+                         "add frames.csv with the frames (camera clock); a recording whose jaw.csv is already on the drive clock needs no sync")
+    replaced = [p.name for p in (jaw_out, sync_out) if p.exists()]
+    if replaced and not force:
+        raise InputError(jaw_out if jaw_out.exists() else sync_out, f"{' and '.join(replaced)} already exist",
+                         "pass --force to replace them (a jaw.csv from a jaw encoder would be lost), or --out elsewhere")
+    ang, source, angle_source = _recording_angles(rec_path, angles, measure_config)
+    theta, sigma, ok, agree = join_angles(rec.frames, ang, source)
+    tc = np.asarray(rec.frames.t_s)
+    sig_arg = sigma if np.isfinite(sigma[ok]).all() and ok.any() else None
+    try:
+        res = estimate_clock_sync(
+            tc, theta, ok, rec.drive.t_s, rec.drive.motor_angle_deg, sigma_deg=sig_arg,
+            trigger=rec.drive.trigger, frame=rec.frames.frame, exposure_s=rec.frames.exposure_s, config=config,
+        )
+    except ValueError as exc:
+        raise InputError(rec_path, f"cannot sync the clocks: {exc}",
+                         "check that the frames and drive.csv cover the same motion (the motor must move, with reversals and changing speed)") from None
+    t_s, jaw_deg, sg = synced_jaw(tc, theta, ok, sig_arg, res)
+    notes = list(res.notes)
+    if not agree:
+        notes.append("angles time_s differ from frames.csv t_s; frames.csv times were used")
+    if replaced:
+        notes.append(f"replaced existing {', '.join(replaced)} (--force)")
+    doc = res.to_dict()
+    doc["notes"] = notes
+    doc.update({
+        "recording": str(rec_path),
+        "angle_source": angle_source,
+        "jaw_rows": int(t_s.size),
+        "jaw_zero_offset_note": JAW_ZERO_OFFSET_NOTE,
+        "sigma_note": SIGMA_NOTE,
+    })
+    jaw_bytes = format_csv({"t_s": t_s, "jaw_angle_deg": jaw_deg, "sigma_deg": sg},
+                           {"t_s": "%.9f", "jaw_angle_deg": "%.6f", "sigma_deg": "%.6g"}).encode()
+    _write_both(out_dir, doc, jaw_bytes)
+    return res, doc
+
+
+def _recording_angles(rec_path: Path, angles, measure_config) -> tuple[dict, Path, str]:
+    """The angles to sync, where they come from, and sync.json's ``angle_source``.
+
+    ``angles`` if given, else ``RECORDING/angles.csv`` if it exists, else the
+    frames measured now.
+    """
+    if angles is not None:
+        source = Path(angles)
+        return read_angles_csv(source), source, str(source)
+    if (rec_path / "angles.csv").exists():
+        source = rec_path / "angles.csv"
+        return read_angles_csv(source), source, "angles.csv"
+    return measure_angles(rec_path, measure_config), rec_path, "measured now (vision.measure_path, default MeasureConfig)"
+
+
+def _write_both(out_dir: Path, doc: dict, jaw_bytes: bytes) -> None:
+    """sync.json first, then jaw.csv: each whole-or-nothing; sync.json is undone if jaw.csv fails."""
+    jaw_out, sync_out = out_dir / "jaw.csv", out_dir / "sync.json"
+    out_dir.mkdir(parents=True, exist_ok=True)
+    old_sync = sync_out.read_bytes() if sync_out.exists() else None
+    write_json(sync_out, doc)
+    try:
+        atomic_write_bytes(jaw_out, jaw_bytes)
+    except BaseException:
+        if old_sync is None:
+            sync_out.unlink(missing_ok=True)
+        else:
+            atomic_write_bytes(sync_out, old_sync)
+        raise
+
+
+def measure_angles(rec_path, measure_config=None) -> dict[str, np.ndarray]:
+    """Measure a recording's frames now: the columns of a ``jawgauge measure`` CSV (no file is written).
+
+    Parameters
+    ----------
+    rec_path : path-like
+        The recording folder.
+    measure_config : vision.measure.MeasureConfig, optional
+        Default ``MeasureConfig()``.
+
+    Returns
+    -------
+    dict
+        ``frame``, ``time_s``, ``theta_deg``, ``sigma_deg``, ``ok`` as
+        :func:`jawgauge.angles.read_angles_csv` gives them.
+    """
+    rec_path = Path(rec_path)
+    try:
+        from ..vision.measure import MeasureConfig, measure_path
+    except ImportError as exc:  # pragma: no cover - depends on the vision wing being installed
+        raise InputError(rec_path, f"no angles.csv and the vision measurement is unavailable ({exc})",
+                         "run `jawgauge measure RECORDING --out RECORDING/angles.csv` first, or pass --angles") from None
+    res = measure_path(rec_path, measure_config or MeasureConfig())
+    return {
+        "frame": np.asarray(res.frame, np.int64),
+        "time_s": np.asarray(res.time_s, float),
+        "theta_deg": np.asarray(res.theta_deg, float),
+        "sigma_deg": np.asarray(res.sigma_deg, float),
+        "ok": np.asarray(res.ok).astype(np.int64),
+    }
+
+
+def join_angles(frames, angles: dict, source):
+    """Angles by frame number onto frames.csv's camera times (frames.csv is authoritative).
+
+    Parameters
+    ----------
+    frames : FramesStream
+        The recording's frames.
+    angles : dict
+        ``frame``, ``time_s``, ``theta_deg``, ``sigma_deg``, ``ok`` columns
+        (:func:`jawgauge.angles.read_angles_csv` or :func:`measure_angles`).
+    source : Path
+        Where the angles came from, for the error message; a CSV's line is
+        named when ``source`` is a path.
+
+    Returns
+    -------
+    theta_deg, sigma_deg : (N,) float arrays
+        One per row of frames.csv, NaN where a frame has no angle.
+    ok : (N,) bool array
+    agree : bool
+        Whether the angles' ``time_s`` match frames.csv's ``t_s`` (to 1 µs).
+
+    Raises
+    ------
+    InputError
+        When an angle's frame number is not in frames.csv.
+    """
+    fr = np.asarray(frames.frame)
+    pos = np.searchsorted(fr, angles["frame"])
+    pos_c = np.clip(pos, 0, fr.size - 1)
+    missing = fr[pos_c] != angles["frame"]
+    if missing.any():
+        i = int(np.flatnonzero(missing)[0])
+        raise InputError(source, f"frame {int(angles['frame'][i])} is not in frames.csv", "measure the recording's own frames",
+                         line=i + 2 if isinstance(source, Path) else None)
+    n = fr.size
+    theta = np.full(n, np.nan)
+    sigma = np.full(n, np.nan)
+    ok = np.zeros(n, bool)
+    theta[pos_c] = angles["theta_deg"]
+    sigma[pos_c] = angles["sigma_deg"]
+    ok[pos_c] = angles["ok"] == 1
+    dt = np.abs(np.asarray(angles["time_s"]) - np.asarray(frames.t_s)[pos_c])
+    agree = bool(np.all(dt[np.isfinite(dt)] < 1e-6))
+    return theta, sigma, ok, agree
+
+
+def synced_recording(recording, out_path=None) -> Recording:
+    """The recording as sync left it: loaded again, with the jaw.csv from ``out_path`` when sync wrote there.
+
+    Parameters
+    ----------
+    recording : path-like or Recording
+        The recording folder (a Recording stands for its folder).
+    out_path : path-like, optional
+        The ``out_path`` given to :func:`sync_recording`; ``None`` when sync
+        wrote into the recording folder.
+    """
+    rec = load_recording(recording.path if isinstance(recording, Recording) else recording)
+    if out_path is not None:
+        rec = rec.replace(jaw=load_jaw(Path(out_path) / "jaw.csv"))
+    return rec
+
+
+def write_sync_rrd(rrd_path, recording, result: SyncResult, out_path=None) -> None:
+    """A Rerun recording of a synced run: drive streams, the synced jaw angle, truth if any, frames on the fitted clock."""
+    from ..rerun_log import log_recording_rrd
+
+    rec = synced_recording(recording, out_path)
+    log_recording_rrd(rrd_path, rec, name=f"sync {rec.path.name}", clock=result.clock,
+                      notes=[f"sync: {result.method}, offset {result.offset_s:.6f} s, drift {result.drift_ppm:.3f} ppm"])
