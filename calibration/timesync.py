@@ -284,8 +284,6 @@ def _encoder_noise_deg(m: np.ndarray) -> float:
     return difference_noise_sigma(m, order=2)
 
 
-_robust_sigma = mad_sigma
-
 
 # ------------------------------------------------------------------ coarse search
 def coarse_offset_xcorr(t_cam_s, theta_deg, drive_t_s, motor_angle_deg, *, rate_hz: float = 200.0,
@@ -410,91 +408,162 @@ class _Drive:
 
 
 def _tukey_weights(r, c):
+    """Tukey's biweight ``(1 − (r/c)²)²`` inside ``|r| < c``, 0 outside."""
     u = r / c
     w = (1 - u * u) ** 2
     w[np.abs(u) >= 1] = 0.0
     return w
 
 
+def _gain_and_offsets(th, m, direction, mask, weights, g_fixed: float, fit_gain: bool):
+    """Weighted least squares of ``θ ≈ g·m + c±`` over ``mask`` at fixed timing.
+
+    Returns ``(g, c, present)``: the gain (``g_fixed`` unless ``fit_gain``),
+    the up/down offsets ``c = [c_up, c_down]`` and which of the two directions
+    had samples (an absent one keeps c = 0).
+    """
+    cols = [(direction == 1).astype(float), (direction == -1).astype(float)]
+    if fit_gain:
+        cols = [m] + cols
+    X = np.stack(cols, axis=1)[mask]
+    y = (th if fit_gain else th - g_fixed * m)[mask]
+    sw = np.sqrt(weights[mask])
+    present = np.abs(X).sum(axis=0) > 0
+    sol = np.zeros(X.shape[1])
+    sol[present] = np.linalg.lstsq(X[:, present] * sw[:, None], y * sw, rcond=None)[0]
+    if fit_gain:
+        return sol[0], sol[1:], present[1:]
+    return g_fixed, sol, present
+
+
+def _exclusion_travel_deg(play_deg: float, cfg: SyncConfig, threshold_deg: float) -> float:
+    """Motor travel after a reversal before the transmission counts as engaged (see SyncConfig)."""
+    return cfg.exclusion_factor * max(play_deg, 0.0) + cfg.exclusion_margin_deg + threshold_deg
+
+
+def _angle_jacobian(g, m, v, direction, tc, t_ref, fit_gain: bool):
+    """Columns of the derivative of ``θ ≈ g·m(τ) + c±`` w.r.t. [o_ref, drift_ppm, (g,) c_up, c_down]."""
+    cols = [g * v, g * v * (tc - t_ref) * 1e-6]
+    if fit_gain:
+        cols.append(m)
+    cols += [(direction == 1).astype(float), (direction == -1).astype(float)]
+    return np.stack(cols, axis=1)
+
+
+def _biweights(z, engaged, tukey_c: float):
+    """Tukey weights of the engaged standardised residuals ``z`` (0 elsewhere) and their robust scale."""
+    s = mad_sigma(z[engaged])
+    if not np.isfinite(s) or s <= 0:
+        s = float(np.sqrt(np.mean(z[engaged] ** 2))) or 1.0
+    w_tukey = np.zeros_like(z)
+    w_tukey[engaged] = _tukey_weights(z[engaged], tukey_c * s)
+    return w_tukey, s
+
+
+def _gauss_newton_step(A, r_w):
+    """Least-squares step for the weighted Jacobian ``A`` and residual ``r_w``, and the 1-σ of its two timing terms.
+
+    Columns are scaled to unit norm first (offset, drift and the angle terms
+    differ by orders of magnitude); the σ are in units of the residual scale.
+    """
+    scale = np.linalg.norm(A, axis=0)
+    scale[scale == 0] = 1.0
+    An = A / scale
+    step, *_ = np.linalg.lstsq(An, r_w, rcond=None)
+    step = step / scale
+    try:
+        sig_step = np.sqrt(np.abs(np.diag(np.linalg.inv(An.T @ An))))[:2] / scale[:2]
+    except np.linalg.LinAlgError:
+        sig_step = np.zeros(2)
+    return step, sig_step
+
+
+def _jitter_noise_model(base_var, r, gv, inliers):
+    """Fit ``r² ≈ a·σ² + b·(g·v)²`` over the inliers: vision noise scale ``a`` and timestamp jitter² ``b`` (s²).
+
+    Non-negative least squares on r²/σ²; when both come out zero the plain
+    ``a = 1, b = 0`` is kept.
+    """
+    Xn = np.stack([base_var[inliers], gv[inliers] ** 2], axis=1)
+    coef, _ = optimize.nnls(Xn / base_var[inliers, None], r[inliers] ** 2 / base_var[inliers])
+    if coef[0] <= 0 and coef[1] <= 0:
+        coef = np.array([1.0, 0.0])
+    return float(coef[0]), float(coef[1])
+
+
+def _sandwich_covariance(z_engaged, A, tukey_c: float):
+    """Covariance of the M-estimate, its condition number and the variance scale.
+
+    Huber's sandwich: cov = s²·K·(AᵀA)⁻¹ with
+    K = [Σψ(u)²/(n−p)] / [Σψ'(u)/n]², u = z/(c·s), over every engaged sample;
+    ``A`` is the Jacobian of the engaged samples divided by their σ.
+    """
+    ze = z_engaged
+    s_rob = mad_sigma(ze)
+    u = ze / (tukey_c * s_rob)
+    inside_c = np.abs(u) < 1
+    psi = np.where(inside_c, ze / s_rob * (1 - u * u) ** 2, 0.0)
+    dpsi = np.where(inside_c, (1 - u * u) * (1 - 5 * u * u), 0.0)
+    ne = ze.size
+    K = (np.sum(psi ** 2) / max(ne - A.shape[1], 1)) / (np.sum(dpsi) / ne) ** 2
+    s2 = float(s_rob ** 2 * K)
+    scale = np.linalg.norm(A, axis=0)
+    scale[scale == 0] = 1.0
+    An = A / scale
+    sv = np.linalg.svd(An, compute_uv=False)
+    cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
+    with np.errstate(invalid="ignore"):
+        cov_n = np.linalg.pinv(An.T @ An)
+    return cov_n / np.outer(scale, scale) * s2, cond, s2
+
+
 def _fit_angle(tc, th, sig, drive: _Drive, t_ref, o_ref0, drift0_ppm, cfg: SyncConfig, sign0: float):
-    """IRLS Gauss–Newton on [o_ref, drift_ppm, g, c_up, c_down]."""
+    """IRLS Gauss–Newton on [o_ref, drift_ppm, g, c_up, c_down].
+
+    Stage 0 weighs with the given σ; once the timing steps are small, stage 1
+    fits the jitter noise model and iterates again with it. The exclusion
+    travel follows the fitted play for the first half of ``max_iter``, then is
+    frozen so that the sample set cannot oscillate.
+    """
     lo_t, hi_t = drive.t[0], drive.t[-1]
-    g = sign0
-    c = np.zeros(2)
+
+    def drive_at(o_ref, dppm):
+        tau = t_ref + o_ref + (tc - t_ref) * (1 + dppm * 1e-6)
+        return ((tau >= lo_t) & (tau <= hi_t), *drive.at(tau))
+
     o_ref, dppm = o_ref0, drift0_ppm
     base_var = sig * sig
     var = base_var.copy()
-    w_tukey = None
     excl = np.inf  # start: set from a first linear fit
-    noise_a, noise_b = 1.0, 0.0
+    noise_b = 0.0
     converged = False
-    notes = []
     it = 0
     stage = 0  # 0: robust fit with fixed σ; 1: with the jitter noise model
 
-    def predict(o_ref, dppm):
-        tau = t_ref + o_ref + (tc - t_ref) * (1 + dppm * 1e-6)
-        return tau
-
-    def linear_fit(mask, m, direction, weights):
-        """Weighted LS for g, c_up, c_down at fixed timing."""
-        cols = [(direction == 1).astype(float), (direction == -1).astype(float)]
-        if cfg.fit_gain:
-            cols = [m] + cols
-        X = np.stack(cols, axis=1)[mask]
-        y = (th if cfg.fit_gain else th - g * m)[mask]
-        sw = np.sqrt(weights[mask])
-        present = np.abs(X).sum(axis=0) > 0
-        sol = np.zeros(X.shape[1])
-        sol[present] = np.linalg.lstsq(X[:, present] * sw[:, None], y * sw, rcond=None)[0]
-        if cfg.fit_gain:
-            return sol[0], sol[1:], present[1:]
-        return g, sol, present
-
     # initial linear fit: all inside samples with a direction, equal weights
-    tau = predict(o_ref, dppm)
-    inside = (tau >= lo_t) & (tau <= hi_t)
-    m, v, direction, travel = drive.at(tau)
+    inside, m, v, direction, travel = drive_at(o_ref, dppm)
     mask = inside & (direction != 0)
     if mask.sum() < 10:
         raise ValueError("fewer than 10 frames fall inside the drive log while the motor moves")
-    g, c, present = linear_fit(mask, m, direction, 1.0 / var)
+    g, c, present = _gain_and_offsets(th, m, direction, mask, 1.0 / var, sign0, cfg.fit_gain)
     for it in range(1, cfg.max_iter + 1):
-        tau = predict(o_ref, dppm)
-        inside = (tau >= lo_t) & (tau <= hi_t)
-        m, v, direction, travel = drive.at(tau)
-        if it <= cfg.max_iter // 2:  # afterwards frozen, so that the sample set cannot oscillate
-            play = (c[1] - c[0]) / g if (present.all() and g != 0) else 0.0
-            excl = cfg.exclusion_factor * max(play, 0.0) + cfg.exclusion_margin_deg + drive.threshold_deg
+        inside, m, v, direction, travel = drive_at(o_ref, dppm)
+        if it <= cfg.max_iter // 2:
+            excl = _exclusion_travel_deg((c[1] - c[0]) / g if (present.all() and g != 0) else 0.0, cfg, drive.threshold_deg)
         engaged = inside & (direction != 0) & (travel > excl)
         if engaged.sum() < 10:
             raise ValueError(
                 f"fewer than 10 frames where the transmission moves normally (motor travel > {excl:.3g} deg after a reversal)"
             )
-        cs = np.where(direction == 1, c[0], c[1])
-        r = th - g * m - cs
-        z = r / np.sqrt(var)
-        s = _robust_sigma(z[engaged])
-        if not np.isfinite(s) or s <= 0:
-            s = float(np.sqrt(np.mean(z[engaged] ** 2))) or 1.0
-        w_tukey = np.zeros_like(z)
-        w_tukey[engaged] = _tukey_weights(z[engaged], cfg.tukey_c * s)
+        r = th - g * m - np.where(direction == 1, c[0], c[1])
+        w_tukey, s = _biweights(r / np.sqrt(var), engaged, cfg.tukey_c)
         w = w_tukey / var
-        # Jacobian of the model (θ ≈ g m(τ) + c) w.r.t. [o_ref, drift_ppm, g, c_up, c_down]
-        cols = [g * v, g * v * (tc - t_ref) * 1e-6]
-        if cfg.fit_gain:
-            cols.append(m)
-        cols += [(direction == 1).astype(float), (direction == -1).astype(float)]
-        J = np.stack(cols, axis=1)
+        J = _angle_jacobian(g, m, v, direction, tc, t_ref, cfg.fit_gain)
         keep = np.ones(J.shape[1], bool)
         keep[-2:] = present & (np.abs(J[engaged, -2:]).sum(axis=0) > 0)
-        Jk = J[:, keep][engaged]
         sw = np.sqrt(w[engaged])
-        A = Jk * sw[:, None]
-        scale = np.linalg.norm(A, axis=0)
-        scale[scale == 0] = 1.0
-        step, *_ = np.linalg.lstsq(A / scale, r[engaged] * sw, rcond=None)
-        step = step / scale
+        step, sig_step = _gauss_newton_step(J[:, keep][engaged] * sw[:, None], r[engaged] * sw)
+        sig_step = sig_step * s
         # damp absurd timing steps (outside the linear range of the motion)
         step[0] = float(np.clip(step[0], -0.05, 0.05))
         o_ref += step[0]
@@ -508,65 +577,27 @@ def _fit_angle(tc, th, sig, drive: _Drive, t_ref, o_ref0, drift0_ppm, cfg: SyncC
         c = cc
         # converged when the timing steps are tiny in absolute terms or against their
         # own 1-σ (noisy real data never settle to 1 ns: weights and exclusions flicker)
-        An = A / scale
-        try:
-            sig_step = np.sqrt(np.abs(np.diag(np.linalg.inv(An.T @ An))))[:2] / scale[:2] * s
-        except np.linalg.LinAlgError:
-            sig_step = np.zeros(2)
         small = (abs(step[0]) < max(1e-9, 1e-3 * sig_step[0])) and (abs(step[1]) < max(1e-4, 1e-3 * sig_step[1]))
         if small:
             if stage == 0 and cfg.model_jitter:
-                # noise model: r² ≈ a σ² + b (g v)² over the inliers, then refit with it
-                inl = engaged & (w_tukey > 0)
-                Xn = np.stack([base_var[inl], (g * v[inl]) ** 2], axis=1)
-                coef, _ = optimize.nnls(Xn / base_var[inl, None], r[inl] ** 2 / base_var[inl])
-                # (non-negative least squares on r²/σ²; b is the timestamp jitter², in s²)
-                if coef[0] <= 0 and coef[1] <= 0:
-                    coef = np.array([1.0, 0.0])
-                noise_a, noise_b = float(coef[0]), float(coef[1])
+                noise_a, noise_b = _jitter_noise_model(base_var, r, g * v, engaged & (w_tukey > 0))
                 var = np.maximum(noise_a * base_var + noise_b * (g * v) ** 2, 1e-12 * base_var.max())
                 stage = 1
                 continue
             converged = True
             break
     # final quantities at the solution
-    tau = predict(o_ref, dppm)
-    inside = (tau >= lo_t) & (tau <= hi_t)
-    m, v, direction, travel = drive.at(tau)
-    cs = np.where(direction == 1, c[0], c[1])
-    r = th - g * m - cs
+    inside, m, v, direction, travel = drive_at(o_ref, dppm)
+    r = th - g * m - np.where(direction == 1, c[0], c[1])
     z = r / np.sqrt(var)
     used = engaged & (w_tukey > 0)
-    nparam = int(keep.sum())
-    # Huber's sandwich for an M-estimator: cov = s²·K·(JᵀJ)⁻¹ with
-    # K = [Σψ(u)²/(n−p)] / [Σψ'(u)/n]², u = z/s, over every engaged sample
-    ze = z[engaged]
-    s_rob = _robust_sigma(ze)
-    u = ze / (cfg.tukey_c * s_rob)
-    inside_c = np.abs(u) < 1
-    psi = np.where(inside_c, ze / s_rob * (1 - u * u) ** 2, 0.0)
-    dpsi = np.where(inside_c, (1 - u * u) * (1 - 5 * u * u), 0.0)
-    ne = ze.size
-    K = (np.sum(psi ** 2) / max(ne - nparam, 1)) / (np.sum(dpsi) / ne) ** 2
-    s2 = float(s_rob ** 2 * K)
-    cols = [g * v, g * v * (tc - t_ref) * 1e-6]
-    if cfg.fit_gain:
-        cols.append(m)
-    cols += [(direction == 1).astype(float), (direction == -1).astype(float)]
-    A = np.stack(cols, axis=1)[:, keep][engaged] / np.sqrt(var[engaged])[:, None]
-    scale = np.linalg.norm(A, axis=0)
-    scale[scale == 0] = 1.0
-    An = A / scale
-    sv = np.linalg.svd(An, compute_uv=False)
-    cond = float(sv[0] / sv[-1]) if sv[-1] > 0 else float("inf")
-    with np.errstate(invalid="ignore"):
-        cov_n = np.linalg.pinv(An.T @ An)
-    cov = cov_n / np.outer(scale, scale) * s2
+    A = _angle_jacobian(g, m, v, direction, tc, t_ref, cfg.fit_gain)[:, keep][engaged] / np.sqrt(var[engaged])[:, None]
+    cov, cond, s2 = _sandwich_covariance(z[engaged], A, cfg.tukey_c)
     jitter = math.sqrt(noise_b) if stage == 1 else float("nan")
     return dict(
         o_ref=o_ref, drift_ppm=dppm, g=g, c=c, cov=cov, cond=cond, used=used, excl=excl,
         play=(c[1] - c[0]) / g if g else float("nan"), resid_rms=float(np.sqrt(np.mean(r[used] ** 2))),
-        converged=converged, iterations=it, jitter=jitter, notes=notes, scale2=s2,
+        converged=converged, iterations=it, jitter=jitter, scale2=s2,
     )
 
 
@@ -716,7 +747,7 @@ def _interval_line(xc, lo, hi, tick_s, slope_prior=None):
         sw = np.sqrt(w)
         sol, *_ = np.linalg.lstsq(A * sw[:, None], mid * sw, rcond=None)
         res = mid - A @ sol
-        sc = max(_robust_sigma(res[w > 0]), tick_s / math.sqrt(12))
+        sc = max(mad_sigma(res[w > 0]), tick_s / math.sqrt(12))
         w = _tukey_weights(res, 4.685 * sc)
     inl = w > 0
     x, l, h = xc[inl], lo[inl], hi[inl]
@@ -883,77 +914,91 @@ def estimate_clock_sync(
     if method == "auto":
         method = "trigger" if trigger is not None else "angle"
     notes = []
-    offset_hint = None
-    n_frames = int(tc.size)
     drive = _Drive.build(td, m, cfg.reversal_threshold_deg)
     angle_fit = None
     if th is not None and okm.sum() >= 10:
-        tca, tha = tc[okm], th[okm]
-        siga = sig[okm] if sig is not None else np.ones(tca.size)
-        if sig is None:
-            notes.append("no per-frame sigma: frames weighted equally, sigma from the residuals")
-        t_ref = float(np.mean(tca))
-        if method == "angle":
-            o0, ncc = coarse_offset_xcorr(tca, tha, td, m, rate_hz=cfg.coarse_rate_hz,
-                                          offset_range_s=cfg.offset_range_s, min_overlap=cfg.min_overlap)
-            if abs(ncc) < 0.5:
-                notes.append(f"weak coarse correlation ({ncc:.2f}): the motion may be too poor to align")
-            sign0 = 1.0 if ncc >= 0 else -1.0
-            # refine the coarse offset on the real samples before Gauss–Newton
-            o0 = _local_scan(tca, tha, drive, o0, 2.0 / cfg.coarse_rate_hz)
-            angle_fit = _fit_angle(tca, tha, siga, drive, t_ref, o0 - 0.0, 0.0, cfg, sign0)
-        elif method == "trigger":
-            # The angles resolve the trigger's whole-frame-period ambiguity, and their
-            # drift (immune to a constant transmission lag) narrows the trigger's band.
-            try:
-                o0, ncc = coarse_offset_xcorr(tca, tha, td, m, rate_hz=cfg.coarse_rate_hz,
-                                              offset_range_s=cfg.offset_range_s, min_overlap=cfg.min_overlap)
-                o0 = _local_scan(tca, tha, drive, o0, 2.0 / cfg.coarse_rate_hz)
-                angle_fit = _fit_angle(tca, tha, siga, drive, t_ref, o0, 0.0, cfg, 1.0 if ncc >= 0 else -1.0)
-                offset_hint = angle_fit["o_ref"] + (float(np.mean(tc)) - t_ref) * angle_fit["drift_ppm"] * 1e-6
-                angle_fit["t_ref"] = t_ref
-            except ValueError as exc:
-                notes.append(f"angle fit beside the trigger failed: {exc}")
-                angle_fit = None
+        angle_fit = _angle_step(tc, th, okm, sig, drive, method, cfg, notes)
     elif method == "angle":
         raise ValueError("the angle method needs at least 10 frames with a measured angle")
+    if method == "angle":
+        return _angle_result(angle_fit, tc, okm, cfg, notes)
+    return _trigger_result(tc, th, okm, sig, drive, trigger, frame, exposure_s, angle_fit, cfg, notes)
+
+
+def _angle_step(tc, th, okm, sig, drive: _Drive, method: str, cfg: SyncConfig, notes: list) -> dict | None:
+    """The angle fit on the ok frames: coarse offset, local scan, Gauss–Newton.
+
+    With the trigger method the angles only help (they resolve the trigger's
+    whole-frame-period ambiguity, and their drift, immune to a constant
+    transmission lag, narrows the trigger's band): a failure is a note, and
+    the fit carries ``offset_hint`` (t_drive − t_cam at the mean frame time).
+    """
+    tca, tha = tc[okm], th[okm]
+    siga = sig[okm] if sig is not None else np.ones(tca.size)
+    if sig is None:
+        notes.append("no per-frame sigma: frames weighted equally, sigma from the residuals")
+    t_ref = float(np.mean(tca))
+
+    def coarse_then_fit():
+        o0, ncc = coarse_offset_xcorr(tca, tha, drive.t, drive.m, rate_hz=cfg.coarse_rate_hz,
+                                      offset_range_s=cfg.offset_range_s, min_overlap=cfg.min_overlap)
+        if method == "angle" and abs(ncc) < 0.5:
+            notes.append(f"weak coarse correlation ({ncc:.2f}): the motion may be too poor to align")
+        # refine the coarse offset on the real samples before Gauss–Newton
+        o0 = _local_scan(tca, tha, drive, o0, 2.0 / cfg.coarse_rate_hz)
+        return _fit_angle(tca, tha, siga, drive, t_ref, o0, 0.0, cfg, 1.0 if ncc >= 0 else -1.0)
 
     if method == "angle":
-        f = angle_fit
-        cov = f["cov"]
-        var_o, var_d, cov_od = cov[0, 0], cov[1, 1], cov[0, 1]
-        t_ref = float(np.mean(tc[okm]))
-        sd_o = math.sqrt(max(var_o, 0.0))
-        sd_d = math.sqrt(max(var_d, 0.0))
-        corr = float(cov_od / (sd_o * sd_d)) if sd_o > 0 and sd_d > 0 else float("nan")
-        o_ref, dppm = f["o_ref"] + cfg.transmission_lag_s, f["drift_ppm"]
-        if cfg.transmission_lag_s:
-            notes.append(f"a known transmission lag of {cfg.transmission_lag_s * 1e3:.4g} ms was added to the offset")
-        offset = o_ref - t_ref * dppm * 1e-6
-        # offset at t_cam = 0: o = o_ref − t_ref·d
-        var_off0 = var_o + (t_ref * 1e-6) ** 2 * var_d - 2 * t_ref * 1e-6 * cov_od
-        conditioning = _conditioning(f["cond"], corr)
-        if conditioning != "good":
-            notes.append(f"{conditioning} conditioning (condition number {f['cond']:.3g}): the motion has little velocity variety")
-        if not f["converged"]:
-            notes.append("Gauss-Newton did not converge within max_iter")
-        if f["g"] < 0:
-            notes.append(f"jaw and motor angles have opposite signs (gain {f['g']:.3f})")
-        used = np.zeros(n_frames, bool)
-        used[np.flatnonzero(okm)[f["used"]]] = True
-        c_up, c_dn = f["c"]
-        return SyncResult(
-            offset_s=float(offset), drift_ppm=float(dppm), offset_sigma_s=math.sqrt(max(var_off0, 0.0)),
-            drift_sigma_ppm=sd_d, method="angle", n_frames=n_frames, n_used=int(used.sum()),
-            residual_rms_deg=f["resid_rms"], t_ref_cam_s=t_ref, offset_ref_s=float(o_ref), offset_ref_sigma_s=sd_o,
-            offset_drift_correlation=corr, jaw_zero_offset_deg=float(-0.5 * (c_up + c_dn)),
-            jaw_motor_gain=float(f["g"]), direction_offsets_deg=(float(c_up), float(c_dn)),
-            play_deg=float(f["play"]), exclusion_travel_deg=float(f["excl"]), jitter_s=float(f["jitter"]),
-            condition_number=f["cond"], conditioning=conditioning, converged=bool(f["converged"]),
-            iterations=int(f["iterations"]), notes=tuple(notes), used=used,
-        )
+        return coarse_then_fit()
+    try:
+        angle_fit = coarse_then_fit()
+    except ValueError as exc:
+        notes.append(f"angle fit beside the trigger failed: {exc}")
+        return None
+    angle_fit["offset_hint"] = angle_fit["o_ref"] + (float(np.mean(tc)) - t_ref) * angle_fit["drift_ppm"] * 1e-6
+    angle_fit["t_ref"] = t_ref
+    return angle_fit
 
-    # ---------------- trigger
+
+def _angle_result(f: dict, tc, okm, cfg: SyncConfig, notes: list) -> SyncResult:
+    """The SyncResult of the angle method from its fit: offset at camera time 0, σ, conditioning, notes."""
+    n_frames = int(tc.size)
+    cov = f["cov"]
+    var_o, var_d, cov_od = cov[0, 0], cov[1, 1], cov[0, 1]
+    t_ref = float(np.mean(tc[okm]))
+    sd_o = math.sqrt(max(var_o, 0.0))
+    sd_d = math.sqrt(max(var_d, 0.0))
+    corr = float(cov_od / (sd_o * sd_d)) if sd_o > 0 and sd_d > 0 else float("nan")
+    o_ref, dppm = f["o_ref"] + cfg.transmission_lag_s, f["drift_ppm"]
+    if cfg.transmission_lag_s:
+        notes.append(f"a known transmission lag of {cfg.transmission_lag_s * 1e3:.4g} ms was added to the offset")
+    offset = o_ref - t_ref * dppm * 1e-6
+    # offset at t_cam = 0: o = o_ref − t_ref·d
+    var_off0 = var_o + (t_ref * 1e-6) ** 2 * var_d - 2 * t_ref * 1e-6 * cov_od
+    conditioning = _conditioning(f["cond"], corr)
+    if conditioning != "good":
+        notes.append(f"{conditioning} conditioning (condition number {f['cond']:.3g}): the motion has little velocity variety")
+    if not f["converged"]:
+        notes.append("Gauss-Newton did not converge within max_iter")
+    if f["g"] < 0:
+        notes.append(f"jaw and motor angles have opposite signs (gain {f['g']:.3f})")
+    used = np.zeros(n_frames, bool)
+    used[np.flatnonzero(okm)[f["used"]]] = True
+    c_up, c_dn = f["c"]
+    return SyncResult(
+        offset_s=float(offset), drift_ppm=float(dppm), offset_sigma_s=math.sqrt(max(var_off0, 0.0)),
+        drift_sigma_ppm=sd_d, method="angle", n_frames=n_frames, n_used=int(used.sum()),
+        residual_rms_deg=f["resid_rms"], t_ref_cam_s=t_ref, offset_ref_s=float(o_ref), offset_ref_sigma_s=sd_o,
+        offset_drift_correlation=corr, jaw_zero_offset_deg=float(-0.5 * (c_up + c_dn)),
+        jaw_motor_gain=float(f["g"]), direction_offsets_deg=(float(c_up), float(c_dn)),
+        play_deg=float(f["play"]), exclusion_travel_deg=float(f["excl"]), jitter_s=float(f["jitter"]),
+        condition_number=f["cond"], conditioning=conditioning, converged=bool(f["converged"]),
+        iterations=int(f["iterations"]), notes=tuple(notes), used=used,
+    )
+
+
+def _check_trigger_inputs(tc, td, trigger, frame):
+    """Frame numbers and trigger as arrays, or ValueError saying what the trigger method lacks."""
     if trigger is None:
         raise ValueError("method 'trigger' needs the trigger column")
     if frame is None:
@@ -964,6 +1009,28 @@ def estimate_clock_sync(
     trig = np.asarray(trigger)
     if trig.shape != td.shape:
         raise ValueError("trigger must have the length of drive_t_s")
+    return frame, trig
+
+
+def _trigger_notes(tf: dict, tick_s: float) -> list[str]:
+    """What sync.json should say about the frame-to-edge match of :func:`_fit_trigger`."""
+    notes = []
+    if tf.get("slope_from_angles"):
+        notes.append("trigger band narrowed by the angles' drift (2-sigma bound); offset from the trigger edges")
+    if tf["n_ambiguous"] > 1:
+        notes.append(f"frame-to-edge match chosen by {tf['match']} among {tf['n_ambiguous']} equally good shifts "
+                     "(a regular frame rate leaves the offset ambiguous by whole frame periods)")
+    notes.append("trigger edges indexed by " + ("frame number (dropped frames fired the trigger)" if tf["index_mode"] == "frame numbers"
+                                                 else "row (dropped frames never fired)"))
+    if tf["resid_rms"] > 5 * tick_s + 1e-3:
+        notes.append(f"trigger residual {tf['resid_rms'] * 1e3:.2f} ms is large: edges and frames may not match")
+    return notes
+
+
+def _trigger_result(tc, th, okm, sig, drive: _Drive, trigger, frame, exposure_s, angle_fit, cfg: SyncConfig, notes: list) -> SyncResult:
+    """The trigger method: edges → frame match → interval line; the angles add the jaw's zero and their own view."""
+    td = drive.t
+    frame, trig = _check_trigger_inputs(tc, td, trigger, frame)
     tick = float(np.median(np.diff(td)))
     if exposure_s is None:
         half_exp = 0.0
@@ -976,18 +1043,11 @@ def estimate_clock_sync(
     slope_prior = None
     if angle_fit is not None and angle_fit["cov"][1, 1] > 0:
         slope_prior = (1.0 + angle_fit["drift_ppm"] * 1e-6, math.sqrt(angle_fit["cov"][1, 1]) * 1e-6)
+    offset_hint = angle_fit["offset_hint"] if angle_fit is not None else None
     tf = _fit_trigger(tc, frame, edge_lo, edge_hi, tick, cfg.min_overlap, offset_hint, slope_prior)
-    if tf.get("slope_from_angles"):
-        notes.append("trigger band narrowed by the angles' drift (2-sigma bound); offset from the trigger edges")
-    if tf["n_ambiguous"] > 1:
-        notes.append(f"frame-to-edge match chosen by {tf['match']} among {tf['n_ambiguous']} equally good shifts "
-                     "(a regular frame rate leaves the offset ambiguous by whole frame periods)")
-    notes.append("trigger edges indexed by " + ("frame number (dropped frames fired the trigger)" if tf["index_mode"] == "frame numbers"
-                                                 else "row (dropped frames never fired)"))
+    notes.extend(_trigger_notes(tf, tick))
     t_ref = tf["t_ref"]
     cov = tf["cov"]
-    if tf["resid_rms"] > 5 * tick + 1e-3:
-        notes.append(f"trigger residual {tf['resid_rms'] * 1e3:.2f} ms is large: edges and frames may not match")
     slope = tf["slope"]
     dppm = (slope - 1.0) * 1e6
     o_ref = tf["intercept"] - t_ref  # drive time at t_ref minus t_ref
@@ -1010,7 +1070,7 @@ def estimate_clock_sync(
             extra["residual_rms_deg"] = af["resid_rms"]
     return SyncResult(
         offset_s=float(offset), drift_ppm=float(dppm), offset_sigma_s=math.sqrt(max(var_off0, 0.0)),
-        drift_sigma_ppm=sd_d, method="trigger", n_frames=n_frames, n_used=tf["n"],
+        drift_sigma_ppm=sd_d, method="trigger", n_frames=int(tc.size), n_used=tf["n"],
         residual_rms_deg=float(extra.get("residual_rms_deg", float("nan"))), t_ref_cam_s=t_ref,
         offset_ref_s=float(o_ref), offset_ref_sigma_s=sd_o, offset_drift_correlation=corr,
         jaw_zero_offset_deg=float(extra.get("zero", float("nan"))), jaw_motor_gain=float(extra.get("g", float("nan"))),
@@ -1046,26 +1106,14 @@ def _linear_at_clock(tc, th, sig, drive: _Drive, offset, dppm, cfg: SyncConfig):
     m, v, direction, travel = drive.at(tau)
     w = np.ones(tc.size) / sig ** 2
     excl = cfg.exclusion_margin_deg + drive.threshold_deg
-    g, c = 1.0, np.zeros(2)
     for _ in range(8):
         mask = inside & (direction != 0) & (travel > excl)
-        cols = [m] if cfg.fit_gain else []
-        cols += [(direction == 1).astype(float), (direction == -1).astype(float)]
-        X = np.stack(cols, axis=1)
-        y = th if cfg.fit_gain else th - m
-        present = np.abs(X[mask]).sum(axis=0) > 0
-        sw = np.sqrt(w[mask])
-        sol = np.zeros(X.shape[1])
-        sol[present] = np.linalg.lstsq(X[mask][:, present] * sw[:, None], y[mask] * sw, rcond=None)[0]
-        if cfg.fit_gain:
-            g, c = sol[0], sol[1:]
-        else:
-            c = sol
+        g, c, _ = _gain_and_offsets(th, m, direction, mask, w, 1.0, cfg.fit_gain)
         r = (th - g * m - np.where(direction == 1, c[0], c[1])) * np.sqrt(w)
-        s = _robust_sigma(r[mask])
+        s = mad_sigma(r[mask])
         w = _tukey_weights(r, cfg.tukey_c * max(s, 1e-12)) / sig ** 2
         play = (c[1] - c[0]) / g if g else 0.0
-        excl = cfg.exclusion_factor * max(play, 0.0) + cfg.exclusion_margin_deg + drive.threshold_deg
+        excl = _exclusion_travel_deg(play, cfg, drive.threshold_deg)
     return dict(g=float(g), c=(float(c[0]), float(c[1])), zero=float(-0.5 * (c[0] + c[1])), play=float(play), excl=float(excl))
 
 
