@@ -242,6 +242,25 @@ def read_csv_columns(
     array([1.5, 1.6])
     """
     path = Path(path)
+    lines = _csv_lines(path, required)
+    header = _csv_header(path, lines[0], list(required), list(optional))
+    rows = lines[1:]
+    if not rows and not allow_empty:
+        raise InputError(path, "the stream is empty (a header but no data rows)", "record at least one sample, or leave the file out", line=2)
+    cells = _csv_cells(path, rows, len(header))
+    out: dict[str, np.ndarray] = {}
+    for name in list(required) + list(optional):
+        if name in header:
+            j = header.index(name)
+            col = [c[j].strip() for c in cells]
+            out[name] = _parse_column(path, name, col, name in integer, name in allow_empty_cells)
+    if increasing is not None and increasing in out and len(out[increasing]) > 1:
+        _check_increasing(path, increasing, out[increasing])
+    return out
+
+
+def _csv_lines(path: Path, required: Sequence[str]) -> list[str]:
+    """The file's lines (UTF-8, a BOM dropped, no line ends); the first is a non-blank header."""
     raw = read_input_bytes(path, "a CSV file", "check the path, or write the file")
     try:
         text = raw.decode("utf-8-sig")
@@ -257,15 +276,19 @@ def read_csv_columns(
     lines = [ln.rstrip("\r") for ln in lines]
     if not lines or not lines[0].strip():
         raise InputError(path, "the file is empty (no header line)", "write a header line: " + ",".join(required), line=1)
-    header = [h.strip() for h in lines[0].split(",")]
+    return lines
+
+
+def _csv_header(path: Path, line: str, required: list[str], optional: list[str]) -> list[str]:
+    """The column names of the header line, checked: unique, every required one there, no known name in an unknown unit."""
+    header = [h.strip() for h in line.split(",")]
     if len(set(header)) != len(header):
         dup = sorted({h for h in header if header.count(h) > 1})
         raise InputError(path, f"duplicate column names {dup}", "give each column a unique name", line=1)
-    wanted = list(required) + list(optional)
     by_base = {}
     for h in header:
         by_base.setdefault(_split_unit(h)[0], []).append(h)
-    for name in wanted:
+    for name in required + optional:
         if name in header:
             continue
         base, unit = _split_unit(name)
@@ -285,40 +308,38 @@ def read_csv_columns(
                 f"add a '{name}' column",
                 line=1,
             )
-    idx = {name: header.index(name) for name in wanted if name in header}
-    rows = lines[1:]
-    if not rows and not allow_empty:
-        raise InputError(path, "the stream is empty (a header but no data rows)", "record at least one sample, or leave the file out", line=2)
-    ncol = len(header)
+    return header
+
+
+def _csv_cells(path: Path, rows: list[str], ncol: int) -> list[list[str]]:
+    """The data rows split into fields; a row with another field count than the header's is an error."""
     cells = []
     for i, ln in enumerate(rows):
         parts = ln.split(",")
         if len(parts) != ncol:
             lineno = i + 2
-            last = lineno == len(lines)
+            last = lineno == len(rows) + 1
             problem = f"{len(parts)} fields where the header has {ncol}"
             if last and len(parts) < ncol:
                 problem += " (the file looks truncated)"
             raise InputError(path, problem, "complete or remove this row; every row needs one value per column", line=lineno)
         cells.append(parts)
-    out: dict[str, np.ndarray] = {}
-    for name, j in idx.items():
-        col = [c[j].strip() for c in cells]
-        is_int = name in integer
-        out[name] = _parse_column(path, name, col, is_int, name in allow_empty_cells)
-    if increasing is not None and increasing in out and len(out[increasing]) > 1:
-        d = np.diff(out[increasing])
-        bad = np.flatnonzero(d <= 0)
-        if bad.size:
-            i = int(bad[0]) + 1
-            kind = "duplicate" if d[bad[0]] == 0 else "decreasing"
-            raise InputError(
-                path,
-                f"'{increasing}' is not strictly increasing: {kind} value {out[increasing][i]!r} after {out[increasing][i - 1]!r}",
-                "sort the rows by time and drop repeated samples",
-                line=i + 2,
-            )
-    return out
+    return cells
+
+
+def _check_increasing(path: Path, name: str, values: np.ndarray) -> None:
+    """InputError at the first row where column ``name`` does not strictly increase."""
+    d = np.diff(values)
+    bad = np.flatnonzero(d <= 0)
+    if bad.size:
+        i = int(bad[0]) + 1
+        kind = "duplicate" if d[bad[0]] == 0 else "decreasing"
+        raise InputError(
+            path,
+            f"'{name}' is not strictly increasing: {kind} value {values[i]!r} after {values[i - 1]!r}",
+            "sort the rows by time and drop repeated samples",
+            line=i + 2,
+        )
 
 
 def _parse_column(path, name, col, is_int, empty_ok):
