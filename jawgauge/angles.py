@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .io import InputError, read_csv_columns
+from .io import check_rows, read_csv_columns
 
 __all__ = ["ANGLE_COLUMNS", "read_angles_csv"]
 
@@ -44,12 +44,7 @@ def read_angles_csv(path) -> dict[str, np.ndarray]:
     """
     c = read_csv_columns(path, ANGLE_COLUMNS, integer=("frame", "ok"),
                          allow_empty_cells=("angle_deg", "theta_deg", "sigma_deg"), increasing="frame")
-    bad = np.flatnonzero(~np.isin(c["ok"], (0, 1)))
-    if bad.size:
-        raise InputError(path, f"ok is {c['ok'][bad[0]]}, not 0 or 1", "write ok as 0 or 1", line=int(bad[0]) + 2)
-    okm = c["ok"] == 1
-    missing = okm & ~np.isfinite(c["theta_deg"])
-    if missing.any():
-        raise InputError(path, "a frame marked ok has no theta_deg", "leave ok=0 for frames without an angle",
-                         line=int(np.flatnonzero(missing)[0]) + 2)
+    check_rows(path, ~np.isin(c["ok"], (0, 1)), lambda i: f"ok is {c['ok'][i]}, not 0 or 1", "write ok as 0 or 1")
+    check_rows(path, (c["ok"] == 1) & ~np.isfinite(c["theta_deg"]), "a frame marked ok has no theta_deg",
+               "leave ok=0 for frames without an angle")
     return c

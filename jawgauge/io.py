@@ -29,6 +29,8 @@ __all__ = [
     "read_csv_columns",
     "read_json",
     "read_input_bytes",
+    "check_rows",
+    "not_increasing",
     "format_csv",
 ]
 
@@ -176,6 +178,53 @@ def read_json(path) -> dict:
     if not isinstance(obj, dict):
         raise InputError(path, "the top level is not a JSON object", "write a JSON object {...}")
     return obj
+
+
+def check_rows(path, bad, problem, fix: str, *, lines=None) -> None:
+    """Raise :class:`InputError` at the first data row where ``bad`` is true.
+
+    Every reader checks its columns the same way: find the first offending
+    row, say what is wrong with it, name its line and the fix.
+
+    Parameters
+    ----------
+    path : path-like
+        The file, for the message.
+    bad : (N,) bool array
+        One entry per data row.
+    problem : str or callable
+        What is wrong; a callable is given the row index ``i`` and returns
+        the text (to quote the row's values).
+    fix : str
+        What to do about it.
+    lines : sequence of int, optional
+        The line number of each row; default that of a header-first CSV,
+        ``i + 2`` (line 1 is the header).
+
+    Examples
+    --------
+    >>> stage = np.array([0, 1, 3])
+    >>> check_rows("truth.csv", ~np.isin(stage, (-1, 0, 1)), lambda i: f"stage {stage[i]} is not -1, 0 or 1", "label stages -1, 0 or 1")
+    Traceback (most recent call last):
+    ...
+    jawgauge.io.InputError: truth.csv, line 4: stage 3 is not -1, 0 or 1. Fix: label stages -1, 0 or 1
+    """
+    rows = np.flatnonzero(np.asarray(bad))
+    if rows.size:
+        i = int(rows[0])
+        raise InputError(path, problem(i) if callable(problem) else problem, fix, line=int(lines[i]) if lines is not None else i + 2)
+
+
+def not_increasing(values) -> np.ndarray:
+    """Per row, whether it fails to increase on the row before (the first row never does).
+
+    Examples
+    --------
+    >>> not_increasing(np.array([0.0, 0.1, 0.1, 0.05])).tolist()
+    [False, False, True, True]
+    """
+    values = np.asarray(values)
+    return np.concatenate([[False], np.diff(values) <= 0]) if values.size else np.zeros(0, bool)
 
 
 def read_input_bytes(path, what: str, fix_missing: str) -> bytes:
@@ -329,17 +378,13 @@ def _csv_cells(path: Path, rows: list[str], ncol: int) -> list[list[str]]:
 
 def _check_increasing(path: Path, name: str, values: np.ndarray) -> None:
     """InputError at the first row where column ``name`` does not strictly increase."""
-    d = np.diff(values)
-    bad = np.flatnonzero(d <= 0)
-    if bad.size:
-        i = int(bad[0]) + 1
-        kind = "duplicate" if d[bad[0]] == 0 else "decreasing"
-        raise InputError(
-            path,
-            f"'{name}' is not strictly increasing: {kind} value {values[i]!r} after {values[i - 1]!r}",
-            "sort the rows by time and drop repeated samples",
-            line=i + 2,
-        )
+    check_rows(
+        path,
+        not_increasing(values),
+        lambda i: f"'{name}' is not strictly increasing: {'duplicate' if values[i] - values[i - 1] == 0 else 'decreasing'} "
+                  f"value {values[i]!r} after {values[i - 1]!r}",
+        "sort the rows by time and drop repeated samples",
+    )
 
 
 def _parse_column(path, name, col, is_int, empty_ok):

@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .io import InputError, atomic_directory, read_csv_columns, read_json, write_csv, write_json
+from .io import InputError, atomic_directory, check_rows, not_increasing, read_csv_columns, read_json, write_csv, write_json
 
 __all__ = [
     "FORMAT",
@@ -249,18 +249,15 @@ def load_drive(path) -> DriveStream:
 
 def load_jaw(path) -> JawStream:
     c = read_csv_columns(path, ("t_s", "jaw_angle_deg"), ("sigma_deg",), increasing="t_s", allow_empty_cells=())
-    if "sigma_deg" in c and np.any(c["sigma_deg"] < 0):
-        line = int(np.flatnonzero(c["sigma_deg"] < 0)[0]) + 2
-        raise InputError(path, "sigma_deg is negative", "write a 1-sigma uncertainty of zero or more", line=line)
+    if "sigma_deg" in c:
+        check_rows(path, c["sigma_deg"] < 0, "sigma_deg is negative", "write a 1-sigma uncertainty of zero or more")
     return JawStream(**c)
 
 
 def load_truth(path) -> TruthStream:
     c = read_csv_columns(path, ("t_s", "jaw_angle_deg"), ("stage",), integer=("stage",), increasing="t_s")
     if "stage" in c:
-        bad = np.flatnonzero(~np.isin(c["stage"], (-1, 0, 1)))
-        if bad.size:
-            raise InputError(path, f"stage {c['stage'][bad[0]]} is not one of -1, 0, +1", "label stages -1, 0 or 1", line=int(bad[0]) + 2)
+        check_rows(path, ~np.isin(c["stage"], (-1, 0, 1)), lambda i: f"stage {c['stage'][i]} is not one of -1, 0, +1", "label stages -1, 0 or 1")
     return TruthStream(**c)
 
 
@@ -288,15 +285,10 @@ def load_frames(folder) -> FramesStream:
     csv = folder / "frames.csv"
     c = read_csv_columns(csv, ("frame", "t_s"), ("exposure_s",), integer=("frame",), increasing="t_s")
     fr = c["frame"]
-    if len(fr) > 1 and np.any(np.diff(fr) <= 0):
-        i = int(np.flatnonzero(np.diff(fr) <= 0)[0]) + 1
-        raise InputError(csv, f"frame numbers are not increasing ({fr[i - 1]} then {fr[i]})", "number frames in capture order without repeats", line=i + 2)
-    if np.any(fr < 0):
-        i = int(np.flatnonzero(fr < 0)[0])
-        raise InputError(csv, f"negative frame number {fr[i]}", "number frames from 0", line=i + 2)
-    if "exposure_s" in c and np.any(c["exposure_s"] < 0):
-        i = int(np.flatnonzero(c["exposure_s"] < 0)[0])
-        raise InputError(csv, "negative exposure_s", "write the exposure time in seconds (>= 0)", line=i + 2)
+    check_rows(csv, not_increasing(fr), lambda i: f"frame numbers are not increasing ({fr[i - 1]} then {fr[i]})", "number frames in capture order without repeats")
+    check_rows(csv, fr < 0, lambda i: f"negative frame number {fr[i]}", "number frames from 0")
+    if "exposure_s" in c:
+        check_rows(csv, c["exposure_s"] < 0, "negative exposure_s", "write the exposure time in seconds (>= 0)")
     videos = sorted(p for p in folder.glob("video.*") if p.suffix.lower() in VIDEO_SUFFIXES)
     image_dir = folder / "frames"
     if videos and image_dir.is_dir():

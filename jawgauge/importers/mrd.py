@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from jawgauge.calibration.transmission import Transmission, estimate_transmission
-from jawgauge.io import InputError, read_input_bytes
+from jawgauge.io import InputError, check_rows, not_increasing, read_input_bytes
 from jawgauge.recording import DriveStream, JawStream, Recording, write_recording
 
 from .result import Glitch, ImportResult
@@ -89,9 +89,8 @@ def read_mrd(txt_path) -> tuple[dict[str, np.ndarray], list[str]]:
     if not rows:
         raise InputError(path, "no data rows (only '%' header lines or nothing)", "pass an MRD bench file with its 10 data columns")
     cells = [r.split(",") for r in rows]
-    for c, ln in zip(cells, linenos):
-        if len(c) != len(MRD_COLUMNS):
-            raise InputError(path, f"{len(c)} fields where an MRD bench file has {len(MRD_COLUMNS)}", "pass an unmodified MRD XY.TXT file (10 columns)", line=ln)
+    check_rows(path, [len(c) != len(MRD_COLUMNS) for c in cells], lambda i: f"{len(cells[i])} fields where an MRD bench file has {len(MRD_COLUMNS)}",
+               "pass an unmodified MRD XY.TXT file (10 columns)", lines=linenos)
     try:
         data = np.asarray(cells, dtype=np.float64)
     except ValueError:
@@ -102,13 +101,9 @@ def read_mrd(txt_path) -> tuple[dict[str, np.ndarray], list[str]]:
                 except ValueError:
                     raise InputError(path, f"'{v.strip()}' is not a number", "repair or re-download the file", line=ln) from None
         raise
-    bad = ~np.isfinite(data).all(axis=1)
-    if bad.any():
-        raise InputError(path, "a non-finite value", "repair or re-download the file", line=linenos[int(np.flatnonzero(bad)[0])])
-    d = np.diff(data[:, 0])
-    if np.any(d <= 0):
-        i = int(np.flatnonzero(d <= 0)[0]) + 1
-        raise InputError(path, f"time is not increasing ({data[i - 1, 0]} then {data[i, 0]})", "pass an unmodified MRD file; time (column 1) must increase", line=linenos[i])
+    check_rows(path, ~np.isfinite(data).all(axis=1), "a non-finite value", "repair or re-download the file", lines=linenos)
+    check_rows(path, not_increasing(data[:, 0]), lambda i: f"time is not increasing ({data[i - 1, 0]} then {data[i, 0]})",
+               "pass an unmodified MRD file; time (column 1) must increase", lines=linenos)
     return {name: data[:, j] for j, name in enumerate(MRD_COLUMNS)}, header
 
 
