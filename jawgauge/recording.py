@@ -77,13 +77,49 @@ def _check_lengths(name: str, **cols):
         raise ValueError(f"{name}: columns differ in length: {n}")
 
 
+class _Stream:
+    """What every stream shares: read-only columns of one length, a time column ``t_s`` and its rate.
+
+    The streams are frozen dataclasses over this; their columns are frozen
+    copies (``_INTEGER`` ones as int64, the rest float64), optional columns
+    may be ``None``, and ``_NOT_COLUMNS`` fields are left as they are.
+    """
+
+    _NAME = "stream"
+    _INTEGER: tuple[str, ...] = ()
+    _NOT_COLUMNS: tuple[str, ...] = ()
+
+    def __post_init__(self):
+        cols = {}
+        for f in dataclasses.fields(self):
+            if f.name in self._NOT_COLUMNS:
+                continue
+            v = getattr(self, f.name)
+            if v is not None or f.default is dataclasses.MISSING:
+                v = _freeze(v, np.int64 if f.name in self._INTEGER else np.float64)
+                object.__setattr__(self, f.name, v)
+            cols[f.name] = v
+        _check_lengths(self._NAME, **cols)
+
+    @property
+    def rate_hz(self) -> float:
+        """Median sample rate in Hz (nan for fewer than two samples)."""
+        return _rate(self.t_s)
+
+    def __len__(self) -> int:
+        return len(self.t_s)
+
+
 @dataclass(frozen=True)
-class DriveStream:
+class DriveStream(_Stream):
     """The drive's log on the drive clock (1 kHz in the simulator).
 
     ``motor_angle_deg`` is jaw-equivalent: the encoder angle divided by the
     nominal transmission ratio.
     """
+
+    _NAME = "drive"
+    _INTEGER = ("trigger",)
 
     t_s: np.ndarray
     motor_angle_deg: np.ndarray
@@ -92,48 +128,24 @@ class DriveStream:
     expected_deg: np.ndarray | None = None
     trigger: np.ndarray | None = None
 
-    def __post_init__(self):
-        for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            if v is not None:
-                object.__setattr__(self, f.name, _freeze(v, np.int64 if f.name == "trigger" else np.float64))
-        _check_lengths("drive", **{f.name: getattr(self, f.name) for f in dataclasses.fields(self)})
-
-    @property
-    def rate_hz(self) -> float:
-        return _rate(self.t_s)
-
-    def __len__(self) -> int:
-        return len(self.t_s)
-
 
 @dataclass(frozen=True)
-class FramesStream:
+class FramesStream(_Stream):
     """Camera frames on the camera clock: ``frame`` numbers, exposure-midpoint times.
 
     Exactly one of ``video`` (a file holding the rows in order) and
     ``image_dir`` (one image per row, named by frame number) is set.
     """
 
+    _NAME = "frames"
+    _INTEGER = ("frame",)
+    _NOT_COLUMNS = ("video", "image_dir")
+
     frame: np.ndarray
     t_s: np.ndarray
     exposure_s: np.ndarray | None = None
     video: Path | None = None
     image_dir: Path | None = None
-
-    def __post_init__(self):
-        object.__setattr__(self, "frame", _freeze(self.frame, np.int64))
-        object.__setattr__(self, "t_s", _freeze(self.t_s))
-        if self.exposure_s is not None:
-            object.__setattr__(self, "exposure_s", _freeze(self.exposure_s))
-        _check_lengths("frames", frame=self.frame, t_s=self.t_s, exposure_s=self.exposure_s)
-
-    @property
-    def rate_hz(self) -> float:
-        return _rate(self.t_s)
-
-    def __len__(self) -> int:
-        return len(self.t_s)
 
     def image_path(self, frame_number: int) -> Path:
         """Path of the image of ``frame_number`` in ``image_dir``."""
@@ -143,49 +155,26 @@ class FramesStream:
 
 
 @dataclass(frozen=True)
-class JawStream:
+class JawStream(_Stream):
     """Measured jaw angle on the drive clock (from a jaw encoder or from ``jawgauge sync``)."""
+
+    _NAME = "jaw"
 
     t_s: np.ndarray
     jaw_angle_deg: np.ndarray
     sigma_deg: np.ndarray | None = None
 
-    def __post_init__(self):
-        for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            if v is not None:
-                object.__setattr__(self, f.name, _freeze(v))
-        _check_lengths("jaw", t_s=self.t_s, jaw_angle_deg=self.jaw_angle_deg, sigma_deg=self.sigma_deg)
-
-    @property
-    def rate_hz(self) -> float:
-        return _rate(self.t_s)
-
-    def __len__(self) -> int:
-        return len(self.t_s)
-
 
 @dataclass(frozen=True)
-class TruthStream:
+class TruthStream(_Stream):
     """The simulator's true jaw angle and movement stage (−1, 0, +1) on the drive clock."""
+
+    _NAME = "truth"
+    _INTEGER = ("stage",)
 
     t_s: np.ndarray
     jaw_angle_deg: np.ndarray
     stage: np.ndarray | None = None
-
-    def __post_init__(self):
-        object.__setattr__(self, "t_s", _freeze(self.t_s))
-        object.__setattr__(self, "jaw_angle_deg", _freeze(self.jaw_angle_deg))
-        if self.stage is not None:
-            object.__setattr__(self, "stage", _freeze(self.stage, np.int64))
-        _check_lengths("truth", t_s=self.t_s, jaw_angle_deg=self.jaw_angle_deg, stage=self.stage)
-
-    @property
-    def rate_hz(self) -> float:
-        return _rate(self.t_s)
-
-    def __len__(self) -> int:
-        return len(self.t_s)
 
 
 @dataclass(frozen=True)
