@@ -13,9 +13,9 @@ from pathlib import Path
 import numpy as np
 
 from jawgauge.io import InputError
-from jawgauge.recording import DriveStream, JawStream, Recording, write_recording
+from jawgauge.recording import DriveStream, JawStream
 
-from .result import ImportResult
+from .result import ImportResult, write_imported
 
 __all__ = ["EMPS_PUBLISHED", "import_emps"]
 
@@ -69,11 +69,12 @@ def import_emps(mat_path, out_dir, *, overwrite: bool = False) -> ImportResult:
     drive = DriveStream(t_s=t, motor_angle_deg=pos_mm, motor_current_A=force_N, command_deg=qg * 1000.0)
     jaw = JawStream(t_s=t, jaw_angle_deg=pos_mm)
     extra = {k: float(np.asarray(m[k]).ravel()[0]) for k in ("kp", "kv") if k in m}
+    rate = float(1.0 / np.median(np.diff(t)))
     meta = {
         "source": EMPS_SOURCE,
         "source_format": "emps",
         "source_file": path.name,
-        "rates_hz": {"drive": float(1.0 / np.median(np.diff(t))), "jaw": float(1.0 / np.median(np.diff(t)))},
+        "rates_hz": {"drive": rate, "jaw": rate},
         "duration_s": float(t[-1] - t[0]),
         "units": {
             "motor_angle_deg": "mm: motor position qm [m] x 1000 (a prismatic axis, not an angle)",
@@ -97,5 +98,4 @@ def import_emps(mat_path, out_dir, *, overwrite: bool = False) -> ImportResult:
         },
         "notes": "Position plays both motor and jaw: jaw.csv equals motor_angle_deg. The closed loop is a PD (kp, kv) on qg.",
     }
-    write_recording(out_dir, Recording(meta=meta, drive=drive, jaw=jaw), overwrite=overwrite)
-    return ImportResult(Path(out_dir), {"format": "jawgauge-recording/1", **meta}, int(n))
+    return write_imported(out_dir, meta, drive, jaw, overwrite=overwrite)

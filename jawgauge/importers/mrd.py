@@ -19,9 +19,9 @@ import numpy as np
 
 from jawgauge.calibration.transmission import Transmission, estimate_transmission
 from jawgauge.io import InputError, check_rows, not_increasing, read_input_bytes
-from jawgauge.recording import DriveStream, JawStream, Recording, write_recording
+from jawgauge.recording import DriveStream, JawStream
 
-from .result import Glitch, ImportResult
+from .result import Glitch, ImportResult, write_imported
 
 __all__ = [
     "MRD_SPINDLE_COUNTS_PER_REV",
@@ -254,8 +254,8 @@ def import_mrd(
     # the target's units, checked on the data: it spans what the spindle spans
     units_check = _target_check(target_deg, spindle_deg)
     meta = _mrd_meta(path, header, t, tr, g, offset, chosen, units_check, glitches, trimmed)
-    write_recording(out_dir, Recording(meta=meta, drive=drive, jaw=jaw), overwrite=overwrite)
-    return ImportResult(Path(out_dir), {"format": "jawgauge-recording/1", **meta}, int(len(t)), tuple(glitches), int(trimmed["samples"]) if trimmed else 0, tuple(warnings))
+    return write_imported(out_dir, meta, drive, jaw, overwrite=overwrite, glitches=glitches,
+                          trimmed_samples=trimmed["samples"] if trimmed else 0, warnings=warnings)
 
 
 def _trim_start_transient(cols: dict[str, np.ndarray], glitches: list[Glitch]) -> tuple[np.ndarray, dict | None]:

@@ -5,7 +5,9 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-__all__ = ["Glitch", "ImportResult"]
+from jawgauge.recording import FORMAT, DriveStream, JawStream, Recording, write_recording
+
+__all__ = ["Glitch", "ImportResult", "write_imported"]
 
 
 @dataclass(frozen=True)
@@ -55,3 +57,10 @@ class ImportResult:
         units = m.get("units", {})
         what = f", position in {units['motor_angle_deg'].split(':')[0]}, force in {units['motor_current_A'].split(':')[0]} (see meta.json units)" if units else ""
         return f"import {m.get('source_format')}: {self.path.name}: {self.n_samples} samples, {dur:.3f} s{what}"
+
+
+def write_imported(out_dir, meta: dict, drive: DriveStream, jaw: JawStream, *, overwrite: bool = False,
+                   glitches=(), trimmed_samples: int = 0, warnings=()) -> ImportResult:
+    """Write an importer's streams as a recording folder, whole or not at all, and say what was written."""
+    write_recording(out_dir, Recording(meta=meta, drive=drive, jaw=jaw), overwrite=overwrite)
+    return ImportResult(Path(out_dir), {"format": FORMAT, **meta}, int(len(drive)), tuple(glitches), int(trimmed_samples), tuple(warnings))
