@@ -252,20 +252,14 @@ def reversal_travel(motor_angle_deg, threshold_deg: float = 0.05):
                 ext, i_ext = lo, i_lo
                 if v <= ext:
                     ext, i_ext = v, k
-        elif d == 1:
-            if v >= ext:
-                ext, i_ext = v, k
-            elif ext - v > threshold_deg:
-                d = -1
-                turns.append((i_ext, -1))
-                ext, i_ext = v, k
-        else:
-            if v <= ext:
-                ext, i_ext = v, k
-            elif v - ext > threshold_deg:
-                d = 1
-                turns.append((i_ext, 1))
-                ext, i_ext = v, k
+        # moving in direction d: follow the extreme, turn once back from it by more than the threshold
+        # (±1 factors are exact, so both directions compare exactly as written out)
+        elif d * (v - ext) >= 0:
+            ext, i_ext = v, k
+        elif d * (ext - v) > threshold_deg:
+            d = -d
+            turns.append((i_ext, d))
+            ext, i_ext = v, k
     if not turns:
         return direction, travel
     idx = np.array([t[0] for t in turns], dtype=np.int64)
