@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .io import InputError, atomic_directory, read_csv_columns, read_json, write_csv, write_json
+from .io import InputError, atomic_directory, check_rows, not_increasing, read_csv_columns, read_json, write_csv, write_json
 
 __all__ = [
     "FORMAT",
@@ -77,13 +77,49 @@ def _check_lengths(name: str, **cols):
         raise ValueError(f"{name}: columns differ in length: {n}")
 
 
+class _Stream:
+    """What every stream shares: read-only columns of one length, a time column ``t_s`` and its rate.
+
+    The streams are frozen dataclasses over this; their columns are frozen
+    copies (``_INTEGER`` ones as int64, the rest float64), optional columns
+    may be ``None``, and ``_NOT_COLUMNS`` fields are left as they are.
+    """
+
+    _NAME = "stream"
+    _INTEGER: tuple[str, ...] = ()
+    _NOT_COLUMNS: tuple[str, ...] = ()
+
+    def __post_init__(self):
+        cols = {}
+        for f in dataclasses.fields(self):
+            if f.name in self._NOT_COLUMNS:
+                continue
+            v = getattr(self, f.name)
+            if v is not None or f.default is dataclasses.MISSING:
+                v = _freeze(v, np.int64 if f.name in self._INTEGER else np.float64)
+                object.__setattr__(self, f.name, v)
+            cols[f.name] = v
+        _check_lengths(self._NAME, **cols)
+
+    @property
+    def rate_hz(self) -> float:
+        """Median sample rate in Hz (nan for fewer than two samples)."""
+        return _rate(self.t_s)
+
+    def __len__(self) -> int:
+        return len(self.t_s)
+
+
 @dataclass(frozen=True)
-class DriveStream:
+class DriveStream(_Stream):
     """The drive's log on the drive clock (1 kHz in the simulator).
 
     ``motor_angle_deg`` is jaw-equivalent: the encoder angle divided by the
     nominal transmission ratio.
     """
+
+    _NAME = "drive"
+    _INTEGER = ("trigger",)
 
     t_s: np.ndarray
     motor_angle_deg: np.ndarray
@@ -92,48 +128,24 @@ class DriveStream:
     expected_deg: np.ndarray | None = None
     trigger: np.ndarray | None = None
 
-    def __post_init__(self):
-        for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            if v is not None:
-                object.__setattr__(self, f.name, _freeze(v, np.int64 if f.name == "trigger" else np.float64))
-        _check_lengths("drive", **{f.name: getattr(self, f.name) for f in dataclasses.fields(self)})
-
-    @property
-    def rate_hz(self) -> float:
-        return _rate(self.t_s)
-
-    def __len__(self) -> int:
-        return len(self.t_s)
-
 
 @dataclass(frozen=True)
-class FramesStream:
+class FramesStream(_Stream):
     """Camera frames on the camera clock: ``frame`` numbers, exposure-midpoint times.
 
     Exactly one of ``video`` (a file holding the rows in order) and
     ``image_dir`` (one image per row, named by frame number) is set.
     """
 
+    _NAME = "frames"
+    _INTEGER = ("frame",)
+    _NOT_COLUMNS = ("video", "image_dir")
+
     frame: np.ndarray
     t_s: np.ndarray
     exposure_s: np.ndarray | None = None
     video: Path | None = None
     image_dir: Path | None = None
-
-    def __post_init__(self):
-        object.__setattr__(self, "frame", _freeze(self.frame, np.int64))
-        object.__setattr__(self, "t_s", _freeze(self.t_s))
-        if self.exposure_s is not None:
-            object.__setattr__(self, "exposure_s", _freeze(self.exposure_s))
-        _check_lengths("frames", frame=self.frame, t_s=self.t_s, exposure_s=self.exposure_s)
-
-    @property
-    def rate_hz(self) -> float:
-        return _rate(self.t_s)
-
-    def __len__(self) -> int:
-        return len(self.t_s)
 
     def image_path(self, frame_number: int) -> Path:
         """Path of the image of ``frame_number`` in ``image_dir``."""
@@ -143,49 +155,26 @@ class FramesStream:
 
 
 @dataclass(frozen=True)
-class JawStream:
+class JawStream(_Stream):
     """Measured jaw angle on the drive clock (from a jaw encoder or from ``jawgauge sync``)."""
+
+    _NAME = "jaw"
 
     t_s: np.ndarray
     jaw_angle_deg: np.ndarray
     sigma_deg: np.ndarray | None = None
 
-    def __post_init__(self):
-        for f in dataclasses.fields(self):
-            v = getattr(self, f.name)
-            if v is not None:
-                object.__setattr__(self, f.name, _freeze(v))
-        _check_lengths("jaw", t_s=self.t_s, jaw_angle_deg=self.jaw_angle_deg, sigma_deg=self.sigma_deg)
-
-    @property
-    def rate_hz(self) -> float:
-        return _rate(self.t_s)
-
-    def __len__(self) -> int:
-        return len(self.t_s)
-
 
 @dataclass(frozen=True)
-class TruthStream:
+class TruthStream(_Stream):
     """The simulator's true jaw angle and movement stage (−1, 0, +1) on the drive clock."""
+
+    _NAME = "truth"
+    _INTEGER = ("stage",)
 
     t_s: np.ndarray
     jaw_angle_deg: np.ndarray
     stage: np.ndarray | None = None
-
-    def __post_init__(self):
-        object.__setattr__(self, "t_s", _freeze(self.t_s))
-        object.__setattr__(self, "jaw_angle_deg", _freeze(self.jaw_angle_deg))
-        if self.stage is not None:
-            object.__setattr__(self, "stage", _freeze(self.stage, np.int64))
-        _check_lengths("truth", t_s=self.t_s, jaw_angle_deg=self.jaw_angle_deg, stage=self.stage)
-
-    @property
-    def rate_hz(self) -> float:
-        return _rate(self.t_s)
-
-    def __len__(self) -> int:
-        return len(self.t_s)
 
 
 @dataclass(frozen=True)
@@ -249,18 +238,15 @@ def load_drive(path) -> DriveStream:
 
 def load_jaw(path) -> JawStream:
     c = read_csv_columns(path, ("t_s", "jaw_angle_deg"), ("sigma_deg",), increasing="t_s", allow_empty_cells=())
-    if "sigma_deg" in c and np.any(c["sigma_deg"] < 0):
-        line = int(np.flatnonzero(c["sigma_deg"] < 0)[0]) + 2
-        raise InputError(path, "sigma_deg is negative", "write a 1-sigma uncertainty of zero or more", line=line)
+    if "sigma_deg" in c:
+        check_rows(path, c["sigma_deg"] < 0, "sigma_deg is negative", "write a 1-sigma uncertainty of zero or more")
     return JawStream(**c)
 
 
 def load_truth(path) -> TruthStream:
     c = read_csv_columns(path, ("t_s", "jaw_angle_deg"), ("stage",), integer=("stage",), increasing="t_s")
     if "stage" in c:
-        bad = np.flatnonzero(~np.isin(c["stage"], (-1, 0, 1)))
-        if bad.size:
-            raise InputError(path, f"stage {c['stage'][bad[0]]} is not one of -1, 0, +1", "label stages -1, 0 or 1", line=int(bad[0]) + 2)
+        check_rows(path, ~np.isin(c["stage"], (-1, 0, 1)), lambda i: f"stage {c['stage'][i]} is not one of -1, 0, +1", "label stages -1, 0 or 1")
     return TruthStream(**c)
 
 
@@ -288,15 +274,10 @@ def load_frames(folder) -> FramesStream:
     csv = folder / "frames.csv"
     c = read_csv_columns(csv, ("frame", "t_s"), ("exposure_s",), integer=("frame",), increasing="t_s")
     fr = c["frame"]
-    if len(fr) > 1 and np.any(np.diff(fr) <= 0):
-        i = int(np.flatnonzero(np.diff(fr) <= 0)[0]) + 1
-        raise InputError(csv, f"frame numbers are not increasing ({fr[i - 1]} then {fr[i]})", "number frames in capture order without repeats", line=i + 2)
-    if np.any(fr < 0):
-        i = int(np.flatnonzero(fr < 0)[0])
-        raise InputError(csv, f"negative frame number {fr[i]}", "number frames from 0", line=i + 2)
-    if "exposure_s" in c and np.any(c["exposure_s"] < 0):
-        i = int(np.flatnonzero(c["exposure_s"] < 0)[0])
-        raise InputError(csv, "negative exposure_s", "write the exposure time in seconds (>= 0)", line=i + 2)
+    check_rows(csv, not_increasing(fr), lambda i: f"frame numbers are not increasing ({fr[i - 1]} then {fr[i]})", "number frames in capture order without repeats")
+    check_rows(csv, fr < 0, lambda i: f"negative frame number {fr[i]}", "number frames from 0")
+    if "exposure_s" in c:
+        check_rows(csv, c["exposure_s"] < 0, "negative exposure_s", "write the exposure time in seconds (>= 0)")
     videos = sorted(p for p in folder.glob("video.*") if p.suffix.lower() in VIDEO_SUFFIXES)
     image_dir = folder / "frames"
     if videos and image_dir.is_dir():
