@@ -1,10 +1,15 @@
-"""``jawgauge view FILE.rrd``: open a run in the Rerun viewer bundled with rerun-sdk.
+"""``jawgauge view FILE.rrd``: open a run in the Rerun viewer bundled with rerun-sdk, or screenshot it.
 
 The viewer's servers are bound to 127.0.0.1 (Rerun's own default is 0.0.0.0,
 i.e. every interface), so a run is never exposed to the network. ``--web``
 serves the web viewer instead of opening a window, for machines without a
 display (open the printed http://127.0.0.1 address in a browser, e.g. through
-an SSH tunnel).
+an SSH tunnel). ``--screenshot OUT.png`` renders the recording's default
+blueprint in the web viewer under headless Chromium and writes a PNG.
+
+Rerun's usage analytics are off for the viewer this starts unless
+``--analytics`` is given (see :mod:`jawgauge.viewer`). The library side lives in
+:mod:`jawgauge.viewer`; this module parses arguments and prints.
 """
 
 from __future__ import annotations
@@ -14,40 +19,29 @@ import os
 import shlex
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 from ..io import InputError
+from ..viewer import (
+    BIND_ADDRESS,
+    DEFAULT_WEB_PORT,
+    ScreenshotConfig,
+    ViewerError,
+    parse_size,
+    rerun_binary,
+    scoped_environment,
+    screenshot,
+    viewer_command,
+    viewer_environment,
+)
 
-BIND_ADDRESS = "127.0.0.1"
-DEFAULT_WEB_PORT = 9090
+__all__ = ["BIND_ADDRESS", "DEFAULT_WEB_PORT", "rerun_binary", "viewer_command", "register", "run"]
 
-
-def rerun_binary() -> Path:
-    """Path of the viewer executable shipped inside the rerun-sdk wheel (package ``rerun_cli``)."""
-    import rerun_cli
-
-    folder = Path(rerun_cli.__file__).parent
-    if sys.platform == "darwin" and (folder / "Rerun.app").exists():
-        return folder / "Rerun.app" / "Contents" / "MacOS" / "Rerun"
-    return folder / ("rerun.exe" if sys.platform.startswith("win") else "rerun")
-
-
-def viewer_command(path, *, web: bool = False, port: int | None = None, web_port: int = DEFAULT_WEB_PORT) -> list[str]:
-    """The command line that opens ``path`` in the bundled viewer, bound to localhost.
-
-    Examples
-    --------
-    >>> viewer_command("run.rrd")[1:]
-    ['run.rrd', '--bind', '127.0.0.1']
-    >>> viewer_command("run.rrd", web=True, web_port=9000)[3:]
-    ['127.0.0.1', '--web-viewer', '--web-viewer-port', '9000']
-    """
-    cmd = [str(rerun_binary()), str(path), "--bind", BIND_ADDRESS]
-    if port is not None:
-        cmd += ["--port", str(port)]
-    if web:
-        cmd += ["--web-viewer", "--web-viewer-port", str(web_port)]
-    return cmd
+WEB_ANALYTICS_NOTE = (
+    "note: the web viewer page runs in your browser, and Rerun 0.41 sends its usage events from there "
+    "(to tel.rerun.io) whatever this process is set to; the native viewer (without --web) sends none unless --analytics"
+)
 
 
 def _has_display() -> bool:
@@ -57,14 +51,61 @@ def _has_display() -> bool:
 
 
 def register(sub):
-    p = sub.add_parser("view", help="open a .rrd run in the Rerun viewer (bound to localhost)")
+    p = sub.add_parser("view", help="open a .rrd run in the Rerun viewer (bound to localhost), or screenshot it")
     p.add_argument("file", help="a .rrd recording (e.g. written with --rrd)")
     p.add_argument("--web", action="store_true", help="serve the web viewer on http://127.0.0.1 instead of a window")
     p.add_argument("--web-port", type=int, default=DEFAULT_WEB_PORT, help="HTTP port of the web viewer (0 = any free port)")
     p.add_argument("--port", type=int, default=None, help="gRPC port of the viewer's server (default: Rerun's 9876)")
+    p.add_argument(
+        "--screenshot",
+        metavar="OUT.png",
+        default=None,
+        help="render the default blueprint in headless Chromium and write a PNG (needs chromium and websocket-client)",
+    )
+    p.add_argument("--wait-s", type=float, default=ScreenshotConfig.wait_s, help="with --screenshot: seconds to let the viewer load and draw before the first capture")
+    p.add_argument("--size", default=f"{ScreenshotConfig.width_px}x{ScreenshotConfig.height_px}", help="with --screenshot: page size WIDTHxHEIGHT in pixels")
+    p.add_argument("--chromium", default=None, help="with --screenshot: the Chromium executable (default: chromium on the PATH)")
+    p.add_argument(
+        "--analytics",
+        action="store_true",
+        help="let the Rerun viewer send its usage analytics (off by default; then Rerun follows your own `rerun analytics` setting)",
+    )
     p.add_argument("--dry-run", action="store_true", help="check the file and print the viewer command, do not start it")
     p.add_argument("--json", action="store_true", help="print the check and the command as JSON")
     p.set_defaults(func=run)
+
+
+def _run_screenshot(args, path: Path) -> int:
+    try:
+        width, height = parse_size(args.size)
+        config = ScreenshotConfig(
+            width_px=width,
+            height_px=height,
+            wait_s=args.wait_s,
+            max_wait_s=max(ScreenshotConfig.max_wait_s, args.wait_s),
+            chromium=args.chromium,
+            analytics=args.analytics,
+        )
+    except ValueError as exc:
+        print(f"jawgauge view: error: {exc}", file=sys.stderr)
+        return 2
+    out = Path(args.screenshot)
+    if out.suffix.lower() != ".png":
+        print(f"jawgauge view: error: {out}: the screenshot is a PNG. Fix: give a file name ending in .png", file=sys.stderr)
+        return 2
+    if not args.json:
+        print(f"view: {path.name}: rendering the default blueprint headless at {width}x{height} (about {config.wait_s:.0f} s or more)…")
+    try:
+        screenshot(path, out, config)
+    except ViewerError as exc:
+        print(f"jawgauge view: error: {exc}", file=sys.stderr)
+        return 1
+    summary = {"file": str(path), "screenshot": str(out), "size": [width, height], "analytics": args.analytics}
+    if args.json:
+        print(json.dumps(summary, indent=2))
+    else:
+        print(f"view: {path.name}: wrote {out} ({width}x{height}, {out.stat().st_size / 1024:.0f} KiB)")
+    return 0
 
 
 def run(args) -> int:
@@ -80,6 +121,8 @@ def run(args) -> int:
     if not binary.exists():
         print(f"jawgauge view: error: the Rerun viewer is missing at {binary}; reinstall rerun-sdk 0.41", file=sys.stderr)
         return 1
+    if args.screenshot is not None and not args.dry_run:
+        return _run_screenshot(args, path)
     cmd = viewer_command(path, web=args.web, port=args.port, web_port=args.web_port)
     summary = {
         "file": str(path),
@@ -88,6 +131,7 @@ def run(args) -> int:
         "blueprint": bool(info["blueprints"]),
         "bind": BIND_ADDRESS,
         "mode": "web" if args.web else "native",
+        "analytics": args.analytics,
         "command": cmd,
     }
     if args.json:
@@ -98,18 +142,26 @@ def run(args) -> int:
     else:
         where = "native viewer"
     layout = "default blueprint" if summary["blueprint"] else "no blueprint stored (viewer lays it out)"
+    analytics = "Rerun analytics as you set them (--analytics)" if args.analytics else "Rerun analytics off"
     if args.dry_run:
         if not args.json:
             print(shlex.join(cmd))
-            print(f"view: {path.name}: {summary['recordings']} recording(s), {layout}; would start the {where}")
+            print(f"view: {path.name}: {summary['recordings']} recording(s), {layout}; would start the {where}, {analytics}")
         return 0
     if not args.web and not _has_display():
         print(
             f"jawgauge view: error: no display here (DISPLAY / WAYLAND_DISPLAY unset), so no viewer window can open. "
-            f"Fix: run `jawgauge view {shlex.quote(str(path))} --web` and open http://{BIND_ADDRESS}:{args.web_port} in a browser",
+            f"Fix: run `jawgauge view {shlex.quote(str(path))} --web` and open http://{BIND_ADDRESS}:{args.web_port} in a browser, "
+            f"or `jawgauge view {shlex.quote(str(path))} --screenshot run.png` for a picture",
             file=sys.stderr,
         )
         return 1
     if not args.json:
-        print(f"view: {path.name}: {summary['recordings']} recording(s), {layout}; starting the {where} (Ctrl-C stops it)")
-    return subprocess.call(cmd)
+        print(f"view: {path.name}: {summary['recordings']} recording(s), {layout}; starting the {where}, {analytics} (Ctrl-C stops it)")
+        if args.web and not args.analytics:
+            print(f"view: {WEB_ANALYTICS_NOTE}")
+    with tempfile.TemporaryDirectory(prefix="jawgauge-rerun-config-") as config_dir:
+        env = viewer_environment(config_dir, analytics=args.analytics)
+        # The viewer inherits this environment (analytics off) for as long as it runs; ours is restored after.
+        with scoped_environment(env):
+            return subprocess.call(cmd)
