@@ -190,13 +190,43 @@ def residual_path(channel: str, which: str) -> str:
 
 
 # ----------------------------------------------------------------- blueprint
+# Layout of the default blueprint, as seen in Rerun's web viewer (`jawgauge view RUN.rrd --screenshot`).
+# Column and row shares: the camera and the evaluation on the left, the time series over the drive clock on the right.
+_BP_COLUMN_SHARES = (1, 1)
+_BP_LEFT_ROW_SHARES = (5, 3, 1.5)  # camera, per-cycle errors, text log
+_BP_RIGHT_ROW_SHARES = (3, 2, 2, 2)  # angles, current, stage | compensation (tabs), diagnosis residuals
+#: Order of the compensators in ``eval/cycle_error`` (the evaluation's, ``control.compensate.COMPENSATORS``):
+#: the uncompensated baseline ``none`` first. The "compensated" view hides that series.
+_BP_CYCLE_ERROR_ORDER = ("none", "svm", "oracle", "inverse")
+#: The movement stage is −1, 0 or +1: a fixed range leaves a band above +1 for the legend.
+_BP_STAGE_RANGE = (-1.25, 2.6)
+#: Legend corner of each multi-series view (single-series views hide theirs: the view title names the series).
+_BP_LEGEND = {
+    "angles": "LeftTop",
+    "stage": "RightTop",
+    "cycle_error": "RightTop",
+    "cycle_error_compensated": "RightTop",
+    "diagnosis": "LeftTop",
+}
+#: Text log columns, in order; the entity path one is hidden.
+_BP_LOG_COLUMNS = ("LogLevel", "Body", "EntityPath")
+#: Diagnosis residual channels (``diagnosis/<channel>/...``) and their units: one view each, never mixed units.
+_BP_DIAGNOSIS_CHANNELS = (("angle", "deg"), ("current", "A"))
+
+
 def default_blueprint() -> rrb.Blueprint:
     """The layout every jawgauge .rrd opens with.
 
-    The camera frame with its edge points and fitted line on the left; on the
-    right, stacked over the drive clock: angles (measured, true, motor, command),
-    motor current, movement stage / compensation, and per-cycle error /
-    diagnosis residuals / text log. The time panel starts on the ``time`` timeline.
+    Left: the camera frame with its edge points and fitted line; below it the
+    per-cycle error of every compensator, beside the same errors without the
+    uncompensated ``none`` (which is ten times larger and would flatten the
+    others to a line at zero: Rerun 0.41 has no log axis), and the text log.
+    Right, over the drive clock: angles (measured, true, motor, command,
+    expected), motor current, movement stage / compensation (tabs), and the
+    diagnosis residuals, one view per channel so degrees and amperes never share
+    an axis. Legends sit in corners where they cover least, single-series views
+    have none; Rerun's blueprint, selection and time panels start collapsed so
+    the views get the window. The time panel starts on the ``time`` timeline.
 
     Examples
     --------
@@ -204,29 +234,57 @@ def default_blueprint() -> rrb.Blueprint:
     >>> type(bp).__name__
     'Blueprint'
     """
+
+    def series_view(name, contents, legend=None, **kw):
+        plot_legend = rrb.PlotLegend(corner=legend) if legend else rrb.PlotLegend(visible=False)
+        return rrb.TimeSeriesView(name=name, origin="/", contents=contents, plot_legend=plot_legend, **kw)
+
     camera = rrb.Spatial2DView(name="Camera: jaw edge", origin=CAMERA, contents=["$origin/**"])
-    angles = rrb.TimeSeriesView(
-        name="Angles [deg]",
-        origin="/",
-        contents=[JAW_ANGLE, JAW_TRUTH, DRIVE_MOTOR_ANGLE, DRIVE_COMMAND, DRIVE_EXPECTED],
+    angles = series_view(
+        "Angles [deg]", [JAW_ANGLE, JAW_TRUTH, DRIVE_MOTOR_ANGLE, DRIVE_COMMAND, DRIVE_EXPECTED], _BP_LEGEND["angles"]
     )
-    current = rrb.TimeSeriesView(name="Motor current [A]", origin="/", contents=[DRIVE_CURRENT])
-    stage = rrb.TimeSeriesView(name="Movement stage", origin="/", contents=[f"{CONTROL_STAGE}/**"])
-    compensation = rrb.TimeSeriesView(name="Compensation [deg]", origin="/", contents=[CONTROL_COMPENSATION])
-    cycle_error = rrb.TimeSeriesView(name="Per-cycle error [deg]", origin="/", contents=[EVAL_CYCLE_ERROR])
-    diagnosis = rrb.TimeSeriesView(name="Diagnosis residuals", origin="/", contents=[f"{DIAGNOSIS}/**"])
-    text = rrb.TextLogView(name="Log", origin="/", contents=[TEXT_LOG])
+    current = series_view("Motor current [A]", [DRIVE_CURRENT])
+    stage = series_view(
+        "Movement stage",
+        [f"{CONTROL_STAGE}/**"],
+        _BP_LEGEND["stage"],
+        axis_y=rrb.ScalarAxis(range=_BP_STAGE_RANGE, zoom_lock=False),
+    )
+    compensation = series_view("Compensation [deg]", [CONTROL_COMPENSATION])
+    cycle_error = series_view("Per-cycle error [deg]", [EVAL_CYCLE_ERROR], _BP_LEGEND["cycle_error"])
+    compensated = series_view(
+        "Per-cycle error, compensated [deg]",
+        [EVAL_CYCLE_ERROR],
+        _BP_LEGEND["cycle_error_compensated"],
+        overrides={
+            EVAL_CYCLE_ERROR: rr.SeriesLines.from_fields(visible_series=[n != "none" for n in _BP_CYCLE_ERROR_ORDER])
+        },
+    )
+    diagnosis = [
+        series_view(f"Diagnosis: {ch} residual [{unit}]", [f"{DIAGNOSIS}/{ch}/**"], _BP_LEGEND["diagnosis"])
+        for ch, unit in _BP_DIAGNOSIS_CHANNELS
+    ]
+    text = rrb.TextLogView(
+        name="Log",
+        origin="/",
+        contents=[TEXT_LOG],
+        columns=rrb.TextLogColumns(  # every message is at `log`: its entity path column says nothing
+            text_log_columns=[rrb.encodings.TextLogColumn(kind, visible=kind != "EntityPath") for kind in _BP_LOG_COLUMNS]
+        ),
+    )
+    left = rrb.Vertical(camera, rrb.Horizontal(cycle_error, compensated), text, row_shares=list(_BP_LEFT_ROW_SHARES))
     right = rrb.Vertical(
         angles,
         current,
         rrb.Tabs(stage, compensation, name="Control"),
-        rrb.Tabs(cycle_error, diagnosis, text, name="Evaluation"),
-        row_shares=[3, 2, 2, 2],
+        rrb.Horizontal(*diagnosis, name="Diagnosis"),
+        row_shares=list(_BP_RIGHT_ROW_SHARES),
     )
     return rrb.Blueprint(
-        rrb.Horizontal(camera, right, column_shares=[1, 1]),
-        rrb.TimePanel(timeline=TIME),
-        collapse_panels=False,
+        rrb.Horizontal(left, right, column_shares=list(_BP_COLUMN_SHARES)),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(timeline=TIME, state="collapsed"),
     )
 
 
