@@ -16,6 +16,8 @@ shows the other tabs (same blueprint, each Tabs' next tab active).
 
 from __future__ import annotations
 
+import contextlib
+import io
 import os
 import subprocess
 import time
@@ -208,18 +210,26 @@ CONFIG = viewer.ScreenshotConfig(width_px=SIZE[0], height_px=SIZE[1], wait_s=15.
 
 @pytest.fixture(scope="module")
 def shots(tmp_path_factory):
-    """Screenshots of the small run: its stored default blueprint, then (if it has tabs) the other tabs."""
+    """Screenshots of the small run: its stored default blueprint (through the CLI), then the other tabs.
+
+    Returns (the run read back, [(blueprint, png)], what the CLI printed, the folder).
+    """
     folder = tmp_path_factory.mktemp("viewer")
     rrd = build_run(folder / "run.rrd")
     bp = rl.default_blueprint()
     t0 = time.monotonic()
-    out = [(bp, viewer.screenshot(rrd, folder / "default.png", CONFIG))]
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed), contextlib.redirect_stderr(printed):
+        code = main(["view", str(rrd), "--screenshot", str(folder / "default.png"), "--wait-s", str(CONFIG.wait_s),
+                     "--size", f"{SIZE[0]}x{SIZE[1]}"])
+    assert code == 0, printed.getvalue()
+    out = [(bp, folder / "default.png")]
     if has_tabs(bp):
         other = next_tabs()
         other.save("jawgauge", str(folder / "next-tabs.rbl"))
         out.append((other, viewer.screenshot(rrd, folder / "next-tabs.png", CONFIG, blueprint=folder / "next-tabs.rbl")))
     print(f"viewer screenshots in {time.monotonic() - t0:.0f} s: {[str(p) for _, p in out]}")
-    return rl.read_rrd(rrd), out
+    return rl.read_rrd(rrd), out, printed.getvalue(), folder
 
 
 # --------------------------------------------------------------------- tests
@@ -239,7 +249,7 @@ def test_every_view_is_reached_once_across_the_tab_screenshots():
 
 @needs_chromium
 def test_every_view_of_the_default_blueprint_draws_something(shots):
-    data, pictures = shots
+    data, pictures, _, _ = shots
     empty = []
     for bp, png in pictures:
         img = cv2.imread(str(png), cv2.IMREAD_COLOR)
@@ -251,7 +261,7 @@ def test_every_view_of_the_default_blueprint_draws_something(shots):
 @needs_chromium
 def test_an_empty_view_is_detected(shots):
     """The check is not vacuous: blank regions, and each time series' region in another view's place, count as empty."""
-    data, pictures = shots
+    data, pictures, _, _ = shots
     bp, png = pictures[0]
     img = cv2.imread(str(png), cv2.IMREAD_COLOR)
     rects = view_rects(bp, *viewport(img))
@@ -267,15 +277,11 @@ def test_an_empty_view_is_detected(shots):
 
 
 @needs_chromium
-def test_view_screenshot_command_writes_a_png(tmp_path, capsys):
-    rrd = build_run(tmp_path / "cli.rrd")
-    out = tmp_path / "shot.png"
-    code = main(["view", str(rrd), "--screenshot", str(out), "--wait-s", "15", "--size", "800x500"])
-    assert code == 0, capsys.readouterr().err
-    img = cv2.imread(str(out))
-    assert img.shape[:2] == (500, 800)
-    assert not list(tmp_path.glob(".shot.png.*")), "temp file left beside the PNG"
-    assert "wrote" in capsys.readouterr().out
+def test_view_screenshot_command_writes_the_png_whole(shots):
+    _, pictures, printed, folder = shots
+    assert "wrote" in printed and str(pictures[0][1]) in printed
+    assert cv2.imread(str(pictures[0][1])).shape[:2] == (SIZE[1], SIZE[0])
+    assert not [p.name for p in folder.iterdir() if p.name.startswith(".")], "a temp file was left beside the PNGs"
 
 
 # ------------------------------------------------------------- no Chromium, bad input
@@ -322,12 +328,13 @@ def _viewer_log(env, rrd, seconds=4.0) -> str:
 def test_the_real_viewer_reads_analytics_off(tmp_path):
     """Rerun 0.41 itself says so: its config reads disabled, and its log says why."""
     rrd = build_run(tmp_path / "run.rrd")
-    env = viewer.viewer_environment(tmp_path / "cfg", platform="linux")
+    not_ci = {k: v for k, v in os.environ.items() if k != "CI"}  # CI runs set CI, which Rerun reports first
+    env = viewer.viewer_environment(tmp_path / "cfg", base=not_ci, platform="linux")
     config = subprocess.run([str(viewer.rerun_binary()), "analytics", "config"], env=env, capture_output=True,
                             text=True, timeout=30)
     assert '"analytics_enabled": false' in config.stdout, config.stdout + config.stderr
     assert "Analytics disabled by configuration" in _viewer_log(env, rrd)
-    ci = viewer.viewer_environment(tmp_path / "ci", platform="darwin")  # the fallback where XDG is not followed
+    ci = viewer.viewer_environment(tmp_path / "ci", base=not_ci, platform="darwin")  # the fallback where XDG is not followed
     assert "Analytics disabled on CI" in _viewer_log(ci, rrd)
 
 
