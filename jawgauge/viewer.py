@@ -44,6 +44,7 @@ import base64
 import contextlib
 import json
 import os
+import secrets
 import shutil
 import socket
 import subprocess
@@ -583,7 +584,9 @@ def screenshot(rrd, out, config: ScreenshotConfig = ScreenshotConfig(), *, bluep
             url = f"http://{BIND_ADDRESS}:{web_port}/?url={urllib.parse.quote(proxy, safe='')}&persist=0"
             devtools.call("Page.navigate", url=url)
             png = _capture_settled(devtools, config, browser_alive)
-            fd, part = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".part", dir=out.parent)
+            # O_EXCL under a unique name, mode 0666 less the umask (mkstemp would make it 0600)
+            part = out.parent / f".{out.name}.{os.getpid()}.{secrets.token_hex(4)}.part"
+            fd = os.open(part, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0), 0o666)
             try:
                 with os.fdopen(fd, "wb") as fh:
                     fh.write(png)

@@ -282,6 +282,9 @@ def test_view_screenshot_command_writes_the_png_whole(shots):
     assert "wrote" in printed and str(pictures[0][1]) in printed
     assert cv2.imread(str(pictures[0][1])).shape[:2] == (SIZE[1], SIZE[0])
     assert not [p.name for p in folder.iterdir() if p.name.startswith(".")], "a temp file was left beside the PNGs"
+    umask = os.umask(0)
+    os.umask(umask)
+    assert pictures[0][1].stat().st_mode & 0o777 == 0o666 & ~umask  # an ordinary file, not a private temp file
 
 
 # ------------------------------------------------------------- no Chromium, bad input
