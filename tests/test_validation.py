@@ -161,6 +161,18 @@ def test_16x_and_32x_supersampling_agree():
     assert np.max(np.abs(img16 - img32)) < 4 * SCENE.contrast_dn / 16 / (2 * math.pi * rms**2)
 
 
+def test_psf_grid_converges():
+    # the PSF is applied on a 4x grid of the 16x coverage; an 8x grid changes the blur only by
+    # the grid cells' own box (variance 2 (1/12) (1/16 - 1/64) px^2, ~0.3 % of 1.2 px): well
+    # under a DN per pixel, and the edge's angle not at all beyond the fits' standard errors
+    theta = 12.3
+    imgs = [render_expected(replace(SCENE, psf_oversample=k), theta) for k in (4, 8)]
+    assert np.max(np.abs(imgs[0] - imgs[1])) < 0.5
+    (a4, _, r4, xs), (a8, _, r8, _) = (_column_sum_edge(i, SCENE, theta, "lower", SCENE.bar_dn, SCENE.background_dn) for i in imgs)
+    se = math.degrees(math.hypot(r4.std(), r8.std()) * math.sqrt(12.0 / len(xs)) / (xs.max() - xs.min()))
+    assert abs(a4 - a8) < 4 * se + 1e-6
+
+
 def test_motion_blur_is_the_mean_of_its_sub_exposures_and_truth_is_mid_exposure():
     theta, motion = 12.3, 3.0
     scene = replace(SMALL, read_noise_dn=0.0, gain_dn_per_e=0.0)

@@ -166,8 +166,6 @@ def band_mask(scene: PolyScene, theta_deg: float, edge: str, crop, *, motion_deg
     half = rad + 1.5 if half_px is None else half_px
     clear = rad + 1.5 if clearance_px is None else clearance_px
     x0c, y0c, w, h = crop
-    bar = scene.bar
-    xs, xe = bar.straight_range_px()
     seg = scene.edge_segment_px(theta_deg, edge)
     u = (seg[1] - seg[0]) / np.linalg.norm(seg[1] - seg[0])
     yy, xx = np.mgrid[y0c:y0c + h, x0c:x0c + w]

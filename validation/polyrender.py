@@ -888,16 +888,14 @@ def _prepare(scene: PolyScene) -> _Model:
     return _Model(kernel, static, _blur_down(lit, kernel, k).astype(np.float64), _vignette(scene), margin)
 
 
-def _crop_image(scene, crop, angles, *, tweaks=None, bar_offset_dn=0.0, bg_offset_dn=0.0, kernel=None, alpha=None, static=None):
+def _crop_image(scene, crop, angles, *, kernel, static):
     """Lit, blurred, per-pixel image of ``crop`` (valid a PSF radius inside its border), no vignetting."""
     k = scene.psf_oversample
-    xs, ys = _grid(crop, k)
-    alpha = _alpha_k(scene, crop, angles, tweaks) if alpha is None else alpha
-    static = _static_k(scene, crop, bg_offset_dn) if static is None else static
-    img = static + (np.float32(scene.bar_dn + bar_offset_dn) - static) * alpha
+    alpha = _alpha_k(scene, crop, angles)
+    img = static + (np.float32(scene.bar_dn) - static) * alpha
     if scene.light_gradient != 0:
-        img *= _light(scene, xs, ys)
-    return _blur_down(img, scene.psf.kernel(k) if kernel is None else kernel, k)
+        img *= _light(scene, *_grid(crop, k))
+    return _blur_down(img, kernel, k)
 
 
 def _expected(scene: PolyScene, theta_deg: float, motion_deg: float, model: _Model) -> np.ndarray:
