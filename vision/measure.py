@@ -369,13 +369,13 @@ def _restart_if_lost_long(state: TrackState | None) -> TrackState | None:
 def _measure_tracked(crop: _Crop, config, state: TrackState, tracks, jaw) -> FrameMeasurement:
     sides = []
     sigma = state.sigma_px
-    for track, (box, _) in zip(tracks, crop.boxes):
+    for side, (track, (box, _)) in enumerate(zip(tracks, crop.boxes)):
         sigma, pts, _ = _filter_and_points(crop, config, state, box)
-        seg, why, pts_near = continue_edge(pts, config, sigma, track, jaw)
+        seg, why, pts_near = continue_edge(pts, config, sigma, track, jaw, side)
         if seg is None:
             sides.append(SideResult(False, why, float("nan"), float("nan"), pts_near.xy_px[:0], np.full((2, 2), np.nan), track.lost_one_more()))
             continue
-        sides.append(measure_segment(crop.img, crop.off, crop.saturation, pts_near, seg, config, sigma, track))
+        sides.append(measure_segment(crop.img, crop.off, crop.saturation, pts_near, seg, config, sigma, track, others_px=pts.xy_px))
     return _combine(sides, config, sigma, jaw, crop, "")
 
 
@@ -638,7 +638,9 @@ def _jaw_state(images, config: MeasureConfig) -> TrackState:
             segs = straight_candidates(pts, config, sig) if len(pts) >= 3 else []
         if first_segs is None:
             first_segs = segs
-        per_frame.append([edge_line(s, k) for k, s in enumerate(segs)])
+        # only segments long enough to pass as the jaw's edge (the clevis's arc breaks into
+        # short straight pieces, all tangent to one circle about the pivot)
+        per_frame.append([edge_line(s, k) for k, s in enumerate(segs) if s.length_px >= 0.5 * config.min_edge_length_px])
     jaw = find_jaw(per_frame, pivot_px=config.pivot_px, min_turn_deg=config.min_turn_deg)
     if not jaw.first or not config.track:
         return TrackState(sigma_px=sigma, jaw=jaw)

@@ -6,9 +6,10 @@ a fixture. On one frame nothing tells them apart. Over a sequence the jaw's
 sides turn about the pivot and the scene's edges stay put, so
 :func:`find_jaw` looks at the straight segments of a sample of frames and
 
-1. calls a segment *static* when nearly the same line (same polarity,
-   orientation within ``static_deg``, position within ``static_px``) stands in
-   most of the sampled frames (``static_share``);
+1. links each segment to the same line (same polarity, orientation within
+   ``static_deg``, position within ``static_px``) in the next sampled frames,
+   and calls the segments of a chain *static* when the chain spans at least
+   ``static_share`` of the frames and turns by less than ``min_turn_deg``;
 2. fits the pivot to the remaining, moving segments: a rigid jaw's straight
    side keeps its distance to the pivot, so its lines over the frames are
    tangents of one circle about it (RANSAC over triples of frames);
@@ -109,12 +110,13 @@ class JawTarget:
     pivot_tol_px: float = 4.0
     extra: dict = field(default_factory=dict, repr=False, compare=False)
 
-    def keeps_distance(self, line: EdgeLine) -> bool:
-        """Whether ``line`` keeps one of the jaw sides' distances from the pivot."""
+    def keeps_distance(self, line: EdgeLine, side: int | None = None) -> bool:
+        """Whether ``line`` keeps the distance from the pivot of jaw side ``side`` (any side when None)."""
         if self.pivot_px is None or not self.sides:
             return True
         d = line.distance_to(self.pivot_px)
-        return any(abs(d - dist) <= self.pivot_tol_px + 0.03 * abs(dist) for _, dist in self.sides)
+        sides = self.sides if side is None or side >= len(self.sides) else self.sides[side:side + 1]
+        return any(abs(d - dist) <= self.pivot_tol_px + 0.03 * abs(dist) for _, dist in sides)
 
     def is_static(self, line: EdgeLine, *, angle_deg: float = 0.5, offset_px: float = 2.0) -> bool:
         """Whether ``line`` is one of the scene's static lines."""
@@ -134,9 +136,9 @@ def find_jaw(
     lines_per_frame,
     *,
     pivot_px=None,
-    static_share: float = 0.8,
-    static_deg: float = 0.1,
-    static_px: float = 0.5,
+    static_share: float = 0.5,
+    static_deg: float = 0.5,
+    static_px: float = 2.0,
     min_turn_deg: float = 1.0,
     tol_px: float = 2.0,
     seed: int = 0,
@@ -150,10 +152,13 @@ def find_jaw(
     pivot_px : (x, y), optional
         The jaw's hinge in the image, if the user knows it.
     static_share, static_deg, static_px : float
-        A line standing in this share of the other sampled frames, to within
+        Segments of consecutive sampled frames that agree to within
         ``static_deg`` and ``static_px`` (or five of the two fits' combined
-        1-σ, if larger), is static: a scene edge stands still to within its
-        noise, a jaw turning even slowly does not.
+        1-σ, if larger) are one line; a line seen in this share of the frames
+        that turns less than ``min_turn_deg`` over them is static. The link
+        tolerance is loose because a scene edge the jaw passes in front of is
+        cut short and bent a little; a jaw that turns less than
+        ``min_turn_deg`` over the whole sample is taken for still.
     min_turn_deg : float
         Less turning than this over the sample is no turning at all.
     tol_px : float
@@ -167,25 +172,20 @@ def find_jaw(
     """
     frames = [list(f) for f in lines_per_frame]
     n_f = len(frames)
-    static_mask = [[_stands_elsewhere(line, i, frames, static_share, static_deg, static_px) for line in f] for i, f in enumerate(frames)]
+    if n_f == 0 or not frames[0]:
+        return JawTarget(None, note="no straight edge in the first frame")
+    static_mask = _static_by_chains(frames, static_share, static_deg, static_px, min_turn_deg)
     static = _static_lines(frames, static_mask)
     moving = [[line for line, st in zip(f, m) if not st] for f, m in zip(frames, static_mask)]
-    n_moving = sum(bool(m) for m in moving)
-    if n_f == 0 or not frames[0]:
-        return JawTarget(None, static=static, note="no straight edge in the first frame")
-    if n_moving == 0:
-        best = max(range(len(frames[0])), key=lambda k: frames[0][k].salience)
-        return JawTarget(None, static=(), first=(best,), note=f"no edge turned in the {n_f} sampled frames; took the most salient straight edge")
     pivot = np.asarray(pivot_px, float) if pivot_px is not None else None
-    found = _pivot_and_distance(moving, pivot, tol_px, min_turn_deg, seed, min_frames=max(3, int(np.ceil(0.4 * n_f))))
+    found = None
+    if any(moving):
+        found = _pivot_and_distance(moving, pivot, tol_px, min_turn_deg, seed, min_frames=max(3, int(np.ceil(0.4 * n_f))))
     if found is None:
-        cand = moving[0] or [line for line in frames[0] if not _is_static_in(line, static, static_deg, static_px)] or frames[0]
-        best = max(cand, key=lambda line: line.salience)
-        turned = _spread_deg([max(m, key=lambda line: line.salience).angle_deg for m in moving if m])
-        return JawTarget(None, static=static, first=(best.index,), turned_deg=turned,
-                         note=f"took the most salient of the edges that moved ({turned:.1f} deg over the sample; too little turning for a pivot fit)")
-    pivot, dist, turned, inliers = found
-    first = _first_sides(frames[0], static, pivot, dist, tol_px, static_deg, static_px)
+        return _without_pivot(frames, moving, static, n_f, min_turn_deg)
+    pivot, dist, turned, inliers, main_lines = found
+    dist2 = _partner_distance(moving, main_lines, pivot, dist, tol_px, min_frames=max(3, int(np.ceil(0.4 * n_f))))
+    first = _first_sides(frames[0], static, pivot, dist, dist2, tol_px, static_deg, static_px)
     if not first:
         note = f"the jaw turned {turned:.1f} deg about ({pivot[0]:.1f}, {pivot[1]:.1f}) px but is not found in the first frame"
         return JawTarget(pivot, sides=((None, dist),), static=static, turned_deg=turned, note=note, pivot_tol_px=tol_px)
@@ -196,12 +196,55 @@ def find_jaw(
     return JawTarget(pivot, sides=sides, static=static, first=first, turned_deg=turned, note=note, pivot_tol_px=max(tol_px, 3.0))
 
 
-def _stands_elsewhere(line, i, frames, share, angle_deg, offset_px) -> bool:
-    others = len(frames) - 1
-    if others < 2:
-        return False
-    hits = sum(any(_same_line(line, o, angle_deg, offset_px) for o in f) for k, f in enumerate(frames) if k != i)
-    return hits >= share * others
+def _without_pivot(frames, moving, static, n_f, min_turn_deg) -> JawTarget:
+    """No pivot fits: the most salient edge of the first frame that moved, if the moving
+    edges turned at all; else the most salient edge, static or not (nothing is known)."""
+    first_moving = moving[0]
+    turned = _spread_deg([max(m, key=lambda line: line.salience).normal for m in moving if m])
+    if first_moving and turned >= min_turn_deg:
+        best = max(first_moving, key=lambda line: line.salience)
+        # a jaw that rests for much of the sample leaves "static" copies of itself: not scene edges
+        static = tuple(st for st in static if not _same_line(st, best, 2.0, 10.0))
+        return JawTarget(None, static=static, first=(best.index,), turned_deg=turned,
+                         note=f"took the most salient edge of those that moved (too little turning about one point for a pivot fit); {len(static)} static edge(s) ignored")
+    best = max(frames[0], key=lambda line: line.salience)
+    return JawTarget(None, first=(best.index,), note=f"no edge turned in the {n_f} sampled frames; took the most salient straight edge")
+
+
+def _static_by_chains(frames, share, angle_deg, offset_px, min_turn_deg):
+    """Per frame and line, whether it is static: chains of the same line in consecutive
+    sampled frames (a frame may be skipped: the jaw can hide a scene edge) that span
+    ``share`` of the frames and turn less than ``min_turn_deg``."""
+    ids = [(i, k) for i, f in enumerate(frames) for k in range(len(f))]
+    parent = {key: key for key in ids}
+
+    def root(key):
+        while parent[key] != key:
+            parent[key] = parent[parent[key]]
+            key = parent[key]
+        return key
+
+    for i, f in enumerate(frames):
+        for j in (i + 1, i + 2):
+            if j >= len(frames):
+                continue
+            for k, line in enumerate(f):
+                for m, other in enumerate(frames[j]):
+                    if _same_line(line, other, angle_deg, offset_px):  # collinear pieces of one edge: all one line
+                        parent[root((i, k))] = root((j, m))
+    chains: dict = {}
+    for key in ids:
+        chains.setdefault(root(key), []).append(key)
+    mask = [[False] * len(f) for f in frames]
+    for members in chains.values():
+        seen = {i for i, _ in members}
+        if len(seen) < max(2, share * len(frames)):
+            continue
+        normals = [frames[i][k].normal for i, k in sorted(members)]
+        if _spread_deg(normals) < min_turn_deg:
+            for i, k in members:
+                mask[i][k] = True
+    return mask
 
 
 def _static_lines(frames, mask) -> tuple:
@@ -217,11 +260,28 @@ def _is_static_in(line, static, angle_deg, offset_px) -> bool:
     return any(_same_line(line, s, angle_deg, offset_px) for s in static)
 
 
-def _spread_deg(angles) -> float:
-    if len(angles) < 2:
+def _spread_deg(normals, robust: bool = False) -> float:
+    """How far the lines of a sequence of unit normals turned (their orientation, unwrapped
+    in the order given: either side of the jaw, whichever polarity); ``robust``: between
+    the 10 % and 90 % quantiles (at least one
+    line off each end), so one stray line does not make a still edge turn."""
+    if len(normals) < 2:
         return 0.0
-    a = np.unwrap(np.radians(np.asarray(angles, float)) * 2.0) / 2.0
-    return float(np.degrees(a.max() - a.min()))
+    n = np.asarray(normals, float)
+    a = np.degrees(np.unwrap(2.0 * np.arctan2(n[:, 1], n[:, 0])) / 2.0)
+    if robust and a.size >= 5:
+        k = max(1, int(round(0.1 * a.size)))
+        a = np.sort(a)[k:-k]
+    return float(a.max() - a.min())
+
+
+def _distinct_directions(normals, gap_deg: float = 0.3) -> int:
+    """How many different directions a set of unit normals holds: clusters of sorted
+    directions split where neighbours differ by more than ``gap_deg`` (a line that barely
+    moves stays one cluster, however many frames repeat it)."""
+    a = np.sort(np.degrees(np.arctan2(np.asarray(normals)[:, 1], np.asarray(normals)[:, 0])))
+    gaps = np.diff(np.concatenate([a, [a[0] + 360.0]]))
+    return max(1, int(np.count_nonzero(gaps > gap_deg)))
 
 
 def _pivot_and_distance(moving, pivot, tol_px, min_turn_deg, seed, min_frames=3):
@@ -236,8 +296,8 @@ def _pivot_and_distance(moving, pivot, tol_px, min_turn_deg, seed, min_frames=3)
     N = np.array([line.normal for _, line in lines])
     C = np.array([line.offset_px for _, line in lines])
     fr = np.array([fi for fi, _ in lines])
-    sal = np.array([line.salience for _, line in lines])
-    ang = np.array([line.angle_deg for _, line in lines])
+    M = np.array([line.mid_px for _, line in lines])
+    L = np.array([line.length_px for _, line in lines])
     rng = np.random.default_rng(seed)
     best = None
     trials = 1 if pivot is not None else 400
@@ -258,14 +318,22 @@ def _pivot_and_distance(moving, pivot, tol_px, min_turn_deg, seed, min_frames=3)
             p, cand = sol[:2], [float(sol[2])]
         for dist in cand:
             res = np.abs(N @ p - C - dist)
-            inl = res <= tol_px + 0.01 * abs(dist)
-            frames_in = set(fr[inl].tolist())
-            if len(frames_in) < min_frames:
+            inl = _one_per_frame(res <= tol_px, res, fr)
+            # one rigid side: its stretch along the line, seen from the pivot, stays put
+            inl[inl] &= _same_stretch(N[inl], M[inl], L[inl], p)
+            n_frames = int(inl.sum())
+            if n_frames < min_frames:
                 continue
-            turned = _spread_deg(ang[inl])
-            if turned < max(min_turn_deg, 0.5):
+            # a jaw's side turns smoothly through many directions; the edges of a box
+            # around the pivot (a servo body, say) also keep their distance, in few directions
+            if _distinct_directions(N[inl]) < max(3, n_frames // 2):
                 continue
-            score = len(frames_in) + 1e-6 * float(sal[inl].sum())
+            if _spread_deg(N[inl], robust=True) < max(min_turn_deg, 0.5):
+                continue
+            # MSAC: every inlier counts by how well it fits, so the true pivot, on whose
+            # circle the tangents lie to a fraction of a pixel, beats a loose coincidence,
+            # and by its length: the clevis's arc also yields short tangents of one circle
+            score = float(np.sum((1.0 - (res[inl] / tol_px) ** 2) * L[inl]))
             if best is None or score > best[0]:
                 best = (score, p, dist, inl)
     if best is None:
@@ -275,24 +343,76 @@ def _pivot_and_distance(moving, pivot, tol_px, min_turn_deg, seed, min_frames=3)
         A = np.column_stack([N[inl], -np.ones(int(inl.sum()))])
         sol, *_ = np.linalg.lstsq(A, C[inl], rcond=None)
         p, dist = sol[:2], float(sol[2])
-    turned = _spread_deg(ang[inl])
-    return np.asarray(p, float), float(dist), turned, len(set(fr[inl].tolist()))
+    chosen = [lines[i] for i in np.flatnonzero(inl)]
+    return np.asarray(p, float), float(dist), _spread_deg(N[inl]), int(inl.sum()), chosen
 
 
-def _first_sides(first, static, pivot, dist, tol_px, static_deg, static_px) -> tuple:
+def _same_stretch(normals, mids, lengths, pivot) -> np.ndarray:
+    """Which segments lie along one rigid side turning about ``pivot``: the position of each
+    segment's middle along its line, measured from the pivot's foot with the line's direction
+    turned with its normal (invariant under a rotation about the pivot), within a quarter of
+    the typical length of the median (a segment may be cut short by occlusion)."""
+    u = np.stack([-normals[:, 1], normals[:, 0]], axis=1)
+    along = np.einsum("ij,ij->i", mids - pivot, u)
+    return np.abs(along - np.median(along)) <= 0.25 * np.median(lengths) + 5.0
+
+
+def _one_per_frame(close, res, fr) -> np.ndarray:
+    """``close`` keeping, in each frame, only the line nearest the model."""
+    keep = np.zeros(close.size, bool)
+    idx = np.flatnonzero(close)
+    order = idx[np.lexsort((res[idx], fr[idx]))]
+    _, first = np.unique(fr[order], return_index=True)
+    keep[order[first]] = True
+    return keep
+
+
+def _is_partner(line: EdgeLine, main: EdgeLine, pivot) -> bool:
+    """The jaw's other side: opposite polarity, within 30 deg, the pivot on the same (the
+    jaw's) side of both."""
+    return (float(line.normal @ main.normal) < 0 and abs(wrap_line_deg(line.angle_deg - main.angle_deg)) <= 30.0
+            and np.sign(line.distance_to(pivot)) == np.sign(main.distance_to(pivot)))
+
+
+def _partner_distance(moving, main_lines, pivot, dist, tol_px, min_frames):
+    """The distance from the pivot that the jaw's other side keeps over the frames, or None.
+
+    In each frame where the main side was found, the partner candidates are the moving
+    lines of opposite polarity beside it; the distance most of those frames share (to
+    ``tol_px``) is the other side's.
+    """
+    per_frame = []
+    for fi, m in main_lines:
+        ds = [line.distance_to(pivot) for line in moving[fi] if _is_partner(line, m, pivot)]
+        if ds:
+            per_frame.append(np.array(ds))
+    if len(per_frame) < min_frames:
+        return None
+    best, best_score = None, 0.0
+    for d0 in np.concatenate(per_frame):
+        if abs(d0 - dist) <= tol_px:
+            continue  # the main side's own distance
+        score = sum(max(0.0, 1.0 - float(np.min(np.abs(ds - d0))) / tol_px) ** 2 for ds in per_frame if np.min(np.abs(ds - d0)) <= tol_px)
+        n = sum(bool(np.min(np.abs(ds - d0)) <= tol_px) for ds in per_frame)
+        if n >= min_frames and score > best_score:
+            best, best_score = float(d0), score
+    return best
+
+
+def _first_sides(first, static, pivot, dist, dist2, tol_px, static_deg, static_px) -> tuple:
     """The jaw side at ``dist`` from the pivot in the first frame (most salient first), and the
-    side of opposite polarity that keeps its own distance on the other side of the pivot."""
+    other side at ``dist2`` (when the frames showed one)."""
+    tol = 2 * tol_px + 0.02 * abs(dist)
     ok = [k for k, line in enumerate(first)
-          if not _is_static_in(line, static, static_deg, static_px) and abs(line.distance_to(pivot) - dist) <= 2 * tol_px + 0.02 * abs(dist)]
+          if not _is_static_in(line, static, static_deg, static_px) and abs(line.distance_to(pivot) - dist) <= tol]
     if not ok:
         return ()
     main = max(ok, key=lambda k: first[k].salience)
-    m = first[main]
-    # the other side: opposite polarity, within 30 deg, the pivot on its dark side as on the main one's
+    if dist2 is None:
+        return (main,)
     other = [k for k, line in enumerate(first)
-             if k != main and float(line.normal @ m.normal) < 0 and abs(wrap_line_deg(line.angle_deg - m.angle_deg)) <= 30.0
-             and not _is_static_in(line, static, static_deg, static_px)
-             and np.sign(line.distance_to(pivot)) == np.sign(m.distance_to(pivot))]
+             if k != main and _is_partner(line, first[main], pivot) and abs(line.distance_to(pivot) - dist2) <= tol
+             and not _is_static_in(line, static, static_deg, static_px)]
     if not other:
         return (main,)
     return (main, max(other, key=lambda k: first[k].salience))

@@ -186,8 +186,9 @@ def without_static(pts: EdgePoints, jaw: JawTarget | None, keep_near: LineFit | 
     return pts if not drop.any() else pts.take(~drop)
 
 
-def continue_edge(pts: EdgePoints, config, sigma_px, track: EdgeTrack, jaw: JawTarget | None):
-    """The segment continuing ``track``'s edge among ``pts`` (either polarity), or ``(None, reason)``."""
+def continue_edge(pts: EdgePoints, config, sigma_px, track: EdgeTrack, jaw: JawTarget | None, side: int = 0):
+    """The segment continuing ``track``'s edge (jaw side ``side``) among ``pts`` (either
+    polarity), or ``(None, reason)``."""
     prev = track.fit
     shift_gate, turn_gate = track_gates(config, track)
     near = np.abs(prev.distance_px(pts.xy_px)) <= shift_gate + 2.0 * track.motion_px
@@ -197,15 +198,18 @@ def continue_edge(pts: EdgePoints, config, sigma_px, track: EdgeTrack, jaw: JawT
     pts = without_static(pts.take(near) if not near.all() else pts, jaw, keep_near=prev)
     if len(pts) < 3:
         return None, "the tracked edge is gone (no edge points near it)", pts
-    segs = straight_candidates(pts, config, sigma_px, max_segments=2, fold_polarity=True)
+    segs = straight_candidates(pts, config, sigma_px, max_segments=3, fold_polarity=True)
     segs = [_oriented(s, track.polarity) for s in segs]
     if not segs:
         return None, "no straight edge found", pts
+    if jaw is not None:
+        kept = [s for s in segs if jaw.keeps_distance(edge_line(s), side)]
+        if not kept:
+            return None, "the edge found does not keep the jaw's distance from the pivot", pts
+        segs = kept
     seg = select_segment(segs, "auto", previous=prev, previous_polarity=track.polarity, max_turn_deg=turn_gate, max_shift_px=shift_gate)
     if seg is None:
         return None, "the tracked edge is gone (no straight edge continues it)", pts
-    if jaw is not None and not jaw.keeps_distance(edge_line(seg)):
-        return None, "the edge found does not keep the jaw's distance from the pivot", pts
     return seg, "", pts
 
 
@@ -259,11 +263,12 @@ def select_pair(segs):
     return lower, upper
 
 
-def measure_segment(img, off, saturation, pts: EdgePoints, seg: Segment, config, sigma_px, track: EdgeTrack | None) -> SideResult:
+def measure_segment(img, off, saturation, pts: EdgePoints, seg: Segment, config, sigma_px, track: EdgeTrack | None, others_px=None) -> SideResult:
     """Quality checks, the pixel-profile refinement and the joint-plane angle of one segment.
 
     ``img`` is the converted crop of the frame at offset ``off``; ``pts`` and
-    ``seg`` are in frame pixels.
+    ``seg`` are in frame pixels; ``others_px`` are all edge points of the
+    search region (default ``pts``), which keep the profile's band off other edges.
     """
     fit = _spacing_corrected(seg, sigma_px)
     sel = seg.index[fit.inliers]  # the points the line rests on
@@ -285,7 +290,7 @@ def measure_segment(img, off, saturation, pts: EdgePoints, seg: Segment, config,
     angle, sigma_deg, line_px, profile = fit.angle_deg, fit.sigma_deg, fit.endpoints_px, None
     cam = config.camera
     if config.refine and (cam is None or not cam.has_distortion):
-        profile, disagree = refine_line(img, off, fit, pts.width_px[sel], sigma_px, seg, pts.xy_px)
+        profile, disagree = refine_line(img, off, fit, pts.width_px[sel], sigma_px, seg, pts.xy_px, pts.xy_px if others_px is None else others_px)
         if disagree:
             return fail(disagree)
         if profile is not None:
@@ -372,7 +377,7 @@ def _stretches(fit: LineFit, seg: Segment, pts_xy, blur0: float):
     return ranges[ranges[:, 1] - ranges[:, 0] >= 2.0], own
 
 
-def refine_line(img, off, fit: LineFit, width_px, sigma_px, seg: Segment, pts_xy):
+def refine_line(img, off, fit: LineFit, width_px, sigma_px, seg: Segment, pts_xy, others_px):
     """Fit the blurred-step model to the pixels along the edge (:func:`~jawgauge.vision.profile.fit_edge_profile`).
 
     Returns ``(profile or None, reason)``: the profile fit in frame pixels, or
@@ -386,7 +391,7 @@ def refine_line(img, off, fit: LineFit, width_px, sigma_px, seg: Segment, pts_xy
     ranges, own = _stretches(fit, seg, pts_xy, blur0)
     if len(ranges) == 0:
         return None, ""
-    prof = fit_edge_profile(img, fit_c, t_range_px=ranges, blur_px=blur0, own_levels=own)
+    prof = fit_edge_profile(img, fit_c, t_range_px=ranges, blur_px=blur0, own_levels=own, band_px=_band_half_width(fit, ranges, blur0, others_px))
     if prof is None or not prof.converged or not np.isfinite(prof.sigma_deg):
         return None, ""
     if not (0.1 < prof.blur_px < 4.0 * width + 1.0):
@@ -401,6 +406,23 @@ def refine_line(img, off, fit: LineFit, width_px, sigma_px, seg: Segment, pts_xy
         return None, f"edge profile and edge points disagree ({turn:.3f} deg > {limit:.3f} deg)"
     prof = dataclasses.replace(prof, point_px=prof.point_px + off, endpoints_px=prof.endpoints_px + off)
     return prof, ""
+
+
+def _band_half_width(fit: LineFit, ranges, blur0: float, others_px) -> float:
+    """The profile band's half-width: the default ``5·blur + 6`` px, narrowed to stay clear of
+    the nearest other edge running beside this one (a parallel edge a few pixels away, the
+    jaw's other side on a thin jaw), but never below ``2.5·blur + 1`` (the step itself)."""
+    wide = 5.0 * blur0 + 6.0
+    xy = np.asarray(others_px, float)
+    if xy.size == 0:
+        return wide
+    rel = xy - fit.point_px
+    t, d = rel @ fit.direction, np.abs(rel @ fit.normal)
+    beside = (t >= ranges[:, 0].min()) & (t <= ranges[:, 1].max()) & (d > 2.0 * blur0 + 1.0) & (d < wide + 2.0 * blur0 + 2.0)
+    if np.count_nonzero(beside) < 5:  # a speck is handled by the robust weights
+        return wide
+    nearest = float(np.partition(d[beside], 4)[4])
+    return float(np.clip(nearest - 2.0 * blur0 - 1.0, 2.5 * blur0 + 1.0, wide))
 
 
 def _plane_angle_of(cam, profile, xy_in, fit: LineFit, sigma_px):
