@@ -14,7 +14,8 @@ import time
 
 import numpy as np
 
-from jawgauge.control.plant import PlantConfig, per_cycle_mae, simulate_plant
+from jawgauge.control.evaluate import cycle_bounds_by_time, cycle_errors
+from jawgauge.control.plant import PlantConfig, simulate_plant
 from jawgauge.control.profiles import PROFILES, motion_profile
 
 SEED_MAE_DEG = 3.441  # seed 000 §3.3, without compensation, θe = 30 sin(2π·0.47 t)
@@ -38,7 +39,10 @@ def main(argv=None) -> int:
             t0 = time.perf_counter()
             r = simulate_plant(t, th, cfg, rng=np.random.default_rng(0))
             wall = time.perf_counter() - t0
-            mae = per_cycle_mae(t, th, r.jaw_angle_deg, 0.47).mean()
+            # cycles of 1/0.47 s from t = 0 for every profile (not all of them cross a
+            # midline at that period); the mean of the per-cycle MAE after the first
+            per = cycle_errors(t, th, t, r.jaw_angle_deg, cycle_bounds_by_time(t, 0.47))["per_cycle"]
+            mae = np.mean(per[1:])
             shares = "/".join(f"{np.mean(r.stage == s):.2f}" for s in (-1, 0, 1))
             seed = f"{SEED_MAE_DEG:8.3f}" if (name == "sine" and label == "seed") else f"{'':8s}"
             print(f"{name:9s} {label:10s} {r.substeps:3d} {wall:7.2f} {duration / wall:10.0f}x "

@@ -28,7 +28,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["cycle_bounds", "cycle_errors", "error_reduction"]
+__all__ = ["cycle_bounds", "cycle_bounds_by_time", "cycle_errors", "error_reduction"]
 
 
 def cycle_bounds(t_s, expected_deg, *, hysteresis: float = 0.1) -> np.ndarray:
@@ -58,6 +58,31 @@ def cycle_bounds(t_s, expected_deg, *, hysteresis: float = 0.1) -> np.ndarray:
     return np.array(starts, dtype=np.int64)
 
 
+def cycle_bounds_by_time(t_s, frequency_hz: float) -> np.ndarray:
+    """Sample indices where cycles of a fixed period ``1/frequency_hz`` start, counted from ``t_s[0]``.
+
+    For a motion without a midline to cross (or to compare with a period set
+    beforehand): cycle k holds the samples with ``k ≤ (t − t₀)·f < k + 1``.
+    The last entry closes the last whole cycle and may be ``len(t_s)`` (the
+    cycle ends with the record); the incomplete tail is left out. Feed the
+    result to :func:`cycle_errors` as its ``bounds``.
+
+    Examples
+    --------
+    >>> t = np.arange(0, 2.5, 0.25)
+    >>> cycle_bounds_by_time(t, 1.0).tolist()
+    [0, 4, 8]
+    >>> cycle_bounds_by_time(t[:8], 1.0).tolist()  # the second cycle ends with the record
+    [0, 4, 8]
+    """
+    t = np.asarray(t_s, dtype=float)
+    rate = 1.0 / float(np.median(np.diff(t))) if t.size > 1 else 1.0
+    # the 1e-9 keeps a sample that sits on a cycle's start (t = k/f) in that cycle
+    cycle = np.floor((t - t[0]) * frequency_hz + 1e-9).astype(np.int64)
+    n_full = int(np.floor((t[-1] - t[0] + 1.0 / rate) * frequency_hz + 1e-9))
+    return np.searchsorted(cycle, np.arange(n_full + 1), side="left").astype(np.int64)
+
+
 def cycle_errors(t_s, expected_deg, actual_t_s, actual_deg, bounds, *, warmup_cycles: int = 1, valid=None) -> dict:
     """Per-cycle MAE of θa against θe.
 
@@ -67,7 +92,9 @@ def cycle_errors(t_s, expected_deg, actual_t_s, actual_deg, bounds, *, warmup_cy
     actual_t_s, actual_deg : θa and its sample times (drive clock); NaN or
         ``valid == False`` samples (frames without a trustworthy edge) are
         left out.
-    bounds : from :func:`cycle_bounds` (indices into ``t_s``).
+    bounds : from :func:`cycle_bounds` or :func:`cycle_bounds_by_time`
+        (indices into ``t_s``; a last entry ``len(t_s)`` closes the last cycle
+        at the end of the record).
     warmup_cycles : cycles left out of ``overall``.
 
     Returns
@@ -85,7 +112,8 @@ def cycle_errors(t_s, expected_deg, actual_t_s, actual_deg, bounds, *, warmup_cy
     b = np.asarray(bounds)
     if len(b) < 2:
         raise ValueError("fewer than one complete cycle: record longer")
-    edges = t[b]
+    # a bound of len(t) is the end of the record: the last cycle keeps every sample after its start
+    edges = np.append(t, np.inf)[b]
     per, counts = [], []
     sel_all = np.zeros(len(ta), dtype=bool)
     for c in range(len(b) - 1):

@@ -88,7 +88,7 @@ from jawgauge.progress import progress
 
 from .effects import EFFECTS, Effect, bouc_wen_step, delay_signal
 
-__all__ = ["PlantConfig", "PlantResult", "simulate_plant", "per_cycle_mae"]
+__all__ = ["PlantConfig", "PlantResult", "simulate_plant"]
 
 _DEG = math.pi / 180.0
 
@@ -421,24 +421,6 @@ class PlantResult:
     def jaw_columns(self) -> dict:
         """``jaw.csv`` of an ideal external angle sensor (time_delay applied, no noise)."""
         return {"t_s": self.t_s, "jaw_angle_deg": self.jaw_measured_deg}
-
-
-def per_cycle_mae(t_s, expected_deg, actual_deg, frequency_hz: float, *, skip_first: bool = True) -> np.ndarray:
-    """Mean absolute tracking error |θe − θa| of each whole cycle (the seed's per-cycle MAE).
-
-    Cycles are ``[k/f, (k+1)/f)``; the incomplete tail is dropped, and the
-    first cycle too when ``skip_first`` (the start from rest in mid-clearance).
-    """
-    t = np.asarray(t_s, dtype=float)
-    err = np.abs(np.asarray(expected_deg, dtype=float) - np.asarray(actual_deg, dtype=float))
-    cyc = np.floor((t - t[0]) * frequency_hz + 1e-9).astype(int)
-    n_full = int(np.floor((t[-1] - t[0] + 1.0 / _rate(t)) * frequency_hz + 1e-9))
-    out = np.array([err[cyc == k].mean() for k in range(n_full)])
-    return out[1:] if skip_first and out.size > 1 else out
-
-
-def _rate(t: np.ndarray) -> float:
-    return 1.0 / float(np.median(np.diff(t))) if t.size > 1 else 1.0
 
 
 def simulate_plant(t_s, expected_deg, config: PlantConfig | None = None, *, rng, controller=None) -> PlantResult:

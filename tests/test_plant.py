@@ -16,11 +16,18 @@ from jawgauge.control.effects import (
     play_operator,
     second_order_lag,
 )
-from jawgauge.control.plant import PlantConfig, PlantResult, per_cycle_mae, simulate_plant
+from jawgauge.control.evaluate import cycle_bounds_by_time, cycle_errors
+from jawgauge.control.plant import PlantConfig, PlantResult, simulate_plant
 from jawgauge.control.profiles import PROFILES, motion_profile
 from jawgauge.io import InputError
 
 F_SEED = 0.47  # Hz, the seed's sinusoid θe = 30 sin(2π·0.47 t)
+
+
+def per_cycle_mae(r, frequency_hz=F_SEED):
+    """MAE |θe − θa| of each whole cycle of 1/f s, without the first (the start from rest in mid-clearance)."""
+    per = cycle_errors(r.t_s, r.expected_deg, r.t_s, r.jaw_angle_deg, cycle_bounds_by_time(r.t_s, frequency_hz))["per_cycle"]
+    return np.array(per[1:])
 
 
 def _sim(cfg, profile="sine", duration_s=8.0, seed=0, **kw):
@@ -82,7 +89,7 @@ def test_profile_shapes_differ_as_named():
 # ------------------------------------------------------- seed instrument, Fig. 6
 def test_seed_mae_matches_paper(seed_sine):
     r = seed_sine
-    mae = per_cycle_mae(r.t_s, r.expected_deg, r.jaw_angle_deg, F_SEED)
+    mae = per_cycle_mae(r)
     assert mae.size >= 5
     # Seed: 3.441 deg per cycle without compensation. Only the clearance width
     # was set to meet it; MAE moves ~0.5 deg per degree of clearance, so ±0.15 deg
@@ -156,7 +163,7 @@ def test_every_profile_shows_the_stages(name):
     n_rev = len(_reversal_windows(r)) + 1
     # one 0-interval and one normal interval per reversal: no flicker
     assert np.count_nonzero(np.diff(st)) == pytest.approx(2 * n_rev, abs=2)
-    mae = per_cycle_mae(r.t_s, r.expected_deg, r.jaw_angle_deg, F_SEED)
+    mae = per_cycle_mae(r)
     assert 3.0 < mae.mean() < 4.0
 
 
@@ -262,8 +269,8 @@ def test_effects_combine(clean_sine):
 def test_backlash_effect_sets_the_seed_clearance():
     a = _sim(PlantConfig.seed_instrument(), duration_s=6.0)
     b = _sim(PlantConfig.seed_instrument([Effect("backlash", 2.0)]), duration_s=6.0)
-    ma = per_cycle_mae(a.t_s, a.expected_deg, a.jaw_angle_deg, F_SEED).mean()
-    mb = per_cycle_mae(b.t_s, b.expected_deg, b.jaw_angle_deg, F_SEED).mean()
+    ma = per_cycle_mae(a).mean()
+    mb = per_cycle_mae(b).mean()
     # the play's share of the lag is half its width: 3.8 deg less width -> ~1.9 deg less MAE
     assert ma - mb == pytest.approx((5.8 - 2.0) / 2, abs=0.3)
 
