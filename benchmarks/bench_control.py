@@ -83,7 +83,7 @@ def bench_training(sizes, seed=0):
 
 def bench_latency(model, n=5000):
     r = simulated_run("sine", duration_s=n / 1000.0 + 0.1, seed=11)
-    sf = StreamingFeatures(FeatureConfig(**model.feature_config))
+    sf = StreamingFeatures(FeatureConfig.from_model(model))
     lat, feat_only = np.empty(n), np.empty(n)
     for k in range(n):
         t0 = time.perf_counter()
@@ -93,7 +93,7 @@ def bench_latency(model, n=5000):
         t2 = time.perf_counter()
         lat[k], feat_only[k] = t2 - t0, t1 - t0
     t0 = time.perf_counter()
-    batch_features(r.motor_current_A, r.motor_angle_deg, r.expected_deg, FeatureConfig(**model.feature_config))
+    batch_features(r.motor_current_A, r.motor_angle_deg, r.expected_deg, FeatureConfig.from_model(model))
     batch_s = time.perf_counter() - t0
     out = {
         "decision_median_us": float(np.median(lat) * 1e6),

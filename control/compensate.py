@@ -240,7 +240,7 @@ class SvmCompensator(StageFeedforward):
 
     def __init__(self, model, config: CompensatorConfig | None = None, play_bias_deg: float | None = None):
         self.model = model
-        fc = FeatureConfig(**model.feature_config) if model.feature_config else FeatureConfig()
+        fc = FeatureConfig.from_model(model)
         curve = None
         if play_bias_deg is None:
             play_bias_deg = float(model.info.get("play_bias_deg") or 0.0)
@@ -342,7 +342,7 @@ def make_compensator(name: str, *, model=None, width_deg=None, feature_config=No
             raise ValueError("the svm compensator needs a trained model")
         return SvmCompensator(model, config, play_bias_deg)
     if name == "oracle":
-        fc = feature_config or (FeatureConfig(**model.feature_config) if model is not None and model.feature_config else FeatureConfig())
+        fc = feature_config or FeatureConfig.from_model(model)
         prior = width_deg if width_deg is not None else (model.info.get("width_deg") if model is not None else None)
         return OracleCompensator(fc, config, play_bias_deg or 0.0, prior)
     if name == "inverse":

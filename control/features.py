@@ -121,6 +121,33 @@ class FeatureConfig:
     def to_dict(self) -> dict:
         return asdict(self)
 
+    @classmethod
+    def from_model(cls, model, *, rate_hz: float | None = None) -> "FeatureConfig":
+        """The extractor a trained model's features were computed with.
+
+        Parameters
+        ----------
+        model : :class:`~jawgauge.control.stage.StageModel` or None
+            Its ``feature_config`` (the fields of this class, as stored in
+            ``model.json``) is used when it has one.
+        rate_hz : float, optional
+            The drive rate of the data at hand, for a model that does not say
+            how its features were made (or no model): the default extractor at
+            that rate (at the class default without it).
+
+        Examples
+        --------
+        >>> from types import SimpleNamespace
+        >>> FeatureConfig.from_model(SimpleNamespace(feature_config={"rate_hz": 500.0, "window_s": 0.2})).window_n
+        100
+        >>> FeatureConfig.from_model(None, rate_hz=250.0).rate_hz
+        250.0
+        """
+        stored = getattr(model, "feature_config", None)
+        if stored:
+            return cls(**stored)
+        return cls() if rate_hz is None else cls(rate_hz=rate_hz)
+
 
 # ------------------------------------------------------------------ batch
 def _backward_diff(x: np.ndarray, h: int, dt: float) -> np.ndarray:

@@ -442,7 +442,7 @@ def _calibrate_play_bias(model, profiles, *, seed, duration_s, plant_config, com
     measured jaw angle); the simulator's stage is never used, and these runs
     are not trained on.
     """
-    fc = FeatureConfig(**model.feature_config) if model.feature_config else FeatureConfig()
+    fc = FeatureConfig.from_model(model)
     width = model.info["width_deg"]
     plays, speeds, dirs = [], [], []
     for j, prof in enumerate(profiles):
@@ -682,7 +682,7 @@ def predict_recording_stages(model: StageModel, recording) -> tuple[np.ndarray, 
     rec = recording if isinstance(recording, Recording) else load_recording(recording)
     d = rec.drive
     expected = d.expected_deg if d.expected_deg is not None else d.command_deg
-    fc = FeatureConfig(**model.feature_config) if model.feature_config else FeatureConfig(rate_hz=d.rate_hz)
+    fc = FeatureConfig.from_model(model, rate_hz=d.rate_hz)
     F, direction = batch_features(d.motor_current_A, d.motor_angle_deg, expected, fc)
     return np.asarray(d.t_s), np.asarray(model.predict(F, direction), dtype=np.int64)
 
