@@ -28,7 +28,9 @@ of about w/4 on every stroke. What makes physical sense, and what we implement:
    just started to move: the motor has crossed the play, which the encoder
    measures as its travel from the stroke's turning point (θmr of Eq. 11,
    taken from where the motor actually turned) at the sample before the
-   first hit (the stage seen is a tick old). That play updates the estimate ŵ
+   first hit (the stage seen is a tick old; :class:`~.engagement.EngagementDetector`,
+   the same detector the offline play-bias calibration runs over recorded
+   runs). That play updates the estimate ŵ
    (median of the last ``play_memory`` plays within ``play_tolerance`` of the
    present one; the trained play seeds it; outliers are counted as
    misdetections), and θf = s·ŵ/2 is held (ξ = ±1) until the next reversal:
@@ -65,6 +67,7 @@ import math
 
 import numpy as np
 
+from .engagement import EngagementDetector, bias_curves_by_direction
 from .features import FeatureConfig, StreamingFeatures
 
 __all__ = [
@@ -135,17 +138,9 @@ class StageFeedforward:
 
     def reset(self) -> None:
         self._features.reset()
-        self._dir = 0
-        self._strokes = 0
+        self._engagement = EngagementDetector(self.config.confirm_samples)
         self._theta_f = 0.0
         self._theta_f_k = 0.0
-        self._engaged = False
-        self._run = 0
-        self._run_play = 0.0
-        self._run_speed = 0.0
-        self._turn = 0.0
-        self._prev_m = None
-        self._last_hit = -(10**9)
         # the play identified in training (if known) seeds the estimate, so the
         # first strokes are compensated and misdetections are judged against it;
         # the list holds plays already corrected for the detection bias
@@ -189,47 +184,26 @@ class StageFeedforward:
     def step(self, k, t_s, expected_deg, motor_angle_deg, motor_current_A) -> float:
         row = self._features.update(motor_current_A, motor_angle_deg, expected_deg)
         s = self._features.direction
-        m = float(motor_angle_deg)
-        prev_m, self._prev_m = (m if self._prev_m is None else self._prev_m), m
-        if s != self._dir:  # a reversal: a new stroke begins
-            self._dir = s
-            self._strokes += 1
+        det = self._engagement
+        if s != det.direction:  # a reversal: a new stroke begins from the present θf
             self._theta_f_k = self._theta_f
-            self._engaged = False
-            self._run = 0
-            self._turn = m
         xi = self.stage_at(k, row, s)
         self.stage_log.append(xi)
-        if s == 0:
+        confirmed = det.update(k, s, motor_angle_deg, xi, row[3])
+        if s == 0 or (det.engaged and not confirmed):  # before the first reversal, or θf held (ξ = ±1)
             return float(expected_deg) + self._theta_f
-        # the motor's turning point: the play is crossed from there, not from
-        # where the motor was when θe turned (it lags a little)
-        self._turn = min(self._turn, m) if s > 0 else max(self._turn, m)
-        w = self.play_deg
-        if not self._engaged:
-            if xi == s:  # driven in the new direction (−s: still coasting the old way)
-                # a hit after a longer pause than the confirmation span starts a new
-                # run; short flickers (the jaw bouncing at contact) do not
-                if self._run == 0 or k - self._last_hit > 2 * self.config.confirm_samples:
-                    self._run = 0
-                    # the stage seen now is that of the last tick (the current is a
-                    # tick old): the play ended at the previous encoder sample
-                    self._run_play = abs(prev_m - self._turn)
-                    self._run_speed = abs(row[3])
-                self._run += 1
-                self._last_hit = k
-            if self._run >= self.config.confirm_samples:
-                self._engaged = True
-                if self._strokes > 1:  # the first stroke starts from an unknown place in the play
-                    self._accept_play(self._run_play, self._run_speed, s)
-                w = self.play_deg
-                if not math.isnan(w):
-                    self._theta_f = 0.5 * s * w
-            else:
-                limit = self.config.max_play_deg if math.isnan(w) else w
-                target = self._theta_f_k + s * self.config.gap_gain * abs(row[5])
-                bound = 0.5 * self.config.cap_factor * limit
-                self._theta_f = min(max(target, -bound), bound)
+        if confirmed:
+            if not det.first_stroke:  # the first stroke starts from an unknown place in the play
+                self._accept_play(det.play_deg, det.speed_deg_per_s, s)
+            w = self.play_deg
+            if not math.isnan(w):
+                self._theta_f = 0.5 * s * w
+        else:
+            w = self.play_deg
+            limit = self.config.max_play_deg if math.isnan(w) else w
+            target = self._theta_f_k + s * self.config.gap_gain * abs(row[5])
+            bound = 0.5 * self.config.cap_factor * limit
+            self._theta_f = min(max(target, -bound), bound)
         return float(expected_deg) + self._theta_f
 
 
@@ -246,9 +220,7 @@ class SvmCompensator(StageFeedforward):
             play_bias_deg = float(model.info.get("play_bias_deg") or 0.0)
             # the speed-aware bias measured in training, when the model has one
             # (an explicit play_bias_deg overrides it with a constant)
-            pts = model.info.get("play_bias_curve")
-            if pts:
-                curve = {sd: (c["speed_deg_per_s"], c["bias_deg"]) for sd, key in ((0, "both"), (1, "positive"), (-1, "negative")) if (c := pts.get(key))}
+            curve = bias_curves_by_direction(model.info.get("play_bias_curve"))
         super().__init__(fc, config, play_bias_deg, model.info.get("width_deg"), curve)
 
     def stage_at(self, k, row, direction):

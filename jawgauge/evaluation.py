@@ -36,6 +36,7 @@ from .progress import progress
 from .recording import Recording, load_recording
 
 from .control.compensate import COMPENSATORS, CompensatorConfig, make_compensator
+from .control.engagement import engagement_plays, play_bias_curves
 from .control.evaluate import cycle_bounds, cycle_errors, error_reduction
 from .control.features import SEED_SYMBOLS, FeatureConfig, batch_features
 from .control.labels import label_agreement, stage_labels
@@ -50,9 +51,6 @@ __all__ = [
     "train_recordings",
     "train_simulated",
     "evaluate_closed_loop",
-    "engagement_plays",
-    "play_bias_curve",
-    "play_bias_curves",
 ]
 
 DEFAULT_FEATURES = ("F1_A", "F2_A_per_s", "F3_A_per_s2", "theta_mr_deg")
@@ -139,100 +137,6 @@ def run_from_recording(rec) -> TrainingRun:
         true_stage=stage,
         rate_hz=float(d.rate_hz),
     )
-
-
-def engagement_plays(motor_angle_deg, direction, xi, *, confirm_samples=3, speed_deg_per_s=None):
-    """Motor travel from each stroke's turning point to its confirmed engagement.
-
-    The same measurement the compensator makes online (see
-    :class:`~jawgauge.control.compensate.StageFeedforward`), run offline on a
-    recorded run: a stroke starts where ``direction`` changes; the motor's
-    turning point is its running extreme against the new direction; a run of
-    ξ = s starts at a hit after a pause longer than ``2·confirm_samples`` and is
-    confirmed at its ``confirm_samples``-th hit; the play is read at the
-    encoder sample before the run's first hit. The first stroke (unknown start
-    inside the play) is skipped.
-
-    With ``speed_deg_per_s`` (θ̇m per sample, e.g. the features' column) the
-    function returns ``(plays, speeds, directions)``: also |θ̇m| at each run's
-    first hit (the speed the compensator corrects the detection bias with) and
-    the stroke's direction.
-    """
-    want_speed = speed_deg_per_s is not None
-    v = np.abs(np.asarray(speed_deg_per_s, float)).tolist() if want_speed else None
-    speeds, dirs = [], []
-    speed = 0.0
-    m = np.asarray(motor_angle_deg, float).tolist()
-    d = np.asarray(direction).tolist()
-    x = np.asarray(xi).tolist()
-    plays = []
-    cur, turn, run, last, play, done, strokes = 0, 0.0, 0, -(10**9), 0.0, True, 0
-    for k in range(len(m)):
-        s = d[k]
-        if s != cur:
-            cur, turn, run, done = s, m[k], 0, False
-            strokes += 1
-        if s == 0 or done:
-            continue
-        turn = min(turn, m[k]) if s > 0 else max(turn, m[k])
-        if x[k] == s:
-            if run == 0 or k - last > 2 * confirm_samples:
-                run = 0
-                play = abs(m[k - 1 if k else 0] - turn)
-                speed = v[k] if want_speed else 0.0
-            run += 1
-            last = k
-            if run >= confirm_samples:
-                done = True
-                if strokes > 1:
-                    plays.append(play)
-                    speeds.append(speed)
-                    dirs.append(s)
-    if want_speed:
-        return np.array(plays, dtype=float), np.array(speeds, dtype=float), np.array(dirs, dtype=np.int64)
-    return np.array(plays, dtype=float)
-
-
-def play_bias_curves(plays_deg, speeds_deg_per_s, directions, width_deg, **kw) -> dict | None:
-    """:func:`play_bias_curve` per stroke direction (one classifier per direction,
-    each with its own boundary) and for both together (the fallback of a
-    direction without enough strokes). None when even the pooled curve is."""
-    d = np.asarray(directions)
-    both = play_bias_curve(plays_deg, speeds_deg_per_s, width_deg, **kw)
-    if both is None:
-        return None
-    p, v = np.asarray(plays_deg, float), np.asarray(speeds_deg_per_s, float)
-    return {"both": both, **{name: play_bias_curve(p[d == sd], v[d == sd], width_deg, **kw) for name, sd in (("positive", 1), ("negative", -1))}}
-
-
-def play_bias_curve(plays_deg, speeds_deg_per_s, width_deg, *, tolerance=0.3, min_strokes=5, relative_gap=0.1):
-    """The classifier's engagement-travel bias as a function of motor speed.
-
-    Strokes whose travel is within ``tolerance``·width of the width (the
-    compensator's own acceptance rule; the rest are misdetections) are sorted
-    by speed and grouped where consecutive speeds differ by less than
-    ``relative_gap`` (the crossing speed is set by the motion and the
-    compensator's drive, so strokes come in clusters); each group of at least
-    ``min_strokes`` gives (median speed, median travel − width). Returns None
-    without such a group.
-    """
-    p = np.asarray(plays_deg, float)
-    v = np.asarray(speeds_deg_per_s, float)
-    ok = np.isfinite(p) & np.isfinite(v) & (np.abs(p - width_deg) <= tolerance * width_deg)
-    p, v = p[ok], v[ok]
-    if len(p) < min_strokes:
-        return None
-    order = np.argsort(v, kind="stable")
-    vs = v[order]
-    cuts = np.flatnonzero(vs[1:] > vs[:-1] * (1.0 + relative_gap)) + 1
-    groups = [g for g in np.split(order, cuts) if len(g) >= min_strokes]
-    if not groups:
-        return None
-    return {
-        "speed_deg_per_s": [float(np.median(v[g])) for g in groups],
-        "bias_deg": [float(np.median(p[g]) - width_deg) for g in groups],
-        "strokes": [int(len(g)) for g in groups],
-    }
 
 
 def _split(n, rng, test_fraction=0.3):

@@ -12,7 +12,8 @@ from jawgauge.control.evaluate import cycle_bounds, cycle_errors, error_reductio
 from jawgauge.control.plant import PlantConfig, simulate_plant
 from jawgauge.control.profiles import motion_profile
 from jawgauge.control.stage import save_model
-from jawgauge.evaluation import engagement_plays, evaluate_closed_loop, simulated_run, train_recordings
+from jawgauge.control.engagement import engagement_plays
+from jawgauge.evaluation import evaluate_closed_loop, simulated_run, train_recordings
 from jawgauge.recording import load_recording
 from jawgauge.io import InputError
 from jawgauge.recording import DriveStream, JawStream, Recording, TruthStream, write_recording
@@ -185,7 +186,7 @@ def test_engagement_plays_report_speed_and_direction_at_the_first_hit():
 
 
 def test_play_bias_curve_groups_strokes_by_speed_and_drops_misdetections():
-    from jawgauge.evaluation import play_bias_curve, play_bias_curves
+    from jawgauge.control.engagement import play_bias_curve, play_bias_curves
 
     w = 7.5
     rng = np.random.default_rng(0)
