@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 
 from jawgauge.control.features import FeatureConfig, StreamingFeatures, batch_features
-from jawgauge.control.stage import StageClassifier, error_rates, normal_target
+from jawgauge.control.stage import StageClassifier, error_rates, normal_target, with_direction
 from jawgauge.evaluation import DEFAULT_FEATURES, evaluate_closed_loop, simulated_run, train_simulated
 from jawgauge.io import write_csv, write_json
 
@@ -69,8 +69,9 @@ def bench_training(sizes, seed=0):
             ("Nystroem 300 + LinearSVC, all", {"method": "nystroem", "n_components": 300}),
         ):
             clf = StageClassifier(features=DEFAULT_FEATURES, seed=seed, **kw)
+            X = with_direction(Fn[~test], dn[~test])
             t0 = time.perf_counter()
-            clf.fit(Fn[~test], xn[~test], dn[~test])
+            clf.fit(X, xn[~test])
             dt = time.perf_counter() - t0
             y = normal_target(xn[test], dn[test])
             pred = clf.model_.normal(Fn[test], dn[test])

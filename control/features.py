@@ -331,7 +331,10 @@ class CurrentFeatures(TransformerMixin, BaseEstimator):
 
     Stateless across calls (each ``transform`` call is one contiguous run);
     ``direction_`` of the last transformed run is kept for the per-direction
-    classifier.
+    classifier. With ``with_direction=True`` the direction is also appended as
+    the last column, the input :class:`~.stage.StageClassifier` takes, so that
+    ``Pipeline([("features", CurrentFeatures(with_direction=True)), ("svm",
+    StageClassifier())])`` maps drive streams to stages.
 
     Examples
     --------
@@ -339,15 +342,18 @@ class CurrentFeatures(TransformerMixin, BaseEstimator):
     >>> X = np.zeros((300, 3))
     >>> CurrentFeatures().fit_transform(X).shape
     (300, 7)
+    >>> CurrentFeatures(with_direction=True).fit_transform(X).shape
+    (300, 8)
     """
 
-    def __init__(self, rate_hz=1000.0, window_s=0.1, diff_s=0.01, reversal_threshold_A=0.02, reversal_source="expected", reversal_deadband_deg=1e-6):
+    def __init__(self, rate_hz=1000.0, window_s=0.1, diff_s=0.01, reversal_threshold_A=0.02, reversal_source="expected", reversal_deadband_deg=1e-6, with_direction=False):
         self.rate_hz = rate_hz
         self.window_s = window_s
         self.diff_s = diff_s
         self.reversal_threshold_A = reversal_threshold_A
         self.reversal_source = reversal_source
         self.reversal_deadband_deg = reversal_deadband_deg
+        self.with_direction = with_direction
 
     def _config(self) -> FeatureConfig:
         return FeatureConfig(self.rate_hz, self.window_s, self.diff_s, self.reversal_threshold_A, self.reversal_source, self.reversal_deadband_deg)
@@ -365,7 +371,7 @@ class CurrentFeatures(TransformerMixin, BaseEstimator):
             raise ValueError("X must have 3 columns: current_A, motor_angle_deg, expected_deg")
         f, d = batch_features(X[:, 0], X[:, 1], X[:, 2], self._config())
         self.direction_ = d
-        return f
+        return np.column_stack([f, d]) if self.with_direction else f
 
     def get_feature_names_out(self, input_features=None):
-        return np.array(FEATURE_NAMES, dtype=object)
+        return np.array(FEATURE_NAMES + (("direction",) if self.with_direction else ()), dtype=object)

@@ -25,6 +25,16 @@ slow for the seed's 200 000 examples on two cores. Two paths are offered:
 In both, the hyper-parameters (C, γ) are searched by 3-fold cross-validation
 of an exact SVC on a stratified subsample (``max_search_samples``).
 
+The estimator follows scikit-learn's conventions (``fit(X, y)``,
+``predict(X)``, hyper-parameters only in ``__init__``, fitted attributes
+ending in ``_``), so it sits in a ``Pipeline`` and under ``cross_val_score``.
+The motor direction s is the **last column of X** (:func:`with_direction`),
+not a hyper-parameter: it changes from sample to sample, both directions'
+classifiers belong in one model, and as a column it travels with its rows
+through every split and resampling a scikit-learn tool makes.
+:class:`~.features.CurrentFeatures` ``(with_direction=True)`` produces such
+an X from the raw drive streams.
+
 Both end in the same form, ``f(z) = Σ_i α_i·exp(−γ‖z − c_i‖²) + b`` on the
 standardised features ``z``: for the SVC ``c_i`` are the support vectors and
 ``α_i`` their dual coefficients; for Nystroem the ``c_i`` are the landmarks and
@@ -38,8 +48,9 @@ Examples
 >>> rng = np.random.default_rng(0)
 >>> X = rng.normal(size=(2000, 2)); d = np.where(rng.random(2000) < 0.5, 1, -1)
 >>> y = np.where(X[:, 0] ** 2 + X[:, 1] ** 2 < 1.0, 0, d)
->>> clf = StageClassifier(feature_names=("a", "b"), features=("a", "b"), max_search_samples=600).fit(X, y, d)
->>> float(np.mean(clf.predict(X, d) == y)) > 0.95
+>>> Xd = with_direction(X, d)  # the direction is the last column
+>>> clf = StageClassifier(feature_names=("a", "b"), features=("a", "b"), max_search_samples=600).fit(Xd, y)
+>>> float(np.mean(clf.predict(Xd) == y)) > 0.95
 True
 """
 
@@ -58,6 +69,8 @@ from sklearn.kernel_approximation import Nystroem
 from sklearn.model_selection import GridSearchCV, StratifiedKFold
 from sklearn.preprocessing import StandardScaler
 from sklearn.svm import SVC, LinearSVC
+from sklearn.utils.multiclass import check_classification_targets
+from sklearn.utils.validation import check_array, check_is_fitted, check_X_y
 
 from jawgauge.io import InputError, read_json, write_json
 
@@ -66,6 +79,7 @@ __all__ = [
     "RbfDecision",
     "StageModel",
     "StageClassifier",
+    "with_direction",
     "mutual_information",
     "error_rates",
     "normal_target",
@@ -311,12 +325,33 @@ def _stratified_subsample(y, n, rng):
 
 
 # ---------------------------------------------------------- estimator
+def with_direction(F, direction) -> np.ndarray:
+    """The classifier's input X: the feature columns ``F`` followed by the motor direction s (−1/0/+1).
+
+    Examples
+    --------
+    >>> with_direction(np.zeros((2, 3)), [1, -1]).tolist()
+    [[0.0, 0.0, 0.0, 1.0], [0.0, 0.0, 0.0, -1.0]]
+    """
+    F = np.asarray(F, dtype=float)
+    d = np.asarray(direction, dtype=float)
+    if F.ndim != 2 or d.shape != (len(F),):
+        raise ValueError("F must be 2-D and direction 1-D with one entry per row of F")
+    return np.column_stack([F, d])
+
+
 class StageClassifier(ClassifierMixin, BaseEstimator):
-    """Per-direction RBF classifier of normal movement vs backlash.
+    """Per-direction RBF classifier of normal movement vs backlash (a scikit-learn estimator).
+
+    ``fit(X, y)`` and ``predict(X)`` take X = the feature columns named by
+    ``feature_names`` followed by the motor direction s (−1/0/+1) as the last
+    column (:func:`with_direction`); y is ξ ∈ {−1, 0, +1}. Samples with s = 0
+    (before the first reversal) are not trained on; they are predicted by the
+    positive classifier.
 
     Parameters
     ----------
-    feature_names : names of the columns of ``F`` (default the seven of
+    feature_names : names of the feature columns of X (default the seven of
         :data:`.features.FEATURE_NAMES`).
     features : names to use, or ``"auto"``: rank by mutual information and keep
         those with at least ``mi_keep_fraction`` of the best feature's MI.
@@ -333,7 +368,7 @@ class StageClassifier(ClassifierMixin, BaseEstimator):
 
     Fitted attributes: ``model_`` (:class:`StageModel`), ``mutual_information_``,
     ``selected_``, ``search_`` (best params and CV accuracy per direction),
-    ``fit_seconds_``.
+    ``classes_``, ``n_features_in_``, ``fit_seconds_``.
     """
 
     def __init__(
@@ -373,16 +408,25 @@ class StageClassifier(ClassifierMixin, BaseEstimator):
 
         return FEATURE_NAMES
 
-    def fit(self, F, y, direction):
+    def _split_X(self, X, names):
+        """Feature columns and direction of a validated X (:func:`~sklearn.utils.check_array`)."""
+        if X.shape[1] != len(names) + 1:
+            raise ValueError(f"X must have {len(names) + 1} columns: {', '.join(names)}, then the direction (see with_direction)")
+        d = X[:, -1]
+        if not np.all(np.isin(d, (-1.0, 0.0, 1.0))):
+            raise ValueError("the last column of X is the motor direction and must hold -1, 0 or +1")
+        # a contiguous copy: the same array the feature extractor gave
+        return np.ascontiguousarray(X[:, :-1]), d
+
+    def fit(self, X, y):
+        """Fit both directions' classifiers on X (features, then the direction) and the stages y (ξ)."""
         t0 = time.perf_counter()
         names = self._names()
-        F = np.asarray(F, dtype=float)
-        y = np.asarray(y)
-        d = np.asarray(direction)
-        if F.ndim != 2 or F.shape[1] != len(names):
-            raise ValueError(f"F must have {len(names)} columns ({', '.join(names)})")
-        if not (len(F) == len(y) == len(d)):
-            raise ValueError("F, y and direction differ in length")
+        X, y = check_X_y(X, y, dtype=np.float64)
+        check_classification_targets(y)
+        if not np.all(np.isin(y, (-1, 0, 1))):
+            raise ValueError("y must hold the movement stages ξ: -1, 0 or +1")
+        F, d = self._split_X(X, names)
         if self.method not in ("nystroem", "exact"):
             raise ValueError("method must be 'nystroem' or 'exact'")
         rng = np.random.default_rng(self.seed)
@@ -418,6 +462,7 @@ class StageClassifier(ClassifierMixin, BaseEstimator):
             info={"n_train_samples": int(len(F))},
         )
         self.classes_ = np.array([-1, 0, 1])
+        self.n_features_in_ = len(names) + 1
         self.fit_seconds_ = time.perf_counter() - t0
         return self
 
@@ -449,5 +494,8 @@ class StageClassifier(ClassifierMixin, BaseEstimator):
         info = {"C": float(C), "gamma": float(gamma), "cv_accuracy": float(gs.best_score_), "search_samples": int(len(sub)), **extra}
         return dec, info
 
-    def predict(self, F, direction):
-        return self.model_.predict(F, direction)
+    def predict(self, X):
+        """ξ for each row of X (features, then the direction)."""
+        check_is_fitted(self, "model_")
+        F, d = self._split_X(check_array(X, dtype=np.float64), self._names())
+        return self.model_.predict(F, d)

@@ -42,7 +42,7 @@ from .control.features import SEED_SYMBOLS, FeatureConfig, batch_features
 from .control.labels import label_agreement, stage_labels
 from .control.plant import PlantConfig, simulate_plant
 from .control.profiles import PROFILES, motion_profile
-from .control.stage import StageClassifier, StageModel, error_rates, normal_target
+from .control.stage import StageClassifier, StageModel, error_rates, normal_target, with_direction
 
 __all__ = [
     "TrainingRun",
@@ -224,8 +224,9 @@ def train_recordings(
     tr, te = _split(len(xk), rng)
     params = dict(classifier_params or {})
     clf = StageClassifier(features=features, method=method, seed=seed, feature_config=fc.to_dict(), **params)
+    X = with_direction(Fk[tr], dk[tr])
     t0 = time.perf_counter()
-    clf.fit(Fk[tr], xk[tr], dk[tr])
+    clf.fit(X, xk[tr])
     train_seconds = time.perf_counter() - t0
     model = clf.model_
     rates_out = {}

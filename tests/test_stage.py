@@ -10,7 +10,7 @@ from jawgauge.control.features import FEATURE_NAMES, FeatureConfig, StreamingFea
 from jawgauge.control.labels import label_agreement, stage_labels
 from jawgauge.control.plant import PlantConfig, simulate_plant
 from jawgauge.control.profiles import motion_profile
-from jawgauge.control.stage import MODEL_FORMAT, StageClassifier, error_rates, load_model, normal_target, save_model
+from jawgauge.control.stage import MODEL_FORMAT, StageClassifier, error_rates, load_model, normal_target, save_model, with_direction
 from jawgauge.io import InputError
 
 FEATURES = ("F1_A", "F2_A_per_s", "F3_A_per_s2", "theta_mr_deg")
@@ -29,7 +29,7 @@ def run():
 def fitted(run):
     r, F, d, xi, info = run
     keep = d != 0
-    return StageClassifier(features=FEATURES, max_search_samples=1500, max_exact_samples=4000).fit(F[keep], xi[keep], d[keep])
+    return StageClassifier(features=FEATURES, max_search_samples=1500, max_exact_samples=4000).fit(with_direction(F[keep], d[keep]), xi[keep])
 
 
 def test_labels_of_a_play_operator():
@@ -83,7 +83,7 @@ def test_classifier_beats_the_majority_class_by_far(run, fitted):
 def test_auto_selection_uses_mutual_information(run):
     r, F, d, xi, info = run
     keep = d != 0
-    clf = StageClassifier(features="auto", max_search_samples=800, max_exact_samples=1500, mi_samples=4000).fit(F[keep], xi[keep], d[keep])
+    clf = StageClassifier(features="auto", max_search_samples=800, max_exact_samples=1500, mi_samples=4000).fit(with_direction(F[keep], d[keep]), xi[keep])
     mi = {row["name"]: np.mean(list(row["mutual_information"].values())) for row in clf.mutual_information_}
     best = max(mi.values())
     assert set(clf.selected_) == {n for n, v in mi.items() if v >= 0.25 * best}
@@ -99,7 +99,7 @@ def test_nystroem_path_is_no_worse_than_exact_on_a_subsample(run):
     errs = {}
     for method in ("exact", "nystroem"):
         clf = StageClassifier(features=FEATURES, method=method, max_search_samples=1000, max_exact_samples=2000, n_components=200)
-        clf.fit(Fk[~test], xk[~test], dk[~test])
+        clf.fit(with_direction(Fk[~test], dk[~test]), xk[~test])
         errs[method] = np.mean(clf.model_.normal(Fk[test], dk[test]) != y)
     # Nystroem sees all samples: allow it the statistical spread of a 2000-sample subsample
     n = 2000
@@ -149,3 +149,63 @@ def test_tampered_or_wrong_version_model_is_rejected(tmp_path, fitted):
         load_model(p)
     with pytest.raises(InputError):
         load_model(tmp_path / "missing")
+
+
+# ------------------------------------------------ scikit-learn conventions
+@pytest.mark.filterwarnings("ignore::sklearn.exceptions.SkipTestWarning")
+def test_classifier_follows_the_sklearn_estimator_conventions(run):
+    from sklearn.base import clone
+    from sklearn.exceptions import NotFittedError
+    from sklearn.utils.estimator_checks import check_estimator
+
+    r, F, d, xi, info = run
+    clf = StageClassifier(features=FEATURES, max_search_samples=800)
+    with pytest.raises(NotFittedError):
+        clf.predict(with_direction(F[:10], d[:10]))
+    assert clone(clf).get_params() == clf.get_params()
+    # the checks about the estimator's structure pass; those that fit generic data
+    # (random labels, any number of columns, no direction column) cannot: the
+    # classifier learns the stages ξ in {-1, 0, +1} from named features plus the direction
+    results = {c["check_name"]: c["status"] for c in check_estimator(clf, on_fail=None)}
+    structural = ("check_estimator_cloneable", "check_estimator_repr", "check_no_attributes_set_in_init", "check_estimators_unfitted",
+                  "check_do_not_raise_errors_in_init_or_set_params", "check_mixin_order", "check_get_params_invariance", "check_set_params",
+                  "check_parameters_default_constructible", "check_estimators_empty_data_messages", "check_fit1d", "check_complex_data",
+                  "check_supervised_y_no_nan", "check_classifiers_regression_target", "check_requires_y_none")
+    assert {name: results[name] for name in structural} == {name: "passed" for name in structural}
+    with pytest.raises(ValueError, match="direction"):
+        clf.fit(with_direction(F, np.full(len(F), 0.5)), xi)
+    with pytest.raises(ValueError, match="8 columns"):
+        clf.fit(F, xi)
+
+
+def test_classifier_in_a_pipeline_under_cross_validation(run):
+    from sklearn.model_selection import KFold, cross_val_score
+    from sklearn.pipeline import Pipeline
+
+    from jawgauge.control.features import CurrentFeatures
+
+    r, F, d, xi, info = run
+    X = np.column_stack([r.motor_current_A, r.motor_angle_deg, r.expected_deg])  # the raw drive streams
+    pipe = Pipeline([("features", CurrentFeatures(with_direction=True)),
+                     ("svm", StageClassifier(features=FEATURES, max_search_samples=1000, max_exact_samples=2000))])
+    # contiguous folds: the features are computed per run of consecutive samples
+    scores = cross_val_score(pipe, X, xi, cv=KFold(3))
+    majority = max(np.mean(xi == s) for s in (-1, 0, 1))
+    assert np.all(scores > 0.9) and np.all(scores > 2 * majority), (scores, majority)
+
+
+def test_fit_is_idempotent_and_prediction_is_per_sample(run, fitted):
+    import pickle
+
+    from sklearn.base import clone
+
+    r, F, d, xi, info = run
+    keep = d != 0
+    X = with_direction(F, d)
+    pred = fitted.predict(X)
+    again = clone(fitted).fit(with_direction(F[keep], d[keep]), xi[keep])
+    assert np.array_equal(again.predict(X), pred)
+    idx = np.random.default_rng(2).permutation(len(X))[:5000]
+    assert np.array_equal(fitted.predict(X[idx]), pred[idx])  # subsets and order do not matter
+    assert np.array_equal(pickle.loads(pickle.dumps(fitted)).predict(X), pred)
+    assert fitted.n_features_in_ == X.shape[1] and list(fitted.classes_) == [-1, 0, 1]
