@@ -27,7 +27,8 @@ import numpy as np
 
 from jawgauge.control.features import FeatureConfig, StreamingFeatures, batch_features
 from jawgauge.control.stage import StageClassifier, error_rates, normal_target, with_direction
-from jawgauge.evaluation import DEFAULT_FEATURES, evaluate_closed_loop, simulated_run, train_simulated
+from jawgauge.pipeline.evaluate import evaluate_closed_loop
+from jawgauge.pipeline.train import DEFAULT_FEATURES, simulated_run, train_simulated
 from jawgauge.io import write_csv, write_json
 
 SEED_TABLE1 = {  # seed 000 Table 1 (positive / negative movement)

@@ -83,29 +83,6 @@ def _vision_error(rec, m) -> dict:
     }
 
 
-def _plot_cycles(evaluation: dict) -> bytes:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(8, 4))
-    for name, style in (("none", "o-"), ("inverse", "s-"), ("svm", "^-"), ("oracle", "d--")):
-        per = evaluation[name]["mae_deg"]["per_cycle"]
-        ax.plot(np.arange(1, len(per) + 1), per, style, label=f"{name}: {evaluation[name]['mae_deg']['overall']:.3f}° (ERR {evaluation[name]['err']:.3f})")
-    ax.set_xlabel("cycle")
-    ax.set_ylabel("MAE θe − θa [deg]")
-    ax.set_yscale("log")
-    ax.set_title(f"per-cycle tracking error, θa measured by {evaluation['measured_by']} (seed Fig. 15)")
-    ax.grid(alpha=0.3, which="both")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    plt.close(fig)
-    return buf.getvalue()
-
-
 def _plot_vision(rec, m, sync_result) -> bytes:
     import matplotlib
 
@@ -170,7 +147,8 @@ def run_demo(out, *, sample: Path | None = None, config: DemoConfig = DemoConfig
     from .commands.diagnose import log_diagnosis, plot_diagnosis
     from .control.plant import PlantConfig
     from .control.stage import save_model
-    from .evaluation import evaluate_closed_loop, train_recordings, write_evaluation
+    from .pipeline.evaluate import evaluate_closed_loop, log_cycle_errors, plot_cycle_errors, write_evaluation
+    from .pipeline.train import log_stages, train_recordings
     from .simulation import SimulationSpec, add_camera
     from .vision.measure import MeasureConfig, measure_path
 
@@ -260,14 +238,14 @@ def run_demo(out, *, sample: Path | None = None, config: DemoConfig = DemoConfig
         # 7. report: plots, the Rerun recording, the summary
         step("report")
         report_dir = out / "report"
-        atomic_write_bytes(report_dir / "cycle_error.png", _plot_cycles(evaluation))
+        atomic_write_bytes(report_dir / "cycle_error.png", plot_cycle_errors(evaluation))
         atomic_write_bytes(report_dir / "vision.png", _plot_vision(rec, m, sync_result))
         atomic_write_bytes(report_dir / "diagnosis.png", plot_diagnosis(diag))
         log.log_recording(rec)
         log.log_jaw_angle(rec.jaw.t_s, rec.jaw.jaw_angle_deg, rec.jaw.sigma_deg)
         _log_frames(log, rec, m, sync_result)
-        _log_stages(log, rec, model)
-        _log_cycle_errors(log, evaluation)
+        log_stages(log, rec, model)
+        log_cycle_errors(log, evaluation)
         log_diagnosis(log, diag)
         done("report")
     bar.close()
@@ -276,22 +254,6 @@ def run_demo(out, *, sample: Path | None = None, config: DemoConfig = DemoConfig
     summary["seconds"] = time.perf_counter() - t_start
     write_json(out / "summary.json", summary)
     return DemoResult(out=out, summary=summary, seconds=summary["seconds"])
-
-
-def _log_stages(log, rec, model):
-    """The classifier's stage on the recording beside the true stage."""
-    from .evaluation import predict_recording_stages
-
-    t, xi = predict_recording_stages(model, rec)
-    log.log_stage(t, xi, label="svm")
-    if rec.truth is not None and rec.truth.stage is not None:
-        log.log_stage(rec.truth.t_s, rec.truth.stage, label="true")
-
-
-def _log_cycle_errors(log, evaluation):
-    head = evaluation["profiles"][evaluation["profile"]]
-    per = {k: evaluation[k]["mae_deg"]["per_cycle"] for k in ("none", "svm", "oracle", "inverse")}
-    log.log_cycle_errors(np.asarray(head["cycle_end_s"], float), per)
 
 
 def format_summary(s: dict) -> str:

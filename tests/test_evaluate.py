@@ -13,7 +13,8 @@ from jawgauge.control.plant import PlantConfig, simulate_plant
 from jawgauge.control.profiles import motion_profile
 from jawgauge.control.stage import save_model
 from jawgauge.control.engagement import engagement_plays
-from jawgauge.evaluation import evaluate_closed_loop, simulated_run, train_recordings
+from jawgauge.pipeline.evaluate import evaluate_closed_loop
+from jawgauge.pipeline.train import simulated_run, train_recordings
 from jawgauge.recording import load_recording
 from jawgauge.io import InputError
 from jawgauge.recording import DriveStream, JawStream, Recording, TruthStream, write_recording

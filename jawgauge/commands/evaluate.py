@@ -33,7 +33,8 @@ def register(sub):
 def run(args) -> int:
     from ..control.plant import PlantConfig
     from ..control.stage import load_model
-    from ..evaluation import evaluate_closed_loop, train_recordings, write_evaluation
+    from ..pipeline.evaluate import evaluate_closed_loop, write_evaluation
+    from ..pipeline.train import train_recordings
     from ..recording import load_recording
     from ..rerun_log import open_run_log
 

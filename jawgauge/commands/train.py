@@ -33,7 +33,7 @@ def _pct(x):
 
 def run(args) -> int:
     from ..control.features import FEATURE_NAMES
-    from ..evaluation import DEFAULT_FEATURES, train_recordings
+    from ..pipeline.train import DEFAULT_FEATURES, train_recordings
     from ..control.stage import save_model
 
     features = DEFAULT_FEATURES
@@ -55,7 +55,7 @@ def run(args) -> int:
         save_model(model, tmp)
         write_json(tmp / "report.json", report)
     if args.rrd:
-        from ..evaluation import log_training
+        from ..pipeline.train import log_training
         from ..rerun_log import RunLog
 
         with RunLog(args.rrd, recording_name=f"train {Path(args.recordings[0]).name}") as run_log:

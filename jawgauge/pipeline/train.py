@@ -1,19 +1,14 @@
-"""Train the movement-stage classifier and evaluate the compensators in closed loop.
+"""Train the movement-stage classifier: the ``jawgauge train`` step.
 
-The front door for ``jawgauge train`` and ``jawgauge evaluate``:
-
-* :func:`train_recordings` — recordings (or in-memory runs) with a measured,
-  synchronised jaw angle → labels ξ (:mod:`jawgauge.control.labels`) →
-  streaming-equal features (:mod:`jawgauge.control.features`) → MI ranking,
-  70/30 split, RBF classifier (:mod:`jawgauge.control.stage`) → a
-  :class:`~jawgauge.control.stage.StageModel` and the report dict.
-* :func:`evaluate_closed_loop` — for each motion profile and compensator
-  (``none``, ``svm``, ``oracle``, ``inverse``) the simulated instrument runs in
-  closed loop with the compensator at 1 kHz; θa is then obtained **through
-  the vision pipeline** (frames of the jaw trajectory rendered at the camera
-  rate by :mod:`jawgauge.vision.render`, measured by
-  :mod:`jawgauge.vision.measure`) or from the simulator's truth, and compared
-  with θe cycle by cycle (:mod:`jawgauge.control.evaluate`).
+Recordings (or in-memory runs) with a measured, synchronised jaw angle →
+labels ξ (:mod:`jawgauge.control.labels`) → streaming-equal features
+(:mod:`jawgauge.control.features`) → MI ranking, 70/30 split, RBF classifier
+(:mod:`jawgauge.control.stage`) → a :class:`~jawgauge.control.stage.StageModel`
+and the report dict (:func:`train_recordings`). :func:`train_simulated` trains
+on simulated open- and closed-loop runs and calibrates the detection bias the
+compensator corrects with (:mod:`jawgauge.control.engagement`). The Rerun
+logging of a training recording (:func:`log_training`) and the classifier's
+stage on a recording (:func:`predict_recording_stages`) sit here too.
 
 Examples
 --------
@@ -31,26 +26,27 @@ from pathlib import Path
 
 import numpy as np
 
-from .io import InputError, atomic_directory, write_csv, write_json
-from .progress import progress
-from .recording import Recording, load_recording
+from ..io import InputError
+from ..recording import Recording, load_recording
 
-from .control.compensate import COMPENSATORS, CompensatorConfig, make_compensator
-from .control.engagement import engagement_plays, play_bias_curves
-from .control.evaluate import cycle_bounds, cycle_errors, error_reduction
-from .control.features import SEED_SYMBOLS, FeatureConfig, batch_features
-from .control.labels import label_agreement, stage_labels
-from .control.plant import PlantConfig, simulate_plant
-from .control.profiles import PROFILES, motion_profile
-from .control.stage import StageClassifier, StageModel, error_rates, normal_target, with_direction
+from ..control.compensate import make_compensator
+from ..control.engagement import engagement_plays, play_bias_curves
+from ..control.features import SEED_SYMBOLS, FeatureConfig, batch_features
+from ..control.labels import label_agreement, stage_labels
+from ..control.plant import PlantConfig, simulate_plant
+from ..control.profiles import motion_profile
+from ..control.stage import StageClassifier, StageModel, error_rates, normal_target, with_direction
 
 __all__ = [
+    "DEFAULT_FEATURES",
     "TrainingRun",
     "simulated_run",
     "run_from_recording",
     "train_recordings",
     "train_simulated",
-    "evaluate_closed_loop",
+    "predict_recording_stages",
+    "log_training",
+    "log_stages",
 ]
 
 DEFAULT_FEATURES = ("F1_A", "F2_A_per_s", "F3_A_per_s2", "theta_mr_deg")
@@ -365,220 +361,6 @@ def _calibrate_play_bias(model, profiles, *, seed, duration_s, plant_config, com
     return replace(model, info=info)
 
 
-# ------------------------------------------------------------- closed loop
-def _run_closed_loop(t, e, cfg, controller, seed, oracle=False):
-    """Run the plant with ``controller``; the oracle must have been shown the true stage.
-
-    ``simulate_plant`` reports the true stage after each tick to a controller
-    that has ``observe_truth(k, stage)``; the oracle uses it one tick late.
-    """
-    calls = {"n": 0}
-    if oracle:
-        inner = controller.observe_truth
-
-        def counted(k, stage):
-            calls["n"] += 1
-            inner(k, stage)
-
-        controller.observe_truth = counted
-    r = simulate_plant(t, e, cfg, rng=np.random.default_rng(seed), controller=controller)
-    if oracle and calls["n"] == 0:
-        raise RuntimeError("simulate_plant did not report the true stage (controller.observe_truth): the oracle cannot run")
-    return r, 1
-
-
-def _vision_theta(t_s, jaw_deg, *, camera_fps, seed, render_config=None, measure_config=None):
-    """θa through the vision pipeline: render frames of the jaw at the camera rate, measure them."""
-    from .vision.measure import MeasureConfig, measure_frames
-    from .vision.render import CameraClock, RenderConfig, camera_timestamps, render_frames
-
-    clock = CameraClock(rate_hz=camera_fps, exposure_s=min(0.002, 0.5 / camera_fps))
-    duration = float(t_s[-1] - t_s[0])
-    n, t_cam, t_drive = camera_timestamps(duration, clock, rng=np.random.default_rng(seed))
-    # a reference frame of the jaw at rest at the start (its zero, as an
-    # experimenter takes one before the motion), then the run's frames
-    t_drive = np.concatenate([[0.0], t_drive]) + float(t_s[0])
-    n = np.arange(len(t_drive))
-    rcfg = render_config or RenderConfig(exposure_s=clock.exposure_s)
-    frames = render_frames(t_drive, (np.asarray(t_s), np.asarray(jaw_deg)), rcfg, rng=np.random.default_rng(seed + 1))
-    items = ((int(k), float(td), img) for k, td, img in zip(n, t_drive, frames))
-    # every frame measured on its own (no frame-to-frame tracking): after the
-    # jaw's dwell in the play it jumps by several degrees between frames at
-    # 25–50 fps and the tracker loses the edge for good; the lower edge is the
-    # one the seed measures (Fig. 13b)
-    res = measure_frames(items, measure_config or MeasureConfig(track=False, edge="lower"), total=len(n))
-    # θ is relative to the reference frame: the jaw starts at rest at 0°
-    # (θe(0) = 0, the motor inside the play)
-    if not res.ok[0]:
-        raise RuntimeError("the vision pipeline found no edge in the reference frame of the jaw at rest")
-    theta = np.asarray(res.theta_deg, dtype=float) + float(jaw_deg[0])
-    truth = np.interp(res.time_s, t_s, jaw_deg)
-    ok = res.ok & np.isfinite(theta)
-    return res.time_s, theta, ok, truth, res
-
-
-def evaluate_closed_loop(
-    model: StageModel | None = None,
-    *,
-    profiles=("sine",),
-    cycles: int = 11,
-    frequency_hz: float = 0.47,
-    amplitude_deg: float = 30.0,
-    seed: int = 0,
-    measured_by: str = "vision",
-    camera_fps: float = 50.0,
-    plant_config: PlantConfig | None = None,
-    compensators=COMPENSATORS,
-    compensator_config: CompensatorConfig | None = None,
-    inverse_width_deg: float | None = None,
-    warmup_cycles: int = 1,
-    train_kwargs: dict | None = None,
-    log=None,
-    run_log=None,
-) -> dict:
-    """Closed-loop evaluation of the compensators on the simulated instrument.
-
-    Parameters
-    ----------
-    model : trained :class:`StageModel`; None trains one first on separate
-        simulated runs (:func:`train_simulated`).
-    profiles : motion profiles (:data:`PROFILES`); the first is the headline
-        (the seed's θe = 30·sin(2π·0.47 t) for ``"sine"``).
-    cycles : cycles per run (the first ``warmup_cycles`` are not in ``overall``).
-    measured_by : ``"vision"`` (rendered frames measured by the vision
-        pipeline, at ``camera_fps``) or ``"truth"`` (the simulator's jaw angle
-        at 1 kHz).
-    inverse_width_deg : play width for the classic inverse; default the width
-        identified from the training data's labels (``model.info``).
-
-    run_log : jawgauge.rerun_log.RunLog, optional
-        Logs the headline profile's ``svm`` run on the contract paths (drive
-        streams, true and measured jaw angle, classifier stage, compensation
-        θf) and every compensator's per-cycle error.
-
-    Returns
-    -------
-    dict in the evaluation.json contract for the first profile, plus
-    ``profiles`` (the same per profile), ``truth_mae_deg`` (truth-sampled
-    figures beside the vision ones), ``model`` info and timings.
-    """
-    if measured_by not in ("vision", "truth"):
-        raise ValueError("measured_by must be 'vision' or 'truth'")
-    unknown = [p for p in profiles if p not in PROFILES]
-    if unknown:
-        raise ValueError(f"unknown profiles {unknown}; use {PROFILES}")
-    say = log or (lambda msg: None)
-    cfg = plant_config or PlantConfig.seed_instrument()
-    trained_here = model is None and ("svm" in compensators or inverse_width_deg is None)
-    train_report = None
-    if model is None and ("svm" in compensators or inverse_width_deg is None):
-        say("no --model given: training first on separate simulated runs (open loop + closed-loop rounds)")
-        model, train_report = train_simulated(seed=seed, plant_config=cfg, compensator_config=compensator_config, **(train_kwargs or {}))
-    info = model.info if model is not None else {}
-    width = inverse_width_deg if inverse_width_deg is not None else info.get("width_deg")
-    bias_true = info.get("true_stage_play_bias_deg")
-    duration = (cycles + 0.05) / frequency_hz  # the crossing that closes the last cycle must be inside
-    out_profiles = {}
-    for pi, prof in enumerate(progress(list(profiles), desc="profiles", unit="profile")):
-        t, e = motion_profile(prof, duration_s=duration, amplitude_deg=amplitude_deg, frequency_hz=frequency_hz)
-        bounds = cycle_bounds(t, e)
-        res = {}
-        vision_err = []
-        for name in compensators:
-            t0 = time.perf_counter()
-            c = make_compensator(name, model=model, width_deg=width, config=compensator_config, play_bias_deg=(bias_true or 0.0) if name == "oracle" else None)
-            r, _ = _run_closed_loop(t, e, cfg, c, seed + 17 * pi, oracle=(name == "oracle"))
-            sim_s = time.perf_counter() - t0
-            truth_mae = cycle_errors(t, e, t, r.jaw_angle_deg, bounds, warmup_cycles=warmup_cycles)
-            entry = {"truth_mae_deg": {"overall": truth_mae["overall"], "per_cycle": truth_mae["per_cycle"]}}
-            if measured_by == "vision":
-                t1 = time.perf_counter()
-                ta, theta, ok, truth_at, mres = _vision_theta(t, r.jaw_angle_deg, camera_fps=camera_fps, seed=seed + 101 * pi + 7)
-                m = cycle_errors(t, e, ta, theta, bounds, warmup_cycles=warmup_cycles, valid=ok)
-                dv = theta[ok] - truth_at[ok]
-                vision_err.append(dv)
-                entry["vision"] = {"frames": int(len(ta)), "ok_frames": int(ok.sum()), "rms_error_deg": float(np.sqrt(np.mean(dv**2))) if dv.size else None, "seconds": time.perf_counter() - t1}
-                # the same figure sampled at the frame times from the truth, to separate sampling from vision error
-                mt = cycle_errors(t, e, ta, truth_at, bounds, warmup_cycles=warmup_cycles)
-                entry["truth_at_frames_mae_deg"] = {"overall": mt["overall"], "per_cycle": mt["per_cycle"]}
-            else:
-                m = truth_mae
-            entry["mae_deg"] = {"overall": m["overall"], "per_cycle": m["per_cycle"]}
-            if name in ("svm", "oracle"):
-                used = np.asarray(c.stage_log[: len(r.stage)])
-                true = np.asarray(r.stage)
-                # the oracle sees the stage of the previous tick
-                entry["stage_agreement"] = float(np.mean(used[1:] == true[:-1])) if name == "oracle" else float(np.mean(used == true))
-                entry["play_deg"] = c.play_deg
-                entry["plays_measured"] = len(c.play_log_deg)
-                entry["plays_rejected"] = c.rejected_plays
-            entry["simulation_seconds"] = sim_s
-            res[name] = entry
-            if run_log is not None and pi == 0 and name == "svm":
-                _log_closed_loop(run_log, r, c, (ta, theta, ok, truth_at) if measured_by == "vision" else None)
-        none = res.get("none", {}).get("mae_deg", {}).get("overall")
-        for name, entry in res.items():
-            entry["err"] = error_reduction(entry["mae_deg"]["overall"], none) if none is not None else None
-            if "truth_mae_deg" in entry and "none" in res:
-                entry["truth_err"] = error_reduction(entry["truth_mae_deg"]["overall"], res["none"]["truth_mae_deg"]["overall"])
-        ve = np.concatenate(vision_err) if vision_err else np.array([])
-        out_profiles[prof] = {
-            **res,
-            "cycles": int(len(bounds) - 1),
-            "cycle_start_s": [float(t[i]) for i in bounds[:-1]],
-            "cycle_end_s": [float(t[i]) for i in bounds[1:]],
-            "vision_error_deg": float(np.sqrt(np.mean(ve**2))) if ve.size else (0.0 if measured_by == "truth" else None),
-        }
-        say(f"{prof}: " + ", ".join(f"{k} MAE {v['mae_deg']['overall']:.3f}° ERR {v['err']:.3f}" for k, v in res.items() if v.get("err") is not None))
-    head = out_profiles[profiles[0]]
-    if run_log is not None:
-        run_log.log_cycle_errors(np.asarray(head["cycle_end_s"]), {k: head[k]["mae_deg"]["per_cycle"] for k in compensators})
-    result = {name: {"mae_deg": head[name]["mae_deg"], "err": head[name]["err"]} for name in compensators}
-    result.update(
-        {
-            "measured_by": measured_by,
-            "vision_error_deg": head["vision_error_deg"],
-            "camera_fps": camera_fps if measured_by == "vision" else None,
-            "profile": profiles[0],
-            "profiles": out_profiles,
-            "warmup_cycles": warmup_cycles,
-            "trajectory": {"amplitude_deg": amplitude_deg, "frequency_hz": frequency_hz, "cycles": cycles},
-            "model": None if model is None else {"trained_here": trained_here, "features": list(model.features), "method": model.method, **model.info},
-            "inverse_width_deg": width,
-        }
-    )
-    if train_report is not None:
-        result["training"] = {k: train_report[k] for k in ("n_samples", "train_seconds", "error_rates", "training_runs") if k in train_report}
-    return result
-
-
-def evaluation_columns(res: dict) -> dict:
-    """The ``cycles.csv`` columns of an evaluation: cycle, warm-up flag, MAE per compensator (and per extra profile)."""
-    profiles = list(res["profiles"])
-    head = res["profiles"][profiles[0]]
-    n = head["cycles"]
-    cols = {"cycle": np.arange(1, n + 1), "warmup": (np.arange(1, n + 1) <= res["warmup_cycles"]).astype(np.int64)}
-    for name in COMPENSATORS:
-        if name in head:
-            cols[f"{name}_mae_deg"] = np.asarray(head[name]["mae_deg"]["per_cycle"], dtype=float)
-    for prof in profiles[1:]:
-        d = res["profiles"][prof]
-        if d["cycles"] == n:
-            for name in COMPENSATORS:
-                if name in d:
-                    cols[f"{prof}_{name}_mae_deg"] = np.asarray(d[name]["mae_deg"]["per_cycle"], dtype=float)
-    return cols
-
-
-def write_evaluation(out, res: dict, *, overwrite: bool = False) -> Path:
-    """Write ``out/cycles.csv`` and ``out/evaluation.json`` (whole folder or nothing)."""
-    out = Path(out)
-    with atomic_directory(out, overwrite=overwrite) as tmp:
-        write_csv(tmp / "cycles.csv", evaluation_columns(res), {"cycle": "%d"})
-        write_json(tmp / "evaluation.json", res)
-    return out
-
-
 def predict_recording_stages(model: StageModel, recording) -> tuple[np.ndarray, np.ndarray]:
     """The classifier's movement stage ξ on every drive sample of a recording (batch features, as streaming gives).
 
@@ -592,21 +374,6 @@ def predict_recording_stages(model: StageModel, recording) -> tuple[np.ndarray, 
     return np.asarray(d.t_s), np.asarray(model.predict(F, direction), dtype=np.int64)
 
 
-def _log_closed_loop(run_log, r, compensator, vision):
-    """One closed-loop run in the Rerun recording: drive, jaw (true, measured), stage, θf."""
-    run_log.log_drive(r.t_s, r.motor_angle_deg, r.motor_current_A, r.command_deg, expected_deg=r.expected_deg)
-    run_log.log_truth(r.t_s, r.jaw_angle_deg)
-    run_log.log_stage(r.t_s, np.asarray(r.stage), label="true")
-    xi = np.asarray(compensator.stage_log[: len(r.t_s)])
-    run_log.log_stage(r.t_s[: len(xi)], xi, label="svm")
-    run_log.log_compensation(r.t_s, np.asarray(r.command_deg) - np.asarray(r.expected_deg))
-    if vision is not None:
-        ta, theta, ok, truth_at = vision
-        # θ is relative to the zero frame: put it on the truth's zero for the plot
-        zero = float(np.mean(truth_at[ok] - theta[ok])) if ok.any() else 0.0
-        run_log.log_jaw_angle(ta[ok], theta[ok] + zero)
-
-
 def log_training(run_log, model: StageModel, recording, *, label_params: dict | None = None) -> None:
     """A training recording in the Rerun recording: its streams, the labels ξ and the trained classifier's stage."""
     rec = recording if isinstance(recording, Recording) else load_recording(recording)
@@ -616,3 +383,12 @@ def log_training(run_log, model: StageModel, recording, *, label_params: dict | 
     run_log.log_stage(r.t_s, xi, label="label")
     t, predicted = predict_recording_stages(model, rec)
     run_log.log_stage(t, predicted, label="svm")
+
+
+def log_stages(run_log, recording, model: StageModel) -> None:
+    """The classifier's stage on a recording beside the simulator's true stage (where the recording has one)."""
+    rec = recording if isinstance(recording, Recording) else load_recording(recording)
+    t, xi = predict_recording_stages(model, rec)
+    run_log.log_stage(t, xi, label="svm")
+    if rec.truth is not None and rec.truth.stage is not None:
+        run_log.log_stage(rec.truth.t_s, rec.truth.stage, label="true")

@@ -1,0 +1,22 @@
+"""The pipeline steps: one module per command, each wiring the wings together.
+
+The core (:mod:`jawgauge.recording`, :mod:`jawgauge.io`, :mod:`jawgauge.frames`,
+:mod:`jawgauge.clock`, :mod:`jawgauge.rerun_log`) and the wings
+(:mod:`jawgauge.vision`, :mod:`jawgauge.control`, :mod:`jawgauge.calibration`)
+never import these modules; the CLI (:mod:`jawgauge.commands`) calls them and
+only parses arguments and prints.
+
+========================  ======================================================
+``pipeline.simulate``     control's plant + vision's synthetic camera → a recording
+``pipeline.measure``      frames → vision's sub-pixel edge angles (``angles.csv``)
+``pipeline.sync``         camera clock → drive clock (``jaw.csv``, ``sync.json``)
+``pipeline.train``        recordings → labels, features, stage classifier
+                          (``model.json``, ``report.json``)
+``pipeline.evaluate``     plant → rendered frames → measured θa → per-cycle
+                          error of each compensator (``cycles.csv``,
+                          ``evaluation.json``)
+``pipeline.diagnose``     a recording → the rigid baseline, its residuals and
+                          the missing effect (``diagnosis.json``, plot, ``.rrd``)
+``pipeline.demo``         all of the above on the built-in sample
+========================  ======================================================
+"""

@@ -1,0 +1,291 @@
+"""Evaluate the compensators in closed loop: the ``jawgauge evaluate`` step.
+
+For each motion profile and compensator (``none``, ``svm``, ``oracle``,
+``inverse``, :mod:`jawgauge.control.compensate`) the simulated instrument
+(:mod:`jawgauge.control.plant`) runs in closed loop with the compensator at
+1 kHz; θa is then obtained **through the vision pipeline** (frames of the jaw
+trajectory rendered at the camera rate by :mod:`jawgauge.vision.render`,
+measured by :mod:`jawgauge.vision.measure`) or from the simulator's truth, and
+compared with θe cycle by cycle (:mod:`jawgauge.control.evaluate`). Beside the
+step: its writers (``cycles.csv``, ``evaluation.json``), its per-cycle error
+plot and its Rerun logging.
+"""
+
+from __future__ import annotations
+
+import io
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ..io import atomic_directory, write_csv, write_json
+from ..progress import progress
+
+from ..control.compensate import COMPENSATORS, CompensatorConfig, make_compensator
+from ..control.evaluate import cycle_bounds, cycle_errors, error_reduction
+from ..control.plant import PlantConfig, simulate_plant
+from ..control.profiles import PROFILES, motion_profile
+from ..control.stage import StageModel
+from .train import train_simulated
+
+__all__ = ["evaluate_closed_loop", "evaluation_columns", "write_evaluation", "plot_cycle_errors", "log_cycle_errors"]
+
+
+def _run_closed_loop(t, e, cfg, controller, seed, oracle=False):
+    """Run the plant with ``controller``; the oracle must have been shown the true stage.
+
+    ``simulate_plant`` reports the true stage after each tick to a controller
+    that has ``observe_truth(k, stage)``; the oracle uses it one tick late.
+    """
+    calls = {"n": 0}
+    if oracle:
+        inner = controller.observe_truth
+
+        def counted(k, stage):
+            calls["n"] += 1
+            inner(k, stage)
+
+        controller.observe_truth = counted
+    r = simulate_plant(t, e, cfg, rng=np.random.default_rng(seed), controller=controller)
+    if oracle and calls["n"] == 0:
+        raise RuntimeError("simulate_plant did not report the true stage (controller.observe_truth): the oracle cannot run")
+    return r, 1
+
+
+def _vision_theta(t_s, jaw_deg, *, camera_fps, seed, render_config=None, measure_config=None):
+    """θa through the vision pipeline: render frames of the jaw at the camera rate, measure them."""
+    from ..vision.measure import MeasureConfig, measure_frames
+    from ..vision.render import CameraClock, RenderConfig, camera_timestamps, render_frames
+
+    clock = CameraClock(rate_hz=camera_fps, exposure_s=min(0.002, 0.5 / camera_fps))
+    duration = float(t_s[-1] - t_s[0])
+    n, t_cam, t_drive = camera_timestamps(duration, clock, rng=np.random.default_rng(seed))
+    # a reference frame of the jaw at rest at the start (its zero, as an
+    # experimenter takes one before the motion), then the run's frames
+    t_drive = np.concatenate([[0.0], t_drive]) + float(t_s[0])
+    n = np.arange(len(t_drive))
+    rcfg = render_config or RenderConfig(exposure_s=clock.exposure_s)
+    frames = render_frames(t_drive, (np.asarray(t_s), np.asarray(jaw_deg)), rcfg, rng=np.random.default_rng(seed + 1))
+    items = ((int(k), float(td), img) for k, td, img in zip(n, t_drive, frames))
+    # every frame measured on its own (no frame-to-frame tracking): after the
+    # jaw's dwell in the play it jumps by several degrees between frames at
+    # 25–50 fps and the tracker loses the edge for good; the lower edge is the
+    # one the seed measures (Fig. 13b)
+    res = measure_frames(items, measure_config or MeasureConfig(track=False, edge="lower"), total=len(n))
+    # θ is relative to the reference frame: the jaw starts at rest at 0°
+    # (θe(0) = 0, the motor inside the play)
+    if not res.ok[0]:
+        raise RuntimeError("the vision pipeline found no edge in the reference frame of the jaw at rest")
+    theta = np.asarray(res.theta_deg, dtype=float) + float(jaw_deg[0])
+    truth = np.interp(res.time_s, t_s, jaw_deg)
+    ok = res.ok & np.isfinite(theta)
+    return res.time_s, theta, ok, truth, res
+
+
+def evaluate_closed_loop(
+    model: StageModel | None = None,
+    *,
+    profiles=("sine",),
+    cycles: int = 11,
+    frequency_hz: float = 0.47,
+    amplitude_deg: float = 30.0,
+    seed: int = 0,
+    measured_by: str = "vision",
+    camera_fps: float = 50.0,
+    plant_config: PlantConfig | None = None,
+    compensators=COMPENSATORS,
+    compensator_config: CompensatorConfig | None = None,
+    inverse_width_deg: float | None = None,
+    warmup_cycles: int = 1,
+    train_kwargs: dict | None = None,
+    log=None,
+    run_log=None,
+) -> dict:
+    """Closed-loop evaluation of the compensators on the simulated instrument.
+
+    Parameters
+    ----------
+    model : trained :class:`StageModel`; None trains one first on separate
+        simulated runs (:func:`train_simulated`).
+    profiles : motion profiles (:data:`PROFILES`); the first is the headline
+        (the seed's θe = 30·sin(2π·0.47 t) for ``"sine"``).
+    cycles : cycles per run (the first ``warmup_cycles`` are not in ``overall``).
+    measured_by : ``"vision"`` (rendered frames measured by the vision
+        pipeline, at ``camera_fps``) or ``"truth"`` (the simulator's jaw angle
+        at 1 kHz).
+    inverse_width_deg : play width for the classic inverse; default the width
+        identified from the training data's labels (``model.info``).
+
+    run_log : jawgauge.rerun_log.RunLog, optional
+        Logs the headline profile's ``svm`` run on the contract paths (drive
+        streams, true and measured jaw angle, classifier stage, compensation
+        θf) and every compensator's per-cycle error.
+
+    Returns
+    -------
+    dict in the evaluation.json contract for the first profile, plus
+    ``profiles`` (the same per profile), ``truth_mae_deg`` (truth-sampled
+    figures beside the vision ones), ``model`` info and timings.
+    """
+    if measured_by not in ("vision", "truth"):
+        raise ValueError("measured_by must be 'vision' or 'truth'")
+    unknown = [p for p in profiles if p not in PROFILES]
+    if unknown:
+        raise ValueError(f"unknown profiles {unknown}; use {PROFILES}")
+    say = log or (lambda msg: None)
+    cfg = plant_config or PlantConfig.seed_instrument()
+    trained_here = model is None and ("svm" in compensators or inverse_width_deg is None)
+    train_report = None
+    if model is None and ("svm" in compensators or inverse_width_deg is None):
+        say("no --model given: training first on separate simulated runs (open loop + closed-loop rounds)")
+        model, train_report = train_simulated(seed=seed, plant_config=cfg, compensator_config=compensator_config, **(train_kwargs or {}))
+    info = model.info if model is not None else {}
+    width = inverse_width_deg if inverse_width_deg is not None else info.get("width_deg")
+    bias_true = info.get("true_stage_play_bias_deg")
+    duration = (cycles + 0.05) / frequency_hz  # the crossing that closes the last cycle must be inside
+    out_profiles = {}
+    for pi, prof in enumerate(progress(list(profiles), desc="profiles", unit="profile")):
+        t, e = motion_profile(prof, duration_s=duration, amplitude_deg=amplitude_deg, frequency_hz=frequency_hz)
+        bounds = cycle_bounds(t, e)
+        res = {}
+        vision_err = []
+        for name in compensators:
+            t0 = time.perf_counter()
+            c = make_compensator(name, model=model, width_deg=width, config=compensator_config, play_bias_deg=(bias_true or 0.0) if name == "oracle" else None)
+            r, _ = _run_closed_loop(t, e, cfg, c, seed + 17 * pi, oracle=(name == "oracle"))
+            sim_s = time.perf_counter() - t0
+            truth_mae = cycle_errors(t, e, t, r.jaw_angle_deg, bounds, warmup_cycles=warmup_cycles)
+            entry = {"truth_mae_deg": {"overall": truth_mae["overall"], "per_cycle": truth_mae["per_cycle"]}}
+            if measured_by == "vision":
+                t1 = time.perf_counter()
+                ta, theta, ok, truth_at, mres = _vision_theta(t, r.jaw_angle_deg, camera_fps=camera_fps, seed=seed + 101 * pi + 7)
+                m = cycle_errors(t, e, ta, theta, bounds, warmup_cycles=warmup_cycles, valid=ok)
+                dv = theta[ok] - truth_at[ok]
+                vision_err.append(dv)
+                entry["vision"] = {"frames": int(len(ta)), "ok_frames": int(ok.sum()), "rms_error_deg": float(np.sqrt(np.mean(dv**2))) if dv.size else None, "seconds": time.perf_counter() - t1}
+                # the same figure sampled at the frame times from the truth, to separate sampling from vision error
+                mt = cycle_errors(t, e, ta, truth_at, bounds, warmup_cycles=warmup_cycles)
+                entry["truth_at_frames_mae_deg"] = {"overall": mt["overall"], "per_cycle": mt["per_cycle"]}
+            else:
+                m = truth_mae
+            entry["mae_deg"] = {"overall": m["overall"], "per_cycle": m["per_cycle"]}
+            if name in ("svm", "oracle"):
+                used = np.asarray(c.stage_log[: len(r.stage)])
+                true = np.asarray(r.stage)
+                # the oracle sees the stage of the previous tick
+                entry["stage_agreement"] = float(np.mean(used[1:] == true[:-1])) if name == "oracle" else float(np.mean(used == true))
+                entry["play_deg"] = c.play_deg
+                entry["plays_measured"] = len(c.play_log_deg)
+                entry["plays_rejected"] = c.rejected_plays
+            entry["simulation_seconds"] = sim_s
+            res[name] = entry
+            if run_log is not None and pi == 0 and name == "svm":
+                _log_closed_loop(run_log, r, c, (ta, theta, ok, truth_at) if measured_by == "vision" else None)
+        none = res.get("none", {}).get("mae_deg", {}).get("overall")
+        for name, entry in res.items():
+            entry["err"] = error_reduction(entry["mae_deg"]["overall"], none) if none is not None else None
+            if "truth_mae_deg" in entry and "none" in res:
+                entry["truth_err"] = error_reduction(entry["truth_mae_deg"]["overall"], res["none"]["truth_mae_deg"]["overall"])
+        ve = np.concatenate(vision_err) if vision_err else np.array([])
+        out_profiles[prof] = {
+            **res,
+            "cycles": int(len(bounds) - 1),
+            "cycle_start_s": [float(t[i]) for i in bounds[:-1]],
+            "cycle_end_s": [float(t[i]) for i in bounds[1:]],
+            "vision_error_deg": float(np.sqrt(np.mean(ve**2))) if ve.size else (0.0 if measured_by == "truth" else None),
+        }
+        say(f"{prof}: " + ", ".join(f"{k} MAE {v['mae_deg']['overall']:.3f}° ERR {v['err']:.3f}" for k, v in res.items() if v.get("err") is not None))
+    head = out_profiles[profiles[0]]
+    result = {name: {"mae_deg": head[name]["mae_deg"], "err": head[name]["err"]} for name in compensators}
+    result.update(
+        {
+            "measured_by": measured_by,
+            "vision_error_deg": head["vision_error_deg"],
+            "camera_fps": camera_fps if measured_by == "vision" else None,
+            "profile": profiles[0],
+            "profiles": out_profiles,
+            "warmup_cycles": warmup_cycles,
+            "trajectory": {"amplitude_deg": amplitude_deg, "frequency_hz": frequency_hz, "cycles": cycles},
+            "model": None if model is None else {"trained_here": trained_here, "features": list(model.features), "method": model.method, **model.info},
+            "inverse_width_deg": width,
+        }
+    )
+    if train_report is not None:
+        result["training"] = {k: train_report[k] for k in ("n_samples", "train_seconds", "error_rates", "training_runs") if k in train_report}
+    if run_log is not None:
+        log_cycle_errors(run_log, result)
+    return result
+
+
+def evaluation_columns(res: dict) -> dict:
+    """The ``cycles.csv`` columns of an evaluation: cycle, warm-up flag, MAE per compensator (and per extra profile)."""
+    profiles = list(res["profiles"])
+    head = res["profiles"][profiles[0]]
+    n = head["cycles"]
+    cols = {"cycle": np.arange(1, n + 1), "warmup": (np.arange(1, n + 1) <= res["warmup_cycles"]).astype(np.int64)}
+    for name in COMPENSATORS:
+        if name in head:
+            cols[f"{name}_mae_deg"] = np.asarray(head[name]["mae_deg"]["per_cycle"], dtype=float)
+    for prof in profiles[1:]:
+        d = res["profiles"][prof]
+        if d["cycles"] == n:
+            for name in COMPENSATORS:
+                if name in d:
+                    cols[f"{prof}_{name}_mae_deg"] = np.asarray(d[name]["mae_deg"]["per_cycle"], dtype=float)
+    return cols
+
+
+def write_evaluation(out, res: dict, *, overwrite: bool = False) -> Path:
+    """Write ``out/cycles.csv`` and ``out/evaluation.json`` (whole folder or nothing)."""
+    out = Path(out)
+    with atomic_directory(out, overwrite=overwrite) as tmp:
+        write_csv(tmp / "cycles.csv", evaluation_columns(res), {"cycle": "%d"})
+        write_json(tmp / "evaluation.json", res)
+    return out
+
+
+def _log_closed_loop(run_log, r, compensator, vision):
+    """One closed-loop run in the Rerun recording: drive, jaw (true, measured), stage, θf."""
+    run_log.log_drive(r.t_s, r.motor_angle_deg, r.motor_current_A, r.command_deg, expected_deg=r.expected_deg)
+    run_log.log_truth(r.t_s, r.jaw_angle_deg)
+    run_log.log_stage(r.t_s, np.asarray(r.stage), label="true")
+    xi = np.asarray(compensator.stage_log[: len(r.t_s)])
+    run_log.log_stage(r.t_s[: len(xi)], xi, label="svm")
+    run_log.log_compensation(r.t_s, np.asarray(r.command_deg) - np.asarray(r.expected_deg))
+    if vision is not None:
+        ta, theta, ok, truth_at = vision
+        # θ is relative to the zero frame: put it on the truth's zero for the plot
+        zero = float(np.mean(truth_at[ok] - theta[ok])) if ok.any() else 0.0
+        run_log.log_jaw_angle(ta[ok], theta[ok] + zero)
+
+
+def log_cycle_errors(run_log, evaluation: dict) -> None:
+    """Every compensator's per-cycle error of the headline profile at ``eval/cycle_error`` (one row per cycle end)."""
+    head = evaluation["profiles"][evaluation["profile"]]
+    names = [k for k in evaluation if k in COMPENSATORS]  # in the order they were run
+    run_log.log_cycle_errors(np.asarray(head["cycle_end_s"], float), {k: evaluation[k]["mae_deg"]["per_cycle"] for k in names})
+
+
+def plot_cycle_errors(evaluation: dict) -> bytes:
+    """Per-cycle MAE of every compensator (seed Fig. 15), as PNG bytes."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 4))
+    for name, style in (("none", "o-"), ("inverse", "s-"), ("svm", "^-"), ("oracle", "d--")):
+        per = evaluation[name]["mae_deg"]["per_cycle"]
+        ax.plot(np.arange(1, len(per) + 1), per, style, label=f"{name}: {evaluation[name]['mae_deg']['overall']:.3f}° (ERR {evaluation[name]['err']:.3f})")
+    ax.set_xlabel("cycle")
+    ax.set_ylabel("MAE θe − θa [deg]")
+    ax.set_yscale("log")
+    ax.set_title(f"per-cycle tracking error, θa measured by {evaluation['measured_by']} (seed Fig. 15)")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=110)
+    plt.close(fig)
+    return buf.getvalue()
