@@ -77,8 +77,8 @@ __all__ = [
     "fit_model",
     "score_model",
     "analyse_residual",
+    "residuals",
     "diagnose_signals",
-    "diagnose_recording",
     "model_to_dict",
     "model_from_dict",
 ]
@@ -640,7 +640,12 @@ def _polish(model: Model, d: DiagnosisData) -> Model:
 
 
 # ------------------------------------------------------------------ scores
-def _residuals(model: Model, d: DiagnosisData):
+def residuals(model: Model, d: DiagnosisData):
+    """Measured minus modelled, per channel: ``(angle residual at d.jaw_t_s or None, current residual at d.t_s)``.
+
+    Over every sample (fitted, held-out and neither); the angle residual is
+    None without a jaw angle. Degrees and amperes.
+    """
     jp, cp, _ = predict(model, d)
     jr = None if jp is None else d.jaw_deg - jp
     return jr, d.current_A - cp
@@ -648,7 +653,7 @@ def _residuals(model: Model, d: DiagnosisData):
 
 def score_model(model: Model, d: DiagnosisData) -> dict:
     """Held-out gaps (RMS residual per channel on the held-out cycles) and MSEs."""
-    jr, cr = _residuals(model, d)
+    jr, cr = residuals(model, d)
     out = {"angle_rms_deg": None, "current_rms_A": None, "_mse": {}, "_n": {}, "_res": {}}
     if jr is not None and d.jaw_test.any():
         r = jr[d.jaw_test]
@@ -823,7 +828,7 @@ def _words(a: dict, unit: str) -> str:
 
 def analyse_model(model: Model, d: DiagnosisData) -> dict:
     """Residual analysis of both channels of ``model`` over the fitted and held-out cycles."""
-    jr, cr = _residuals(model, d)
+    jr, cr = residuals(model, d)
     out = {}
     m = d.train | d.test
     if jr is not None and d.use_angle:
@@ -947,9 +952,33 @@ def select_effect(model: Model, d: DiagnosisData, candidates=EFFECT_ORDER, progr
 
 
 def diagnose_signals(t_s, motor_deg, current_A, jaw_t_s=None, jaw_deg=None, *, model: Model | None = None,
-                     max_effects: int = 3, smooth_s: float = 0.03, progress=None) -> dict:
-    """The diagnosis of a set of signals (see :func:`diagnose_recording`)."""
+                     max_effects: int = 3, smooth_s: float = 0.03, progress=None, notes=()) -> dict:
+    """The diagnosis of a set of signals: baseline ``rigid``, residual analysis, missing effects.
+
+    Parameters
+    ----------
+    t_s, motor_deg, current_A, jaw_t_s, jaw_deg : array
+        As :func:`prepare_data` (the jaw angle is optional).
+    model : Model, optional
+        Starting model instead of the fitted rigid baseline (a previous
+        diagnosis' ``model``, :func:`model_from_dict`). Its parameters are
+        used as given for ``gap_before``; added effects refit everything.
+    max_effects : int
+        At most this many effects are added one after another.
+    notes : sequence of str
+        Said in the diagnosis' ``notes`` after those of the data.
+
+    Returns
+    -------
+    dict
+        The ``jawgauge-diagnosis/1`` content (see DESIGN.md) plus ``noise``,
+        ``baseline_gap``, ``final_gap``, ``candidates`` (every candidate's
+        held-out evidence per round) and private ``_data``/``_*_model`` keys
+        (arrays, dropped by :func:`public`).
+    """
     d = prepare_data(t_s, motor_deg, current_A, jaw_t_s, jaw_deg, smooth_s=smooth_s)
+    if notes:
+        d = replace(d, notes=d.notes + tuple(notes))
     return _diagnose(d, model=model, max_effects=max_effects, progress=progress)
 
 
@@ -959,7 +988,7 @@ def _cap_noise(d: DiagnosisData, model: Model) -> DiagnosisData:
     (A drive's controller colours the current noise, which biases the
     difference estimator upwards.)
     """
-    jr, cr = _residuals(model, d)
+    jr, cr = residuals(model, d)
     m = d.train | d.test
     sc = min(d.sigma_current_A, float(np.std(cr[m]))) if d.use_current else d.sigma_current_A
     sa = d.sigma_angle_deg
@@ -1052,65 +1081,6 @@ def _diagnose_loop(d: DiagnosisData, *, model=None, max_effects=3, progress=None
         "_baseline_model": baseline,
         "_final_model": current,
     }
-
-
-def recording_signals(recording):
-    """``(t_s, motor_deg, current_A, jaw_t_s, jaw_deg, source)`` of a loaded recording.
-
-    The jaw angle comes from ``jaw.csv``. A recording with frames but no
-    ``jaw.csv`` needs ``jawgauge measure`` and ``jawgauge sync`` first (they
-    write ``jaw.csv``); until then only the current channel is diagnosed.
-    """
-    dr = recording.drive
-    if recording.jaw is not None:
-        return dr.t_s, dr.motor_angle_deg, dr.motor_current_A, recording.jaw.t_s, recording.jaw.jaw_angle_deg, "jaw.csv"
-    src = "none (frames present: run `jawgauge measure` and `jawgauge sync` to write jaw.csv)" if recording.frames is not None else "none"
-    return dr.t_s, dr.motor_angle_deg, dr.motor_current_A, None, None, src
-
-
-def diagnose_recording(recording, model=None, *, max_effects: int = 3, smooth_s: float = 0.03, progress=None) -> dict:
-    """Diagnose a recording: baseline ``rigid``, residual analysis, missing effects.
-
-    Parameters
-    ----------
-    recording : jawgauge.recording.Recording or path
-        The recording (drive.csv; jaw.csv for the angle channel).
-    model : dict or Model, optional
-        Starting model instead of the fitted rigid baseline: a previous
-        diagnosis.json ``model`` (or the whole diagnosis). Its parameters are
-        used as given for ``gap_before``; added effects refit everything.
-    max_effects : int
-        At most this many effects are added one after another.
-
-    Returns
-    -------
-    dict
-        The ``jawgauge-diagnosis/1`` content (see DESIGN.md) plus ``noise``,
-        ``baseline_gap``, ``final_gap``, ``candidates`` (every candidate's
-        held-out evidence per round) and private ``_data``/``_*_model`` keys
-        (arrays, dropped when written to JSON).
-
-    Examples
-    --------
-    >>> from jawgauge.recording import load_recording          # doctest: +SKIP
-    >>> diagnose_recording(load_recording("rec"))["verdict"]     # doctest: +SKIP
-    'backlash'
-    """
-    from pathlib import Path
-
-    from jawgauge.recording import load_recording
-
-    if isinstance(recording, (str, Path)):
-        recording = load_recording(recording)
-    if isinstance(model, dict):
-        model = model_from_dict(model)
-    t, m, c, jt, j, src = recording_signals(recording)
-    d = prepare_data(t, m, c, jt, j, smooth_s=smooth_s)
-    if jt is None and recording.frames is not None:
-        d = replace(d, notes=d.notes + (f"jaw angle source: {src}",))
-    out = _diagnose(d, model=model, max_effects=max_effects, progress=progress)
-    out["jaw_source"] = src
-    return out
 
 
 def public(diagnosis: dict) -> dict:

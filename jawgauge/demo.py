@@ -142,11 +142,11 @@ def run_demo(out, *, sample: Path | None = None, config: DemoConfig = DemoConfig
 
     Returns the summary (also written to ``out/summary.json``).
     """
-    from .calibration.discrepancy import diagnose_recording, public
+    from .calibration.discrepancy import public
     from .calibration.timesync import sync_recording
-    from .commands.diagnose import log_diagnosis, plot_diagnosis
     from .control.plant import PlantConfig
     from .control.stage import save_model
+    from .pipeline.diagnose import diagnose_recording, log_diagnosis, plot_diagnosis
     from .pipeline.evaluate import evaluate_closed_loop, log_cycle_errors, plot_cycle_errors, write_evaluation
     from .pipeline.train import log_stages, train_recordings
     from .simulation import SimulationSpec, add_camera

@@ -14,11 +14,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from jawgauge.calibration.discrepancy import diagnose_recording, model_from_dict, noise_level
+from jawgauge.calibration.discrepancy import model_from_dict, noise_level
 from jawgauge.cli import main
 from jawgauge.control.effects import Effect
 from jawgauge.control.plant import PlantConfig, simulate_plant
 from jawgauge.control.profiles import motion_profile
+from jawgauge.pipeline.diagnose import diagnose_recording
 from jawgauge.recording import DriveStream, JawStream, Recording, TruthStream, write_recording
 
 DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
