@@ -31,9 +31,8 @@ def register(sub):
 
 
 def run(args) -> int:
-    from ..control.plant import PlantConfig
     from ..control.stage import load_model
-    from ..pipeline.evaluate import evaluate_closed_loop, write_evaluation
+    from ..pipeline.evaluate import evaluate_closed_loop, plant_from_recording, write_evaluation
     from ..pipeline.train import train_recordings
     from ..recording import load_recording
     from ..rerun_log import open_run_log
@@ -51,14 +50,7 @@ def run(args) -> int:
     plant = None
     if args.recording:
         rec = load_recording(args.recording)
-        params = rec.meta.get("true_parameters", {}).get("plant")
-        if params is None:
-            raise InputError(
-                Path(args.recording) / "meta.json",
-                "the recording names no simulated instrument (true_parameters.plant): a closed loop cannot be run on recorded data",
-                "train on it with `jawgauge train RECORDING --out M`, then evaluate with `jawgauge evaluate --simulate --model M --out DIR`",
-            )
-        plant = PlantConfig.from_dict(params)
+        plant = plant_from_recording(rec)
         if model is None:
             print(f"evaluate: training on {args.recording} first (no --model given)")
             model, _ = train_recordings([rec])

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..io import InputError, atomic_directory, write_json
+from ..io import InputError
 
 
 def register(sub):
@@ -33,8 +33,7 @@ def _pct(x):
 
 def run(args) -> int:
     from ..control.features import FEATURE_NAMES
-    from ..pipeline.train import DEFAULT_FEATURES, train_recordings
-    from ..control.stage import save_model
+    from ..pipeline.train import DEFAULT_FEATURES, train_recordings, write_training, write_training_rrd
 
     features = DEFAULT_FEATURES
     if args.features:
@@ -50,18 +49,9 @@ def run(args) -> int:
     model, report = train_recordings(
         [Path(r) for r in args.recordings], features=features, method=args.method, max_samples=args.max_samples, seed=args.seed, label_params={"jaw_span_s": args.jaw_span_s}
     )
-    out = Path(args.out)
-    with atomic_directory(out, overwrite=args.overwrite) as tmp:
-        save_model(model, tmp)
-        write_json(tmp / "report.json", report)
+    out = write_training(args.out, model, report, overwrite=args.overwrite)
     if args.rrd:
-        from ..pipeline.train import log_training
-        from ..rerun_log import RunLog
-
-        with RunLog(args.rrd, recording_name=f"train {Path(args.recordings[0]).name}") as run_log:
-            log_training(run_log, model, Path(args.recordings[0]), label_params={"jaw_span_s": args.jaw_span_s})
-            if len(args.recordings) > 1:
-                run_log.log_text(f"trained on {len(args.recordings)} recordings; this file shows the first")
+        write_training_rrd(args.rrd, model, args.recordings, label_params={"jaw_span_s": args.jaw_span_s})
     te = report["error_rates"]["test"]
     print(
         f"train: {report['n_samples']} samples, features {', '.join(model.features)}, "

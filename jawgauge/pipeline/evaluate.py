@@ -19,8 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..io import atomic_directory, write_csv, write_json
+from ..io import InputError, atomic_directory, write_csv, write_json
 from ..progress import progress
+from ..recording import Recording, load_recording
 
 from ..control.compensate import COMPENSATORS, CompensatorConfig, make_compensator
 from ..control.evaluate import cycle_bounds, cycle_errors, error_reduction
@@ -29,7 +30,26 @@ from ..control.profiles import PROFILES, motion_profile
 from ..control.stage import StageModel
 from .train import train_simulated
 
-__all__ = ["evaluate_closed_loop", "evaluation_columns", "write_evaluation", "plot_cycle_errors", "log_cycle_errors"]
+__all__ = ["plant_from_recording", "evaluate_closed_loop", "evaluation_columns", "write_evaluation", "plot_cycle_errors", "log_cycle_errors"]
+
+
+def plant_from_recording(recording) -> PlantConfig:
+    """The simulated instrument a synthetic recording names (``meta.json``'s ``true_parameters.plant``).
+
+    Raises
+    ------
+    InputError
+        For a recording that names none (a real rig's): a closed loop cannot be run on recorded data.
+    """
+    rec = recording if isinstance(recording, Recording) else load_recording(recording)
+    params = rec.meta.get("true_parameters", {}).get("plant")
+    if params is None:
+        raise InputError(
+            Path(rec.path) / "meta.json",
+            "the recording names no simulated instrument (true_parameters.plant): a closed loop cannot be run on recorded data",
+            "train on it with `jawgauge train RECORDING --out M`, then evaluate with `jawgauge evaluate --simulate --model M --out DIR`",
+        )
+    return PlantConfig.from_dict(params)
 
 
 def _run_closed_loop(t, e, cfg, controller, seed, oracle=False):

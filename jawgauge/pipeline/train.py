@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..io import InputError
+from ..io import InputError, atomic_directory, write_json
 from ..recording import Recording, load_recording
 
 from ..control.compensate import make_compensator
@@ -35,7 +35,7 @@ from ..control.features import SEED_SYMBOLS, FeatureConfig, batch_features
 from ..control.labels import label_agreement, stage_labels
 from ..control.plant import PlantConfig, simulate_plant
 from ..control.profiles import motion_profile
-from ..control.stage import StageClassifier, StageModel, error_rates, normal_target, with_direction
+from ..control.stage import StageClassifier, StageModel, error_rates, normal_target, save_model, with_direction
 
 __all__ = [
     "DEFAULT_FEATURES",
@@ -44,6 +44,8 @@ __all__ = [
     "run_from_recording",
     "train_recordings",
     "train_simulated",
+    "write_training",
+    "write_training_rrd",
     "predict_recording_stages",
     "log_training",
     "log_stages",
@@ -359,6 +361,27 @@ def _calibrate_play_bias(model, profiles, *, seed, duration_s, plant_config, com
         return model
     info = {**model.info, "play_bias_curve": curve, "play_bias_curve_from": f"closed-loop calibration runs driven by this model ({', '.join(profiles)})"}
     return replace(model, info=info)
+
+
+def write_training(out, model: StageModel, report: dict, *, overwrite: bool = False) -> Path:
+    """Write ``out/model.json`` and ``out/report.json`` (whole folder or nothing)."""
+    out = Path(out)
+    with atomic_directory(out, overwrite=overwrite) as tmp:
+        save_model(model, tmp)
+        write_json(tmp / "report.json", report)
+    return out
+
+
+def write_training_rrd(path, model: StageModel, recordings, *, label_params: dict | None = None) -> Path:
+    """A Rerun recording of a training: the first recording's streams, its labels and the trained classifier's stage."""
+    from ..rerun_log import RunLog
+
+    first = Path(recordings[0])
+    with RunLog(path, recording_name=f"train {first.name}") as run_log:
+        log_training(run_log, model, first, label_params=label_params)
+        if len(recordings) > 1:
+            run_log.log_text(f"trained on {len(recordings)} recordings; this file shows the first")
+    return Path(path)
 
 
 def predict_recording_stages(model: StageModel, recording) -> tuple[np.ndarray, np.ndarray]:
