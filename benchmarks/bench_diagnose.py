@@ -33,7 +33,7 @@ from collections import Counter, defaultdict
 import numpy as np
 
 from jawgauge.calibration.discrepancy import diagnose_signals
-from jawgauge.control.effects import Effect
+from jawgauge.control.effects import EFFECT_NAMES, EFFECT_REGISTRY, Effect
 from jawgauge.control.plant import PlantConfig, simulate_plant
 from jawgauge.control.profiles import motion_profile
 from jawgauge.progress import progress
@@ -52,7 +52,7 @@ MAGNITUDES = {
 }
 PAIRS = [(("backlash", 2.0), ("coulomb_friction", 0.05)), (("time_delay", 0.01), ("coulomb_friction", 0.05)),
          (("scale_error", 1.02), ("backlash", 1.0)), (("hysteresis", 1.0), ("time_delay", 0.005))]
-CHANNEL = {"coulomb_friction": "current"}
+CHANNEL = {e: EFFECT_REGISTRY[e].channels[0] for e in EFFECT_NAMES}  # the channel each effect acts on most
 
 
 def strength(effect: str, value: float) -> float:

@@ -62,6 +62,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from scipy import ndimage, optimize, signal, stats
 
+from jawgauge.control.effects import EFFECT_NAMES, EFFECT_REGISTRY, EFFECTS
 from jawgauge.robust import difference_noise_sigma
 
 __all__ = [
@@ -86,11 +87,16 @@ __all__ = [
 FORMAT = "jawgauge-diagnosis/1"
 BASELINE = "rigid"
 
-# Angle effects in the order of the transmission; coulomb_friction acts on the current only.
+# The candidates: the vocabulary's effects (control.effects.EFFECT_REGISTRY), tried in its order.
+EFFECT_ORDER = EFFECT_NAMES
+# The model's structure: the angle effects in the order of the transmission (coulomb_friction
+# acts on the angle only through a compliant cable's stretch; time_delay only on the measurement).
 ANGLE_CHAIN = ("scale_error", "backlash", "hysteresis", "coulomb_friction", "cable_elasticity", "time_delay")
-EFFECT_ORDER = ("backlash", "coulomb_friction", "cable_elasticity", "time_delay", "hysteresis", "scale_error")
-# Effects that make the true jaw move unlike the motor, so the jaw's share of the current follows the jaw.
-_JAW_DYNAMICS = ("backlash", "hysteresis", "coulomb_friction", "cable_elasticity")
+# Effects that make the true jaw move unlike the motor, so the jaw's share of the current follows
+# the jaw: those the registry says show in the current.
+_JAW_DYNAMICS = tuple(e for e in EFFECT_ORDER if "current" in EFFECT_REGISTRY[e].channels)
+# Effects seen in the angle channel only: without a jaw angle they are not candidates.
+_ANGLE_ONLY = tuple(e for e in EFFECT_ORDER if EFFECT_REGISTRY[e].channels == ("angle",))
 
 # Largest dead band the cable stretch of Coulomb friction may take (deg). A stiff
 # surgical cable stretches by hundredths of a degree under the friction force (the
@@ -100,19 +106,26 @@ _JAW_DYNAMICS = ("backlash", "hysteresis", "coulomb_friction", "cable_elasticity
 STRETCH_MAX_DEG = 0.05
 
 # Nonlinear parameters of each candidate: (name, lower, upper, log-scaled).
-# The first is the vocabulary parameter (DESIGN.md); extra ones are nuisance
-# parameters of the same physics (the lag's damping ratio).
+# The first is the vocabulary parameter (its name from the registry), bounded for the
+# fit (wider than the range a simulation accepts, so that a fit at the edge of what is
+# plausible is not clipped); extra ones are nuisance parameters of the same physics
+# (the lag's damping ratio).
 _PARAMS = {
-    "backlash": (("width_deg", 1e-4, 60.0, True),),
+    "backlash": ((EFFECTS["backlash"], 1e-4, 60.0, True),),
     # the force current_A is linear (solved with the current coefficients); the friction
     # moment stretches a compliant cable, so the motor travels stretch_deg = 2F/k before
     # the jaw breaks away after a reversal (0 for a rigid cable: the angles are unchanged).
     "coulomb_friction": (("stretch_deg", 1e-5, STRETCH_MAX_DEG, True),),
-    "cable_elasticity": (("natural_hz", 0.05, 500.0, True), ("damping_ratio", 0.02, 5.0, True)),
-    "time_delay": (("delay_s", 1e-6, 1.0, True),),
-    "hysteresis": (("amplitude_deg", 1e-4, 60.0, True),),
-    "scale_error": (("gain", -10.0, 10.0, False),),
+    "cable_elasticity": ((EFFECTS["cable_elasticity"], 0.05, 500.0, True), ("damping_ratio", 0.02, 5.0, True)),
+    "time_delay": ((EFFECTS["time_delay"], 1e-6, 1.0, True),),
+    "hysteresis": ((EFFECTS["hysteresis"], 1e-4, 60.0, True),),
+    "scale_error": ((EFFECTS["scale_error"], -10.0, 10.0, False),),
 }
+
+def _required_params(name: str) -> list:
+    """Every parameter a model's effect must hold: the fitted ones, then the vocabulary's own if it is linear."""
+    need = [p[0] for p in _PARAMS[name]]
+    return need + [EFFECTS[name]] if EFFECTS[name] not in need else need
 
 # Selection thresholds (see compare, select_effect): a held-out BIC gain of 10 is
 # "very strong" evidence (Kass & Raftery 1995); the noise-relative margin
@@ -567,7 +580,7 @@ def _start_values(name: str, d: DiagnosisData, effects: dict):
     """Grid of starting values for a new candidate's parameters (multi-start against local minima)."""
     amp = float(np.percentile(d.motor_deg, 98) - np.percentile(d.motor_deg, 2)) / 2 or 1.0
     if name in ("backlash", "hysteresis"):
-        key = "width_deg" if name == "backlash" else "amplitude_deg"
+        key = EFFECTS[name]
         return [{key: float(v)} for v in amp * np.logspace(-4, -0.5, 6)]
     if name == "time_delay":
         return [{"delay_s": float(v)} for v in np.logspace(-4, -0.7, 6)]
@@ -873,7 +886,7 @@ def model_from_dict(data: dict, *, source=None) -> Model:
         name = item.get("effect")
         if name not in _PARAMS:
             raise InputError(source, f"unknown effect {name!r}", f"use one of {', '.join(EFFECT_ORDER)}")
-        need = [p[0] for p in _PARAMS[name]] + (["current_A"] if name == "coulomb_friction" else [])
+        need = _required_params(name)
         params = item.get("params", {})
         missing = [p for p in need if p not in params]
         if missing:
@@ -920,7 +933,7 @@ def select_effect(model: Model, d: DiagnosisData, candidates=EFFECT_ORDER, progr
     for name in candidates:
         if name in model.effects:
             continue
-        if not d.use_angle and name in ("time_delay", "scale_error"):
+        if not d.use_angle and name in _ANGLE_ONLY:
             continue  # angle-only effects cannot be seen without an angle channel
         # every parameter is refit with the new effect: an adopted effect that absorbed part of
         # a second one gives it back only in a joint fit

@@ -23,6 +23,12 @@ effect (parameter)            operator
 
 All operators are pure functions over sampled signals (degrees, seconds,
 amperes); they never modify their inputs.
+
+The vocabulary itself (each effect's name, parameter and unit, accepted range,
+the channels it shows in and what it does) is one registry,
+:data:`EFFECT_REGISTRY`; :data:`EFFECTS` and :data:`EFFECT_RANGES` are views of
+it, and the discrepancy diagnosis (:mod:`jawgauge.calibration.discrepancy`)
+takes its candidates from it.
 """
 
 from __future__ import annotations
@@ -37,6 +43,9 @@ from scipy import signal as _signal
 from jawgauge.io import InputError
 
 __all__ = [
+    "EffectSpec",
+    "EFFECT_REGISTRY",
+    "EFFECT_NAMES",
     "EFFECTS",
     "EFFECT_RANGES",
     "Effect",
@@ -51,27 +60,62 @@ __all__ = [
     "scale_signal",
 ]
 
-#: effect name -> the name of its one parameter (DESIGN.md's vocabulary); plus "none".
-EFFECTS = {
-    "backlash": "width_deg",
-    "coulomb_friction": "current_A",
-    "cable_elasticity": "natural_hz",
-    "time_delay": "delay_s",
-    "hysteresis": "amplitude_deg",
-    "scale_error": "gain",
+@dataclass(frozen=True)
+class EffectSpec:
+    """One entry of the effect vocabulary (DESIGN.md, "Physics of the discrepancy workflow").
+
+    Attributes
+    ----------
+    name : the effect's name.
+    param : the name of its one parameter, with the unit in it (``"value"`` for ``none``).
+    unit : the parameter's unit (``"1"``: dimensionless).
+    range : accepted closed range ``(low, high)`` of the parameter.
+    channels : the channels of a recording the effect shows in, the main one
+        first: ``"angle"`` (the jaw angle against the motor) and ``"current"``
+        (the motor current; an effect that makes the jaw move unlike the motor
+        moves the jaw's share of the current with it).
+    description : what it does to the data.
+    """
+
+    name: str
+    param: str
+    unit: str
+    range: tuple
+    channels: tuple
+    description: str
+
+
+#: The vocabulary, in its order (the diagnosis tries candidates in this order). The
+#: ranges are the physically sensible span for a surgical cable-pulley instrument driven at 1 kHz.
+EFFECT_REGISTRY = {
+    spec.name: spec
+    for spec in (
+        EffectSpec("backlash", "width_deg", "deg", (0.0, 30.0), ("angle", "current"),  # jaw travel lost at a reversal
+                   "after each reversal the motor travels the width before the jaw moves (play operator); "
+                   "while disengaged, the jaw's share of the current is absent"),
+        EffectSpec("coulomb_friction", "current_A", "A", (0.0, 5.0), ("current",),  # extra motor current
+                   "the current gains ±F with the sign of the jaw velocity; with a rigid cable the angles are unchanged"),
+        EffectSpec("cable_elasticity", "natural_hz", "Hz", (0.05, 200.0), ("angle", "current"),  # above ~200 Hz the cable is rigid at 1 kHz
+                   "the jaw follows the motor through a spring: the jaw's own inertia and viscous load make a "
+                   "second-order lag whose gain and phase depend on frequency"),
+        EffectSpec("time_delay", "delay_s", "s", (0.0, 1.0), ("angle",),
+                   "the measured jaw angle is the true one, late by a fixed delay; the current is not delayed"),
+        EffectSpec("hysteresis", "amplitude_deg", "deg", (0.0, 20.0), ("angle", "current"),
+                   "Bouc–Wen (n = 1): after a reversal the jaw lags smoothly and saturates at the amplitude, with no dead band"),
+        EffectSpec("scale_error", "gain", "1", (0.5, 2.0), ("angle",),
+                   "jaw = gain × motor: a wrong transmission ratio (a pulley radius off)"),
+        EffectSpec("none", "value", "", (0.0, 0.0), (), "nothing is missing beyond the noise"),
+    )
 }
 
-#: accepted closed range (low, high) of each effect's parameter. The limits are the
-#: physically sensible span for a surgical cable-pulley instrument driven at 1 kHz.
-EFFECT_RANGES = {
-    "backlash": (0.0, 30.0),  # deg of jaw travel lost at a reversal
-    "coulomb_friction": (0.0, 5.0),  # A of extra motor current
-    "cable_elasticity": (0.05, 200.0),  # Hz; above ~200 Hz the cable is rigid at 1 kHz
-    "time_delay": (0.0, 1.0),  # s
-    "hysteresis": (0.0, 20.0),  # deg
-    "scale_error": (0.5, 2.0),  # dimensionless gain
-    "none": (0.0, 0.0),
-}
+#: the effects of the vocabulary (without "none"), in the registry's order.
+EFFECT_NAMES = tuple(n for n in EFFECT_REGISTRY if n != "none")
+
+#: effect name -> the name of its one parameter (a view of :data:`EFFECT_REGISTRY`); "none" not included.
+EFFECTS = {n: EFFECT_REGISTRY[n].param for n in EFFECT_NAMES}
+
+#: accepted closed range (low, high) of each effect's parameter, "none" included (a view of :data:`EFFECT_REGISTRY`).
+EFFECT_RANGES = {n: spec.range for n, spec in EFFECT_REGISTRY.items()}
 
 
 def _vocabulary() -> str:
@@ -85,10 +129,10 @@ class Effect:
     Parameters
     ----------
     name : str
-        One of :data:`EFFECTS` or ``"none"``.
+        One of :data:`EFFECT_REGISTRY` (``"none"`` included).
     value : float
-        The effect's parameter in the unit its name says (see :data:`EFFECTS`),
-        within :data:`EFFECT_RANGES`.
+        The effect's parameter in the unit its name says
+        (``EFFECT_REGISTRY[name].param``), within its range.
 
     Examples
     --------
@@ -100,7 +144,7 @@ class Effect:
     value: float
 
     def __post_init__(self):
-        if self.name not in EFFECT_RANGES:
+        if self.name not in EFFECT_REGISTRY:
             raise InputError(
                 None,
                 f"unknown effect {self.name!r}",
@@ -112,9 +156,9 @@ class Effect:
             raise InputError(None, f"effect {self.name}: value {self.value!r} is not a number",
                              f"give a number, e.g. {self.name}=1.0") from None
         object.__setattr__(self, "value", value)
-        lo, hi = EFFECT_RANGES[self.name]
+        lo, hi = EFFECT_REGISTRY[self.name].range
         if not math.isfinite(value) or not (lo <= value <= hi):
-            unit = EFFECTS.get(self.name, "value")
+            unit = self.param
             raise InputError(
                 None,
                 f"effect {self.name}: {unit} = {self.value!r} is outside [{lo:g}, {hi:g}]",
@@ -124,7 +168,7 @@ class Effect:
     @property
     def param(self) -> str:
         """Name of the parameter (with unit), e.g. ``'width_deg'``."""
-        return EFFECTS.get(self.name, "value")
+        return EFFECT_REGISTRY[self.name].param
 
     def to_dict(self) -> dict:
         return {"effect": self.name, self.param: self.value}

@@ -42,6 +42,20 @@ def make_recording(path, effects=(), profile="sine", duration_s=10.0, seed=0):
     return write_recording(Path(path), rec)
 
 
+def test_the_diagnosis_covers_the_effect_vocabulary():
+    from jawgauge.calibration import discrepancy
+    from jawgauge.control.effects import EFFECTS
+    from jawgauge.io import InputError
+
+    assert discrepancy.EFFECT_ORDER == tuple(EFFECTS) and set(discrepancy.ANGLE_CHAIN) == set(EFFECTS)
+    nuisance = {"stretch_deg": 0.01, "damping_ratio": 0.5}
+    for name, param in EFFECTS.items():
+        m = model_from_dict({"baseline": "rigid", "effects": [{"effect": name, "params": {param: 1.0, **nuisance}}]})
+        assert m.effects[name][param] == 1.0
+        with pytest.raises(InputError, match=param):
+            model_from_dict({"baseline": "rigid", "effects": [{"effect": name, "params": nuisance}]})
+
+
 def test_noise_level_recovers_white_noise():
     rng = np.random.default_rng(3)
     x = 30 * np.sin(np.linspace(0, 20, 20000)) + rng.normal(0, 0.01, 20000)
