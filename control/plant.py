@@ -462,90 +462,69 @@ def simulate_plant(t_s, expected_deg, config: PlantConfig | None = None, *, rng,
     cfg = PlantConfig.seed_instrument() if config is None else config
     if not isinstance(rng, np.random.Generator):
         rng = np.random.default_rng(rng)
-    t = np.asarray(t_s, dtype=float)
-    xe = np.asarray(expected_deg, dtype=float)
-    if t.ndim != 1 or t.shape != xe.shape or t.size < 2:
-        raise ValueError("t_s and expected_deg must be 1-D arrays of the same length (>= 2)")
-    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(xe))):
-        raise ValueError("t_s and expected_deg must be finite")
-    dt_tick = 1.0 / cfg.rate_hz
-    if not np.allclose(np.diff(t), dt_tick, rtol=1e-6, atol=1e-9):
-        raise ValueError(f"t_s must be uniform at rate_hz = {cfg.rate_hz:g} (step {dt_tick:g} s)")
-
+    t, xe = _drive_clock(t_s, expected_deg, cfg.rate_hz)
     p = cfg._resolved()
     nsub = cfg.substeps if cfg.substeps > 0 else p.substeps(cfg.rate_hz)
     n = t.size
     noise = rng.normal(0.0, cfg.current_noise_A, n) if cfg.current_noise_A > 0 else np.zeros(n)
     if controller is not None and hasattr(controller, "reset"):
         controller.reset()
+    out = _run_ticks(t, xe, cfg, p, nsub, noise, controller)
+    jaw_true = out["jaw"]
+    jaw_meas = delay_signal(t, jaw_true, p.delay) if p.delay > 0 else jaw_true.copy()
+    return PlantResult(
+        t_s=t.copy(), expected_deg=xe.copy(), command_deg=out["cmd"], motor_angle_deg=out["meas"],
+        motor_current_A=out["Im"], jaw_angle_deg=jaw_true, jaw_measured_deg=jaw_meas, stage=out["stage"],
+        current_true_A=out["I"], motor_true_deg=out["mot"], drum_angle_deg=out["drum"], cable_torque_Nm=out["ten"],
+        engaged=out["eng"], substeps=nsub, config=cfg,
+    )
 
-    out_cmd = np.empty(n)
-    out_meas = np.empty(n)
-    out_I = np.empty(n)
-    out_Im = np.empty(n)
-    out_jaw = np.empty(n)
-    out_mot = np.empty(n)
-    out_drum = np.empty(n)
-    out_ten = np.empty(n)
-    out_stage = np.zeros(n, dtype=np.int8)
-    out_eng = np.zeros(n, dtype=np.int8)
 
-    # --- parameters as locals (speed)
-    dt = dt_tick / nsub
-    g, h, Jm, Fm, Bm, Jd, ks, cs = p.g, p.h, p.Jm, p.Fm, p.Bm, p.Jd, p.ks, p.cs
-    Jn, Fn, Bn = list(p.J), list(p.F), list(p.B)
-    m = len(Jn)
-    jaw = p.jaw
-    NCt = p.NCt
-    amp, shape = p.amp, p.shape
-    has_clear = h > 0.0
+def _drive_clock(t_s, expected_deg, rate_hz: float):
+    """``t_s`` and θe as float arrays, checked: 1-D, equal length >= 2, finite, uniform at ``rate_hz``."""
+    t = np.asarray(t_s, dtype=float)
+    xe = np.asarray(expected_deg, dtype=float)
+    if t.ndim != 1 or t.shape != xe.shape or t.size < 2:
+        raise ValueError("t_s and expected_deg must be 1-D arrays of the same length (>= 2)")
+    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(xe))):
+        raise ValueError("t_s and expected_deg must be finite")
+    dt_tick = 1.0 / rate_hz
+    if not np.allclose(np.diff(t), dt_tick, rtol=1e-6, atol=1e-9):
+        raise ValueError(f"t_s must be uniform at rate_hz = {rate_hz:g} (step {dt_tick:g} s)")
+    return t, xe
+
+
+def _run_ticks(t, xe, cfg: PlantConfig, p: "_Resolved", nsub: int, noise: np.ndarray, controller) -> dict:
+    """The 1 kHz loop: sample the encoder, ask the controller, run the drive, integrate the mechanics.
+
+    Returns the per-tick output arrays by name (degrees, amperes, N·m).
+    """
+    n = t.size
+    out = {k: np.empty(n) for k in ("cmd", "meas", "I", "Im", "jaw", "mot", "drum", "ten")}
+    out["stage"] = np.zeros(n, dtype=np.int8)
+    out["eng"] = np.zeros(n, dtype=np.int8)
+    out_cmd, out_meas, out_I, out_Im = out["cmd"], out["meas"], out["I"], out["Im"]
+    out_jaw, out_mot, out_drum, out_ten, out_stage, out_eng = out["jaw"], out["mot"], out["drum"], out["ten"], out["stage"], out["eng"]
+    drive = _Drive(cfg)
+    mech = _Mechanics(p, 1.0 / cfg.rate_hz / nsub, nsub)
     enc_per_deg = cfg.encoder_counts_per_rev * p.N / 360.0  # counts per jaw-equivalent degree
-    kp, ki, kd = cfg.kp_A_per_deg, cfg.ki_A_per_deg_s, cfg.kd_A_s_per_deg
-    alpha = 1.0 - math.exp(-2.0 * math.pi * cfg.derivative_cutoff_hz * dt_tick)
-    Imax = cfg.max_current_A
     offset = cfg.current_offset_A
+    NCt = p.NCt
     noise_l = noise.tolist()
     xe_l = xe.tolist()
     t_l = t.tolist()
-
-    # --- state (rad, rad/s), at rest, centred in the clearance
-    thm = wm = 0.0
-    thd = wd = 0.0
-    eng = 0  # clearance contact direction, 0 = open
-    z = 0.0  # hysteresis lag
-    zr = 0.0  # its rate (for the drive point's velocity)
-    x = [0.0] * m
-    v = [0.0] * m
-    integ = 0.0
-    dfilt = 0.0
-    prev_err = None
     last_meas_I = 0.0
     ctrl_step = controller.step if controller is not None else None
     observe = getattr(controller, "observe_truth", None) if controller is not None else None
     xj_prev = 0.0
-    F_jaw = Fn[jaw]
-
     bar = progress(desc="plant", total=n, unit="tick")
     for k in range(n):
         if k % 5000 == 4999:
             bar.update(5000)
         # ---------------------------------------------------------- sample
-        meas = round(thm / _DEG * enc_per_deg) / enc_per_deg
-        if ctrl_step is None:
-            cmd = xe_l[k]
-        else:
-            cmd = float(ctrl_step(k, t_l[k], xe_l[k], meas, last_meas_I))
-        err = cmd - meas
-        draw = 0.0 if prev_err is None else (err - prev_err) / dt_tick
-        prev_err = err
-        dfilt += alpha * (draw - dfilt)
-        I = kp * err + ki * (integ + err * dt_tick) + kd * dfilt
-        if I > Imax:
-            I = Imax
-        elif I < -Imax:
-            I = -Imax
-        else:
-            integ += err * dt_tick  # conditional integration: no wind-up at the limit
+        meas = round(mech.thm / _DEG * enc_per_deg) / enc_per_deg
+        cmd = xe_l[k] if ctrl_step is None else float(ctrl_step(k, t_l[k], xe_l[k], meas, last_meas_I))
+        I = drive.current(cmd, meas)
         meas_I = I + offset + noise_l[k]
         last_meas_I = meas_I
         out_cmd[k] = cmd
@@ -553,21 +532,100 @@ def simulate_plant(t_s, expected_deg, config: PlantConfig | None = None, *, rng,
         out_I[k] = I
         out_Im[k] = meas_I
         # ------------------------------------------------- state at tick k
-        xj = x[jaw]
+        xj = mech.x[mech.jaw]
         out_jaw[k] = xj / _DEG
-        out_mot[k] = thm / _DEG
-        out_drum[k] = thd / _DEG
-        out_eng[k] = eng
-        # stage: the drive moves the jaw in direction s: the jaw slipped during the last
-        # tick, or it is at breakaway (cable moment within 1 % of its friction) while the
-        # drum still advances in direction s: a slow crawl at the end of a sweep does not
-        # flicker between stick and slip.
+        out_mot[k] = mech.thm / _DEG
+        out_drum[k] = mech.thd / _DEG
+        out_eng[k] = mech.eng
+        out_stage[k] = mech.stage(xj_prev)
+        xj_prev = xj
+        # ----------------------------------------------------- integrate tick
+        out_ten[k] = -mech.advance(I * NCt)
+        if observe is not None:
+            observe(k, int(out_stage[k]))
+    bar.update(n - bar.n)
+    bar.close()
+    return out
+
+
+class _Drive:
+    """The drive's PID on the encoder angle (derivative low-passed, conditional integration at the current limit)."""
+
+    __slots__ = ("kp", "ki", "kd", "alpha", "Imax", "dt", "integ", "dfilt", "prev_err")
+
+    def __init__(self, cfg: PlantConfig):
+        self.kp, self.ki, self.kd = cfg.kp_A_per_deg, cfg.ki_A_per_deg_s, cfg.kd_A_s_per_deg
+        self.dt = 1.0 / cfg.rate_hz
+        self.alpha = 1.0 - math.exp(-2.0 * math.pi * cfg.derivative_cutoff_hz * self.dt)
+        self.Imax = cfg.max_current_A
+        self.integ = 0.0
+        self.dfilt = 0.0
+        self.prev_err = None
+
+    def current(self, cmd: float, meas: float) -> float:
+        """The current for one tick: command θc against the encoder angle, both jaw-equivalent degrees."""
+        dt_tick = self.dt
+        err = cmd - meas
+        draw = 0.0 if self.prev_err is None else (err - self.prev_err) / dt_tick
+        self.prev_err = err
+        self.dfilt += self.alpha * (draw - self.dfilt)
+        I = self.kp * err + self.ki * (self.integ + err * dt_tick) + self.kd * self.dfilt
+        Imax = self.Imax
+        if I > Imax:
+            I = Imax
+        elif I < -Imax:
+            I = -Imax
+        else:
+            self.integ += err * dt_tick  # conditional integration: no wind-up at the limit
+        return I
+
+
+class _Mechanics:
+    """Motor, clearance, drum, hysteresis and cable ring: the state (rad, rad/s) and its integrator.
+
+    At rest, centred in the clearance. :meth:`advance` integrates one tick
+    (semi-implicit Euler, ``nsub`` sub-steps, the motor torque held);
+    :meth:`stage` is the true movement stage at the tick's start.
+    """
+
+    __slots__ = ("g", "h", "Jm", "Fm", "Bm", "Jd", "ks", "cs", "Jn", "Fn", "Bn", "m", "jaw", "amp", "shape", "has_clear",
+                 "dt", "nsub", "thm", "wm", "thd", "wd", "eng", "z", "zr", "x", "v")
+
+    def __init__(self, p: "_Resolved", dt: float, nsub: int):
+        self.g, self.h, self.Jm, self.Fm, self.Bm, self.Jd, self.ks, self.cs = p.g, p.h, p.Jm, p.Fm, p.Bm, p.Jd, p.ks, p.cs
+        self.Jn, self.Fn, self.Bn = list(p.J), list(p.F), list(p.B)
+        self.m = len(self.Jn)
+        self.jaw = p.jaw
+        self.amp, self.shape = p.amp, p.shape
+        self.has_clear = p.h > 0.0
+        self.dt, self.nsub = dt, nsub
+        self.thm = self.wm = 0.0
+        self.thd = self.wd = 0.0
+        self.eng = 0  # clearance contact direction, 0 = open
+        self.z = 0.0  # hysteresis lag
+        self.zr = 0.0  # its rate (for the drive point's velocity)
+        self.x = [0.0] * self.m
+        self.v = [0.0] * self.m
+
+    def stage(self, xj_prev: float) -> int:
+        """The drive moves the jaw in direction s (±1) or not (0), given the jaw's angle one tick ago.
+
+        The jaw slipped during the last tick, or it is at breakaway (cable
+        moment within 1 % of its friction) while the drum still advances in
+        direction s: a slow crawl at the end of a sweep does not flicker
+        between stick and slip. With a clearance, the motor must push the drum that way.
+        """
+        x, v, jaw, m = self.x, self.v, self.jaw, self.m
+        xj = x[jaw]
+        F_jaw = self.Fn[jaw]
         if F_jaw > 0.0:
-            xl = x[jaw - 1] if jaw > 0 else g * (thd - z)
-            xr = x[jaw + 1] if jaw + 1 < m else g * (thd - z)
-            f_jaw = ks * (xl - xj) - ks * (xj - xr)
+            drive_point = self.g * (self.thd - self.z)
+            xl = x[jaw - 1] if jaw > 0 else drive_point
+            xr = x[jaw + 1] if jaw + 1 < m else drive_point
+            f_jaw = self.ks * (xl - xj) - self.ks * (xj - xr)
         else:
             f_jaw = 0.0
+        wd = self.wd
         s = 0
         if xj != xj_prev:
             s = 1 if xj > xj_prev else -1
@@ -577,13 +635,22 @@ def simulate_plant(t_s, expected_deg, config: PlantConfig | None = None, *, rng,
             s = 1
         elif -f_jaw >= 0.99 * F_jaw > 0.0 and wd < 0.0:
             s = -1
-        if s != 0 and (not has_clear or eng == s):
-            out_stage[k] = s
-        xj_prev = xj
-        tau = I * NCt
-        # ----------------------------------------------------- integrate tick
+        return s if s != 0 and (not self.has_clear or self.eng == s) else 0
+
+    def advance(self, tau: float) -> float:
+        """Integrate one tick under the motor torque ``tau`` (N·m, jaw-equivalent).
+
+        Returns the cable's net moment at the drive point at the end of the
+        tick (jaw-equivalent N·m; its negative is the tick's ``cable_torque_Nm``).
+        """
+        # parameters and state as locals: the sub-step loop is the simulator's hot path
+        g, h, Jm, Fm, Bm, Jd, ks, cs = self.g, self.h, self.Jm, self.Fm, self.Bm, self.Jd, self.ks, self.cs
+        Jn, Fn, Bn, m = self.Jn, self.Fn, self.Bn, self.m
+        amp, shape, has_clear, dt = self.amp, self.shape, self.has_clear, self.dt
+        x, v = self.x, self.v
+        thm, wm, thd, wd, eng, z, zr = self.thm, self.wm, self.thd, self.wd, self.eng, self.z, self.zr
         fD = 0.0
-        for _ in range(nsub):
+        for _ in range(self.nsub):
             xD = g * (thd - z)
             vD = g * (wd - zr)
             # cable ring: segment j joins ring node j and j+1 (node 0 = drive point)
@@ -671,17 +738,5 @@ def simulate_plant(t_s, expected_deg, config: PlantConfig | None = None, *, rng,
                 z_new = bouc_wen_step(z, dthd, amp, shape)
                 zr = (z_new - z) / dt
                 z = z_new
-        out_ten[k] = -fD
-        if observe is not None:
-            observe(k, int(out_stage[k]))
-
-    bar.update(n - bar.n)
-    bar.close()
-    jaw_true = out_jaw
-    jaw_meas = delay_signal(t, jaw_true, p.delay) if p.delay > 0 else jaw_true.copy()
-    return PlantResult(
-        t_s=t.copy(), expected_deg=xe.copy(), command_deg=out_cmd, motor_angle_deg=out_meas,
-        motor_current_A=out_Im, jaw_angle_deg=jaw_true, jaw_measured_deg=jaw_meas, stage=out_stage,
-        current_true_A=out_I, motor_true_deg=out_mot, drum_angle_deg=out_drum, cable_torque_Nm=out_ten,
-        engaged=out_eng, substeps=nsub, config=cfg,
-    )
+        self.thm, self.wm, self.thd, self.wd, self.eng, self.z, self.zr = thm, wm, thd, wd, eng, z, zr
+        return fD
