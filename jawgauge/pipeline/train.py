@@ -184,61 +184,112 @@ def train_recordings(
         where known), ``split``, ``hyper_parameters``.
     """
     t_all = time.perf_counter()
+    runs = _training_runs(recordings)
+    fc = feature_config or FeatureConfig(rate_hz=runs[0].rate_hz)
+    lab = _label_runs(runs, fc, label_params)
+    F, xi, d = np.vstack(lab.features), np.concatenate(lab.labels), np.concatenate(lab.directions)
+    keep = _thinned(d != 0, max_samples)  # before the first reversal there is no stroke to classify
+    Fk, xk, dk = F[keep], xi[keep], d[keep]
+    tr, te = _split(len(xk), np.random.default_rng(seed))
+    clf = StageClassifier(features=features, method=method, seed=seed, feature_config=fc.to_dict(), **dict(classifier_params or {}))
+    X = with_direction(Fk[tr], dk[tr])
+    t0 = time.perf_counter()
+    clf.fit(X, xk[tr])
+    train_seconds = time.perf_counter() - t0
+    model = clf.model_
+    rates_out = {part: error_rates(normal_target(xk[sel], dk[sel]), model.normal(Fk[sel], dk[sel]), dk[sel]) for part, sel in (("train", tr), ("test", te))}
+    info = _play_info(model, runs, lab, n_train=int(tr.sum()))
+    model = replace(model, info=info)
+    selected = set(model.features)
+    table1 = [
+        {**row, "symbol": SEED_SYMBOLS.get(row["name"], row["name"]), "selected": row["name"] in selected}
+        for row in clf.mutual_information_
+    ]
+    agreement = None
+    if lab.truth_pairs:
+        agreement = label_agreement(np.concatenate([a for a, _ in lab.truth_pairs]), np.concatenate([b for _, b in lab.truth_pairs]))
+    report = {
+        "n_samples": int(len(xk)),
+        "train_seconds": float(train_seconds),
+        "total_seconds": float(time.perf_counter() - t_all),
+        "features": table1,
+        "selected_features": list(model.features),
+        "error_rates": rates_out,
+        "split": {"train": int(tr.sum()), "test": int(te.sum()), "test_fraction": 0.3, "seed": int(seed)},
+        "method": method,
+        "hyper_parameters": model.hyper_parameters,
+        "labels": {"runs": lab.entries, "agreement_with_true_stage": agreement},
+        "play": info,
+        "feature_config": fc.to_dict(),
+    }
+    return model, report
+
+
+def _training_runs(recordings) -> list:
+    """:class:`TrainingRun` objects of the recordings, all at one drive rate."""
     runs = [r if isinstance(r, TrainingRun) else run_from_recording(r) for r in recordings]
     if not runs:
         raise ValueError("no recordings to train on")
     rates = {round(r.rate_hz, 6) for r in runs}
     if len(rates) > 1:
         raise InputError(None, f"the recordings have different drive rates {sorted(rates)}", "train on recordings of one drive rate")
-    fc = feature_config or FeatureConfig(rate_hz=runs[0].rate_hz)
-    Fs, xs, ds, truth_parts, info_runs = [], [], [], [], []
-    widths = []
+    return runs
+
+
+@dataclass(frozen=True)
+class _LabelledRuns:
+    """Per run: features, directions and labels ξ; the labels' play width and report entry; (ξ, true stage) where known."""
+
+    features: list
+    directions: list
+    labels: list
+    widths: list
+    entries: list
+    truth_pairs: list
+
+
+def _label_runs(runs, fc: FeatureConfig, label_params: dict | None) -> _LabelledRuns:
+    """Label every run from its measured jaw angle and compute its features."""
+    features, directions, labels, widths, entries, truth_pairs = [], [], [], [], [], []
     for r in runs:
         try:
             xi, info = stage_labels(r.motor_angle_deg, r.jaw_angle_deg, rate_hz=r.rate_hz, **(label_params or {}))
         except ValueError as exc:
             raise InputError(r.name, f"cannot label movement stages ({exc})", "record a run in which the motor reverses several times") from None
         F, d = batch_features(r.motor_current_A, r.motor_angle_deg, r.expected_deg, fc)
-        Fs.append(F)
-        xs.append(xi)
-        ds.append(d)
+        features.append(F)
+        labels.append(xi)
+        directions.append(d)
         widths.append(info["width_deg"])
         entry = {"name": r.name, "samples": int(len(xi)), "width_deg": info["width_deg"], "gain": info["gain"], "shares": info["shares"]}
         if r.true_stage is not None:
             entry["agreement_with_true_stage"] = label_agreement(xi, r.true_stage)
-            truth_parts.append((xi, r.true_stage))
-        info_runs.append(entry)
-    F = np.vstack(Fs)
-    xi = np.concatenate(xs)
-    d = np.concatenate(ds)
-    keep = d != 0  # before the first reversal there is no stroke to classify
-    if max_samples is not None and keep.sum() > max_samples:
-        step = keep.sum() / max_samples
-        idx = np.flatnonzero(keep)[np.floor(np.arange(max_samples) * step).astype(np.int64)]
-        keep = np.zeros_like(keep)
-        keep[idx] = True
-    Fk, xk, dk = F[keep], xi[keep], d[keep]
-    rng = np.random.default_rng(seed)
-    tr, te = _split(len(xk), rng)
-    params = dict(classifier_params or {})
-    clf = StageClassifier(features=features, method=method, seed=seed, feature_config=fc.to_dict(), **params)
-    X = with_direction(Fk[tr], dk[tr])
-    t0 = time.perf_counter()
-    clf.fit(X, xk[tr])
-    train_seconds = time.perf_counter() - t0
-    model = clf.model_
-    rates_out = {}
-    for part, sel in (("train", tr), ("test", te)):
-        rates_out[part] = error_rates(normal_target(xk[sel], dk[sel]), model.normal(Fk[sel], dk[sel]), dk[sel])
-    # play width (labels' fit) and the bias of the classifier's engagement detection
-    width = float(np.median(widths))
+            truth_pairs.append((xi, r.true_stage))
+        entries.append(entry)
+    return _LabelledRuns(features, directions, labels, widths, entries, truth_pairs)
+
+
+def _thinned(keep: np.ndarray, max_samples: int | None) -> np.ndarray:
+    """``keep`` evenly thinned to at most ``max_samples`` True entries."""
+    if max_samples is None or keep.sum() <= max_samples:
+        return keep
+    step = keep.sum() / max_samples
+    idx = np.flatnonzero(keep)[np.floor(np.arange(max_samples) * step).astype(np.int64)]
+    out = np.zeros_like(keep)
+    out[idx] = True
+    return out
+
+
+def _play_info(model: StageModel, runs, lab: _LabelledRuns, *, n_train: int) -> dict:
+    """The model's ``info``: the play width (the labels' fit) and the bias of the classifier's engagement detection."""
+    width = float(np.median(lab.widths))
     # the detection bias is taken from compensated runs when there are any: the
     # compensator drives the motor through the play faster than θe, which is
     # what the classifier will meet in use
-    use = [r.closed_loop for r in runs] if any(r.closed_loop for r in runs) else [True] * len(runs)
+    closed = any(r.closed_loop for r in runs)
     plays_pred, speeds_pred, dirs_pred, plays_label, plays_true = [], [], [], [], []
-    for F_r, x_r, d_r, r, u in zip(Fs, xs, ds, runs, use):
-        if not u:
+    for F_r, x_r, d_r, r in zip(lab.features, lab.labels, lab.directions, runs):
+        if closed and not r.closed_loop:
             continue
         pp_r, sp_r, dp_r = engagement_plays(r.motor_angle_deg, d_r, model.predict(F_r, d_r), speed_deg_per_s=F_r[:, 3])
         plays_pred.append(pp_r)
@@ -250,45 +301,18 @@ def train_recordings(
     pp = np.concatenate(plays_pred) if plays_pred else np.array([])
     pl = np.concatenate(plays_label) if plays_label else np.array([])
     pt = np.concatenate(plays_true) if plays_true else np.array([])
-    bias_svm = float(np.median(pp) - width) if pp.size else 0.0
-    curve = play_bias_curves(pp, np.concatenate(speeds_pred), np.concatenate(dirs_pred), width) if pp.size else None
-    bias_true = float(np.median(pt) - width) if pt.size else None
-    info = {
-        "n_train_samples": int(tr.sum()),
+    return {
+        "n_train_samples": n_train,
         "width_deg": width,
-        "play_bias_deg": bias_svm,
-        "play_bias_from": "closed-loop runs" if any(r.closed_loop for r in runs) else "all runs",
+        "play_bias_deg": float(np.median(pp) - width) if pp.size else 0.0,
+        "play_bias_from": "closed-loop runs" if closed else "all runs",
         # the same bias against the motor speed at detection (the compensator
         # interpolates it per stroke, see control.compensate)
-        "play_bias_curve": curve,
-        "true_stage_play_bias_deg": bias_true,
+        "play_bias_curve": play_bias_curves(pp, np.concatenate(speeds_pred), np.concatenate(dirs_pred), width) if pp.size else None,
+        "true_stage_play_bias_deg": float(np.median(pt) - width) if pt.size else None,
         "engagement_play_deg": {"svm": float(np.median(pp)) if pp.size else None, "labels": float(np.median(pl)) if pl.size else None},
         "trained_on": [r.name for r in runs],
     }
-    model = replace(model, info=info)
-    selected = set(model.features)
-    table1 = [
-        {**row, "symbol": SEED_SYMBOLS.get(row["name"], row["name"]), "selected": row["name"] in selected}
-        for row in clf.mutual_information_
-    ]
-    agreement = None
-    if truth_parts:
-        agreement = label_agreement(np.concatenate([a for a, _ in truth_parts]), np.concatenate([b for _, b in truth_parts]))
-    report = {
-        "n_samples": int(len(xk)),
-        "train_seconds": float(train_seconds),
-        "total_seconds": float(time.perf_counter() - t_all),
-        "features": table1,
-        "selected_features": list(model.features),
-        "error_rates": rates_out,
-        "split": {"train": int(tr.sum()), "test": int(te.sum()), "test_fraction": 0.3, "seed": int(seed)},
-        "method": method,
-        "hyper_parameters": model.hyper_parameters,
-        "labels": {"runs": info_runs, "agreement_with_true_stage": agreement},
-        "play": info,
-        "feature_config": fc.to_dict(),
-    }
-    return model, report
 
 
 def train_simulated(
