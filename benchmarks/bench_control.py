@@ -27,7 +27,7 @@ import numpy as np
 
 from jawgauge.control.features import FeatureConfig, StreamingFeatures, batch_features
 from jawgauge.control.stage import StageClassifier, error_rates, normal_target, with_direction
-from jawgauge.pipeline.evaluate import evaluate_closed_loop
+from jawgauge.pipeline.evaluate import ClosedLoopConfig, evaluate_closed_loop
 from jawgauge.pipeline.train import DEFAULT_FEATURES, simulated_run, train_simulated
 from jawgauge.io import write_csv, write_json
 
@@ -170,10 +170,10 @@ def main(argv=None):
     print("4. Table 3: closed loop, per-cycle MAE")
     cycles = 6 if args.quick else 11
     t0 = time.perf_counter()
-    res = evaluate_closed_loop(model, profiles=("sine",), cycles=cycles, measured_by="vision", camera_fps=50.0, seed=0)
+    res = evaluate_closed_loop(model, ClosedLoopConfig(profiles=("sine",), cycles=cycles, measured_by="vision", camera_fps=50.0, seed=0))
     vis_s = time.perf_counter() - t0
     t0 = time.perf_counter()
-    res_t = evaluate_closed_loop(model, profiles=("sine", "uniform", "accel", "variable"), cycles=cycles, measured_by="truth", seed=0)
+    res_t = evaluate_closed_loop(model, ClosedLoopConfig(profiles=("sine", "uniform", "accel", "variable"), cycles=cycles, measured_by="truth", seed=0))
     truth_s = time.perf_counter() - t0
     head = res["profiles"]["sine"]
     print(f"  sine, vision at 50 fps (vision error {res['vision_error_deg']:.4f} deg RMS), {vis_s:.0f} s; seed: none 3.441 deg, svm 0.364 deg, ERR 0.8942")

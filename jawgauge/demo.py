@@ -147,7 +147,7 @@ def run_demo(out, *, sample: Path | None = None, config: DemoConfig = DemoConfig
     from .control.plant import PlantConfig
     from .control.stage import save_model
     from .pipeline.diagnose import diagnose_recording, log_diagnosis, plot_diagnosis
-    from .pipeline.evaluate import evaluate_closed_loop, log_cycle_errors, plot_cycle_errors, write_evaluation
+    from .pipeline.evaluate import ClosedLoopConfig, evaluate_closed_loop, log_cycle_errors, plot_cycle_errors, write_evaluation
     from .pipeline.train import log_stages, train_recordings
     from .simulation import SimulationSpec, add_camera
     from .vision.measure import MeasureConfig, measure_path
@@ -210,8 +210,8 @@ def run_demo(out, *, sample: Path | None = None, config: DemoConfig = DemoConfig
         # motor crosses the play faster than in the open-loop sample, and a model
         # trained on open-loop data alone misses the engagement there (its plays
         # are then rejected and svm falls back to the trained play width).
-        evaluation = evaluate_closed_loop(None, profiles=("sine",), cycles=config.cycles, measured_by="vision", camera_fps=spec.camera_fps, seed=spec.seed,
-                                          plant_config=PlantConfig.from_dict(rec.meta["true_parameters"]["plant"]), train_kwargs=config.train_kwargs)
+        evaluation = evaluate_closed_loop(None, ClosedLoopConfig(profiles=("sine",), cycles=config.cycles, measured_by="vision", camera_fps=spec.camera_fps, seed=spec.seed,
+                                                                 plant_config=PlantConfig.from_dict(rec.meta["true_parameters"]["plant"]), train_kwargs=config.train_kwargs))
         write_evaluation(out / "evaluate", evaluation)
         svm = evaluation["profiles"][evaluation["profile"]]["svm"]
         summary["evaluate"] = {

@@ -13,7 +13,7 @@ from jawgauge.control.plant import PlantConfig, simulate_plant
 from jawgauge.control.profiles import motion_profile
 from jawgauge.control.stage import save_model
 from jawgauge.control.engagement import engagement_plays
-from jawgauge.pipeline.evaluate import evaluate_closed_loop
+from jawgauge.pipeline.evaluate import ClosedLoopConfig, evaluate_closed_loop
 from jawgauge.pipeline.train import simulated_run, train_recordings
 from jawgauge.recording import load_recording
 from jawgauge.io import InputError
@@ -89,7 +89,7 @@ def test_train_report_contract(small_model):
 
 def test_closed_loop_truth_svm_close_to_oracle(small_model):
     model, _ = small_model
-    res = evaluate_closed_loop(model, profiles=("sine",), cycles=4, measured_by="truth", seed=3)
+    res = evaluate_closed_loop(model, ClosedLoopConfig(profiles=("sine",), cycles=4, measured_by="truth", seed=3))
     for name in ("none", "svm", "oracle", "inverse"):
         assert set(res[name]) == {"mae_deg", "err"} and len(res[name]["mae_deg"]["per_cycle"]) == 4
     assert res["measured_by"] == "truth"
@@ -102,7 +102,7 @@ def test_closed_loop_truth_svm_close_to_oracle(small_model):
 def test_closed_loop_measured_through_vision():
     """Two cycles, 25 fps, none and inverse only: θa comes from rendered, measured frames."""
     res = evaluate_closed_loop(
-        None, profiles=("sine",), cycles=2, measured_by="vision", camera_fps=25.0, compensators=("none", "inverse"), inverse_width_deg=7.5, seed=1
+        None, ClosedLoopConfig(profiles=("sine",), cycles=2, measured_by="vision", camera_fps=25.0, compensators=("none", "inverse"), inverse_width_deg=7.5, seed=1)
     )
     assert res["measured_by"] == "vision"
     prof = res["profiles"]["sine"]

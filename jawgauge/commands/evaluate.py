@@ -32,7 +32,7 @@ def register(sub):
 
 def run(args) -> int:
     from ..control.stage import load_model
-    from ..pipeline.evaluate import evaluate_closed_loop, plant_from_recording, write_evaluation
+    from ..pipeline.evaluate import ClosedLoopConfig, evaluate_closed_loop, plant_from_recording, write_evaluation
     from ..pipeline.train import train_recordings
     from ..recording import load_recording
     from ..rerun_log import open_run_log
@@ -55,8 +55,8 @@ def run(args) -> int:
             print(f"evaluate: training on {args.recording} first (no --model given)")
             model, _ = train_recordings([rec])
     with open_run_log(args.rrd, recording_name="evaluate") as run_log:
-        res = evaluate_closed_loop(model, profiles=profiles, cycles=args.cycles, seed=args.seed, measured_by=args.measured_by, camera_fps=args.camera_fps,
-                                   plant_config=plant, log=lambda m: print(f"evaluate: {m}"), run_log=None if args.rrd is None else run_log)
+        config = ClosedLoopConfig(profiles=profiles, cycles=args.cycles, seed=args.seed, measured_by=args.measured_by, camera_fps=args.camera_fps, plant_config=plant)
+        res = evaluate_closed_loop(model, config, log=lambda m: print(f"evaluate: {m}"), run_log=None if args.rrd is None else run_log)
     head = res["profiles"][profiles[0]]
     n = head["cycles"]
     out = write_evaluation(args.out, res, overwrite=args.overwrite)

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import io
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -30,7 +31,7 @@ from ..control.profiles import PROFILES, motion_profile
 from ..control.stage import StageModel
 from .train import train_simulated
 
-__all__ = ["plant_from_recording", "evaluate_closed_loop", "evaluation_columns", "write_evaluation", "plot_cycle_errors", "log_cycle_errors"]
+__all__ = ["ClosedLoopConfig", "plant_from_recording", "evaluate_closed_loop", "evaluation_columns", "write_evaluation", "plot_cycle_errors", "log_cycle_errors"]
 
 
 def plant_from_recording(recording) -> PlantConfig:
@@ -103,40 +104,68 @@ def _vision_theta(t_s, jaw_deg, *, camera_fps, seed, render_config=None, measure
     return res.time_s, theta, ok, truth, res
 
 
-def evaluate_closed_loop(
-    model: StageModel | None = None,
-    *,
-    profiles=("sine",),
-    cycles: int = 11,
-    frequency_hz: float = 0.47,
-    amplitude_deg: float = 30.0,
-    seed: int = 0,
-    measured_by: str = "vision",
-    camera_fps: float = 50.0,
-    plant_config: PlantConfig | None = None,
-    compensators=COMPENSATORS,
-    compensator_config: CompensatorConfig | None = None,
-    inverse_width_deg: float | None = None,
-    warmup_cycles: int = 1,
-    train_kwargs: dict | None = None,
-    log=None,
-    run_log=None,
-) -> dict:
+@dataclass(frozen=True)
+class ClosedLoopConfig:
+    """What a closed-loop evaluation runs (:func:`evaluate_closed_loop`).
+
+    Parameters
+    ----------
+    profiles : motion profiles (:data:`~jawgauge.control.profiles.PROFILES`);
+        the first is the headline (the seed's θe = 30·sin(2π·0.47 t) for ``"sine"``).
+    cycles : cycles per run (the first ``warmup_cycles`` are not in ``overall``).
+    frequency_hz, amplitude_deg : the profiles' frequency and amplitude.
+    seed : seed of the plant's noise, the camera and a training made here.
+    measured_by : ``"vision"`` (rendered frames measured by the vision
+        pipeline, at ``camera_fps``) or ``"truth"`` (the simulator's jaw angle
+        at 1 kHz).
+    plant_config : the instrument; default the seed instrument.
+    compensators : which of :data:`~jawgauge.control.compensate.COMPENSATORS` to run.
+    compensator_config : parameters of the Eq. 14 law.
+    inverse_width_deg : play width for the classic inverse; default the width
+        identified from the training data's labels (``model.info``).
+    train_kwargs : for :func:`~jawgauge.pipeline.train.train_simulated` when no model is given.
+    """
+
+    profiles: tuple = ("sine",)
+    cycles: int = 11
+    frequency_hz: float = 0.47
+    amplitude_deg: float = 30.0
+    seed: int = 0
+    measured_by: str = "vision"
+    camera_fps: float = 50.0
+    plant_config: PlantConfig | None = None
+    compensators: tuple = COMPENSATORS
+    compensator_config: CompensatorConfig | None = None
+    inverse_width_deg: float | None = None
+    warmup_cycles: int = 1
+    train_kwargs: dict | None = None
+
+    def __post_init__(self):
+        object.__setattr__(self, "profiles", tuple(self.profiles))
+        object.__setattr__(self, "compensators", tuple(self.compensators))
+        if self.measured_by not in ("vision", "truth"):
+            raise ValueError("measured_by must be 'vision' or 'truth'")
+        unknown = [p for p in self.profiles if p not in PROFILES]
+        if unknown:
+            raise ValueError(f"unknown profiles {unknown}; use {PROFILES}")
+
+    @property
+    def needs_model(self) -> bool:
+        """A model is needed for the svm compensator, or for the inverse's play width when none is given."""
+        return "svm" in self.compensators or self.inverse_width_deg is None
+
+
+def evaluate_closed_loop(model: StageModel | None = None, config: ClosedLoopConfig = ClosedLoopConfig(), *, log=None, run_log=None) -> dict:
     """Closed-loop evaluation of the compensators on the simulated instrument.
 
     Parameters
     ----------
     model : trained :class:`StageModel`; None trains one first on separate
-        simulated runs (:func:`train_simulated`).
-    profiles : motion profiles (:data:`PROFILES`); the first is the headline
-        (the seed's θe = 30·sin(2π·0.47 t) for ``"sine"``).
-    cycles : cycles per run (the first ``warmup_cycles`` are not in ``overall``).
-    measured_by : ``"vision"`` (rendered frames measured by the vision
-        pipeline, at ``camera_fps``) or ``"truth"`` (the simulator's jaw angle
-        at 1 kHz).
-    inverse_width_deg : play width for the classic inverse; default the width
-        identified from the training data's labels (``model.info``).
-
+        simulated runs (:func:`~jawgauge.pipeline.train.train_simulated`) when
+        the configuration needs one.
+    config : :class:`ClosedLoopConfig`.
+    log : callable, optional
+        Takes a line of progress text.
     run_log : jawgauge.rerun_log.RunLog, optional
         Logs the headline profile's ``svm`` run on the contract paths (drive
         streams, true and measured jaw angle, classifier stage, compensation
@@ -148,85 +177,32 @@ def evaluate_closed_loop(
     ``profiles`` (the same per profile), ``truth_mae_deg`` (truth-sampled
     figures beside the vision ones), ``model`` info and timings.
     """
-    if measured_by not in ("vision", "truth"):
-        raise ValueError("measured_by must be 'vision' or 'truth'")
-    unknown = [p for p in profiles if p not in PROFILES]
-    if unknown:
-        raise ValueError(f"unknown profiles {unknown}; use {PROFILES}")
     say = log or (lambda msg: None)
-    cfg = plant_config or PlantConfig.seed_instrument()
-    trained_here = model is None and ("svm" in compensators or inverse_width_deg is None)
+    cfg = config
+    plant = cfg.plant_config or PlantConfig.seed_instrument()
+    trained_here = model is None and cfg.needs_model
     train_report = None
-    if model is None and ("svm" in compensators or inverse_width_deg is None):
+    if trained_here:
         say("no --model given: training first on separate simulated runs (open loop + closed-loop rounds)")
-        model, train_report = train_simulated(seed=seed, plant_config=cfg, compensator_config=compensator_config, **(train_kwargs or {}))
+        model, train_report = train_simulated(seed=cfg.seed, plant_config=plant, compensator_config=cfg.compensator_config, **(cfg.train_kwargs or {}))
     info = model.info if model is not None else {}
-    width = inverse_width_deg if inverse_width_deg is not None else info.get("width_deg")
-    bias_true = info.get("true_stage_play_bias_deg")
-    duration = (cycles + 0.05) / frequency_hz  # the crossing that closes the last cycle must be inside
+    width = cfg.inverse_width_deg if cfg.inverse_width_deg is not None else info.get("width_deg")
     out_profiles = {}
-    for pi, prof in enumerate(progress(list(profiles), desc="profiles", unit="profile")):
-        t, e = motion_profile(prof, duration_s=duration, amplitude_deg=amplitude_deg, frequency_hz=frequency_hz)
-        bounds = cycle_bounds(t, e)
-        res = {}
-        vision_err = []
-        for name in compensators:
-            t0 = time.perf_counter()
-            c = make_compensator(name, model=model, width_deg=width, config=compensator_config, play_bias_deg=(bias_true or 0.0) if name == "oracle" else None)
-            r, _ = _run_closed_loop(t, e, cfg, c, seed + 17 * pi, oracle=(name == "oracle"))
-            sim_s = time.perf_counter() - t0
-            truth_mae = cycle_errors(t, e, t, r.jaw_angle_deg, bounds, warmup_cycles=warmup_cycles)
-            entry = {"truth_mae_deg": {"overall": truth_mae["overall"], "per_cycle": truth_mae["per_cycle"]}}
-            if measured_by == "vision":
-                t1 = time.perf_counter()
-                ta, theta, ok, truth_at, mres = _vision_theta(t, r.jaw_angle_deg, camera_fps=camera_fps, seed=seed + 101 * pi + 7)
-                m = cycle_errors(t, e, ta, theta, bounds, warmup_cycles=warmup_cycles, valid=ok)
-                dv = theta[ok] - truth_at[ok]
-                vision_err.append(dv)
-                entry["vision"] = {"frames": int(len(ta)), "ok_frames": int(ok.sum()), "rms_error_deg": float(np.sqrt(np.mean(dv**2))) if dv.size else None, "seconds": time.perf_counter() - t1}
-                # the same figure sampled at the frame times from the truth, to separate sampling from vision error
-                mt = cycle_errors(t, e, ta, truth_at, bounds, warmup_cycles=warmup_cycles)
-                entry["truth_at_frames_mae_deg"] = {"overall": mt["overall"], "per_cycle": mt["per_cycle"]}
-            else:
-                m = truth_mae
-            entry["mae_deg"] = {"overall": m["overall"], "per_cycle": m["per_cycle"]}
-            if name in ("svm", "oracle"):
-                used = np.asarray(c.stage_log[: len(r.stage)])
-                true = np.asarray(r.stage)
-                # the oracle sees the stage of the previous tick
-                entry["stage_agreement"] = float(np.mean(used[1:] == true[:-1])) if name == "oracle" else float(np.mean(used == true))
-                entry["play_deg"] = c.play_deg
-                entry["plays_measured"] = len(c.play_log_deg)
-                entry["plays_rejected"] = c.rejected_plays
-            entry["simulation_seconds"] = sim_s
-            res[name] = entry
-            if run_log is not None and pi == 0 and name == "svm":
-                _log_closed_loop(run_log, r, c, (ta, theta, ok, truth_at) if measured_by == "vision" else None)
-        none = res.get("none", {}).get("mae_deg", {}).get("overall")
-        for name, entry in res.items():
-            entry["err"] = error_reduction(entry["mae_deg"]["overall"], none) if none is not None else None
-            if "truth_mae_deg" in entry and "none" in res:
-                entry["truth_err"] = error_reduction(entry["truth_mae_deg"]["overall"], res["none"]["truth_mae_deg"]["overall"])
-        ve = np.concatenate(vision_err) if vision_err else np.array([])
-        out_profiles[prof] = {
-            **res,
-            "cycles": int(len(bounds) - 1),
-            "cycle_start_s": [float(t[i]) for i in bounds[:-1]],
-            "cycle_end_s": [float(t[i]) for i in bounds[1:]],
-            "vision_error_deg": float(np.sqrt(np.mean(ve**2))) if ve.size else (0.0 if measured_by == "truth" else None),
-        }
+    for pi, prof in enumerate(progress(list(cfg.profiles), desc="profiles", unit="profile")):
+        out_profiles[prof] = _evaluate_profile(pi, prof, model, cfg, plant, width, info.get("true_stage_play_bias_deg"), run_log)
+        res = {k: v for k, v in out_profiles[prof].items() if k in cfg.compensators}
         say(f"{prof}: " + ", ".join(f"{k} MAE {v['mae_deg']['overall']:.3f}° ERR {v['err']:.3f}" for k, v in res.items() if v.get("err") is not None))
-    head = out_profiles[profiles[0]]
-    result = {name: {"mae_deg": head[name]["mae_deg"], "err": head[name]["err"]} for name in compensators}
+    head = out_profiles[cfg.profiles[0]]
+    result = {name: {"mae_deg": head[name]["mae_deg"], "err": head[name]["err"]} for name in cfg.compensators}
     result.update(
         {
-            "measured_by": measured_by,
+            "measured_by": cfg.measured_by,
             "vision_error_deg": head["vision_error_deg"],
-            "camera_fps": camera_fps if measured_by == "vision" else None,
-            "profile": profiles[0],
+            "camera_fps": cfg.camera_fps if cfg.measured_by == "vision" else None,
+            "profile": cfg.profiles[0],
             "profiles": out_profiles,
-            "warmup_cycles": warmup_cycles,
-            "trajectory": {"amplitude_deg": amplitude_deg, "frequency_hz": frequency_hz, "cycles": cycles},
+            "warmup_cycles": cfg.warmup_cycles,
+            "trajectory": {"amplitude_deg": cfg.amplitude_deg, "frequency_hz": cfg.frequency_hz, "cycles": cfg.cycles},
             "model": None if model is None else {"trained_here": trained_here, "features": list(model.features), "method": model.method, **model.info},
             "inverse_width_deg": width,
         }
@@ -236,6 +212,69 @@ def evaluate_closed_loop(
     if run_log is not None:
         log_cycle_errors(run_log, result)
     return result
+
+
+def _evaluate_profile(pi, prof, model, cfg: ClosedLoopConfig, plant: PlantConfig, width, bias_true, run_log) -> dict:
+    """Every compensator on one motion profile: per-cycle errors, ERR, and the profile's cycles."""
+    duration = (cfg.cycles + 0.05) / cfg.frequency_hz  # the crossing that closes the last cycle must be inside
+    t, e = motion_profile(prof, duration_s=duration, amplitude_deg=cfg.amplitude_deg, frequency_hz=cfg.frequency_hz)
+    bounds = cycle_bounds(t, e)
+    res = {}
+    vision_err = []
+    for name in cfg.compensators:
+        t0 = time.perf_counter()
+        c = make_compensator(name, model=model, width_deg=width, config=cfg.compensator_config, play_bias_deg=(bias_true or 0.0) if name == "oracle" else None)
+        r, _ = _run_closed_loop(t, e, plant, c, cfg.seed + 17 * pi, oracle=(name == "oracle"))
+        sim_s = time.perf_counter() - t0
+        truth_mae = cycle_errors(t, e, t, r.jaw_angle_deg, bounds, warmup_cycles=cfg.warmup_cycles)
+        entry = {"truth_mae_deg": {"overall": truth_mae["overall"], "per_cycle": truth_mae["per_cycle"]}}
+        vision = None
+        if cfg.measured_by == "vision":
+            t1 = time.perf_counter()
+            vision = _vision_theta(t, r.jaw_angle_deg, camera_fps=cfg.camera_fps, seed=cfg.seed + 101 * pi + 7)[:4]
+            ta, theta, ok, truth_at = vision
+            m = cycle_errors(t, e, ta, theta, bounds, warmup_cycles=cfg.warmup_cycles, valid=ok)
+            dv = theta[ok] - truth_at[ok]
+            vision_err.append(dv)
+            entry["vision"] = {"frames": int(len(ta)), "ok_frames": int(ok.sum()), "rms_error_deg": float(np.sqrt(np.mean(dv**2))) if dv.size else None, "seconds": time.perf_counter() - t1}
+            # the same figure sampled at the frame times from the truth, to separate sampling from vision error
+            mt = cycle_errors(t, e, ta, truth_at, bounds, warmup_cycles=cfg.warmup_cycles)
+            entry["truth_at_frames_mae_deg"] = {"overall": mt["overall"], "per_cycle": mt["per_cycle"]}
+        else:
+            m = truth_mae
+        entry["mae_deg"] = {"overall": m["overall"], "per_cycle": m["per_cycle"]}
+        if name in ("svm", "oracle"):
+            entry.update(_stage_and_play_report(name, c, r))
+        entry["simulation_seconds"] = sim_s
+        res[name] = entry
+        if run_log is not None and pi == 0 and name == "svm":
+            _log_closed_loop(run_log, r, c, vision)
+    none = res.get("none", {}).get("mae_deg", {}).get("overall")
+    for name, entry in res.items():
+        entry["err"] = error_reduction(entry["mae_deg"]["overall"], none) if none is not None else None
+        if "truth_mae_deg" in entry and "none" in res:
+            entry["truth_err"] = error_reduction(entry["truth_mae_deg"]["overall"], res["none"]["truth_mae_deg"]["overall"])
+    ve = np.concatenate(vision_err) if vision_err else np.array([])
+    return {
+        **res,
+        "cycles": int(len(bounds) - 1),
+        "cycle_start_s": [float(t[i]) for i in bounds[:-1]],
+        "cycle_end_s": [float(t[i]) for i in bounds[1:]],
+        "vision_error_deg": float(np.sqrt(np.mean(ve**2))) if ve.size else (0.0 if cfg.measured_by == "truth" else None),
+    }
+
+
+def _stage_and_play_report(name: str, compensator, r) -> dict:
+    """How well a stage-driven compensator saw the true stage, and the plays it measured."""
+    used = np.asarray(compensator.stage_log[: len(r.stage)])
+    true = np.asarray(r.stage)
+    return {
+        # the oracle sees the stage of the previous tick
+        "stage_agreement": float(np.mean(used[1:] == true[:-1])) if name == "oracle" else float(np.mean(used == true)),
+        "play_deg": compensator.play_deg,
+        "plays_measured": len(compensator.play_log_deg),
+        "plays_rejected": compensator.rejected_plays,
+    }
 
 
 def evaluation_columns(res: dict) -> dict:
