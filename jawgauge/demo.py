@@ -13,7 +13,6 @@ into one report folder and one Rerun recording.
 
 from __future__ import annotations
 
-import io
 import time
 from dataclasses import dataclass
 from importlib import resources
@@ -84,11 +83,9 @@ def _vision_error(rec, m) -> dict:
 
 
 def _plot_vision(rec, m, sync_result) -> bytes:
-    import matplotlib
+    from .pipeline.figures import png_bytes, pyplot
 
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     ok = np.asarray(m.ok, bool)
     t = sync_result.clock.to_drive(m.time_s)
     fig, ax = plt.subplots(2, 1, figsize=(9, 5.5), sharex=True)
@@ -110,11 +107,7 @@ def _plot_vision(rec, m, sync_result) -> bytes:
     ax[1].set_xlabel("drive clock [s]")
     for a in ax:
         a.grid(alpha=0.3)
-    fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    plt.close(fig)
-    return buf.getvalue()
+    return png_bytes(fig)
 
 
 def _log_frames(log, rec, m, sync_result):

@@ -19,4 +19,7 @@ only parses arguments and prints.
                           the missing effect (``diagnosis.json``, plot, ``.rrd``)
 ``pipeline.demo``         all of the above on the built-in sample
 ========================  ======================================================
+
+:mod:`jawgauge.pipeline.figures` is the report figures' plumbing (a headless
+pyplot, a figure as PNG bytes), shared by the steps' plots.
 """

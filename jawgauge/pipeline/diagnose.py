@@ -16,7 +16,6 @@ Examples
 
 from __future__ import annotations
 
-import io
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -25,6 +24,7 @@ import numpy as np
 from ..calibration.discrepancy import diagnose_signals, model_from_dict, public, residuals
 from ..io import InputError, atomic_write_bytes, read_json, write_json
 from ..recording import load_jaw, load_recording
+from .figures import png_bytes, pyplot
 
 __all__ = [
     "recording_signals",
@@ -147,14 +147,9 @@ def residual_series(diag: dict):
 
 def plot_diagnosis(diag: dict) -> bytes:
     """Before/after residual plot of both channels on the held-out cycles, as PNG bytes."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
     d, (jb, ja), (cb, ca) = residual_series(diag)
     rows = [r for r in (("angle", d.jaw_t_s, jb, ja, d.jaw_test, "deg"), ("current", d.t_s, cb, ca, d.test, "A")) if r[2] is not None]
-    fig, axes = plt.subplots(len(rows), 1, figsize=(10, 3.2 * len(rows)), squeeze=False, sharex=True)
+    fig, axes = pyplot().subplots(len(rows), 1, figsize=(10, 3.2 * len(rows)), squeeze=False, sharex=True)
     names = " + ".join(f["effect"] for f in diag["found"]) or "none"
     for ax, (ch, t, before, after, test, unit) in zip(axes[:, 0], rows):
         b = np.where(test, before, np.nan)
@@ -168,11 +163,7 @@ def plot_diagnosis(diag: dict) -> bytes:
         ax.grid(alpha=0.3)
     axes[-1, 0].set_xlabel("time [s] (held-out cycles only)")
     fig.suptitle(f"jawgauge diagnose: verdict {diag['verdict']}", fontsize=11)
-    fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    plt.close(fig)
-    return buf.getvalue()
+    return png_bytes(fig)
 
 
 def log_diagnosis(log, diag: dict) -> None:

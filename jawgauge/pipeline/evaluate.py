@@ -13,7 +13,6 @@ plot and its Rerun logging.
 
 from __future__ import annotations
 
-import io
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -29,6 +28,7 @@ from ..control.evaluate import cycle_bounds, cycle_errors, error_reduction
 from ..control.plant import PlantConfig, simulate_plant
 from ..control.profiles import PROFILES, motion_profile
 from ..control.stage import StageModel
+from .figures import png_bytes, pyplot
 from .train import train_simulated
 
 __all__ = ["ClosedLoopConfig", "plant_from_recording", "evaluate_closed_loop", "evaluation_columns", "write_evaluation", "plot_cycle_errors", "log_cycle_errors"]
@@ -328,12 +328,7 @@ def log_cycle_errors(run_log, evaluation: dict) -> None:
 
 def plot_cycle_errors(evaluation: dict) -> bytes:
     """Per-cycle MAE of every compensator (seed Fig. 15), as PNG bytes."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(8, 4))
+    fig, ax = pyplot().subplots(figsize=(8, 4))
     for name, style in (("none", "o-"), ("inverse", "s-"), ("svm", "^-"), ("oracle", "d--")):
         per = evaluation[name]["mae_deg"]["per_cycle"]
         ax.plot(np.arange(1, len(per) + 1), per, style, label=f"{name}: {evaluation[name]['mae_deg']['overall']:.3f}° (ERR {evaluation[name]['err']:.3f})")
@@ -343,8 +338,4 @@ def plot_cycle_errors(evaluation: dict) -> bytes:
     ax.set_title(f"per-cycle tracking error, θa measured by {evaluation['measured_by']} (seed Fig. 15)")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
-    fig.tight_layout()
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=110)
-    plt.close(fig)
-    return buf.getvalue()
+    return png_bytes(fig)
