@@ -26,8 +26,9 @@ from pathlib import Path
 import numpy as np
 
 from jawgauge.control.features import FeatureConfig, StreamingFeatures, batch_features
-from jawgauge.control.stage import StageClassifier, error_rates, normal_target
-from jawgauge.evaluation import DEFAULT_FEATURES, evaluate_closed_loop, simulated_run, train_simulated
+from jawgauge.control.stage import StageClassifier, error_rates, normal_target, with_direction
+from jawgauge.pipeline.evaluate import ClosedLoopConfig, evaluate_closed_loop
+from jawgauge.pipeline.train import DEFAULT_FEATURES, simulated_run, train_simulated
 from jawgauge.io import write_csv, write_json
 
 SEED_TABLE1 = {  # seed 000 Table 1 (positive / negative movement)
@@ -69,8 +70,9 @@ def bench_training(sizes, seed=0):
             ("Nystroem 300 + LinearSVC, all", {"method": "nystroem", "n_components": 300}),
         ):
             clf = StageClassifier(features=DEFAULT_FEATURES, seed=seed, **kw)
+            X = with_direction(Fn[~test], dn[~test])
             t0 = time.perf_counter()
-            clf.fit(Fn[~test], xn[~test], dn[~test])
+            clf.fit(X, xn[~test])
             dt = time.perf_counter() - t0
             y = normal_target(xn[test], dn[test])
             pred = clf.model_.normal(Fn[test], dn[test])
@@ -83,7 +85,7 @@ def bench_training(sizes, seed=0):
 
 def bench_latency(model, n=5000):
     r = simulated_run("sine", duration_s=n / 1000.0 + 0.1, seed=11)
-    sf = StreamingFeatures(FeatureConfig(**model.feature_config))
+    sf = StreamingFeatures(FeatureConfig.from_model(model))
     lat, feat_only = np.empty(n), np.empty(n)
     for k in range(n):
         t0 = time.perf_counter()
@@ -93,7 +95,7 @@ def bench_latency(model, n=5000):
         t2 = time.perf_counter()
         lat[k], feat_only[k] = t2 - t0, t1 - t0
     t0 = time.perf_counter()
-    batch_features(r.motor_current_A, r.motor_angle_deg, r.expected_deg, FeatureConfig(**model.feature_config))
+    batch_features(r.motor_current_A, r.motor_angle_deg, r.expected_deg, FeatureConfig.from_model(model))
     batch_s = time.perf_counter() - t0
     out = {
         "decision_median_us": float(np.median(lat) * 1e6),
@@ -168,10 +170,10 @@ def main(argv=None):
     print("4. Table 3: closed loop, per-cycle MAE")
     cycles = 6 if args.quick else 11
     t0 = time.perf_counter()
-    res = evaluate_closed_loop(model, profiles=("sine",), cycles=cycles, measured_by="vision", camera_fps=50.0, seed=0)
+    res = evaluate_closed_loop(model, ClosedLoopConfig(profiles=("sine",), cycles=cycles, measured_by="vision", camera_fps=50.0, seed=0))
     vis_s = time.perf_counter() - t0
     t0 = time.perf_counter()
-    res_t = evaluate_closed_loop(model, profiles=("sine", "uniform", "accel", "variable"), cycles=cycles, measured_by="truth", seed=0)
+    res_t = evaluate_closed_loop(model, ClosedLoopConfig(profiles=("sine", "uniform", "accel", "variable"), cycles=cycles, measured_by="truth", seed=0))
     truth_s = time.perf_counter() - t0
     head = res["profiles"]["sine"]
     print(f"  sine, vision at 50 fps (vision error {res['vision_error_deg']:.4f} deg RMS), {vis_s:.0f} s; seed: none 3.441 deg, svm 0.364 deg, ERR 0.8942")

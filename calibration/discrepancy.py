@@ -62,6 +62,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from scipy import ndimage, optimize, signal, stats
 
+from jawgauge.control.effects import EFFECT_NAMES, EFFECT_REGISTRY, EFFECTS
 from jawgauge.robust import difference_noise_sigma
 
 __all__ = [
@@ -77,8 +78,8 @@ __all__ = [
     "fit_model",
     "score_model",
     "analyse_residual",
+    "residuals",
     "diagnose_signals",
-    "diagnose_recording",
     "model_to_dict",
     "model_from_dict",
 ]
@@ -86,11 +87,16 @@ __all__ = [
 FORMAT = "jawgauge-diagnosis/1"
 BASELINE = "rigid"
 
-# Angle effects in the order of the transmission; coulomb_friction acts on the current only.
+# The candidates: the vocabulary's effects (control.effects.EFFECT_REGISTRY), tried in its order.
+EFFECT_ORDER = EFFECT_NAMES
+# The model's structure: the angle effects in the order of the transmission (coulomb_friction
+# acts on the angle only through a compliant cable's stretch; time_delay only on the measurement).
 ANGLE_CHAIN = ("scale_error", "backlash", "hysteresis", "coulomb_friction", "cable_elasticity", "time_delay")
-EFFECT_ORDER = ("backlash", "coulomb_friction", "cable_elasticity", "time_delay", "hysteresis", "scale_error")
-# Effects that make the true jaw move unlike the motor, so the jaw's share of the current follows the jaw.
-_JAW_DYNAMICS = ("backlash", "hysteresis", "coulomb_friction", "cable_elasticity")
+# Effects that make the true jaw move unlike the motor, so the jaw's share of the current follows
+# the jaw: those the registry says show in the current.
+_JAW_DYNAMICS = tuple(e for e in EFFECT_ORDER if "current" in EFFECT_REGISTRY[e].channels)
+# Effects seen in the angle channel only: without a jaw angle they are not candidates.
+_ANGLE_ONLY = tuple(e for e in EFFECT_ORDER if EFFECT_REGISTRY[e].channels == ("angle",))
 
 # Largest dead band the cable stretch of Coulomb friction may take (deg). A stiff
 # surgical cable stretches by hundredths of a degree under the friction force (the
@@ -100,19 +106,26 @@ _JAW_DYNAMICS = ("backlash", "hysteresis", "coulomb_friction", "cable_elasticity
 STRETCH_MAX_DEG = 0.05
 
 # Nonlinear parameters of each candidate: (name, lower, upper, log-scaled).
-# The first is the vocabulary parameter (DESIGN.md); extra ones are nuisance
-# parameters of the same physics (the lag's damping ratio).
+# The first is the vocabulary parameter (its name from the registry), bounded for the
+# fit (wider than the range a simulation accepts, so that a fit at the edge of what is
+# plausible is not clipped); extra ones are nuisance parameters of the same physics
+# (the lag's damping ratio).
 _PARAMS = {
-    "backlash": (("width_deg", 1e-4, 60.0, True),),
+    "backlash": ((EFFECTS["backlash"], 1e-4, 60.0, True),),
     # the force current_A is linear (solved with the current coefficients); the friction
     # moment stretches a compliant cable, so the motor travels stretch_deg = 2F/k before
     # the jaw breaks away after a reversal (0 for a rigid cable: the angles are unchanged).
     "coulomb_friction": (("stretch_deg", 1e-5, STRETCH_MAX_DEG, True),),
-    "cable_elasticity": (("natural_hz", 0.05, 500.0, True), ("damping_ratio", 0.02, 5.0, True)),
-    "time_delay": (("delay_s", 1e-6, 1.0, True),),
-    "hysteresis": (("amplitude_deg", 1e-4, 60.0, True),),
-    "scale_error": (("gain", -10.0, 10.0, False),),
+    "cable_elasticity": ((EFFECTS["cable_elasticity"], 0.05, 500.0, True), ("damping_ratio", 0.02, 5.0, True)),
+    "time_delay": ((EFFECTS["time_delay"], 1e-6, 1.0, True),),
+    "hysteresis": ((EFFECTS["hysteresis"], 1e-4, 60.0, True),),
+    "scale_error": ((EFFECTS["scale_error"], -10.0, 10.0, False),),
 }
+
+def _required_params(name: str) -> list:
+    """Every parameter a model's effect must hold: the fitted ones, then the vocabulary's own if it is linear."""
+    need = [p[0] for p in _PARAMS[name]]
+    return need + [EFFECTS[name]] if EFFECTS[name] not in need else need
 
 # Selection thresholds (see compare, select_effect): a held-out BIC gain of 10 is
 # "very strong" evidence (Kass & Raftery 1995); the noise-relative margin
@@ -567,7 +580,7 @@ def _start_values(name: str, d: DiagnosisData, effects: dict):
     """Grid of starting values for a new candidate's parameters (multi-start against local minima)."""
     amp = float(np.percentile(d.motor_deg, 98) - np.percentile(d.motor_deg, 2)) / 2 or 1.0
     if name in ("backlash", "hysteresis"):
-        key = "width_deg" if name == "backlash" else "amplitude_deg"
+        key = EFFECTS[name]
         return [{key: float(v)} for v in amp * np.logspace(-4, -0.5, 6)]
     if name == "time_delay":
         return [{"delay_s": float(v)} for v in np.logspace(-4, -0.7, 6)]
@@ -640,7 +653,12 @@ def _polish(model: Model, d: DiagnosisData) -> Model:
 
 
 # ------------------------------------------------------------------ scores
-def _residuals(model: Model, d: DiagnosisData):
+def residuals(model: Model, d: DiagnosisData):
+    """Measured minus modelled, per channel: ``(angle residual at d.jaw_t_s or None, current residual at d.t_s)``.
+
+    Over every sample (fitted, held-out and neither); the angle residual is
+    None without a jaw angle. Degrees and amperes.
+    """
     jp, cp, _ = predict(model, d)
     jr = None if jp is None else d.jaw_deg - jp
     return jr, d.current_A - cp
@@ -648,7 +666,7 @@ def _residuals(model: Model, d: DiagnosisData):
 
 def score_model(model: Model, d: DiagnosisData) -> dict:
     """Held-out gaps (RMS residual per channel on the held-out cycles) and MSEs."""
-    jr, cr = _residuals(model, d)
+    jr, cr = residuals(model, d)
     out = {"angle_rms_deg": None, "current_rms_A": None, "_mse": {}, "_n": {}, "_res": {}}
     if jr is not None and d.jaw_test.any():
         r = jr[d.jaw_test]
@@ -823,7 +841,7 @@ def _words(a: dict, unit: str) -> str:
 
 def analyse_model(model: Model, d: DiagnosisData) -> dict:
     """Residual analysis of both channels of ``model`` over the fitted and held-out cycles."""
-    jr, cr = _residuals(model, d)
+    jr, cr = residuals(model, d)
     out = {}
     m = d.train | d.test
     if jr is not None and d.use_angle:
@@ -868,7 +886,7 @@ def model_from_dict(data: dict, *, source=None) -> Model:
         name = item.get("effect")
         if name not in _PARAMS:
             raise InputError(source, f"unknown effect {name!r}", f"use one of {', '.join(EFFECT_ORDER)}")
-        need = [p[0] for p in _PARAMS[name]] + (["current_A"] if name == "coulomb_friction" else [])
+        need = _required_params(name)
         params = item.get("params", {})
         missing = [p for p in need if p not in params]
         if missing:
@@ -915,7 +933,7 @@ def select_effect(model: Model, d: DiagnosisData, candidates=EFFECT_ORDER, progr
     for name in candidates:
         if name in model.effects:
             continue
-        if not d.use_angle and name in ("time_delay", "scale_error"):
+        if not d.use_angle and name in _ANGLE_ONLY:
             continue  # angle-only effects cannot be seen without an angle channel
         # every parameter is refit with the new effect: an adopted effect that absorbed part of
         # a second one gives it back only in a joint fit
@@ -947,9 +965,33 @@ def select_effect(model: Model, d: DiagnosisData, candidates=EFFECT_ORDER, progr
 
 
 def diagnose_signals(t_s, motor_deg, current_A, jaw_t_s=None, jaw_deg=None, *, model: Model | None = None,
-                     max_effects: int = 3, smooth_s: float = 0.03, progress=None) -> dict:
-    """The diagnosis of a set of signals (see :func:`diagnose_recording`)."""
+                     max_effects: int = 3, smooth_s: float = 0.03, progress=None, notes=()) -> dict:
+    """The diagnosis of a set of signals: baseline ``rigid``, residual analysis, missing effects.
+
+    Parameters
+    ----------
+    t_s, motor_deg, current_A, jaw_t_s, jaw_deg : array
+        As :func:`prepare_data` (the jaw angle is optional).
+    model : Model, optional
+        Starting model instead of the fitted rigid baseline (a previous
+        diagnosis' ``model``, :func:`model_from_dict`). Its parameters are
+        used as given for ``gap_before``; added effects refit everything.
+    max_effects : int
+        At most this many effects are added one after another.
+    notes : sequence of str
+        Said in the diagnosis' ``notes`` after those of the data.
+
+    Returns
+    -------
+    dict
+        The ``jawgauge-diagnosis/1`` content (see DESIGN.md) plus ``noise``,
+        ``baseline_gap``, ``final_gap``, ``candidates`` (every candidate's
+        held-out evidence per round) and private ``_data``/``_*_model`` keys
+        (arrays, dropped by :func:`public`).
+    """
     d = prepare_data(t_s, motor_deg, current_A, jaw_t_s, jaw_deg, smooth_s=smooth_s)
+    if notes:
+        d = replace(d, notes=d.notes + tuple(notes))
     return _diagnose(d, model=model, max_effects=max_effects, progress=progress)
 
 
@@ -959,7 +1001,7 @@ def _cap_noise(d: DiagnosisData, model: Model) -> DiagnosisData:
     (A drive's controller colours the current noise, which biases the
     difference estimator upwards.)
     """
-    jr, cr = _residuals(model, d)
+    jr, cr = residuals(model, d)
     m = d.train | d.test
     sc = min(d.sigma_current_A, float(np.std(cr[m]))) if d.use_current else d.sigma_current_A
     sa = d.sigma_angle_deg
@@ -1052,65 +1094,6 @@ def _diagnose_loop(d: DiagnosisData, *, model=None, max_effects=3, progress=None
         "_baseline_model": baseline,
         "_final_model": current,
     }
-
-
-def recording_signals(recording):
-    """``(t_s, motor_deg, current_A, jaw_t_s, jaw_deg, source)`` of a loaded recording.
-
-    The jaw angle comes from ``jaw.csv``. A recording with frames but no
-    ``jaw.csv`` needs ``jawgauge measure`` and ``jawgauge sync`` first (they
-    write ``jaw.csv``); until then only the current channel is diagnosed.
-    """
-    dr = recording.drive
-    if recording.jaw is not None:
-        return dr.t_s, dr.motor_angle_deg, dr.motor_current_A, recording.jaw.t_s, recording.jaw.jaw_angle_deg, "jaw.csv"
-    src = "none (frames present: run `jawgauge measure` and `jawgauge sync` to write jaw.csv)" if recording.frames is not None else "none"
-    return dr.t_s, dr.motor_angle_deg, dr.motor_current_A, None, None, src
-
-
-def diagnose_recording(recording, model=None, *, max_effects: int = 3, smooth_s: float = 0.03, progress=None) -> dict:
-    """Diagnose a recording: baseline ``rigid``, residual analysis, missing effects.
-
-    Parameters
-    ----------
-    recording : jawgauge.recording.Recording or path
-        The recording (drive.csv; jaw.csv for the angle channel).
-    model : dict or Model, optional
-        Starting model instead of the fitted rigid baseline: a previous
-        diagnosis.json ``model`` (or the whole diagnosis). Its parameters are
-        used as given for ``gap_before``; added effects refit everything.
-    max_effects : int
-        At most this many effects are added one after another.
-
-    Returns
-    -------
-    dict
-        The ``jawgauge-diagnosis/1`` content (see DESIGN.md) plus ``noise``,
-        ``baseline_gap``, ``final_gap``, ``candidates`` (every candidate's
-        held-out evidence per round) and private ``_data``/``_*_model`` keys
-        (arrays, dropped when written to JSON).
-
-    Examples
-    --------
-    >>> from jawgauge.recording import load_recording          # doctest: +SKIP
-    >>> diagnose_recording(load_recording("rec"))["verdict"]     # doctest: +SKIP
-    'backlash'
-    """
-    from pathlib import Path
-
-    from jawgauge.recording import load_recording
-
-    if isinstance(recording, (str, Path)):
-        recording = load_recording(recording)
-    if isinstance(model, dict):
-        model = model_from_dict(model)
-    t, m, c, jt, j, src = recording_signals(recording)
-    d = prepare_data(t, m, c, jt, j, smooth_s=smooth_s)
-    if jt is None and recording.frames is not None:
-        d = replace(d, notes=d.notes + (f"jaw angle source: {src}",))
-    out = _diagnose(d, model=model, max_effects=max_effects, progress=progress)
-    out["jaw_source"] = src
-    return out
 
 
 def public(diagnosis: dict) -> dict:

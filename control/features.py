@@ -121,6 +121,33 @@ class FeatureConfig:
     def to_dict(self) -> dict:
         return asdict(self)
 
+    @classmethod
+    def from_model(cls, model, *, rate_hz: float | None = None) -> "FeatureConfig":
+        """The extractor a trained model's features were computed with.
+
+        Parameters
+        ----------
+        model : :class:`~jawgauge.control.stage.StageModel` or None
+            Its ``feature_config`` (the fields of this class, as stored in
+            ``model.json``) is used when it has one.
+        rate_hz : float, optional
+            The drive rate of the data at hand, for a model that does not say
+            how its features were made (or no model): the default extractor at
+            that rate (at the class default without it).
+
+        Examples
+        --------
+        >>> from types import SimpleNamespace
+        >>> FeatureConfig.from_model(SimpleNamespace(feature_config={"rate_hz": 500.0, "window_s": 0.2})).window_n
+        100
+        >>> FeatureConfig.from_model(None, rate_hz=250.0).rate_hz
+        250.0
+        """
+        stored = getattr(model, "feature_config", None)
+        if stored:
+            return cls(**stored)
+        return cls() if rate_hz is None else cls(rate_hz=rate_hz)
+
 
 # ------------------------------------------------------------------ batch
 def _backward_diff(x: np.ndarray, h: int, dt: float) -> np.ndarray:
@@ -304,7 +331,10 @@ class CurrentFeatures(TransformerMixin, BaseEstimator):
 
     Stateless across calls (each ``transform`` call is one contiguous run);
     ``direction_`` of the last transformed run is kept for the per-direction
-    classifier.
+    classifier. With ``with_direction=True`` the direction is also appended as
+    the last column, the input :class:`~.stage.StageClassifier` takes, so that
+    ``Pipeline([("features", CurrentFeatures(with_direction=True)), ("svm",
+    StageClassifier())])`` maps drive streams to stages.
 
     Examples
     --------
@@ -312,15 +342,18 @@ class CurrentFeatures(TransformerMixin, BaseEstimator):
     >>> X = np.zeros((300, 3))
     >>> CurrentFeatures().fit_transform(X).shape
     (300, 7)
+    >>> CurrentFeatures(with_direction=True).fit_transform(X).shape
+    (300, 8)
     """
 
-    def __init__(self, rate_hz=1000.0, window_s=0.1, diff_s=0.01, reversal_threshold_A=0.02, reversal_source="expected", reversal_deadband_deg=1e-6):
+    def __init__(self, rate_hz=1000.0, window_s=0.1, diff_s=0.01, reversal_threshold_A=0.02, reversal_source="expected", reversal_deadband_deg=1e-6, with_direction=False):
         self.rate_hz = rate_hz
         self.window_s = window_s
         self.diff_s = diff_s
         self.reversal_threshold_A = reversal_threshold_A
         self.reversal_source = reversal_source
         self.reversal_deadband_deg = reversal_deadband_deg
+        self.with_direction = with_direction
 
     def _config(self) -> FeatureConfig:
         return FeatureConfig(self.rate_hz, self.window_s, self.diff_s, self.reversal_threshold_A, self.reversal_source, self.reversal_deadband_deg)
@@ -338,7 +371,7 @@ class CurrentFeatures(TransformerMixin, BaseEstimator):
             raise ValueError("X must have 3 columns: current_A, motor_angle_deg, expected_deg")
         f, d = batch_features(X[:, 0], X[:, 1], X[:, 2], self._config())
         self.direction_ = d
-        return f
+        return np.column_stack([f, d]) if self.with_direction else f
 
     def get_feature_names_out(self, input_features=None):
-        return np.array(FEATURE_NAMES, dtype=object)
+        return np.array(FEATURE_NAMES + (("direction",) if self.with_direction else ()), dtype=object)

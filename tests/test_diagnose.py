@@ -14,11 +14,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from jawgauge.calibration.discrepancy import diagnose_recording, model_from_dict, noise_level
+from jawgauge.calibration.discrepancy import model_from_dict, noise_level
 from jawgauge.cli import main
 from jawgauge.control.effects import Effect
 from jawgauge.control.plant import PlantConfig, simulate_plant
 from jawgauge.control.profiles import motion_profile
+from jawgauge.pipeline.diagnose import diagnose_recording
 from jawgauge.recording import DriveStream, JawStream, Recording, TruthStream, write_recording
 
 DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
@@ -39,6 +40,20 @@ def make_recording(path, effects=(), profile="sine", duration_s=10.0, seed=0):
         truth=TruthStream(t_s=r.t_s, jaw_angle_deg=r.jaw_angle_deg),
     )
     return write_recording(Path(path), rec)
+
+
+def test_the_diagnosis_covers_the_effect_vocabulary():
+    from jawgauge.calibration import discrepancy
+    from jawgauge.control.effects import EFFECTS
+    from jawgauge.io import InputError
+
+    assert discrepancy.EFFECT_ORDER == tuple(EFFECTS) and set(discrepancy.ANGLE_CHAIN) == set(EFFECTS)
+    nuisance = {"stretch_deg": 0.01, "damping_ratio": 0.5}
+    for name, param in EFFECTS.items():
+        m = model_from_dict({"baseline": "rigid", "effects": [{"effect": name, "params": {param: 1.0, **nuisance}}]})
+        assert m.effects[name][param] == 1.0
+        with pytest.raises(InputError, match=param):
+            model_from_dict({"baseline": "rigid", "effects": [{"effect": name, "params": nuisance}]})
 
 
 def test_noise_level_recovers_white_noise():

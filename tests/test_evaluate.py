@@ -12,7 +12,9 @@ from jawgauge.control.evaluate import cycle_bounds, cycle_errors, error_reductio
 from jawgauge.control.plant import PlantConfig, simulate_plant
 from jawgauge.control.profiles import motion_profile
 from jawgauge.control.stage import save_model
-from jawgauge.evaluation import engagement_plays, evaluate_closed_loop, simulated_run, train_recordings
+from jawgauge.control.engagement import engagement_plays
+from jawgauge.pipeline.evaluate import ClosedLoopConfig, evaluate_closed_loop
+from jawgauge.pipeline.train import simulated_run, train_recordings
 from jawgauge.recording import load_recording
 from jawgauge.io import InputError
 from jawgauge.recording import DriveStream, JawStream, Recording, TruthStream, write_recording
@@ -87,7 +89,7 @@ def test_train_report_contract(small_model):
 
 def test_closed_loop_truth_svm_close_to_oracle(small_model):
     model, _ = small_model
-    res = evaluate_closed_loop(model, profiles=("sine",), cycles=4, measured_by="truth", seed=3)
+    res = evaluate_closed_loop(model, ClosedLoopConfig(profiles=("sine",), cycles=4, measured_by="truth", seed=3))
     for name in ("none", "svm", "oracle", "inverse"):
         assert set(res[name]) == {"mae_deg", "err"} and len(res[name]["mae_deg"]["per_cycle"]) == 4
     assert res["measured_by"] == "truth"
@@ -100,7 +102,7 @@ def test_closed_loop_truth_svm_close_to_oracle(small_model):
 def test_closed_loop_measured_through_vision():
     """Two cycles, 25 fps, none and inverse only: θa comes from rendered, measured frames."""
     res = evaluate_closed_loop(
-        None, profiles=("sine",), cycles=2, measured_by="vision", camera_fps=25.0, compensators=("none", "inverse"), inverse_width_deg=7.5, seed=1
+        None, ClosedLoopConfig(profiles=("sine",), cycles=2, measured_by="vision", camera_fps=25.0, compensators=("none", "inverse"), inverse_width_deg=7.5, seed=1)
     )
     assert res["measured_by"] == "vision"
     prof = res["profiles"]["sine"]
@@ -185,7 +187,7 @@ def test_engagement_plays_report_speed_and_direction_at_the_first_hit():
 
 
 def test_play_bias_curve_groups_strokes_by_speed_and_drops_misdetections():
-    from jawgauge.evaluation import play_bias_curve, play_bias_curves
+    from jawgauge.control.engagement import play_bias_curve, play_bias_curves
 
     w = 7.5
     rng = np.random.default_rng(0)

@@ -1,0 +1,441 @@
+"""Train the movement-stage classifier: the ``jawgauge train`` step.
+
+Recordings (or in-memory runs) with a measured, synchronised jaw angle →
+labels ξ (:mod:`jawgauge.control.labels`) → streaming-equal features
+(:mod:`jawgauge.control.features`) → MI ranking, 70/30 split, RBF classifier
+(:mod:`jawgauge.control.stage`) → a :class:`~jawgauge.control.stage.StageModel`
+and the report dict (:func:`train_recordings`). :func:`train_simulated` trains
+on simulated open- and closed-loop runs and calibrates the detection bias the
+compensator corrects with (:mod:`jawgauge.control.engagement`). The Rerun
+logging of a training recording (:func:`log_training`) and the classifier's
+stage on a recording (:func:`predict_recording_stages`) sit here too.
+
+Examples
+--------
+>>> runs = [simulated_run("sine", duration_s=6.0, seed=1)]
+>>> model, report = train_recordings(runs, seed=0)
+>>> sorted(report["error_rates"])
+['test', 'train']
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from ..io import InputError, atomic_directory, write_json
+from ..recording import Recording, load_recording
+
+from ..control.compensate import make_compensator
+from ..control.engagement import engagement_plays, play_bias_curves
+from ..control.features import SEED_SYMBOLS, FeatureConfig, batch_features
+from ..control.labels import label_agreement, stage_labels
+from ..control.plant import PlantConfig, simulate_plant
+from ..control.profiles import motion_profile
+from ..control.stage import StageClassifier, StageModel, error_rates, normal_target, save_model, with_direction
+
+__all__ = [
+    "DEFAULT_FEATURES",
+    "TrainingRun",
+    "simulated_run",
+    "run_from_recording",
+    "train_recordings",
+    "train_simulated",
+    "write_training",
+    "write_training_rrd",
+    "predict_recording_stages",
+    "log_training",
+    "log_stages",
+]
+
+DEFAULT_FEATURES = ("F1_A", "F2_A_per_s", "F3_A_per_s2", "theta_mr_deg")
+
+
+@dataclass(frozen=True)
+class TrainingRun:
+    """One contiguous run of drive streams with the jaw angle on the drive clock.
+
+    ``jaw_angle_deg`` is the measured, synchronised jaw angle resampled onto
+    ``t_s``; ``true_stage`` is the simulator's (None for real data).
+    """
+
+    name: str
+    t_s: np.ndarray
+    motor_angle_deg: np.ndarray
+    motor_current_A: np.ndarray
+    expected_deg: np.ndarray
+    jaw_angle_deg: np.ndarray
+    true_stage: np.ndarray | None = None
+    rate_hz: float = 1000.0
+    closed_loop: bool = False
+
+
+def simulated_run(profile="mixed", *, duration_s=40.0, seed=0, plant_config=None, controller=None, name=None) -> TrainingRun:
+    """A simulated run (open loop unless ``controller``) with the plant's measured jaw angle."""
+    t, e = motion_profile(profile, duration_s=duration_s)
+    r = simulate_plant(t, e, plant_config or PlantConfig.seed_instrument(), rng=np.random.default_rng(seed), controller=controller)
+    return TrainingRun(
+        name=name or f"sim:{profile}:{seed}",
+        t_s=r.t_s,
+        motor_angle_deg=r.motor_angle_deg,
+        motor_current_A=r.motor_current_A,
+        expected_deg=r.expected_deg,
+        jaw_angle_deg=r.jaw_measured_deg,
+        true_stage=np.asarray(r.stage, dtype=np.int64),
+        rate_hz=float(1.0 / np.median(np.diff(r.t_s))),
+        closed_loop=controller is not None,
+    )
+
+
+def run_from_recording(rec) -> TrainingRun:
+    """A :class:`TrainingRun` from a recording folder (path or :class:`Recording`).
+
+    The jaw angle comes from ``jaw.csv`` (measured, on the drive clock),
+    linearly interpolated onto the drive samples inside its time range; θe is
+    ``expected_deg`` if present, else ``command_deg``.
+
+    Raises
+    ------
+    InputError
+        Without ``jaw.csv`` (the fix: run ``jawgauge sync`` first).
+    """
+    if not isinstance(rec, Recording):
+        rec = load_recording(rec)
+    where = rec.path if rec.path is not None else Path("<recording>")
+    if rec.jaw is None:
+        raise InputError(
+            Path(where) / "jaw.csv",
+            "the recording has no measured jaw angle (jaw.csv) to label the movement stages from",
+            "run `jawgauge sync RECORDING` first (it measures the frames and writes jaw.csv on the drive clock)",
+        )
+    d = rec.drive
+    t = np.asarray(d.t_s)
+    inside = (t >= rec.jaw.t_s[0]) & (t <= rec.jaw.t_s[-1])
+    if inside.sum() < 100:
+        raise InputError(Path(where) / "jaw.csv", "jaw.csv overlaps fewer than 100 drive samples", "check the clocks: jaw.csv must be on the drive clock (jawgauge sync)")
+    # one contiguous block: the longest stretch inside the jaw's range
+    idx = np.flatnonzero(inside)
+    idx = idx[(idx >= idx[0]) & (idx <= idx[-1])]
+    sl = slice(int(idx[0]), int(idx[-1]) + 1)
+    jaw = np.interp(t[sl], rec.jaw.t_s, rec.jaw.jaw_angle_deg)
+    expected = d.expected_deg if d.expected_deg is not None else d.command_deg
+    stage = None
+    if rec.truth is not None and rec.truth.stage is not None and len(rec.truth.t_s) == len(t):
+        stage = np.asarray(rec.truth.stage)[sl]
+    return TrainingRun(
+        name=str(where),
+        t_s=t[sl],
+        motor_angle_deg=np.asarray(d.motor_angle_deg)[sl],
+        motor_current_A=np.asarray(d.motor_current_A)[sl],
+        expected_deg=np.asarray(expected)[sl],
+        jaw_angle_deg=jaw,
+        true_stage=stage,
+        rate_hz=float(d.rate_hz),
+    )
+
+
+def _split(n, rng, test_fraction=0.3):
+    perm = rng.permutation(n)
+    k = int(round(test_fraction * n))
+    test = np.zeros(n, dtype=bool)
+    test[perm[:k]] = True
+    return ~test, test
+
+
+def train_recordings(
+    recordings,
+    *,
+    feature_config: FeatureConfig | None = None,
+    features=DEFAULT_FEATURES,
+    method: str = "exact",
+    max_samples: int | None = None,
+    seed: int = 0,
+    classifier_params: dict | None = None,
+    label_params: dict | None = None,
+):
+    """Train the stage classifier on recordings (or :class:`TrainingRun` objects).
+
+    Parameters
+    ----------
+    recordings : iterable of recording paths, :class:`Recording` or :class:`TrainingRun`.
+    feature_config : defaults to :class:`FeatureConfig` at the drive rate.
+    features : feature names for the classifier, or ``"auto"`` (MI ranking,
+        see :class:`StageClassifier`). The default keeps the seed's current
+        features F1–F3 and replaces θer by θmr: in the compensated loop the
+        motor no longer follows θe through the play, so θer stops telling how
+        far the play has been crossed, while θmr (the encoder) still does.
+    method : ``"exact"`` (RBF SVC on a stratified subsample, support vectors
+        kept) or ``"nystroem"`` (Nystroem map + LinearSVC on all samples).
+    max_samples : use at most this many samples (evenly thinned per run).
+    seed : split, subsampling and MI seed.
+    classifier_params : extra :class:`StageClassifier` parameters.
+    label_params : extra :func:`stage_labels` parameters (e.g. a longer
+        ``jaw_span_s`` for a coarse jaw encoder).
+
+    Returns
+    -------
+    model : StageModel (with ``info`` holding the identified play width and the
+        detection bias the compensator corrects with).
+    report : dict — ``n_samples``, ``train_seconds``, ``features`` (Table 1),
+        ``error_rates`` (Table 2), ``labels`` (agreement with the true stage
+        where known), ``split``, ``hyper_parameters``.
+    """
+    t_all = time.perf_counter()
+    runs = _training_runs(recordings)
+    fc = feature_config or FeatureConfig(rate_hz=runs[0].rate_hz)
+    lab = _label_runs(runs, fc, label_params)
+    F, xi, d = np.vstack(lab.features), np.concatenate(lab.labels), np.concatenate(lab.directions)
+    keep = _thinned(d != 0, max_samples)  # before the first reversal there is no stroke to classify
+    Fk, xk, dk = F[keep], xi[keep], d[keep]
+    tr, te = _split(len(xk), np.random.default_rng(seed))
+    clf = StageClassifier(features=features, method=method, seed=seed, feature_config=fc.to_dict(), **dict(classifier_params or {}))
+    X = with_direction(Fk[tr], dk[tr])
+    t0 = time.perf_counter()
+    clf.fit(X, xk[tr])
+    train_seconds = time.perf_counter() - t0
+    model = clf.model_
+    rates_out = {part: error_rates(normal_target(xk[sel], dk[sel]), model.normal(Fk[sel], dk[sel]), dk[sel]) for part, sel in (("train", tr), ("test", te))}
+    info = _play_info(model, runs, lab, n_train=int(tr.sum()))
+    model = replace(model, info=info)
+    selected = set(model.features)
+    table1 = [
+        {**row, "symbol": SEED_SYMBOLS.get(row["name"], row["name"]), "selected": row["name"] in selected}
+        for row in clf.mutual_information_
+    ]
+    agreement = None
+    if lab.truth_pairs:
+        agreement = label_agreement(np.concatenate([a for a, _ in lab.truth_pairs]), np.concatenate([b for _, b in lab.truth_pairs]))
+    report = {
+        "n_samples": int(len(xk)),
+        "train_seconds": float(train_seconds),
+        "total_seconds": float(time.perf_counter() - t_all),
+        "features": table1,
+        "selected_features": list(model.features),
+        "error_rates": rates_out,
+        "split": {"train": int(tr.sum()), "test": int(te.sum()), "test_fraction": 0.3, "seed": int(seed)},
+        "method": method,
+        "hyper_parameters": model.hyper_parameters,
+        "labels": {"runs": lab.entries, "agreement_with_true_stage": agreement},
+        "play": info,
+        "feature_config": fc.to_dict(),
+    }
+    return model, report
+
+
+def _training_runs(recordings) -> list:
+    """:class:`TrainingRun` objects of the recordings, all at one drive rate."""
+    runs = [r if isinstance(r, TrainingRun) else run_from_recording(r) for r in recordings]
+    if not runs:
+        raise ValueError("no recordings to train on")
+    rates = {round(r.rate_hz, 6) for r in runs}
+    if len(rates) > 1:
+        raise InputError(None, f"the recordings have different drive rates {sorted(rates)}", "train on recordings of one drive rate")
+    return runs
+
+
+@dataclass(frozen=True)
+class _LabelledRuns:
+    """Per run: features, directions and labels ξ; the labels' play width and report entry; (ξ, true stage) where known."""
+
+    features: list
+    directions: list
+    labels: list
+    widths: list
+    entries: list
+    truth_pairs: list
+
+
+def _label_runs(runs, fc: FeatureConfig, label_params: dict | None) -> _LabelledRuns:
+    """Label every run from its measured jaw angle and compute its features."""
+    features, directions, labels, widths, entries, truth_pairs = [], [], [], [], [], []
+    for r in runs:
+        try:
+            xi, info = stage_labels(r.motor_angle_deg, r.jaw_angle_deg, rate_hz=r.rate_hz, **(label_params or {}))
+        except ValueError as exc:
+            raise InputError(r.name, f"cannot label movement stages ({exc})", "record a run in which the motor reverses several times") from None
+        F, d = batch_features(r.motor_current_A, r.motor_angle_deg, r.expected_deg, fc)
+        features.append(F)
+        labels.append(xi)
+        directions.append(d)
+        widths.append(info["width_deg"])
+        entry = {"name": r.name, "samples": int(len(xi)), "width_deg": info["width_deg"], "gain": info["gain"], "shares": info["shares"]}
+        if r.true_stage is not None:
+            entry["agreement_with_true_stage"] = label_agreement(xi, r.true_stage)
+            truth_pairs.append((xi, r.true_stage))
+        entries.append(entry)
+    return _LabelledRuns(features, directions, labels, widths, entries, truth_pairs)
+
+
+def _thinned(keep: np.ndarray, max_samples: int | None) -> np.ndarray:
+    """``keep`` evenly thinned to at most ``max_samples`` True entries."""
+    if max_samples is None or keep.sum() <= max_samples:
+        return keep
+    step = keep.sum() / max_samples
+    idx = np.flatnonzero(keep)[np.floor(np.arange(max_samples) * step).astype(np.int64)]
+    out = np.zeros_like(keep)
+    out[idx] = True
+    return out
+
+
+def _play_info(model: StageModel, runs, lab: _LabelledRuns, *, n_train: int) -> dict:
+    """The model's ``info``: the play width (the labels' fit) and the bias of the classifier's engagement detection."""
+    width = float(np.median(lab.widths))
+    # the detection bias is taken from compensated runs when there are any: the
+    # compensator drives the motor through the play faster than θe, which is
+    # what the classifier will meet in use
+    closed = any(r.closed_loop for r in runs)
+    plays_pred, speeds_pred, dirs_pred, plays_label, plays_true = [], [], [], [], []
+    for F_r, x_r, d_r, r in zip(lab.features, lab.labels, lab.directions, runs):
+        if closed and not r.closed_loop:
+            continue
+        pp_r, sp_r, dp_r = engagement_plays(r.motor_angle_deg, d_r, model.predict(F_r, d_r), speed_deg_per_s=F_r[:, 3])
+        plays_pred.append(pp_r)
+        speeds_pred.append(sp_r)
+        dirs_pred.append(dp_r)
+        plays_label.append(engagement_plays(r.motor_angle_deg, d_r, x_r))
+        if r.true_stage is not None:
+            plays_true.append(engagement_plays(r.motor_angle_deg, d_r, r.true_stage))
+    pp = np.concatenate(plays_pred) if plays_pred else np.array([])
+    pl = np.concatenate(plays_label) if plays_label else np.array([])
+    pt = np.concatenate(plays_true) if plays_true else np.array([])
+    return {
+        "n_train_samples": n_train,
+        "width_deg": width,
+        "play_bias_deg": float(np.median(pp) - width) if pp.size else 0.0,
+        "play_bias_from": "closed-loop runs" if closed else "all runs",
+        # the same bias against the motor speed at detection (the compensator
+        # interpolates it per stroke, see control.compensate)
+        "play_bias_curve": play_bias_curves(pp, np.concatenate(speeds_pred), np.concatenate(dirs_pred), width) if pp.size else None,
+        "true_stage_play_bias_deg": float(np.median(pt) - width) if pt.size else None,
+        "engagement_play_deg": {"svm": float(np.median(pp)) if pp.size else None, "labels": float(np.median(pl)) if pl.size else None},
+        "trained_on": [r.name for r in runs],
+    }
+
+
+def train_simulated(
+    *,
+    seed=0,
+    duration_s=40.0,
+    rounds=2,
+    closed_loop_profiles=("mixed", "sine", "uniform", "accel", "variable"),
+    closed_loop_duration_s=15.0,
+    plant_config=None,
+    compensator_config=None,
+    method="exact",
+    features=DEFAULT_FEATURES,
+    max_samples=None,
+    feature_config=None,
+    log=None,
+):
+    """Train on separate simulated runs: open loop first, then closed-loop runs with the model itself.
+
+    The compensator changes how the motor crosses the play (it drives it
+    faster than θe), so a classifier trained on open-loop runs alone meets
+    features it has not seen. Each extra round runs the instrument in closed
+    loop with the latest model, labels the run from its measured jaw angle like
+    any recording, and retrains on everything so far (data aggregation). The
+    seeds differ from any evaluation seed by construction (``seed`` + 1000…).
+    """
+    runs = [
+        simulated_run("mixed", duration_s=duration_s, seed=seed + 1000, plant_config=plant_config),
+        simulated_run("sine", duration_s=duration_s / 2, seed=seed + 1001, plant_config=plant_config),
+    ]
+    model, report = train_recordings(runs, seed=seed, method=method, features=features, max_samples=max_samples, feature_config=feature_config)
+    for k in range(1, rounds):
+        for j, prof in enumerate(closed_loop_profiles):
+            c = make_compensator("svm", model=model, config=compensator_config)
+            runs.append(simulated_run(prof, duration_s=closed_loop_duration_s, seed=seed + 1000 + 10 * k + j, plant_config=plant_config, controller=c, name=f"sim:{prof}:closed-loop-round{k}"))
+        model, report = train_recordings(runs, seed=seed, method=method, features=features, max_samples=max_samples, feature_config=feature_config)
+        if log:
+            log(f"training round {k + 1}: {report['n_samples']} samples")
+    if rounds > 1:
+        model = _calibrate_play_bias(model, closed_loop_profiles, seed=seed + 1900, duration_s=closed_loop_duration_s, plant_config=plant_config, compensator_config=compensator_config)
+        report["play"] = model.info
+    report["training_runs"] = [r.name for r in runs]
+    return model, report
+
+
+def _calibrate_play_bias(model, profiles, *, seed, duration_s, plant_config, compensator_config):
+    """Measure the engagement-detection bias against speed in runs driven by ``model`` itself.
+
+    The closed-loop training runs were driven by the models of earlier rounds,
+    which engage at other moments and so meet the drum at other speeds; the
+    bias the final model needs is the one it shows when it drives. The travel
+    at the model's own detections (batch predictions, equal to the streaming
+    ones) is compared with the width identified from the training labels (the
+    measured jaw angle); the simulator's stage is never used, and these runs
+    are not trained on.
+    """
+    fc = FeatureConfig.from_model(model)
+    width = model.info["width_deg"]
+    plays, speeds, dirs = [], [], []
+    for j, prof in enumerate(profiles):
+        c = make_compensator("svm", model=model, config=compensator_config)
+        r = simulated_run(prof, duration_s=duration_s, seed=seed + j, plant_config=plant_config, controller=c, name=f"sim:{prof}:calibration")
+        F, d = batch_features(r.motor_current_A, r.motor_angle_deg, r.expected_deg, fc)
+        p, v, s = engagement_plays(r.motor_angle_deg, d, model.predict(F, d), speed_deg_per_s=F[:, 3])
+        plays.append(p)
+        speeds.append(v)
+        dirs.append(s)
+    curve = play_bias_curves(np.concatenate(plays), np.concatenate(speeds), np.concatenate(dirs), width)
+    if curve is None:
+        return model
+    info = {**model.info, "play_bias_curve": curve, "play_bias_curve_from": f"closed-loop calibration runs driven by this model ({', '.join(profiles)})"}
+    return replace(model, info=info)
+
+
+def write_training(out, model: StageModel, report: dict, *, overwrite: bool = False) -> Path:
+    """Write ``out/model.json`` and ``out/report.json`` (whole folder or nothing)."""
+    out = Path(out)
+    with atomic_directory(out, overwrite=overwrite) as tmp:
+        save_model(model, tmp)
+        write_json(tmp / "report.json", report)
+    return out
+
+
+def write_training_rrd(path, model: StageModel, recordings, *, label_params: dict | None = None) -> Path:
+    """A Rerun recording of a training: the first recording's streams, its labels and the trained classifier's stage."""
+    from ..rerun_log import RunLog
+
+    first = Path(recordings[0])
+    with RunLog(path, recording_name=f"train {first.name}") as run_log:
+        log_training(run_log, model, first, label_params=label_params)
+        if len(recordings) > 1:
+            run_log.log_text(f"trained on {len(recordings)} recordings; this file shows the first")
+    return Path(path)
+
+
+def predict_recording_stages(model: StageModel, recording) -> tuple[np.ndarray, np.ndarray]:
+    """The classifier's movement stage ξ on every drive sample of a recording (batch features, as streaming gives).
+
+    Returns ``(t_s, xi)``. θe is ``expected_deg`` if present, else ``command_deg``.
+    """
+    rec = recording if isinstance(recording, Recording) else load_recording(recording)
+    d = rec.drive
+    expected = d.expected_deg if d.expected_deg is not None else d.command_deg
+    fc = FeatureConfig.from_model(model, rate_hz=d.rate_hz)
+    F, direction = batch_features(d.motor_current_A, d.motor_angle_deg, expected, fc)
+    return np.asarray(d.t_s), np.asarray(model.predict(F, direction), dtype=np.int64)
+
+
+def log_training(run_log, model: StageModel, recording, *, label_params: dict | None = None) -> None:
+    """A training recording in the Rerun recording: its streams, the labels ξ and the trained classifier's stage."""
+    rec = recording if isinstance(recording, Recording) else load_recording(recording)
+    run_log.log_recording(rec)
+    r = run_from_recording(rec)
+    xi, _ = stage_labels(r.motor_angle_deg, r.jaw_angle_deg, rate_hz=r.rate_hz, **(label_params or {}))
+    run_log.log_stage(r.t_s, xi, label="label")
+    t, predicted = predict_recording_stages(model, rec)
+    run_log.log_stage(t, predicted, label="svm")
+
+
+def log_stages(run_log, recording, model: StageModel) -> None:
+    """The classifier's stage on a recording beside the simulator's true stage (where the recording has one)."""
+    rec = recording if isinstance(recording, Recording) else load_recording(recording)
+    t, xi = predict_recording_stages(model, rec)
+    run_log.log_stage(t, xi, label="svm")
+    if rec.truth is not None and rec.truth.stage is not None:
+        run_log.log_stage(rec.truth.t_s, rec.truth.stage, label="true")
