@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from jawgauge.cli import main
-from jawgauge.demo import SAMPLE_COMMAND, DemoConfig, format_summary, run_demo, sample_path
+from jawgauge.pipeline.demo import SAMPLE_COMMAND, DemoConfig, format_summary, run_demo, sample_path
 from jawgauge.pipeline.simulate import SimulationSpec, simulate_recording
 from jawgauge.recording import load_recording
 

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from jawgauge.angles import ANGLE_COLUMNS
 from jawgauge.io import InputError, write_csv
 from jawgauge.progress import progress
 
@@ -468,7 +469,7 @@ class MeasureResult:
 
     def columns(self) -> dict:
         """The CSV columns, in contract order (``taper_deg`` last, for the axis)."""
-        cols = {
+        values = {
             "frame": self.frame.astype(np.int64),
             "time_s": self.time_s,
             "angle_deg": np.where(self.ok, self.angle_deg, np.nan),
@@ -476,6 +477,7 @@ class MeasureResult:
             "sigma_deg": np.where(self.ok, self.sigma_deg, np.nan),
             "ok": self.ok.astype(np.int64),
         }
+        cols = {name: values[name] for name in ANGLE_COLUMNS}
         if self.taper_deg is not None:
             cols["taper_deg"] = np.where(self.ok, self.taper_deg, np.nan)
         return cols

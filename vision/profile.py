@@ -9,7 +9,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-
 from jawgauge.robust import median
 
 from .linefit import LineFit, line_angle_deg

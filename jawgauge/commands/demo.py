@@ -16,7 +16,7 @@ def register(sub):
 
 
 def run(args) -> int:
-    from ..demo import format_summary, run_demo
+    from ..pipeline.demo import format_summary, run_demo
 
     res = run_demo(Path(args.out) if args.out else _free_folder(Path("jawgauge-demo")), rrd=args.rrd)
     print(format_summary(res.summary))

@@ -9,8 +9,10 @@ from ..io import InputError
 _EPILOG = """\
 INPUT is a recording folder (timestamps from frames.csv), a video file (mp4, avi,
 mkv) or a folder of images named by frame number (000123.png). The CSV has the
-columns frame, time_s, angle_deg, theta_deg, sigma_deg, ok; a frame without a
-trustworthy edge has ok = 0 and empty angle cells. angle_deg is the edge's
+columns frame, time_s, angle_deg, theta_deg, sigma_deg, ok (and taper_deg with
+--edge axis); a frame without a trustworthy edge has ok = 0 and empty angle cells.
+With no options the jaw is the straight edge that turns over the sequence:
+static edges in view (a table, the instrument's body) are left out. angle_deg is the edge's
 orientation in the image (or in the joint plane with --camera), counter-clockwise
 positive, in (-90, 90]; theta_deg is relative to the zero frame.
 """
@@ -25,7 +27,11 @@ def register(sub):
     )
     p.add_argument("input", help="recording folder, video file, or folder of images")
     p.add_argument("--roi", metavar="X,Y,W,H", help="only look inside this box (pixels)")
-    p.add_argument("--edge", choices=("auto", "lower", "upper"), default="auto", help="which straight edge: the longest (auto, tracked), or the lowest/highest long edge on screen")
+    p.add_argument("--edge", choices=("auto", "lower", "upper", "axis"), default="auto",
+                   help="which edge: auto = the straight edge that turns over the sequence (on one image the most salient); "
+                        "lower/upper = of the jaw's two sides the lower/higher on screen in the first frame; "
+                        "axis = both sides, their bisector as angle_deg and the angle between them as taper_deg")
+    p.add_argument("--pivot", metavar="X,Y", help="the jaw's hinge in the image (pixels), a hint: the jaw's sides keep their distances from it")
     p.add_argument("--fps", type=float, help="frame rate for time_s where the input has no timestamps (image folders; videos default to their own rate)")
     p.add_argument("--out", help="output CSV (default ./<input-name>_angles.csv; the input is never modified)")
     p.add_argument("--rrd", metavar="FILE", help="also write a Rerun recording with the frames, edge points and line")
@@ -44,8 +50,8 @@ def default_out(input_path: Path) -> Path:
 
 
 def run(args) -> int:
-    from jawgauge.frames import open_source
-    from jawgauge.vision.measure import MeasureConfig, measure_frames, parse_roi
+    from jawgauge.pipeline.measure import measure_input
+    from jawgauge.vision.measure import MeasureConfig, parse_point, parse_roi
 
     src_path = Path(args.input)
     roi = None
@@ -70,41 +76,18 @@ def run(args) -> int:
         rrd = Path(args.rrd)
         if rrd.suffix != ".rrd":
             raise InputError(rrd, "a Rerun recording file ends in .rrd", "name it e.g. measure.rrd")
+    pivot = None
+    if args.pivot:
+        try:
+            pivot = parse_point(args.pivot)
+        except ValueError as exc:
+            raise InputError(None, f"--pivot {args.pivot!r}: {exc}", "give the jaw's hinge as --pivot X,Y in pixels, e.g. --pivot 212,240") from None
     config = MeasureConfig(
-        roi_px=roi, edge=args.edge, camera=camera, zero_frame=args.zero_frame,
+        roi_px=roi, edge=args.edge, pivot_px=pivot, camera=camera, zero_frame=args.zero_frame,
         sigma_px=args.sigma_px, min_edge_length_px=args.min_length_px, keep_overlays=rrd is not None,
     )
-    source = open_source(src_path, fps=args.fps)
-    if rrd is None:
-        result = measure_frames(source, config, total=source.n_frames)
-    else:
-        result = _measure_with_rerun(source, config, rrd)
-    result.to_csv(out)
+    result = measure_input(src_path, config, fps=args.fps, out=out, rrd=rrd)
     print(f"measure: {src_path.name}: {result.summary()} -> {out}")
+    if result.note:
+        print(f"measure: {result.note}")
     return 0
-
-
-def _measure_with_rerun(source, config, rrd: Path):
-    """Measure, logging each frame with its overlays into one Rerun recording."""
-    import numpy as np
-
-    from jawgauge.rerun_log import open_run_log
-    from jawgauge.vision.measure import measure_frames
-
-    with open_run_log(rrd) as log:
-        count = [0]
-
-        def log_one(image, m):
-            img = np.asarray(image)
-            if img.dtype == np.uint16:  # the viewer gets 8 bit; the measurement used all 16
-                img = (img >> 8).astype(np.uint8)
-            elif img.dtype != np.uint8:
-                img = np.clip(np.asarray(img, float) * 255.0, 0, 255).astype(np.uint8)
-            t = m.time_s if np.isfinite(m.time_s) else float(count[0])
-            log.log_frame(m.frame, t, img, edge_points_px=m.edge_points_px, edge_line_px=m.line_px if m.ok else None)
-            count[0] += 1
-
-        result = measure_frames(source, config, total=source.n_frames, on_frame=log_one)
-        t = np.where(np.isfinite(result.time_s), result.time_s, np.arange(len(result), dtype=float))
-        log.log_jaw_angle(t, result.angle_deg, sigma_deg=result.sigma_deg, frame=result.frame)
-    return result

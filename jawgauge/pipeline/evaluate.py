@@ -19,15 +19,14 @@ from pathlib import Path
 
 import numpy as np
 
-from ..io import InputError, atomic_directory, write_csv, write_json
-from ..progress import progress
-from ..recording import Recording, load_recording
-
 from ..control.compensate import COMPENSATORS, CompensatorConfig, make_compensator
 from ..control.evaluate import cycle_bounds, cycle_errors, error_reduction
 from ..control.plant import PlantConfig, simulate_plant
 from ..control.profiles import PROFILES, motion_profile
 from ..control.stage import StageModel
+from ..io import InputError, atomic_directory, write_csv, write_json
+from ..progress import progress
+from ..recording import Recording, load_recording
 from .figures import png_bytes, pyplot
 from .train import train_simulated
 

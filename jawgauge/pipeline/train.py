@@ -26,9 +26,6 @@ from pathlib import Path
 
 import numpy as np
 
-from ..io import InputError, atomic_directory, write_json
-from ..recording import Recording, load_recording
-
 from ..control.compensate import make_compensator
 from ..control.engagement import engagement_plays, play_bias_curves
 from ..control.features import SEED_SYMBOLS, FeatureConfig, batch_features
@@ -36,6 +33,8 @@ from ..control.labels import label_agreement, stage_labels
 from ..control.plant import PlantConfig, simulate_plant
 from ..control.profiles import motion_profile
 from ..control.stage import StageClassifier, StageModel, error_rates, normal_target, save_model, with_direction
+from ..io import InputError, atomic_directory, write_json
+from ..recording import Recording, load_recording
 
 __all__ = [
     "DEFAULT_FEATURES",
@@ -428,14 +427,12 @@ def log_training(run_log, model: StageModel, recording, *, label_params: dict | 
     r = run_from_recording(rec)
     xi, _ = stage_labels(r.motor_angle_deg, r.jaw_angle_deg, rate_hz=r.rate_hz, **(label_params or {}))
     run_log.log_stage(r.t_s, xi, label="label")
-    t, predicted = predict_recording_stages(model, rec)
-    run_log.log_stage(t, predicted, label="svm")
+    log_stages(run_log, rec, model)
 
 
 def log_stages(run_log, recording, model: StageModel) -> None:
-    """The classifier's stage on a recording beside the simulator's true stage (where the recording has one)."""
+    """The classifier's stage on a recording (its true stage, where it has one, comes with
+    :meth:`~jawgauge.rerun_log.RunLog.log_recording`)."""
     rec = recording if isinstance(recording, Recording) else load_recording(recording)
     t, xi = predict_recording_stages(model, rec)
     run_log.log_stage(t, xi, label="svm")
-    if rec.truth is not None and rec.truth.stage is not None:
-        run_log.log_stage(rec.truth.t_s, rec.truth.stage, label="true")

@@ -20,12 +20,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .frames import open_frames
-from .io import InputError, atomic_write_bytes, write_json
-from .pipeline.simulate import true_clock
-from .progress import progress
-from .recording import load_recording
-from .rerun_log import RunLog
+from ..frames import open_frames
+from ..io import InputError, atomic_write_bytes, write_json
+from ..progress import progress
+from ..recording import load_recording
+from ..rerun_log import RunLog
+from .simulate import true_clock
 
 __all__ = ["sample_path", "run_demo", "DemoConfig", "DemoResult", "format_summary", "SAMPLE_COMMAND"]
 
@@ -83,7 +83,7 @@ def _vision_error(rec, m) -> dict:
 
 
 def _plot_vision(rec, m, sync_result) -> bytes:
-    from .pipeline.figures import png_bytes, pyplot
+    from .figures import png_bytes, pyplot
 
     plt = pyplot()
     ok = np.asarray(m.ok, bool)
@@ -135,15 +135,15 @@ def run_demo(out, *, sample: Path | None = None, config: DemoConfig = DemoConfig
 
     Returns the summary (also written to ``out/summary.json``).
     """
-    from .calibration.discrepancy import public
-    from .control.plant import PlantConfig
-    from .control.stage import save_model
-    from .pipeline.diagnose import diagnose_recording, log_diagnosis, plot_diagnosis
-    from .pipeline.evaluate import ClosedLoopConfig, evaluate_closed_loop, log_cycle_errors, plot_cycle_errors, write_evaluation
-    from .pipeline.simulate import SimulationSpec, add_camera
-    from .pipeline.sync import sync_recording
-    from .pipeline.train import log_stages, train_recordings
-    from .vision.measure import MeasureConfig, measure_path
+    from ..calibration.discrepancy import public
+    from ..control.plant import PlantConfig
+    from ..control.stage import save_model
+    from ..vision.measure import MeasureConfig, measure_path
+    from .diagnose import diagnose_recording, log_diagnosis, plot_diagnosis
+    from .evaluate import ClosedLoopConfig, evaluate_closed_loop, log_cycle_errors, plot_cycle_errors, write_evaluation
+    from .simulate import SimulationSpec, add_camera
+    from .sync import sync_recording
+    from .train import log_stages, train_recordings
 
     t_start = time.perf_counter()
     out = Path(out)
@@ -234,8 +234,7 @@ def run_demo(out, *, sample: Path | None = None, config: DemoConfig = DemoConfig
         atomic_write_bytes(report_dir / "cycle_error.png", plot_cycle_errors(evaluation))
         atomic_write_bytes(report_dir / "vision.png", _plot_vision(rec, m, sync_result))
         atomic_write_bytes(report_dir / "diagnosis.png", plot_diagnosis(diag))
-        log.log_recording(rec)
-        log.log_jaw_angle(rec.jaw.t_s, rec.jaw.jaw_angle_deg, rec.jaw.sigma_deg)
+        log.log_recording(rec)  # drive, the measured jaw (jaw.csv), the truth and its stages
         _log_frames(log, rec, m, sync_result)
         log_stages(log, rec, model)
         log_cycle_errors(log, evaluation)
