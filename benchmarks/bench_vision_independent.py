@@ -59,6 +59,7 @@ def _baseline(fn):
 METHODS = (
     ("ours", "auto", _ours(MeasureConfig())),
     ("ours lower", "lower", _ours(MeasureConfig(edge="lower"))),
+    ("ours axis", "axis", _ours(MeasureConfig(edge="axis"))),
     ("AVM", "lower", _baseline(avm_angle)),
     ("Canny+fitLine", "lower", _baseline(canny_fitline_angle)),
 )

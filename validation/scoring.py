@@ -97,12 +97,16 @@ class Score:
     n_vs_reference: int = 0
 
 
-def _edge_lines(truth: TruthTable, i: int):
-    return {"lower": truth.lower_px[i], "upper": truth.upper_px[i]}
+def _edge_lines(truth: TruthTable, i: int, axis: bool = False):
+    lines = {"lower": truth.lower_px[i], "upper": truth.upper_px[i]}
+    if axis:  # the bisector: both sides' lines run from the clevis to the tip
+        lines["axis"] = 0.5 * (truth.lower_px[i] + truth.upper_px[i])
+    return lines
 
 
-def line_edges(run: MethodRun, truth: TruthTable) -> np.ndarray:
-    """Per frame: ``"lower"``, ``"upper"``, ``"off"`` (on neither) or ``""`` (not ok)."""
+def line_edges(run: MethodRun, truth: TruthTable, axis: bool = False) -> np.ndarray:
+    """Per frame: ``"lower"``, ``"upper"`` (``"axis"`` too with ``axis``), ``"off"`` (on
+    none of them) or ``""`` (not ok)."""
     out = np.full(len(run.ok), "", dtype=object)
     tol = 0.25 * (truth.bar_width_px if np.isfinite(truth.bar_width_px) else 40.0)
     for i in np.flatnonzero(run.ok):
@@ -112,7 +116,7 @@ def line_edges(run: MethodRun, truth: TruthTable) -> np.ndarray:
             continue
         mid = line.mean(axis=0)
         best, best_d = "off", np.inf
-        for name, seg in _edge_lines(truth, i).items():
+        for name, seg in _edge_lines(truth, i, axis).items():
             u = (seg[1] - seg[0]) / np.linalg.norm(seg[1] - seg[0])
             r = mid - seg[0]
             dist = abs(r[0] * u[1] - r[1] * u[0])
@@ -126,12 +130,14 @@ def line_edges(run: MethodRun, truth: TruthTable) -> np.ndarray:
 
 
 def target_edge(run: MethodRun, truth: TruthTable, edge: str) -> str:
-    """The jaw edge (``"lower"``/``"upper"``) a method run with ``edge`` is meant to measure."""
+    """The jaw edge (``"lower"``/``"upper"``/``"axis"``) a method run with ``edge`` is meant to measure."""
+    if edge == "axis":
+        return "axis"
     if edge in ("lower", "upper"):
         first_lower = bool(truth.lower_on_screen[0])
         return ("lower" if first_lower else "upper") if edge == "lower" else ("upper" if first_lower else "lower")
     if edge != "auto":
-        raise ValueError(f"edge must be 'auto', 'lower' or 'upper', got {edge!r}")
+        raise ValueError(f"edge must be 'auto', 'lower', 'upper' or 'axis', got {edge!r}")
     on = line_edges(run, truth)
     for e in on[run.ok]:
         if e in ("lower", "upper"):
@@ -160,7 +166,7 @@ def score_run(run: MethodRun, truth: TruthTable, *, edge: str = "lower", bound_d
     ok = run.ok
     err = np.asarray(wrap_line_deg(run.angle_deg - truth.edge_deg(tgt)), float)[ok]
     sig = run.sigma_deg[ok]
-    on = line_edges(run, truth)[ok]
+    on = line_edges(run, truth, axis=tgt == "axis")[ok]
     n_ok = int(ok.sum())
     rmse = _rms(err)
     z = err / sig if np.all(np.isfinite(sig)) and n_ok else np.array([])
@@ -170,7 +176,7 @@ def score_run(run: MethodRun, truth: TruthTable, *, edge: str = "lower", bound_d
     vs, n_vs = float("nan"), 0
     if reference is not None:
         # the same physical edge in both runs (a method may pick the other edge on one of them)
-        both = ok & reference.ok & (line_edges(run, truth) == line_edges(reference, truth))
+        both = ok & reference.ok & (line_edges(run, truth, axis=tgt == "axis") == line_edges(reference, truth, axis=tgt == "axis"))
         n_vs = int(both.sum())
         vs = _rms(wrap_line_deg(run.angle_deg[both] - reference.angle_deg[both]))
     return Score(

@@ -23,6 +23,7 @@ from jawgauge.angles import ANGLE_COLUMNS
 from jawgauge.io import InputError, write_csv
 from jawgauge.progress import progress
 
+from .background import StaticScene, static_scene
 from .edges import to_float_image
 from .linefit import wrap_line_deg
 from .target import JawTarget, edge_line, find_jaw
@@ -35,8 +36,8 @@ from .tracking import (
     continue_edge,
     edge_points,
     measure_segment,
+    screen_side,
     search_box,
-    select_pair,
     straight_candidates,
 )
 
@@ -188,6 +189,7 @@ class TrackState:
     sides: tuple = ()
     sigma_px: float | None = None
     jaw: JawTarget | None = None
+    scene: StaticScene | None = None
 
     @property
     def fit(self):
@@ -270,6 +272,7 @@ class _Crop:
     saturation: float
     off: np.ndarray  # frame coordinates of the crop's pixel (0, 0)
     boxes: tuple  # per side: (search box in frame pixels, tracked)
+    scene: np.ndarray | None = None  # the same crop of the static scene behind the jaw
 
 
 def _crop(raw, config: MeasureConfig, state: TrackState | None) -> _Crop:
@@ -283,8 +286,12 @@ def _crop(raw, config: MeasureConfig, state: TrackState | None) -> _Crop:
     # profile band): tracking then costs what the region costs, not the frame
     pad = int(np.ceil(4 * SIGMA_CHOICES_PX[-1])) + 4 + 26
     ox, oy = max(0, x0 - pad), max(0, y0 - pad)
-    img, saturation = to_float_image(raw[oy:min(raw.shape[0], y1 + pad), ox:min(raw.shape[1], x1 + pad)])
-    return _Crop(img, saturation, np.array([ox, oy], float), boxes)
+    ya, xa = min(raw.shape[0], y1 + pad), min(raw.shape[1], x1 + pad)
+    img, saturation = to_float_image(raw[oy:ya, ox:xa])
+    scene = None
+    if state is not None and state.scene is not None and state.scene.image.shape == raw.shape[:2]:
+        scene = state.scene.image[oy:ya, ox:xa]
+    return _Crop(img, saturation, np.array([ox, oy], float), boxes, scene)
 
 
 def _local(box, off):
@@ -363,7 +370,7 @@ def measure_image(image, config: MeasureConfig = MeasureConfig(), state: TrackSt
 def _restart_if_lost_long(state: TrackState | None) -> TrackState | None:
     """After more than 10 lost frames the old edge says nothing any more: start afresh."""
     if state is not None and state.sides and all(t.lost > 10 for t in state.sides):
-        return TrackState(sigma_px=state.sigma_px, jaw=state.jaw)
+        return TrackState(sigma_px=state.sigma_px, jaw=state.jaw, scene=state.scene)
     return state
 
 
@@ -376,38 +383,49 @@ def _measure_tracked(crop: _Crop, config, state: TrackState, tracks, jaw) -> Fra
         if seg is None:
             sides.append(SideResult(False, why, float("nan"), float("nan"), pts_near.xy_px[:0], np.full((2, 2), np.nan), track.lost_one_more()))
             continue
-        sides.append(measure_segment(crop.img, crop.off, crop.saturation, pts_near, seg, config, sigma, track, others_px=pts.xy_px))
-    return _combine(sides, config, sigma, jaw, crop, "")
+        sides.append(measure_segment(crop.img, crop.off, crop.saturation, pts_near, seg, config, sigma, track, others_px=pts.xy_px,
+                                     behind=_behind(crop, jaw, side)))
+    return _combine(sides, config, sigma, jaw, crop, "", state.scene)
 
 
 def _measure_fresh(crop: _Crop, config, state: TrackState | None, tracks, jaw) -> FrameMeasurement:
     box = crop.boxes[0][0]
     sigma, pts, segs = _filter_and_points(crop, config, state, box)
     if len(pts) < 3:
-        return _failed("no edge in the search region", config, sigma, jaw, tracks, crop)
+        return _failed("no edge in the search region", config, sigma, jaw, tracks, crop, scene=state.scene if state is not None else None)
     if segs is None:
         segs = straight_candidates(pts, config, sigma)
     chosen, note = choose_fresh(segs, config, jaw, config.n_sides, previous=tracks)
     if chosen is None:
-        return _failed(note, config, sigma, jaw, tracks, crop, pts.xy_px[:0])
+        return _failed(note, config, sigma, jaw, tracks, crop, pts.xy_px[:0], state.scene if state is not None else None)
     if tracks and len(chosen) == len(tracks):
         priors = tracks
     else:
         priors = (None,) * len(chosen)
-    sides = [measure_segment(crop.img, crop.off, crop.saturation, pts, seg, config, sigma, prior) for seg, prior in zip(chosen, priors)]
-    return _combine(sides, config, sigma, jaw, crop, note if not tracks else "")
+    sides = [measure_segment(crop.img, crop.off, crop.saturation, pts, seg, config, sigma, prior, behind=_behind(crop, jaw, k))
+             for k, (seg, prior) in enumerate(zip(chosen, priors))]
+    return _combine(sides, config, sigma, jaw, crop, note if not tracks else "", state.scene if state is not None else None)
 
 
-def _failed(reason, config, sigma, jaw, tracks, crop, pts=None) -> FrameMeasurement:
+def _behind(crop: _Crop, jaw: JawTarget | None, side: int):
+    """``(scene crop, jaw side along the edge's polarity)`` for the occlusion model, or None
+    (no static scene, or no pivot to say on which side of the edge the jaw lies)."""
+    if crop.scene is None or jaw is None or jaw.pivot_px is None or side >= len(jaw.sides):
+        return None
+    # the pivot lies inside the jaw: at the side's signed distance along its polarity normal
+    return crop.scene, float(np.sign(jaw.sides[side][1]))
+
+
+def _failed(reason, config, sigma, jaw, tracks, crop, pts=None, scene=None) -> FrameMeasurement:
     lost = tuple(t.lost_one_more() for t in tracks) if tracks else ()
     return FrameMeasurement(-1, float("nan"), float("nan"), float("nan"), False, reason,
                             np.zeros((0, 2)) if pts is None else pts, np.full((2, 2), np.nan),
-                            search_px=crop.boxes[0][0], state=TrackState(lost, sigma, jaw))
+                            search_px=crop.boxes[0][0], state=TrackState(lost, sigma, jaw, scene))
 
 
-def _combine(sides, config, sigma, jaw, crop, note) -> FrameMeasurement:
+def _combine(sides, config, sigma, jaw, crop, note, scene=None) -> FrameMeasurement:
     """One frame's measurement from its side(s): the side itself, or the axis of two."""
-    state = TrackState(tuple(s.track for s in sides), sigma, jaw)
+    state = TrackState(tuple(s.track for s in sides), sigma, jaw, scene)
     search = crop.boxes[0][0]
     points = np.concatenate([s.points_px for s in sides]) if len(sides) > 1 else sides[0].points_px
     bad = [s for s in sides if not s.ok]
@@ -644,18 +662,26 @@ def _jaw_state(images, config: MeasureConfig) -> TrackState:
         # short straight pieces, all tangent to one circle about the pivot)
         per_frame.append([edge_line(s, k) for k, s in enumerate(segs) if s.length_px >= 0.5 * config.min_edge_length_px])
     jaw = find_jaw(per_frame, pivot_px=config.pivot_px, min_turn_deg=config.min_turn_deg)
+    # the scene behind the jaw, where the jaw turned about a known pivot (which says
+    # on which side of its edge the jaw lies)
+    scene = None
+    if jaw.pivot_px is not None and jaw.sides and config.refine:
+        shape = np.asarray(images[0]).shape[:2]
+        scene = static_scene(images, covered=[jaw.covered(shape, k) for k in range(len(images))])
     if not jaw.first or not config.track:
-        return TrackState(sigma_px=sigma, jaw=jaw)
+        return TrackState(sigma_px=sigma, jaw=jaw, scene=scene)
     chosen = [first_segs[k] for k in jaw.first]
     if config.n_sides == 2 or config.edge in ("lower", "upper"):
-        pair = select_pair(chosen) if len(chosen) == 2 else None
-        if pair is None:
-            return TrackState(sigma_px=sigma, jaw=jaw)  # the first frame chooses afresh
-        chosen = list(pair) if config.n_sides == 2 else [pair[0] if config.edge == "lower" else pair[1]]
+        below = [s for s in chosen if screen_side(s, jaw.pivot_px) > 0] if jaw.pivot_px is not None else []
+        above = [s for s in chosen if screen_side(s, jaw.pivot_px) < 0] if jaw.pivot_px is not None else []
+        want = (below, above) if config.n_sides == 2 else ((below,) if config.edge == "lower" else (above,))
+        if not all(want):
+            return TrackState(sigma_px=sigma, jaw=jaw, scene=scene)  # the first frame chooses afresh
+        chosen = [c[0] for c in want]
     else:
         chosen = chosen[:1]
     sides = tuple(EdgeTrack(fit=s.fit, polarity=s.polarity) for s in chosen)
-    return TrackState(sides=sides, sigma_px=sigma, jaw=jaw)
+    return TrackState(sides=sides, sigma_px=sigma, jaw=jaw, scene=scene)
 
 
 def measure_path(path, config: MeasureConfig = MeasureConfig(), fps: float | None = None, *, show_progress: bool | None = None) -> MeasureResult:

@@ -115,6 +115,12 @@ class _Band:
     c: np.ndarray
     t0: float
     owner: np.ndarray | None = None  # (N,) stretch of each pixel when stretches have levels of their own
+    yx: tuple | None = None  # the pixels' integer (rows, columns), to sample a background image
+
+    def take(self, keep) -> "_Band":
+        """The band's pixels where ``keep``."""
+        return _Band(self.pxy[:, keep], self.val[keep], self.t[keep], np.ascontiguousarray(self.basis[:, keep]), self.c, self.t0,
+                     None if self.owner is None else self.owner[keep], None if self.yx is None else (self.yx[0][keep], self.yx[1][keep]))
 
 
 def _take_band(img, line: LineFit, ranges, band, level_order, own_levels=False) -> _Band | None:
@@ -144,7 +150,7 @@ def _take_band(img, line: LineFit, ranges, band, level_order, own_levels=False) 
     else:
         tau = (tt - 0.5 * (t0 + t1)) / max(0.5 * (t1 - t0), 1.0)
         basis = np.vander(tau, level_order + 1, increasing=True).T  # rows 1, tau, tau^2 ...
-    return _Band(np.stack([xx - c[0], yy - c[1]]), img[yy, xx].astype(np.float64), tt, np.ascontiguousarray(basis), c, t0, owner)
+    return _Band(np.stack([xx - c[0], yy - c[1]]), img[yy, xx].astype(np.float64), tt, np.ascontiguousarray(basis), c, t0, owner, (yy, xx))
 
 
 class _StepModel:
@@ -190,6 +196,73 @@ class _StepModel:
         J[2] *= s  # d/dlog(s)
         np.multiply(self.band.basis, cdf, out=J[3:3 + self.k])  # d/da_j
         return J
+
+
+class _OccluderModel:
+    """``I = (g·S + o)·(1 - C) + J(tau)·C``: the jaw, of level ``J`` (a polynomial along the
+    edge), in front of a known static scene ``S`` (its pixels from the background image,
+    up to a gain and an offset), with ``C = Phi(side·(d - rho)/s)`` the jaw's blurred
+    coverage. Texture, clutter and objects behind the jaw are in ``S``: where the scene
+    behind is darker than the jaw the edge's contrast flips, and the model with it.
+
+    Parameters ``q = [phi, rho, log s, j_0..j_k, g, o]``; ``side`` (+1/-1) says on which side
+    of the starting line's normal the jaw lies.
+    """
+
+    def __init__(self, band: _Band, scene: np.ndarray, side: float):
+        from scipy.special import ndtr
+
+        self.ndtr = ndtr
+        self.band = band
+        self.scene = scene
+        self.side = float(side)
+        self.k = band.basis.shape[0]
+        self.n_par = 3 + self.k + 2
+        self.J = np.zeros((self.n_par, band.val.size))
+
+    def residuals(self, q):
+        phi, rho, ls = q[:3]
+        cphi, sphi = math.cos(phi), math.sin(phi)
+        s = math.exp(ls)
+        dt = np.array([[cphi, sphi], [-sphi, cphi]]) @ self.band.pxy
+        z = (dt[0] - rho) / s
+        cover = self.ndtr(self.side * z)
+        jaw = q[3:3 + self.k] @ self.band.basis
+        back = q[3 + self.k] * self.scene + q[4 + self.k]
+        contrast = back - jaw  # the step seen along the normal, signed like the step model's
+        return self.band.val - (back + (jaw - back) * cover), (z, cover, dt[1], s, contrast * -self.side)
+
+    def jacobian(self, aux):
+        z, cover, t, s, A = aux
+        J = self.J
+        # dI/dd = (jaw - back)·phi(side z)·side/s = A·phi(z)/s, as in the step model
+        g = A * np.exp(-0.5 * z * z) * (1.0 / (math.sqrt(2 * math.pi) * s))
+        np.multiply(g, t, out=J[0])
+        np.negative(g, out=J[1])
+        np.multiply(J[1], z, out=J[2])
+        J[2] *= s
+        np.multiply(self.band.basis, cover, out=J[3:3 + self.k])
+        np.multiply(self.scene, 1.0 - cover, out=J[3 + self.k])
+        np.subtract(1.0, cover, out=J[4 + self.k])
+        return J
+
+
+def _start_occluder(band: _Band, scene, phi: float, half_band: float, side: float, k: int):
+    """Jaw levels from the pixels clearly on the jaw's side; gain 1 and offset 0 for the scene,
+    refined by a straight-line fit of the background side's pixels against the scene's."""
+    d = band.pxy[0] * math.cos(phi) + band.pxy[1] * math.sin(phi)
+    jaw_px, back_px = side * d > half_band / 2, side * d < -half_band / 2
+    coef = np.zeros(k)
+    if np.count_nonzero(jaw_px) > 3 * k:
+        coef, *_ = np.linalg.lstsq(band.basis.T[jaw_px], band.val[jaw_px], rcond=None)
+    else:
+        coef[0] = band.val[jaw_px].mean() if jaw_px.any() else band.val.mean()
+    gain, offset = 1.0, 0.0
+    if np.count_nonzero(back_px) > 10 and np.ptp(scene[back_px]) > 1e-6:
+        gain, offset = np.polyfit(scene[back_px], band.val[back_px], 1)
+        if not (0.5 < gain < 2.0):
+            gain, offset = 1.0, float(np.median(band.val[back_px] - scene[back_px]))
+    return np.concatenate([[phi, 0.0], coef, [gain, offset]])
 
 
 def _start_levels(band: _Band, phi: float, half_band: float, k: int):
@@ -356,6 +429,8 @@ def fit_edge_profile(
     check_px: float = 24.0,
     block_px: float = 24.0,
     own_levels: bool = False,
+    background=None,
+    jaw_side: float | None = None,
 ) -> ProfileFit | None:
     """Refine a line by fitting a blurred step to the raw pixels around it.
 
@@ -401,6 +476,15 @@ def fit_edge_profile(
         Give each stretch of ``t_range_px`` its own level polynomials, so the
         contrast may change in size or sign from one to the next (the jaw's
         edge passing in front of something darker than the jaw).
+    background : 2-D array like ``image``, optional
+        The static scene behind the jaw (e.g. the median of frames in which
+        the jaw moved), in the same pixels and intensity scale. With it and
+        ``jaw_side``, the side of the edge away from the jaw is modelled by
+        the scene itself, up to a gain and an offset, instead of by smooth
+        levels (see ``_OccluderModel``): texture, clutter and objects behind
+        the jaw no longer pull the edge.
+    jaw_side : {+1, -1}, optional
+        On which side of ``line.normal`` the jaw lies (needed with ``background``).
 
     Returns
     -------
@@ -431,11 +515,23 @@ def fit_edge_profile(
     band = _take_band(img, line, ranges, half_band, int(level_order), own_levels)
     if band is None:
         return None
-    model = _StepModel(band)
     n0 = np.asarray(line.normal, float)
     phi0 = math.atan2(n0[1], n0[0])
-    A0, B0 = _start_levels(band, phi0, half_band, model.k)
-    q0 = np.concatenate([[phi0, 0.0, math.log(max(blur_px, 0.3))], A0, B0])
+    ls0 = math.log(max(blur_px, 0.3))
+    if background is not None and jaw_side is not None:
+        scene = np.asarray(background, np.float64)[band.yx]
+        known = np.isfinite(scene)
+        if np.count_nonzero(known) < max(20, 0.5 * known.size):
+            return None  # the scene behind is unknown along most of the edge
+        if not known.all():
+            band, scene = band.take(known), scene[known]
+        model = _OccluderModel(band, scene, jaw_side)
+        start = _start_occluder(band, scene, phi0, half_band, jaw_side, model.k)
+        q0 = np.concatenate([start[:2], [ls0], start[2:]])
+    else:
+        model = _StepModel(band)
+        A0, B0 = _start_levels(band, phi0, half_band, model.k)
+        q0 = np.concatenate([[phi0, 0.0, ls0], A0, B0])
     everything = np.ones(band.val.size, bool)
     fitted = _lm_solve(model, q0, everything, max_iter=max_iter, tukey_c=tukey_c)
     if fitted is None:
@@ -453,13 +549,15 @@ def fit_edge_profile(
     return _finish(model, q, wts, converged, r, aux, noise if not refit else None, block_px)
 
 
-def _finish(model: _StepModel, q, wts, converged, r, aux, noise, block_px) -> ProfileFit | None:
+def _finish(model, q, wts, converged, r, aux, noise, block_px) -> ProfileFit | None:
     """The line, its covariance and the lack of fit, as a :class:`ProfileFit`."""
     band = model.band
     A = aux[4]
     # the normal points from dark to bright where the edge's pixels mostly are
     A_mid = float(np.median(A))
-    if not np.all(np.isfinite(q)) or abs(A_mid) < 1e-12 or not _contrast_keeps_sign(A, band):
+    if not np.all(np.isfinite(q)) or abs(A_mid) < 1e-12:
+        return None
+    if isinstance(model, _StepModel) and not _contrast_keeps_sign(A, band):
         return None
     used = wts > 0
     try:

@@ -108,7 +108,31 @@ class JawTarget:
     turned_deg: float = 0.0
     note: str = ""
     pivot_tol_px: float = 4.0
-    extra: dict = field(default_factory=dict, repr=False, compare=False)
+    frame_sides: dict = field(default_factory=dict, repr=False, compare=False)
+
+    def covered(self, shape, frame: int, *, margin_px: float = 4.0) -> np.ndarray | None:
+        """Where the jaw lay in sampled frame ``frame`` (its sides, the clevis about the pivot),
+        as a mask of ``shape``, grown by ``margin_px``; None when that frame did not show it."""
+        lines = self.frame_sides.get(frame)
+        if not lines or self.pivot_px is None:
+            return None
+        h, w = shape
+        yy, xx = np.mgrid[0:h, 0:w]
+        pts = np.stack([xx.ravel(), yy.ravel()], axis=1).astype(np.float64)
+        p = self.pivot_px
+        main = lines[0]
+        d_main = main.distance_to(p)
+        inside = np.sign(d_main)
+        # across: from the main side's line to the other side's (or as far beyond the pivot)
+        width = abs(d_main) + (abs(lines[1].distance_to(p)) if len(lines) > 1 else abs(d_main))
+        across = inside * (pts @ main.normal - main.offset_px)
+        u = np.array([-main.normal[1], main.normal[0]])
+        along = (pts - p) @ u
+        mid_along = float((main.mid_px - p) @ u)
+        lo, hi = sorted((0.0, mid_along + np.sign(mid_along) * 0.5 * main.length_px))
+        band = (across > -margin_px) & (across < width + margin_px) & (along > lo - margin_px - width) & (along < hi + margin_px)
+        clevis = np.hypot(pts[:, 0] - p[0], pts[:, 1] - p[1]) < 1.2 * width + margin_px
+        return (band | clevis).reshape(h, w)
 
     def keeps_distance(self, line: EdgeLine, side: int | None = None) -> bool:
         """Whether ``line`` keeps the distance from the pivot of jaw side ``side`` (any side when None)."""
@@ -193,7 +217,12 @@ def find_jaw(
     how = "given" if pivot_px is not None else "fitted"
     note = (f"the edge that turned ({turned:.1f} deg over {inliers} of {n_f} sampled frames) about the {how} pivot "
             f"({pivot[0]:.1f}, {pivot[1]:.1f}) px; {len(static)} static edge(s) ignored")
-    return JawTarget(pivot, sides=sides, static=static, first=first, turned_deg=turned, note=note, pivot_tol_px=max(tol_px, 3.0))
+    frame_sides = {}
+    for fi, m in main_lines:
+        partner = [line for line in moving[fi] if dist2 is not None and _is_partner(line, m, pivot) and abs(line.distance_to(pivot) - dist2) <= 2 * tol_px]
+        frame_sides[fi] = (m, *partner[:1])
+    return JawTarget(pivot, sides=sides, static=static, first=first, turned_deg=turned, note=note, pivot_tol_px=max(tol_px, 3.0),
+                     frame_sides=frame_sides)
 
 
 def _without_pivot(frames, moving, static, n_f, min_turn_deg) -> JawTarget:
@@ -318,7 +347,7 @@ def _pivot_and_distance(moving, pivot, tol_px, min_turn_deg, seed, min_frames=3)
             p, cand = sol[:2], [float(sol[2])]
         for dist in cand:
             res = np.abs(N @ p - C - dist)
-            inl = _one_per_frame(res <= tol_px, res, fr)
+            inl = _one_per_frame(res <= tol_px, -L, fr)
             # one rigid side: its stretch along the line, seen from the pivot, stays put
             inl[inl] &= _same_stretch(N[inl], M[inl], L[inl], p)
             n_frames = int(inl.sum())
@@ -348,20 +377,23 @@ def _pivot_and_distance(moving, pivot, tol_px, min_turn_deg, seed, min_frames=3)
 
 
 def _same_stretch(normals, mids, lengths, pivot) -> np.ndarray:
-    """Which segments lie along one rigid side turning about ``pivot``: the position of each
-    segment's middle along its line, measured from the pivot's foot with the line's direction
-    turned with its normal (invariant under a rotation about the pivot), within a quarter of
-    the typical length of the median (a segment may be cut short by occlusion)."""
+    """Which segments lie along the jaw's sides turning about ``pivot``: the distance of each
+    segment's middle along its line from the pivot's foot (invariant under a rotation about
+    the pivot), within a quarter of the typical length of the median (a segment may be cut
+    short by occlusion)."""
     u = np.stack([-normals[:, 1], normals[:, 0]], axis=1)
-    along = np.einsum("ij,ij->i", mids - pivot, u)
+    # unsigned: a symmetric jaw's two sides are tangents of one circle, their directions opposite
+    along = np.abs(np.einsum("ij,ij->i", mids - pivot, u))
     return np.abs(along - np.median(along)) <= 0.25 * np.median(lengths) + 5.0
 
 
-def _one_per_frame(close, res, fr) -> np.ndarray:
-    """``close`` keeping, in each frame, only the line nearest the model."""
+def _one_per_frame(close, rank, fr) -> np.ndarray:
+    """``close`` keeping, in each frame, only the line of lowest ``rank`` (the longest, for
+    ``rank = -length``: where the jaw's two sides keep the same distance from the pivot, or a
+    side is broken into pieces, the longest piece is the one side to follow)."""
     keep = np.zeros(close.size, bool)
     idx = np.flatnonzero(close)
-    order = idx[np.lexsort((res[idx], fr[idx]))]
+    order = idx[np.lexsort((rank[idx], fr[idx]))]
     _, first = np.unique(fr[order], return_index=True)
     keep[order[first]] = True
     return keep
@@ -389,9 +421,7 @@ def _partner_distance(moving, main_lines, pivot, dist, tol_px, min_frames):
     if len(per_frame) < min_frames:
         return None
     best, best_score = None, 0.0
-    for d0 in np.concatenate(per_frame):
-        if abs(d0 - dist) <= tol_px:
-            continue  # the main side's own distance
+    for d0 in np.concatenate(per_frame):  # a symmetric jaw's other side keeps the same distance
         score = sum(max(0.0, 1.0 - float(np.min(np.abs(ds - d0))) / tol_px) ** 2 for ds in per_frame if np.min(np.abs(ds - d0)) <= tol_px)
         n = sum(bool(np.min(np.abs(ds - d0)) <= tol_px) for ds in per_frame)
         if n >= min_frames and score > best_score:

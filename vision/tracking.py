@@ -242,6 +242,15 @@ def choose_fresh(segs, config, jaw: JawTarget | None, n_sides: int, previous: tu
         return out, ""
     if not segs:
         return None, "no straight edge found" if total == 0 else f"none of the {total} straight edges can be the jaw's (static, or off the pivot)"
+    if jaw is not None and jaw.pivot_px is not None and (n_sides == 2 or config.edge in ("lower", "upper")):
+        # the pivot says which side of the jaw each edge is: below or above it on screen
+        below = [s for s in segs if screen_side(s, jaw.pivot_px) > 0]
+        above = [s for s in segs if screen_side(s, jaw.pivot_px) < 0]
+        want = (below, above) if n_sides == 2 else ((below,) if config.edge == "lower" else (above,))
+        if not all(want):
+            return None, "the jaw's " + (" and ".join(w for w, c in zip(("lower", "upper"), (below, above)) if not c) if n_sides == 2 else config.edge) + " side is not found"
+        out = [max(c, key=_salience) for c in want]
+        return out, f"took the jaw's {'two sides' if n_sides == 2 else config.edge + ' side'} (below/above the pivot) among {total} straight edge(s)"
     if n_sides == 2:
         pair = select_pair(segs)
         if pair is None:
@@ -254,6 +263,18 @@ def choose_fresh(segs, config, jaw: JawTarget | None, n_sides: int, previous: tu
     return [seg], note
 
 
+def _salience(seg: Segment) -> float:
+    return seg.length_px * (seg.contrast if np.isfinite(seg.contrast) else 1.0)
+
+
+def screen_side(seg: Segment, pivot_px) -> float:
+    """+1 when ``seg``'s line passes below ``pivot_px`` on screen (the foot of the pivot on
+    it has the larger image y), -1 above, 0 through it."""
+    p = np.asarray(pivot_px, float)
+    foot = p - float(seg.fit.distance_px(p[None, :])[0]) * seg.fit.normal
+    return float(np.sign(foot[1] - p[1]))
+
+
 def select_pair(segs):
     """The jaw's two sides, ``(lower, upper)`` on screen, or None."""
     lower = select_segment(segs, "lower")
@@ -263,12 +284,14 @@ def select_pair(segs):
     return lower, upper
 
 
-def measure_segment(img, off, saturation, pts: EdgePoints, seg: Segment, config, sigma_px, track: EdgeTrack | None, others_px=None) -> SideResult:
+def measure_segment(img, off, saturation, pts: EdgePoints, seg: Segment, config, sigma_px, track: EdgeTrack | None, others_px=None, behind=None) -> SideResult:
     """Quality checks, the pixel-profile refinement and the joint-plane angle of one segment.
 
     ``img`` is the converted crop of the frame at offset ``off``; ``pts`` and
     ``seg`` are in frame pixels; ``others_px`` are all edge points of the
-    search region (default ``pts``), which keep the profile's band off other edges.
+    search region (default ``pts``), which keep the profile's band off other
+    edges; ``behind`` is ``(scene crop, side)``: the static scene behind the
+    jaw and the side of the edge's polarity normal the jaw lies on.
     """
     fit = _spacing_corrected(seg, sigma_px)
     sel = seg.index[fit.inliers]  # the points the line rests on
@@ -290,7 +313,8 @@ def measure_segment(img, off, saturation, pts: EdgePoints, seg: Segment, config,
     angle, sigma_deg, line_px, profile = fit.angle_deg, fit.sigma_deg, fit.endpoints_px, None
     cam = config.camera
     if config.refine and (cam is None or not cam.has_distortion):
-        profile, disagree = refine_line(img, off, fit, pts.width_px[sel], sigma_px, seg, pts.xy_px, pts.xy_px if others_px is None else others_px)
+        profile, disagree = refine_line(img, off, fit, pts.width_px[sel], sigma_px, seg, pts.xy_px, pts.xy_px if others_px is None else others_px,
+                                        behind=behind, noise=pts.noise)
         if disagree:
             return fail(disagree)
         if profile is not None:
@@ -377,7 +401,7 @@ def _stretches(fit: LineFit, seg: Segment, pts_xy, blur0: float):
     return ranges[ranges[:, 1] - ranges[:, 0] >= 2.0], own
 
 
-def refine_line(img, off, fit: LineFit, width_px, sigma_px, seg: Segment, pts_xy, others_px):
+def refine_line(img, off, fit: LineFit, width_px, sigma_px, seg: Segment, pts_xy, others_px, *, behind=None, noise=float("nan")):
     """Fit the blurred-step model to the pixels along the edge (:func:`~jawgauge.vision.profile.fit_edge_profile`).
 
     Returns ``(profile or None, reason)``: the profile fit in frame pixels, or
@@ -391,7 +415,18 @@ def refine_line(img, off, fit: LineFit, width_px, sigma_px, seg: Segment, pts_xy
     ranges, own = _stretches(fit, seg, pts_xy, blur0)
     if len(ranges) == 0:
         return None, ""
-    prof = fit_edge_profile(img, fit_c, t_range_px=ranges, blur_px=blur0, own_levels=own, band_px=_band_half_width(fit, ranges, blur0, others_px))
+    band = _band_half_width(fit, ranges, blur0, others_px)
+    prof = None
+    if behind is not None:
+        scene, side_along_polarity = behind
+        side = side_along_polarity * (1.0 if float(fit.normal @ seg.polarity) >= 0 else -1.0)
+        prof = fit_edge_profile(img, fit_c, t_range_px=ranges, blur_px=blur0, band_px=band, background=scene, jaw_side=side)
+        # the scene is not behind the jaw here (the jaw rested on these pixels for most of
+        # the sample, the light changed): its misfit shows in the residuals
+        if prof is not None and np.isfinite(noise) and prof.noise > 2.0 * noise + 0.002:
+            prof = None
+    if prof is None:
+        prof = fit_edge_profile(img, fit_c, t_range_px=ranges, blur_px=blur0, own_levels=own, band_px=band)
     if prof is None or not prof.converged or not np.isfinite(prof.sigma_deg):
         return None, ""
     if not (0.1 < prof.blur_px < 4.0 * width + 1.0):
