@@ -116,11 +116,13 @@ class _Band:
     t0: float
     owner: np.ndarray | None = None  # (N,) stretch of each pixel when stretches have levels of their own
     yx: tuple | None = None  # the pixels' integer (rows, columns), to sample a background image
+    tau: np.ndarray | None = None  # (N,) position along the whole edge, -1 … 1 (the blur's slope)
 
     def take(self, keep) -> "_Band":
         """The band's pixels where ``keep``."""
         return _Band(self.pxy[:, keep], self.val[keep], self.t[keep], np.ascontiguousarray(self.basis[:, keep]), self.c, self.t0,
-                     None if self.owner is None else self.owner[keep], None if self.yx is None else (self.yx[0][keep], self.yx[1][keep]))
+                     None if self.owner is None else self.owner[keep], None if self.yx is None else (self.yx[0][keep], self.yx[1][keep]),
+                     None if self.tau is None else self.tau[keep])
 
 
 def _take_band(img, line: LineFit, ranges, band, level_order, own_levels=False) -> _Band | None:
@@ -138,6 +140,7 @@ def _take_band(img, line: LineFit, ranges, band, level_order, own_levels=False) 
     if xx.size < 20:
         return None
     owner = None
+    tau_all = (tt - 0.5 * (t0 + t1)) / max(0.5 * (t1 - t0), 1.0)
     if own_levels and len(ranges) > 1:
         owner = where
         # each stretch its own level polynomials: the contrast may change size or sign between them
@@ -150,14 +153,39 @@ def _take_band(img, line: LineFit, ranges, band, level_order, own_levels=False) 
     else:
         tau = (tt - 0.5 * (t0 + t1)) / max(0.5 * (t1 - t0), 1.0)
         basis = np.vander(tau, level_order + 1, increasing=True).T  # rows 1, tau, tau^2 ...
-    return _Band(np.stack([xx - c[0], yy - c[1]]), img[yy, xx].astype(np.float64), tt, np.ascontiguousarray(basis), c, t0, owner, (yy, xx))
+    return _Band(np.stack([xx - c[0], yy - c[1]]), img[yy, xx].astype(np.float64), tt, np.ascontiguousarray(basis), c, t0, owner, (yy, xx), tau_all)
+
+
+#: the geometric parameters every model starts with: the normal's angle, the offset, and the
+#: log-blur at the middle of the edge and its slope along it
+_GEO = 4
+
+
+def _blur_and_distance(q, band):
+    """Distances across (from the trial line) and along, and the blur ``s(tau) =
+    exp(ls0 + ls1·tau)``: motion blur grows with the distance from the pivot, defocus
+    changes across the field, so the blur may change along the edge."""
+    phi, rho, ls0, ls1 = q[:_GEO]
+    cphi, sphi = math.cos(phi), math.sin(phi)
+    s = np.exp(ls0 + ls1 * band.tau)
+    dt = np.array([[cphi, sphi], [-sphi, cphi]]) @ band.pxy  # across, along
+    return (dt[0] - rho) / s, dt[1], s
+
+
+def _geometric_rows(J, g, z, t, s, tau):
+    """The Jacobian's rows of the geometric parameters, from ``g = dI/dd``."""
+    np.multiply(g, t, out=J[0])  # d/dphi
+    np.negative(g, out=J[1])  # d/drho
+    np.multiply(J[1], z, out=J[2])
+    J[2] *= s  # d/dlog(s) at the middle
+    np.multiply(J[2], tau, out=J[3])  # d/d(slope of log s)
 
 
 class _StepModel:
-    """``I = B(tau) + A(tau)·Phi((d - rho)/s)``: a straight step blurred by a Gaussian of
+    """``I = B(tau) + A(tau)·Phi((d - rho)/s(tau))``: a straight step blurred by a Gaussian of
     ``s`` px whose levels change smoothly along the edge (polynomials in tau).
 
-    Parameters ``q = [phi, rho, log s, a_0..a_k, b_0..b_k]``, ``phi`` the
+    Parameters ``q = [phi, rho, ls0, ls1, a_0..a_k, b_0..b_k]``, ``phi`` the
     normal's angle in image axes, ``d`` a pixel's distance along that normal.
     """
 
@@ -167,34 +195,27 @@ class _StepModel:
         self.ndtr = ndtr
         self.band = band
         self.k = band.basis.shape[0]
-        self.n_par = 3 + 2 * self.k
+        self.n_par = _GEO + 2 * self.k
         self.J = np.zeros((self.n_par, band.val.size))
-        self.J[3 + self.k:] = band.basis  # d/db_j does not depend on q
+        self.J[_GEO + self.k:] = band.basis  # d/db_j does not depend on q
 
     def levels(self, q):
         k = self.k
-        return q[3:3 + k] @ self.band.basis, q[3 + k:] @ self.band.basis
+        return q[_GEO:_GEO + k] @ self.band.basis, q[_GEO + k:] @ self.band.basis
 
     def residuals(self, q):
         """Residuals and what the Jacobian needs: z = d/s, the CDF, t along the trial line, s."""
-        phi, rho, ls = q[:3]
-        cphi, sphi = math.cos(phi), math.sin(phi)
-        s = math.exp(ls)
-        dt = np.array([[cphi, sphi], [-sphi, cphi]]) @ self.band.pxy  # across, along
-        z = (dt[0] - rho) / s
+        z, t, s = _blur_and_distance(q, self.band)
         cdf = self.ndtr(z)
         A, B = self.levels(q)
-        return self.band.val - (B + A * cdf), (z, cdf, dt[1], s, A)
+        return self.band.val - (B + A * cdf), (z, cdf, t, s, A)
 
     def jacobian(self, aux):
         z, cdf, t, s, A = aux
         J = self.J
-        g = A * np.exp(-0.5 * z * z) * (1.0 / (math.sqrt(2 * math.pi) * s))  # dI/dd
-        np.multiply(g, t, out=J[0])  # d/dphi
-        np.negative(g, out=J[1])  # d/drho
-        np.multiply(J[1], z, out=J[2])
-        J[2] *= s  # d/dlog(s)
-        np.multiply(self.band.basis, cdf, out=J[3:3 + self.k])  # d/da_j
+        g = A * np.exp(-0.5 * z * z) / (math.sqrt(2 * math.pi) * s)  # dI/dd
+        _geometric_rows(J, g, z, t, s, self.band.tau)
+        np.multiply(self.band.basis, cdf, out=J[_GEO:_GEO + self.k])  # d/da_j
         return J
 
 
@@ -205,8 +226,8 @@ class _OccluderModel:
     coverage. Texture, clutter and objects behind the jaw are in ``S``: where the scene
     behind is darker than the jaw the edge's contrast flips, and the model with it.
 
-    Parameters ``q = [phi, rho, log s, j_0..j_k, g, o]``; ``side`` (+1/-1) says on which side
-    of the starting line's normal the jaw lies.
+    Parameters ``q = [phi, rho, ls0, ls1, j_0..j_k, g, o]``; ``side`` (+1/-1) says on which
+    side of the starting line's normal the jaw lies.
     """
 
     def __init__(self, band: _Band, scene: np.ndarray, side: float):
@@ -217,33 +238,26 @@ class _OccluderModel:
         self.scene = scene
         self.side = float(side)
         self.k = band.basis.shape[0]
-        self.n_par = 3 + self.k + 2
+        self.n_par = _GEO + self.k + 2
         self.J = np.zeros((self.n_par, band.val.size))
 
     def residuals(self, q):
-        phi, rho, ls = q[:3]
-        cphi, sphi = math.cos(phi), math.sin(phi)
-        s = math.exp(ls)
-        dt = np.array([[cphi, sphi], [-sphi, cphi]]) @ self.band.pxy
-        z = (dt[0] - rho) / s
+        z, t, s = _blur_and_distance(q, self.band)
         cover = self.ndtr(self.side * z)
-        jaw = q[3:3 + self.k] @ self.band.basis
-        back = q[3 + self.k] * self.scene + q[4 + self.k]
+        jaw = q[_GEO:_GEO + self.k] @ self.band.basis
+        back = q[_GEO + self.k] * self.scene + q[_GEO + 1 + self.k]
         contrast = back - jaw  # the step seen along the normal, signed like the step model's
-        return self.band.val - (back + (jaw - back) * cover), (z, cover, dt[1], s, contrast * -self.side)
+        return self.band.val - (back + (jaw - back) * cover), (z, cover, t, s, contrast * -self.side)
 
     def jacobian(self, aux):
         z, cover, t, s, A = aux
         J = self.J
         # dI/dd = (jaw - back)·phi(side z)·side/s = A·phi(z)/s, as in the step model
-        g = A * np.exp(-0.5 * z * z) * (1.0 / (math.sqrt(2 * math.pi) * s))
-        np.multiply(g, t, out=J[0])
-        np.negative(g, out=J[1])
-        np.multiply(J[1], z, out=J[2])
-        J[2] *= s
-        np.multiply(self.band.basis, cover, out=J[3:3 + self.k])
-        np.multiply(self.scene, 1.0 - cover, out=J[3 + self.k])
-        np.subtract(1.0, cover, out=J[4 + self.k])
+        g = A * np.exp(-0.5 * z * z) / (math.sqrt(2 * math.pi) * s)
+        _geometric_rows(J, g, z, t, s, self.band.tau)
+        np.multiply(self.band.basis, cover, out=J[_GEO:_GEO + self.k])
+        np.multiply(self.scene, 1.0 - cover, out=J[_GEO + self.k])
+        np.subtract(1.0, cover, out=J[_GEO + 1 + self.k])
         return J
 
 
@@ -290,7 +304,7 @@ def _lm_solve(model: _StepModel, q, keep_px, *, max_iter, tukey_c):
     if plain is None:
         return None
     q, _, r, _ = plain
-    scale = max(_robust_scale(r[keep_px]), 1e-9 * max(float(np.max(np.abs(q[3:]))), 1e-9))
+    scale = max(_robust_scale(r[keep_px]), 1e-9 * max(float(np.max(np.abs(q[_GEO:]))), 1e-9))
     u = r / (tukey_c * scale)
     wts = np.where(np.abs(u) < 1, (1 - u * u) ** 2, 0.0) * keep_px
     weighted = _lm_iterate(model, q, wts, max_iter=max_iter)
@@ -520,18 +534,24 @@ def fit_edge_profile(
     ls0 = math.log(max(blur_px, 0.3))
     if background is not None and jaw_side is not None:
         scene = np.asarray(background, np.float64)[band.yx]
-        known = np.isfinite(scene)
-        if np.count_nonzero(known) < max(20, 0.5 * known.size):
+        d0 = band.pxy[0] * math.cos(phi0) + band.pxy[1] * math.sin(phi0)
+        # deep on the jaw's side the scene does not enter the model (the jaw covers it), and
+        # there it is often unknown (the jaw lay there in most frames); elsewhere it must be known
+        deep = jaw_side * d0 > 3.0 * float(blur_px) + 1.0
+        known = np.isfinite(scene) | deep
+        if np.count_nonzero(known & ~deep) < max(20, 0.3 * np.count_nonzero(~deep)):
             return None  # the scene behind is unknown along most of the edge
         if not known.all():
-            band, scene = band.take(known), scene[known]
+            band, scene, deep = band.take(known), scene[known], deep[known]
         model = _OccluderModel(band, scene, jaw_side)
-        start = _start_occluder(band, scene, phi0, half_band, jaw_side, model.k)
-        q0 = np.concatenate([start[:2], [ls0], start[2:]])
+        start = _start_occluder(band, np.where(np.isfinite(scene), scene, 0.0), phi0, half_band, jaw_side, model.k)
+        # where the scene is unknown, the jaw's own level: the model's (1 - C)·(S - J) stays ~0 there
+        model.scene = np.where(np.isfinite(scene), scene, start[2] if model.k else 0.0)
+        q0 = np.concatenate([start[:2], [ls0, 0.0], start[2:]])
     else:
         model = _StepModel(band)
         A0, B0 = _start_levels(band, phi0, half_band, model.k)
-        q0 = np.concatenate([[phi0, 0.0, ls0], A0, B0])
+        q0 = np.concatenate([[phi0, 0.0, ls0, 0.0], A0, B0])
     everything = np.ones(band.val.size, bool)
     fitted = _lm_solve(model, q0, everything, max_iter=max_iter, tukey_c=tukey_c)
     if fitted is None:
@@ -566,7 +586,7 @@ def _finish(model, q, wts, converged, r, aux, noise, block_px) -> ProfileFit | N
         return None
     lof = _lack_of_fit(model, aux, wts, r, s2, block_px)
     scale = max(_robust_scale(r[used]) if noise is None else noise, 1e-12)
-    phi, rho, ls = (float(v) for v in q[:3])
+    phi, rho, ls = (float(v) for v in q[:3])  # ls: the log-blur at the middle of the edge
     if A_mid < 0:  # keep the normal pointing from dark to bright
         phi += np.pi
         rho, A_mid = -rho, -A_mid

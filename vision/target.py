@@ -110,7 +110,7 @@ class JawTarget:
     pivot_tol_px: float = 4.0
     frame_sides: dict = field(default_factory=dict, repr=False, compare=False)
 
-    def covered(self, shape, frame: int, *, margin_px: float = 4.0) -> np.ndarray | None:
+    def covered(self, shape, frame: int, *, margin_px: float = 10.0) -> np.ndarray | None:
         """Where the jaw lay in sampled frame ``frame`` (its sides, the clevis about the pivot),
         as a mask of ``shape``, grown by ``margin_px``; None when that frame did not show it."""
         lines = self.frame_sides.get(frame)
