@@ -47,13 +47,16 @@ class StaticScene:
     """The scene behind the jaw (0–1 floats, as :func:`~jawgauge.vision.edges.to_float_image`).
 
     ``spread`` is the robust σ of the frames about it, ``noise`` their pixel
-    noise; ``n_frames`` how many frames it was made from.
+    noise; ``n_frames`` how many frames it was made from; ``views`` how many of
+    them saw each pixel uncovered (the median of ``n`` views has a variance of
+    about ``(π/2)·noise²/n``, which the profile fit weighs in).
     """
 
     image: np.ndarray
     n_frames: int
     spread: float
     noise: float
+    views: np.ndarray | None = None
 
 
 def _pixel_noise(img: np.ndarray) -> float:
@@ -82,6 +85,7 @@ def static_scene(images, *, covered=None, min_frames: int = 8, min_views: int = 
     h, w = frames[0].shape
     masks = list(covered) if covered is not None else [None] * len(frames)
     median = np.empty((h, w), np.float32)
+    seen = np.full((h, w), len(frames), np.uint16)
     for y0 in range(0, h, rows_per_chunk):  # bounded memory on large frames
         chunk = np.stack([f[y0:y0 + rows_per_chunk] for f in frames])
         if any(m is not None for m in masks):
@@ -93,6 +97,7 @@ def static_scene(images, *, covered=None, min_frames: int = 8, min_views: int = 
                 rows = np.nanmedian(chunk, axis=0)
             rows[views < min_views] = np.nan
             median[y0:y0 + rows_per_chunk] = rows
+            seen[y0:y0 + rows_per_chunk] = views
         else:
             median[y0:y0 + rows_per_chunk] = np.median(chunk, axis=0)
     step = max(1, int(math.sqrt(h * w / 50000)))
@@ -101,5 +106,5 @@ def static_scene(images, *, covered=None, min_frames: int = 8, min_views: int = 
     spread = float(np.median(spreads))
     if spread > 3.0 * noise + 0.004:
         return None
-    median.flags.writeable = False
-    return StaticScene(median, len(frames), spread, noise)
+    median.flags.writeable = seen.flags.writeable = False
+    return StaticScene(median, len(frames), spread, noise, seen)

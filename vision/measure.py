@@ -273,6 +273,8 @@ class _Crop:
     off: np.ndarray  # frame coordinates of the crop's pixel (0, 0)
     boxes: tuple  # per side: (search box in frame pixels, tracked)
     scene: np.ndarray | None = None  # the same crop of the static scene behind the jaw
+    views: np.ndarray | None = None  # and of how many frames saw each of its pixels
+    scene_noise: float | None = None  # the frames' pixel noise the scene was made from
 
 
 def _crop(raw, config: MeasureConfig, state: TrackState | None) -> _Crop:
@@ -288,10 +290,11 @@ def _crop(raw, config: MeasureConfig, state: TrackState | None) -> _Crop:
     ox, oy = max(0, x0 - pad), max(0, y0 - pad)
     ya, xa = min(raw.shape[0], y1 + pad), min(raw.shape[1], x1 + pad)
     img, saturation = to_float_image(raw[oy:ya, ox:xa])
-    scene = None
+    scene = views = None
     if state is not None and state.scene is not None and state.scene.image.shape == raw.shape[:2]:
         scene = state.scene.image[oy:ya, ox:xa]
-    return _Crop(img, saturation, np.array([ox, oy], float), boxes, scene)
+        views = state.scene.views[oy:ya, ox:xa] if state.scene.views is not None else None
+    return _Crop(img, saturation, np.array([ox, oy], float), boxes, scene, views, state.scene.noise if scene is not None else None)
 
 
 def _local(box, off):
@@ -408,12 +411,12 @@ def _measure_fresh(crop: _Crop, config, state: TrackState | None, tracks, jaw) -
 
 
 def _behind(crop: _Crop, jaw: JawTarget | None, side: int):
-    """``(scene crop, jaw side along the edge's polarity)`` for the occlusion model, or None
-    (no static scene, or no pivot to say on which side of the edge the jaw lies)."""
+    """``(scene crop, its views, its noise, jaw side along the edge's polarity)`` for the occlusion model,
+    or None (no static scene, or no pivot to say on which side of the edge the jaw lies)."""
     if crop.scene is None or jaw is None or jaw.pivot_px is None or side >= len(jaw.sides):
         return None
     # the pivot lies inside the jaw: at the side's signed distance along its polarity normal
-    return crop.scene, float(np.sign(jaw.sides[side][1]))
+    return crop.scene, crop.views, crop.scene_noise, float(np.sign(jaw.sides[side][1]))
 
 
 def _failed(reason, config, sigma, jaw, tracks, crop, pts=None, scene=None) -> FrameMeasurement:
@@ -667,7 +670,9 @@ def _jaw_state(images, config: MeasureConfig) -> TrackState:
     scene = None
     if jaw.pivot_px is not None and jaw.sides and config.refine:
         shape = np.asarray(images[0]).shape[:2]
-        scene = static_scene(images, covered=[jaw.covered(shape, k) for k in range(len(images))])
+        masks = [jaw.covered(shape, k) for k in range(len(images))]
+        # a frame where the jaw was not found says nothing certain about the scene
+        scene = static_scene(images, covered=[m if m is not None else np.ones(shape, bool) for m in masks])
     if not jaw.first or not config.track:
         return TrackState(sigma_px=sigma, jaw=jaw, scene=scene)
     chosen = [first_segs[k] for k in jaw.first]

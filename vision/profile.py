@@ -8,6 +8,7 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.special import ndtr
 
 from jawgauge.robust import median
 
@@ -198,6 +199,7 @@ class _StepModel:
         self.n_par = _GEO + 2 * self.k
         self.J = np.zeros((self.n_par, band.val.size))
         self.J[_GEO + self.k:] = band.basis  # d/db_j does not depend on q
+        self.prior = None  # per-pixel weights known beforehand (none: all pixels alike)
 
     def levels(self, q):
         k = self.k
@@ -240,6 +242,7 @@ class _OccluderModel:
         self.k = band.basis.shape[0]
         self.n_par = _GEO + self.k + 2
         self.J = np.zeros((self.n_par, band.val.size))
+        self.prior = None  # set from the scene's views: its median is noisier where fewer frames saw it
 
     def residuals(self, q):
         z, t, s = _blur_and_distance(q, self.band)
@@ -259,6 +262,21 @@ class _OccluderModel:
         np.multiply(self.scene, 1.0 - cover, out=J[_GEO + self.k])
         np.subtract(1.0, cover, out=J[_GEO + 1 + self.k])
         return J
+
+
+def _has_structure(band: _Band, scene, d0, side, blur_px, views, noise) -> bool:
+    """Whether the scene beside the edge (on the side away from the jaw) holds more than smooth
+    levels: its residual from a polynomial along the edge and a slope across it exceeds twice
+    the noise a median of its views has."""
+    off = np.isfinite(scene) & (side * d0 < -(2.0 * float(blur_px) + 1.0))
+    if np.count_nonzero(off) < 3 * band.basis.shape[0] + 10:
+        return True  # too little to tell: let the scene speak
+    X = np.vstack([band.basis[:, off], d0[off]]).T
+    coef, *_ = np.linalg.lstsq(X, scene[off], rcond=None)
+    resid = scene[off] - X @ coef
+    n = np.maximum(np.asarray(views, np.float64)[band.yx][off], 1.0) if views is not None else np.full(resid.size, 10.0)
+    expected = noise * np.sqrt(0.5 * math.pi / n)
+    return bool(np.sqrt(np.mean(resid**2)) > 2.0 * np.sqrt(np.mean(expected**2)))
 
 
 def _start_occluder(band: _Band, scene, phi: float, half_band: float, side: float, k: int):
@@ -300,13 +318,14 @@ def _lm_solve(model: _StepModel, q, keep_px, *, max_iter, tukey_c):
     """Least squares to convergence, then Tukey weights from its residuals and the weighted
     fit to convergence: weights taken from a fit that has not settled yet (a wrong start
     blur, say) down-weight the pixels along the edge unevenly and tilt the line."""
-    plain = _lm_iterate(model, q, keep_px.astype(float), max_iter=max_iter)
+    base = keep_px.astype(float) if model.prior is None else keep_px * model.prior
+    plain = _lm_iterate(model, q, base, max_iter=max_iter)
     if plain is None:
         return None
     q, _, r, _ = plain
     scale = max(_robust_scale(r[keep_px]), 1e-9 * max(float(np.max(np.abs(q[_GEO:]))), 1e-9))
     u = r / (tukey_c * scale)
-    wts = np.where(np.abs(u) < 1, (1 - u * u) ** 2, 0.0) * keep_px
+    wts = np.where(np.abs(u) < 1, (1 - u * u) ** 2, 0.0) * base
     weighted = _lm_iterate(model, q, wts, max_iter=max_iter)
     if weighted is None:
         return None
@@ -445,6 +464,8 @@ def fit_edge_profile(
     own_levels: bool = False,
     background=None,
     jaw_side: float | None = None,
+    background_views=None,
+    background_noise: float | None = None,
 ) -> ProfileFit | None:
     """Refine a line by fitting a blurred step to the raw pixels around it.
 
@@ -499,6 +520,16 @@ def fit_edge_profile(
         the jaw no longer pull the edge.
     jaw_side : {+1, -1}, optional
         On which side of ``line.normal`` the jaw lies (needed with ``background``).
+    background_views : 2-D array like ``image``, optional
+        How many frames each background pixel is the median of: a median of
+        ``n`` frames has a variance of ``(π/2)·σ²/n``, so pixels on the
+        scene's side of the edge weigh ``1 / (1 + (π/2)/n)``.
+    background_noise : float, optional
+        The frames' pixel noise (the scene's ``noise``). With it the scene is
+        used only where it has structure beside the edge that smooth levels
+        cannot follow (its residual from them more than twice its own noise):
+        elsewhere the smooth levels are the better model (the scene's median
+        adds its own noise), and they are fitted instead.
 
     Returns
     -------
@@ -542,11 +573,18 @@ def fit_edge_profile(
         if np.count_nonzero(known & ~deep) < max(20, 0.3 * np.count_nonzero(~deep)):
             return None  # the scene behind is unknown along most of the edge
         if not known.all():
-            band, scene, deep = band.take(known), scene[known], deep[known]
+            band, scene, deep, d0 = band.take(known), scene[known], deep[known], d0[known]
+        if background_noise is not None and not _has_structure(band, scene, d0, jaw_side, blur_px, background_views, background_noise):
+            return fit_edge_profile(image, line, t_range_px=t_range_px, blur_px=blur_px, band_px=band_px, level_order=level_order,
+                                    max_iter=max_iter, tukey_c=tukey_c, check_px=check_px, block_px=block_px, own_levels=own_levels)
         model = _OccluderModel(band, scene, jaw_side)
         start = _start_occluder(band, np.where(np.isfinite(scene), scene, 0.0), phi0, half_band, jaw_side, model.k)
         # where the scene is unknown, the jaw's own level: the model's (1 - C)·(S - J) stays ~0 there
         model.scene = np.where(np.isfinite(scene), scene, start[2] if model.k else 0.0)
+        if background_views is not None:
+            views = np.asarray(background_views, np.float64)[band.yx]
+            beside = ndtr(-jaw_side * d0 / max(float(blur_px), 0.3))  # 1 - the jaw's coverage
+            model.prior = 1.0 / (1.0 + 0.5 * math.pi * beside**2 / np.maximum(views, 1.0))
         q0 = np.concatenate([start[:2], [ls0, 0.0], start[2:]])
     else:
         model = _StepModel(band)

@@ -130,7 +130,8 @@ class JawTarget:
         along = (pts - p) @ u
         mid_along = float((main.mid_px - p) @ u)
         lo, hi = sorted((0.0, mid_along + np.sign(mid_along) * 0.5 * main.length_px))
-        band = (across > -margin_px) & (across < width + margin_px) & (along > lo - margin_px - width) & (along < hi + margin_px)
+        # along: from behind the pivot to past the tip (the side's segment ends short of the round tip)
+        band = (across > -margin_px) & (across < width + margin_px) & (along > lo - margin_px - width) & (along < hi + margin_px + width)
         clevis = np.hypot(pts[:, 0] - p[0], pts[:, 1] - p[1]) < 1.2 * width + margin_px
         return (band | clevis).reshape(h, w)
 

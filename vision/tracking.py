@@ -290,8 +290,9 @@ def measure_segment(img, off, saturation, pts: EdgePoints, seg: Segment, config,
     ``img`` is the converted crop of the frame at offset ``off``; ``pts`` and
     ``seg`` are in frame pixels; ``others_px`` are all edge points of the
     search region (default ``pts``), which keep the profile's band off other
-    edges; ``behind`` is ``(scene crop, side)``: the static scene behind the
-    jaw and the side of the edge's polarity normal the jaw lies on.
+    edges; ``behind`` is ``(scene crop, its views, noise, side)``: the static scene
+    behind the jaw, how many frames saw each of its pixels, its noise, and the side of
+    the edge's polarity normal the jaw lies on.
     """
     fit = _spacing_corrected(seg, sigma_px)
     sel = seg.index[fit.inliers]  # the points the line rests on
@@ -418,12 +419,14 @@ def refine_line(img, off, fit: LineFit, width_px, sigma_px, seg: Segment, pts_xy
     band = _band_half_width(fit, ranges, blur0, others_px)
     prof = None
     if behind is not None:
-        scene, side_along_polarity = behind
+        # the jaw in front of the static scene: texture, clutter and objects behind no longer
+        # pull the edge; where the scene is not what lies behind (the jaw rested there, the
+        # light changed) the residuals say so, and smooth levels take over
+        scene, views, scene_noise, side_along_polarity = behind
         side = side_along_polarity * (1.0 if float(fit.normal @ seg.polarity) >= 0 else -1.0)
-        prof = fit_edge_profile(img, fit_c, t_range_px=ranges, blur_px=blur0, band_px=band, background=scene, jaw_side=side)
-        # the scene is not behind the jaw here (the jaw rested on these pixels for most of
-        # the sample, the light changed): its misfit shows in the residuals
-        if prof is not None and np.isfinite(noise) and prof.noise > 2.0 * noise + 0.002:
+        prof = fit_edge_profile(img, fit_c, t_range_px=ranges, blur_px=blur0, band_px=band, background=scene, jaw_side=side,
+                                background_views=views, background_noise=scene_noise)
+        if prof is not None and (not prof.converged or (np.isfinite(noise) and prof.noise > 2.0 * noise + 0.002)):
             prof = None
     if prof is None:
         prof = fit_edge_profile(img, fit_c, t_range_px=ranges, blur_px=blur0, own_levels=own, band_px=band)
