@@ -314,12 +314,13 @@ def _start_levels(band: _Band, phi: float, half_band: float, k: int):
     return hi_lv - B, B  # contrast A = bright - dark, base B
 
 
-def _lm_solve(model: _StepModel, q, keep_px, *, max_iter, tukey_c):
+def _lm_solve(model, q, keep_px, *, max_iter, tukey_c, settled_start=False):
     """Least squares to convergence, then Tukey weights from its residuals and the weighted
     fit to convergence: weights taken from a fit that has not settled yet (a wrong start
-    blur, say) down-weight the pixels along the edge unevenly and tilt the line."""
+    blur, say) down-weight the pixels along the edge unevenly and tilt the line. From a
+    ``settled_start`` (the last frame's blur, a tracked line) one step settles enough."""
     base = keep_px.astype(float) if model.prior is None else keep_px * model.prior
-    plain = _lm_iterate(model, q, base, max_iter=max_iter)
+    plain = _lm_iterate(model, q, base, max_iter=1 if settled_start else max_iter)
     if plain is None:
         return None
     q, _, r, _ = plain
@@ -466,6 +467,7 @@ def fit_edge_profile(
     jaw_side: float | None = None,
     background_views=None,
     background_noise: float | None = None,
+    settled_start: bool = False,
 ) -> ProfileFit | None:
     """Refine a line by fitting a blurred step to the raw pixels around it.
 
@@ -493,7 +495,7 @@ def fit_edge_profile(
     blur_px : float
         Starting blur (e.g. the edge points' profile width).
     band_px : float, optional
-        Half-width of the band of pixels used; default ``5 * blur_px + 6``:
+        Half-width of the band of pixels used; default ``4 * blur_px + 5``:
         the step itself lies within 3 blur sigmas, and a few pixels of level
         beyond it on either side pin the levels, which a shift of the edge
         would otherwise absorb.
@@ -530,6 +532,10 @@ def fit_edge_profile(
         cannot follow (its residual from them more than twice its own noise):
         elsewhere the smooth levels are the better model (the scene's median
         adds its own noise), and they are fitted instead.
+    settled_start : bool
+        ``line`` and ``blur_px`` are already close (the last frame's fit, when
+        tracking): one least-squares step, rather than a fit to convergence,
+        comes before the robust weights are set.
 
     Returns
     -------
@@ -556,7 +562,7 @@ def fit_edge_profile(
     ranges = ranges[ranges[:, 1] > ranges[:, 0]]
     if len(ranges) == 0:
         return None
-    half_band = float(band_px) if band_px is not None else 5.0 * float(blur_px) + 6.0
+    half_band = float(band_px) if band_px is not None else 4.0 * float(blur_px) + 5.0
     band = _take_band(img, line, ranges, half_band, int(level_order), own_levels)
     if band is None:
         return None
@@ -576,7 +582,8 @@ def fit_edge_profile(
             band, scene, deep, d0 = band.take(known), scene[known], deep[known], d0[known]
         if background_noise is not None and not _has_structure(band, scene, d0, jaw_side, blur_px, background_views, background_noise):
             return fit_edge_profile(image, line, t_range_px=t_range_px, blur_px=blur_px, band_px=band_px, level_order=level_order,
-                                    max_iter=max_iter, tukey_c=tukey_c, check_px=check_px, block_px=block_px, own_levels=own_levels)
+                                    max_iter=max_iter, tukey_c=tukey_c, check_px=check_px, block_px=block_px, own_levels=own_levels,
+                                    settled_start=settled_start)
         model = _OccluderModel(band, scene, jaw_side)
         start = _start_occluder(band, np.where(np.isfinite(scene), scene, 0.0), phi0, half_band, jaw_side, model.k)
         # where the scene is unknown, the jaw's own level: the model's (1 - C)·(S - J) stays ~0 there
@@ -591,7 +598,7 @@ def fit_edge_profile(
         A0, B0 = _start_levels(band, phi0, half_band, model.k)
         q0 = np.concatenate([[phi0, 0.0, ls0, 0.0], A0, B0])
     everything = np.ones(band.val.size, bool)
-    fitted = _lm_solve(model, q0, everything, max_iter=max_iter, tukey_c=tukey_c)
+    fitted = _lm_solve(model, q0, everything, max_iter=max_iter, tukey_c=tukey_c, settled_start=settled_start)
     if fitted is None:
         return None
     q, wts, converged, r, aux = fitted
@@ -600,7 +607,7 @@ def fit_edge_profile(
     bad, noise = _inconsistent_stretches(band, aux[4], r, aux[0], wts, check_px)
     refit = False
     if np.any(bad) and np.count_nonzero(~bad) >= 20:
-        again = _lm_solve(model, q.copy(), ~bad, max_iter=max_iter, tukey_c=tukey_c)
+        again = _lm_solve(model, q.copy(), ~bad, max_iter=max_iter, tukey_c=tukey_c, settled_start=True)
         if again is not None:
             q, wts, converged, r, aux = again
             refit = True

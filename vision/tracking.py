@@ -42,6 +42,7 @@ class EdgeTrack:
     turn_deg: float = 0.0
     motion_known: bool = False
     lost: int = 0
+    blur_px: float = float("nan")  # the last profile fit's blur (the next fit starts from it)
 
     def lost_one_more(self) -> "EdgeTrack":
         return dataclasses.replace(self, lost=self.lost + 1, motion_known=False)
@@ -315,14 +316,17 @@ def measure_segment(img, off, saturation, pts: EdgePoints, seg: Segment, config,
     cam = config.camera
     if config.refine and (cam is None or not cam.has_distortion):
         profile, disagree = refine_line(img, off, fit, pts.width_px[sel], sigma_px, seg, pts.xy_px, pts.xy_px if others_px is None else others_px,
-                                        behind=behind, noise=pts.noise)
+                                        behind=behind, noise=pts.noise, blur_px=prior.blur_px)
         if disagree:
             return fail(disagree)
         if profile is not None:
             angle, sigma_deg, line_px, contrast = profile.angle_deg, profile.sigma_deg, profile.endpoints_px, profile.contrast
     if cam is not None:
         angle, sigma_deg = _plane_angle_of(cam, profile, xy_in, fit, sigma_px)
-    return SideResult(True, "", float(angle), float(sigma_deg), xy_in, line_px, _next_track(fit, seg, prior),
+    track = _next_track(fit, seg, prior)
+    if profile is not None:
+        track = dataclasses.replace(track, blur_px=float(profile.blur_px))
+    return SideResult(True, "", float(angle), float(sigma_deg), xy_in, line_px, track,
                       length_px=seg.length_px, rms_px=fit.rms_px, contrast=contrast, refined=profile is not None,
                       lack_of_fit=profile.lack_of_fit if profile is not None else float("nan"))
 
@@ -402,7 +406,7 @@ def _stretches(fit: LineFit, seg: Segment, pts_xy, blur0: float):
     return ranges[ranges[:, 1] - ranges[:, 0] >= 2.0], own
 
 
-def refine_line(img, off, fit: LineFit, width_px, sigma_px, seg: Segment, pts_xy, others_px, *, behind=None, noise=float("nan")):
+def refine_line(img, off, fit: LineFit, width_px, sigma_px, seg: Segment, pts_xy, others_px, *, behind=None, noise=float("nan"), blur_px=float("nan")):
     """Fit the blurred-step model to the pixels along the edge (:func:`~jawgauge.vision.profile.fit_edge_profile`).
 
     Returns ``(profile or None, reason)``: the profile fit in frame pixels, or
@@ -411,12 +415,14 @@ def refine_line(img, off, fit: LineFit, width_px, sigma_px, seg: Segment, pts_xy
     frame cannot be trusted (the two disagree).
     """
     width = median(np.asarray(width_px, float))
-    blur0 = float(np.sqrt(max(width**2 - sigma_px**2, 0.09)))
+    # the last frame's fitted blur, where tracked: the fit then starts settled
+    blur0 = float(blur_px) if np.isfinite(blur_px) else float(np.sqrt(max(width**2 - sigma_px**2, 0.09)))
     fit_c = dataclasses.replace(fit, point_px=fit.point_px - off, endpoints_px=fit.endpoints_px - off)
     ranges, own = _stretches(fit, seg, pts_xy, blur0)
     if len(ranges) == 0:
         return None, ""
     band = _band_half_width(fit, ranges, blur0, others_px)
+    settled = bool(np.isfinite(blur_px))
     prof = None
     if behind is not None:
         # the jaw in front of the static scene: texture, clutter and objects behind no longer
@@ -425,11 +431,11 @@ def refine_line(img, off, fit: LineFit, width_px, sigma_px, seg: Segment, pts_xy
         scene, views, scene_noise, side_along_polarity = behind
         side = side_along_polarity * (1.0 if float(fit.normal @ seg.polarity) >= 0 else -1.0)
         prof = fit_edge_profile(img, fit_c, t_range_px=ranges, blur_px=blur0, band_px=band, background=scene, jaw_side=side,
-                                background_views=views, background_noise=scene_noise)
+                                background_views=views, background_noise=scene_noise, settled_start=settled)
         if prof is not None and (not prof.converged or (np.isfinite(noise) and prof.noise > 2.0 * noise + 0.002)):
             prof = None
     if prof is None:
-        prof = fit_edge_profile(img, fit_c, t_range_px=ranges, blur_px=blur0, own_levels=own, band_px=band)
+        prof = fit_edge_profile(img, fit_c, t_range_px=ranges, blur_px=blur0, own_levels=own, band_px=band, settled_start=settled)
     if prof is None or not prof.converged or not np.isfinite(prof.sigma_deg):
         return None, ""
     if not (0.1 < prof.blur_px < 4.0 * width + 1.0):
@@ -447,10 +453,10 @@ def refine_line(img, off, fit: LineFit, width_px, sigma_px, seg: Segment, pts_xy
 
 
 def _band_half_width(fit: LineFit, ranges, blur0: float, others_px) -> float:
-    """The profile band's half-width: the default ``5·blur + 6`` px, narrowed to stay clear of
+    """The profile band's half-width: the default ``4·blur + 5`` px, narrowed to stay clear of
     the nearest other edge running beside this one (a parallel edge a few pixels away, the
     jaw's other side on a thin jaw), but never below ``2.5·blur + 1`` (the step itself)."""
-    wide = 5.0 * blur0 + 6.0
+    wide = 4.0 * blur0 + 5.0
     xy = np.asarray(others_px, float)
     if xy.size == 0:
         return wide
