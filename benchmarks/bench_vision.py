@@ -6,7 +6,7 @@ ours beside seed 001's AVM and a plain Canny + fitLine; frames per second.
 Scenes are exact: a bright plate (two long straight edges, short ends) with a
 Gaussian blur, 8-bit quantisation and Gaussian noise, so the bound
 sigma_theta = sqrt(12) sigma_x / L^1.5, sigma_x = 1.88 (sigma/A) sqrt(sigma_b)
-(DESIGN.md; sigma includes the 1/12 DN^2 of quantisation) applies as written.
+(docs/measure.md; sigma includes the 1/12 DN^2 of quantisation) applies as written.
 One row per setting; the first line of each block is the reference setting.
 The last block uses the project's synthetic camera (jaw with rounded tip and
 clevis, shot noise) when vision.render is present.

@@ -1,6 +1,6 @@
 """Where model and measurement disagree, and which physical effect is missing.
 
-The workflow of DESIGN.md ("Physics of the discrepancy workflow"):
+The workflow of docs/diagnosis.md:
 
 1. Fit the baseline ``rigid`` model to a recording: jaw = motor + offset in the
    angle channel, current = a·θ̈m + b·θ̇m + c in the current channel (linear
@@ -984,7 +984,7 @@ def diagnose_signals(t_s, motor_deg, current_A, jaw_t_s=None, jaw_deg=None, *, m
     Returns
     -------
     dict
-        The ``jawgauge-diagnosis/1`` content (see DESIGN.md) plus ``noise``,
+        The ``jawgauge-diagnosis/1`` content (see docs/diagnosis.md) plus ``noise``,
         ``baseline_gap``, ``final_gap``, ``candidates`` (every candidate's
         held-out evidence per round) and private ``_data``/``_*_model`` keys
         (arrays, dropped by :func:`public`).

@@ -530,7 +530,7 @@ def calibrate_images(
 
 # ------------------------------------------------------------ camera.json
 def camera_json(result: CalibrationResult, plane: dict | None = None) -> dict:
-    """camera.json content, format ``jawgauge-camera/1`` (DESIGN.md), as a dict.
+    """camera.json content, format ``jawgauge-camera/1`` (docs/camera.md), as a dict.
 
     Contract keys: ``format``, ``image_size`` [w, h], ``K`` 3×3, ``dist`` (OpenCV
     order k1 k2 p1 p2 k3 ...), ``rms_px``, ``n_images``, optional ``plane``.

@@ -1,6 +1,6 @@
 """Camera clock → drive clock: offset and drift from the jaw angle or from trigger edges.
 
-The model (DESIGN.md, contract)::
+The model (docs/sync.md; :mod:`jawgauge.clock`)::
 
     t_drive = t_cam · (1 + drift_ppm · 1e-6) + offset_s
 

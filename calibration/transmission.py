@@ -1,7 +1,7 @@
 """Motor→jaw transmission gain from a drive-side and a jaw-side angle.
 
 The MRD importer (:mod:`jawgauge.importers.mrd`) uses it to make a spindle
-encoder jaw-equivalent (DESIGN.md: the encoder angle divided by the nominal
+encoder jaw-equivalent (docs/README.md: the encoder angle divided by the nominal
 transmission ratio) when the ratio is not in the data.
 
 Examples
@@ -29,7 +29,7 @@ class Transmission:
     ``jaw_per_motor`` is the gain g of ``jaw ≈ g·spindle + offset`` (dimensionless,
     negative when the jaw turns the other way); ``ratio`` = 1/g is the nominal
     transmission ratio by which the spindle angle is divided to make it
-    jaw-equivalent (DESIGN.md).
+    jaw-equivalent (docs/README.md).
     """
 
     jaw_per_motor: float

@@ -1,4 +1,4 @@
-"""The effect vocabulary of DESIGN.md and the physics operators that define it.
+"""The effect vocabulary (docs/diagnosis.md) and the physics operators that define it.
 
 One implementation of each effect, shared by the plant simulator
 (:mod:`jawgauge.control.plant`, which runs them inside its closed loop) and by
@@ -62,7 +62,7 @@ __all__ = [
 
 @dataclass(frozen=True)
 class EffectSpec:
-    """One entry of the effect vocabulary (DESIGN.md, "Physics of the discrepancy workflow").
+    """One entry of the effect vocabulary (docs/diagnosis.md, "The effect vocabulary").
 
     Attributes
     ----------

@@ -62,7 +62,7 @@ counts as moving when it slipped during the last tick or sits at breakaway
 (cable moment ≥ 99 % of its friction) while the drum still advances, so the
 slow crawl into a turn does not flicker between stick and slip.
 
-Effects (``PlantConfig.effects``, DESIGN.md vocabulary)
+Effects (``PlantConfig.effects``, the vocabulary of docs/diagnosis.md)
 --------------------------------------------------------
 ``backlash=w``        clearance width w (jaw-equivalent degrees), replacing the default;
 ``coulomb_friction=F`` an extra Coulomb moment ``F·Ct·N`` on the jaw: ±F amperes;
@@ -190,7 +190,7 @@ class PlantConfig:
 
     @classmethod
     def clean(cls, effects=()) -> "PlantConfig":
-        """A clean, nearly rigid instrument (DESIGN.md's ``rigid`` baseline) plus ``effects``.
+        """A clean, nearly rigid instrument (the ``rigid`` baseline of docs/diagnosis.md) plus ``effects``.
 
         No clearance, no idlers, no Coulomb friction anywhere (the current is
         ``a·θ̈ + b·θ̇`` + noise), a cable stiff enough that the jaw lags the motor
@@ -410,7 +410,7 @@ class PlantResult:
         return len(self.t_s)
 
     def drive_columns(self) -> dict:
-        """``drive.csv`` columns (DESIGN.md): t_s, motor_angle_deg, motor_current_A, command_deg, expected_deg."""
+        """``drive.csv`` columns (docs/recording.md): t_s, motor_angle_deg, motor_current_A, command_deg, expected_deg."""
         return {"t_s": self.t_s, "motor_angle_deg": self.motor_angle_deg, "motor_current_A": self.motor_current_A,
                 "command_deg": self.command_deg, "expected_deg": self.expected_deg}
 

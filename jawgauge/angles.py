@@ -1,6 +1,6 @@
 """The ``jawgauge measure`` CSV: one row per frame, ``frame, time_s, angle_deg, theta_deg, sigma_deg, ok``.
 
-DESIGN.md (contract): ``angle_deg`` is the edge's orientation in the image,
+docs/measure.md: ``angle_deg`` is the edge's orientation in the image,
 CCW-positive, in (−90, 90]; ``theta_deg`` is relative to the zero reference;
 ``sigma_deg`` a 1-σ estimate; ``ok`` 0/1, and a frame without a trustworthy
 edge has ``ok = 0`` and empty angle cells. The vision wing writes the file

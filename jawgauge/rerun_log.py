@@ -2,7 +2,7 @@
 
 Every stage logs a run through :class:`RunLog`, one ``rerun.RecordingStream`` per
 run (an explicit recording object, never Rerun's global one). Entity paths are the
-constants below (DESIGN.md, "Rerun (contract)"); the two timelines are ``time``
+constants below (docs/rerun.md); the two timelines are ``time``
 (drive clock, seconds, a Rerun *duration* timeline) and ``frame`` (camera frame
 number, a *sequence* timeline). The .rrd is written whole or not at all: Rerun
 streams into a temp file beside the target, which replaces the target only when
@@ -123,7 +123,7 @@ EVAL_CYCLE_ERROR = "eval/cycle_error"
 DIAGNOSIS = "diagnosis"
 TEXT_LOG = "log"
 
-#: The paths DESIGN.md promises in every run that has the matching data.
+#: The paths docs/rerun.md promises in every run that has the matching data.
 CONTRACT_PATHS = (
     CAMERA_IMAGE,
     CAMERA_EDGE_POINTS,

@@ -44,7 +44,6 @@ import base64
 import contextlib
 import json
 import os
-import secrets
 import shutil
 import socket
 import subprocess
@@ -56,7 +55,7 @@ import urllib.request
 from dataclasses import dataclass
 from pathlib import Path
 
-from .io import InputError
+from .io import InputError, atomic_write_bytes
 
 __all__ = [
     "BIND_ADDRESS",
@@ -524,78 +523,14 @@ def screenshot(rrd, out, config: ScreenshotConfig = ScreenshotConfig(), *, bluep
         tmp = Path(tmp)
         viewer_log, browser_log = tmp / "viewer.log", tmp / "chromium.log"
         try:
-            grpc_port, web_port = free_port(), free_port()
-            while web_port == grpc_port:
-                web_port = free_port()
-            files = [str(rrd)] + ([str(blueprint)] if blueprint is not None else [])
-            cmd = viewer_command(files[0], web=True, port=grpc_port, web_port=web_port, open_browser=False)
-            cmd[2:2] = files[1:]
-            env = viewer_environment(tmp / "rerun-config", analytics=config.analytics)
-            env.setdefault("RUST_LOG", "info")
-            with open(viewer_log, "wb") as log:
-                viewer = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env)
-
-            def viewer_alive():
-                if viewer.poll() is not None:
-                    raise ViewerError(f"the Rerun viewer exited (code {viewer.returncode}):\n{_tail(viewer_log)}")
-
-            _wait_for("the Rerun web viewer", config.start_timeout_s, lambda: _http_ok(f"http://{BIND_ADDRESS}:{web_port}/"), viewer_alive)
-
-            profile = tmp / "chromium-profile"
-            with open(browser_log, "wb") as log:
-                browser = subprocess.Popen(
-                    chromium_command(chromium, profile, config.width_px, config.height_px),
-                    stdout=subprocess.DEVNULL,
-                    stderr=log,
-                    stdin=subprocess.DEVNULL,
-                )
-
-            def browser_alive():
-                viewer_alive()
-                if browser.poll() is not None:
-                    raise ViewerError(f"Chromium ({chromium}) exited (code {browser.returncode}):\n{_tail(browser_log)}")
-
-            port_file = profile / "DevToolsActivePort"
-
-            def devtools_port():
-                try:
-                    return int(port_file.read_text().split()[0])
-                except (OSError, ValueError, IndexError):
-                    return None
-
-            dt_port = _wait_for("Chromium's DevTools port", config.start_timeout_s, devtools_port, browser_alive)
-
-            def page_target():
-                body = _http_ok(f"http://{BIND_ADDRESS}:{dt_port}/json/list")
-                pages = [t for t in json.loads(body) if t.get("type") == "page"] if body else []
-                return pages[0]["webSocketDebuggerUrl"] if pages else None
-
-            ws_url = _wait_for("Chromium's page", config.start_timeout_s, page_target, browser_alive)
+            viewer, grpc_port, web_port, viewer_alive = _start_viewer(rrd, blueprint, tmp, viewer_log, config)
+            browser, ws_url, browser_alive = _start_browser(chromium, tmp / "chromium-profile", browser_log, config, viewer_alive)
             # A capture waits for the page's next frame, which can take long while the viewer is busy.
             devtools = _DevTools(ws_url, timeout_s=max(120.0, config.wait_s))
-            devtools.call(
-                "Emulation.setDeviceMetricsOverride",
-                width=config.width_px,
-                height=config.height_px,
-                deviceScaleFactor=1,
-                mobile=False,
-            )
+            devtools.call("Emulation.setDeviceMetricsOverride", width=config.width_px, height=config.height_px, deviceScaleFactor=1, mobile=False)
             proxy = f"rerun+http://{BIND_ADDRESS}:{grpc_port}/proxy"
-            url = f"http://{BIND_ADDRESS}:{web_port}/?url={urllib.parse.quote(proxy, safe='')}&persist=0"
-            devtools.call("Page.navigate", url=url)
-            png = _capture_settled(devtools, config, browser_alive)
-            # O_EXCL under a unique name, mode 0666 less the umask (mkstemp would make it 0600)
-            part = out.parent / f".{out.name}.{os.getpid()}.{secrets.token_hex(4)}.part"
-            fd = os.open(part, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_BINARY", 0), 0o666)
-            try:
-                with os.fdopen(fd, "wb") as fh:
-                    fh.write(png)
-                    fh.flush()
-                    os.fsync(fh.fileno())
-                os.replace(part, out)
-            except BaseException:
-                Path(part).unlink(missing_ok=True)
-                raise
+            devtools.call("Page.navigate", url=f"http://{BIND_ADDRESS}:{web_port}/?url={urllib.parse.quote(proxy, safe='')}&persist=0")
+            atomic_write_bytes(out, _capture_settled(devtools, config, browser_alive))
         except (OSError, _websocket_errors()) as exc:
             raise ViewerError(
                 f"could not take the screenshot ({type(exc).__name__}: {exc}). Rerun viewer log:\n{_tail(viewer_log)}"
@@ -606,3 +541,55 @@ def screenshot(rrd, out, config: ScreenshotConfig = ScreenshotConfig(), *, bluep
             _stop(browser)
             _stop(viewer)
     return out
+
+
+def _start_viewer(rrd: Path, blueprint, tmp: Path, viewer_log: Path, config: ScreenshotConfig):
+    """The bundled viewer serving ``rrd`` on two free ports of 127.0.0.1 (analytics as
+    configured), once its web page answers: ``(process, grpc_port, web_port, alive_check)``."""
+    grpc_port, web_port = free_port(), free_port()
+    while web_port == grpc_port:
+        web_port = free_port()
+    files = [str(rrd)] + ([str(blueprint)] if blueprint is not None else [])
+    cmd = viewer_command(files[0], web=True, port=grpc_port, web_port=web_port, open_browser=False)
+    cmd[2:2] = files[1:]
+    env = viewer_environment(tmp / "rerun-config", analytics=config.analytics)
+    env.setdefault("RUST_LOG", "info")
+    with open(viewer_log, "wb") as log:
+        viewer = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env)
+
+    def viewer_alive():
+        if viewer.poll() is not None:
+            raise ViewerError(f"the Rerun viewer exited (code {viewer.returncode}):\n{_tail(viewer_log)}")
+
+    _wait_for("the Rerun web viewer", config.start_timeout_s, lambda: _http_ok(f"http://{BIND_ADDRESS}:{web_port}/"), viewer_alive)
+    return viewer, grpc_port, web_port, viewer_alive
+
+
+def _start_browser(chromium: str, profile: Path, browser_log: Path, config: ScreenshotConfig, viewer_alive):
+    """Headless Chromium with a DevTools port, once it shows a page:
+    ``(process, the page's DevTools websocket URL, alive_check)``."""
+    with open(browser_log, "wb") as log:
+        browser = subprocess.Popen(chromium_command(chromium, profile, config.width_px, config.height_px),
+                                   stdout=subprocess.DEVNULL, stderr=log, stdin=subprocess.DEVNULL)
+
+    def browser_alive():
+        viewer_alive()
+        if browser.poll() is not None:
+            raise ViewerError(f"Chromium ({chromium}) exited (code {browser.returncode}):\n{_tail(browser_log)}")
+
+    port_file = profile / "DevToolsActivePort"
+
+    def devtools_port():
+        try:
+            return int(port_file.read_text().split()[0])
+        except (OSError, ValueError, IndexError):
+            return None
+
+    dt_port = _wait_for("Chromium's DevTools port", config.start_timeout_s, devtools_port, browser_alive)
+
+    def page_target():
+        body = _http_ok(f"http://{BIND_ADDRESS}:{dt_port}/json/list")
+        pages = [t for t in json.loads(body) if t.get("type") == "page"] if body else []
+        return pages[0]["webSocketDebuggerUrl"] if pages else None
+
+    return browser, _wait_for("Chromium's page", config.start_timeout_s, page_target, browser_alive), browser_alive

@@ -132,13 +132,13 @@ def test_median_helper_matches_numpy():
 
 
 def test_hough_votes_are_the_3x3_box_sum_wrapping_in_angle():
-    from jawgauge.vision.segments import _accumulate
+    from jawgauge.vision.segments import hough_votes
 
     rng = np.random.default_rng(4)
     n_rho = 12
     phi = np.concatenate([rng.uniform(0, 360, 300), [0.0, 359.99, 1.99, 2.0, 358.0]])
     rho = np.concatenate([rng.uniform(-14, 14, 300), [-30.0, 30.0, 0.0, -11.9, 11.9]])  # some beyond the range: clipped
-    acc, n_phi = _accumulate(phi, rho, 2.0, 2.0, -12.0, n_rho)
+    acc, n_phi = hough_votes(phi, rho, 2.0, 2.0, -12.0, n_rho)
     ip = np.floor(phi / 2.0).astype(int) % n_phi
     ir = np.clip(np.floor((rho + 12.0) / 2.0).astype(int), 0, n_rho - 1)
     votes = np.zeros((n_phi, n_rho))

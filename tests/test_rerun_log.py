@@ -1,6 +1,6 @@
 """Rerun logging: every run is read back with Rerun's own reader (rerun.chunk.RrdReader).
 
-Checks entity paths (the DESIGN.md contract), row counts, values, both timelines,
+Checks entity paths (the contract, docs/rerun.md), row counts, values, both timelines,
 the stored default blueprint, whole-or-nothing writing, and `jawgauge view`.
 """
 

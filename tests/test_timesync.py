@@ -2,7 +2,7 @@
 
 The synthetic cases here are self-contained (a play operator for backlash, a
 multi-sine motor so the motion has velocity variety, a camera clock with the
-DESIGN.md model, Gaussian timestamp jitter, dropped frames and vision noise),
+docs/sync.md model, Gaussian timestamp jitter, dropped frames and vision noise),
 so they test the algorithm without the plant or the renderer; one test goes
 through the plant simulator and one end to end through rendered frames.
 

@@ -99,7 +99,7 @@ def test_tiles_match_the_whole_supersampled_grid():
     # only tiles a boundary crosses are supersampled; the rest must be uniform indeed
     crop = (150, 100, 400, 300)
     k = SCENE.psf_oversample
-    alpha = polyrender._alpha_k(SCENE, crop, [12.3])
+    alpha = polyrender.alpha_grid(SCENE, crop, [12.3])
     full = bar_mask(SCENE, 12.3, crop)
     ref = cv2.resize(full.astype(np.float32), (crop[2] * k, crop[3] * k), interpolation=cv2.INTER_AREA)
     assert np.array_equal(alpha, ref)
@@ -177,7 +177,7 @@ def test_motion_blur_is_the_mean_of_its_sub_exposures_and_truth_is_mid_exposure(
     theta, motion = 12.3, 3.0
     scene = replace(SMALL, read_noise_dn=0.0, gain_dn_per_e=0.0)
     blurred = render_expected(scene, theta, motion_deg=motion)
-    angles = polyrender._sub_angles(scene, theta, motion)
+    angles = polyrender.sub_angles(scene, theta, motion)
     mean = np.mean([render_expected(scene, float(a)) for a in angles], axis=0)
     assert np.max(np.abs(blurred - mean)) < 1e-3  # linear: same coverage average, float32 rounding
     # the column sums of the blurred image are the mean of the sub-exposures' edge lines, itself a
@@ -230,7 +230,7 @@ def test_bar_leaving_the_frame_is_refused():
 # ----------------------------------------------------------------------------- Cramér–Rao reference
 @pytest.mark.parametrize("sigma_px", [0.8, 1.6])
 def test_bound_agrees_with_design_formula(sigma_px):
-    # flat background, Gaussian PSF, Gaussian noise: DESIGN.md's sqrt(12) sigma_x / L^1.5 with
+    # flat background, Gaussian PSF, Gaussian noise: docs/measure.md's sqrt(12) sigma_x / L^1.5 with
     # sigma_x = 1.88 (sigma / A) sqrt(sigma_b); sigma_b includes the pixel's box (1/12 px^2),
     # sigma the rounding (1/12 DN^2), L the length of the band used. Within 10 %.
     scene = replace(SCENE, psf=PSF(0.0, sigma_px), read_noise_dn=2.0, gain_dn_per_e=0.0)

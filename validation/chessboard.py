@@ -278,7 +278,7 @@ def edge_cases(folder, *, corner_clearance_px: float = 6.0, pad_px: float = 4.0,
         img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
         size = (img.shape[1], img.shape[0])
         segs, keys = _grid_segments(fit.corners_px)
-        c, ud, s = fit.corners_px, fit.undistorted_px, fit.scatter_px
+        ud, s = fit.undistorted_px, fit.scatter_px
         for key, seg in zip(keys, segs):
             if key is None:
                 continue

@@ -34,7 +34,7 @@ from collections.abc import Iterator, Sequence
 import cv2
 import numpy as np
 
-from .crb import EdgeBound, SweepBound, _bounds, band_mask
+from .crb import EdgeBound, SweepBound, edge_bounds_from, band_mask
 from .polyrender import PolyScene, add_noise, bar_alpha, check_in_frame
 
 __all__ = ["load_photo", "composite_expected", "composite_sweep", "composite_bounds", "composite_sweep_bounds"]
@@ -106,7 +106,7 @@ def composite_bounds(photo, scene: PolyScene, theta_deg: float, *, motion_deg: f
     masks, lengths = {}, {}
     for edge in ("lower", "upper"):
         masks[edge], lengths[edge] = band_mask(scene, theta_deg, edge, crop, motion_deg=motion_deg)
-    return _bounds(scene, theta_deg, motion_deg, mu, der, masks, lengths)
+    return edge_bounds_from(scene, theta_deg, motion_deg, mu, der, masks, lengths)
 
 
 def composite_sweep_bounds(photo, scene: PolyScene, angles_deg, *, motion_deg: float = 0.0, samples: int = 3) -> SweepBound:

@@ -47,7 +47,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .polyrender import PolyScene, _alpha_k, _blur_down, _grid, _light, _static_k, _sub_angles, _vignette, _bar_box, _grow
+from .polyrender import PolyScene, alpha_grid, blur_down, grid_centres, light_at, static_grid, sub_angles, vignette_map, bar_box, grow_box
 
 __all__ = ["EdgeBound", "SweepBound", "edge_bounds", "sweep_bounds", "fisher_sigma", "design_bound_deg", "band_mask"]
 
@@ -90,7 +90,7 @@ class SweepBound:
 
 
 def design_bound_deg(contrast_dn: float, noise_dn: float, blur_px: float, length_px: float) -> float:
-    """DESIGN.md's closed form: ``sqrt(12) sigma_x / L^1.5``, ``sigma_x = 1.88 (sigma / A) sqrt(sigma_b)``.
+    """The closed form of docs/measure.md (``jawgauge.vision.linefit.edge_angle_bound_deg``, written apart here): ``sqrt(12) sigma_x / L^1.5``, ``sigma_x = 1.88 (sigma / A) sqrt(sigma_b)``.
 
     ``noise_dn`` is the whole per-pixel noise (include 1/12 DN^2 of rounding),
     ``blur_px`` the edge-spread function's RMS width (include the pixel's box, 1/12 px^2).
@@ -220,19 +220,19 @@ def _shape_segments(scene: PolyScene):
 def _derivatives(scene: PolyScene, theta_deg: float, motion_deg: float, step_px: float, blur_step: float):
     """Crop, expected image, derivatives (dict of arrays over the crop, zero away from the
     bands) and the band masks."""
-    angles = _sub_angles(scene, float(theta_deg), float(motion_deg))
+    angles = sub_angles(scene, float(theta_deg), float(motion_deg))
     k = scene.psf_oversample
     margin = int(math.ceil(scene.psf.radius_px(1.0 + blur_step))) + 2
-    crop = _grow(_bar_box(scene, angles, margin), margin, scene.size_px)
+    crop = grow_box(bar_box(scene, angles, margin), margin, scene.size_px)
     masks, lengths = {}, {}
     for edge in ("lower", "upper"):
         masks[edge], lengths[edge] = band_mask(scene, theta_deg, edge, crop, motion_deg=motion_deg, other_segments=_shape_segments(scene))
-    xs, ys = _grid(crop, k)
-    light = _light(scene, xs, ys)
-    vig = _vignette(scene)[crop[1]:crop[1] + crop[3], crop[0]:crop[0] + crop[2]]
+    xs, ys = grid_centres(crop, k)
+    light = light_at(scene, xs, ys)
+    vig = vignette_map(scene)[crop[1]:crop[1] + crop[3], crop[0]:crop[0] + crop[2]]
     kern = scene.psf.kernel(k)
-    static0 = _static_k(scene, crop)
-    bg_cov = _static_k(scene, crop, 1.0) - static0  # where the background shows (linear in its level)
+    static0 = static_grid(scene, crop)
+    bg_cov = static_grid(scene, crop, 1.0) - static0  # where the background shows (linear in its level)
     bar_dn = np.float32(scene.bar_dn)
 
     def boxes(m):
@@ -253,13 +253,13 @@ def _derivatives(scene: PolyScene, theta_deg: float, motion_deg: float, step_px:
         out = np.zeros((crop[3], crop[2]))
         if x1 > x0 and y1 > y0:
             part = img_k if local else img_k[y0 * k:y1 * k, x0 * k:x1 * k]
-            out[y0:y1, x0:x1] = _blur_down(np.ascontiguousarray(part), kernel, k) * vig[y0:y1, x0:x1]
+            out[y0:y1, x0:x1] = blur_down(np.ascontiguousarray(part), kernel, k) * vig[y0:y1, x0:x1]
         return out
 
     def scene_k(alpha, static=static0):
         return (static * (1.0 - alpha) + bar_dn * alpha) * light
 
-    alpha0 = _alpha_k(scene, crop, angles)
+    alpha0 = alpha_grid(scene, crop, angles)
     mu = blur(scene_k(alpha0), (0, 0, crop[2], crop[3]))
     x0, x1 = scene.bar.straight_range_px()
     dtheta = math.degrees(step_px / (0.5 * (x1 - x0)))  # the ends move by step_px
@@ -273,8 +273,8 @@ def _derivatives(scene: PolyScene, theta_deg: float, motion_deg: float, step_px:
             if sub[2] <= 0 or sub[3] <= 0:
                 der[f"{name}_{edge}"] = np.zeros((crop[3], crop[2]))
                 continue
-            plus = _alpha_k(scene, sub, angles, {edge: tw})
-            minus = _alpha_k(scene, sub, angles, {edge: (-tw[0], -tw[1])})
+            plus = alpha_grid(scene, sub, angles, {edge: tw})
+            minus = alpha_grid(scene, sub, angles, {edge: (-tw[0], -tw[1])})
             # linear in the coverage: one blur of the difference
             der[f"{name}_{edge}"] = blur((plus - minus) * gain / np.float32(2.0 * h), box[edge], local=True)
     der["contrast"] = blur(alpha0 * light, both)  # d mu / d bar level
@@ -284,7 +284,7 @@ def _derivatives(scene: PolyScene, theta_deg: float, motion_deg: float, step_px:
     return crop, mu, der, masks, lengths
 
 
-def _bounds(scene, theta_deg, motion_deg, mu, der, masks, lengths) -> EdgeBound:
+def edge_bounds_from(scene, theta_deg, motion_deg, mu, der, masks, lengths) -> EdgeBound:
     var = scene.read_noise_dn**2 + scene.gain_dn_per_e * np.clip(mu, 0, None) + 1.0 / 12.0
     nuis = ["contrast", "background", "blur"]
     out = {}
@@ -321,7 +321,7 @@ def edge_bounds(scene: PolyScene, theta_deg: float, *, motion_deg: float = 0.0, 
     EdgeBound
     """
     _, mu, der, masks, lengths = _derivatives(scene, theta_deg, motion_deg, step_px, blur_step)
-    return _bounds(scene, theta_deg, motion_deg, mu, der, masks, lengths)
+    return edge_bounds_from(scene, theta_deg, motion_deg, mu, der, masks, lengths)
 
 
 def sweep_bounds(scene: PolyScene, angles_deg, *, motion_deg: float = 0.0, samples: int = 3) -> SweepBound:

@@ -42,7 +42,7 @@ supersampled samples). Edges within a few hundredths of a degree of a pixel
 axis are drawn as a regular staircase of 1/16 px steps and may be off by
 more; the benchmark's sweeps avoid whole-degree angles.
 
-Angle convention (DESIGN.md): degrees, counter-clockwise positive with screen
+Angle convention (docs/README.md): degrees, counter-clockwise positive with screen
 y up; a line's orientation in (-90, 90]. The jaw angle ``theta`` may be any
 number (sweeps past +-90 deg are fine); the axis points along
 ``(cos theta, -sin theta)`` in pixels. The jaw's *lower* edge is the one on
@@ -745,7 +745,7 @@ def bar_mask(scene: PolyScene, theta_deg: float, crop_px, supersample: int | Non
 
 
 # ======================================================================= scene fields
-def _grid(crop, k):
+def grid_centres(crop, k):
     """Pixel coordinates of the k-grid cell centres of ``crop``: (xs, ys) 1-D."""
     x0, y0, w, h = crop
     xs = x0 - 0.5 + (np.arange(w * k) + 0.5) / k
@@ -771,7 +771,7 @@ def _texture(scene: PolyScene, xs, ys) -> np.ndarray:
     return (scene.background_dn * (1.0 + ay @ ax.T)).astype(np.float32)
 
 
-def _light(scene: PolyScene, xs, ys):
+def light_at(scene: PolyScene, xs, ys):
     """Light falling on the scene (a share, 1 = nominal) at the grid cells; a scalar when even."""
     w, h = scene.size_px
     if scene.light_gradient == 0:
@@ -783,7 +783,7 @@ def _light(scene: PolyScene, xs, ys):
     return (1.0 + gy[:, None] + gx[None, :]).astype(np.float32)
 
 
-def _vignette(scene: PolyScene) -> np.ndarray:
+def vignette_map(scene: PolyScene) -> np.ndarray:
     w, h = scene.size_px
     if scene.vignetting == 0:
         return np.ones((h, w))
@@ -793,16 +793,16 @@ def _vignette(scene: PolyScene) -> np.ndarray:
     return 1.0 - scene.vignetting * r2
 
 
-def _static_k(scene: PolyScene, crop, bg_offset_dn: float = 0.0) -> np.ndarray:
+def static_grid(scene: PolyScene, crop, bg_offset_dn: float = 0.0) -> np.ndarray:
     """The static scene (background, shapes) on the k-grid of ``crop``, unlit."""
     k = scene.psf_oversample
-    xs, ys = _grid(crop, k)
+    xs, ys = grid_centres(crop, k)
     bg = _texture(scene, xs, ys) + np.float32(bg_offset_dn)
     layers = [[s.points] for s in scene.shapes]
     return _coverage(layers, crop, scene.supersample, k, [bg] + [s.level_dn for s in scene.shapes])
 
 
-def _alpha_k(scene: PolyScene, crop, angles_deg, tweaks=None) -> np.ndarray:
+def alpha_grid(scene: PolyScene, crop, angles_deg, tweaks=None) -> np.ndarray:
     """The bar's coverage on the k-grid of ``crop``, averaged over the sub-exposure angles."""
     k = scene.psf_oversample
     acc = None
@@ -812,7 +812,7 @@ def _alpha_k(scene: PolyScene, crop, angles_deg, tweaks=None) -> np.ndarray:
     return acc / len(angles_deg)
 
 
-def _blur_down(img_k, kernel, k) -> np.ndarray:
+def blur_down(img_k, kernel, k) -> np.ndarray:
     """PSF on the k-grid, then each pixel the mean of its k x k cells."""
     if kernel.size > 1:
         # the kernel is point-symmetric, so filter2D's correlation is a convolution
@@ -834,12 +834,12 @@ def n_subexposures(scene: PolyScene, motion_deg: float) -> int:
     return max(2, int(math.ceil(travel / (0.5 * max(scene.psf.rms_px, 0.5)))))
 
 
-def _sub_angles(scene, theta_deg, motion_deg):
+def sub_angles(scene, theta_deg, motion_deg):
     n = n_subexposures(scene, motion_deg)
     return theta_deg + motion_deg * ((np.arange(n) + 0.5) / n - 0.5)
 
 
-def _bar_box(scene, angles_deg, grow_px):
+def bar_box(scene, angles_deg, grow_px):
     """Whole-pixel box ``(x0, y0, w, h)`` around the bar at all angles, grown and clipped to the frame."""
     w, h = scene.size_px
     a = np.asarray(angles_deg, float)
@@ -852,7 +852,7 @@ def _bar_box(scene, angles_deg, grow_px):
     return (int(x0), int(y0), int(x1 - x0), int(y1 - y0))
 
 
-def _grow(box, by, size):
+def grow_box(box, by, size):
     w, h = size
     x0, y0 = max(0, box[0] - by), max(0, box[1] - by)
     x1, y1 = min(w, box[0] + box[2] + by), min(h, box[1] + box[3] + by)
@@ -881,27 +881,27 @@ def _prepare(scene: PolyScene) -> _Model:
     full = (0, 0, w, h)
     margin = int(math.ceil(scene.psf.radius_px(1.1))) + 2
     if _flat(scene) and scene.light_gradient == 0:
-        return _Model(kernel, None, np.full((h, w), float(scene.background_dn)), _vignette(scene), margin)
-    static = None if _flat(scene) else _static_k(scene, full)
-    xs, ys = _grid(full, k)
-    lit = (static if static is not None else np.float32(scene.background_dn)) * _light(scene, xs, ys)
-    return _Model(kernel, static, _blur_down(lit, kernel, k).astype(np.float64), _vignette(scene), margin)
+        return _Model(kernel, None, np.full((h, w), float(scene.background_dn)), vignette_map(scene), margin)
+    static = None if _flat(scene) else static_grid(scene, full)
+    xs, ys = grid_centres(full, k)
+    lit = (static if static is not None else np.float32(scene.background_dn)) * light_at(scene, xs, ys)
+    return _Model(kernel, static, blur_down(lit, kernel, k).astype(np.float64), vignette_map(scene), margin)
 
 
 def _crop_image(scene, crop, angles, *, kernel, static):
     """Lit, blurred, per-pixel image of ``crop`` (valid a PSF radius inside its border), no vignetting."""
     k = scene.psf_oversample
-    alpha = _alpha_k(scene, crop, angles)
+    alpha = alpha_grid(scene, crop, angles)
     img = static + (np.float32(scene.bar_dn) - static) * alpha
     if scene.light_gradient != 0:
-        img *= _light(scene, *_grid(crop, k))
-    return _blur_down(img, kernel, k)
+        img *= light_at(scene, *grid_centres(crop, k))
+    return blur_down(img, kernel, k)
 
 
 def _expected(scene: PolyScene, theta_deg: float, motion_deg: float, model: _Model) -> np.ndarray:
-    angles = _sub_angles(scene, theta_deg, motion_deg)
-    inner = _bar_box(scene, angles, model.margin_px)  # every pixel the bar can reach
-    outer = _grow(inner, model.margin_px, scene.size_px)  # plus room for the PSF
+    angles = sub_angles(scene, theta_deg, motion_deg)
+    inner = bar_box(scene, angles, model.margin_px)  # every pixel the bar can reach
+    outer = grow_box(inner, model.margin_px, scene.size_px)  # plus room for the PSF
     k = scene.psf_oversample
     if model.static_k is None:
         static = np.float32(scene.background_dn)
@@ -1038,11 +1038,11 @@ def bar_alpha(scene: PolyScene, theta_deg: float, *, motion_deg: float = 0.0, tw
     (x0, y0, w, h)`` (default: the bar's region, grown by the PSF; the whole
     frame is ``(0, 0, w, h)``); zero light, no lighting, no vignetting.
     """
-    angles = _sub_angles(scene, float(theta_deg), float(motion_deg))
+    angles = sub_angles(scene, float(theta_deg), float(motion_deg))
     k = scene.psf_oversample
     margin = int(math.ceil(scene.psf.radius_px(max(1.1, psf_scale)))) + 2
     if crop_px is None:
-        crop_px = _grow(_bar_box(scene, angles, margin), margin, scene.size_px)
+        crop_px = grow_box(bar_box(scene, angles, margin), margin, scene.size_px)
     crop_px = tuple(int(v) for v in crop_px)
-    alpha = _alpha_k(scene, crop_px, angles, tweaks)
-    return _blur_down(alpha, scene.psf.kernel(k, psf_scale), k).astype(np.float64), crop_px
+    alpha = alpha_grid(scene, crop_px, angles, tweaks)
+    return blur_down(alpha, scene.psf.kernel(k, psf_scale), k).astype(np.float64), crop_px

@@ -318,33 +318,39 @@ def subpixel_edges(
     gx, gy = gaussian_gradients(img, sigma_px=sigma_px)
     mag = cv2.magnitude(gx, gy)
 
-    noise = float("nan")
-    floor_high = min_contrast / (_SQRT_2PI * sigma_px * 2.0)
-    if low_threshold is None or high_threshold is None:
-        noise = _noise_from_gradient(mag, float(sigma_px))
-        grad_noise = noise * noise_gain(float(sigma_px))
-    if low_threshold is None:
-        low_threshold = max(noise_k[0] * grad_noise, 0.5 * floor_high)
-    if high_threshold is None:
-        high_threshold = max(noise_k[1] * grad_noise, floor_high)
-    if high_threshold < low_threshold:
-        raise ValueError(f"high_threshold {high_threshold} is below low_threshold {low_threshold}")
-
-    idx, f = _local_maxima(gx, gy, mag, np.float32(low_threshold))
+    low, high, noise = _thresholds(mag, sigma_px, low_threshold, high_threshold, min_contrast, noise_k)
+    idx, f = _local_maxima(gx, gy, mag, np.float32(low))
     if idx.size == 0 or f is None:
         return _empty(sigma_px, noise)
-    keep, chain = _hysteresis(idx, f["peak"], high_threshold, mag.shape)
+    keep, chain = _hysteresis(idx, f["peak"], high, mag.shape)
     if not np.any(keep):
         return _empty(sigma_px, noise)
-    idx = idx[keep]
-    f = {k: v[keep] for k, v in f.items()}
+    return _points(idx[keep], {k: v[keep] for k, v in f.items()}, chain, mag.shape[1], sigma_px, noise)
 
-    h, w = mag.shape
-    row, col = np.divmod(idx, w)
-    x = col.astype(np.float64)
-    y = row.astype(np.float64)
-    x = x + np.where(f["horizontal"], f["offset"], 0.0)
-    y = y + np.where(f["horizontal"], 0.0, f["offset"])
+
+def _thresholds(mag, sigma_px, low, high, min_contrast, noise_k):
+    """Hysteresis thresholds: given, or ``noise_k`` times the gradient noise (never below what a
+    step of ``min_contrast`` gives); and the image noise when it was estimated (else NaN)."""
+    noise = float("nan")
+    floor_high = min_contrast / (_SQRT_2PI * sigma_px * 2.0)
+    if low is None or high is None:
+        noise = _noise_from_gradient(mag, float(sigma_px))
+        grad_noise = noise * noise_gain(float(sigma_px))
+    if low is None:
+        low = max(noise_k[0] * grad_noise, 0.5 * floor_high)
+    if high is None:
+        high = max(noise_k[1] * grad_noise, floor_high)
+    if high < low:
+        raise ValueError(f"high_threshold {high} is below low_threshold {low}")
+    return low, high, noise
+
+
+def _points(idx, f, chain, width_px: int, sigma_px, noise) -> EdgePoints:
+    """The kept local maxima as :class:`EdgePoints`: sub-pixel positions, unit normals, and the
+    profile width and contrast from the log-magnitude curvature."""
+    row, col = np.divmod(idx, width_px)
+    x = col.astype(np.float64) + np.where(f["horizontal"], f["offset"], 0.0)
+    y = row.astype(np.float64) + np.where(f["horizontal"], 0.0, f["offset"])
     fx = f["fx"].astype(np.float64)
     fy = f["fy"].astype(np.float64)
     norm = np.hypot(fx, fy)

@@ -172,6 +172,37 @@ def _tls(pts, w):
     return c, u
 
 
+def _tukey_irls(pts, c, u, w, prior, *, tukey_c, max_iter, min_scale_px):
+    """Tukey-biweight IRLS from the line ``(c, u)``: ``(c, u, weights, iterations)``.
+
+    The scale is the MAD of the residuals, refreshed only once the weights have
+    settled for it (re-estimating it each time costs a median per iteration).
+    """
+    scale = None
+    refresh = True
+    it = 0
+    for it in range(1, max_iter + 1):
+        r = np.array([-u[1], u[0]]) @ (pts - c[:, None])
+        if refresh:
+            # residuals of a TLS line through the weighted centroid are centred: the MAD is the median of |r|
+            new_scale = max(MAD_TO_SIGMA * median(np.abs(r[w > 0])), min_scale_px)
+            if scale is not None and abs(new_scale - scale) <= 0.05 * scale:
+                break  # weights settled and the scale agrees with them
+            scale = new_scale
+        z = r / (tukey_c * scale)
+        w_new = np.square(np.maximum(1.0 - z * z, 0.0))  # (1 - z^2)^2 inside |z| < 1, zero outside
+        if prior is not None:
+            w_new *= prior
+        if np.count_nonzero(w_new) < 3:
+            break
+        c_new, u_new = _tls(pts, w_new)
+        if u_new @ u < 0:
+            u_new = -u_new
+        refresh = np.abs(w_new - w).max() < 1e-2
+        c, u, w = c_new, u_new, w_new
+    return c, u, w, it
+
+
 def fit_line(
     xy,
     *,
@@ -238,33 +269,7 @@ def fit_line(
     c, u = _tls(pts, w)
     it = 0
     if loss == "tukey":
-        # scale from the MAD of the first fit's residuals, refreshed every few
-        # iterations: re-estimating it each time costs a median per iteration
-        scale = None
-        refresh = True
-        for it in range(1, max_iter + 1):
-            r = np.array([-u[1], u[0]]) @ (pts - c[:, None])
-            if refresh:
-                ra = r[w > 0]
-                # residuals of a TLS line through the weighted centroid are
-                # centred: the MAD is the median of |r|
-                new_scale = max(MAD_TO_SIGMA * median(np.abs(ra)), min_scale_px)
-                if scale is not None and abs(new_scale - scale) <= 0.05 * scale:
-                    break  # weights settled and the scale agrees with them
-                scale = new_scale
-            z = r / (tukey_c * scale)
-            # Tukey's biweight (1 - z^2)^2 inside |z| < 1, zero outside
-            w_new = np.square(np.maximum(1.0 - z * z, 0.0))
-            if weights is not None:
-                w_new *= w0
-            if np.count_nonzero(w_new) < 3:
-                break
-            c_new, u_new = _tls(pts, w_new)
-            if u_new @ u < 0:
-                u_new = -u_new
-            # re-estimate the scale only once the weights have settled for it
-            refresh = np.abs(w_new - w).max() < 1e-2
-            c, u, w = c_new, u_new, w_new
+        c, u, w, it = _tukey_irls(pts, c, u, w, None if weights is None else w0, tukey_c=tukey_c, max_iter=max_iter, min_scale_px=min_scale_px)
     elif loss != "none":
         raise ValueError(f"loss must be 'tukey' or 'none', got {loss!r}")
     # orient: towards +x, or towards screen-up for a vertical line

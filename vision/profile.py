@@ -555,12 +555,8 @@ def fit_edge_profile(
     (20.0, 1.3, 0.5)
     """
     img = np.asarray(image, dtype=np.float64 if np.asarray(image).dtype == np.float64 else np.float32)
-    if t_range_px is None:
-        t_in = (line.endpoints_px - np.asarray(line.point_px, float)) @ np.asarray(line.direction, float)
-        t_range_px = (float(t_in.min()), float(t_in.max()))
-    ranges = np.sort(np.atleast_2d(np.asarray(t_range_px, dtype=float)), axis=1)
-    ranges = ranges[ranges[:, 1] > ranges[:, 0]]
-    if len(ranges) == 0:
+    ranges = _stretch_ranges(line, t_range_px)
+    if ranges is None:
         return None
     half_band = float(band_px) if band_px is not None else 4.0 * float(blur_px) + 5.0
     band = _take_band(img, line, ranges, half_band, int(level_order), own_levels)
@@ -568,42 +564,66 @@ def fit_edge_profile(
         return None
     n0 = np.asarray(line.normal, float)
     phi0 = math.atan2(n0[1], n0[0])
-    ls0 = math.log(max(blur_px, 0.3))
+    geo0 = (phi0, math.log(max(blur_px, 0.3)))
+    built = None
     if background is not None and jaw_side is not None:
-        scene = np.asarray(background, np.float64)[band.yx]
-        d0 = band.pxy[0] * math.cos(phi0) + band.pxy[1] * math.sin(phi0)
-        # deep on the jaw's side the scene does not enter the model (the jaw covers it), and
-        # there it is often unknown (the jaw lay there in most frames); elsewhere it must be known
-        deep = jaw_side * d0 > 3.0 * float(blur_px) + 1.0
-        known = np.isfinite(scene) | deep
-        if np.count_nonzero(known & ~deep) < max(20, 0.3 * np.count_nonzero(~deep)):
-            return None  # the scene behind is unknown along most of the edge
-        if not known.all():
-            band, scene, deep, d0 = band.take(known), scene[known], deep[known], d0[known]
-        if background_noise is not None and not _has_structure(band, scene, d0, jaw_side, blur_px, background_views, background_noise):
-            return fit_edge_profile(image, line, t_range_px=t_range_px, blur_px=blur_px, band_px=band_px, level_order=level_order,
-                                    max_iter=max_iter, tukey_c=tukey_c, check_px=check_px, block_px=block_px, own_levels=own_levels,
-                                    settled_start=settled_start)
-        model = _OccluderModel(band, scene, jaw_side)
-        start = _start_occluder(band, np.where(np.isfinite(scene), scene, 0.0), phi0, half_band, jaw_side, model.k)
-        # where the scene is unknown, the jaw's own level: the model's (1 - C)·(S - J) stays ~0 there
-        model.scene = np.where(np.isfinite(scene), scene, start[2] if model.k else 0.0)
-        if background_views is not None:
-            views = np.asarray(background_views, np.float64)[band.yx]
-            beside = ndtr(-jaw_side * d0 / max(float(blur_px), 0.3))  # 1 - the jaw's coverage
-            model.prior = 1.0 / (1.0 + 0.5 * math.pi * beside**2 / np.maximum(views, 1.0))
-        q0 = np.concatenate([start[:2], [ls0, 0.0], start[2:]])
-    else:
-        model = _StepModel(band)
-        A0, B0 = _start_levels(band, phi0, half_band, model.k)
-        q0 = np.concatenate([[phi0, 0.0, ls0, 0.0], A0, B0])
-    everything = np.ones(band.val.size, bool)
-    fitted = _lm_solve(model, q0, everything, max_iter=max_iter, tukey_c=tukey_c, settled_start=settled_start)
+        built = _occluder_start(band, background, background_views, background_noise, jaw_side, geo0, blur_px, half_band)
+    if built is None:  # smooth levels: no scene, or nothing in it beside the edge they cannot follow
+        built = _step_start(band, geo0, half_band)
+    return _fit(*built, max_iter=max_iter, tukey_c=tukey_c, check_px=check_px, block_px=block_px, settled_start=settled_start)
+
+
+def _stretch_ranges(line: LineFit, t_range_px):
+    """``(k, 2)`` sorted, non-empty stretches along ``line`` (default its inlier extent), or None."""
+    if t_range_px is None:
+        t_in = (line.endpoints_px - np.asarray(line.point_px, float)) @ np.asarray(line.direction, float)
+        t_range_px = (float(t_in.min()), float(t_in.max()))
+    ranges = np.sort(np.atleast_2d(np.asarray(t_range_px, dtype=float)), axis=1)
+    ranges = ranges[ranges[:, 1] > ranges[:, 0]]
+    return ranges if len(ranges) else None
+
+
+def _step_start(band: _Band, geo0, half_band):
+    model = _StepModel(band)
+    A0, B0 = _start_levels(band, geo0[0], half_band, model.k)
+    return model, np.concatenate([[geo0[0], 0.0, geo0[1], 0.0], A0, B0])
+
+
+def _occluder_start(band: _Band, background, views, noise, side, geo0, blur_px, half_band):
+    """The occluder model and its start, or None where the scene is unknown along most of the
+    edge, or (``noise`` given) has no structure beside it that smooth levels cannot follow."""
+    phi0 = geo0[0]
+    scene = np.asarray(background, np.float64)[band.yx]
+    d0 = band.pxy[0] * math.cos(phi0) + band.pxy[1] * math.sin(phi0)
+    # deep on the jaw's side the scene does not enter the model (the jaw covers it), and
+    # there it is often unknown (the jaw lay there in most frames); elsewhere it must be known
+    deep = side * d0 > 3.0 * float(blur_px) + 1.0
+    known = np.isfinite(scene) | deep
+    if np.count_nonzero(known & ~deep) < max(20, 0.3 * np.count_nonzero(~deep)):
+        return None
+    if not known.all():
+        band, scene, d0 = band.take(known), scene[known], d0[known]
+    if noise is not None and not _has_structure(band, scene, d0, side, blur_px, views, noise):
+        return None
+    model = _OccluderModel(band, scene, side)
+    start = _start_occluder(band, np.where(np.isfinite(scene), scene, 0.0), phi0, half_band, side, model.k)
+    # where the scene is unknown, the jaw's own level: the model's (1 - C)·(S - J) stays ~0 there
+    model.scene = np.where(np.isfinite(scene), scene, start[2] if model.k else 0.0)
+    if views is not None:
+        seen = np.asarray(views, np.float64)[band.yx]
+        beside = ndtr(-side * d0 / max(float(blur_px), 0.3))  # 1 - the jaw's coverage
+        model.prior = 1.0 / (1.0 + 0.5 * math.pi * beside**2 / np.maximum(seen, 1.0))
+    return model, np.concatenate([start[:2], [geo0[1], 0.0], start[2:]])
+
+
+def _fit(model, q0, *, max_iter, tukey_c, check_px, block_px, settled_start):
+    """The robust fit, once more without stretches whose levels differ from the rest (clutter
+    behind the edge, a shadow would tilt it), and the result."""
+    band = model.band
+    fitted = _lm_solve(model, q0, np.ones(band.val.size, bool), max_iter=max_iter, tukey_c=tukey_c, settled_start=settled_start)
     if fitted is None:
         return None
     q, wts, converged, r, aux = fitted
-    # a stretch whose levels differ from the rest (clutter behind the edge, a
-    # shadow) would tilt the fit: drop such stretches and refit
     bad, noise = _inconsistent_stretches(band, aux[4], r, aux[0], wts, check_px)
     refit = False
     if np.any(bad) and np.count_nonzero(~bad) >= 20:

@@ -49,7 +49,7 @@ class Segment:
     flipped: np.ndarray | None = None
 
 
-def _accumulate(phi_deg, rho, phi_bin, rho_bin, rho_min, n_rho):
+def hough_votes(phi_deg, rho, phi_bin, rho_bin, rho_min, n_rho):
     """Hough votes in (angle, distance) bins, summed over each bin's 3x3
     neighbourhood (wrapping in angle) so a line on a bin border still peaks."""
     n_phi = int(round(360 / phi_bin))
@@ -208,7 +208,7 @@ class _Hough:
 
     def peak_points(self, pool, *, min_votes, gather_px, angle_tol_deg):
         """The pool points in the strongest bin's neighbourhood, or None when no bin has ``min_votes``."""
-        acc, _ = _accumulate(self.phi[pool], self.rho[pool], self.phi_bin, self.rho_bin, -self.rmax, self.n_rho)
+        acc, _ = hough_votes(self.phi[pool], self.rho[pool], self.phi_bin, self.rho_bin, -self.rmax, self.n_rho)
         k = int(np.argmax(acc))
         if acc.flat[k] < min_votes:
             return None

@@ -15,7 +15,7 @@ def register(sub):
         description=(
             "Simulate the cable-pulley instrument (1 kHz drive clock) and a synthetic camera looking at its jaw. "
             "Without --effect the seed-realistic backlash instrument is simulated; with --effect the clean instrument "
-            "plus exactly the named effects (DESIGN.md vocabulary; 'none' for a clean instrument)."
+            "plus exactly the named effects (the vocabulary of docs/diagnosis.md; 'none' for a clean instrument)."
         ),
     )
     p.add_argument("out", help="output recording folder (must not exist)")

@@ -4,7 +4,7 @@ The estimators are :mod:`jawgauge.calibration.timesync`'s; this step loads the
 recording, takes the angles from a ``jawgauge measure`` CSV (or measures the
 frames now with :mod:`jawgauge.vision.measure`), joins them to frames.csv by
 frame number, fits the clock and writes the two files, each whole or not at
-all (DESIGN.md, contract: sync adds ``jaw.csv`` and ``sync.json`` and touches
+all (docs/sync.md: sync adds ``jaw.csv`` and ``sync.json`` and touches
 nothing else).
 
 Examples
