@@ -49,17 +49,23 @@ def default_out(input_path: Path) -> Path:
     return Path.cwd() / f"{stem}_angles.csv"
 
 
+def _parsed(text, parse, flag: str, fix: str):
+    """``parse(text)``, or None without ``text``; a bad value is an :class:`InputError` naming the option."""
+    if not text:
+        return None
+    try:
+        return parse(text)
+    except ValueError as exc:
+        raise InputError(None, f"{flag} {text!r}: {exc}", fix) from None
+
+
 def run(args) -> int:
     from jawgauge.pipeline.measure import measure_input
     from jawgauge.vision.measure import MeasureConfig, parse_point, parse_roi
 
     src_path = Path(args.input)
-    roi = None
-    if args.roi:
-        try:
-            roi = parse_roi(args.roi)
-        except ValueError as exc:
-            raise InputError(None, f"--roi {args.roi!r}: {exc}", "give --roi X,Y,W,H in pixels, e.g. --roi 100,50,400,300") from None
+    roi = _parsed(args.roi, parse_roi, "--roi", "give --roi X,Y,W,H in pixels, e.g. --roi 100,50,400,300")
+    pivot = _parsed(args.pivot, parse_point, "--pivot", "give the jaw's hinge as --pivot X,Y in pixels, e.g. --pivot 212,240")
     camera = None
     if args.camera:
         from jawgauge.vision.camera import CameraModel
@@ -76,12 +82,6 @@ def run(args) -> int:
         rrd = Path(args.rrd)
         if rrd.suffix != ".rrd":
             raise InputError(rrd, "a Rerun recording file ends in .rrd", "name it e.g. measure.rrd")
-    pivot = None
-    if args.pivot:
-        try:
-            pivot = parse_point(args.pivot)
-        except ValueError as exc:
-            raise InputError(None, f"--pivot {args.pivot!r}: {exc}", "give the jaw's hinge as --pivot X,Y in pixels, e.g. --pivot 212,240") from None
     config = MeasureConfig(
         roi_px=roi, edge=args.edge, pivot_px=pivot, camera=camera, zero_frame=args.zero_frame,
         sigma_px=args.sigma_px, min_edge_length_px=args.min_length_px, keep_overlays=rrd is not None,
