@@ -116,7 +116,9 @@ def test_profile_fit_reaches_the_cramer_rao_bound():
     rmse = float(np.sqrt(np.mean(np.square(errs))))
     # the target is 1.5x the bound; 40 trials know the RMSE to ~11 %
     assert rmse < 1.5 * bound
-    assert np.median(sig) == pytest.approx(bound, rel=0.2)
+    # the reported sigma is the robust fit's own (M-estimator sandwich): it sits between the
+    # bound and the 1.5x target, and matches the scatter of the errors (below)
+    assert 0.9 * bound < np.median(sig) < 1.5 * bound
     np.testing.assert_allclose(np.median(sig), np.std(errs), rtol=0.35)
 
 

@@ -66,13 +66,14 @@ def test_clean_640x480_frames_reach_0005_deg():
 def test_sigma_deg_is_calibrated():
     rng = np.random.default_rng(2)
     errs, sig = [], []
-    for _ in range(25):
+    for _ in range(60):
         m = measure_image(bar_image(12.0, noise=6.0, rng=rng, contrast=120.0, blur_px=1.5), MeasureConfig(edge="upper"))
         errs.append(m.angle_deg - 12.0)
         sig.append(m.sigma_deg)
-    # 25 trials know the spread to ~15 %: sigma_deg must be within a factor 1.5
-    ratio = np.sqrt(np.mean(np.square(errs))) / np.median(sig)
-    assert 1 / 1.5 < ratio < 1.5
+    # 60 trials know the RMS error to ~9 %: the target band 0.8-1.25 for RMS(error / sigma),
+    # widened by two of those
+    ratio = np.sqrt(np.mean(np.square(np.asarray(errs) / np.asarray(sig))))
+    assert 0.8 * (1 - 0.18) < ratio < 1.25 * (1 + 0.18)
 
 
 def test_jaw_from_the_synthetic_camera_with_clutter():

@@ -200,6 +200,7 @@ class _StepModel:
         self.J = np.zeros((self.n_par, band.val.size))
         self.J[_GEO + self.k:] = band.basis  # d/db_j does not depend on q
         self.prior = None  # per-pixel weights known beforehand (none: all pixels alike)
+        self.slope = None  # ψ'(r) of the robust fit, for its covariance
 
     def levels(self, q):
         k = self.k
@@ -243,6 +244,7 @@ class _OccluderModel:
         self.n_par = _GEO + self.k + 2
         self.J = np.zeros((self.n_par, band.val.size))
         self.prior = None  # set from the scene's views: its median is noisier where fewer frames saw it
+        self.slope = None  # ψ'(r) of the robust fit, for its covariance
 
     def residuals(self, q):
         z, t, s = _blur_and_distance(q, self.band)
@@ -326,7 +328,9 @@ def _lm_solve(model, q, keep_px, *, max_iter, tukey_c, settled_start=False):
     q, _, r, _ = plain
     scale = max(_robust_scale(r[keep_px]), 1e-9 * max(float(np.max(np.abs(q[_GEO:]))), 1e-9))
     u = r / (tukey_c * scale)
-    wts = np.where(np.abs(u) < 1, (1 - u * u) ** 2, 0.0) * base
+    tukey = np.where(np.abs(u) < 1, (1 - u * u) ** 2, 0.0)
+    wts = tukey * base
+    model.slope = base * np.where(np.abs(u) < 1, (1 - u * u) * (1 - 5 * u * u), 0.0)  # ψ'(r): the M-estimator's sensitivity
     weighted = _lm_iterate(model, q, wts, max_iter=max_iter)
     if weighted is None:
         return None
@@ -393,16 +397,29 @@ def _inconsistent_stretches(band: _Band, model_contrast, r, z, wts, check_px):
     return bad[chk], noise
 
 
-def _covariance(model: _StepModel, q, wts, r, aux):
-    """Sandwich covariance of the parameters with the final weights, and the residual variance."""
-    J = model.J
-    JW = model.jacobian(aux) * wts
+def _covariance(model, q, wts, r, aux):
+    """The robust fit's covariance, and the residual variance.
+
+    Tukey's weights make this an M-estimator: its covariance is the sandwich
+    ``H⁻¹ M H⁻¹`` with ``H = Σ ψ'(r)·J·Jᵀ`` (the weights' own slope counts: a
+    pixel whose residual grows loses weight) and ``M = s²·Σ w²·J·Jᵀ``. Taking
+    ``H = Σ w·J·Jᵀ`` instead, as a weighted least-squares fit would, claims
+    about 12 % less σ than the fit delivers under Gaussian noise.
+    """
+    J = model.jacobian(aux)
     used = wts > 0
     n_used = int(np.count_nonzero(used))
     dof = max(n_used - model.n_par, 1)
     s2 = float((wts * r) @ r / wts.sum() * n_used / dof)
-    Hinv = np.linalg.inv(JW @ J.T)
-    return s2 * Hinv @ ((JW * wts) @ J.T) @ Hinv, s2
+    slope = model.slope if model.slope is not None else wts
+    H = (J * slope) @ J.T
+    try:
+        np.linalg.cholesky(H)
+    except np.linalg.LinAlgError:  # a fit held up by few pixels: the weighted least-squares form
+        H = (J * wts) @ J.T
+    Hinv = np.linalg.inv(H)
+    JW = J * wts
+    return s2 * Hinv @ (JW @ JW.T) @ Hinv, s2
 
 
 def _lack_of_fit(model: _StepModel, aux, wts, r, s2, block_px) -> float:
