@@ -30,7 +30,16 @@ entity path                what                                      timelines
 ``diagnosis/<ch>/before``  residual of the baseline model            time
 ``diagnosis/<ch>/after``   residual once the named effect is added   time
 ``log``                    text messages                             time
+``camera/links/<name>``    an arm link's fitted line (px)            time, frame
+``arm/joint/<k>``          measured joint angle k (deg)              time, frame
+``arm/joint/<k>/truth``    simulator's true joint angle k (deg)      time, frame
+``arm/motor/<k>``          motor angle k at rest (deg)               time, frame
+``identify/<k>/before``    motor k's residual, nominal model (deg)   time, frame
+``identify/<k>/after``     motor k's residual, identified (deg)      time, frame
 =========================  ========================================  =================
+
+An arm's run (seed 001) has one frame per static pose: ``frame`` is the pose
+number and ``time`` its frames.csv time (or the pose number in seconds).
 
 Pixel coordinates come in the OpenCV convention (x = column, y = row, the centre of
 pixel (0, 0) at (0, 0)). Rerun puts the centre of pixel (0, 0) at (0.5, 0.5)
@@ -98,6 +107,12 @@ __all__ = [
     "read_rrd",
     "rrd_info",
     "read_blueprint_views",
+    "ARM_LINKS",
+    "ARM_JOINT",
+    "ARM_MOTOR",
+    "IDENTIFY",
+    "arm_path",
+    "arm_blueprint",
 ]
 
 # ----------------------------------------------------------------- timelines
@@ -122,6 +137,10 @@ CONTROL_COMPENSATION = "control/compensation"
 EVAL_CYCLE_ERROR = "eval/cycle_error"
 DIAGNOSIS = "diagnosis"
 TEXT_LOG = "log"
+ARM_LINKS = "camera/links"
+ARM_JOINT = "arm/joint"
+ARM_MOTOR = "arm/motor"
+IDENTIFY = "identify"
 
 #: The paths DESIGN.md promises in every run that has the matching data.
 CONTRACT_PATHS = (
@@ -187,6 +206,43 @@ def residual_path(channel: str, which: str) -> str:
     if which not in ("before", "after"):
         raise ValueError(f"residual must be 'before' or 'after', not {which!r}")
     return f"{DIAGNOSIS}/{_check_name('residual channel', channel)}/{which}"
+
+
+def arm_path(kind: str, k: int, which: str = "") -> str:
+    """Entity path of an arm series: ``arm/joint/3``, ``arm/joint/3/truth``, ``arm/motor/3``, ``identify/3/after``.
+
+    Examples
+    --------
+    >>> arm_path("joint", 3, "truth"), arm_path("identify", 2, "before")
+    ('arm/joint/3/truth', 'identify/2/before')
+    """
+    base = {"joint": ARM_JOINT, "motor": ARM_MOTOR, "identify": IDENTIFY}[kind]
+    return f"{base}/{int(k)}" + (f"/{_check_name('series', which)}" if which else "")
+
+
+def arm_blueprint() -> rrb.Blueprint:
+    """The layout of an arm's run: the frame with each link's line, joint and motor angles, identification residuals.
+
+    Examples
+    --------
+    >>> type(arm_blueprint()).__name__
+    'Blueprint'
+    """
+    camera = rrb.Spatial2DView(name="Camera: arm links", origin=CAMERA, contents=["$origin/**"])
+
+    def view(name, contents):
+        return rrb.TimeSeriesView(name=name, origin="/", contents=contents, plot_legend=rrb.PlotLegend(corner="LeftTop"))
+
+    right = rrb.Vertical(
+        view("Joint angles [deg]", [f"{ARM_JOINT}/**"]),
+        view("Motor angles [deg]", [f"{ARM_MOTOR}/**"]),
+        rrb.Horizontal(view("Motor residual, nominal [deg]", [f"{IDENTIFY}/*/before"]),
+                       view("Motor residual, identified [deg]", [f"{IDENTIFY}/*/after"]), name="Identification"),
+        rrb.TextLogView(name="Log", origin="/", contents=[TEXT_LOG]),
+        row_shares=[3, 2, 2, 1],
+    )
+    return rrb.Blueprint(rrb.Horizontal(camera, right, column_shares=[1, 1]), rrb.BlueprintPanel(state="collapsed"),
+                         rrb.SelectionPanel(state="collapsed"), rrb.TimePanel(timeline=FRAME, state="collapsed"))
 
 
 # ----------------------------------------------------------------- blueprint
@@ -657,6 +713,28 @@ class RunLog:
             self._style(path, name=f"{channel} residual {which}", color=color)
             self._send_scalars(path, t, _series(values, t.size, f"{channel} {which}"))
 
+    def log_series(self, path: str, t_s, values, *, frame=None, name: str | None = None) -> None:
+        """Any scalar series at ``path`` (an :func:`arm_path`), on ``time`` and, given, ``frame``; NaN left out."""
+        self._check_open()
+        t = _times(t_s, f"log_series {path}")
+        frames = None if frame is None else np.asarray(frame, dtype=np.int64).reshape(-1)
+        if name is not None:
+            self._style(path, name=name)
+        self._send_scalars(path, t, _series(values, t.size, path), frames)
+
+    def log_arm_frame(self, frame: int, t_s: float, image, link_lines_px, jpeg_quality: int | None = 90) -> None:
+        """One frame of an arm with each link's fitted line at ``camera/links/<name>`` (``{name: (2, 2) px or None}``)."""
+        self.log_frame(frame, t_s, image, jpeg_quality=jpeg_quality)
+        self.rec.reset_time()
+        self.rec.set_time(TIME, duration=_ns(float(t_s))[()])
+        self.rec.set_time(FRAME, sequence=int(frame))
+        for k, (name, line) in enumerate(link_lines_px.items()):
+            pts = _points_px(line if line is not None and np.all(np.isfinite(line)) else [], f"link {name}")
+            self.rec.log(f"{ARM_LINKS}/{_check_name('link', name)}",
+                         rr.LineStrips2D([pts] if len(pts) >= 2 else [], radii=rr.components.Radius.ui_points(1.5),
+                                         colors=[_PALETTE[k % len(_PALETTE)]]), strict=True)
+        self.rec.reset_time()
+
     def log_recording(self, recording) -> None:
         """The drive-clock streams of a loaded :class:`jawgauge.recording.Recording`.
 
@@ -707,7 +785,7 @@ class NullRunLog:
         return None
 
     log_drive = log_truth = log_jaw_angle = log_frame = log_stage = _noop
-    log_compensation = log_cycle_errors = log_residuals = log_text = log_recording = _noop
+    log_compensation = log_cycle_errors = log_residuals = log_text = log_recording = log_series = log_arm_frame = _noop
 
 
 def open_run_log(path, **kwargs) -> RunLog | NullRunLog:
