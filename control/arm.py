@@ -8,7 +8,7 @@ manufacturing errors) and the hidden effects put them:
 
 * ``dead_band`` (``width_deg``, motor degrees): friction at reversals; the
   joint lags the motor by half the width in the direction the motor
-  approached the pose from (a play operator on each wire);
+  approached the pose from (a play operator on each wire, :func:`play`);
 * ``elasticity`` (``stretch_deg``): the wire stretches under the joint's
   elastic load (a spring-like backbone whose torque grows with the joint's
   deflection), so the joint falls short of the motor by ``stretch_deg`` at
@@ -48,6 +48,7 @@ __all__ = [
     "ArmConfig",
     "parse_arm_effect",
     "simulate_poses",
+    "play",
     "random_joint_angles_deg",
     "planar_positions_mm",
     "protocol_joint_angles_deg",
@@ -162,11 +163,16 @@ def simulate_poses(target_deg, config: ArmConfig, rng=None, *, model: WireModel 
     rng = np.random.default_rng(rng)
     targets = np.atleast_2d(np.asarray(target_deg, float))
     command = (model or config.nominal_model).motor_angles_deg(targets)
-    motor = command + rng.uniform(-config.servo_error_deg, config.servo_error_deg, command.shape)
+    # a motor whose command does not change stays where it is; one that moves settles within the servo's error
+    moved = np.diff(np.vstack([np.zeros(N_JOINTS), command]), axis=0) != 0
+    error = rng.uniform(-config.servo_error_deg, config.servo_error_deg, command.shape)
+    for k in range(1, len(error)):
+        error[k] = np.where(moved[k], error[k], error[k - 1])
+    motor = command + np.where(moved.cumsum(axis=0) > 0, error, 0.0)
     step = config.encoder_step_deg
     reading = np.round(motor / step) * step if step > 0 else motor.copy()
-    signs = approach_signs(motor)
-    effective = motor - 0.5 * config.effect("dead_band") * signs
+    signs = approach_signs(command)
+    effective = play(motor, config.effect("dead_band"))
     joints = config.true_model.joint_angles_deg(effective)
     stretch = config.effect("elasticity")
     if stretch > 0:
@@ -179,6 +185,28 @@ def simulate_poses(target_deg, config: ArmConfig, rng=None, *, model: WireModel 
                 break
             joints = new
     return joints, reading, signs
+
+
+def play(motor_deg, width_deg: float) -> np.ndarray:
+    """The wire's end behind a dead band of ``width_deg``, pose by pose: it moves only when the motor pushes it.
+
+    A play operator per motor, from the centre of the band at rest:
+    ``y_k = clip(y_{k-1}, m_k - w/2, m_k + w/2)``.
+
+    Examples
+    --------
+    >>> play([[1.0] * 6, [3.0] * 6, [2.5] * 6], 1.0)[:, 0].tolist()
+    [0.5, 2.5, 2.5]
+    """
+    m = np.atleast_2d(np.asarray(motor_deg, float))
+    if width_deg <= 0:
+        return m.copy()
+    y = np.zeros(m.shape[1])
+    out = np.empty_like(m)
+    for k in range(len(m)):
+        y = np.clip(y, m[k] - width_deg / 2.0, m[k] + width_deg / 2.0)
+        out[k] = y
+    return out
 
 
 def planar_positions_mm(joint_deg, link_lengths_mm=SEED_LINK_LENGTHS_MM) -> np.ndarray:

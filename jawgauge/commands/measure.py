@@ -39,6 +39,10 @@ def register(sub):
     p.add_argument("--zero-frame", type=int, help="frame number whose angle is theta = 0 (default: the first ok frame)")
     p.add_argument("--sigma-px", type=float, help="derivative filter in pixels (default: chosen from the image noise)")
     p.add_argument("--min-length-px", type=float, default=40.0, help="shortest edge accepted (pixels, default 40)")
+    p.add_argument("--joints", metavar="joints.json", help="an arm (seed 001): measure every link and joint angle of each frame (jawgauge-joints/1); "
+                                                          "the CSV then has frame, time_s, joint<k>_deg, joint<k>_sigma_deg, ok, link<k>_deg")
+    p.add_argument("--poses", metavar="POSES.csv", help="with --joints on an arm recording: also write the poses table (measured joints, motors.csv at rest)")
+    p.add_argument("--joints-method", choices=("ours", "avm"), default="ours", help="with --joints: our sub-pixel fit (default) or seed 001's AVM baseline")
     p.set_defaults(func=run)
 
 
@@ -50,6 +54,10 @@ def default_out(input_path: Path) -> Path:
 
 
 def run(args) -> int:
+    if args.joints:
+        return _run_joints(args)
+    if args.poses:
+        raise InputError(None, "--poses needs --joints", "pass --joints joints.json to measure an arm")
     from jawgauge.pipeline.measure import measure_input
     from jawgauge.vision.measure import MeasureConfig, parse_point, parse_roi
 
@@ -90,4 +98,20 @@ def run(args) -> int:
     print(f"measure: {src_path.name}: {result.summary()} -> {out}")
     if result.note:
         print(f"measure: {result.note}")
+    return 0
+
+
+def _run_joints(args) -> int:
+    from jawgauge.pipeline.measure import measure_joints
+
+    src = Path(args.input)
+    out = Path(args.out) if args.out else Path.cwd() / f"{src.resolve().name or 'input'}_joints.csv"
+    for target in [out] + ([Path(args.poses)] if args.poses else []):
+        if src.resolve().is_dir() and src.resolve() in target.resolve().parents:
+            raise InputError(target, "the output would be written inside the input", "choose --out/--poses outside the input (the input is never modified)")
+    if args.rrd and not args.rrd.endswith(".rrd"):
+        raise InputError(args.rrd, "a Rerun recording file ends in .rrd", "name it e.g. joints.rrd")
+    done = measure_joints(src, args.joints, out, poses=args.poses, rrd=args.rrd, method=args.joints_method)
+    extra = f"; poses table ({len(done.poses)} poses) -> {done.poses_path}" if done.poses_path else ""
+    print(f"measure: {src.name}: {done.result.summary()} ({args.joints_method}) -> {out}{extra}")
     return 0

@@ -19,6 +19,12 @@ def register(sub):
         ),
     )
     p.add_argument("out", help="output recording folder (must not exist)")
+    p.add_argument("--instrument", choices=("jaw", "arm6"), default="jaw",
+                   help="jaw: the cable-pulley jaw (seed 000, default); arm6: seed 001's six-joint arm rig, one top-view frame per "
+                        "static pose (protocol sweeps + random validation poses), --effect dead_band=DEG / elasticity=DEG")
+    p.add_argument("--validation-poses", type=int, default=50, metavar="N", help="arm6: random multi-joint poses after the protocol (default 50)")
+    p.add_argument("--error-mm", type=float, default=0.1, metavar="MM", help="arm6: manufacturing errors uniform in +-MM on all 19 parameters (default 0.1)")
+    p.add_argument("--step-deg", type=float, default=5.0, metavar="DEG", help="arm6: step of the protocol sweeps over -40..40 deg (default 5)")
     p.add_argument("--profile", default="sine", choices=("sine", "uniform", "accel", "variable", "mixed"), help="motion profile of the expected angle θe (seed Fig. 12)")
     p.add_argument("--duration", type=float, default=20.0, metavar="S", help="duration in seconds (default 20)")
     p.add_argument("--seed", type=int, default=0, metavar="N", help="random seed (default 0)")
@@ -26,7 +32,7 @@ def register(sub):
     p.add_argument("--camera-fps", type=float, default=20.0, metavar="F", help="camera frame rate (default 20, the seed camera's)")
     p.add_argument("--no-video", action="store_true", help="write no frames; jaw.csv then holds an ideal external angle sensor's reading")
     p.add_argument("--video-format", default="png", choices=("png", "mkv", "mp4"), help="frames as a lossless PNG folder (default), lossless FFV1 .mkv, or lossy mp4v .mp4")
-    p.add_argument("--image-size", default="640x480", metavar="WxH", help="camera image size (default 640x480)")
+    p.add_argument("--image-size", default=None, metavar="WxH", help="camera image size (default 640x480; arm6 1600x1200)")
     p.add_argument("--clock-offset", type=float, default=0.0123, metavar="S", help="camera clock offset against the drive clock, seconds")
     p.add_argument("--clock-drift", type=float, default=35.0, metavar="PPM", help="camera clock drift, ppm")
     p.add_argument("--clock-jitter", type=float, default=50e-6, metavar="S", help="timestamp jitter (1-sigma), seconds")
@@ -37,7 +43,9 @@ def register(sub):
 
 
 def run(args) -> int:
-    w, _, h = args.image_size.lower().partition("x")
+    if args.instrument == "arm6":
+        return _run_arm(args)
+    w, _, h = (args.image_size or "640x480").lower().partition("x")
     spec = SimulationSpec(
         profile=args.profile,
         duration_s=args.duration,
@@ -69,4 +77,23 @@ def run(args) -> int:
         f"simulate: {rec.path}: {args.profile} {args.duration:g} s, {s['drive']['samples']} drive samples{frames}; "
         f"{instrument}; {time.perf_counter() - t0:.1f} s"
     )
+    return 0
+
+
+def _run_arm(args) -> int:
+    from ..pipeline.simulate import ArmRigSpec, ArmView, simulate_arm
+
+    view = ArmView()
+    if args.image_size:
+        w, _, h = args.image_size.lower().partition("x")
+        view = view.scaled((int(w), int(h)))
+    effects = tuple(e for e in (args.effect or ()) if e != "none")
+    spec = ArmRigSpec(seed=args.seed, error_mm=args.error_mm, effects=effects, step_deg=args.step_deg,
+                      validation_poses=args.validation_poses, video=not args.no_video, view=view)
+    t0 = time.perf_counter()
+    rig = simulate_arm(args.out, spec)
+    fx = ", ".join(f"{n}={v:g}" for n, v in spec.effects) or "no hidden effect"
+    frames = "no frames" if args.no_video else f"{len(rig.frame)} frames {view.image_size[0]}x{view.image_size[1]}"
+    print(f"simulate: {rig.path}: arm6, {int((~rig.heldout).sum())} protocol + {int(rig.heldout.sum())} validation poses, {frames}; "
+          f"manufacturing errors +-{args.error_mm:g} mm; {fx}; {time.perf_counter() - t0:.1f} s")
     return 0

@@ -16,15 +16,17 @@ Examples
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from ..frames import open_source
+from ..io import InputError
 from ..rerun_log import open_run_log
 from ..vision.measure import MeasureConfig, MeasureResult, measure_frames
 
-__all__ = ["measure_input", "viewer_image"]
+__all__ = ["measure_input", "viewer_image", "measure_joints", "JointsRun"]
 
 
 def measure_input(path, config: MeasureConfig = MeasureConfig(), *, fps: float | None = None, out=None, rrd=None, show_progress: bool | None = None) -> MeasureResult:
@@ -63,4 +65,79 @@ def _measure_with_rerun(source, config: MeasureConfig, rrd: Path, show_progress)
         result = measure_frames(source, config, total=source.n_frames, on_frame=log_one, show_progress=show_progress)
         t = np.where(np.isfinite(result.time_s), result.time_s, np.arange(len(result), dtype=float))
         log.log_jaw_angle(t, result.angle_deg, sigma_deg=result.sigma_deg, frame=result.frame)
+    return result
+
+
+# ----------------------------------------------------------------- every joint of an arm (seed 001)
+@dataclass(frozen=True)
+class JointsRun:
+    """What :func:`measure_joints` did: the per-frame result, the poses table (or None) and the files written."""
+
+    result: object
+    poses: object
+    out: Path
+    poses_path: Path | None
+
+
+def measure_joints(path, joints, out, *, poses=None, rrd=None, method: str = "ours", show_progress=None) -> JointsRun:
+    """Every joint angle of every frame of ``path`` (:mod:`jawgauge.vision.joints`) → the joints CSV ``out``.
+
+    ``joints`` is a ``joints.json`` path (or a :class:`~jawgauge.vision.joints.JointsConfig`).
+    With ``poses`` a poses table is assembled from the measured joint angles and
+    the input's ``motors.csv`` (an arm recording: the motor angles at rest),
+    frames matched by number, only frames whose joints are all ok; its
+    ``heldout`` column comes from ``motors.csv``. ``rrd`` logs every frame with
+    each link's fitted line, the joint and motor angles (and the truth of a
+    simulated rig).
+    """
+    from ..poses import PosesTable, write_poses_csv
+    from ..vision.joints import JointsConfig, measure_joint_frames, read_joints_config
+    from .arm import is_arm_rig, load_arm_rig
+
+    config = joints if isinstance(joints, JointsConfig) else read_joints_config(joints)
+    source = open_source(Path(path))
+    rig = load_arm_rig(path) if Path(path).is_dir() and is_arm_rig(path) else None
+    if poses is not None and rig is None:
+        raise InputError(Path(path) / "motors.csv", "--poses needs the motor angles at rest, and the input has no motors.csv",
+                         "point to an arm recording (jawgauge simulate --instrument arm6, or a rig's export with motors.csv)")
+    if rrd is None:
+        result = measure_joint_frames(source, config, method=method, total=source.n_frames, show_progress=show_progress)
+    else:
+        result = _joints_with_rerun(source, config, method, Path(rrd), rig, show_progress)
+    result.to_csv(out)
+    table, poses_path = None, None
+    if poses is not None:
+        index = {int(f): i for i, f in enumerate(rig.frame)}
+        keep = [k for k, f in enumerate(result.frame) if int(f) in index and result.ok[k].all()]
+        if not keep:
+            raise InputError(Path(path), "no frame has every joint measured", "check joints.json against the first frame")
+        rows = [index[int(result.frame[k])] for k in keep]
+        table = PosesTable(result.joint_deg[keep], rig.motors[rows], result.joint_sigma_deg[keep] if method == "ours" else None, rig.heldout[rows])
+        poses_path = write_poses_csv(poses, table)
+    return JointsRun(result, table, Path(out), poses_path)
+
+
+def _joints_with_rerun(source, config, method, rrd: Path, rig, show_progress):
+    from ..rerun_log import RunLog, arm_blueprint, arm_path
+    from ..vision.joints import measure_joint_frames
+
+    names = ["base"] + [f"link{k + 1}" for k in range(len(config.links))]
+    with RunLog(rrd, recording_name=f"measure --joints {Path(source.path).name}", blueprint=arm_blueprint()) as log:
+        def log_one(image, n, t, m):
+            t = t if np.isfinite(t) else float(n)
+            log.log_arm_frame(n, t, viewer_image(image), {nm: m.lines_px[k] if m.link_ok[k] else None for k, nm in enumerate(names)})
+
+        result = measure_joint_frames(source, config, method=method, on_frame=log_one, total=source.n_frames, show_progress=show_progress)
+        t = np.where(np.isfinite(result.time_s), result.time_s, result.frame.astype(float))
+        for j, name in enumerate(config.joints):
+            log.log_series(arm_path("joint", j + 1), t, result.joint_deg[:, j], frame=result.frame, name=f"{name} measured")
+        if rig is not None:
+            index = {int(f): i for i, f in enumerate(rig.frame)}
+            rows = [index.get(int(f)) for f in result.frame]
+            have = np.array([r is not None for r in rows])
+            idx = [r for r in rows if r is not None]
+            for j in range(6):
+                log.log_series(arm_path("motor", j + 1), t[have], rig.motors[idx, j], frame=result.frame[have], name=f"motor {j + 1}")
+                if rig.truth is not None:
+                    log.log_series(arm_path("joint", j + 1, "truth"), t[have], rig.truth[idx, j], frame=result.frame[have], name=f"joint {j + 1} true")
     return result
