@@ -12,7 +12,8 @@ Three parts:
   (w = 0.5, c1 = c2 = 2, 100 particles, 19 dimensions, 160 iterations, fitness
   Eq. 13), vectorised over the swarm; and Levenberg–Marquardt
   (``scipy.optimize.least_squares``) on the parameters the gauge leaves free,
-  from the nominal model or from the swarm's best.
+  from the nominal model or from the swarm's best, weighted for noise in the
+  joint angles (:func:`whitening`: generalised least squares).
 * :class:`WireIdentifier`, a scikit-learn style estimator (``fit`` on joint and
   motor angles, ``predict`` motor angles) that runs them and keeps the
   covariance at the noise level the residuals show; :func:`identify` turns a
@@ -60,6 +61,7 @@ __all__ = [
     "WireIdentifier",
     "identify",
     "FORMAT",
+    "whitening",
 ]
 
 FORMAT = "jawgauge-identification/1"
@@ -102,7 +104,7 @@ def _joint_of(name: str) -> tuple:
     return (int(digits[0]),)
 
 
-def identifiability(joint_deg, params, *, rtol: float = 1e-9) -> Identifiability:
+def identifiability(joint_deg, params, *, rtol: float = 1e-9, min_travel_deg: float = 2.0) -> Identifiability:
     """Rank, null directions and a gauge of the wire model at the poses ``joint_deg``.
 
     Parameters
@@ -110,6 +112,9 @@ def identifiability(joint_deg, params, *, rtol: float = 1e-9) -> Identifiability
     joint_deg : (N, 6) array
     params : the parameter vector (or mapping) at which to take the Jacobian
     rtol : singular values below ``rtol`` × the largest count as zero
+    min_travel_deg : a joint whose angles span less than this counts as never
+        moving (its measured angle at rest is only noise), and the parameters
+        that need it as having no effect
 
     Notes
     -----
@@ -133,7 +138,10 @@ def identifiability(joint_deg, params, *, rtol: float = 1e-9) -> Identifiability
     """
     p = WireModel.from_dict(params).vector if isinstance(params, dict) else np.asarray(params, float)
     q = np.atleast_2d(np.asarray(joint_deg, float))
-    J = parameter_jacobian(q, p).reshape(-1, _P) * p
+    moved = np.ptp(q, axis=0) >= min_travel_deg if len(q) else np.zeros(N_JOINTS, bool)
+    idle = np.array([not any(moved[j - 1] for j in _joint_of(n)) for n in PARAMETER_NAMES])
+    # a joint that never moves contributes only its noise: taken at rest, its parameters drop out exactly
+    J = parameter_jacobian(np.where(moved, q, 0.0), p).reshape(-1, _P) * p
     sv = np.zeros(_P)
     s = np.linalg.svd(J, compute_uv=False)
     sv[: len(s)] = s
@@ -142,11 +150,10 @@ def identifiability(joint_deg, params, *, rtol: float = 1e-9) -> Identifiability
     col = np.linalg.norm(J, axis=0)
     dead = col <= rtol * top
     words, gauge, groups, warnings = [], [], [], []
-    moved = np.abs(q).max(axis=0) > 0 if len(q) else np.zeros(N_JOINTS, bool)
     for k in np.flatnonzero(dead):
         name = PARAMETER_NAMES[k]
         still = [j for j in _joint_of(name) if not moved[j - 1]]
-        why = f"joint {still[0]} never moves in the table" if len(still) == 1 else "joints 2–6 never move in the table"
+        why = f"joint {still[0]} never moves in the table" if len(still) == 1 else f"joints {', '.join(map(str, still))} never move in the table"
         words.append(f"{name} has no effect on these motor angles ({why}): held at its nominal value")
         gauge.append(name)
     for members, text in ratio_groups():
@@ -175,7 +182,8 @@ def identifiability(joint_deg, params, *, rtol: float = 1e-9) -> Identifiability
         warnings.append(f"only {n_res} motor angles for {rank} identifiable combinations: no residual is left to estimate the noise")
     for j in range(N_JOINTS):
         if not moved[j]:
-            warnings.append(f"joint {j + 1} never moves in the table: the parameters it carries cannot be identified")
+            warnings.append(f"joint {j + 1} never moves in the table (its angles span less than {min_travel_deg:g} deg): "
+                            "the parameters it carries cannot be identified")
     return Identifiability(rank, sv, tuple(gauge), ~fixed, tuple(words), tuple(groups), tuple(warnings))
 
 
@@ -304,11 +312,37 @@ class ParticleSwarm:
 
 
 # ------------------------------------------------------------------ LM and the estimator
-def _lm(q, m, nominal, free, start, basis=None):
-    """Levenberg–Marquardt on the free parameters (and the coefficients of ``basis``, (N, 6, K)), from ``start``."""
+def whitening(joint_deg, params, joint_sigma_deg=None, *, motor_sigma_deg: float = 0.0) -> np.ndarray:
+    """Per pose, ``W`` with ``W Σ Wᵀ = I`` for the motor-space error covariance of noisy joint angles: ``(N, 6, 6)``.
+
+    The joints carry the noise (a camera measures them; encoders are fine):
+    an error δθ reaches the motors as ``Jq·δθ`` (:func:`~jawgauge.control.wire.joint_jacobian`),
+    so a pose's six residuals are correlated (a proximal joint's error shows in
+    every distal wire) and of unequal size. ``Σ = Jq·diag(σθ²)·Jqᵀ + σm²·I``;
+    without ``joint_sigma_deg`` the joints weigh alike (σθ = 1, the scale then
+    comes from the residuals), ``motor_sigma_deg`` adds the encoders' share (a
+    tiny ridge keeps Σ invertible).
+    """
+    from jawgauge.control.wire import joint_jacobian
+
+    q = np.atleast_2d(np.asarray(joint_deg, float))
+    Jq = joint_jacobian(q, params)
+    var = np.ones_like(q) if joint_sigma_deg is None else np.maximum(np.asarray(joint_sigma_deg, float), 1e-9) ** 2
+    cov = np.einsum("nji,ni,nki->njk", Jq, var, Jq)
+    ridge = motor_sigma_deg**2 + 1e-6 * np.trace(cov, axis1=1, axis2=2).mean() / N_JOINTS
+    cov += ridge * np.eye(N_JOINTS)
+    L = np.linalg.cholesky(cov)
+    return np.linalg.inv(L)
+
+
+def _lm(q, m, nominal, free, start, basis=None, white=None):
+    """Levenberg–Marquardt on the free parameters (and the coefficients of ``basis``, (N, 6, K)), from ``start``;
+    residuals whitened by ``white`` (N, 6, 6) when given (generalised least squares)."""
     nom = np.asarray(nominal, float)
     full = np.array(start, float)
     k = 0 if basis is None else basis.shape[-1]
+    W = np.broadcast_to(np.eye(N_JOINTS), (len(q), N_JOINTS, N_JOINTS)) if white is None else white
+    Wb = None if basis is None else W @ basis
 
     def unpack(z):
         p = full.copy()
@@ -320,12 +354,13 @@ def _lm(q, m, nominal, free, start, basis=None):
         r = motor_angles_deg(q, p) - m
         if k:
             r = r + basis @ a
-        return r.ravel()
+        return np.einsum("njk,nk->nj", W, r).ravel()
 
     def jac(z):
         p, _ = unpack(z)
-        J = parameter_jacobian(q, p)[:, :, free].reshape(-1, free.sum())
-        return np.hstack([J, basis.reshape(-1, k)]) if k else J
+        J = W @ parameter_jacobian(q, p)[:, :, free]
+        J = J.reshape(-1, free.sum())
+        return np.hstack([J, Wb.reshape(-1, k)]) if k else J
 
     z0 = np.concatenate([full[free], np.zeros(k)])
     scale = np.concatenate([nom[free], np.ones(k)])
@@ -358,7 +393,9 @@ class WireIdentifier:
     rank_, gauge_, identifiability_ : see :func:`identifiability`
     sigma_ : (19,) 1-σ (mm) of the free parameters, NaN for the gauge
     cov_ : (19, 19) covariance (zero rows/columns for the gauge)
-    noise_deg_ : the motor-angle noise the residuals show (RMS with n − rank degrees of freedom)
+    noise_deg_ : the motor-angle noise the residuals show (RMS with n − p degrees of freedom)
+    noise_scale_ : the whitened residuals' scale: the joint noise in degrees when
+        the joints weigh alike, the factor on the given joint sigmas otherwise
     methods_ : per method run, its own result (fitness, errors, time, evaluations)
     coef_ : coefficients of the extra ``basis`` given to :meth:`fit` (empty without)
     """
@@ -369,7 +406,14 @@ class WireIdentifier:
     random_state: object = None
     rtol: float = 1e-9
 
-    def fit(self, joint_deg, motor_deg, basis=None):
+    def fit(self, joint_deg, motor_deg, basis=None, joint_sigma_deg=None):
+        """Identify from joint angles ``(N, 6)`` and motor angles ``(N, 6)``.
+
+        ``basis`` ``(N, 6, K)``: extra linear terms fitted with the model (an
+        effect of :mod:`jawgauge.calibration.arm_discrepancy`);
+        ``joint_sigma_deg`` ``(N, 6)``: the joints' relative 1-σ (default equal),
+        for the weights of :func:`whitening`.
+        """
         if self.method not in ("lm", "pso", "both"):
             raise ValueError(f"method must be 'lm', 'pso' or 'both', got {self.method!r}")
         q, m = np.atleast_2d(np.asarray(joint_deg, float)), np.atleast_2d(np.asarray(motor_deg, float))
@@ -379,6 +423,7 @@ class WireIdentifier:
         self.identifiability_, self.rank_, self.gauge_ = ident, ident.rank, ident.gauge
         self.methods_ = {}
         start = nom
+        white = whitening(q, nom, joint_sigma_deg)
         if self.method in ("pso", "both"):
             swarm = ParticleSwarm(**{**(vars(self.pso) if self.pso else {}), "random_state": self.random_state})
             swarm.params_ = None
@@ -390,24 +435,28 @@ class WireIdentifier:
                                     "seconds": swarm.seconds_, "evaluations": swarm.n_evaluations_, "history": swarm.history_}
             params, coef = start, np.zeros(0 if basis is None else basis.shape[-1])
         if self.method in ("lm", "both"):
-            params, coef, sol, secs = _lm(q, m, nom, free, start, basis)
+            params, coef, sol, secs = _lm(q, m, nom, free, start, basis, white)
             self.methods_["lm"] = {"fitness_deg": float(pso_fitness(motor_angles_deg(q, params) + (0 if basis is None else basis @ coef), m)),
                                    "identified_mm": dict(zip(PARAMETER_NAMES, params.tolist())),
-                                   "motor_rms_deg": _rms(sol.fun), "seconds": secs, "evaluations": int(sol.nfev),
+                                   "motor_rms_deg": _rms(motor_angles_deg(q, params) + (0 if basis is None else basis @ coef) - m), "seconds": secs, "evaluations": int(sol.nfev),
                                    "start": "pso" if self.method == "both" else "nominal"}
         self.params_, self.coef_ = params, coef
-        self._covariance(q, m, free, basis)
+        self._covariance(q, m, free, basis, white)
         return self
 
-    def _covariance(self, q, m, free, basis):
-        """Covariance of the free parameters at the noise level of the residuals (σ² = RSS/(n − p))."""
-        r = (self.predict(q, basis) - m).ravel()
-        J = parameter_jacobian(q, self.params_)[:, :, free].reshape(-1, free.sum())
+    def _covariance(self, q, m, free, basis, white):
+        """Covariance of the free parameters at the noise level of the whitened residuals (s² = RSS/(n − p))."""
+        raw = self.predict(q, basis) - m
+        r = np.einsum("njk,nk->nj", white, raw).ravel()
+        J = white @ parameter_jacobian(q, self.params_)[:, :, free]
+        J = J.reshape(-1, free.sum())
         if basis is not None:
-            J = np.hstack([J, basis.reshape(-1, basis.shape[-1])])
+            J = np.hstack([J, (white @ basis).reshape(-1, basis.shape[-1])])
         dof = len(r) - J.shape[1]
-        self.noise_deg_ = float(np.sqrt(r @ r / dof)) if dof > 0 else float("nan")
-        cov_free = np.linalg.pinv(J.T @ J) * (self.noise_deg_**2 if dof > 0 else np.nan)
+        scale2 = float(r @ r / dof) if dof > 0 else float("nan")
+        self.noise_deg_ = _rms(raw) * math.sqrt(len(r) / dof) if dof > 0 else float("nan")
+        self.noise_scale_ = math.sqrt(scale2) if dof > 0 else float("nan")
+        cov_free = np.linalg.pinv(J.T @ J) * scale2
         n_free = int(free.sum())
         cov = np.zeros((_P, _P))
         cov[np.ix_(free, free)] = cov_free[:n_free, :n_free]
@@ -472,7 +521,8 @@ def identify(table, *, method: str = "lm", nominal: WireModel | None = None, see
     fit_rows = table.subset(~table.heldout)
     if len(fit_rows) == 0:
         raise InputError(table.path, "every pose is marked heldout: nothing is left to fit", "mark the poses to fit with heldout = 0")
-    est = WireIdentifier(method=method, nominal=nominal, pso=pso, random_state=seed).fit(fit_rows.joint_deg, fit_rows.motor_deg)
+    est = WireIdentifier(method=method, nominal=nominal, pso=pso, random_state=seed).fit(
+        fit_rows.joint_deg, fit_rows.motor_deg, joint_sigma_deg=fit_rows.sigma_deg)
     ident = est.identifiability_
     nom = nominal.vector
     q, m = fit_rows.joint_deg, fit_rows.motor_deg
@@ -509,6 +559,7 @@ def identify(table, *, method: str = "lm", nominal: WireModel | None = None, see
         "null_directions": list(ident.null_directions),
         "gauge": list(ident.gauge),
         "noise_motor_deg": est.noise_deg_,
+        "noise_scale": est.noise_scale_,
         "heldout": held,
         "warnings": list(ident.warnings),
         "_estimator": est,

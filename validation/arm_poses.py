@@ -40,7 +40,8 @@ SEED_TABLE5_MM = {
 
 
 def _sgn(x: float) -> float:
-    return (x > 0) - (x < 0)
+    x = float(x)
+    return float((x > 0) - (x < 0))
 
 
 def _delta_l(h: float, r: float, theta_deg: float) -> float:
