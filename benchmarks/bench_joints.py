@@ -1,0 +1,66 @@
+"""Every joint angle from one frame of the rendered arm rig: ours (sub-pixel axis fit per link) against seed 001's AVM.
+
+Frames of :mod:`jawgauge.vision.arm_render` (1600x1200 and 800x600, camera
+noise, blur 1 px) at the seed protocol's poses and random poses; per joint the
+error of the measured relative link angle against the truth, RMS and max,
+for ours and AVM side by side (AVM run in the same box around each link), the
+reported 1-σ against the actual error, and the frames per second. The seed
+reports 0.96° as AVM's largest difference from IC Measure on the real arm.
+
+Run: ``python benchmarks/bench_joints.py [--quick]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+from jawgauge.control.wire import protocol_joint_angles_deg
+from jawgauge.vision.arm_render import ArmView, frame_fits, render_arm
+from jawgauge.vision.joints import joints_config_for, measure_joints_image
+
+
+def run(view, poses, seed):
+    cfg = joints_config_for(view)
+    rng = np.random.default_rng(seed)
+    err = {"ours": [], "avm": []}
+    sig, secs = [], {"ours": 0.0, "avm": 0.0}
+    for q in poses:
+        img = render_arm(q, view, rng)
+        for method in err:
+            t0 = time.perf_counter()
+            m = measure_joints_image(img, cfg, method=method)
+            secs[method] += time.perf_counter() - t0
+            err[method].append(m.joint_deg - q)
+            if method == "ours":
+                sig.append(m.joint_sigma_deg)
+    n = len(poses)
+    print(f"\n-- {view.image_size[0]}x{view.image_size[1]}, {n} poses, links {view.link_length_px[0]:.0f} px x {view.link_width_px:.0f} px --")
+    print(f"{'joint':>6} {'ours RMS':>9} {'ours max':>9} {'AVM RMS':>9} {'AVM max':>9} {'ours sigma':>10} {'ok ours/AVM':>12}")
+    e_o, e_a, s = np.array(err["ours"]), np.array(err["avm"]), np.array(sig)
+    for j in range(6):
+        o, a = e_o[:, j], e_a[:, j]
+        print(f"{j + 1:>6} {np.sqrt(np.nanmean(o**2)):>9.4f} {np.nanmax(np.abs(o)):>9.4f} {np.sqrt(np.nanmean(a**2)):>9.4f} {np.nanmax(np.abs(a)):>9.4f} "
+              f"{np.nanmedian(s[:, j]):>10.4f} {np.isfinite(o).sum():>5}/{np.isfinite(a).sum():<5}")
+    print(f"all joints: ours max {np.nanmax(np.abs(e_o)):.4f} deg, AVM max {np.nanmax(np.abs(e_a)):.4f} deg (seed: AVM vs IC Measure max 0.96 deg); "
+          f"normalised error RMS (error/sigma) {np.sqrt(np.nanmean((e_o / s) ** 2)):.2f}; "
+          f"{n / secs['ours']:.1f} frames/s ours, {n / secs['avm']:.1f} frames/s AVM (all six joints per frame)")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true")
+    args = ap.parse_args(argv)
+    proto = protocol_joint_angles_deg(step_deg=20.0 if args.quick else 5.0)
+    rng = np.random.default_rng(1)
+    view = ArmView()
+    rand = [q for q in rng.uniform(-40, 40, (80, 6)) if frame_fits(q, view, 8.0)][: 10 if args.quick else 50]
+    poses = np.vstack([proto, rand])
+    for v in (view, view.scaled((800, 600))):
+        run(v, poses, 2)
+
+
+if __name__ == "__main__":
+    main()
