@@ -43,7 +43,7 @@ import numpy as np
 from jawgauge.control.wire import N_JOINTS, WireModel
 from jawgauge.poses import approach_signs
 
-from .identify import WireIdentifier
+from .identify import WireIdentifier, rms
 
 __all__ = ["ARM_EFFECTS", "effect_basis", "diagnose_arm", "FORMAT"]
 
@@ -71,16 +71,11 @@ def effect_basis(effect: str, signs) -> np.ndarray:
     raise ValueError(f"unknown arm effect {effect!r}; use one of {', '.join(ARM_EFFECTS)}")
 
 
-def _rms(r) -> float:
-    r = np.asarray(r, float).ravel()
-    return float(np.sqrt(np.mean(r**2))) if r.size else float("nan")
-
-
 def _fit(q, m, nominal, basis=None):
     return WireIdentifier(method="lm", nominal=nominal).fit(q, m, basis)
 
 
-def _cv_rms(q, m, nominal, basis, folds: int) -> float:
+def _cvrms(q, m, nominal, basis, folds: int) -> float:
     """Motor RMS of k-fold cross-validation: each fold predicted by a fit on the others."""
     idx = np.arange(len(q)) % folds
     res = []
@@ -88,7 +83,7 @@ def _cv_rms(q, m, nominal, basis, folds: int) -> float:
         tr, te = idx != k, idx == k
         est = _fit(q[tr], m[tr], nominal, None if basis is None else basis[tr])
         res.append(est.predict(q[te], None if basis is None else basis[te]) - m[te])
-    return _rms(np.concatenate(res))
+    return rms(np.concatenate(res))
 
 
 def _where(effect: str, resid, signs) -> str:
@@ -142,13 +137,13 @@ def diagnose_arm(table, *, nominal: WireModel | None = None, heldout=None, folds
 
     def gaps(effect):
         b = None if effect is None else effect_basis(effect, s)
-        out = {"motor_rms_deg": _cv_rms(q, m, nominal, b, folds), "on": f"{folds}-fold cross-validation over {len(q)} poses"}
+        out = {"motor_rms_deg": _cvrms(q, m, nominal, b, folds), "on": f"{folds}-fold cross-validation over {len(q)} poses"}
         if tests:
             est = _fit(q, m, nominal, b)
             hq = np.vstack([t[0] for t in tests])
             hm = np.vstack([t[1] for t in tests])
             hb = None if effect is None else effect_basis(effect, np.vstack([t[2] for t in tests]))
-            out["heldout_motor_rms_deg"] = _rms(est.predict(hq, hb) - hm)
+            out["heldout_motor_rms_deg"] = rms(est.predict(hq, hb) - hm)
             out["heldout_poses"] = int(len(hq))
         return out
 
@@ -182,7 +177,7 @@ def diagnose_arm(table, *, nominal: WireModel | None = None, heldout=None, folds
         "final_gap": found[0]["gap_after"] if found else before,
         "noise_motor_deg": sigma,
         "candidates": candidates,
-        "where_after": "" if found else f"the residuals show no structure the vocabulary explains (RMS {_rms(resid):.4f} deg)",
+        "where_after": "" if found else f"the residuals show no structure the vocabulary explains (RMS {rms(resid):.4f} deg)",
         "model": model,
         "_residual_before": resid,
         "_residual_after": (final.predict(q, effect_basis(best, s)) - m) if best else resid,

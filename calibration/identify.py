@@ -45,7 +45,6 @@ from jawgauge.control.wire import (
     N_JOINTS,
     PARAMETER_NAMES,
     WireModel,
-    lever_name,
     motor_angles_deg,
     parameter_jacobian,
     ratio_groups,
@@ -431,14 +430,14 @@ class WireIdentifier:
             start = gauge_transport(swarm.params_, ident, nom)
             self.methods_["pso"] = {"fitness_deg": swarm.fitness_, "raw_mm": dict(zip(PARAMETER_NAMES, swarm.params_.tolist())),
                                     "identified_mm": dict(zip(PARAMETER_NAMES, start.tolist())),
-                                    "motor_rms_deg": _rms(motor_angles_deg(q, swarm.params_) - m),
+                                    "motor_rms_deg": rms(motor_angles_deg(q, swarm.params_) - m),
                                     "seconds": swarm.seconds_, "evaluations": swarm.n_evaluations_, "history": swarm.history_}
             params, coef = start, np.zeros(0 if basis is None else basis.shape[-1])
         if self.method in ("lm", "both"):
             params, coef, sol, secs = _lm(q, m, nom, free, start, basis, white)
             self.methods_["lm"] = {"fitness_deg": float(pso_fitness(motor_angles_deg(q, params) + (0 if basis is None else basis @ coef), m)),
                                    "identified_mm": dict(zip(PARAMETER_NAMES, params.tolist())),
-                                   "motor_rms_deg": _rms(motor_angles_deg(q, params) + (0 if basis is None else basis @ coef) - m), "seconds": secs, "evaluations": int(sol.nfev),
+                                   "motor_rms_deg": rms(motor_angles_deg(q, params) + (0 if basis is None else basis @ coef) - m), "seconds": secs, "evaluations": int(sol.nfev),
                                    "start": "pso" if self.method == "both" else "nominal"}
         self.params_, self.coef_ = params, coef
         self._covariance(q, m, free, basis, white)
@@ -454,7 +453,7 @@ class WireIdentifier:
             J = np.hstack([J, (white @ basis).reshape(-1, basis.shape[-1])])
         dof = len(r) - J.shape[1]
         scale2 = float(r @ r / dof) if dof > 0 else float("nan")
-        self.noise_deg_ = _rms(raw) * math.sqrt(len(r) / dof) if dof > 0 else float("nan")
+        self.noise_deg_ = rms(raw) * math.sqrt(len(r) / dof) if dof > 0 else float("nan")
         self.noise_scale_ = math.sqrt(scale2) if dof > 0 else float("nan")
         cov_free = np.linalg.pinv(J.T @ J) * scale2
         n_free = int(free.sum())
@@ -490,7 +489,8 @@ class WireIdentifier:
         return out
 
 
-def _rms(r) -> float:
+def rms(r) -> float:
+    """RMS of all entries (nan if none)."""
     r = np.asarray(r, float).ravel()
     return float(np.sqrt(np.mean(r**2))) if r.size else float("nan")
 
@@ -543,16 +543,16 @@ def identify(table, *, method: str = "lm", nominal: WireModel | None = None, see
     if tests:
         hq = np.vstack([t.joint_deg for t in tests])
         hm = np.vstack([t.motor_deg for t in tests])
-        held = {"n_poses": int(len(hq)), "motor_rms_deg_nominal": _rms(motor_angles_deg(hq, nom) - hm),
-                "motor_rms_deg_identified": _rms(est.predict(hq) - hm),
-                "per_motor_rms_deg_identified": [_rms(est.predict(hq)[:, j] - hm[:, j]) for j in range(N_JOINTS)]}
+        held = {"n_poses": int(len(hq)), "motor_rms_deg_nominal": rms(motor_angles_deg(hq, nom) - hm),
+                "motor_rms_deg_identified": rms(est.predict(hq) - hm),
+                "per_motor_rms_deg_identified": [rms(est.predict(hq)[:, j] - hm[:, j]) for j in range(N_JOINTS)]}
     return {
         "format": FORMAT,
         "parameters": params,
         "rank": int(ident.rank),
         "n_parameters": _P,
         "identifiable_combinations": est.combinations(),
-        "fit": {"motor_rms_deg_before": _rms(motor_angles_deg(q, nom) - m), "motor_rms_deg_after": _rms(est.predict(q) - m),
+        "fit": {"motor_rms_deg_before": rms(motor_angles_deg(q, nom) - m), "motor_rms_deg_after": rms(est.predict(q) - m),
                 "n_poses": int(len(q)), "method": method},
         "methods": methods,
         "singular_values": [float(v) for v in ident.singular_values],
@@ -571,4 +571,4 @@ def public(result: dict) -> dict:
     return {k: v for k, v in result.items() if not k.startswith("_")}
 
 
-__all__ += ["public", "lever_name"]
+__all__ += ["public", "rms"]

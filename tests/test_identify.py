@@ -10,7 +10,6 @@ import json
 from pathlib import Path
 
 import numpy as np
-import pytest
 
 from jawgauge.calibration.identify import ParticleSwarm, WireIdentifier, gauge_transport, identifiability
 from jawgauge.cli import main

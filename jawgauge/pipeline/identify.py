@@ -29,7 +29,7 @@ import numpy as np
 
 from ..calibration.arm_discrepancy import diagnose_arm
 from ..calibration.identify import identify, public
-from ..control.wire import PARAMETER_NAMES, WireModel, motor_angles_deg
+from ..control.wire import WireModel, motor_angles_deg
 from ..io import InputError, read_json, write_csv, write_json
 from ..poses import read_poses_csv
 
