@@ -22,7 +22,7 @@ import pytest
 from jawgauge.validation import chessboard, crb, lossy, polyrender, scoring
 from jawgauge.validation.composite import composite_bounds, composite_expected
 from jawgauge.validation.conditions import clean_scene, render_condition, standard_conditions
-from jawgauge.validation.polyrender import PSF, JawBar, PolyScene, bar_mask, disc, rectangle, render_expected, sweep, truth_table
+from jawgauge.validation.polyrender import PSF, JawBar, bar_mask, disc, rectangle, render_expected, sweep, truth_table
 
 REPO = Path(__file__).resolve().parents[1]
 CHESS = chessboard.chessboard_folder(REPO)

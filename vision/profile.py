@@ -13,6 +13,7 @@ from scipy.special import ndtr
 from jawgauge.robust import median
 
 from .linefit import LineFit, line_angle_deg
+from .special import half_erfc_and_gauss
 
 __all__ = ["ProfileFit", "fit_edge_profile"]
 
@@ -173,6 +174,11 @@ def _blur_and_distance(q, band):
     return (dt[0] - rho) / s, dt[1], s
 
 
+def _cdf_and_gauss(z):
+    """``Φ(z)`` and ``exp(-z²/2)`` in one pass (float32, to 4e-7: far below any pixel noise)."""
+    return half_erfc_and_gauss(np.multiply(z, -1.0 / math.sqrt(2.0), dtype=np.float32))
+
+
 def _geometric_rows(J, g, z, t, s, tau):
     """The Jacobian's rows of the geometric parameters, from ``g = dI/dd``."""
     np.multiply(g, t, out=J[0])  # d/dphi
@@ -191,9 +197,6 @@ class _StepModel:
     """
 
     def __init__(self, band: _Band):
-        from scipy.special import ndtr  # the standard normal CDF
-
-        self.ndtr = ndtr
         self.band = band
         self.k = band.basis.shape[0]
         self.n_par = _GEO + 2 * self.k
@@ -207,16 +210,17 @@ class _StepModel:
         return q[_GEO:_GEO + k] @ self.band.basis, q[_GEO + k:] @ self.band.basis
 
     def residuals(self, q):
-        """Residuals and what the Jacobian needs: z = d/s, the CDF, t along the trial line, s."""
+        """Residuals and what the Jacobian needs: z = d/s, the CDF, t along the trial line, s,
+        the contrast and the Gaussian ``exp(-z²/2)``."""
         z, t, s = _blur_and_distance(q, self.band)
-        cdf = self.ndtr(z)
+        cdf, gauss = _cdf_and_gauss(z)
         A, B = self.levels(q)
-        return self.band.val - (B + A * cdf), (z, cdf, t, s, A)
+        return self.band.val - (B + A * cdf), (z, cdf, t, s, A, gauss)
 
     def jacobian(self, aux):
-        z, cdf, t, s, A = aux
+        z, cdf, t, s, A, gauss = aux
         J = self.J
-        g = A * np.exp(-0.5 * z * z) / (math.sqrt(2 * math.pi) * s)  # dI/dd
+        g = A * gauss / (math.sqrt(2 * math.pi) * s)  # dI/dd
         _geometric_rows(J, g, z, t, s, self.band.tau)
         np.multiply(self.band.basis, cdf, out=J[_GEO:_GEO + self.k])  # d/da_j
         return J
@@ -234,9 +238,6 @@ class _OccluderModel:
     """
 
     def __init__(self, band: _Band, scene: np.ndarray, side: float):
-        from scipy.special import ndtr
-
-        self.ndtr = ndtr
         self.band = band
         self.scene = scene
         self.side = float(side)
@@ -248,17 +249,17 @@ class _OccluderModel:
 
     def residuals(self, q):
         z, t, s = _blur_and_distance(q, self.band)
-        cover = self.ndtr(self.side * z)
+        cover, gauss = _cdf_and_gauss(self.side * z)
         jaw = q[_GEO:_GEO + self.k] @ self.band.basis
         back = q[_GEO + self.k] * self.scene + q[_GEO + 1 + self.k]
         contrast = back - jaw  # the step seen along the normal, signed like the step model's
-        return self.band.val - (back + (jaw - back) * cover), (z, cover, t, s, contrast * -self.side)
+        return self.band.val - (back + (jaw - back) * cover), (z, cover, t, s, contrast * -self.side, gauss)
 
     def jacobian(self, aux):
-        z, cover, t, s, A = aux
+        z, cover, t, s, A, gauss = aux
         J = self.J
         # dI/dd = (jaw - back)·phi(side z)·side/s = A·phi(z)/s, as in the step model
-        g = A * np.exp(-0.5 * z * z) / (math.sqrt(2 * math.pi) * s)
+        g = A * gauss / (math.sqrt(2 * math.pi) * s)
         _geometric_rows(J, g, z, t, s, self.band.tau)
         np.multiply(self.band.basis, cover, out=J[_GEO:_GEO + self.k])
         np.multiply(self.scene, 1.0 - cover, out=J[_GEO + self.k])
@@ -307,7 +308,8 @@ def _start_levels(band: _Band, phi: float, half_band: float, k: int):
     q = []
     for side in (lo, hi):
         if np.count_nonzero(side) > 3 * k:
-            coef, *_ = np.linalg.lstsq(V[side], band.val[side], rcond=None)
+            Vs = V[side]  # normal equations: a k x k solve, far cheaper than lstsq's SVD
+            coef = np.linalg.solve(Vs.T @ Vs + 1e-12 * np.eye(k), Vs.T @ band.val[side])
         else:
             coef = np.zeros(k)
             coef[0] = band.val[side].mean() if side.any() else band.val.mean()
@@ -325,26 +327,26 @@ def _lm_solve(model, q, keep_px, *, max_iter, tukey_c, settled_start=False):
     plain = _lm_iterate(model, q, base, max_iter=1 if settled_start else max_iter)
     if plain is None:
         return None
-    q, _, r, _ = plain
+    q, _, r, aux = plain
     scale = max(_robust_scale(r[keep_px]), 1e-9 * max(float(np.max(np.abs(q[_GEO:]))), 1e-9))
     u = r / (tukey_c * scale)
     tukey = np.where(np.abs(u) < 1, (1 - u * u) ** 2, 0.0)
     wts = tukey * base
     model.slope = base * np.where(np.abs(u) < 1, (1 - u * u) * (1 - 5 * u * u), 0.0)  # ψ'(r): the M-estimator's sensitivity
-    weighted = _lm_iterate(model, q, wts, max_iter=max_iter)
+    weighted = _lm_iterate(model, q, wts, max_iter=max_iter, at=(r, aux))
     if weighted is None:
         return None
     q, converged, r, aux = weighted
     return q, wts, converged, r, aux
 
 
-def _lm_iterate(model: _StepModel, q, wts, *, max_iter):
+def _lm_iterate(model: _StepModel, q, wts, *, max_iter, at=None):
     """Levenberg–Marquardt on the weighted residuals until every step is a small fraction of
-    its own uncertainty (or no step lowers the cost)."""
+    its own uncertainty (or no step lowers the cost). ``at``: the residuals at ``q``, if known."""
     n_par = model.n_par
     lam = 1e-3
     converged = False
-    r, aux = model.residuals(q)
+    r, aux = model.residuals(q) if at is None else at
     for it in range(max_iter):
         cost = float((wts * r) @ r)
         JW = model.jacobian(aux) * wts
@@ -419,10 +421,10 @@ def _covariance(model, q, wts, r, aux):
         H = (J * wts) @ J.T
     Hinv = np.linalg.inv(H)
     JW = J * wts
-    return s2 * Hinv @ (JW @ JW.T) @ Hinv, s2
+    return s2 * Hinv @ (JW @ JW.T) @ Hinv, s2, J
 
 
-def _lack_of_fit(model: _StepModel, aux, wts, r, s2, block_px) -> float:
+def _lack_of_fit(model: _StepModel, g, wts, r, s2, block_px) -> float:
     """Reduced χ² of the edge's local positions about the fitted line, floored at 1.
 
     In each block of ``block_px`` along the edge, one Gauss–Newton step on the
@@ -430,10 +432,9 @@ def _lack_of_fit(model: _StepModel, aux, wts, r, s2, block_px) -> float:
     line and its variance under white noise. Noise alone gives a reduced χ² of
     about 1; texture behind the edge, compression blocks or a bend give more,
     and the angle's σ is scaled by its square root (a scale factor, as when
-    combining discrepant measurements).
+    combining discrepant measurements). ``g`` is the Jacobian's row of the offset.
     """
     band = model.band
-    g = model.jacobian(aux)[1]  # d/drho
     blk = np.floor((band.t - band.t0) / block_px).astype(np.int64)
     n_blk = int(blk.max()) + 1
     if n_blk < 4:
@@ -512,7 +513,7 @@ def fit_edge_profile(
     blur_px : float
         Starting blur (e.g. the edge points' profile width).
     band_px : float, optional
-        Half-width of the band of pixels used; default ``4 * blur_px + 5``:
+        Half-width of the band of pixels used; default ``3 * blur_px + 3``:
         the step itself lies within 3 blur sigmas, and a few pixels of level
         beyond it on either side pin the levels, which a shift of the edge
         would otherwise absorb.
@@ -575,7 +576,7 @@ def fit_edge_profile(
     ranges = _stretch_ranges(line, t_range_px)
     if ranges is None:
         return None
-    half_band = float(band_px) if band_px is not None else 4.0 * float(blur_px) + 5.0
+    half_band = float(band_px) if band_px is not None else 3.0 * float(blur_px) + 3.0
     band = _take_band(img, line, ranges, half_band, int(level_order), own_levels)
     if band is None:
         return None
@@ -663,10 +664,10 @@ def _finish(model, q, wts, converged, r, aux, noise, block_px) -> ProfileFit | N
         return None
     used = wts > 0
     try:
-        cov, s2 = _covariance(model, q, wts, r, aux)
+        cov, s2, J = _covariance(model, q, wts, r, aux)
     except np.linalg.LinAlgError:
         return None
-    lof = _lack_of_fit(model, aux, wts, r, s2, block_px)
+    lof = _lack_of_fit(model, J[1], wts, r, s2, block_px)
     scale = max(_robust_scale(r[used]) if noise is None else noise, 1e-12)
     phi, rho, ls = (float(v) for v in q[:3])  # ls: the log-blur at the middle of the edge
     if A_mid < 0:  # keep the normal pointing from dark to bright

@@ -56,6 +56,7 @@ from jawgauge.clock import ClockModel
 
 from .camera import CameraModel, image_to_plane, plane_pose, project_plane_points
 from .linefit import edge_angle_bound_deg, wrap_line_deg
+from .special import half_erfc_and_gauss
 
 __all__ = [
     "JawGeometry",
@@ -396,38 +397,9 @@ class RenderConfig:
 
 
 # ======================================================================= renderer
-# Abramowitz & Stegun 7.1.26: erfc(x) = t·(a1 + t·(a2 + ...))·exp(-x²), t = 1/(1 + p·x), x >= 0, |error| <= 1.5e-7
-_AS_P = np.float32(0.3275911)
-_AS_A = tuple(np.float32(a) for a in (1.061405429, -1.453152027, 1.421413741, -0.284496736, 0.254829592))
-
-
-def _half_erfc_and_gauss(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(erfc(x)/2, exp(-x²))`` for float32 ``x``, to 4e-7 absolute, ~4× faster than scipy's erfc here.
-
-    Built odd-symmetric (``erfc(-x) = 2 - erfc(x)``), so a coverage ``erfc(x)/2``
-    is exactly ``1 - `` its mirror and the 50 % level sits at ``x = 0`` (to 5e-10).
-    """
-    ax = np.abs(x)
-    t = ax * _AS_P
-    t += np.float32(1.0)
-    np.reciprocal(t, out=t)
-    poly = t * _AS_A[0]
-    for a in _AS_A[1:]:
-        poly += a
-        poly *= t
-    g = np.multiply(x, x)
-    np.negative(g, out=g)
-    np.exp(g, out=g)
-    poly *= g
-    poly *= np.float32(0.5)  # erfc(|x|)/2
-    neg = x < 0
-    np.subtract(np.float32(1.0), poly, out=poly, where=neg)
-    return poly, g
-
-
 def _phi_upper(d_px: np.ndarray, sigma_px: float) -> np.ndarray:
     """Coverage ``Φ(-d/σ) = erfc(d / (σ√2)) / 2`` (1 inside, 0 outside)."""
-    return _half_erfc_and_gauss(d_px * np.float32(1.0 / (sigma_px * math.sqrt(2.0))))[0]
+    return half_erfc_and_gauss(d_px * np.float32(1.0 / (sigma_px * math.sqrt(2.0))))[0]
 
 
 class FrameRenderer:
@@ -727,7 +699,7 @@ class FrameRenderer:
     def _profile_terms(self, dpx: np.ndarray):
         """``Φ(-d/σ)`` and ``G~(d) = d·(Φ(-d/σ) - [d < 0]) - σ·φ(d/σ)`` (float32)."""
         sig = self.sigma_px
-        phi, e = _half_erfc_and_gauss(dpx * np.float32(1.0 / (sig * math.sqrt(2.0))))  # e = exp(-d²/2σ²)
+        phi, e = half_erfc_and_gauss(dpx * np.float32(1.0 / (sig * math.sqrt(2.0))))  # e = exp(-d²/2σ²)
         gt = phi - (dpx < 0)
         gt *= dpx
         e *= np.float32(sig / math.sqrt(2.0 * math.pi))

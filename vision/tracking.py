@@ -453,10 +453,10 @@ def refine_line(img, off, fit: LineFit, width_px, sigma_px, seg: Segment, pts_xy
 
 
 def _band_half_width(fit: LineFit, ranges, blur0: float, others_px) -> float:
-    """The profile band's half-width: the default ``4·blur + 5`` px, narrowed to stay clear of
+    """The profile band's half-width: the default ``3·blur + 3`` px, narrowed to stay clear of
     the nearest other edge running beside this one (a parallel edge a few pixels away, the
     jaw's other side on a thin jaw), but never below ``2.5·blur + 1`` (the step itself)."""
-    wide = 4.0 * blur0 + 5.0
+    wide = 3.0 * blur0 + 3.0
     xy = np.asarray(others_px, float)
     if xy.size == 0:
         return wide
