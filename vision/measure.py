@@ -396,8 +396,10 @@ def _measure_fresh(crop: _Crop, config, state: TrackState | None, tracks, jaw) -
     sigma, pts, segs = _filter_and_points(crop, config, state, box)
     if len(pts) < 3:
         return _failed("no edge in the search region", config, sigma, jaw, tracks, crop, scene=state.scene if state is not None else None)
-    if segs is None:
-        segs = straight_candidates(pts, config, sigma)
+    if segs is None or jaw is not None:
+        # with a jaw to find, look further down the list: a cluttered scene's long static
+        # edges can fill the first places
+        segs = straight_candidates(pts, config, sigma, max_segments=24 if jaw is not None else 8)
     chosen, note = choose_fresh(segs, config, jaw, config.n_sides, previous=tracks)
     if chosen is None:
         return _failed(note, config, sigma, jaw, tracks, crop, pts.xy_px[:0], state.scene if state is not None else None)
@@ -657,8 +659,8 @@ def _jaw_state(images, config: MeasureConfig) -> TrackState:
         crop = _crop(np.asarray(img), config, None)
         sig, pts, segs = _filter_and_points(crop, config, TrackState(sigma_px=sigma), crop.boxes[0][0])
         sigma = sig
-        if segs is None:
-            segs = straight_candidates(pts, config, sig) if len(pts) >= 3 else []
+        # many segments: a cluttered scene's long static edges can fill the first places
+        segs = straight_candidates(pts, config, sig, max_segments=24) if len(pts) >= 3 else []
         if first_segs is None:
             first_segs = segs
         # only segments long enough to pass as the jaw's edge (the clevis's arc breaks into
