@@ -71,10 +71,13 @@ METHODS = {
 def run_setting(setting, trials, rng):
     truth = setting["angle_deg"]
     errs = {m: [] for m in METHODS}
+    z = []  # ours: error / own sigma
     for _ in range(trials):
         img = plate(rng=rng, **setting)
         for m, f in METHODS.items():
             errs[m].append(float(wrap_line_deg(f(img) - truth)))
+        mm = measure_image(img, MeasureConfig(edge="lower"))
+        z.append(float(wrap_line_deg(mm.angle_deg - truth)) / mm.sigma_deg if mm.ok else np.nan)
     b = bound_deg(setting["contrast"], setting["noise"], setting["blur_px"], setting["length_px"])
     out = {}
     for m, e in errs.items():
@@ -82,6 +85,8 @@ def run_setting(setting, trials, rng):
         ok = np.isfinite(e)
         rmse = float(np.sqrt(np.mean(e[ok] ** 2))) if ok.any() else float("nan")
         out[m] = (rmse, float(np.mean(e[ok])) if ok.any() else float("nan"), rmse / b, ok.mean())
+    z = np.asarray(z)
+    out["rms_z"] = float(np.sqrt(np.nanmean(z**2))) if np.isfinite(z).any() else float("nan")
     return b, out
 
 
@@ -98,7 +103,7 @@ SWEEPS = [
 def print_sweeps(trials, seed):
     rng = np.random.default_rng(seed)
     print(f"accuracy: {trials} frames per row, 640x480 8-bit; reference A=150 DN, noise 2 DN, blur 1 px, L=300 px, 12.3 deg")
-    head = f"{'sweep':12s} {'value':>7s} {'bound':>9s} |" + "|".join(f" {m:>13s} rmse  bias   x bound  ok " for m in METHODS)
+    head = f"{'sweep':12s} {'value':>7s} {'bound':>9s} |" + "|".join(f" {m:>13s} rmse  bias   x bound  ok " for m in METHODS) + "| ours rms(e/s)"
     print(head)
     print("-" * len(head))
     worst = 0.0
@@ -112,7 +117,7 @@ def print_sweeps(trials, seed):
                 cells.append(f" {rmse:18.5f} {bias:+8.5f} {ratio:7.2f} {ok:4.0%} ")
             if key != "motion_deg":
                 worst = max(worst, res["ours"][2])
-            print(f"{name:12s} {v:7.2f} {b:9.6f} |" + "|".join(cells))
+            print(f"{name:12s} {v:7.2f} {b:9.6f} |" + "|".join(cells) + f"| {res['rms_z']:8.2f}")
     print(f"ours: worst ratio to the bound outside motion blur (where the bound does not apply): {worst:.2f} (target <= 1.5)")
 
 

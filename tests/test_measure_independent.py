@@ -96,3 +96,21 @@ def test_an_edge_of_pieces_too_short_for_the_profile_keeps_its_edge_points_line(
     # and a whole frame of such an edge is measured from its edge points, not refused
     m = measure_image((img * 255).astype(np.uint8), MeasureConfig(min_edge_length_px=5.0))
     assert m.ok, m.reason
+
+
+def test_a_single_image_with_several_edges_says_which_it_took(tmp_path, capsys):
+    import cv2
+
+    from jawgauge.cli import main as cli_main
+
+    y, x = np.mgrid[0:240, 0:320]
+    img = np.full((240, 320), 200, np.uint8)
+    img[60:180, 40:280] = 60  # a dark bar: two long sides and two short ends
+    img = cv2.GaussianBlur(img, (0, 0), 1.2)
+    d = tmp_path / "one"
+    d.mkdir()
+    cv2.imwrite(str(d / "000000.png"), img)
+    m = measure_image(img)
+    assert m.ok and "took the most salient" in m.note and "straight edge(s)" in m.note
+    assert cli_main(["measure", str(d), "--out", str(tmp_path / "a.csv")]) == 0
+    assert "took the most salient" in capsys.readouterr().out

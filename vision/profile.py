@@ -4,6 +4,7 @@ Cramér–Rao bound, with a 1-σ that includes the model's lack of fit.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -203,7 +204,7 @@ class _StepModel:
         self.J = np.zeros((self.n_par, band.val.size))
         self.J[_GEO + self.k:] = band.basis  # d/db_j does not depend on q
         self.prior = None  # per-pixel weights known beforehand (none: all pixels alike)
-        self.slope = None  # ψ'(r) of the robust fit, for its covariance
+        self.tukey_c = None  # the robust fit's cut-off, for its covariance
 
     def levels(self, q):
         k = self.k
@@ -245,7 +246,7 @@ class _OccluderModel:
         self.n_par = _GEO + self.k + 2
         self.J = np.zeros((self.n_par, band.val.size))
         self.prior = None  # set from the scene's views: its median is noisier where fewer frames saw it
-        self.slope = None  # ψ'(r) of the robust fit, for its covariance
+        self.tukey_c = None  # the robust fit's cut-off, for its covariance
 
     def residuals(self, q):
         z, t, s = _blur_and_distance(q, self.band)
@@ -330,13 +331,12 @@ def _lm_solve(model, q, keep_px, *, max_iter, tukey_c, settled_start=False):
     q, _, r, aux = plain
     scale = max(_robust_scale(r[keep_px]), 1e-9 * max(float(np.max(np.abs(q[_GEO:]))), 1e-9))
     u = r / (tukey_c * scale)
-    tukey = np.where(np.abs(u) < 1, (1 - u * u) ** 2, 0.0)
-    wts = tukey * base
-    model.slope = base * np.where(np.abs(u) < 1, (1 - u * u) * (1 - 5 * u * u), 0.0)  # ψ'(r): the M-estimator's sensitivity
+    wts = np.where(np.abs(u) < 1, (1 - u * u) ** 2, 0.0) * base
     weighted = _lm_iterate(model, q, wts, max_iter=max_iter, at=(r, aux))
     if weighted is None:
         return None
     q, converged, r, aux = weighted
+    model.tukey_c = tukey_c
     return q, wts, converged, r, aux
 
 
@@ -399,29 +399,47 @@ def _inconsistent_stretches(band: _Band, model_contrast, r, z, wts, check_px):
     return bad[chk], noise
 
 
+@functools.lru_cache(maxsize=8)
+def _tukey_variance_factor(c: float) -> float:
+    """How much more variance Tukey's M-estimator (cut-off ``c`` robust sigmas) has under
+    Gaussian noise than the weighted-least-squares sandwich with its weights claims:
+    ``(E[ψ²] / E[ψ']²) / (E[w·r²] / E[w] · E[w²] / E[w]²)``, by quadrature (1.25 at c = 4.685,
+    i.e. 12 % more σ).
+
+    Examples
+    --------
+    >>> round(_tukey_variance_factor(4.685), 3)
+    1.253
+    """
+    x = np.linspace(-c, c, 20001)
+    pdf = np.exp(-0.5 * x * x) / math.sqrt(2.0 * math.pi)
+    u = x / c
+    w = (1.0 - u * u) ** 2
+    slope = (1.0 - u * u) * (1.0 - 5.0 * u * u)  # ψ'(x) for ψ = w·x
+    mean = lambda f: float(np.trapezoid(f * pdf, x))  # noqa: E731
+    true = mean((w * x) ** 2) / mean(slope) ** 2
+    claimed = mean(w * x * x) / mean(w) * mean(w * w) / mean(w) ** 2
+    return true / claimed
+
+
 def _covariance(model, q, wts, r, aux):
     """The robust fit's covariance, and the residual variance.
 
-    Tukey's weights make this an M-estimator: its covariance is the sandwich
-    ``H⁻¹ M H⁻¹`` with ``H = Σ ψ'(r)·J·Jᵀ`` (the weights' own slope counts: a
-    pixel whose residual grows loses weight) and ``M = s²·Σ w²·J·Jᵀ``. Taking
-    ``H = Σ w·J·Jᵀ`` instead, as a weighted least-squares fit would, claims
-    about 12 % less σ than the fit delivers under Gaussian noise.
+    The weighted-least-squares sandwich ``s²·H⁻¹ (Σ w²·J·Jᵀ) H⁻¹`` with
+    ``H = Σ w·J·Jᵀ``, times the asymptotic correction of Tukey's M-estimator
+    (:func:`_tukey_variance_factor`): the weights depend on the residuals, so
+    the fit is noisier than a fit with those weights given would be (about
+    12 % in σ for Gaussian noise).
     """
     J = model.jacobian(aux)
     used = wts > 0
     n_used = int(np.count_nonzero(used))
     dof = max(n_used - model.n_par, 1)
     s2 = float((wts * r) @ r / wts.sum() * n_used / dof)
-    slope = model.slope if model.slope is not None else wts
-    H = (J * slope) @ J.T
-    try:
-        np.linalg.cholesky(H)
-    except np.linalg.LinAlgError:  # a fit held up by few pixels: the weighted least-squares form
-        H = (J * wts) @ J.T
-    Hinv = np.linalg.inv(H)
     JW = J * wts
-    return s2 * Hinv @ (JW @ JW.T) @ Hinv, s2, J
+    Hinv = np.linalg.inv(JW @ J.T)
+    factor = _tukey_variance_factor(float(model.tukey_c)) if model.tukey_c is not None else 1.0
+    return factor * s2 * Hinv @ ((JW * wts) @ J.T) @ Hinv, s2, J
 
 
 def _lack_of_fit(model: _StepModel, g, wts, r, s2, block_px) -> float:
