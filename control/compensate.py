@@ -168,7 +168,7 @@ class StageFeedforward:
         v, b = curve
         return float(np.interp(abs(speed_deg_per_s), v, b))
 
-    def _accept_play(self, travel: float, speed_deg_per_s: float = 0.0, direction: int = 0) -> None:
+    def accept_play(self, travel: float, speed_deg_per_s: float = 0.0, direction: int = 0) -> None:
         """Keep a measured play if it is within ``play_tolerance`` of the present
         median (which starts at the trained play); others are misdetections of
         the engagement and are only counted. A real change of the play beyond
@@ -194,7 +194,7 @@ class StageFeedforward:
             return float(expected_deg) + self._theta_f
         if confirmed:
             if not det.first_stroke:  # the first stroke starts from an unknown place in the play
-                self._accept_play(det.play_deg, det.speed_deg_per_s, s)
+                self.accept_play(det.play_deg, det.speed_deg_per_s, s)
             w = self.play_deg
             if not math.isnan(w):
                 self._theta_f = 0.5 * s * w

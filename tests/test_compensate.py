@@ -105,14 +105,14 @@ def test_speed_and_direction_aware_bias_correction_of_the_measured_plays():
     # alternating strokes whose raw travels differ by direction (bimodal): one
     # constant bias leaves the median on one mode, the per-direction curve on WIDTH
     for _ in range(3):
-        c._accept_play(WIDTH - 1.0, 200.0, 1)
-        c._accept_play(WIDTH + 0.5, 120.0, -1)
+        c.accept_play(WIDTH - 1.0, 200.0, 1)
+        c.accept_play(WIDTH + 0.5, 120.0, -1)
     assert c.play_deg == pytest.approx(WIDTH, abs=1e-12)
     assert c.play_log_deg[:2] == [WIDTH - 1.0, WIDTH + 0.5]  # the log keeps the raw travel
     constant = OracleCompensator(FeatureConfig(), CompensatorConfig(), prior_play_deg=WIDTH, play_bias_deg=-0.25)
     for _ in range(3):
-        constant._accept_play(WIDTH - 1.0, 200.0, 1)
-        constant._accept_play(WIDTH + 0.5, 120.0, -1)
+        constant.accept_play(WIDTH - 1.0, 200.0, 1)
+        constant.accept_play(WIDTH + 0.5, 120.0, -1)
     assert abs(constant.play_deg - WIDTH) >= 0.5
 
 

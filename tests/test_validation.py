@@ -264,7 +264,7 @@ def test_composite_bound_over_a_flat_photo_equals_the_renderer_bound():
 def test_band_leaves_out_crossings_and_the_clevis():
     scene = clean_scene(shapes=(disc("object", (380.0, 240.0), 80.0, 15.0),))
     crop = (0, 0, 640, 480)
-    mask, length = crb.band_mask(scene, 0.0123, "lower", crop, other_segments=crb._shape_segments(scene))
+    mask, length = crb.band_mask(scene, 0.0123, "lower", crop, other_segments=crb.shape_segments(scene))
     yy, xx = np.nonzero(mask)
     clear = scene.psf.radius_px() + 1.5
     # no band pixel near the object's rim or the clevis

@@ -211,7 +211,8 @@ def band_mask(scene: PolyScene, theta_deg: float, edge: str, crop, *, motion_deg
     return mask.reshape(h, w), max(total, 0.0)
 
 
-def _shape_segments(scene: PolyScene):
+def shape_segments(scene: PolyScene):
+    """The scene's static shapes' outlines as ``(k, 2, 2)`` segments (a band must not cross them)."""
     if not scene.shapes:
         return np.zeros((0, 2, 2))
     return np.concatenate([_segments_of(s.points) for s in scene.shapes])
@@ -226,7 +227,7 @@ def _derivatives(scene: PolyScene, theta_deg: float, motion_deg: float, step_px:
     crop = grow_box(bar_box(scene, angles, margin), margin, scene.size_px)
     masks, lengths = {}, {}
     for edge in ("lower", "upper"):
-        masks[edge], lengths[edge] = band_mask(scene, theta_deg, edge, crop, motion_deg=motion_deg, other_segments=_shape_segments(scene))
+        masks[edge], lengths[edge] = band_mask(scene, theta_deg, edge, crop, motion_deg=motion_deg, other_segments=shape_segments(scene))
     xs, ys = grid_centres(crop, k)
     light = light_at(scene, xs, ys)
     vig = vignette_map(scene)[crop[1]:crop[1] + crop[3], crop[0]:crop[0] + crop[2]]
