@@ -23,10 +23,15 @@ def register(sub):
     )
     p.add_argument("recording", help="recording folder (jawgauge-recording/1) with drive.csv and, for the angle channel, jaw.csv")
     p.add_argument("--out", required=True, help="output folder for diagnosis.json and diagnosis.png")
-    p.add_argument("--model", help="start from this model: a diagnosis.json (its `model`) from an earlier run")
     p.add_argument("--rrd", help="Rerun recording to write (default OUT/diagnosis.rrd)")
-    p.add_argument("--max-effects", type=int, default=3, help="add at most this many effects (default 3)")
+    add_diagnose_options(p)
     p.set_defaults(func=run)
+
+
+def add_diagnose_options(p) -> None:
+    """The options of the diagnosis, shared with ``jawgauge batch diagnose``."""
+    p.add_argument("--model", help="start from this model: a diagnosis.json (its `model`) from an earlier run")
+    p.add_argument("--max-effects", type=int, default=3, help="add at most this many effects (default 3)")
 
 
 def run(args) -> int:

@@ -22,8 +22,7 @@ def register(sub):
     )
     m.add_argument("file", help="the XY.TXT bench file")
     m.add_argument("out", help="recording folder to create")
-    m.add_argument("--gain", type=float, default=None, help="jaw/spindle gain to use instead of the estimate (e.g. -0.89)")
-    m.add_argument("--keep-glitches", action="store_true", help="keep detected start transients in the data (they are still reported)")
+    add_mrd_options(m)
     m.add_argument("--overwrite", action="store_true", help="replace OUT if it exists")
     m.add_argument("--rrd", metavar="FILE", help="also write a Rerun recording of the imported streams")
     m.set_defaults(func=run)
@@ -36,6 +35,12 @@ def register(sub):
     e.add_argument("--overwrite", action="store_true", help="replace OUT if it exists")
     e.add_argument("--rrd", metavar="FILE", help="also write a Rerun recording of the imported streams")
     e.set_defaults(func=run)
+
+
+def add_mrd_options(m) -> None:
+    """The options of an MRD import, shared with ``jawgauge batch import mrd``."""
+    m.add_argument("--gain", type=float, default=None, help="jaw/spindle gain to use instead of the estimate (e.g. -0.89)")
+    m.add_argument("--keep-glitches", action="store_true", help="keep detected start transients in the data (they are still reported)")
 
 
 def run(args) -> int:

@@ -26,6 +26,18 @@ def register(sub):
         epilog=_EPILOG,
     )
     p.add_argument("input", help="recording folder, video file, or folder of images")
+    add_measure_options(p)
+    p.add_argument("--out", help="output CSV (default ./<input-name>_angles.csv; the input is never modified)")
+    p.add_argument("--rrd", metavar="FILE", help="also write a Rerun recording with the frames, edge points and line")
+    p.add_argument("--joints", metavar="joints.json", help="an arm (seed 001): measure every link and joint angle of each frame (jawgauge-joints/1); "
+                                                          "the CSV then has frame, time_s, joint<k>_deg, joint<k>_sigma_deg, ok, link<k>_deg")
+    p.add_argument("--poses", metavar="POSES.csv", help="with --joints on an arm recording: also write the poses table (measured joints, motors.csv at rest)")
+    p.add_argument("--joints-method", choices=("ours", "avm"), default="ours", help="with --joints: our sub-pixel fit (default) or seed 001's AVM baseline")
+    p.set_defaults(func=run)
+
+
+def add_measure_options(p) -> None:
+    """The options of how to measure the jaw, shared with ``jawgauge batch measure`` (read back by :func:`measure_config`)."""
     p.add_argument("--roi", metavar="X,Y,W,H", help="only look inside this box (pixels)")
     p.add_argument("--edge", choices=("auto", "lower", "upper", "axis"), default="auto",
                    help="which edge: auto = the straight edge that turns over the sequence (on one image the most salient); "
@@ -33,17 +45,10 @@ def register(sub):
                         "axis = both sides, their bisector as angle_deg and the angle between them as taper_deg")
     p.add_argument("--pivot", metavar="X,Y", help="the jaw's hinge in the image (pixels), a hint: the jaw's sides keep their distances from it")
     p.add_argument("--fps", type=float, help="frame rate for time_s where the input has no timestamps (image folders; videos default to their own rate)")
-    p.add_argument("--out", help="output CSV (default ./<input-name>_angles.csv; the input is never modified)")
-    p.add_argument("--rrd", metavar="FILE", help="also write a Rerun recording with the frames, edge points and line")
     p.add_argument("--camera", metavar="camera.json", help="camera model (jawgauge-camera/1): undistort and measure in the joint plane")
     p.add_argument("--zero-frame", type=int, help="frame number whose angle is theta = 0 (default: the first ok frame)")
     p.add_argument("--sigma-px", type=float, help="derivative filter in pixels (default: chosen from the image noise)")
     p.add_argument("--min-length-px", type=float, default=40.0, help="shortest edge accepted (pixels, default 40)")
-    p.add_argument("--joints", metavar="joints.json", help="an arm (seed 001): measure every link and joint angle of each frame (jawgauge-joints/1); "
-                                                          "the CSV then has frame, time_s, joint<k>_deg, joint<k>_sigma_deg, ok, link<k>_deg")
-    p.add_argument("--poses", metavar="POSES.csv", help="with --joints on an arm recording: also write the poses table (measured joints, motors.csv at rest)")
-    p.add_argument("--joints-method", choices=("ours", "avm"), default="ours", help="with --joints: our sub-pixel fit (default) or seed 001's AVM baseline")
-    p.set_defaults(func=run)
 
 
 def default_out(input_path: Path) -> Path:
@@ -63,15 +68,10 @@ def _parsed(text, parse, flag: str, fix: str):
         raise InputError(None, f"{flag} {text!r}: {exc}", fix) from None
 
 
-def run(args) -> int:
-    if args.joints:
-        return _run_joints(args)
-    if args.poses:
-        raise InputError(None, "--poses needs --joints", "pass --joints joints.json to measure an arm")
-    from jawgauge.pipeline.measure import measure_input
+def measure_config(args, *, keep_overlays: bool = False):
+    """The :class:`~jawgauge.vision.measure.MeasureConfig` of the options :func:`add_measure_options` added, checked."""
     from jawgauge.vision.measure import MeasureConfig, parse_point, parse_roi
 
-    src_path = Path(args.input)
     roi = _parsed(args.roi, parse_roi, "--roi", "give --roi X,Y,W,H in pixels, e.g. --roi 100,50,400,300")
     pivot = _parsed(args.pivot, parse_point, "--pivot", "give the jaw's hinge as --pivot X,Y in pixels, e.g. --pivot 212,240")
     camera = None
@@ -81,6 +81,20 @@ def run(args) -> int:
         camera = CameraModel.from_json(args.camera)
     if args.sigma_px is not None and not args.sigma_px > 0.3:
         raise InputError(None, f"--sigma-px {args.sigma_px} is too small", "give a filter of more than 0.3 px, or leave it out")
+    return MeasureConfig(
+        roi_px=roi, edge=args.edge, pivot_px=pivot, camera=camera, zero_frame=args.zero_frame,
+        sigma_px=args.sigma_px, min_edge_length_px=args.min_length_px, keep_overlays=keep_overlays,
+    )
+
+
+def run(args) -> int:
+    if args.joints:
+        return _run_joints(args)
+    if args.poses:
+        raise InputError(None, "--poses needs --joints", "pass --joints joints.json to measure an arm")
+    from jawgauge.pipeline.measure import measure_input
+
+    src_path = Path(args.input)
     out = Path(args.out) if args.out else default_out(src_path)
     resolved_in = src_path.resolve()
     if out.resolve() == resolved_in or (resolved_in.is_dir() and resolved_in in out.resolve().parents):
@@ -90,10 +104,7 @@ def run(args) -> int:
         rrd = Path(args.rrd)
         if rrd.suffix != ".rrd":
             raise InputError(rrd, "a Rerun recording file ends in .rrd", "name it e.g. measure.rrd")
-    config = MeasureConfig(
-        roi_px=roi, edge=args.edge, pivot_px=pivot, camera=camera, zero_frame=args.zero_frame,
-        sigma_px=args.sigma_px, min_edge_length_px=args.min_length_px, keep_overlays=rrd is not None,
-    )
+    config = measure_config(args, keep_overlays=rrd is not None)
     result = measure_input(src_path, config, fps=args.fps, out=out, rrd=rrd)
     print(f"measure: {src_path.name}: {result.summary()} -> {out}")
     if result.note:

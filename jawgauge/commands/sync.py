@@ -20,21 +20,31 @@ def register(sub):
     p.add_argument("recording", help="recording folder (jawgauge-recording/1) with frames")
     p.add_argument("--angles", metavar="CSV", help="measured angles (jawgauge measure output); default RECORDING/angles.csv, else measure now")
     p.add_argument("--out", metavar="DIR", help="write jaw.csv and sync.json here instead of into the recording")
-    p.add_argument("--method", default="auto", choices=("auto", "angle", "trigger"), help="auto: trigger edges when drive.csv has them, else angles")
     p.add_argument("--force", action="store_true", help="replace an existing jaw.csv / sync.json")
+    add_sync_options(p)
+    p.add_argument("--rrd", metavar="FILE", help="also write a Rerun recording: drive streams, the synced jaw angle, truth if any, frames")
+    p.set_defaults(func=run)
+
+
+def add_sync_options(p) -> None:
+    """The options of how to sync, shared with ``jawgauge batch sync`` (read back by :func:`sync_config`)."""
+    p.add_argument("--method", default="auto", choices=("auto", "angle", "trigger"), help="auto: trigger edges when drive.csv has them, else angles")
     p.add_argument("--no-gain", action="store_true", help="do not fit a jaw/motor scale (assume 1)")
     p.add_argument("--trigger-reference", default="rise", choices=("rise", "centre"),
                    help="frame time = rising edge + exposure/2 (rise) or the pulse centre (centre)")
     p.add_argument("--transmission-lag", type=float, default=0.0, metavar="S",
                    help="known lag of the jaw behind the motor (e.g. apparent_transmission_lag_s from a triggered run); "
                         "the angle method adds it to the offset")
-    p.add_argument("--rrd", metavar="FILE", help="also write a Rerun recording: drive streams, the synced jaw angle, truth if any, frames")
-    p.set_defaults(func=run)
+
+
+def sync_config(args) -> SyncConfig:
+    """The :class:`SyncConfig` of the options :func:`add_sync_options` added."""
+    return SyncConfig(method=args.method, fit_gain=not args.no_gain, trigger_reference=args.trigger_reference,
+                      transmission_lag_s=args.transmission_lag)
 
 
 def run(args) -> int:
-    cfg = SyncConfig(method=args.method, fit_gain=not args.no_gain, trigger_reference=args.trigger_reference,
-                     transmission_lag_s=args.transmission_lag)
+    cfg = sync_config(args)
     res, doc = sync_recording(args.recording, out_path=args.out, force=args.force, angles=args.angles, config=cfg)
     if args.rrd:
         write_sync_rrd(args.rrd, args.recording, res, out_path=args.out)

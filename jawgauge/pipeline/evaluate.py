@@ -30,7 +30,7 @@ from ..recording import Recording, load_recording
 from .figures import png_bytes, pyplot
 from .train import train_simulated
 
-__all__ = ["ClosedLoopConfig", "plant_from_recording", "evaluate_closed_loop", "evaluation_columns", "write_evaluation", "plot_cycle_errors", "log_cycle_errors"]
+__all__ = ["ClosedLoopConfig", "closed_loop_config", "plant_from_recording", "evaluate_closed_loop", "evaluation_columns", "write_evaluation", "plot_cycle_errors", "log_cycle_errors"]
 
 
 def plant_from_recording(recording) -> PlantConfig:
@@ -152,6 +152,28 @@ class ClosedLoopConfig:
     def needs_model(self) -> bool:
         """A model is needed for the svm compensator, or for the inverse's play width when none is given."""
         return "svm" in self.compensators or self.inverse_width_deg is None
+
+
+def closed_loop_config(*, profiles=("sine",), cycles: int = 11, seed: int = 0, measured_by: str = "vision", camera_fps: float = 50.0, **more) -> ClosedLoopConfig:
+    """A :class:`ClosedLoopConfig` from a command's options, checked: an :class:`InputError` names the option and the fix.
+
+    Examples
+    --------
+    >>> closed_loop_config(profiles=["uniform"], cycles=3).profiles
+    ('uniform',)
+    >>> closed_loop_config(cycles=1)
+    Traceback (most recent call last):
+    ...
+    jawgauge.io.InputError: <input>: --cycles must be at least 2 (the first is warm-up). Fix: give --cycles 11 (the seed's experiment has about 10)
+    """
+    if cycles < 2:
+        raise InputError(None, "--cycles must be at least 2 (the first is warm-up)", "give --cycles 11 (the seed's experiment has about 10)")
+    if not (camera_fps > 0):
+        raise InputError(None, "--camera-fps must be positive", "give e.g. --camera-fps 50")
+    unknown = [p for p in profiles if p not in PROFILES]
+    if unknown:
+        raise InputError(None, f"unknown --profile {', '.join(map(repr, unknown))}", f"choose from {', '.join(PROFILES)}")
+    return ClosedLoopConfig(profiles=tuple(profiles), cycles=cycles, seed=seed, measured_by=measured_by, camera_fps=camera_fps, **more)
 
 
 def evaluate_closed_loop(model: StageModel | None = None, config: ClosedLoopConfig = ClosedLoopConfig(), *, log=None, run_log=None) -> dict:
