@@ -1,4 +1,9 @@
-"""Progress bars that show on a terminal and stay quiet in CI or in a pipe."""
+"""Progress bars that show on a terminal and stay quiet in CI or in a pipe.
+
+``JAWGAUGE_PROGRESS=0`` in the environment turns them off as well: the local
+cluster of ``jawgauge batch`` sets it for its worker processes, whose stderr
+is the user's terminal, so that only the batch's own bar shows.
+"""
 
 from __future__ import annotations
 
@@ -11,7 +16,7 @@ __all__ = ["progress"]
 
 
 def _interactive() -> bool:
-    return sys.stderr.isatty() and not os.environ.get("CI")
+    return sys.stderr.isatty() and not os.environ.get("CI") and os.environ.get("JAWGAUGE_PROGRESS", "1") != "0"
 
 
 def progress(iterable=None, *, desc: str = "", total: int | None = None, unit: str = "it", enabled: bool | None = None):
@@ -25,7 +30,7 @@ def progress(iterable=None, *, desc: str = "", total: int | None = None, unit: s
         Passed to tqdm.
     enabled : bool, optional
         Force the bar on or off; by default it shows only when stderr is a
-        terminal and ``CI`` is not set.
+        terminal, ``CI`` is not set and ``JAWGAUGE_PROGRESS`` is not ``0``.
 
     Examples
     --------
