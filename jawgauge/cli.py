@@ -28,6 +28,7 @@ COMMANDS = (
     "evaluate",
     "diagnose",
     "identify",
+    "batch",
     "view",
 )
 
