@@ -50,21 +50,11 @@ def register(sub):
     add_mrd_options(m)
     _add_engine_options(m)
 
-    me = steps.add_parser("measure", help="the jaw angle of every frame → OUT/NAME_angles.csv")
-    me.add_argument("inputs", nargs="+", metavar="INPUT", help="recording folders, videos or image folders")
-    add_measure_options(me)
-    _add_engine_options(me)
-
-    sy = steps.add_parser("sync", help="camera clock → drive clock → OUT/NAME/jaw.csv and sync.json (the recordings are not touched)")
-    sy.add_argument("inputs", nargs="+", metavar="RECORDING")
-    add_sync_options(sy)
-    sy.add_argument("--angles-dir", metavar="DIR", help="take each recording's angles from DIR/NAME_angles.csv (a `batch measure` output folder)")
-    _add_engine_options(sy)
-
-    di = steps.add_parser("diagnose", help="the missing effect of each recording → OUT/NAME/diagnosis.json, .png, .rrd")
-    di.add_argument("inputs", nargs="+", metavar="RECORDING")
-    add_diagnose_options(di)
-    _add_engine_options(di)
+    for name, help_text, metavar, add_options in _RECORDING_STEPS:
+        sp = steps.add_parser(name, help=help_text)
+        sp.add_argument("inputs", nargs="+", metavar=metavar)
+        add_options(sp)
+        _add_engine_options(sp)
 
     ev = steps.add_parser("evaluate", help="a sweep of closed-loop evaluations, one per PROFILE:SEED → OUT/PROFILE-seedSEED/")
     ev.add_argument("inputs", nargs="*", metavar="PROFILE:SEED", help="cases, e.g. sine:0 uniform:3 (added to those of --profile x --seed)")
@@ -74,6 +64,19 @@ def register(sub):
     add_closed_loop_options(ev)
     _add_engine_options(ev)
     p.set_defaults(func=run)
+
+
+def _add_sync_batch_options(p) -> None:
+    add_sync_options(p)
+    p.add_argument("--angles-dir", metavar="DIR", help="take each recording's angles from DIR/NAME_angles.csv (a `batch measure` output folder)")
+
+
+#: the steps over recordings (or videos): name, help, what an input is, the step's own options
+_RECORDING_STEPS = (
+    ("measure", "the jaw angle of every frame → OUT/NAME_angles.csv", "INPUT", add_measure_options),
+    ("sync", "camera clock → drive clock → OUT/NAME/jaw.csv and sync.json (the recordings are not touched)", "RECORDING", _add_sync_batch_options),
+    ("diagnose", "the missing effect of each recording → OUT/NAME/diagnosis.json, .png, .rrd", "RECORDING", add_diagnose_options),
+)
 
 
 def _add_engine_options(p) -> None:
