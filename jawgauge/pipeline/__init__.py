@@ -18,6 +18,8 @@ only parses arguments and prints.
 ``pipeline.diagnose``     a recording → the rigid baseline, its residuals and
                           the missing effect (``diagnosis.json``, plot, ``.rrd``)
 ``pipeline.demo``         all of the above on the built-in sample
+``pipeline.batch``        one of the steps over many inputs on Dask distributed
+                          (``batch.csv``, ``summary.json``, one output per input)
 ========================  ======================================================
 
 :mod:`jawgauge.pipeline.figures` is the report figures' plumbing (a headless
