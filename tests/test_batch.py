@@ -119,11 +119,13 @@ def test_import_mrd_batch_isolates_the_bad_inputs(mrd_batch, tmp_path, capsys):
         assert (out / "22" / name).read_bytes() == (tmp_path / "single" / name).read_bytes()
 
 
-def test_resume_skips_valid_outputs_and_redoes_the_rest(mrd_batch, cluster):
+def test_resume_skips_valid_outputs_and_redoes_the_rest(mrd_batch, cluster, capsys):
     files, out, _ = mrd_batch
     addr = ["--scheduler", cluster.scheduler_address]
     before = _snapshot(out / "00")
     assert main(["batch", "import", "mrd", *map(str, files), "--out", str(out), *addr]) == 0
+    printed = capsys.readouterr().out
+    assert f"on the cluster at {cluster.scheduler_address}" in printed and "dashboard http://" in printed
     rows = _rows(out)
     assert [rows[r]["status"] for r in RUNS] == ["skipped"] * 4
     assert _snapshot(out / "00") == before  # a skipped output is not rewritten
@@ -244,6 +246,9 @@ def test_output_names_and_refusals(tmp_path):
         make_items(MeasureStep(), [rec], rec / "out")
     with pytest.raises(InputError, match="no inputs"):
         make_items(MeasureStep(), [], tmp_path / "o")
+    assert [i.name for i in make_items(EvaluateStep(), ["sine:007", "uniform:1"], tmp_path / "o")] == ["sine-seed7", "uniform-seed1"]
+    with pytest.raises(InputError, match="given twice"):
+        make_items(EvaluateStep(), ["sine:0", "sine:00"], tmp_path / "o")
 
 
 def test_without_dask_the_message_names_the_install(monkeypatch, tmp_path, capsys):
@@ -253,6 +258,12 @@ def test_without_dask_the_message_names_the_install(monkeypatch, tmp_path, capsy
     assert main(["batch", "import", "mrd", str(src), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
     assert "Dask distributed, which is not installed" in err and "pip install 'jawgauge[batch]'" in err
+
+
+def test_a_scheduler_and_a_local_cluster_size_conflict(cluster):
+    with pytest.raises(InputError, match="--workers sets the size of a local cluster"):
+        with open_engine(cluster.scheduler_address, workers=4):
+            pass
 
 
 def test_an_unreachable_scheduler_is_named():

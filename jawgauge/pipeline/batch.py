@@ -335,8 +335,8 @@ def make_items(step, inputs, out_dir) -> list[BatchItem]:
     if not inputs:
         raise InputError(None, "no inputs were given", "pass the files or folders to process (or sweep cases for evaluate)")
     if isinstance(step, EvaluateStep):
-        sources = [str(s) for s in inputs]
-        names = [str(s).replace(":", "-seed", 1).replace("/", "_") for s in inputs]
+        sources = [_normal_case(s) for s in inputs]
+        names = [s.replace(":", "-seed", 1).replace("/", "_") for s in sources]
     else:
         paths = [Path(s).expanduser().absolute() for s in inputs]
         sources = [str(p.resolve()) for p in paths]
@@ -353,6 +353,15 @@ def make_items(step, inputs, out_dir) -> list[BatchItem]:
     if dup:
         raise InputError(out_dir, f"inputs would share the output name(s) {', '.join(dup)}", "rename them, or run them as separate batches into different --out folders")
     return [BatchItem(str(g), s, n, step.output(out_dir, n)) for g, s, n in zip(inputs, sources, names)]
+
+
+def _normal_case(text) -> str:
+    """``"sine:007"`` → ``"sine:7"``; a case that does not parse stays as it is (it fails when it runs)."""
+    try:
+        profile, seed = parse_case(text)
+    except InputError:
+        return str(text)
+    return f"{profile}:{seed}"
 
 
 def _unique_names(paths: list[Path]) -> list[str]:
@@ -553,6 +562,11 @@ def open_engine(scheduler: str | None = None, *, workers: int | None = None, sch
     distributed = _distributed()
     t0 = time.perf_counter()
     cluster = None
+    if scheduler and scheduler_file:
+        raise InputError(None, "both --scheduler and --scheduler-file were given", "give one of them")
+    if (scheduler or scheduler_file) and workers is not None:
+        raise InputError(None, "--workers sets the size of a local cluster, but a scheduler was given",
+                         "leave out --workers (the cluster's own workers run the inputs), or leave out --scheduler")
     if scheduler or scheduler_file:
         try:
             client = distributed.Client(scheduler, scheduler_file=None if scheduler_file is None else str(scheduler_file), timeout=f"{timeout_s}s")
@@ -609,12 +623,11 @@ def run_batch(engine: Engine, step, items: list[BatchItem], out_dir, *, force: b
     :class:`KeyboardInterrupt` is raised again: run the batch again to resume.
     """
     distributed = _distributed()
+    t0 = time.perf_counter()
+    _warm_up(engine, step)
+    warmup_s = time.perf_counter() - t0
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
-    # imports once per worker, all workers at once, so that an input's seconds are its own work
-    engine.client.run(_import_modules, step.modules)
-    warmup_s = time.perf_counter() - t0
     token = uuid.uuid4().hex[:8]
     slug = step.title.replace(" ", "-")
     futures = {engine.client.submit(run_item, step, item, force, key=f"{slug}-{token}-{i}", pure=False): i for i, item in enumerate(items)}
@@ -634,11 +647,32 @@ def run_batch(engine: Engine, step, items: list[BatchItem], out_dir, *, force: b
     return _write_outputs(engine, step, items, rows, out_dir, (time.perf_counter() - t0, warmup_s), force)
 
 
-def _import_modules(names) -> None:
+def _warm_up(engine: Engine, step) -> None:
+    """Import the step's modules on every worker at once (so that an input's seconds are its own work), and check
+    that every worker runs this jawgauge: a worker without it, or with another version, stops the batch before it starts."""
+    from .. import __version__
+
+    try:
+        versions = engine.client.run(_import_modules, step.modules)
+    except Exception as exc:
+        raise InputError(None, f"the workers cannot import {', '.join(step.modules)} ({type(exc).__name__}: {exc})",
+                         f"install jawgauge {__version__} on every worker: {INSTALL_HINT}") from None
+    other = {w: v for w, v in versions.items() if v != __version__}
+    if other:
+        w, v = next(iter(other.items()))
+        raise InputError(None, f"{len(other)} worker(s) run jawgauge {v} (e.g. {w}), this client {__version__}",
+                         f"install jawgauge {__version__} on every worker")
+
+
+def _import_modules(names) -> str:
+    """Import ``names`` in this process; jawgauge's version."""
     import importlib
 
     for name in names:
         importlib.import_module(name)
+    from .. import __version__
+
+    return __version__
 
 
 def _collect(fut, item: BatchItem) -> ItemResult:
