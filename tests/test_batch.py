@@ -194,7 +194,7 @@ def test_diagnose_batch(engine, sims, tmp_path):
     assert not (sims["n2"] / "diagnosis.json").exists()
 
 
-def test_evaluate_sweep(engine, tmp_path):
+def test_evaluate_sweep(engine, tmp_path, capsys):
     from jawgauge.pipeline.evaluate import ClosedLoopConfig, evaluate_closed_loop
 
     # none and the classic inverse need no trained model: the sweep stays quick
@@ -210,9 +210,12 @@ def test_evaluate_sweep(engine, tmp_path):
     single = evaluate_closed_loop(None, dataclasses.replace(config, profiles=("uniform",), seed=1))
     for name in ("none", "inverse"):
         assert got[name]["mae_deg"]["per_cycle"] == pytest.approx(single[name]["mae_deg"]["per_cycle"], rel=1e-12)
-    # widening the sweep keeps the finished cases
-    res = run_batch(engine, step, make_items(step, ["sine:0", "uniform:1", "sine:2"], tmp_path / "E"), tmp_path / "E", show_progress=False)
+    # widening the sweep keeps the finished cases; a progress bar counts the inputs
+    capsys.readouterr()
+    res = run_batch(engine, step, make_items(step, ["sine:0", "uniform:1", "sine:2"], tmp_path / "E"), tmp_path / "E", show_progress=True)
     assert [r.status for r in res.rows] == ["skipped", "skipped", "ok"]
+    bar = capsys.readouterr().err
+    assert "batch evaluate" in bar and "/3" in bar
 
 
 def test_evaluate_cli_checks_the_sweep_before_it_starts(tmp_path, capsys):
@@ -264,6 +267,13 @@ def test_a_scheduler_and_a_local_cluster_size_conflict(cluster):
     with pytest.raises(InputError, match="--workers sets the size of a local cluster"):
         with open_engine(cluster.scheduler_address, workers=4):
             pass
+
+
+def test_a_scheduler_without_workers_is_named():
+    with distributed.LocalCluster(n_workers=0, processes=True, dashboard_address=":0") as empty:
+        with pytest.raises(InputError, match="has had no worker for 1 s"):
+            with open_engine(empty.scheduler_address, timeout_s=1.0):
+                pass
 
 
 def test_an_unreachable_scheduler_is_named():

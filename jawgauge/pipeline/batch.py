@@ -475,8 +475,9 @@ def run_item(step, item: BatchItem, force: bool = False) -> ItemResult:
                 return _result(item, "skipped", t0, "output exists and validates (pass --force to redo)")
             note = f" (made again: {reason})"
         _provenance_path(item).unlink(missing_ok=True)
+        record = _provenance(step, item)  # the input as it was read
         message = step.run(item)
-        write_json(_provenance_path(item), {**_provenance(step, item), "finished_utc": _utc_now()})
+        write_json(_provenance_path(item), {**record, "finished_utc": _utc_now()})
         return _result(item, "ok", t0, message + note)
     except InputError as exc:
         return _result(item, "failed", t0, str(exc))
@@ -584,6 +585,8 @@ def open_engine(scheduler: str | None = None, *, workers: int | None = None, sch
                                            env={"JAWGAUGE_PROGRESS": "0"})
         client = distributed.Client(cluster)
     try:
+        if cluster is None:
+            _wait_for_a_worker(client, timeout_s)
         info = client.scheduler_info(n_workers=-1)
         ws = info.get("workers", {})
         engine = Engine(client, client.scheduler.address, client.dashboard_link if _has_dashboard(info) else None, len(ws),
@@ -593,6 +596,15 @@ def open_engine(scheduler: str | None = None, *, workers: int | None = None, sch
         client.close()
         if cluster is not None:
             cluster.close()
+
+
+def _wait_for_a_worker(client, timeout_s: float) -> None:
+    """A scheduler without workers would take the inputs and never run them: wait for one, then give up clearly."""
+    try:
+        client.wait_for_workers(1, timeout=timeout_s)
+    except TimeoutError:
+        raise InputError(None, f"the Dask scheduler at {client.scheduler.address} has had no worker for {timeout_s:g} s",
+                         "start workers with `dask worker ADDRESS --nthreads 1` (jawgauge installed), then run the batch again") from None
 
 
 def _has_dashboard(info: dict) -> bool:
