@@ -56,6 +56,7 @@ __all__ = [
 
 #: what ``edge`` may be
 EDGES = ("auto", "lower", "upper", "axis")
+_NO_POINTS = np.zeros((0, 2))
 
 
 @dataclass(frozen=True)
@@ -571,7 +572,8 @@ def measure_frames(frames, config: MeasureConfig = MeasureConfig(), *, show_prog
         m = dataclasses.replace(m, frame=int(n), time_s=float(t), state=None)
         if on_frame is not None:
             on_frame(image, m)
-        rows.append(m)
+        # a long video's per-frame edge points would add up: keep them only when asked
+        rows.append(m if config.keep_overlays else dataclasses.replace(m, edge_points_px=_NO_POINTS))
     wall = time.perf_counter() - t_wall
     jaw = state.jaw if state is not None else None
     return _result(rows, config, busy, wall, jaw)
