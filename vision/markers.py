@@ -1,0 +1,628 @@
+"""ArUco markers: detection, sub-pixel corners, pose with its flip resolved, trajectories.
+
+The steps, per frame and marker:
+
+1. **Detection** by OpenCV's ``cv2.aruco.ArucoDetector`` with its sub-pixel
+   corner refinement (``CORNER_REFINE_SUBPIX``: ``cornerSubPix`` on each corner).
+2. **Corners from the marker's edges** (``corners="edges"``, the default): the
+   four outer sides of the black border are straight lines; sub-pixel edge
+   points along the middle of each side (:func:`jawgauge.vision.edges.subpixel_edges`),
+   undistorted with the camera model, are fitted with a robust line
+   (:func:`jawgauge.vision.linefit.fit_line`) and the corners are the
+   intersections of neighbouring lines. A corner found by ``cornerSubPix`` is
+   pulled towards the inside of the marker by the blur (0.1–0.5 px per axis
+   for a blur of 0.5–2 px); a straight edge under a symmetric blur stays where
+   it is, so its lines give the corner without that bias and from many more
+   pixels (``benchmarks/bench_markers.py``). Where a side shows too few edge
+   points the detector's corners are used and the frame is counted.
+3. **Pose** by ``cv2.solvePnPGeneric`` with ``SOLVEPNP_IPPE_SQUARE``. A square
+   seen nearly head-on has two poses that fit its corners almost equally well
+   (the normal tilted towards or away from the line of sight: the "flip");
+   IPPE returns both, with their reprojection errors, and both are kept.
+4. **The flip** is resolved over the whole sequence of each marker
+   (:func:`choose_poses`): the reprojection errors give each candidate a
+   likelihood (their ratio is the evidence of one frame) and the orientation
+   may only change smoothly from frame to frame (continuity in time); the
+   path of candidates with the least total cost wins (Viterbi). A frame whose
+   wrong candidate fits clearly worse decides itself; frames seen head-on
+   follow their neighbours.
+
+Poses map marker → camera (OpenCV axes: x right, y down, z forward): the
+marker frame has its origin at the marker's centre, x to the right of the
+printed marker, y up, z out of the print; ``tvec`` is the centre's position,
+``rvec`` a Rodrigues vector. With a joint plane in the camera model,
+:meth:`MarkerTrack.in_plane` expresses the same in the plane's (the board's)
+frame.
+
+A frame in which a marker is not found, or whose pose does not reproject
+within ``max_reproj_px``, gets ``ok = 0`` and empty pose cells: never an
+invented pose.
+
+Examples
+--------
+>>> aruco_dictionary("DICT_4X4_50").markerSize
+4
+>>> try:
+...     aruco_dictionary("DICT_4X4_51")
+... except InputError as exc:
+...     print(exc.problem)
+unknown ArUco dictionary 'DICT_4X4_51'
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass, field, replace
+
+import cv2
+import numpy as np
+
+from jawgauge.io import InputError, write_csv
+from jawgauge.progress import progress
+
+from .camera import CameraModel, undistort_pixels
+from .edges import subpixel_edges
+from .linefit import fit_line
+
+__all__ = [
+    "DICTIONARY_NAMES",
+    "CORNER_METHODS",
+    "TRAJECTORY_COLUMNS",
+    "aruco_dictionary",
+    "MarkerConfig",
+    "make_detector",
+    "detect_markers",
+    "edge_corners",
+    "PoseCandidates",
+    "pose_candidates",
+    "choose_poses",
+    "Detection",
+    "MarkerTrack",
+    "track_markers",
+    "suggest_dictionaries",
+    "rotation_angles_deg",
+]
+
+#: every predefined dictionary of the installed OpenCV
+DICTIONARY_NAMES = tuple(sorted(n for n in dir(cv2.aruco) if n.startswith("DICT_")))
+#: corner refinements: ours from the edges, or one of OpenCV's own
+CORNER_METHODS = ("edges", "subpix", "contour", "apriltag", "none")
+#: the track-markers CSV (DESIGN.md contract)
+TRAJECTORY_COLUMNS = ("frame", "time_s", "marker_id", "x_m", "y_m", "z_m", "rx_rad", "ry_rad", "rz_rad", "reproj_px", "ok")
+
+_OPENCV_REFINE = {
+    "edges": "CORNER_REFINE_SUBPIX",
+    "subpix": "CORNER_REFINE_SUBPIX",
+    "contour": "CORNER_REFINE_CONTOUR",
+    "apriltag": "CORNER_REFINE_APRILTAG",
+    "none": "CORNER_REFINE_NONE",
+}
+# one dictionary per family with the most ids: a marker of a smaller one of the family is found too
+_FAMILY_PROBES = (
+    "DICT_4X4_1000", "DICT_5X5_1000", "DICT_6X6_1000", "DICT_7X7_1000", "DICT_ARUCO_ORIGINAL", "DICT_ARUCO_MIP_36h12",
+    "DICT_APRILTAG_16h5", "DICT_APRILTAG_25h9", "DICT_APRILTAG_36h10", "DICT_APRILTAG_36h11",
+)
+
+
+def aruco_dictionary(name: str) -> "cv2.aruco.Dictionary":
+    """OpenCV's predefined dictionary ``name`` (e.g. ``DICT_4X4_50``); an unknown name is an :class:`InputError`."""
+    key = str(name).strip().upper()
+    if key not in DICTIONARY_NAMES:
+        close = [n for n in DICTIONARY_NAMES if n.startswith(key.rsplit("_", 1)[0])] or list(DICTIONARY_NAMES[:6])
+        raise InputError(None, f"unknown ArUco dictionary '{name}'", f"pass --dict with one of OpenCV's names, e.g. {', '.join(close[:6])}")
+    return cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, key))
+
+
+@dataclass(frozen=True)
+class MarkerConfig:
+    """How markers are found and their poses chosen.
+
+    Parameters
+    ----------
+    dictionary : str
+        OpenCV's dictionary name, e.g. ``"DICT_4X4_50"``.
+    size_m : float
+        Side of the printed marker's black square, metres.
+    ids : tuple of int, optional
+        Track only these ids (default: every id seen).
+    corners : {"edges", "subpix", "contour", "apriltag", "none"}
+        ``edges``: OpenCV's sub-pixel corners refined from the four sides'
+        lines (see the module docstring); the others are OpenCV's own.
+    edge_sigma_px : float
+        Derivative filter of the edge points (px).
+    max_reproj_px : float
+        Largest RMS reprojection error of a trusted pose (px); worse is ``ok = 0``.
+    resolve_flips : bool
+        Choose between the two IPPE poses by continuity in time
+        (:func:`choose_poses`); ``False`` takes the one with the smaller
+        reprojection error in every frame.
+    turn_sigma_deg : float
+        Scale of a plausible change of orientation from one frame to the next (deg).
+    """
+
+    dictionary: str = "DICT_4X4_50"
+    size_m: float = 0.04
+    ids: tuple[int, ...] | None = None
+    corners: str = "edges"
+    edge_sigma_px: float = 1.0
+    max_reproj_px: float = 1.0
+    resolve_flips: bool = True
+    turn_sigma_deg: float = 5.0
+
+    def __post_init__(self):
+        if not (np.isfinite(self.size_m) and self.size_m > 0):
+            raise InputError(None, f"--size-m {self.size_m} is not a positive length", "give the printed marker's side in metres, e.g. --size-m 0.04")
+        if self.corners not in CORNER_METHODS:
+            raise ValueError(f"corners must be one of {CORNER_METHODS}, got {self.corners!r}")
+        if not (self.max_reproj_px > 0 and self.turn_sigma_deg > 0 and self.edge_sigma_px > 0.3):
+            raise ValueError("max_reproj_px and turn_sigma_deg must be > 0, edge_sigma_px > 0.3")
+        if self.ids is not None:
+            object.__setattr__(self, "ids", tuple(sorted({int(i) for i in self.ids})))
+
+
+def make_detector(config: MarkerConfig) -> "cv2.aruco.ArucoDetector":
+    """The ``cv2.aruco.ArucoDetector`` for ``config`` (dictionary and OpenCV corner refinement)."""
+    params = cv2.aruco.DetectorParameters()
+    params.cornerRefinementMethod = getattr(cv2.aruco, _OPENCV_REFINE[config.corners])
+    return cv2.aruco.ArucoDetector(aruco_dictionary(config.dictionary), params)
+
+
+def _grey(image) -> np.ndarray:
+    img = np.asarray(image)
+    if img.ndim == 3:
+        img = cv2.cvtColor(img, cv2.COLOR_BGR2GRAY if img.shape[2] == 3 else cv2.COLOR_BGRA2GRAY)
+    if img.dtype == np.uint16:
+        img = (img >> 8).astype(np.uint8)
+    elif img.dtype != np.uint8:
+        img = np.clip(np.asarray(img, float) * 255.0, 0, 255).astype(np.uint8)
+    return img
+
+
+def detect_markers(image, detector) -> tuple[np.ndarray, np.ndarray]:
+    """Ids ``(N,)`` and corners ``(N, 4, 2)`` (px, ArUco's order) of the markers in one image.
+
+    Examples
+    --------
+    >>> ids, corners = detect_markers(np.full((60, 80), 200, np.uint8), make_detector(MarkerConfig()))
+    >>> ids.shape, corners.shape
+    ((0,), (0, 4, 2))
+    """
+    corners, ids, _ = detector.detectMarkers(_grey(image))
+    if ids is None or len(corners) == 0:
+        return np.zeros(0, np.int64), np.zeros((0, 4, 2))
+    return np.asarray(ids, np.int64).ravel(), np.asarray(corners, np.float64).reshape(-1, 4, 2)
+
+
+def _undistorted_px(points_px, camera: CameraModel) -> np.ndarray:
+    """Distorted pixels → pixels of the same camera without its lens distortion."""
+    norm = undistort_pixels(points_px, camera)
+    return np.column_stack([norm, np.ones(len(norm))]) @ camera.K[:2].T
+
+
+def edge_corners(image, corners_px, camera: CameraModel, *, sigma_px: float = 1.0, end_share: float = 0.12, gate_px: float = 1.5,
+                 min_points: int = 6) -> np.ndarray | None:
+    """The marker's corners from its four sides' lines, in *undistorted* pixels (4, 2), or None.
+
+    Parameters
+    ----------
+    image : 2-D array
+        The frame (grey).
+    corners_px : (4, 2)
+        Approximate corners (the detector's, distorted pixels), ArUco's order.
+    camera : CameraModel
+        Its distortion is removed from the edge points before the lines are fitted.
+    sigma_px : float
+        Derivative filter of the edge points.
+    end_share : float
+        Share of each side left out at either end (the blurred corners bend the edge there).
+    gate_px : float
+        Largest distance of an edge point from the detector's side (undistorted px).
+    min_points : int
+        Fewest edge points per side.
+
+    Returns
+    -------
+    ndarray (4, 2) or None
+        None when a side has too few edge points.
+
+    Examples
+    --------
+    >>> img = np.full((80, 80), 230, np.uint8); img[20:60, 20:60] = 20   # a black square, pixels 20..59
+    >>> cam = CameraModel.ideal((80, 80), 100.0)
+    >>> rough = np.array([[20.3, 20.2], [58.6, 19.8], [59.2, 59.1], [19.9, 58.7]])
+    >>> edge_corners(img, rough, cam).round(2).tolist()   # the true corners sit on pixel boundaries
+    [[19.5, 19.5], [59.5, 19.5], [59.5, 59.5], [19.5, 59.5]]
+    """
+    img = _grey(image)
+    c = np.asarray(corners_px, float).reshape(4, 2)
+    h, w = img.shape
+    pad = int(math.ceil(4 * sigma_px + gate_px + 2))
+    x0, y0 = max(0, int(math.floor(c[:, 0].min())) - pad), max(0, int(math.floor(c[:, 1].min())) - pad)
+    x1, y1 = min(w, int(math.ceil(c[:, 0].max())) + pad + 1), min(h, int(math.ceil(c[:, 1].max())) + pad + 1)
+    crop = img[y0:y1, x0:x1]
+    if min(crop.shape) < 8:
+        return None
+    # a marker crop is mostly edges, so the noise-based thresholds would be far too high: scale them to the step itself
+    contrast = float(np.percentile(crop, 95) - np.percentile(crop, 5)) / 255.0
+    if contrast <= 0.05:
+        return None
+    pts = subpixel_edges(crop, sigma_px=sigma_px, low_threshold=0.02 * contrast, high_threshold=0.04 * contrast)
+    if len(pts) < 4 * min_points:
+        return None
+    xy = pts.xy_px + np.array([x0, y0], float)
+    ahead = pts.xy_px + np.array([x0, y0], float) + 0.5 * pts.normal  # a step along dark → bright, to turn the normals with the lens
+    xy_u, ahead_u, c_u = (_undistorted_px(p, camera) for p in (xy, ahead, c))
+    normal_u = ahead_u - xy_u
+    normal_u /= np.linalg.norm(normal_u, axis=1, keepdims=True)
+    centre = c_u.mean(axis=0)
+    lines = []
+    for i in range(4):
+        a, b = c_u[i], c_u[(i + 1) % 4]
+        length = float(np.linalg.norm(b - a))
+        u = (b - a) / length
+        n = np.array([-u[1], u[0]])
+        if n @ (a - centre) < 0:
+            n = -n  # outwards: the border is dark inside, the quiet zone bright outside
+        t, r = (xy_u - a) @ u, (xy_u - a) @ n
+        side = (t > end_share * length) & (t < (1 - end_share) * length) & (np.abs(r) < gate_px) & (normal_u @ n > 0.9)
+        if np.count_nonzero(side) < min_points:
+            return None
+        fit = fit_line(xy_u[side])
+        lines.append((fit.point_px, fit.direction))
+    out = np.empty((4, 2))
+    for i in range(4):  # corner i joins side i-1 (from corner i-1) and side i (to corner i+1)
+        (p1, d1), (p2, d2) = lines[i - 1], lines[i]
+        A = np.column_stack([d1, -d2])
+        if abs(np.linalg.det(A)) < 1e-6:
+            return None
+        s = np.linalg.solve(A, p2 - p1)
+        out[i] = p1 + s[0] * d1
+    if np.max(np.linalg.norm(out - c_u, axis=1)) > 2 * gate_px:
+        return None
+    return out
+
+
+@dataclass(frozen=True)
+class PoseCandidates:
+    """The two IPPE poses of one marker in one frame, best reprojection first.
+
+    ``rvecs``, ``tvecs`` (2, 3); ``rms_px`` (2,) RMS reprojection error over the
+    4 corners; ``sse_px2`` (2,) the sum of squared corner errors.
+    """
+
+    rvecs: np.ndarray
+    tvecs: np.ndarray
+    rms_px: np.ndarray
+
+    @property
+    def sse_px2(self) -> np.ndarray:
+        return 4.0 * self.rms_px**2
+
+    @property
+    def ratio(self) -> float:
+        """Reprojection error of the second pose over the first's (≥ 1; near 1 = ambiguous)."""
+        return float(self.rms_px[1] / max(self.rms_px[0], 1e-12))
+
+
+def _square_points(size_m: float) -> np.ndarray:
+    h = 0.5 * float(size_m)
+    return np.array([[-h, h, 0.0], [h, h, 0.0], [h, -h, 0.0], [-h, -h, 0.0]])
+
+
+def pose_candidates(corners_px, size_m: float, K, dist=None) -> PoseCandidates:
+    """Both poses of a square marker from its 4 corners (``cv2.solvePnPGeneric``, ``SOLVEPNP_IPPE_SQUARE``).
+
+    ``corners_px`` in ArUco's order (top-left, top-right, bottom-right,
+    bottom-left of the printed marker); ``dist`` None for undistorted corners.
+
+    Examples
+    --------
+    >>> K = np.array([[800.0, 0, 320], [0, 800, 240], [0, 0, 1]])
+    >>> R = np.diag([1.0, -1.0, -1.0])                    # facing the camera, upright
+    >>> pts, _ = cv2.projectPoints(_square_points(0.04), cv2.Rodrigues(R)[0], np.array([0.0, 0.0, 0.5]), K, None)
+    >>> cand = pose_candidates(pts.reshape(4, 2), 0.04, K)
+    >>> cand.tvecs[0].round(6).tolist(), bool(cand.rms_px[0] < 1e-6)
+    ([0.0, 0.0, 0.5], True)
+    """
+    c = np.asarray(corners_px, np.float64).reshape(4, 1, 2)
+    d = None if dist is None or not np.any(dist) else np.asarray(dist, np.float64)
+    n, rvecs, tvecs, err = cv2.solvePnPGeneric(_square_points(size_m), c, np.asarray(K, np.float64), d, flags=cv2.SOLVEPNP_IPPE_SQUARE)
+    rv = np.asarray(rvecs, float).reshape(-1, 3)
+    tv = np.asarray(tvecs, float).reshape(-1, 3)
+    e = np.asarray(err, float).ravel()
+    if n == 1:
+        rv, tv, e = np.vstack([rv, rv]), np.vstack([tv, tv]), np.concatenate([e, e])
+    order = np.argsort(e[:2], kind="stable")
+    return PoseCandidates(rv[order], tv[order], e[order])
+
+
+def rotation_angles_deg(rvecs_a, rvecs_b) -> np.ndarray:
+    """Angle of the rotation between paired orientations (Rodrigues vectors (N, 3)), degrees.
+
+    Examples
+    --------
+    >>> rotation_angles_deg([[0, 0, 0]], [[0, 0, np.pi / 2]]).round(6).tolist()
+    [90.0]
+    """
+    a = np.atleast_2d(np.asarray(rvecs_a, float))
+    b = np.atleast_2d(np.asarray(rvecs_b, float))
+    out = np.empty(len(a))
+    for i, (ra, rb) in enumerate(zip(a, b)):
+        Ra, Rb = cv2.Rodrigues(ra.reshape(3, 1))[0], cv2.Rodrigues(rb.reshape(3, 1))[0]
+        out[i] = math.degrees(math.acos(min(1.0, max(-1.0, (np.trace(Ra.T @ Rb) - 1.0) / 2.0))))
+    return out
+
+
+def choose_poses(candidates: list[PoseCandidates], frames, *, turn_sigma_deg: float = 5.0, corner_sigma_px: float | None = None) -> np.ndarray:
+    """Which of the two IPPE poses to take in each frame of one marker (0 or 1 per detection).
+
+    The cost of a path through the candidates is the sum of
+
+    * per frame: ``sse / (2 σc²)``, the negative log-likelihood of the corners
+      under Gaussian noise σc (estimated from the best fits: the median of
+      their SSE over ``2 ln 2``, the median of a χ² with the 8 − 6 = 2 degrees
+      of freedom; floored at 0.01 px), so the reprojection-error ratio weighs
+      in as a likelihood ratio;
+    * between detections: ``θ² / (2 σt² · gap)``, the orientation change θ
+      under a random walk of ``turn_sigma_deg`` per frame (``gap`` frames apart).
+
+    The cheapest path is found by dynamic programming (Viterbi), both
+    directions of time at once: a frame seen head-on takes the pose that
+    continues its clear neighbours.
+
+    Examples
+    --------
+    >>> up, tilt = np.zeros(3), np.array([0.3, 0.0, 0.0])
+    >>> sure = PoseCandidates(np.array([tilt, up]), np.zeros((2, 3)), np.array([0.01, 0.5]))
+    >>> unsure = PoseCandidates(np.array([up, tilt + 0.01]), np.zeros((2, 3)), np.array([0.010, 0.011]))
+    >>> choose_poses([sure, unsure, sure], [0, 1, 2]).tolist()    # frame 1 follows its neighbours
+    [0, 1, 0]
+    """
+    n = len(candidates)
+    if n == 0:
+        return np.zeros(0, np.int64)
+    sse = np.array([c.sse_px2 for c in candidates])
+    if corner_sigma_px is None:
+        corner_sigma_px = math.sqrt(float(np.median(sse[:, 0])) / (2.0 * math.log(2.0)))
+    var_c = max(corner_sigma_px, 0.01) ** 2
+    unary = sse / (2.0 * var_c)
+    frames = np.asarray(frames, float)
+    cost = unary[0].copy()
+    back = np.zeros((n, 2), np.int64)
+    for t in range(1, n):
+        gap = max(frames[t] - frames[t - 1], 1.0)
+        prev, cur = candidates[t - 1].rvecs, candidates[t].rvecs
+        theta = rotation_angles_deg(np.repeat(prev, 2, axis=0), np.tile(cur, (2, 1))).reshape(2, 2)  # [from, to]
+        total = cost[:, None] + theta**2 / (2.0 * turn_sigma_deg**2 * gap)
+        back[t] = np.argmin(total, axis=0)
+        cost = total[back[t], [0, 1]] + unary[t]
+    path = np.empty(n, np.int64)
+    path[-1] = int(np.argmin(cost))
+    for t in range(n - 1, 0, -1):
+        path[t - 1] = back[t, path[t]]
+    return path
+
+
+@dataclass(frozen=True)
+class Detection:
+    """One marker in one frame: where its corners are and its two candidate poses."""
+
+    row: int
+    marker_id: int
+    corners_px: np.ndarray
+    candidates: PoseCandidates
+    edge_refined: bool
+
+
+@dataclass(frozen=True)
+class MarkerTrack:
+    """Every tracked marker in every frame: one row per marker per frame (the track-markers CSV).
+
+    Arrays of length N = frames × markers, in frame order then id order;
+    ``position_m`` (N, 3) and ``rvec`` (N, 3) are NaN where ``ok`` is 0;
+    ``reproj_px`` is NaN where the marker was not found.
+    ``frame_ref`` says in which frame the poses are: ``"camera"`` or ``"plane"``.
+    """
+
+    frame: np.ndarray
+    time_s: np.ndarray
+    marker_id: np.ndarray
+    position_m: np.ndarray
+    rvec: np.ndarray
+    reproj_px: np.ndarray
+    ok: np.ndarray
+    frame_ref: str = "camera"
+    n_frames: int = 0
+    n_edge_fallback: int = 0
+    n_ambiguous: int = 0
+    n_continuity: int = 0
+    n_duplicates: int = 0
+    detections: tuple = field(default=(), repr=False)
+
+    def __len__(self) -> int:
+        return len(self.frame)
+
+    @property
+    def ids(self) -> tuple[int, ...]:
+        return tuple(int(i) for i in np.unique(self.marker_id))
+
+    def columns(self) -> dict:
+        """The CSV's columns (DESIGN.md: frame, time_s, marker_id, x_m … rz_rad, reproj_px, ok)."""
+        return {
+            "frame": self.frame, "time_s": self.time_s, "marker_id": self.marker_id,
+            "x_m": self.position_m[:, 0], "y_m": self.position_m[:, 1], "z_m": self.position_m[:, 2],
+            "rx_rad": self.rvec[:, 0], "ry_rad": self.rvec[:, 1], "rz_rad": self.rvec[:, 2],
+            "reproj_px": self.reproj_px, "ok": self.ok.astype(np.int64),
+        }
+
+    def to_csv(self, path):
+        """Write the trajectory CSV whole or not at all (empty cells where there is no value)."""
+        fmt = {c: "%.9g" for c in ("x_m", "y_m", "z_m", "rx_rad", "ry_rad", "rz_rad")}
+        fmt.update({"time_s": "%.9g", "reproj_px": "%.5g"})
+        return write_csv(path, self.columns(), fmt)
+
+    def in_plane(self, camera: CameraModel) -> "MarkerTrack":
+        """The same track in the frame of the camera model's joint plane (the board of ``calibrate --plane-image``)."""
+        if camera.plane_rvec is None:
+            raise InputError(None, "the camera model has no joint plane (no 'plane' in camera.json)",
+                             "measure one with jawgauge calibrate --plane-image, or use --frame camera")
+        Rp = camera.plane_rotation
+        tp = np.asarray(camera.plane_tvec, float)
+        pos = (self.position_m - tp) @ Rp  # rows: Rp^T (x - tp)
+        rv = np.full_like(self.rvec, np.nan)
+        good = self.ok.astype(bool)
+        for i in np.flatnonzero(good):
+            rv[i] = cv2.Rodrigues(Rp.T @ cv2.Rodrigues(self.rvec[i].reshape(3, 1))[0])[0].ravel()
+        return replace(self, position_m=pos, rvec=rv, frame_ref="plane")
+
+    def summary(self) -> str:
+        ok = int(self.ok.sum())
+        text = f"{self.n_frames} frames, markers {list(self.ids)}, {ok} of {len(self)} marker-frames ok"
+        if self.n_ambiguous:
+            text += f", {self.n_ambiguous} near head-on (flip decided by continuity in {self.n_continuity})"
+        if self.n_edge_fallback:
+            text += f", {self.n_edge_fallback} with the detector's corners (too few edge points)"
+        if self.n_duplicates:
+            text += f", {self.n_duplicates} marker-frames with a repeated id (ok = 0)"
+        return text
+
+
+def _detect_frame(row: int, image, detector, config: MarkerConfig, camera: CameraModel) -> list[Detection]:
+    """The detections of one frame: corners (refined from the edges where asked) and both poses."""
+    ids, corners = detect_markers(image, detector)
+    out = []
+    for mid, c in zip(ids, corners):
+        if config.ids is not None and int(mid) not in config.ids:
+            continue
+        refined = None
+        if config.corners == "edges":
+            refined = edge_corners(image, c, camera, sigma_px=config.edge_sigma_px)
+        if refined is not None:
+            cand = pose_candidates(refined, config.size_m, camera.K, None)
+        else:
+            cand = pose_candidates(c, config.size_m, camera.K, camera.dist)
+        out.append(Detection(row, int(mid), c, cand, refined is not None))
+    return out
+
+
+def _check_size(image, camera: CameraModel, path, frame: int) -> None:
+    h, w = np.asarray(image).shape[:2]
+    if (w, h) != tuple(camera.image_size):
+        raise InputError(path, f"the frame is {w}x{h} px but the camera model is for {camera.image_size[0]}x{camera.image_size[1]}",
+                         "pass the camera.json calibrated at this resolution (poses from another resolution would be wrong)",
+                         line=frame, what="frame")
+
+
+def track_markers(frames: Iterable, camera: CameraModel, config: MarkerConfig = MarkerConfig(), *, path=None,
+                  total: int | None = None, on_frame: Callable | None = None, show_progress: bool | None = None) -> MarkerTrack:
+    """Track ArUco markers through ``(frame_number, time_s, image)`` frames.
+
+    Parameters
+    ----------
+    frames : iterable of (int, float, ndarray)
+        E.g. :func:`jawgauge.frames.open_source`.
+    camera : CameraModel
+        Intrinsics and distortion; frames must have its ``image_size``.
+    config : MarkerConfig
+    path : path-like, optional
+        The input, for error messages.
+    on_frame : callable, optional
+        ``on_frame(frame_number, time_s, image, detections)`` after each frame
+        (e.g. to log it), with that frame's :class:`Detection` list.
+
+    Returns
+    -------
+    MarkerTrack
+        One row per marker per frame, in camera coordinates.
+
+    Raises
+    ------
+    InputError
+        No frame, a frame of another size than the camera model's, or no
+        marker of the dictionary (and ``ids``) in any frame.
+    """
+    detector = make_detector(config)
+    numbers, times, dets = [], [], []
+    for row, (n, t, img) in enumerate(progress(frames, desc="markers", total=total, unit="frame", enabled=show_progress)):
+        _check_size(img, camera, path, int(n))
+        found = _detect_frame(row, img, detector, config, camera)
+        numbers.append(int(n))
+        times.append(float(t))
+        dets.extend(found)
+        if on_frame is not None:
+            on_frame(int(n), float(t), img, found)
+    if not numbers:
+        raise InputError(path, "the input holds no frames", "point to a video, an image folder or a recording with frames")
+    if not dets:
+        which = f"with ids {list(config.ids)} " if config.ids is not None else ""
+        raise InputError(path, f"no {config.dictionary} marker {which}was found in any of the {len(numbers)} frames",
+                         "check --dict (the printed marker's dictionary) and --ids, and that the marker is in view, in focus and lit")
+    return _assemble(np.array(numbers), np.array(times), dets, config)
+
+
+def _assemble(numbers: np.ndarray, times: np.ndarray, dets: list[Detection], config: MarkerConfig) -> MarkerTrack:
+    """One row per marker per frame from the detections, the flips decided per marker."""
+    ids = sorted(config.ids) if config.ids is not None else sorted({d.marker_id for d in dets})
+    n_f, n_m = len(numbers), len(ids)
+    pos = np.full((n_f, n_m, 3), np.nan)
+    rvec = np.full((n_f, n_m, 3), np.nan)
+    reproj = np.full((n_f, n_m), np.nan)
+    ok = np.zeros((n_f, n_m), bool)
+    n_amb = n_cont = n_dup = 0
+    for j, mid in enumerate(ids):
+        mine = [d for d in dets if d.marker_id == mid]
+        rows = np.array([d.row for d in mine])
+        repeated = np.isin(rows, rows[np.diff(rows, prepend=-1) == 0])
+        n_dup += int(repeated.sum())
+        mine = [d for d, r in zip(mine, repeated) if not r]  # two markers of one id in a frame: neither can be told apart
+        if not mine:
+            continue
+        cands = [d.candidates for d in mine]
+        if config.resolve_flips:
+            pick = choose_poses(cands, numbers[[d.row for d in mine]], turn_sigma_deg=config.turn_sigma_deg)
+        else:
+            pick = np.zeros(len(mine), np.int64)
+        n_amb += sum(c.ratio < 2.0 for c in cands)
+        n_cont += int(np.count_nonzero(pick))
+        for d, k in zip(mine, pick):
+            err = float(d.candidates.rms_px[k])
+            reproj[d.row, j] = err
+            if err <= config.max_reproj_px:
+                ok[d.row, j] = True
+                pos[d.row, j] = d.candidates.tvecs[k]
+                rvec[d.row, j] = d.candidates.rvecs[k]
+    return MarkerTrack(
+        frame=np.repeat(numbers, n_m), time_s=np.repeat(times, n_m), marker_id=np.tile(np.array(ids, np.int64), n_f),
+        position_m=pos.reshape(-1, 3), rvec=rvec.reshape(-1, 3), reproj_px=reproj.ravel(), ok=ok.ravel(),
+        n_frames=n_f, n_edge_fallback=sum(config.corners == "edges" and not d.edge_refined for d in dets),
+        n_ambiguous=n_amb, n_continuity=n_cont, n_duplicates=n_dup, detections=tuple(dets),
+    )
+
+
+def suggest_dictionaries(images: Iterable) -> dict[str, list[int]]:
+    """Families of predefined dictionaries whose markers show in ``images``: name → ids seen.
+
+    For the message when the given dictionary finds nothing. One dictionary
+    per family is tried (the largest: ``DICT_4X4_1000`` also finds the
+    markers of ``DICT_4X4_50``).
+
+    Examples
+    --------
+    >>> d = cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_6X6_250)
+    >>> img = np.full((120, 120), 255, np.uint8)
+    >>> img[30:90, 30:90] = cv2.aruco.generateImageMarker(d, 7, 60)
+    >>> suggest_dictionaries([img])
+    {'DICT_6X6_1000': [7]}
+    """
+    found: dict[str, set] = {}
+    greys = [_grey(im) for im in images]
+    for name in _FAMILY_PROBES:
+        if not hasattr(cv2.aruco, name):
+            continue
+        det = cv2.aruco.ArucoDetector(cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, name)))
+        for g in greys:
+            ids, _ = detect_markers(g, det)
+            if ids.size:
+                found.setdefault(name, set()).update(int(i) for i in ids)
+    return {k: sorted(v) for k, v in found.items()}
