@@ -27,6 +27,7 @@ __all__ = [
     "write_csv",
     "atomic_directory",
     "read_csv_columns",
+    "csv_header",
     "read_json",
     "read_input_bytes",
     "check_rows",
@@ -306,6 +307,21 @@ def read_csv_columns(
     if increasing is not None and increasing in out and len(out[increasing]) > 1:
         _check_increasing(path, increasing, out[increasing])
     return out
+
+
+def csv_header(path) -> list[str]:
+    """The column names of a header-first CSV (its first line), stripped; checked as :func:`read_csv_columns` does.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> p = pathlib.Path(tempfile.mkdtemp()) / "hand.csv"
+    >>> _ = p.write_text("t_s, x_m ,y_m\\n0,1,2\\n")
+    >>> csv_header(p)
+    ['t_s', 'x_m', 'y_m']
+    """
+    path = Path(path)
+    return _csv_header(path, _csv_lines(path, ())[0], [], [])
 
 
 def _csv_lines(path: Path, required: Sequence[str]) -> list[str]:

@@ -30,6 +30,11 @@ entity path                what                                      timelines
 ``diagnosis/<ch>/before``  residual of the baseline model            time
 ``diagnosis/<ch>/after``   residual once the named effect is added   time
 ``log``                    text messages                             time
+``camera/markers``         ArUco marker outlines (px)                time, frame
+``world``                  3-D: marker poses and paths, targets,     static, time,
+                           safety zones, the hand (m)                frame
+``markers/<id>/position``  a marker's x, y, z (m)                    time (+ frame)
+``tremor/<col>/<which>``   a filter's ``input`` and ``output``       time
 =========================  ========================================  =================
 
 Pixel coordinates come in the OpenCV convention (x = column, y = row, the centre of
@@ -88,9 +93,17 @@ __all__ = [
     "TEXT_LOG",
     "CONTRACT_PATHS",
     "PIXEL_CENTRE_OFFSET_PX",
+    "CAMERA_MARKERS",
+    "WORLD",
+    "WORLD_CAMERA",
+    "WORLD_TARGETS",
+    "MARKERS",
+    "TREMOR",
     "stage_path",
     "residual_path",
+    "marker_path",
     "default_blueprint",
+    "spatial_blueprint",
     "RunLog",
     "NullRunLog",
     "open_run_log",
@@ -122,6 +135,15 @@ CONTROL_COMPENSATION = "control/compensation"
 EVAL_CYCLE_ERROR = "eval/cycle_error"
 DIAGNOSIS = "diagnosis"
 TEXT_LOG = "log"
+CAMERA_MARKERS = "camera/markers"
+WORLD = "world"  # 3-D: the camera's frame (OpenCV axes) or the joint plane's
+WORLD_CAMERA = "world/camera"
+WORLD_MARKERS = "world/markers"
+WORLD_PATHS = "world/paths"
+WORLD_TARGETS = "world/targets"
+WORLD_ZONES = "world/zones"
+MARKERS = "markers"
+TREMOR = "tremor"
 
 #: The paths DESIGN.md promises in every run that has the matching data.
 CONTRACT_PATHS = (
@@ -187,6 +209,19 @@ def residual_path(channel: str, which: str) -> str:
     if which not in ("before", "after"):
         raise ValueError(f"residual must be 'before' or 'after', not {which!r}")
     return f"{DIAGNOSIS}/{_check_name('residual channel', channel)}/{which}"
+
+
+def marker_path(marker_id: int) -> str:
+    """The 3-D entity of a marker's pose, ``world/markers/<id>``.
+
+    Examples
+    --------
+    >>> marker_path(7)
+    'world/markers/7'
+    """
+    if int(marker_id) != marker_id or marker_id < 0:
+        raise ValueError(f"marker id {marker_id!r} must be a non-negative integer")
+    return f"{WORLD_MARKERS}/{int(marker_id)}"
 
 
 # ----------------------------------------------------------------- blueprint
@@ -286,6 +321,42 @@ def default_blueprint() -> rrb.Blueprint:
         rrb.SelectionPanel(state="collapsed"),
         rrb.TimePanel(timeline=TIME, state="collapsed"),
     )
+
+
+def spatial_blueprint() -> rrb.Blueprint:
+    """The layout of the 3-D runs (track-markers, repeatability, safety zones, filter-tremor).
+
+    Left, the 3-D scene (``world``: marker poses and paths, targets with their
+    repeatability spheres, safety zones and the hand); right, the camera frame
+    with the marker outlines, the markers' x, y, z over time, the tremor
+    filter's input and output, and the text log. Views a run did not fill stay empty.
+
+    Examples
+    --------
+    >>> type(spatial_blueprint()).__name__
+    'Blueprint'
+    """
+    scene = rrb.Spatial3DView(name="3-D: markers, targets, zones", origin=WORLD, contents=["$origin/**"])
+    camera = rrb.Spatial2DView(name="Camera: markers", origin=CAMERA, contents=["$origin/**"])
+    position = rrb.TimeSeriesView(name="Marker position [m]", origin="/", contents=[f"{MARKERS}/**"], plot_legend=rrb.PlotLegend(corner="LeftTop"))
+    tremor = rrb.TimeSeriesView(name="Tremor filter", origin="/", contents=[f"{TREMOR}/**"], plot_legend=rrb.PlotLegend(corner="LeftTop"))
+    text = rrb.TextLogView(name="Log", origin="/", contents=[TEXT_LOG])
+    return rrb.Blueprint(
+        rrb.Horizontal(scene, rrb.Vertical(camera, rrb.Tabs(position, tremor, name="Series"), text, row_shares=[4, 3, 1]), column_shares=[3, 2]),
+        rrb.BlueprintPanel(state="collapsed"),
+        rrb.SelectionPanel(state="collapsed"),
+        rrb.TimePanel(timeline=TIME, state="collapsed"),
+    )
+
+
+def _points_m(points, what: str) -> np.ndarray:
+    p = np.asarray(points, dtype=np.float64)
+    if p.size == 0:
+        return np.zeros((0, 3))
+    p = p.reshape(-1, 3)
+    if not np.all(np.isfinite(p)):
+        raise ValueError(f"{what}: positions must be finite metres")
+    return p
 
 
 # -------------------------------------------------------------- array checks
@@ -675,6 +746,115 @@ class RunLog:
             if recording.truth.stage is not None:
                 self.log_stage(recording.truth.t_s, recording.truth.stage, label="true")
 
+    # ------------------------------------------------------- 3-D and markers
+    def log_world(self, frame_ref: str = "camera", *, camera_matrix=None, image_size=None) -> None:
+        """The 3-D scene's axes, once: OpenCV's camera axes (x right, y down, z forward) or the
+        joint plane's (z towards the camera); with ``camera_matrix`` the camera's frustum at the origin."""
+        self._check_open()
+        if frame_ref not in ("camera", "plane"):
+            raise ValueError(f"frame_ref must be 'camera' or 'plane', not {frame_ref!r}")
+        self.rec.log(WORLD, rr.ViewCoordinates.RDF if frame_ref == "camera" else rr.ViewCoordinates.RUB, static=True, strict=True)
+        if camera_matrix is not None and frame_ref == "camera":
+            self.rec.log(WORLD_CAMERA, rr.Pinhole(image_from_camera=np.asarray(camera_matrix, float), resolution=list(image_size),
+                                                  image_plane_distance=0.05), static=True, strict=True)
+
+    def log_marker_outlines(self, frame: int, t_s: float, ids, corners_px) -> None:
+        """The detected markers' outlines on the camera frame (closed quadrilaterals, labelled by id)."""
+        self._check_open()
+        quads = [np.vstack([_points_px(c, "corners_px"), _points_px(c[:1], "corners_px")]) for c in np.asarray(corners_px, float).reshape(-1, 4, 2)]
+        self.rec.reset_time()
+        self.rec.set_time(TIME, duration=_ns(float(t_s))[()])
+        self.rec.set_time(FRAME, sequence=int(frame))
+        self.rec.log(CAMERA_MARKERS, rr.LineStrips2D(quads, labels=[str(int(i)) for i in ids], colors=[(255, 64, 160)],
+                                                     radii=rr.components.Radius.ui_points(1.5)), strict=True)
+        self.rec.reset_time()
+
+    def log_marker_track(self, marker_id: int, t_s, frame, position_m, rvec, *, size_m: float) -> None:
+        """One marker's poses: its axes and square at ``world/markers/<id>`` (ok frames only), its path as a
+        static line at ``world/paths/<id>``, and its x, y, z over time at ``markers/<id>/position``."""
+        from scipy.spatial.transform import Rotation
+
+        self._check_open()
+        t = _times(t_s, "log_marker_track")
+        pos = np.asarray(position_m, float).reshape(-1, 3)
+        rv = np.asarray(rvec, float).reshape(-1, 3)
+        ok = np.all(np.isfinite(pos), axis=1) & np.all(np.isfinite(rv), axis=1)
+        if not np.any(ok):
+            return
+        entity = marker_path(marker_id)
+        h = 0.5 * float(size_m)
+        self.rec.log(entity + "/square", rr.LineStrips3D([[[-h, h, 0], [h, h, 0], [h, -h, 0], [-h, -h, 0], [-h, h, 0]]], colors=[(255, 64, 160)]),
+                     static=True, strict=True)
+        self.rec.log(entity, rr.TransformAxes3D(axis_length=2.0 * h), static=True, strict=True)
+        indexes = [rr.TimeColumn(TIME, duration=_ns(t[ok])), rr.TimeColumn(FRAME, sequence=np.asarray(frame)[ok])]
+        quat = Rotation.from_rotvec(rv[ok]).as_quat()  # x, y, z, w: Rerun's order
+        self.rec.send_columns(entity, indexes=indexes, columns=rr.Transform3D.columns(translation=pos[ok], quaternion=quat), strict=True)
+        self.rec.log(f"{WORLD_PATHS}/{int(marker_id)}", rr.LineStrips3D([pos[ok]], colors=[(255, 64, 160)], labels=[f"marker {int(marker_id)}"]),
+                     static=True, strict=True)
+        series = f"{MARKERS}/{int(marker_id)}/position"
+        self.rec.log(series, rr.SeriesLines(names=["x", "y", "z"], colors=[(230, 85, 13), (49, 163, 84), (49, 130, 189)]), static=True, strict=True)
+        self.rec.send_columns(series, indexes=indexes, columns=rr.Scalars.columns(scalars=pos[ok]), strict=True)
+        self._t_last_s = max(self._t_last_s, float(t[ok].max()))
+
+    def log_targets(self, names, barycentres_m, rp_m, attained_m=(), labels=()) -> None:
+        """Repeatability targets: barycentres labelled by name, a sphere of radius RP about each
+        (where known), and the attained positions (static, ``world/targets``)."""
+        self._check_open()
+        bary = _points_m(barycentres_m, "barycentres_m")
+        self.rec.log(WORLD_TARGETS, rr.Points3D(bary, labels=[str(n) for n in names], radii=rr.components.Radius.ui_points(5.0),
+                                                colors=[(49, 130, 189)]), static=True, strict=True)
+        rp = np.asarray(rp_m, float).ravel()
+        known = np.isfinite(rp) & (rp > 0)
+        if np.any(known):
+            self.rec.log(WORLD_TARGETS + "/rp", rr.Ellipsoids3D(centers=bary[known], radii=rp[known], colors=[(49, 130, 189, 90)],
+                                                               fill_mode="MajorWireframe"), static=True, strict=True)
+        att = _points_m(attained_m, "attained_m")
+        if len(att):
+            self.rec.log(WORLD_TARGETS + "/attained", rr.Points3D(att, labels=[str(x) for x in labels] or None,
+                                                                 radii=rr.components.Radius.ui_points(3.0), colors=[(230, 85, 13)]),
+                         static=True, strict=True)
+
+    def log_zone(self, name: str, zone) -> None:
+        """A safety zone (static, ``world/zones/<name>``): a sphere, or a segment as a capsule of its tolerance."""
+        self._check_open()
+        path = f"{WORLD_ZONES}/{_check_name('zone name', name)}"
+        if hasattr(zone, "radius_m"):
+            self.rec.log(path, rr.Ellipsoids3D(centers=[zone.centre_m], radii=[zone.radius_m], colors=[(49, 163, 84, 80)], fill_mode="MajorWireframe"),
+                         static=True, strict=True)
+            return
+        a, b = np.asarray(zone.a_m, float), np.asarray(zone.b_m, float)
+        axis = (b - a) / np.linalg.norm(b - a)
+        z = np.array([0.0, 0.0, 1.0])
+        turn = np.cross(z, axis)
+        angle = float(np.arctan2(np.linalg.norm(turn), z @ axis))
+        rot = rr.RotationAxisAngle(axis=turn / np.linalg.norm(turn) if np.linalg.norm(turn) > 1e-12 else [1.0, 0.0, 0.0], radians=angle)
+        self.rec.log(path, rr.Capsules3D(lengths=[float(np.linalg.norm(b - a))], radii=[max(float(zone.tolerance_m), 1e-4)], translations=[a],
+                                         rotation_axis_angles=[rot], colors=[(49, 163, 84, 80)]), static=True, strict=True)
+
+    def log_moving_point(self, name: str, t_s, position_m, force_n=None) -> None:
+        """A point moving over time (``world/<name>``, e.g. ``hand``), its path (static, ``world/<name>/path``)
+        and, with ``force_n``, the force on it as arrows (``world/<name>/force``, 1 mm per newton)."""
+        self._check_open()
+        t = _times(t_s, "log_moving_point")
+        pos = _points_m(position_m, "position_m")
+        entity = f"{WORLD}/{_check_name('point name', name)}"
+        indexes = [rr.TimeColumn(TIME, duration=_ns(t))]
+        self.rec.send_columns(entity, indexes=indexes, columns=rr.Points3D.columns(positions=pos), strict=True)
+        self.rec.log(entity + "/path", rr.LineStrips3D([pos], colors=[(230, 85, 13)]), static=True, strict=True)
+        if force_n is not None:
+            f = _points_m(force_n, "force_n") * 1e-3
+            self.rec.send_columns(entity + "/force", indexes=indexes, columns=rr.Arrows3D.columns(origins=pos, vectors=f), strict=True)
+        self._t_last_s = max(self._t_last_s, float(t.max()))
+
+    def log_filter_series(self, column: str, t_s, input_values, output_values) -> None:
+        """A tremor filter's input and output of one column, ``tremor/<column>/input|output``."""
+        self._check_open()
+        t = _times(t_s, "log_filter_series")
+        for which, values, color in (("input", input_values, (150, 150, 150)), ("output", output_values, (230, 85, 13))):
+            path = f"{TREMOR}/{_check_name('column', column)}/{which}"
+            self._style(path, name=f"{column} {which}", color=color)
+            self._send_scalars(path, t, _series(values, t.size, f"{column} {which}"))
+
     def log_text(self, text: str, level: str = "INFO", t_s: float | None = None) -> None:
         """A text message at ``t_s`` (default: the latest time logged so far)."""
         self._check_open()
@@ -708,6 +888,7 @@ class NullRunLog:
 
     log_drive = log_truth = log_jaw_angle = log_frame = log_stage = _noop
     log_compensation = log_cycle_errors = log_residuals = log_text = log_recording = _noop
+    log_world = log_marker_outlines = log_marker_track = log_targets = log_zone = log_moving_point = log_filter_series = _noop
 
 
 def open_run_log(path, **kwargs) -> RunLog | NullRunLog:
