@@ -27,6 +27,9 @@ COMMANDS = (
     "train",
     "evaluate",
     "diagnose",
+    "track-markers",
+    "repeatability",
+    "filter-tremor",
     "view",
 )
 
@@ -40,7 +43,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for name in COMMANDS:
-        module = "import_" if name == "import" else name  # `import` is a Python keyword
+        module = "import_" if name == "import" else name.replace("-", "_")  # `import` is a Python keyword
         importlib.import_module(f".commands.{module}", __package__).register(sub)
     return parser
 

@@ -52,6 +52,13 @@ __all__ = [
     "degrade",
     "project_corners",
     "render_sequence",
+    "PhotoCase",
+    "chessboard_cases",
+    "board_square",
+    "marker_on_photo",
+    "edge_corner_sigma_px",
+    "neighbour_pull_px",
+    "pose_sigma",
 ]
 
 
@@ -231,3 +238,122 @@ def render_sequence(scene: MarkerScene, K, dist, rvecs, tvecs, image_size, *, ti
     for n, (r, t) in enumerate(zip(rv, tv)):
         img = render_marker(scene, K, dist, r, t, image_size, supersample=supersample, background=background)
         yield n, float(times[n]), degrade(img, blur_px=blur_px, noise_dn=noise_dn, jpeg_quality=jpeg_quality, rng=rng)
+
+
+# ------------------------------------------------------------ real photographs
+@dataclass(frozen=True)
+class PhotoCase:
+    """One of OpenCV's chessboard photographs with its board's pose from all 54 corners (the published intrinsics).
+
+    ``board_rvec``/``board_tvec`` map OpenCV's board frame (inner corner
+    (i, j) at ``(i, j, 0)·square``, z into the board) to the camera;
+    ``corners_px`` (6, 9, 2) as detected; ``rms_px`` the pose's reprojection RMS.
+    """
+
+    name: str
+    image: np.ndarray
+    K: np.ndarray
+    dist: np.ndarray
+    board_rvec: np.ndarray
+    board_tvec: np.ndarray
+    corners_px: np.ndarray
+    rms_px: float
+    square_m: float = 0.025
+
+
+def chessboard_cases(folder) -> list[PhotoCase]:
+    """Every photograph of ``folder`` (``../shared/data/opencv-chessboard-left``) whose board is found."""
+    from pathlib import Path
+
+    from .chessboard import PATTERN, fit_board, load_intrinsics
+
+    folder = Path(folder)
+    K, dist = load_intrinsics(folder / "left_intrinsics.yml")
+    cols, rows = PATTERN
+    obj = np.zeros((rows * cols, 3))
+    obj[:, :2] = np.mgrid[0:cols, 0:rows].T.reshape(-1, 2) * 0.025
+    out = []
+    for path in sorted(folder.glob("left*.jpg")):
+        fit = fit_board(path, K, dist)
+        if fit is None:
+            continue
+        img_pts = fit.corners_px.reshape(-1, 2)
+        ok, rvec, tvec = cv2.solvePnP(obj, img_pts, K, dist, flags=cv2.SOLVEPNP_ITERATIVE)
+        proj, _ = cv2.projectPoints(obj, rvec, tvec, K, dist)
+        rms = float(np.sqrt(np.mean(np.sum((proj.reshape(-1, 2) - img_pts) ** 2, axis=1))))
+        img = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+        out.append(PhotoCase(path.name, img, K, dist, rvec.ravel(), tvec.ravel(), fit.corners_px, rms))
+    return out
+
+
+def board_square(case: PhotoCase, first=(2, 0), squares: int = 5) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """A square of ``squares`` board squares from inner corner ``first`` (i, j): its 4 detected corners in
+    ArUco's order, and the pose of a marker frame on it (centre, z towards the camera) from the whole board.
+
+    Returns ``(corners_px (4, 2), rvec, tvec, side_m)``.
+    """
+    i0, j0 = first
+    k = int(squares)
+    idx = [(i0, j0), (i0 + k, j0), (i0 + k, j0 + k), (i0, j0 + k)]  # (-h,-h), (h,-h), (h,h), (-h,h) in the board frame
+    corners = np.array([case.corners_px[j, i] for i, j in idx])
+    centre = np.array([i0 + 0.5 * k, j0 + 0.5 * k, 0.0]) * case.square_m
+    rvec, tvec = _marker_on_board_pose(case, centre)
+    return corners, rvec, tvec, k * case.square_m
+
+
+def _marker_on_board_pose(case: PhotoCase, centre_board_m) -> tuple[np.ndarray, np.ndarray]:
+    Rb = cv2.Rodrigues(case.board_rvec.reshape(3, 1))[0]
+    Rm = Rb @ np.diag([1.0, -1.0, -1.0])  # marker y = -board y, z out of the board towards the camera
+    return cv2.Rodrigues(Rm)[0].ravel(), Rb @ np.asarray(centre_board_m, float) + case.board_tvec
+
+
+def marker_on_photo(case: PhotoCase, scene: MarkerScene, centre_board_m=(0.1, 0.0625, 0.0), *, supersample: int = 4) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The marker printed on the board's plane at ``centre_board_m``, rendered into the photograph through
+    the real lens (its distortion included): ``(image, rvec, tvec)`` with the pose from the whole board."""
+    rvec, tvec = _marker_on_board_pose(case, centre_board_m)
+    h, w = case.image.shape
+    img = render_marker(scene, case.K, case.dist, rvec, tvec, (w, h), supersample=supersample, background=case.image)
+    return img, rvec, tvec
+
+
+# ------------------------------------------------------------------ bounds
+def edge_corner_sigma_px(side_px: float, *, contrast_dn: float, noise_dn: float, blur_px: float, end_share: float = 0.12) -> float:
+    """Cramér–Rao bound (per axis) of a corner found as the intersection of two sides' lines.
+
+    Each pixel row a side crosses locates it to ``σx = 1.88·(σ/A)·√σb`` (a
+    blurred step, ``σb`` the blur with the pixel's own box added); a line
+    through the middle ``L = (1 − 2·end_share)·side`` of the side has an
+    offset σ of ``σx/√L`` and a slope σ of ``√12·σx/L^1.5``, so at the corner,
+    ``side/2`` from the middle, ``σ⊥ = σx/√L · √(1 + 12·(side/2)²/L²)``. The
+    corner's two coordinates are each fixed by one of two nearly
+    perpendicular sides.
+    """
+    sb = math.sqrt(blur_px**2 + 1.0 / 12.0)
+    sx = 1.88 * (noise_dn / contrast_dn) * math.sqrt(sb)
+    L = (1.0 - 2.0 * end_share) * side_px
+    return sx / math.sqrt(L) * math.sqrt(1.0 + 12.0 * (0.5 * side_px) ** 2 / L**2)
+
+
+def neighbour_pull_px(side_px: float, *, cells: int, blur_px: float, filter_px: float = 1.0) -> float:
+    """How far the border's inner edge (the other polarity, one cell inside) pulls the outer edge's gradient peak.
+
+    Two opposite steps ``w`` apart under a Gaussian of ``σe`` move each peak
+    away from the other by about ``w·exp(−w²/(2σe²))``; ``w`` is one cell
+    (``side / cells``, the border included in ``cells``), ``σe`` the blur, the
+    pixel box and the derivative filter together.
+    """
+    w = side_px / cells
+    se2 = blur_px**2 + 1.0 / 12.0 + filter_px**2
+    return w * math.exp(-(w * w) / (2.0 * se2))
+
+
+def pose_sigma(size_m: float, K, rvec, tvec, corner_sigma_px: float) -> tuple[np.ndarray, float]:
+    """1-σ of a square marker's position (m, per camera axis) and orientation (deg) from corners of σ per axis.
+
+    The Fisher information of the 8 corner coordinates about the 6 pose
+    parameters (``cv2.projectPoints``' Jacobian): ``Cov = σ²·(JᵀJ)⁻¹``.
+    """
+    _, jac = cv2.projectPoints(marker_corners_m(size_m), np.asarray(rvec, float), np.asarray(tvec, float), np.asarray(K, float), None)
+    J = jac[:, :6]
+    cov = corner_sigma_px**2 * np.linalg.inv(J.T @ J)
+    return np.sqrt(np.diag(cov)[3:]), math.degrees(math.sqrt(np.trace(cov[:3, :3])))

@@ -24,8 +24,14 @@ The steps, per frame and marker:
    likelihood (their ratio is the evidence of one frame) and the orientation
    may only change smoothly from frame to frame (continuity in time); the
    path of candidates with the least total cost wins (Viterbi). A frame whose
-   wrong candidate fits clearly worse decides itself; frames seen head-on
+   wrong candidate fits much worse keeps its best; frames seen near head-on
    follow their neighbours.
+
+How good: on rendered markers (``benchmarks/bench_markers.py``) the corners
+from the edges are within 0.01–0.06 px of the truth where ``cornerSubPix``'s
+are 0.2–0.9 px off. What is left is mostly the pull of the border's inner
+edge where a white cell lies against it (the border is one cell wide), which
+grows as the cells shrink below some 5 px.
 
 Poses map marker → camera (OpenCV axes: x right, y down, z forward): the
 marker frame has its origin at the marker's centre, x to the right of the
@@ -70,6 +76,7 @@ __all__ = [
     "CORNER_METHODS",
     "TRAJECTORY_COLUMNS",
     "aruco_dictionary",
+    "NoMarkerError",
     "MarkerConfig",
     "make_detector",
     "detect_markers",
@@ -112,6 +119,10 @@ def aruco_dictionary(name: str) -> "cv2.aruco.Dictionary":
         close = [n for n in DICTIONARY_NAMES if n.startswith(key.rsplit("_", 1)[0])] or list(DICTIONARY_NAMES[:6])
         raise InputError(None, f"unknown ArUco dictionary '{name}'", f"pass --dict with one of OpenCV's names, e.g. {', '.join(close[:6])}")
     return cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, key))
+
+
+class NoMarkerError(InputError):
+    """No marker of the dictionary (and ids) in any frame: the input is fine, the marker is not there."""
 
 
 @dataclass(frozen=True)
@@ -367,6 +378,11 @@ def choose_poses(candidates: list[PoseCandidates], frames, *, turn_sigma_deg: fl
     * between detections: ``θ² / (2 σt² · gap)``, the orientation change θ
       under a random walk of ``turn_sigma_deg`` per frame (``gap`` frames apart).
 
+    No frame is decided by its ratio alone: with corners good to a few
+    hundredths of a pixel, a small marker seen within some 15° of head-on
+    can fit its wrong pose several times better than its right one
+    (``benchmarks/bench_markers.py``), and its neighbours then outvote it.
+
     The cheapest path is found by dynamic programming (Viterbi), both
     directions of time at once: a frame seen head-on takes the pose that
     continues its clear neighbours.
@@ -539,8 +555,9 @@ def track_markers(frames: Iterable, camera: CameraModel, config: MarkerConfig = 
     Raises
     ------
     InputError
-        No frame, a frame of another size than the camera model's, or no
-        marker of the dictionary (and ``ids``) in any frame.
+        No frame, or a frame of another size than the camera model's.
+    NoMarkerError
+        No marker of the dictionary (and ``ids``) in any frame.
     """
     detector = make_detector(config)
     numbers, times, dets = [], [], []
@@ -556,7 +573,7 @@ def track_markers(frames: Iterable, camera: CameraModel, config: MarkerConfig = 
         raise InputError(path, "the input holds no frames", "point to a video, an image folder or a recording with frames")
     if not dets:
         which = f"with ids {list(config.ids)} " if config.ids is not None else ""
-        raise InputError(path, f"no {config.dictionary} marker {which}was found in any of the {len(numbers)} frames",
+        raise NoMarkerError(path, f"no {config.dictionary} marker {which}was found in any of the {len(numbers)} frames",
                          "check --dict (the printed marker's dictionary) and --ids, and that the marker is in view, in focus and lit")
     return _assemble(np.array(numbers), np.array(times), dets, config)
 

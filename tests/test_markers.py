@@ -1,0 +1,234 @@
+"""ArUco marker tracking: pose accuracy against rendered truth and real photographs, the flip, ok = 0, and `jawgauge track-markers`."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from jawgauge.cli import main
+from jawgauge.frames import write_image_folder
+from jawgauge.io import InputError, read_csv_columns
+from jawgauge.rerun_log import read_rrd
+from jawgauge.validation.chessboard import chessboard_folder
+from jawgauge.validation.markers import (
+    MarkerScene,
+    board_square,
+    chessboard_cases,
+    degrade,
+    edge_corner_sigma_px,
+    facing_rvec,
+    marker_on_photo,
+    neighbour_pull_px,
+    pose_sigma,
+    project_corners,
+    render_marker,
+    render_sequence,
+)
+from jawgauge.vision.camera import CameraModel
+from jawgauge.vision.markers import (
+    TRAJECTORY_COLUMNS,
+    MarkerConfig,
+    NoMarkerError,
+    aruco_dictionary,
+    detect_markers,
+    edge_corners,
+    make_detector,
+    pose_candidates,
+    rotation_angles_deg,
+    track_markers,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+CAM = CameraModel.ideal((640, 480), 800.0)
+#: the sub-pixel edge detector's own accuracy on a clean straight edge (its doctest: 0.01 px)
+EDGE_FLOOR_PX = 0.01
+
+
+def _corner_sigma(scene: MarkerScene, side_px: float, noise_dn: float, blur_px: float) -> float:
+    """What a corner may be off by: twice its Cramér–Rao bound (the estimator is not efficient),
+    the border's inner edge pulling, and the edge detector's floor."""
+    crb = edge_corner_sigma_px(side_px, contrast_dn=scene.light_dn - scene.dark_dn, noise_dn=noise_dn, blur_px=blur_px)
+    return 2.0 * crb + neighbour_pull_px(side_px, cells=6, blur_px=blur_px) + EDGE_FLOOR_PX
+
+
+def test_unknown_dictionary_is_refused_with_names():
+    with pytest.raises(InputError, match="DICT_4X4_50"):
+        aruco_dictionary("DICT_4X4_49")
+    assert aruco_dictionary("dict_6x6_250").markerSize == 6
+
+
+def test_edge_corners_beat_cornersubpix_and_stay_within_the_bound():
+    """Corners from the sides' lines against the rendered truth, beside OpenCV's cornerSubPix."""
+    scene = MarkerScene(size_m=0.04)
+    rng = np.random.default_rng(7)
+    det = make_detector(MarkerConfig())
+    ours, opencv = [], []
+    for k in range(6):
+        rv = facing_rvec(*rng.uniform(-30, 30, 2), spin_deg=rng.uniform(-180, 180))
+        tv = np.array([rng.uniform(-0.05, 0.05), rng.uniform(-0.04, 0.04), 0.55])
+        img = degrade(render_marker(scene, CAM.K, None, rv, tv, CAM.image_size), blur_px=1.0, noise_dn=3.0, rng=rng)
+        ids, corners = detect_markers(img, det)
+        assert ids.tolist() == [0]
+        truth = project_corners(scene.size_m, CAM.K, None, rv, tv)
+        refined = edge_corners(img, corners[0], CAM)
+        ours.append(np.abs(refined - truth).max())
+        opencv.append(np.abs(corners[0] - truth).max())
+        side = 800 * 0.04 / 0.55
+        assert ours[-1] < 4 * _corner_sigma(scene, side, 3.0, 1.0)
+    assert np.median(ours) * 5 < np.median(opencv)  # cornerSubPix is pulled inwards by the blur
+
+
+def test_pose_accuracy_through_a_lens_with_distortion():
+    """Poses of markers rendered through the real lens of OpenCV's sample camera, within 4 sigma of the
+    pose error the corner bound gives (Fisher information of the 8 corner coordinates)."""
+    K = np.array([[535.916, 0, 342.283], [0, 535.916, 235.571], [0, 0, 1]])
+    dist = np.array([-0.26637, -0.03859, 0.001783, -0.000281, 0.23839])
+    cam = CameraModel((640, 480), K, dist)
+    scene = MarkerScene(size_m=0.05, marker_id=3)
+    rng = np.random.default_rng(11)
+    for k in range(6):
+        rv = facing_rvec(*rng.uniform(-35, 35, 2), spin_deg=rng.uniform(-180, 180))
+        tv = np.array([rng.uniform(-0.12, 0.12), rng.uniform(-0.08, 0.08), rng.uniform(0.4, 0.6)])
+        frames = list(render_sequence(scene, K, dist, [rv], [tv], (640, 480), blur_px=0.8, noise_dn=2.0, seed=k))
+        track = track_markers(frames, cam, MarkerConfig(size_m=0.05), show_progress=False)
+        assert track.ok.tolist() == [True] and track.n_edge_fallback == 0
+        side = 536 * 0.05 / tv[2]
+        sigma_t, sigma_r = pose_sigma(0.05, K, rv, tv, _corner_sigma(scene, side, 2.0, 0.8))
+        assert np.all(np.abs(track.position_m[0] - tv) < 4 * sigma_t), (k, track.position_m[0] - tv, sigma_t)
+        assert rotation_angles_deg(track.rvec[:1], [rv])[0] < 4 * sigma_r
+
+
+def _need_photos():
+    folder = chessboard_folder(ROOT)
+    if folder is None:
+        pytest.skip("OpenCV's chessboard photographs are not in ../shared/data (shared data absent)")
+    return chessboard_cases(folder)
+
+
+def test_square_pose_on_real_photographs_agrees_with_the_whole_board():
+    """Real corners: IPPE_SQUARE on 4 corners of a 125 mm square of the board against solvePnP on all 54
+    (published intrinsics); the right pose is the first of the two, clearly."""
+    cases = _need_photos()
+    assert len(cases) >= 10
+    for case in cases:
+        corners, rv, tv, side = board_square(case)
+        cand = pose_candidates(corners, side, case.K, case.dist)
+        # 4 of 54 corners, each good to about the board's reprojection RMS
+        sigma_t, sigma_r = pose_sigma(side, case.K, rv, tv, case.rms_px)
+        assert np.all(np.abs(cand.tvecs[0] - tv) < 4 * sigma_t + 1e-4), case.name
+        errs = rotation_angles_deg(cand.rvecs, [rv, rv])
+        assert errs[0] < 4 * sigma_r + 0.05 < errs[1] and cand.ratio > 10, case.name
+
+
+def test_marker_composited_into_real_photographs():
+    """A marker printed on the board plane of real photographs (their lens, their pose, their background)."""
+    cases = _need_photos()[::4]
+    scene = MarkerScene(size_m=0.1, marker_id=9)
+    rng = np.random.default_rng(2)
+    for case in cases:
+        img, rv, tv = marker_on_photo(case, scene)
+        img = degrade(img, blur_px=0.7, noise_dn=2.0, jpeg_quality=90, rng=rng)
+        cam = CameraModel((640, 480), case.K, case.dist)
+        track = track_markers([(0, 0.0, img)], cam, MarkerConfig(size_m=0.1), show_progress=False)
+        assert track.ok[0], case.name
+        # the truth comes from the board's 54 corners: its own error is the board pose's
+        assert np.linalg.norm(track.position_m[0] - tv) < 1e-3, case.name
+        assert rotation_angles_deg(track.rvec[:1], [rv])[0] < 1.0, case.name
+
+
+def test_continuity_resolves_the_flip_of_a_small_marker_turning_through_head_on():
+    scene = MarkerScene(size_m=0.025)
+    tilts = np.linspace(-30, 30, 31)
+    rvecs = [facing_rvec(a, 0.3 * a, spin_deg=12) for a in tilts]
+    frames = list(render_sequence(scene, CAM.K, None, rvecs, [[0.02, 0.01, 0.8]] * len(tilts), CAM.image_size, blur_px=1.0, noise_dn=3.0, seed=1))
+
+    def flips(resolve):
+        tr = track_markers(frames, CAM, MarkerConfig(size_m=0.025, resolve_flips=resolve), show_progress=False)
+        n = 0
+        for d in tr.detections:
+            errs = rotation_angles_deg(d.candidates.rvecs, [rvecs[d.row]] * 2)
+            chosen = rotation_angles_deg(tr.rvec[d.row : d.row + 1], [rvecs[d.row]])[0]
+            apart = rotation_angles_deg(d.candidates.rvecs[:1], d.candidates.rvecs[1:])[0]
+            n += bool(chosen > min(errs) + 1e-9 and apart > 5.0)  # the wrong one of two clearly different poses
+        return n
+
+    without, with_ = flips(False), flips(True)
+    assert without >= 3 and with_ <= 1
+
+
+def _write_frames(folder: Path, frames):
+    write_image_folder(folder, [f[2] for f in frames], [f[0] for f in frames])
+
+
+def test_track_markers_cli_csv_ok_flags_and_rerun(tmp_path):
+    """Frames where the marker is out of view get ok = 0 and empty pose cells; the .rrd holds the poses."""
+    scene = MarkerScene(size_m=0.04, marker_id=4)
+    n = 8
+    tv = np.array([[0.01 * k - 0.03, 0.0, 0.5] for k in range(n)])
+    tv[3] = [0.5, 0.0, 0.5]  # out of the picture
+    rv = [facing_rvec(20.0, 10.0, spin_deg=5.0)] * n
+    frames = list(render_sequence(scene, CAM.K, None, rv, tv, CAM.image_size, blur_px=0.8, noise_dn=2.0, seed=3))
+    _write_frames(tmp_path / "frames", frames)
+    CAM.to_json(tmp_path / "camera.json")
+    out, rrd = tmp_path / "traj.csv", tmp_path / "traj.rrd"
+    rc = main(["track-markers", str(tmp_path / "frames"), "--camera", str(tmp_path / "camera.json"), "--dict", "DICT_4X4_50",
+               "--size-m", "0.04", "--fps", "10", "--out", str(out), "--rrd", str(rrd)])
+    assert rc == 0
+    assert out.read_text().splitlines()[0] == ",".join(TRAJECTORY_COLUMNS)
+    cols = read_csv_columns(out, list(TRAJECTORY_COLUMNS), integer=("frame", "marker_id", "ok"),
+                            allow_empty_cells=("time_s", "reproj_px", "x_m", "y_m", "z_m", "rx_rad", "ry_rad", "rz_rad"))
+    assert cols["ok"].tolist() == [1, 1, 1, 0, 1, 1, 1, 1]
+    assert np.isnan(cols["x_m"][3]) and np.isnan(cols["reproj_px"][3])
+    assert np.allclose(cols["time_s"], np.arange(n) / 10)
+    good = cols["ok"] == 1
+    err = np.column_stack([cols["x_m"], cols["y_m"], cols["z_m"]])[good] - tv[good]
+    assert np.abs(err).max() < 1e-3
+    data = read_rrd(rrd)
+    assert data["world/markers/4"].rows == 7
+    assert data["camera/markers"].rows == n and data["camera/image"].rows == n
+    assert data["markers/4/position"].scalars.shape == (7, 3)
+
+
+def test_track_markers_in_the_plane_frame(tmp_path):
+    scene = MarkerScene(size_m=0.04)
+    rv, tv = facing_rvec(15.0, -10.0, spin_deg=30.0), np.array([0.02, -0.01, 0.45])
+    frames = list(render_sequence(scene, CAM.K, None, [rv], [tv], CAM.image_size, blur_px=0.8, noise_dn=1.0, seed=0))
+    plane_rv, plane_tv = np.array([np.pi, 0.0, 0.0]), np.array([-0.05, 0.04, 0.5])
+    cam = CAM.with_plane(plane_rv, plane_tv)
+    track = track_markers(frames, cam, MarkerConfig(size_m=0.04), show_progress=False).in_plane(cam)
+    Rp = cv2.Rodrigues(plane_rv)[0]
+    assert np.allclose(track.position_m[0], Rp.T @ (tv - plane_tv), atol=2e-4)
+    R_in_plane = Rp.T @ cv2.Rodrigues(rv)[0]
+    assert rotation_angles_deg(track.rvec[:1], [cv2.Rodrigues(R_in_plane)[0].ravel()])[0] < 0.5
+    assert main(["track-markers", str(tmp_path), "--camera", str(tmp_path / "none.json"), "--dict", "DICT_4X4_50", "--size-m", "0.04"]) == 2
+
+
+def test_bad_inputs_exit_2_with_the_fix(tmp_path, capsys):
+    CAM.to_json(tmp_path / "camera.json")
+    blank = tmp_path / "blank"
+    write_image_folder(blank, [np.full((480, 640), 128, np.uint8)] * 2, [0, 1])
+    args = ["--camera", str(tmp_path / "camera.json"), "--size-m", "0.04", "--out", str(tmp_path / "t.csv")]
+    assert main(["track-markers", str(blank), "--dict", "DICT_4X4_50"] + args) == 2
+    assert "no DICT_4X4_50 marker was found in any of the 2 frames" in capsys.readouterr().err
+    # a marker of another dictionary: the message names the family it belongs to
+    other = tmp_path / "other"
+    img = np.full((480, 640), 255, np.uint8)
+    img[180:300, 260:380] = cv2.aruco.generateImageMarker(cv2.aruco.getPredefinedDictionary(cv2.aruco.DICT_6X6_250), 17, 120)
+    write_image_folder(other, [img], [0])
+    assert main(["track-markers", str(other), "--dict", "DICT_4X4_50"] + args) == 2
+    err = capsys.readouterr().err
+    assert "DICT_6X6_1000 (ids [17])" in err and "Fix: pass --dict" in err
+    assert main(["track-markers", str(other), "--dict", "DICT_4X4_51"] + args) == 2
+    assert "unknown ArUco dictionary" in capsys.readouterr().err
+    small = tmp_path / "small"
+    write_image_folder(small, [np.full((240, 320), 128, np.uint8)], [0])
+    assert main(["track-markers", str(small), "--dict", "DICT_4X4_50"] + args) == 2
+    assert "frame 0: the frame is 320x240 px but the camera model is for 640x480" in capsys.readouterr().err
+    assert main(["track-markers", str(other), "--dict", "DICT_4X4_50", "--camera", str(tmp_path / "camera.json"), "--size-m", "-1"]) == 2
+    assert main(["track-markers", str(other), "--dict", "DICT_6X6_250", "--ids", "x"] + args) == 2
+    with pytest.raises(NoMarkerError):
+        track_markers([(0, 0.0, img)], CAM, MarkerConfig(dictionary="DICT_6X6_250", size_m=0.04, ids=(3,)), show_progress=False)
+    assert not (tmp_path / "t.csv").exists()  # no output for bad input
