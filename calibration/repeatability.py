@@ -6,12 +6,12 @@ effector is tracked (``jawgauge track-markers``). The steps:
 1. **Stops** (:func:`find_dwells`): the speed at each sample is the slope of a
    straight-line fit to the positions within ±``min_dwell_s``/4; a stop is a
    run of samples slower than ``speed_m_per_s`` that lasts at least
-   ``min_dwell_s``. By default the speed limit is 5 times the speed noise the
-   tracking noise alone would give (σ of the positions from their second
-   differences, :func:`jawgauge.robust.difference_noise_sigma`), so a robot at
-   rest is still and a robot moving is not. The attained position of a stop
-   is the mean of its samples, a quarter of ``min_dwell_s`` trimmed at either
-   end (arrival and departure).
+   ``min_dwell_s``. By default the speed limit of each axis is 5 times the
+   speed noise the tracking noise alone would give on it (σ of the positions
+   from their second differences, :func:`jawgauge.robust.difference_noise_sigma`),
+   so a robot at rest is still and a robot moving is not. The attained
+   position of a stop is the mean of its samples (their windows reach no
+   further than the arrival and the departure).
 2. **Targets** (:func:`group_dwells`): with commanded targets each stop goes to
    the nearest one; without, the stops are clustered (complete linkage) and
    cut at ``group_radius_m``, by default at the largest jump in the merge
@@ -44,7 +44,7 @@ from pathlib import Path
 import numpy as np
 from jawgauge.vision.markers import TRAJECTORY_COLUMNS
 
-from jawgauge.io import InputError, check_rows, not_increasing, read_csv_columns, read_input_bytes
+from jawgauge.io import InputError, check_rows, csv_header, not_increasing, read_csv_columns, read_input_bytes
 from jawgauge.robust import difference_noise_sigma
 
 __all__ = [
@@ -135,12 +135,12 @@ def read_targets(path) -> tuple[list[str], np.ndarray]:
     (['P1', 'P2'], [0.05, 0.0, 0.5])
     """
     path = Path(path)
-    cols = read_csv_columns(path, ["x_m", "y_m", "z_m"])
-    text = read_input_bytes(path, "a CSV file", "check the path").decode("utf-8-sig", "replace").splitlines()
-    header = [h.strip() for h in text[0].split(",")]
+    header = csv_header(path)
     if "id" not in header:
         raise InputError(path, f"required column 'id' is missing (found: {', '.join(header)})", "add an 'id' column naming each target (P1, P2, ...)", line=1)
+    cols = read_csv_columns(path, ["x_m", "y_m", "z_m"])
     j = header.index("id")
+    text = read_input_bytes(path, "a CSV file", "check the path").decode("utf-8-sig").splitlines()
     names = [ln.split(",")[j].strip() for ln in text[1 : 1 + len(cols["x_m"])]]
     check_rows(path, np.array([not n for n in names]), "a target has an empty id", "name every target")
     seen = {}
@@ -163,8 +163,8 @@ class Dwell:
     spread_m: float
 
 
-def _window_speed(t: np.ndarray, xyz: np.ndarray, half_s: float) -> tuple[np.ndarray, np.ndarray]:
-    """Speed (m/s) from a least-squares line over ±``half_s`` around each sample, and that window's Σ(t − t̄)²."""
+def _window_velocity(t: np.ndarray, xyz: np.ndarray, half_s: float) -> tuple[np.ndarray, np.ndarray]:
+    """Velocity (m/s, (N, 3)) from a least-squares line over ±``half_s`` around each sample, and that window's Σ(t − t̄)²."""
     lo = np.searchsorted(t, t - half_s, side="left")
     hi = np.searchsorted(t, t + half_s, side="right")
     n = (hi - lo).astype(float)
@@ -179,11 +179,11 @@ def _window_speed(t: np.ndarray, xyz: np.ndarray, half_s: float) -> tuple[np.nda
     sxx_t = stt - st * st / n
     with np.errstate(invalid="ignore", divide="ignore"):
         slope = (stx - st[:, None] * sx / n[:, None]) / sxx_t[:, None]
-    return np.linalg.norm(slope, axis=1), sxx_t
+    return slope, sxx_t
 
 
-def find_dwells(t_s, position_m, *, min_dwell_s: float = 0.5, speed_m_per_s: float | None = None, path=None) -> tuple[list[Dwell], float]:
-    """The stops of a trajectory (see the module docstring) and the speed limit used (m/s).
+def find_dwells(t_s, position_m, *, min_dwell_s: float = 0.5, speed_m_per_s: float | None = None, path=None) -> tuple[list[Dwell], np.ndarray]:
+    """The stops of a trajectory (see the module docstring) and the speed limit used per axis (m/s).
 
     Parameters
     ----------
@@ -192,7 +192,10 @@ def find_dwells(t_s, position_m, *, min_dwell_s: float = 0.5, speed_m_per_s: flo
     min_dwell_s : float
         Shortest stop.
     speed_m_per_s : float, optional
-        Slowest motion that is not a stop (default: 5 × the speed noise).
+        Slowest motion that is not a stop (the speed's magnitude). By default
+        each axis gets 5 × its own speed noise (a camera sees depth far less
+        precisely than across), and a sample is still when its speed, in units
+        of those limits, is below 1.
     path : for error messages
 
     Raises
@@ -213,31 +216,37 @@ def find_dwells(t_s, position_m, *, min_dwell_s: float = 0.5, speed_m_per_s: flo
     if not (min_dwell_s > 0):
         raise InputError(None, f"--min-dwell-s {min_dwell_s} is not positive", "give the shortest stop in seconds, e.g. 0.5")
     half = 0.25 * min_dwell_s
-    speed, sxx = _window_speed(t, xyz, half)
-    if speed_m_per_s is None:
-        sigma = max(np.nanmax([difference_noise_sigma(xyz[:, k]) for k in range(3)]), 1e-9)
+    velocity, sxx = _window_velocity(t, xyz, half)
+    if speed_m_per_s is not None:
+        limits = np.full(3, float(speed_m_per_s))
+        moving = np.linalg.norm(velocity, axis=1) / float(speed_m_per_s)
+    else:
+        sigma = np.array([difference_noise_sigma(xyz[:, k]) for k in range(3)])
+        sigma = np.maximum(np.nan_to_num(sigma, nan=0.0), max(float(np.nanmax(sigma)) * 1e-3, 1e-9) if np.any(np.isfinite(sigma)) else 1e-9)
         typical = float(np.nanmedian(sxx[sxx > 0])) if np.any(sxx > 0) else math.nan
-        speed_m_per_s = 5.0 * sigma / math.sqrt(typical) if np.isfinite(typical) else math.inf
-    still = np.isfinite(speed) & (speed < speed_m_per_s)
+        limits = 5.0 * sigma / math.sqrt(typical) if np.isfinite(typical) else np.full(3, math.inf)
+        moving = np.linalg.norm(velocity / limits, axis=1)
+    still = np.isfinite(moving) & (moving < 1.0)
     # a gap in the tracking longer than the window breaks a stop: what happened there is unknown
     breaks = np.concatenate([[True], np.diff(t) > half, [True]])
     dwells = []
     edges = np.flatnonzero(np.diff(np.concatenate([[0], still.astype(np.int8), [0]])))
     for a, b in zip(edges[::2], edges[1::2]):
         for lo, hi in _split_at(a, b, breaks):
-            if t[hi - 1] - t[lo] < min_dwell_s:
+            # the windows at either end of a still run reach `half` into the motion: the stop is that much longer
+            if t[hi - 1] - t[lo] + 2 * half < min_dwell_s or hi - lo < 2:
                 continue
-            keep = (t >= t[lo] + half) & (t <= t[hi - 1] - half)
-            keep[:lo] = keep[hi:] = False
-            if keep.sum() < 3:
-                keep = np.zeros(len(t), bool)
-                keep[lo:hi] = True
-            p = xyz[keep].mean(axis=0)
-            dwells.append(Dwell(float(t[lo]), float(t[hi - 1]), int(keep.sum()), p, float(np.linalg.norm(xyz[keep] - p, axis=1).max())))
+            p = xyz[lo:hi].mean(axis=0)
+            dwells.append(Dwell(float(t[lo]), float(t[hi - 1]), int(hi - lo), p, float(np.linalg.norm(xyz[lo:hi] - p, axis=1).max())))
     if not dwells:
-        raise InputError(path, f"the trajectory has no stop of {min_dwell_s:g} s or longer (slower than {speed_m_per_s * 1e3:.3g} mm/s)",
+        raise InputError(path, f"the trajectory has no stop of {min_dwell_s:g} s or longer (slower than {_mm_per_s(limits)})",
                          "record the robot resting at each target, or lower --min-dwell-s / raise --speed-m-per-s")
-    return dwells, float(speed_m_per_s)
+    return dwells, limits
+
+
+def _mm_per_s(limits) -> str:
+    lim = np.asarray(limits, float) * 1e3
+    return f"{lim[0]:.3g} mm/s" if np.allclose(lim, lim[0]) else "(" + ", ".join(f"{v:.3g}" for v in lim) + ") mm/s in x, y, z"
 
 
 def _split_at(a: int, b: int, breaks: np.ndarray):
@@ -344,7 +353,7 @@ class RepeatabilityResult:
     dwells: tuple[Dwell, ...]
     labels: np.ndarray
     targets: tuple[TargetResult, ...]
-    speed_m_per_s: float
+    speed_m_per_s: np.ndarray
     min_dwell_s: float
     marker_id: int | None = None
     notes: tuple[str, ...] = field(default=())
@@ -356,7 +365,7 @@ class RepeatabilityResult:
             "targets": [t.to_json() for t in self.targets],
             "marker_id": self.marker_id,
             "n_dwells": len(self.dwells),
-            "dwell_detection": {"min_dwell_s": self.min_dwell_s, "speed_m_per_s": self.speed_m_per_s},
+            "dwell_detection": {"min_dwell_s": self.min_dwell_s, "speed_limit_m_per_s": [float(v) for v in np.ravel(self.speed_m_per_s)]},
             "notes": list(self.notes),
         }
 
