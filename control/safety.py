@@ -3,7 +3,7 @@
 Two zones, as in the seed:
 
 * :class:`LinearZone`, for inserting and retracting the tool: the segment
-  between two points (optionally a tube of radius ``tolerance_m`` around it);
+  between two points (optionally a capsule of radius ``tolerance_m`` around it);
   the hand may move along it, nowhere else;
 * :class:`SphericalZone`, the region of the tumour: a centre and a radius
   (:meth:`SphericalZone.from_points` makes it as the seed's surgeon does, from
