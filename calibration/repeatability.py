@@ -21,6 +21,11 @@ effector is tracked (``jawgauge track-markers``). The steps:
    l_j = |x_j − x̄|, l̄, S_l with n − 1, **RP = l̄ + 3·S_l**, and with a
    commanded position x_c the accuracy **AP = |x̄ − x_c|**.
 
+:func:`repeatability` is the figure of one target's positions as plain data
+(the contract's entry; used by ``benchmarks/bench_identify.py`` on the
+simulated arm), :func:`trajectory_repeatability` the whole chain from a
+trajectory.
+
 Note on small samples: l_j is measured from the sample's own barycentre, which
 sits closer to the points than the true mean does, so with n attained
 positions l̄ is smaller than the population's by √((n − 1)/n) on average
@@ -59,7 +64,9 @@ __all__ = [
     "pose_statistics",
     "TargetResult",
     "RepeatabilityResult",
+    "trajectory_repeatability",
     "repeatability",
+    "repeatability_by_target",
 ]
 
 REPEATABILITY_FORMAT = "jawgauge-repeatability/1"
@@ -326,6 +333,48 @@ def pose_statistics(attained_m, commanded_m=None) -> PoseStatistics:
     return PoseStatistics(len(P), bary, l, l_mean, s_l, l_mean + 3.0 * s_l, ap)
 
 
+def repeatability(positions_m, *, commanded_m=None) -> dict:
+    """RP (and AP) of positions attained at one target: ``{"n", "barycentre_m", "l_mean_m", "s_l_m", "rp_m", "ap_m"}``.
+
+    Positions are ``(n, 2)`` or ``(n, 3)`` (2-D ones get z = 0); n ≥ 2. The
+    figures are :func:`pose_statistics`'.
+
+    Examples
+    --------
+    >>> pos = np.array([[0.0, 0, 0], [1.0, 0, 0], [0.0, 1, 0], [1.0, 1, 0]])
+    >>> r = repeatability(pos, commanded_m=[0.5, 0.5, 1.0])
+    >>> round(r["rp_m"], 6), round(r["ap_m"], 6), r["n"]
+    (0.707107, 1.0, 4)
+    """
+    p = np.atleast_2d(np.asarray(positions_m, float))
+    if p.shape[1] == 2:
+        p = np.column_stack([p, np.zeros(len(p))])
+    if p.shape[1] != 3 or len(p) < 2:
+        raise ValueError("repeatability needs two or more positions of 2 or 3 coordinates")
+    c = None
+    if commanded_m is not None:
+        c = np.asarray(commanded_m, float)
+        c = np.r_[c, 0.0] if c.size == 2 else c
+    s = pose_statistics(p, c)
+    return {"n": s.n, "barycentre_m": s.barycentre_m.tolist(), "l_mean_m": s.l_mean_m, "s_l_m": s.s_l_m, "rp_m": s.rp_m, "ap_m": s.ap_m}
+
+
+def repeatability_by_target(target_ids, positions_m, *, commanded_m=None) -> list:
+    """One :func:`repeatability` per target, in the order targets are first reached (the contract's ``targets``).
+
+    ``commanded_m`` maps a target id to its commanded position (optional).
+    """
+    ids = list(target_ids)
+    p = np.asarray(positions_m, float)
+    order = list(dict.fromkeys(ids))
+    out = []
+    for t in order:
+        rows = [k for k, i in enumerate(ids) if i == t]
+        r = repeatability(p[rows], commanded_m=None if commanded_m is None else commanded_m.get(t))
+        out.append({"id": t, **r})
+    return out
+
+
 @dataclass(frozen=True)
 class TargetResult:
     """One target: its name, its stops' indices, its statistics and the commanded position (or None)."""
@@ -378,8 +427,8 @@ class RepeatabilityResult:
         return f"{len(self.dwells)} stops, {len(self.targets)} targets: " + "; ".join(parts)
 
 
-def repeatability(t_s, position_m, *, targets=None, min_dwell_s: float = 0.5, speed_m_per_s: float | None = None,
-                  group_radius_m: float | None = None, marker_id: int | None = None, path=None) -> RepeatabilityResult:
+def trajectory_repeatability(t_s, position_m, *, targets=None, min_dwell_s: float = 0.5, speed_m_per_s: float | None = None,
+                             group_radius_m: float | None = None, marker_id: int | None = None, path=None) -> RepeatabilityResult:
     """Stops → targets → ISO 9283 RP (and AP with ``targets = (names, positions)``), targets in the order first reached.
 
     Examples
@@ -387,7 +436,7 @@ def repeatability(t_s, position_m, *, targets=None, min_dwell_s: float = 0.5, sp
     >>> rng = np.random.default_rng(0)
     >>> t = np.arange(0, 8, 0.02)
     >>> x = 0.05 * (np.floor(t) % 2) + 1e-4 * rng.standard_normal(t.size)   # 1 s at 0, 1 s at 5 cm, ...
-    >>> r = repeatability(t, np.column_stack([x, 0 * x, 0 * x]), min_dwell_s=0.5)
+    >>> r = trajectory_repeatability(t, np.column_stack([x, 0 * x, 0 * x]), min_dwell_s=0.5)
     >>> [(tg.id, tg.stats.n) for tg in r.targets]
     [('T1', 4), ('T2', 4)]
     """

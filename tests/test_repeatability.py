@@ -8,7 +8,7 @@ import math
 import numpy as np
 import pytest
 
-from jawgauge.calibration.repeatability import find_dwells, pose_statistics, repeatability
+from jawgauge.calibration.repeatability import find_dwells, pose_statistics, repeatability, trajectory_repeatability
 from jawgauge.cli import main
 from jawgauge.frames import write_image_folder
 from jawgauge.io import InputError, write_csv
@@ -36,6 +36,12 @@ def test_pose_statistics_match_an_independent_formula():
         s = pose_statistics(P, commanded_m=[0.1, 0.2, 0.5])
         assert s.rp_m == pytest.approx(iso_rp_m(P), rel=1e-12)
         assert s.ap_m == pytest.approx(float(np.linalg.norm(P.mean(axis=0) - [0.1, 0.2, 0.5])), rel=1e-12)
+        d = repeatability(P, commanded_m=[0.1, 0.2, 0.5])  # the plain-data entry of one target
+        assert d["rp_m"] == s.rp_m and d["ap_m"] == s.ap_m and d["barycentre_m"] == s.barycentre_m.tolist()
+    flat = repeatability([[0.0, 0.0], [2e-3, 0.0]], commanded_m=[1e-3, 1e-3])
+    assert flat["l_mean_m"] == pytest.approx(1e-3) and flat["ap_m"] == pytest.approx(1e-3)
+    with pytest.raises(ValueError):
+        repeatability([[0.0, 0.0, 0.0]])
     one = pose_statistics([[0.0, 0.0, 0.0]])
     assert one.l_mean_m == 0.0 and math.isnan(one.rp_m) and one.ap_m is None
     # the population's RP of an isotropic scatter (Maxwell-distributed distances) against a large sample
@@ -52,7 +58,7 @@ def _seed_experiment(seed=4):
 def test_stops_targets_and_rp_of_the_seed_experiment():
     """P1..P4 five times: every stop found and assigned, RP within 5 % of the ISO figure of the positions the robot reached."""
     tr, noisy = _seed_experiment()
-    res = repeatability(tr.t_s, noisy, targets=(["P1", "P2", "P3", "P4"], TARGETS))
+    res = trajectory_repeatability(tr.t_s, noisy, targets=(["P1", "P2", "P3", "P4"], TARGETS))
     assert len(res.dwells) == 20
     assert res.labels.tolist() == tr.target_index.tolist()
     n_samples = np.array([d.n_samples for d in res.dwells])
@@ -65,7 +71,7 @@ def test_stops_targets_and_rp_of_the_seed_experiment():
         assert tg.stats.rp_m == pytest.approx(iso_rp_m(truth), rel=0.05)
         assert tg.stats.ap_m == pytest.approx(float(np.linalg.norm(truth.mean(axis=0) - TARGETS[k])), abs=5 * np.linalg.norm(TRACK_SIGMA_M) / np.sqrt(25))
     # without commanded targets the stops cluster into the same four, numbered as first reached
-    auto = repeatability(tr.t_s, noisy)
+    auto = trajectory_repeatability(tr.t_s, noisy)
     assert [t.id for t in auto.targets] == ["T1", "T2", "T3", "T4"] and auto.labels.tolist() == tr.target_index.tolist()
     assert all(t.stats.ap_m is None for t in auto.targets)
 

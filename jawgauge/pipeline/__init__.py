@@ -6,19 +6,24 @@ The core (:mod:`jawgauge.recording`, :mod:`jawgauge.io`, :mod:`jawgauge.frames`,
 never import these modules; the CLI (:mod:`jawgauge.commands`) calls them and
 only parses arguments and prints.
 
-========================  ======================================================
-``pipeline.simulate``     control's plant + vision's synthetic camera → a recording
-``pipeline.measure``      frames → vision's sub-pixel edge angles (``angles.csv``)
-``pipeline.sync``         camera clock → drive clock (``jaw.csv``, ``sync.json``)
-``pipeline.train``        recordings → labels, features, stage classifier
-                          (``model.json``, ``report.json``)
-``pipeline.evaluate``     plant → rendered frames → measured θa → per-cycle
-                          error of each compensator (``cycles.csv``,
-                          ``evaluation.json``)
-``pipeline.diagnose``     a recording → the rigid baseline, its residuals and
-                          the missing effect (``diagnosis.json``, plot, ``.rrd``)
-``pipeline.demo``         all of the above on the built-in sample
-========================  ======================================================
+==========================  ======================================================
+``pipeline.simulate``       control's plant + vision's synthetic camera → a recording
+``pipeline.measure``        frames → vision's sub-pixel edge angles (``angles.csv``)
+``pipeline.sync``           camera clock → drive clock (``jaw.csv``, ``sync.json``)
+``pipeline.train``          recordings → labels, features, stage classifier
+                            (``model.json``, ``report.json``)
+``pipeline.evaluate``       plant → rendered frames → measured θa → per-cycle
+                            error of each compensator (``cycles.csv``,
+                            ``evaluation.json``)
+``pipeline.diagnose``       a recording → the rigid baseline, its residuals and
+                            the missing effect (``diagnosis.json``, plot, ``.rrd``)
+``pipeline.track_markers``  frames → ArUco markers' poses (the trajectory CSV)
+``pipeline.repeatability``  a trajectory → stops → targets → ISO 9283 RP, AP
+                            (``repeatability.json``, tables, plot)
+``pipeline.filter_tremor``  a CSV → the tremor band-stop (or canceller) on every
+                            column
+``pipeline.demo``           simulate … diagnose on the built-in sample
+==========================  ======================================================
 
 :mod:`jawgauge.pipeline.figures` is the report figures' plumbing (a headless
 pyplot, a figure as PNG bytes), shared by the steps' plots.

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..calibration.repeatability import RepeatabilityResult, read_targets, read_trajectory, repeatability
+from ..calibration.repeatability import RepeatabilityResult, read_targets, read_trajectory, trajectory_repeatability
 from ..io import atomic_write_bytes, write_csv, write_json
 from ..rerun_log import open_run_log, spatial_blueprint
 from .figures import png_bytes, pyplot
@@ -41,7 +41,7 @@ def run_repeatability(traj_path, out_dir, *, marker_id: int | None = None, targe
     """Read the trajectory (and the commanded targets), find the stops and their targets, write the outputs."""
     traj = read_trajectory(traj_path, marker_id)
     targets = read_targets(targets_path) if targets_path is not None else None
-    result = repeatability(traj.t_s, traj.position_m, targets=targets, min_dwell_s=min_dwell_s, speed_m_per_s=speed_m_per_s,
+    result = trajectory_repeatability(traj.t_s, traj.position_m, targets=targets, min_dwell_s=min_dwell_s, speed_m_per_s=speed_m_per_s,
                            group_radius_m=group_radius_m, marker_id=traj.marker_id, path=traj.path)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
