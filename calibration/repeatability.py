@@ -142,7 +142,7 @@ def read_targets(path) -> tuple[list[str], np.ndarray]:
     (['P1', 'P2'], [0.05, 0.0, 0.5])
     """
     path = Path(path)
-    header = csv_header(path)
+    header = csv_header(path, ("id", "x_m", "y_m", "z_m"))
     if "id" not in header:
         raise InputError(path, f"required column 'id' is missing (found: {', '.join(header)})", "add an 'id' column naming each target (P1, P2, ...)", line=1)
     cols = read_csv_columns(path, ["x_m", "y_m", "z_m"])

@@ -309,8 +309,10 @@ def read_csv_columns(
     return out
 
 
-def csv_header(path) -> list[str]:
+def csv_header(path, expected: Sequence[str] = ()) -> list[str]:
     """The column names of a header-first CSV (its first line), stripped; checked as :func:`read_csv_columns` does.
+
+    ``expected`` names columns the file should have, for the message when it has no header.
 
     Examples
     --------
@@ -321,7 +323,7 @@ def csv_header(path) -> list[str]:
     ['t_s', 'x_m', 'y_m']
     """
     path = Path(path)
-    return _csv_header(path, _csv_lines(path, ())[0], [], [])
+    return _csv_header(path, _csv_lines(path, list(expected) or ["..."])[0], [], [])
 
 
 def _csv_lines(path: Path, required: Sequence[str]) -> list[str]:

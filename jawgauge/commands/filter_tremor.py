@@ -47,6 +47,8 @@ def run(args) -> int:
     src, out = Path(args.input), Path(args.out)
     if out.resolve() == src.resolve():
         raise InputError(out, "the output would overwrite the input", "choose another --out (the input is never modified)")
+    if out.is_dir():
+        raise InputError(out, "--out is a folder", "give the output CSV's file name, e.g. --out filtered.csv")
     rrd = Path(args.rrd) if args.rrd else None
     if rrd is not None and rrd.suffix != ".rrd":
         raise InputError(rrd, "a Rerun recording file ends in .rrd", "name it e.g. tremor.rrd")

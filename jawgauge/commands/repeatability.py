@@ -44,6 +44,8 @@ def run(args) -> int:
     if rrd is not None and rrd.suffix != ".rrd":
         raise InputError(rrd, "a Rerun recording file ends in .rrd", "name it e.g. repeatability.rrd")
     out = Path(args.out)
+    if out.exists() and not out.is_dir():
+        raise InputError(out, "--out is a file, not a folder", "give a folder for the results (it is created if needed)")
     result = run_repeatability(args.trajectory, out, marker_id=args.marker, targets_path=args.targets, min_dwell_s=args.min_dwell_s,
                                speed_m_per_s=args.speed_m_per_s, group_radius_m=args.group_radius_m, rrd=rrd)
     print(f"repeatability: {Path(args.trajectory).name}: {result.summary()} -> {out / 'repeatability.json'}")

@@ -96,7 +96,7 @@ def filter_tremor_csv(input_path, out_path, *, rate_hz: float, method: str = "se
     """Filter every column but ``t_s`` of ``input_path``; write ``out_path`` with the same columns (whole or not at all)."""
     path = Path(input_path)
     check_rate(rate_hz, band_hz)
-    header = csv_header(path)
+    header = csv_header(path, ("t_s", "x_m", "..."))
     data = [h for h in header if h != "t_s"]
     cols = read_csv_columns(path, ["t_s"] + data, increasing="t_s")  # a 't_ms' is refused here with its unit named
     if not data:
