@@ -497,7 +497,7 @@ def fit_edge_profile(
     max_iter: int = 12,
     tukey_c: float = 4.685,
     check_px: float = 24.0,
-    block_px: float = 24.0,
+    block_px: float = 12.0,
     own_levels: bool = False,
     background=None,
     jaw_side: float | None = None,
