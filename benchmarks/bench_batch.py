@@ -55,9 +55,9 @@ from jawgauge.pipeline.batch import (
     ImportMrdStep,
     MeasureStep,
     SyncStep,
-    _peak_rss_mib,
     make_items,
     open_engine,
+    peak_rss_mib,
     run_batch,
 )
 from jawgauge.pipeline.simulate import SimulationSpec, simulate_recording
@@ -185,7 +185,7 @@ def bench_memory(root: Path, workers: int, quick: bool) -> dict:
     each worker's peak from there over the extra frames of the long videos is
     what a worker keeps per frame.
     """
-    from jawgauge.pipeline.batch import _import_modules
+    from jawgauge.pipeline.batch import import_modules
 
     n_long, frames, short_frames, fps = (3, 200, 50, 20.0) if quick else (5, 600, 100, 20.0)
     longs = _simulate_many(root / "long", n_long, duration_s=frames / fps, camera_fps=fps, video_format="mkv")
@@ -193,8 +193,8 @@ def bench_memory(root: Path, workers: int, quick: bool) -> dict:
     frame_mib = 640 * 480 / 2**20
     step = MeasureStep()
     with open_engine(workers=workers, dashboard_address=":0") as engine:
-        engine.client.run(_import_modules, step.modules)  # as run_batch's warm-up does
-        idle = engine.client.run(_peak_rss_mib)
+        engine.client.run(import_modules, step.modules)  # as run_batch's warm-up does
+        idle = engine.client.run(peak_rss_mib)
         r_short = run_batch(engine, step, make_items(step, [str(p) for p in shorts], root / "mem-short"), root / "mem-short", show_progress=False)
         res = run_batch(engine, step, make_items(step, [str(p) for p in longs], root / "mem-long"), root / "mem-long", show_progress=False)
     short_peak = {w: v["peak_rss_MiB"] for w, v in r_short.summary["workers"].items()}

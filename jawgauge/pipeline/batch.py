@@ -488,7 +488,7 @@ def run_item(step, item: BatchItem, force: bool = False) -> ItemResult:
 
 def _result(item: BatchItem, status: str, t0: tuple, message: str, tb: str | None = None) -> ItemResult:
     """The row of an input that started at ``t0`` = (wall clock, this process's CPU clock)."""
-    return ItemResult(item.input, status, str(item.output), time.perf_counter() - t0[0], message, _worker_name(), _peak_rss_mib(),
+    return ItemResult(item.input, status, str(item.output), time.perf_counter() - t0[0], message, _worker_name(), peak_rss_mib(),
                       time.process_time() - t0[1], tb)
 
 
@@ -501,7 +501,7 @@ def _worker_name() -> str:
         return "local"
 
 
-def _peak_rss_mib() -> float:
+def peak_rss_mib() -> float:
     """This process's peak resident memory so far, in MiB.
 
     On Linux the kernel's high-water mark of this program image (``VmHWM``):
@@ -665,7 +665,7 @@ def _warm_up(engine: Engine, step) -> None:
     from .. import __version__
 
     try:
-        versions = engine.client.run(_import_modules, step.modules)
+        versions = engine.client.run(import_modules, step.modules)
     except Exception as exc:
         raise InputError(None, f"the workers cannot import {', '.join(step.modules)} ({type(exc).__name__}: {exc})",
                          f"install jawgauge {__version__} on every worker: {INSTALL_HINT}") from None
@@ -676,7 +676,7 @@ def _warm_up(engine: Engine, step) -> None:
                          f"install jawgauge {__version__} on every worker")
 
 
-def _import_modules(names) -> str:
+def import_modules(names) -> str:
     """Import ``names`` in this process; jawgauge's version."""
     import importlib
 
@@ -741,7 +741,7 @@ def _summary(engine: Engine, step, rows, out_dir: Path, seconds: tuple, force: b
         "engine": {"scheduler": engine.scheduler, "dashboard": engine.dashboard, "local_cluster": engine.local, "workers": engine.workers,
                    "threads": engine.threads, "startup_seconds": engine.startup_seconds},
         "workers": workers,
-        "client_peak_rss_MiB": _peak_rss_mib(),
+        "client_peak_rss_MiB": peak_rss_mib(),
         "failures": [{"input": r.input, "message": r.message, "traceback": r.traceback} for r in rows if r.status in ("failed", "cancelled")],
         "versions": _versions(),
         "finished_utc": _utc_now(),
