@@ -24,6 +24,10 @@ def register(sub):
     m.add_argument("out", help="recording folder to create")
     m.add_argument("--gain", type=float, default=None, help="jaw/spindle gain to use instead of the estimate (e.g. -0.89)")
     m.add_argument("--keep-glitches", action="store_true", help="keep detected start transients in the data (they are still reported)")
+    # dest: `command` is the subcommand's name (cli.py)
+    m.add_argument("--command", dest="command_source", choices=("auto", "target", "header", "spindle"), default="auto",
+                   help="command_deg from the trajectory target (column 10), the header's sine, or the spindle angle; "
+                        "auto (default): the target if it moves, else the header's sine if the spindle follows it, else the spindle")
     m.add_argument("--overwrite", action="store_true", help="replace OUT if it exists")
     m.add_argument("--rrd", metavar="FILE", help="also write a Rerun recording of the imported streams")
     m.set_defaults(func=run)
@@ -40,7 +44,7 @@ def register(sub):
 
 def run(args) -> int:
     if args.kind == "mrd":
-        res = import_mrd(args.file, args.out, jaw_per_motor=args.gain, trim_glitches=not args.keep_glitches, overwrite=args.overwrite)
+        res = import_mrd(args.file, args.out, jaw_per_motor=args.gain, trim_glitches=not args.keep_glitches, command=args.command_source, overwrite=args.overwrite)
     else:
         res = import_emps(args.file, args.out, overwrite=args.overwrite)
     if args.rrd:

@@ -8,6 +8,14 @@ and recorded in meta.json. Start-up transients (the jaw rings while the spindle
 still stands, when the load motor's torque is switched on) are detected,
 reported in meta.json ``glitches`` and, by default, trimmed — said so in
 meta.json ``trimmed`` and in the summary.
+
+The command θe (``command_deg``) is the trajectory target (column 10) when
+it moves. Some sessions store it as all zeros (tool 5, ``Tool_5_Maryland_L_3``):
+then the bench's sine is rebuilt from the header (:func:`header_sine_target`)
+and checked against the spindle's motion, or, where the header names none, the
+spindle angle itself stands in; either is a warning and is said in meta.json
+``command_source``. Nothing is left constant without a word: a constant θe
+gives no motor direction to train or evaluate on.
 """
 
 from __future__ import annotations
@@ -27,8 +35,10 @@ __all__ = [
     "MRD_SPINDLE_COUNTS_PER_REV",
     "MRD_JAW_COUNTS_PER_REV",
     "MRD_COLUMNS",
+    "MRD_COMMAND_SOURCES",
     "read_mrd",
     "detect_mrd_glitches",
+    "header_sine_target",
     "import_mrd",
 ]
 
@@ -48,6 +58,11 @@ MRD_COLUMNS = (
     "motor_counts",
     "target_counts",
 )
+MRD_COMMAND_SOURCES = ("auto", "target", "header", "spindle")
+# the rebuilt sine must follow the spindle as closely as a real target does
+# (tool 4's targets: spindle/target gain 1.02-1.03, 0.5-0.9 deg RMS after the lag)
+HEADER_SINE_GAIN_TOLERANCE = 0.1
+HEADER_SINE_MAX_RMS_DEG = 2.0
 MRD_SOURCE = "MRDLab/mis-tool-characterization (University of Minnesota), ODbL 1.0 database / DbCL contents"
 
 
@@ -190,12 +205,35 @@ def detect_mrd_glitches(cols: dict[str, np.ndarray], *, still_counts: int = 2, j
     return out
 
 
+def header_sine_target(t_s, header_info: dict) -> np.ndarray | None:
+    """The bench's sine target in spindle degrees, rebuilt from the header's ``%Used`` line.
+
+    The MRD bench drives ``A·(1 + cos(2π·f·t))`` (A the amplitude, f the
+    frequency of the header, t the file's own time): the target columns of the
+    sessions that store one (tool 4, ``Tool_4_Maryland_L_4``) are that sine to
+    0.002° RMS. Returns None when the header names no frequency or amplitude.
+
+    Examples
+    --------
+    >>> header_sine_target(np.array([0.0, 2.5, 5.0]), {"sine_frequency_hz": 0.1, "sine_amplitude_deg": 30.0}).round(6).tolist()
+    [60.0, 30.0, 0.0]
+    >>> header_sine_target(np.array([0.0]), {}) is None
+    True
+    """
+    f, a = header_info.get("sine_frequency_hz"), header_info.get("sine_amplitude_deg")
+    if not f or not a:
+        return None
+    t = np.asarray(t_s, dtype=float)
+    return a * (1.0 + np.cos(2.0 * np.pi * f * t))
+
+
 def import_mrd(
     txt_path,
     out_dir,
     *,
     jaw_per_motor: float | None = None,
     trim_glitches: bool = True,
+    command: str = "auto",
     overwrite: bool = False,
 ) -> ImportResult:
     """Convert one MRD da Vinci tool bench file into a recording folder.
@@ -205,7 +243,8 @@ def import_mrd(
       i.e. divided by the ratio 1/g; c aligns the encoders' arbitrary zeros so
       that a rigid transmission gives jaw = motor); ``motor_current_A`` = the
       measured current (column 4); ``command_deg`` = the trajectory target
-      (column 10, which counts the spindle encoder, 8192/rev), converted the same way.
+      (column 10, which counts the spindle encoder, 8192/rev), converted the same way;
+      see ``command`` for a target column that never moves.
     * ``jaw.csv``: the jaw encoder (column 5, 4000 counts/rev) in degrees.
     * ``meta.json``: the source, header values, the estimated transmission and
       how, units, the glitches found and what was trimmed.
@@ -222,6 +261,14 @@ def import_mrd(
     trim_glitches : bool
         Drop the samples of a detected start transient (and say so); with
         ``False`` they are kept and still reported.
+    command : {"auto", "target", "header", "spindle"}
+        Where ``command_deg`` comes from. ``target``: column 10 (refused when
+        it never moves); ``header``: the header's sine
+        (:func:`header_sine_target`), refused unless it follows the spindle
+        (gain within 10 %, ≤ 2° RMS after the spindle's lag); ``spindle``: the
+        spindle angle itself (what the drive did, not what it was told);
+        ``auto`` (default): the target if it moves, else the header's sine if
+        it follows the spindle, else the spindle, with a warning.
     overwrite : bool
         Replace ``out_dir`` if it exists.
 
@@ -230,6 +277,8 @@ def import_mrd(
     ImportResult
     """
     path = Path(txt_path)
+    if command not in MRD_COMMAND_SOURCES:
+        raise InputError(None, f"unknown command source {command!r}", f"use one of {', '.join(MRD_COMMAND_SOURCES)}")
     cols, header = read_mrd(path)
     n_raw = len(cols["time_s"])
     if n_raw < 100:
@@ -240,22 +289,75 @@ def import_mrd(
     spindle_deg = c["spindle_counts"] * (360.0 / MRD_SPINDLE_COUNTS_PER_REV)
     jaw_deg = c["jaw_counts"] * (360.0 / MRD_JAW_COUNTS_PER_REV)
     target_deg = c["target_counts"] * (360.0 / MRD_SPINDLE_COUNTS_PER_REV)
+    _check_motion(path, spindle_deg, jaw_deg, n_raw, trimmed)
     tr = estimate_transmission(spindle_deg, jaw_deg)
     g, offset, chosen = _jaw_equivalent_gain(path, tr, jaw_per_motor, spindle_deg, jaw_deg)
     motor_deg = g * spindle_deg + offset
-    command_deg = g * target_deg + offset
     t = c["time_s"]
+    header_info = _parse_mrd_header(header)
+    source, command_spindle_deg, source_check, note = _command_source(path, command, t, target_deg, spindle_deg, header_info)
+    command_deg = g * command_spindle_deg + offset
     drive = DriveStream(t_s=t, motor_angle_deg=motor_deg, motor_current_A=c["current_A"], command_deg=command_deg)
     jaw = JawStream(t_s=t, jaw_angle_deg=jaw_deg)
     warnings = []
     for gl in glitches:
         kept = not (trimmed and gl.kind == "start_transient")
         warnings.append(f"{path.name}: {gl.kind} at samples {gl.first_sample}-{gl.last_sample} ({gl.size_deg:.2f} deg): {'kept' if kept else 'trimmed'}")
+    if note:
+        warnings.append(f"{path.name}: {note}")
     # the target's units, checked on the data: it spans what the spindle spans
     units_check = _target_check(target_deg, spindle_deg)
     meta = _mrd_meta(path, header, t, tr, g, offset, chosen, units_check, glitches, trimmed)
+    meta["command_source"] = {"source": source, "requested": command, "check": source_check, "note": note}
+    meta["columns"]["drive.command_deg"] = _COMMAND_COLUMN_NOTES[source]
     return write_imported(out_dir, meta, drive, jaw, overwrite=overwrite, glitches=glitches,
                           trimmed_samples=trimmed["samples"] if trimmed else 0, warnings=warnings)
+
+
+def _check_motion(path: Path, spindle_deg: np.ndarray, jaw_deg: np.ndarray, n_raw: int, trimmed: dict | None) -> None:
+    """A run to import: at least 100 samples after the trim, in which spindle and jaw both move (else no ratio can be estimated)."""
+    cut = f" ({trimmed['samples']} of its {n_raw} samples are a start transient, trimmed)" if trimmed else ""
+    if len(spindle_deg) < 100:
+        raise InputError(path, f"only {len(spindle_deg)} samples are left to import{cut}", "pass a complete MRD run (20 s at 1 kHz), or --keep-glitches")
+    for name, x, cpr in (("spindle (column 2)", spindle_deg, MRD_SPINDLE_COUNTS_PER_REV), ("jaw (column 5)", jaw_deg, MRD_JAW_COUNTS_PER_REV)):
+        if np.ptp(x) < 10 * 360.0 / cpr:
+            raise InputError(path, f"the {name} moves by {np.ptp(x):.3f} deg only{cut}: the spindle-to-jaw ratio cannot be estimated",
+                             "pass a complete MRD run in which the spindle drives the jaw")
+
+
+_COMMAND_COLUMN_NOTES = {
+    "target": "column 10 trajectory target, in spindle encoder counts (8192/rev), made jaw-equivalent like the spindle",
+    "header": "the header's sine A*(1 + cos(2*pi*f*t)) in spindle degrees (column 10 never moves), made jaw-equivalent like the spindle",
+    "spindle": "the spindle angle itself (column 10 never moves and the header names no sine): what the drive did, not what it was told",
+}
+
+
+def _command_source(path: Path, command: str, t, target_deg, spindle_deg, header_info: dict) -> tuple[str, np.ndarray, dict | None, str]:
+    """``(source, command in spindle degrees, its check against the spindle, warning or "")`` for ``command``."""
+    moves = np.ptp(target_deg) > 360.0 / MRD_SPINDLE_COUNTS_PER_REV  # more than one count
+    if command in ("auto", "target") and moves:
+        return "target", target_deg, None, ""
+    if command == "target":
+        raise InputError(path, "the trajectory target (column 10) never moves (it is constant at "
+                         f"{target_deg[0]:g} deg): it gives no command to follow and no motor direction",
+                         "import with --command header (the header's sine) or --command spindle (the spindle angle)")
+    why = "the trajectory target (column 10) never moves" if not moves else f"--command {command}"
+    if command in ("auto", "header"):
+        sine = header_sine_target(t, header_info)
+        if sine is not None:
+            check = _target_check(sine, spindle_deg)
+            good = abs(check["spindle_per_target"] - 1.0) <= HEADER_SINE_GAIN_TOLERANCE and check["rms_deg"] <= HEADER_SINE_MAX_RMS_DEG
+            if good:
+                f, a = header_info["sine_frequency_hz"], header_info["sine_amplitude_deg"]
+                return "header", sine, check, (f"{why}: command_deg is the header's sine {a:g}*(1 + cos(2*pi*{f:g}*t)) deg, "
+                                               f"which the spindle follows {check['lag_samples']} samples late, {check['rms_deg']:.2f} deg RMS")
+            if command == "header":
+                raise InputError(path, f"the header's sine does not follow the spindle (spindle/sine gain {check['spindle_per_target']:.3f}, "
+                                 f"{check['rms_deg']:.2f} deg RMS after the best lag)", "import with --command spindle (the spindle angle)")
+        elif command == "header":
+            raise InputError(path, "the header names no sine frequency and amplitude ('%Used ... Hz ... amplitude of ... degrees')",
+                             "import with --command spindle (the spindle angle)")
+    return "spindle", spindle_deg, None, f"{why} and no sine from the header fits: command_deg is the spindle angle itself (what the drive did)"
 
 
 def _trim_start_transient(cols: dict[str, np.ndarray], glitches: list[Glitch]) -> tuple[np.ndarray, dict | None]:
