@@ -64,6 +64,7 @@ from scipy import optimize, signal
 from scipy.interpolate import CubicSpline
 
 from jawgauge.clock import CLOCK_MODEL, ClockModel
+from jawgauge.control.features import turning_points
 from jawgauge.robust import difference_noise_sigma, mad_sigma
 
 __all__ = [
@@ -223,47 +224,10 @@ def reversal_travel(motor_angle_deg, threshold_deg: float = 0.05):
     n = m.size
     direction = np.zeros(n, np.int8)
     travel = np.zeros(n)
-    if n == 0:
+    idx, _, dirs = turning_points(m, threshold_deg)
+    if not idx.size:
         return direction, travel
-    # Sequential by nature (a play operator); loop over plain floats, fill vectorised.
-    turns = []  # (index of turning point, new direction)
-    x = m.tolist()
-    d = 0
-    hi = lo = x[0]
-    i_hi = i_lo = 0
-    ext = x[0]
-    i_ext = 0
-    for k in range(1, n):
-        v = x[k]
-        if d == 0:
-            if v > hi:
-                hi, i_hi = v, k
-            if v < lo:
-                lo, i_lo = v, k
-            if v - lo > threshold_deg:
-                d = 1
-                turns.append((i_lo, 1))
-                ext, i_ext = hi, i_hi
-                if v >= ext:
-                    ext, i_ext = v, k
-            elif hi - v > threshold_deg:
-                d = -1
-                turns.append((i_hi, -1))
-                ext, i_ext = lo, i_lo
-                if v <= ext:
-                    ext, i_ext = v, k
-        # moving in direction d: follow the extreme, turn once back from it by more than the threshold
-        # (±1 factors are exact, so both directions compare exactly as written out)
-        elif d * (v - ext) >= 0:
-            ext, i_ext = v, k
-        elif d * (ext - v) > threshold_deg:
-            d = -d
-            turns.append((i_ext, d))
-            ext, i_ext = v, k
-    if not turns:
-        return direction, travel
-    idx = np.array([t[0] for t in turns], dtype=np.int64)
-    dirs = np.array([t[1] for t in turns], dtype=np.int8)
+    dirs = dirs.astype(np.int8)
     seg = np.searchsorted(idx, np.arange(n), side="right") - 1  # last turning point at or before k
     moving = seg >= 0
     direction[moving] = dirs[seg[moving]]

@@ -13,12 +13,32 @@ expected angle ``θe`` sampled at a fixed rate, each sample gets
 ``motor_accel_deg_per_s2``     θ̈m
 ``theta_er_deg``          θer = θe − θe at the last current reversal (Eq. 12)
 ``theta_mr_deg``          θmr = θm − θm at the last current reversal (Eq. 11)
+``theta_mx_deg``          θm − its extreme against s since the last reversal:
+                          the motor's travel from where it actually turned
+                          (it lags θe a little, and a drive may stall at the
+                          turn), i.e. how far the play has been crossed
+``motor_speed_deg_per_s`` s·θ̇m over ``speed_span_s`` (a coarse encoder needs
+                          a longer span than ``diff_s``), clipped to
+                          ±``speed_clip_deg_per_s``
 ========================  ==================================================
 
 plus the direction ``s`` (±1, 0 before the first reversal): by default the
 direction of the expected trajectory θe, or (``reversal_source="current"``, the
 seed's reading) the sign of the current after its last reversal, detected with
-a Schmitt trigger so that noise around zero current is not taken for one.
+a Schmitt trigger so that noise around zero current is not taken for one, or
+(``reversal_source="motor"``, for runs without a planned trajectory) the
+motor's own turning points (:func:`turning_points`, ``motor_deadband_deg``).
+
+Why the last two. On a real rig (the MRD da Vinci bench, 0.1–0.5 Hz, loads
+of 10–100 %) the first-harmonic features F1–F3 carry little: the current's
+10 Hz content barely changes at the engagement, and its level follows the
+load of the run. What tells the play from normal movement is how far the
+motor has come back from its turn and whether it moves at all: the drive
+stalls at each turn and pauses under load, and a paused motor drives no jaw.
+The speed is clipped because the classifier needs "moving or not", and an RBF
+decision far outside the training speeds falls back to its intercept: a
+model trained at 0.1–0.3 Hz then calls every sample of a 0.5 Hz run
+backlash (benchmarks/bench_sessions.py).
 
 Streaming and batch give the same numbers. The sliding DFT is the *modulated*
 form: the running sum ``S(n) = Σ x[i]·W^(i mod N)`` over the window, with
@@ -54,6 +74,7 @@ __all__ = [
     "FeatureConfig",
     "batch_features",
     "reversal_state",
+    "turning_points",
     "StreamingFeatures",
     "CurrentFeatures",
 ]
@@ -66,6 +87,8 @@ FEATURE_NAMES = (
     "motor_accel_deg_per_s2",
     "theta_er_deg",
     "theta_mr_deg",
+    "theta_mx_deg",
+    "motor_speed_deg_per_s",
 )
 SEED_SYMBOLS = {  # the seed's names, for tables
     "F1_A": "F1",
@@ -75,7 +98,12 @@ SEED_SYMBOLS = {  # the seed's names, for tables
     "motor_accel_deg_per_s2": "ddθm",
     "theta_er_deg": "θer",
     "theta_mr_deg": "θmr",
+    "theta_mx_deg": "θmx",
+    "motor_speed_deg_per_s": "s·θ̇m",
 }
+
+
+REVERSAL_SOURCES = ("expected", "current", "motor")
 
 
 @dataclass(frozen=True)
@@ -89,12 +117,19 @@ class FeatureConfig:
         when it crosses from above +threshold to below −threshold (or back).
     reversal_source : what marks a reversal (θmk, θek of Eq. 11–12):
         ``"current"`` the current's sign as in the seed, ``"expected"`` (default)
-        the direction of the expected trajectory θe. In closed loop the
+        the direction of the expected trajectory θe, ``"motor"`` the motor's
+        own turning points. In closed loop the
         compensator's own command steps make the current ring through zero
         within one stroke, and each ring would be taken for a reversal; θe is
         what the feedforward controller plans, known exactly and free of feedback.
+        ``"motor"`` serves runs whose θe never moves (no plan was logged).
     reversal_deadband_deg : a change of θe from one sample to the next smaller
         than this does not set the direction (pauses keep the last one).
+    speed_span_s : span of the backward difference of ``motor_speed_deg_per_s``.
+    speed_clip_deg_per_s : ``motor_speed_deg_per_s`` is clipped to ± this.
+    motor_deadband_deg : with ``reversal_source="motor"``, the motor has turned
+        once it has come back this far from its extreme (above the encoder's
+        counts and noise).
     """
 
     rate_hz: float = 1000.0
@@ -103,12 +138,17 @@ class FeatureConfig:
     reversal_threshold_A: float = 0.02
     reversal_source: str = "expected"
     reversal_deadband_deg: float = 1e-6
+    speed_span_s: float = 0.05
+    speed_clip_deg_per_s: float = 5.0
+    motor_deadband_deg: float = 0.2
 
     def __post_init__(self):
-        if self.reversal_source not in ("expected", "current"):
-            raise ValueError("reversal_source must be 'expected' or 'current'")
-        if not (self.rate_hz > 0 and self.window_s > 0 and self.diff_s > 0):
-            raise ValueError("rate_hz, window_s and diff_s must be > 0")
+        if self.reversal_source not in REVERSAL_SOURCES:
+            raise ValueError(f"reversal_source must be one of {', '.join(REVERSAL_SOURCES)}")
+        if not (self.rate_hz > 0 and self.window_s > 0 and self.diff_s > 0 and self.speed_span_s > 0):
+            raise ValueError("rate_hz, window_s, diff_s and speed_span_s must be > 0")
+        if not (self.speed_clip_deg_per_s > 0 and self.motor_deadband_deg > 0):
+            raise ValueError("speed_clip_deg_per_s and motor_deadband_deg must be > 0")
 
     @property
     def window_n(self) -> int:
@@ -117,6 +157,10 @@ class FeatureConfig:
     @property
     def diff_n(self) -> int:
         return max(1, int(round(self.diff_s * self.rate_hz)))
+
+    @property
+    def speed_n(self) -> int:
+        return max(1, int(round(self.speed_span_s * self.rate_hz)))
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -182,6 +226,96 @@ def reversal_state(current_A: np.ndarray, threshold_A: float) -> tuple[np.ndarra
     return direction, anchor
 
 
+def turning_points(angle_deg, threshold_deg: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where an angle turns: its extremes, once it has come back ``threshold_deg`` from them.
+
+    A zigzag (play-operator) detector: while moving in direction d the angle's
+    running extreme is followed; it has turned once it has come back more than
+    ``threshold_deg`` from that extreme. Before the first move it waits until
+    the angle has left its running minimum or maximum by the threshold.
+
+    Returns
+    -------
+    turn_idx : int array
+        Index of each turning point (the extreme itself; the first entry is
+        where the first move began).
+    detect_idx : int array
+        Index of the sample at which each turn was detected (a causal detector
+        knows of the turn from here on).
+    directions : int array
+        The direction (+1/−1) of motion after each turning point.
+
+    Examples
+    --------
+    >>> turning_points(np.array([0, 1, 2, 3, 2, 1, 2.0]), 0.5)
+    (array([0, 3, 5]), array([1, 4, 6]), array([ 1, -1,  1]))
+    """
+    x = np.asarray(angle_deg, dtype=np.float64).tolist()
+    turns, detects, dirs = [], [], []
+    if not x:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0, np.int64)
+    # sequential by nature (a play operator): a loop over plain floats
+    d = 0
+    hi = lo = ext = x[0]
+    i_hi = i_lo = i_ext = 0
+    for k in range(1, len(x)):
+        v = x[k]
+        if d == 0:
+            if v > hi:
+                hi, i_hi = v, k
+            if v < lo:
+                lo, i_lo = v, k
+            if v - lo > threshold_deg:
+                d, ext, i_ext = 1, hi, i_hi
+                turns.append(i_lo)
+            elif hi - v > threshold_deg:
+                d, ext, i_ext = -1, lo, i_lo
+                turns.append(i_hi)
+            else:
+                continue
+            if d * (v - ext) >= 0:  # a plateau's turning point is its last sample
+                ext, i_ext = v, k
+            detects.append(k)
+            dirs.append(d)
+        # moving in direction d: follow the extreme, turn once back from it by more than the threshold
+        # (±1 factors are exact, so both directions compare exactly as written out)
+        elif d * (v - ext) >= 0:
+            ext, i_ext = v, k
+        elif d * (ext - v) > threshold_deg:
+            d = -d
+            turns.append(i_ext)
+            detects.append(k)
+            dirs.append(d)
+            ext, i_ext = v, k
+    return np.array(turns, np.int64), np.array(detects, np.int64), np.array(dirs, np.int64)
+
+
+def _motor_reversals(th_m: np.ndarray, deadband_deg: float) -> tuple[np.ndarray, np.ndarray]:
+    """Direction (causal: from each turn's detection on) and the anchor (the turning point) per sample."""
+    n = len(th_m)
+    turn, detect, dirs = turning_points(th_m, deadband_deg)
+    seg = np.searchsorted(detect, np.arange(n), side="right") - 1
+    on = seg >= 0
+    direction = np.zeros(n, np.int64)
+    anchor = np.zeros(n, np.int64)
+    direction[on] = dirs[seg[on]]
+    anchor[on] = turn[seg[on]]
+    return direction, anchor
+
+
+def _travel_from_extreme(th_m: np.ndarray, direction: np.ndarray, anchor: np.ndarray) -> np.ndarray:
+    """θmx: θm minus its running extreme against s since the sample where the present direction began."""
+    s = np.where(direction >= 0, 1.0, -1.0)
+    out = np.empty_like(th_m)
+    starts = np.r_[0, np.flatnonzero(np.diff(direction) != 0) + 1, len(th_m)]
+    for a, b in zip(starts[:-1], starts[1:]):
+        # the extreme runs from the turning point itself when it lies before the detection
+        a0 = min(int(anchor[a]), a)
+        seg = s[a] * th_m[a0:b]
+        out[a:b] = s[a] * (seg - np.minimum.accumulate(seg))[a - a0 :]
+    return out
+
+
 def batch_features(current_A, motor_angle_deg, expected_deg, config: FeatureConfig = FeatureConfig()):
     """All features for whole arrays at once (vectorised; equals streaming).
 
@@ -192,7 +326,7 @@ def batch_features(current_A, motor_angle_deg, expected_deg, config: FeatureConf
 
     Returns
     -------
-    features : (n, 7) float array, columns :data:`FEATURE_NAMES`.
+    features : (n, 9) float array, columns :data:`FEATURE_NAMES`.
     direction : (n,) int array, −1/0/+1 (see :func:`reversal_state`).
 
     Examples
@@ -228,11 +362,17 @@ def batch_features(current_A, motor_angle_deg, expected_deg, config: FeatureConf
     acc = _backward_diff(vel, h, dt)
     if config.reversal_source == "current":
         direction, anchor = reversal_state(cur, config.reversal_threshold_A)
+    elif config.reversal_source == "motor":
+        direction, anchor = _motor_reversals(th_m, config.motor_deadband_deg)
     else:
         direction, anchor = reversal_state(np.diff(th_e, prepend=th_e[0]), config.reversal_deadband_deg)
     th_er = th_e - th_e[anchor]
     th_mr = th_m - th_m[anchor]
-    return np.column_stack([f1, f2, f3, vel, acc, th_er, th_mr]), direction
+    th_mx = _travel_from_extreme(th_m, direction, anchor)
+    s = np.where(direction >= 0, 1.0, -1.0)
+    lim = config.speed_clip_deg_per_s
+    speed = np.clip(s * _backward_diff(th_m, config.speed_n, dt), -lim, lim)
+    return np.column_stack([f1, f2, f3, vel, acc, th_er, th_mr, th_mx, speed]), direction
 
 
 # -------------------------------------------------------------- streaming
@@ -257,12 +397,59 @@ class _Delay:
         return old
 
 
+class _MotorTurns:
+    """The causal form of :func:`turning_points` for the streaming extractor: one sample at a time.
+
+    ``update(m, e)`` returns ``(direction, turn_m, turn_e)`` when a turn is
+    detected at this sample (with θm and θe at the turning point), else None.
+    """
+
+    __slots__ = ("threshold", "d", "hi", "lo", "hi_e", "lo_e", "ext", "ext_e", "started")
+
+    def __init__(self, threshold_deg: float):
+        self.threshold = threshold_deg
+        self.d = 0
+        self.started = False
+
+    def update(self, m: float, e: float):
+        if not self.started:
+            self.started = True
+            self.hi = self.lo = self.ext = m
+            self.hi_e = self.lo_e = self.ext_e = e
+            return None
+        d = self.d
+        if d == 0:
+            if m > self.hi:
+                self.hi, self.hi_e = m, e
+            if m < self.lo:
+                self.lo, self.lo_e = m, e
+            if m - self.lo > self.threshold:
+                self.d, self.ext, self.ext_e = 1, self.hi, self.hi_e
+                turn = (1, self.lo, self.lo_e)
+            elif self.hi - m > self.threshold:
+                self.d, self.ext, self.ext_e = -1, self.lo, self.lo_e
+                turn = (-1, self.hi, self.hi_e)
+            else:
+                return None
+            if self.d * (m - self.ext) >= 0:
+                self.ext, self.ext_e = m, e
+            return turn
+        if d * (m - self.ext) >= 0:
+            self.ext, self.ext_e = m, e
+            return None
+        if d * (self.ext - m) > self.threshold:
+            turn = (-d, self.ext, self.ext_e)
+            self.d, self.ext, self.ext_e = -d, m, e
+            return turn
+        return None
+
+
 class StreamingFeatures:
     """O(1)-per-sample feature extractor for the 1 kHz control loop.
 
     ``update(current_A, motor_angle_deg, expected_deg)`` returns the feature
     row of the new sample (the same numbers :func:`batch_features` gives at
-    that index); ``direction`` holds the present Schmitt-trigger direction.
+    that index); ``direction`` holds the present direction s.
     """
 
     def __init__(self, config: FeatureConfig = FeatureConfig()):
@@ -273,6 +460,7 @@ class StreamingFeatures:
         self._tw_list = [complex(v) for v in self._tw]
         self._h = config.diff_n
         self._inv = 1.0 / (self._h / config.rate_hz)
+        self._inv_speed = 1.0 / (config.speed_n / config.rate_hz)
         self.reset()
 
     def reset(self) -> None:
@@ -283,21 +471,26 @@ class StreamingFeatures:
         self._d_f2 = _Delay(self._h)
         self._d_m = _Delay(self._h)
         self._d_v = _Delay(self._h)
+        self._d_speed = _Delay(self.config.speed_n)
+        self._turns = _MotorTurns(self.config.motor_deadband_deg)
         self.direction = 0
         self._th_ek = None
         self._th_mk = None
         self._prev_e = None
+        self._m_ext = None
 
     def update(self, current_A: float, motor_angle_deg: float, expected_deg: float) -> np.ndarray:
         x = float(current_A)
         N = self._N
+        th_m, e = float(motor_angle_deg), float(expected_deg)
         if self._n == 0:
             # constant past equal to the first sample: the buffer slots of
             # samples −(N−1)..0 all hold x
             self._buf[:] = x
             self._S = complex(np.dot(self._buf, self._tw))
-            self._th_ek = float(expected_deg)
-            self._th_mk = float(motor_angle_deg)
+            self._th_ek = e
+            self._th_mk = th_m
+            self._m_ext = th_m
         else:
             p = self._n % N
             self._S += (x - self._buf[p]) * self._tw_list[p]
@@ -308,21 +501,37 @@ class StreamingFeatures:
         f1 = 2.0 * abs(self._S) / N
         f2 = (f1 - self._d_f1.push(f1)) * self._inv
         f3 = (f2 - self._d_f2.push(f2)) * self._inv
-        th_m = float(motor_angle_deg)
         vel = (th_m - self._d_m.push(th_m)) * self._inv
         acc = (vel - self._d_v.push(vel)) * self._inv
-        if self.config.reversal_source == "current":
-            thr, sig = self.config.reversal_threshold_A, x
+        speed = (th_m - self._d_speed.push(th_m)) * self._inv_speed
+        self._update_direction(x, th_m, e)
+        s = 1.0 if self.direction >= 0 else -1.0
+        self._m_ext = min(self._m_ext, th_m) if s > 0 else max(self._m_ext, th_m)
+        lim = self.config.speed_clip_deg_per_s
+        speed = min(max(s * speed, -lim), lim)
+        return np.array([f1, f2, f3, vel, acc, e - self._th_ek, th_m - self._th_mk, th_m - self._m_ext, speed])
+
+    def _update_direction(self, x: float, th_m: float, e: float) -> None:
+        """The direction s and the anchors (θm, θe, the extreme for θmx) after this sample."""
+        cfg = self.config
+        if cfg.reversal_source == "motor":
+            turn = self._turns.update(th_m, e)
+            if turn is not None:
+                # anchored at the turning point itself, which lies in the past
+                self.direction, self._th_mk, self._th_ek = turn
+                self._m_ext = self._th_mk
+            return
+        if cfg.reversal_source == "current":
+            thr, sig = cfg.reversal_threshold_A, x
         else:
-            e = float(expected_deg)
-            thr, sig = self.config.reversal_deadband_deg, (0.0 if self._prev_e is None else e - self._prev_e)
+            thr, sig = cfg.reversal_deadband_deg, (0.0 if self._prev_e is None else e - self._prev_e)
             self._prev_e = e
         level = 1 if sig > thr else (-1 if sig < -thr else 0)
         if level != 0 and level != self.direction:
             self.direction = level
-            self._th_ek = float(expected_deg)
+            self._th_ek = e
             self._th_mk = th_m
-        return np.array([f1, f2, f3, vel, acc, float(expected_deg) - self._th_ek, th_m - self._th_mk])
+            self._m_ext = th_m
 
 
 # ------------------------------------------------------------ transformer
@@ -341,22 +550,27 @@ class CurrentFeatures(TransformerMixin, BaseEstimator):
     >>> import numpy as np
     >>> X = np.zeros((300, 3))
     >>> CurrentFeatures().fit_transform(X).shape
-    (300, 7)
+    (300, 9)
     >>> CurrentFeatures(with_direction=True).fit_transform(X).shape
-    (300, 8)
+    (300, 10)
     """
 
-    def __init__(self, rate_hz=1000.0, window_s=0.1, diff_s=0.01, reversal_threshold_A=0.02, reversal_source="expected", reversal_deadband_deg=1e-6, with_direction=False):
+    def __init__(self, rate_hz=1000.0, window_s=0.1, diff_s=0.01, reversal_threshold_A=0.02, reversal_source="expected", reversal_deadband_deg=1e-6,
+                 speed_span_s=0.05, speed_clip_deg_per_s=5.0, motor_deadband_deg=0.2, with_direction=False):
         self.rate_hz = rate_hz
         self.window_s = window_s
         self.diff_s = diff_s
         self.reversal_threshold_A = reversal_threshold_A
         self.reversal_source = reversal_source
         self.reversal_deadband_deg = reversal_deadband_deg
+        self.speed_span_s = speed_span_s
+        self.speed_clip_deg_per_s = speed_clip_deg_per_s
+        self.motor_deadband_deg = motor_deadband_deg
         self.with_direction = with_direction
 
     def _config(self) -> FeatureConfig:
-        return FeatureConfig(self.rate_hz, self.window_s, self.diff_s, self.reversal_threshold_A, self.reversal_source, self.reversal_deadband_deg)
+        return FeatureConfig(self.rate_hz, self.window_s, self.diff_s, self.reversal_threshold_A, self.reversal_source, self.reversal_deadband_deg,
+                             self.speed_span_s, self.speed_clip_deg_per_s, self.motor_deadband_deg)
 
     def fit(self, X, y=None):
         X = np.asarray(X, dtype=float)

@@ -11,6 +11,7 @@ from jawgauge.control.features import (
     StreamingFeatures,
     batch_features,
     reversal_state,
+    turning_points,
 )
 
 EPS = np.finfo(float).eps
@@ -30,10 +31,11 @@ def _tolerances(cfg, current, motor):
     N, hd = cfg.window_n, cfg.diff_n / cfg.rate_hz
     base = 8 * N * EPS * np.max(np.abs(current))
     ang = 8 * EPS * np.max(np.abs(motor))
-    return np.array([base, 2 * base / hd, 4 * base / hd**2, 2 * ang / hd, 4 * ang / hd**2, 0.0, 0.0])
+    hs = cfg.speed_n / cfg.rate_hz
+    return np.array([base, 2 * base / hd, 4 * base / hd**2, 2 * ang / hd, 4 * ang / hd**2, 0.0, 0.0, 0.0, 2 * ang / hs])
 
 
-@pytest.mark.parametrize("source", ["expected", "current"])
+@pytest.mark.parametrize("source", ["expected", "current", "motor"])
 def test_streaming_equals_batch(source):
     cfg = FeatureConfig(reversal_source=source)
     cur, mot, exp = _signals()
@@ -99,6 +101,34 @@ def test_theta_er_and_mr_are_relative_to_the_last_reversal():
     assert d[k] == -1 and d[k - 1] == 1
     assert f[k:, 5].tolist() == pytest.approx((e[k:] - e[k]).tolist())
     assert f[k:, 6].tolist() == pytest.approx((m[k:] - m[k]).tolist())
+
+
+def test_motor_turning_points_set_the_direction_and_anchor_at_the_turn():
+    # the motor stalls at its top for 300 samples, then turns: the turn is the
+    # stall's last sample, known once the motor has come back the deadband
+    up = np.linspace(0, 10, 101)
+    m = np.concatenate([up, np.full(300, 10.0), 10 - up[1:]])
+    f, d = batch_features(np.zeros_like(m), m, np.zeros_like(m), FeatureConfig(reversal_source="motor", motor_deadband_deg=0.25))
+    turn, detect, dirs = turning_points(m, 0.25)
+    assert turn.tolist() == [0, 400] and dirs.tolist() == [1, -1]
+    k = detect[1]
+    assert m[turn[1]] - m[k] > 0.25 and d[k] == -1 and d[k - 1] == 1
+    # θmr and θmx count from the turn itself, not from the detection
+    assert f[k, 6] == pytest.approx(m[k] - 10.0) and f[k, 7] == pytest.approx(m[k] - 10.0)
+
+
+def test_travel_from_the_extreme_and_the_clipped_speed():
+    # θe turns at sample 50, the motor follows 10 samples late: θmx counts from where it turned
+    e = np.concatenate([np.linspace(0, 5, 51), np.linspace(4.9, 0, 50)])
+    m = np.concatenate([np.zeros(10), e[:-10]])
+    cfg = FeatureConfig(window_s=0.005, diff_s=0.001, speed_span_s=0.002, speed_clip_deg_per_s=50.0)
+    f, d = batch_features(np.zeros_like(e), m, e, cfg)
+    k0 = int(np.argmax(m))
+    assert d[51] == -1 and f[51, 6] == pytest.approx(m[51] - m[51])
+    assert np.all(f[51 : k0 + 1, 7] == 0.0)  # still overshooting upwards: nothing crossed yet
+    assert f[-1, 7] == pytest.approx(m[-1] - m[k0])
+    # s·θ̇m: 100 deg/s, clipped to 50; still going up while θe already points down, it reads negative
+    assert f[30, 8] == pytest.approx(50.0) and f[55, 8] == pytest.approx(-50.0) and f[k0 + 5, 8] == pytest.approx(50.0)
 
 
 def test_transformer_is_a_clonable_sklearn_estimator():
