@@ -16,12 +16,17 @@ from ..io import InputError
 def register(sub):
     p = sub.add_parser("train", help="train the SVM movement-stage classifier on recordings with a measured jaw angle")
     p.add_argument("recordings", nargs="+", help="recording folders with jaw.csv (run `jawgauge sync` first)")
+    p.add_argument("--test", nargs="+", default=[], metavar="REC", help="held-out recordings (e.g. another session), never trained on: report.json error_rates.heldout")
     p.add_argument("--out", required=True, help="output folder for model.json and report.json")
     p.add_argument("--method", choices=("exact", "nystroem"), default="exact", help="exact RBF SVC on a stratified subsample (default) or Nystroem + LinearSVC on all samples")
-    p.add_argument("--features", default=None, help="comma-separated feature names, or 'auto' (mutual-information ranking); default F1_A,F2_A_per_s,F3_A_per_s2,theta_mr_deg")
+    p.add_argument("--features", default=None, help="comma-separated feature names, or 'auto' (mutual-information ranking); default theta_mx_deg,motor_speed_deg_per_s")
     p.add_argument("--max-samples", type=int, default=None, help="use at most this many samples")
     p.add_argument("--seed", type=int, default=0, help="seed of the 70/30 split and subsampling")
-    p.add_argument("--jaw-span-s", type=float, default=0.01, help="span of the jaw-velocity difference used for the labels (longer for a coarse jaw encoder, e.g. 0.05 for MRD's 4000 counts/rev); default 0.01")
+    p.add_argument("--labels", choices=("strokes", "velocity"), default="strokes", help="how the labels tell a resting jaw: per motor stroke from the jaw's departure and the motor's motion (default), or from the jaw's velocity")
+    p.add_argument("--jaw-span-s", type=float, default=0.01, help="--labels velocity: span of the jaw-velocity difference (longer for a coarse jaw encoder); default 0.01")
+    p.add_argument("--split", choices=("random", "strokes"), default="random", help="the 30 %% test part: random samples (default, the seed's Table 2) or whole strokes")
+    p.add_argument("--direction", choices=("auto", "expected", "motor", "current"), default="auto",
+                   help="motor direction s from theta_e (expected), the motor's turning points, or the current; auto (default): theta_e when it moves in every recording, else the motor")
     p.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
     p.add_argument("--rrd", metavar="FILE", help="also write a Rerun recording of the first recording: streams, labels and the classifier's stage")
     p.set_defaults(func=run)
@@ -46,17 +51,27 @@ def run(args) -> int:
         raise InputError(None, "--max-samples must be at least 100", "give a larger number")
     if not (0 < args.jaw_span_s <= 1.0):
         raise InputError(None, "--jaw-span-s must be in (0, 1] seconds", "give e.g. --jaw-span-s 0.05")
+    if Path(args.out).exists() and not args.overwrite:
+        raise InputError(args.out, "the output folder already exists", "choose a new --out or pass --overwrite")
+    label_params = {"method": args.labels} if args.labels == "strokes" else {"method": args.labels, "jaw_span_s": args.jaw_span_s}
     model, report = train_recordings(
-        [Path(r) for r in args.recordings], features=features, method=args.method, max_samples=args.max_samples, seed=args.seed, label_params={"jaw_span_s": args.jaw_span_s}
+        [Path(r) for r in args.recordings], features=features, method=args.method, max_samples=args.max_samples, seed=args.seed,
+        label_params=label_params, test_recordings=[Path(r) for r in args.test], split=args.split, direction=args.direction,
     )
     out = write_training(args.out, model, report, overwrite=args.overwrite)
     if args.rrd:
-        write_training_rrd(args.rrd, model, args.recordings, label_params={"jaw_span_s": args.jaw_span_s})
-    te = report["error_rates"]["test"]
+        write_training_rrd(args.rrd, model, args.recordings, label_params=label_params)
+    if report["direction"]["why"].startswith("theta_e never moves"):
+        print(f"train: note: {report['direction']['why']}")
+    rates = report["error_rates"]
+    held = f", heldout {_table2(rates['heldout'])}" if "heldout" in rates else ""
     print(
         f"train: {report['n_samples']} samples, features {', '.join(model.features)}, "
-        f"test B->N {_pct(te['B->N']['positive'])}/{_pct(te['B->N']['negative'])}, "
-        f"N->B {_pct(te['N->B']['positive'])}/{_pct(te['N->B']['negative'])} (positive/negative), "
+        f"test {_table2(rates['test'])}{held} (positive/negative), "
         f"trained in {report['train_seconds']:.1f} s -> {out / 'model.json'}"
     )
     return 0
+
+
+def _table2(rates: dict) -> str:
+    return f"B->N {_pct(rates['B->N']['positive'])}/{_pct(rates['B->N']['negative'])}, N->B {_pct(rates['N->B']['positive'])}/{_pct(rates['N->B']['negative'])}"

@@ -28,8 +28,8 @@ import numpy as np
 
 from ..control.compensate import make_compensator
 from ..control.engagement import engagement_plays, play_bias_curves
-from ..control.features import SEED_SYMBOLS, FeatureConfig, batch_features
-from ..control.labels import label_agreement, stage_labels
+from ..control.features import REVERSAL_SOURCES, SEED_SYMBOLS, FeatureConfig, batch_features
+from ..control.labels import label_agreement, label_floor, stage_labels
 from ..control.plant import PlantConfig, simulate_plant
 from ..control.profiles import motion_profile
 from ..control.stage import StageClassifier, StageModel, error_rates, normal_target, save_model, with_direction
@@ -38,6 +38,7 @@ from ..recording import Recording, load_recording
 
 __all__ = [
     "DEFAULT_FEATURES",
+    "SEED_FEATURES",
     "TrainingRun",
     "simulated_run",
     "run_from_recording",
@@ -50,7 +51,11 @@ __all__ = [
     "log_stages",
 ]
 
-DEFAULT_FEATURES = ("F1_A", "F2_A_per_s", "F3_A_per_s2", "theta_mr_deg")
+#: the motor's travel from its turn and whether it moves (see control.features for why, and
+#: benchmarks/bench_sessions.py for the figures on real sessions and in simulation)
+DEFAULT_FEATURES = ("theta_mx_deg", "motor_speed_deg_per_s")
+#: the default before: the seed's current features F1-F3 and θmr, kept for comparison
+SEED_FEATURES = ("F1_A", "F2_A_per_s", "F3_A_per_s2", "theta_mr_deg")
 
 
 @dataclass(frozen=True)
@@ -70,6 +75,7 @@ class TrainingRun:
     true_stage: np.ndarray | None = None
     rate_hz: float = 1000.0
     closed_loop: bool = False
+    jaw_noise_deg: float | None = None
 
 
 def simulated_run(profile="mixed", *, duration_s=40.0, seed=0, plant_config=None, controller=None, name=None) -> TrainingRun:
@@ -94,7 +100,9 @@ def run_from_recording(rec) -> TrainingRun:
 
     The jaw angle comes from ``jaw.csv`` (measured, on the drive clock),
     linearly interpolated onto the drive samples inside its time range; θe is
-    ``expected_deg`` if present, else ``command_deg``.
+    ``expected_deg`` if present, else ``command_deg``. The jaw's noise is the
+    median of ``sigma_deg`` where jaw.csv has it (a camera's angle,
+    interpolated between frames, looks smoother than it is).
 
     Raises
     ------
@@ -124,6 +132,8 @@ def run_from_recording(rec) -> TrainingRun:
     stage = None
     if rec.truth is not None and rec.truth.stage is not None and len(rec.truth.t_s) == len(t):
         stage = np.asarray(rec.truth.stage)[sl]
+    sigma = rec.jaw.sigma_deg
+    noise = float(np.nanmedian(sigma)) if sigma is not None and np.isfinite(sigma).any() else None
     return TrainingRun(
         name=str(where),
         t_s=t[sl],
@@ -133,10 +143,26 @@ def run_from_recording(rec) -> TrainingRun:
         jaw_angle_deg=jaw,
         true_stage=stage,
         rate_hz=float(d.rate_hz),
+        jaw_noise_deg=noise,
     )
 
 
-def _split(n, rng, test_fraction=0.3):
+SPLITS = ("random", "strokes")
+
+
+def _split(direction: np.ndarray, rng, how: str = "random", test_fraction: float = 0.3):
+    """``(train, test)`` masks: a random share of the samples, or of whole strokes.
+
+    ``"strokes"`` keeps every stroke (a run of one direction) whole on one
+    side: neighbouring samples are nearly the same sample, and a random split
+    puts them on both sides, so its test rate says little about a new run.
+    """
+    n = len(direction)
+    if how == "strokes":
+        starts = np.r_[0, np.flatnonzero(np.diff(direction) != 0) + 1]
+        stroke = np.searchsorted(starts, np.arange(n), side="right") - 1
+        test = rng.random(len(starts))[stroke] < test_fraction
+        return ~test, test
     perm = rng.permutation(n)
     k = int(round(test_fraction * n))
     test = np.zeros(n, dtype=bool)
@@ -154,49 +180,84 @@ def train_recordings(
     seed: int = 0,
     classifier_params: dict | None = None,
     label_params: dict | None = None,
+    test_recordings=(),
+    split: str = "random",
+    direction: str = "auto",
 ):
     """Train the stage classifier on recordings (or :class:`TrainingRun` objects).
 
     Parameters
     ----------
     recordings : iterable of recording paths, :class:`Recording` or :class:`TrainingRun`.
-    feature_config : defaults to :class:`FeatureConfig` at the drive rate.
+    feature_config : defaults to :class:`FeatureConfig` at the drive rate,
+        with the direction source ``direction``.
     features : feature names for the classifier, or ``"auto"`` (MI ranking,
-        see :class:`StageClassifier`). The default keeps the seed's current
-        features F1–F3 and replaces θer by θmr: in the compensated loop the
-        motor no longer follows θe through the play, so θer stops telling how
-        far the play has been crossed, while θmr (the encoder) still does.
+        see :class:`StageClassifier`). The default is the motor's travel from
+        where it turned (θmx) and its clipped speed in the direction s: on
+        real sessions the seed's current features F1–F3 carry little, and the
+        motor's own encoder tells how far the play has been crossed (θer stops
+        telling it in the compensated loop, where the motor no longer follows
+        θe through the play). :data:`SEED_FEATURES` is the previous default.
     method : ``"exact"`` (RBF SVC on a stratified subsample, support vectors
         kept) or ``"nystroem"`` (Nystroem map + LinearSVC on all samples).
     max_samples : use at most this many samples (evenly thinned per run).
     seed : split, subsampling and MI seed.
     classifier_params : extra :class:`StageClassifier` parameters.
-    label_params : extra :func:`stage_labels` parameters (e.g. a longer
-        ``jaw_span_s`` for a coarse jaw encoder).
+    label_params : extra :func:`stage_labels` parameters (e.g.
+        ``method="velocity"`` with a longer ``jaw_span_s``).
+    test_recordings : recordings the training never sees (another session):
+        their error rates are ``error_rates["heldout"]``.
+    split : ``"random"`` (a random 30 % of the samples) or ``"strokes"``
+        (a random 30 % of whole strokes) for ``error_rates["test"]``.
+    direction : where the motor direction s comes from when no
+        ``feature_config`` is given: ``"expected"`` (θe), ``"current"``,
+        ``"motor"`` (its turning points), or ``"auto"`` (θe when it moves in
+        every recording, else the motor; the report says which).
 
     Returns
     -------
     model : StageModel (with ``info`` holding the identified play width and the
         detection bias the compensator corrects with).
     report : dict — ``n_samples``, ``train_seconds``, ``features`` (Table 1),
-        ``error_rates`` (Table 2), ``labels`` (agreement with the true stage
-        where known), ``split``, ``hyper_parameters``.
+        ``error_rates`` (Table 2), ``labels`` (their floor, and their agreement
+        with the true stage where known), ``error_rates_vs_true_stage`` (where
+        the simulator's stage is known), ``split``, ``hyper_parameters``.
+
+    Raises
+    ------
+    InputError
+        When the recordings cannot train a classifier (no direction, a
+        direction without both stages, too few samples), naming them and the fix.
     """
     t_all = time.perf_counter()
+    if split not in SPLITS:
+        raise InputError(None, f"unknown split {split!r}", f"use one of {', '.join(SPLITS)}")
     runs = _training_runs(recordings)
-    fc = feature_config or FeatureConfig(rate_hz=runs[0].rate_hz)
+    held = [r if isinstance(r, TrainingRun) else run_from_recording(r) for r in test_recordings]
+    fc, direction_note = _feature_config(runs + held, feature_config, direction)
+    _check_rates(runs, held)
     lab = _label_runs(runs, fc, label_params)
     F, xi, d = np.vstack(lab.features), np.concatenate(lab.labels), np.concatenate(lab.directions)
     keep = _thinned(d != 0, max_samples)  # before the first reversal there is no stroke to classify
     Fk, xk, dk = F[keep], xi[keep], d[keep]
-    tr, te = _split(len(xk), np.random.default_rng(seed))
+    tr, te = _split(dk, np.random.default_rng(seed), split)
+    _check_trainable(runs, xk[tr], dk[tr])
     clf = StageClassifier(features=features, method=method, seed=seed, feature_config=fc.to_dict(), **dict(classifier_params or {}))
-    X = with_direction(Fk[tr], dk[tr])
     t0 = time.perf_counter()
-    clf.fit(X, xk[tr])
+    try:
+        clf.fit(with_direction(Fk[tr], dk[tr]), xk[tr])
+    except ValueError as exc:
+        raise InputError(_names(runs), f"the classifier cannot be trained on these runs ({exc})", "train on longer runs that reverse several times in both directions") from None
     train_seconds = time.perf_counter() - t0
     model = clf.model_
-    rates_out = {part: error_rates(normal_target(xk[sel], dk[sel]), model.normal(Fk[sel], dk[sel]), dk[sel]) for part, sel in (("train", tr), ("test", te))}
+    parts = {"train": tr, "test": te}
+    rates_out = {part: error_rates(normal_target(xk[sel], dk[sel]), model.normal(Fk[sel], dk[sel]), dk[sel]) for part, sel in parts.items()}
+    truth = np.concatenate([r.true_stage if r.true_stage is not None else np.full(len(r.t_s), -9) for r in runs])[keep]
+    held_lab = _label_runs(held, fc, label_params) if held else None
+    if held_lab is not None:
+        Fh, xh, dh = np.vstack(held_lab.features), np.concatenate(held_lab.labels), np.concatenate(held_lab.directions)
+        on = dh != 0
+        rates_out["heldout"] = error_rates(normal_target(xh[on], dh[on]), model.normal(Fh[on], dh[on]), dh[on])
     info = _play_info(model, runs, lab, n_train=int(tr.sum()))
     model = replace(model, info=info)
     selected = set(model.features)
@@ -204,9 +265,6 @@ def train_recordings(
         {**row, "symbol": SEED_SYMBOLS.get(row["name"], row["name"]), "selected": row["name"] in selected}
         for row in clf.mutual_information_
     ]
-    agreement = None
-    if lab.truth_pairs:
-        agreement = label_agreement(np.concatenate([a for a, _ in lab.truth_pairs]), np.concatenate([b for _, b in lab.truth_pairs]))
     report = {
         "n_samples": int(len(xk)),
         "train_seconds": float(train_seconds),
@@ -214,24 +272,100 @@ def train_recordings(
         "features": table1,
         "selected_features": list(model.features),
         "error_rates": rates_out,
-        "split": {"train": int(tr.sum()), "test": int(te.sum()), "test_fraction": 0.3, "seed": int(seed)},
+        "split": {"train": int(tr.sum()), "test": int(te.sum()), "test_fraction": 0.3, "seed": int(seed), "how": split},
         "method": method,
         "hyper_parameters": model.hyper_parameters,
-        "labels": {"runs": lab.entries, "agreement_with_true_stage": agreement},
+        "labels": _labels_report(lab, held_lab, xk, dk, truth),
+        "direction": direction_note,
         "play": info,
         "feature_config": fc.to_dict(),
     }
+    if (truth != -9).all():
+        report["error_rates_vs_true_stage"] = {part: error_rates(normal_target(truth[sel], dk[sel]), model.normal(Fk[sel], dk[sel]), dk[sel]) for part, sel in parts.items()}
+    if held_lab is not None:
+        report["heldout"] = {"recordings": [r.name for r in held], "n_samples": int(on.sum())}
     return model, report
+
+
+def _names(runs) -> str:
+    """The runs' names for a message's WHERE (the first one and how many more)."""
+    return runs[0].name + (f" (and {len(runs) - 1} more)" if len(runs) > 1 else "")
+
+
+def _feature_config(runs, feature_config: FeatureConfig | None, direction: str) -> tuple[FeatureConfig, dict]:
+    """The feature extractor and where its direction comes from, checked on every run.
+
+    A run whose θe never moves gives the θe direction nothing to follow: with
+    ``direction="auto"`` the motor's turning points stand in, otherwise it is
+    an InputError naming the run.
+    """
+    if direction not in ("auto",) + REVERSAL_SOURCES:
+        raise InputError(None, f"unknown direction source {direction!r}", f"use auto or one of {', '.join(REVERSAL_SOURCES)}")
+    flat = [r.name for r in runs if not (np.ptp(r.expected_deg) > 0)]
+    if feature_config is not None:
+        fc, chosen, why = feature_config, feature_config.reversal_source, "given"
+    elif direction == "auto":
+        chosen = "motor" if flat else "expected"
+        why = f"theta_e never moves in {', '.join(flat)}: the motor's turning points give the direction" if flat else "theta_e moves in every recording"
+        fc = FeatureConfig(rate_hz=runs[0].rate_hz, reversal_source=chosen)
+    else:
+        fc, chosen, why = FeatureConfig(rate_hz=runs[0].rate_hz, reversal_source=direction), direction, "asked for"
+    if chosen == "expected" and flat:
+        raise InputError(flat[0], "theta_e (expected_deg, else command_deg) never moves: it gives no motor direction to classify the stages in",
+                         "record or import the command (e.g. `jawgauge import mrd --command header`), add expected_deg, or train with --direction motor")
+    return fc, {"source": chosen, "why": why}
+
+
+def _check_rates(runs, held) -> None:
+    """Every run, held-out ones included, at one drive rate (the features' windows are in samples)."""
+    rates = {round(r.rate_hz, 6) for r in runs + held}
+    if len(rates) > 1:
+        raise InputError(None, f"the recordings have different drive rates {sorted(rates)}", "train and test on recordings of one drive rate")
+
+
+def _check_trainable(runs, xi: np.ndarray, direction: np.ndarray) -> None:
+    """Both directions need both stages among the training samples: else an InputError naming the runs."""
+    for name, s in (("positive", 1), ("negative", -1)):
+        sel = direction == s
+        normal = int(np.sum(xi[sel] == s))
+        backlash = int(sel.sum()) - normal
+        if min(normal, backlash) < 10:
+            raise InputError(_names(runs), f"the {name} direction holds {backlash} backlash and {normal} normal samples (at least 10 of each are needed)",
+                             "train on runs in which the motor reverses several times in both directions and the jaw follows it")
+
+
+def _labels_report(lab, held_lab, xk, dk, truth) -> dict:
+    """The report's ``labels``: per run, the labels' floor, their agreement with (and Table 2 against) the true stage."""
+    agreement = None
+    if lab.truth_pairs:
+        agreement = label_agreement(np.concatenate([a for a, _ in lab.truth_pairs]), np.concatenate([b for _, b in lab.truth_pairs]))
+    out = {"runs": lab.entries, "agreement_with_true_stage": agreement, "floor": _pooled_floor(lab.entries)}
+    if (truth != -9).all():
+        out["error_rates_vs_true_stage"] = error_rates(normal_target(truth, dk), normal_target(xk, dk), dk)
+    if held_lab is not None:
+        out["heldout_runs"] = held_lab.entries
+        out["heldout_floor"] = _pooled_floor(held_lab.entries)
+    return out
+
+
+def _pooled_floor(entries) -> dict:
+    """The runs' label floors pooled, each rate weighted by the run's samples of that class."""
+    out = {}
+    for kind, cls in (("B->N", "backlash"), ("N->B", "normal")):
+        out[kind] = {}
+        for name in ("positive", "negative"):
+            w = np.array([e["class_samples"][name][cls] for e in entries], float)
+            v = np.array([e["floor"][kind][name] for e in entries], float)
+            ok = np.isfinite(v) & (w > 0)
+            out[kind][name] = float(np.sum(v[ok] * w[ok]) / np.sum(w[ok])) if ok.any() else float("nan")
+    return out
 
 
 def _training_runs(recordings) -> list:
     """:class:`TrainingRun` objects of the recordings, all at one drive rate."""
     runs = [r if isinstance(r, TrainingRun) else run_from_recording(r) for r in recordings]
     if not runs:
-        raise ValueError("no recordings to train on")
-    rates = {round(r.rate_hz, 6) for r in runs}
-    if len(rates) > 1:
-        raise InputError(None, f"the recordings have different drive rates {sorted(rates)}", "train on recordings of one drive rate")
+        raise InputError(None, "no recordings to train on", "give at least one recording folder")
     return runs
 
 
@@ -250,9 +384,11 @@ class _LabelledRuns:
 def _label_runs(runs, fc: FeatureConfig, label_params: dict | None) -> _LabelledRuns:
     """Label every run from its measured jaw angle and compute its features."""
     features, directions, labels, widths, entries, truth_pairs = [], [], [], [], [], []
+    params = dict(label_params or {})
     for r in runs:
+        rp = {**params, "jaw_noise_deg": r.jaw_noise_deg} if r.jaw_noise_deg is not None and "jaw_noise_deg" not in params else params
         try:
-            xi, info = stage_labels(r.motor_angle_deg, r.jaw_angle_deg, rate_hz=r.rate_hz, **(label_params or {}))
+            xi, info = stage_labels(r.motor_angle_deg, r.jaw_angle_deg, rate_hz=r.rate_hz, **rp)
         except ValueError as exc:
             raise InputError(r.name, f"cannot label movement stages ({exc})", "record a run in which the motor reverses several times") from None
         F, d = batch_features(r.motor_current_A, r.motor_angle_deg, r.expected_deg, fc)
@@ -260,12 +396,23 @@ def _label_runs(runs, fc: FeatureConfig, label_params: dict | None) -> _Labelled
         labels.append(xi)
         directions.append(d)
         widths.append(info["width_deg"])
-        entry = {"name": r.name, "samples": int(len(xi)), "width_deg": info["width_deg"], "gain": info["gain"], "shares": info["shares"]}
+        on = d != 0
+        nt = normal_target(xi[on], d[on])
+        classes = {name: {"normal": int(np.sum(nt & (d[on] == s))), "backlash": int(np.sum(~nt & (d[on] == s)))} for name, s in (("positive", 1), ("negative", -1))}
+        try:
+            floor = label_floor(r.motor_angle_deg[on], r.jaw_angle_deg[on], d[on], xi[on], rate_hz=r.rate_hz, **rp)
+        except ValueError:  # too little after the first reversal to label on its own
+            floor = _NO_FLOOR
+        entry = {"name": r.name, "samples": int(len(xi)), "method": info["method"], "width_deg": info["width_deg"], "gain": info["gain"],
+                 "shares": info["shares"], "class_samples": classes, "floor": floor}
         if r.true_stage is not None:
             entry["agreement_with_true_stage"] = label_agreement(xi, r.true_stage)
             truth_pairs.append((xi, r.true_stage))
         entries.append(entry)
     return _LabelledRuns(features, directions, labels, widths, entries, truth_pairs)
+
+
+_NO_FLOOR = {kind: {"positive": float("nan"), "negative": float("nan")} for kind in ("B->N", "N->B")}
 
 
 def _thinned(keep: np.ndarray, max_samples: int | None) -> np.ndarray:
