@@ -141,6 +141,7 @@ CONTRACT_PATHS = (
 PIXEL_CENTRE_OFFSET_PX = 0.5
 
 _NAME_RE = re.compile(r"^[A-Za-z0-9_\-]+$")
+_UNSAFE_NAME_RE = re.compile(r"[^A-Za-z0-9_\-]")
 
 # Series styling: (legend name, RGB colour, line interpolation or "points").
 # Measured angles are points: a flagged frame is then a visible gap, not bridged by a line.
@@ -251,10 +252,11 @@ def default_blueprint() -> rrb.Blueprint:
         axis_y=rrb.ScalarAxis(range=_BP_STAGE_RANGE, zoom_lock=False),
     )
     compensation = series_view("Compensation [deg]", [CONTROL_COMPENSATION])
-    cycle_error = series_view("Per-cycle error [deg]", [EVAL_CYCLE_ERROR], _BP_LEGEND["cycle_error"])
+    # recorded runs log one series per recording beneath the contract path (see log_recorded_cycle_error)
+    cycle_error = series_view("Per-cycle error [deg]", [f"{EVAL_CYCLE_ERROR}/**"], _BP_LEGEND["cycle_error"])
     compensated = series_view(
         "Per-cycle error, compensated [deg]",
-        [EVAL_CYCLE_ERROR],
+        [f"{EVAL_CYCLE_ERROR}/**"],
         _BP_LEGEND["cycle_error_compensated"],
         overrides={
             EVAL_CYCLE_ERROR: rr.SeriesLines.from_fields(visible_series=[n != "none" for n in _BP_CYCLE_ERROR_ORDER])
@@ -411,6 +413,7 @@ class RunLog:
         self._closed = False
         self._styled: set[str] = set()
         self._cycle_names: tuple[str, ...] | None = None
+        self._recorded_series = 0
         self._t_last_s = 0.0
         try:
             # An explicit recording with a fresh id: nothing global, nothing shared between runs.
@@ -648,6 +651,30 @@ class RunLog:
         )
         self._t_last_s = max(self._t_last_s, float(t.max()))
 
+    def log_recorded_cycle_error(self, name: str, t_s_cycle_end, mae_deg) -> str:
+        """One recorded run's per-cycle MAE at ``eval/cycle_error/<entity>``, on that run's own drive clock.
+
+        Recorded runs differ in their cycles' times and count, so each gets its
+        own series beneath the contract path (the compensators of a simulated
+        run share one entity, :meth:`log_cycle_errors`). ``name`` is the
+        series' label; the entity is ``name`` with every character outside
+        letters, digits, '_' and '-' replaced by '_'. Cycles without a valid
+        sample (NaN) are left out. Returns the entity path.
+        """
+        self._check_open()
+        t = _times(t_s_cycle_end, "log_recorded_cycle_error")
+        v = _series(mae_deg, t.size, "mae_deg")
+        entity = _UNSAFE_NAME_RE.sub("_", name) or "run"
+        path = f"{EVAL_CYCLE_ERROR}/{entity}"
+        ok = np.isfinite(v)
+        color = _PALETTE[self._recorded_series % len(_PALETTE)]
+        self._recorded_series += 1
+        self.rec.log(path, rr.SeriesLines(names=[name], colors=[color]), static=True, strict=True)
+        if ok.any():
+            self.rec.send_columns(path, indexes=[rr.TimeColumn(TIME, duration=_ns(t[ok]))], columns=rr.Scalars.columns(scalars=v[ok]), strict=True)
+            self._t_last_s = max(self._t_last_s, float(t[ok].max()))
+        return path
+
     def log_residuals(self, t_s, channel: str, before, after) -> None:
         """Diagnosis residuals of one channel (e.g. ``angle`` in deg, ``current`` in A)."""
         self._check_open()
@@ -707,7 +734,7 @@ class NullRunLog:
         return None
 
     log_drive = log_truth = log_jaw_angle = log_frame = log_stage = _noop
-    log_compensation = log_cycle_errors = log_residuals = log_text = log_recording = _noop
+    log_compensation = log_cycle_errors = log_recorded_cycle_error = log_residuals = log_text = log_recording = _noop
 
 
 def open_run_log(path, **kwargs) -> RunLog | NullRunLog:

@@ -1,10 +1,14 @@
-"""``jawgauge evaluate [RECORDING | --simulate] [--model DIR] --out DIR``.
+"""``jawgauge evaluate [RECORDING... | --simulate] [--baseline REC] [--model DIR] --out DIR``.
 
-Closed-loop evaluation of the compensators (none, svm, oracle, inverse) on the
-simulated instrument, θa measured through the vision pipeline (default) from
-rendered frames; writes ``DIR/cycles.csv`` and ``DIR/evaluation.json``.
-A synthetic RECORDING names the instrument (its ``meta.json`` true
-parameters) and, without ``--model``, is the training data.
+Two evaluations, one output shape (``DIR/cycles.csv``, ``DIR/evaluation.json``):
+
+* closed loop on the simulated instrument (``--simulate``, or one synthetic
+  RECORDING whose ``meta.json`` names it): the compensators none, svm,
+  oracle and inverse, θa measured through the vision pipeline (default) from
+  rendered frames; without ``--model`` the classifier is trained first;
+* runs recorded on a rig (recordings that name no simulated instrument, or
+  ``--as-recorded`` / ``--baseline``): the per-cycle error between θe and
+  the measured jaw angle of each, and ERR against ``--baseline``.
 """
 
 from __future__ import annotations
@@ -13,58 +17,102 @@ from pathlib import Path
 
 from ..io import InputError
 
+#: closed-loop options and their defaults (None in argparse: given or not is known)
+CLOSED_LOOP_DEFAULTS = {"cycles": 11, "measured_by": "vision", "camera_fps": 50.0}
+
 
 def register(sub):
-    p = sub.add_parser("evaluate", help="closed-loop per-cycle error of the compensators (none, svm, oracle, inverse)")
-    p.add_argument("recording", nargs="?", help="a synthetic recording: its instrument is evaluated (and, without --model, trained on)")
+    p = sub.add_parser("evaluate", help="per-cycle error: closed loop of the compensators on the simulated instrument, or of runs recorded on a rig")
+    p.add_argument("recording", nargs="*", help="recordings: runs made on a rig (per-cycle error of each), or one synthetic recording (its instrument in closed loop)")
     p.add_argument("--simulate", action="store_true", help="evaluate on the built-in simulated instrument")
-    p.add_argument("--model", help="folder with model.json from `jawgauge train` (default: train first)")
+    p.add_argument("--baseline", metavar="REC", help="recorded runs: the uncompensated run of the same profile; err = 1 - MAE/MAE_baseline")
+    p.add_argument("--as-recorded", action="store_true", help="evaluate a synthetic recording like a rig's run (its jaw angle against theta_e) instead of running its instrument")
+    p.add_argument("--warmup-cycles", type=int, default=None, help="first cycles listed but not counted in overall (default 1 in closed loop, 0 for recorded runs)")
+    p.add_argument("--model", help="closed loop: folder with model.json from `jawgauge train` (default: train first)")
     p.add_argument("--out", required=True, help="output folder for cycles.csv and evaluation.json")
-    p.add_argument("--profile", action="append", default=None, help="motion profile(s): sine (default), uniform, accel, variable, mixed; repeat for several")
-    p.add_argument("--cycles", type=int, default=11, help="cycles per run (the first is warm-up; default 11)")
-    p.add_argument("--measured-by", choices=("vision", "truth"), default="vision", help="θa from rendered frames measured by the vision pipeline (default) or the simulator's truth")
-    p.add_argument("--camera-fps", type=float, default=50.0, help="camera rate for --measured-by vision (default 50)")
+    p.add_argument("--profile", action="append", default=None, help="closed loop: motion profile(s): sine (default), uniform, accel, variable, mixed; repeat for several")
+    p.add_argument("--cycles", type=int, default=None, help="closed loop: cycles per run (the first is warm-up; default 11)")
+    p.add_argument("--measured-by", choices=("vision", "truth"), default=None, help="closed loop: θa from rendered frames measured by the vision pipeline (default) or the simulator's truth")
+    p.add_argument("--camera-fps", type=float, default=None, help="closed loop: camera rate for --measured-by vision (default 50)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--overwrite", action="store_true", help="replace an existing output folder")
-    p.add_argument("--rrd", metavar="FILE", help="also write a Rerun recording: the svm run (drive, jaw, stage, compensation) and every compensator's per-cycle error")
+    p.add_argument("--rrd", metavar="FILE", help="also write a Rerun recording: closed loop: the svm run and every compensator's per-cycle error; recorded: the first run and every run's per-cycle error")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
+    from ..recording import load_recording
+
+    if bool(args.recording) == bool(args.simulate):
+        raise InputError(None, "give either RECORDING(s) or --simulate", "e.g. `jawgauge evaluate --simulate --out eval/` or `jawgauge evaluate REC... --out eval/`")
+    if Path(args.out).exists() and not args.overwrite:
+        raise InputError(args.out, "the output folder already exists", "choose a new --out or pass --overwrite")
+    recs = [load_recording(r) for r in args.recording]
+    synthetic = len(recs) == 1 and recs[0].meta.get("true_parameters", {}).get("plant") is not None
+    if args.simulate or (synthetic and not args.as_recorded and args.baseline is None):
+        return _closed_loop(args, recs[0] if recs else None)
+    return _recorded(args, recs)
+
+
+def _closed_loop(args, rec) -> int:
     from ..control.stage import load_model
     from ..pipeline.evaluate import ClosedLoopConfig, evaluate_closed_loop, plant_from_recording, write_evaluation
     from ..pipeline.train import train_recordings
-    from ..recording import load_recording
     from ..rerun_log import open_run_log
 
-    if bool(args.recording) == bool(args.simulate):
-        raise InputError(None, "give either a RECORDING or --simulate", "e.g. `jawgauge evaluate --simulate --out eval/`")
-    if args.cycles < 2:
-        raise InputError(None, "--cycles must be at least 2 (the first is warm-up)", "give --cycles 11 (the seed's experiment has about 10)")
-    if not (args.camera_fps > 0):
+    if args.baseline or args.as_recorded:
+        raise InputError(None, "--baseline and --as-recorded evaluate recorded runs, not the simulated closed loop", "give the recordings, not --simulate")
+    opts = {k: (getattr(args, k) if getattr(args, k) is not None else v) for k, v in CLOSED_LOOP_DEFAULTS.items()}
+    warmup = 1 if args.warmup_cycles is None else args.warmup_cycles
+    if opts["cycles"] < warmup + 1:
+        first = "the first is" if warmup == 1 else f"the first {warmup} are"
+        raise InputError(None, f"--cycles must be at least {warmup + 1} ({first} warm-up)", "give --cycles 11 (the seed's experiment has about 10)")
+    if not (opts["camera_fps"] > 0):
         raise InputError(None, "--camera-fps must be positive", "give e.g. --camera-fps 50")
-    if Path(args.out).exists() and not args.overwrite:
-        raise InputError(args.out, "the output folder already exists", "choose a new --out or pass --overwrite")
+    if warmup < 0:
+        raise InputError(None, "--warmup-cycles is negative", "give 0 or more")
     profiles = tuple(args.profile or ["sine"])
     model = load_model(args.model) if args.model else None
     plant = None
-    if args.recording:
-        rec = load_recording(args.recording)
+    if rec is not None:
         plant = plant_from_recording(rec)
         if model is None:
-            print(f"evaluate: training on {args.recording} first (no --model given)")
+            print(f"evaluate: training on {rec.path} first (no --model given)")
             model, _ = train_recordings([rec])
     with open_run_log(args.rrd, recording_name="evaluate") as run_log:
-        config = ClosedLoopConfig(profiles=profiles, cycles=args.cycles, seed=args.seed, measured_by=args.measured_by, camera_fps=args.camera_fps, plant_config=plant)
+        config = ClosedLoopConfig(profiles=profiles, cycles=opts["cycles"], seed=args.seed, measured_by=opts["measured_by"], camera_fps=opts["camera_fps"],
+                                  plant_config=plant, warmup_cycles=warmup)
         res = evaluate_closed_loop(model, config, log=lambda m: print(f"evaluate: {m}"), run_log=None if args.rrd is None else run_log)
     head = res["profiles"][profiles[0]]
-    n = head["cycles"]
     out = write_evaluation(args.out, res, overwrite=args.overwrite)
     ve = res["vision_error_deg"]
     ve_txt = f", vision error {ve:.4f} deg RMS at {res['camera_fps']:g} fps" if res["measured_by"] == "vision" and ve is not None else ""
     print(
-        f"evaluate: {profiles[0]}, {n} cycles, measured by {res['measured_by']}{ve_txt}: "
+        f"evaluate: {profiles[0]}, {head['cycles']} cycles, measured by {res['measured_by']}{ve_txt}: "
         + ", ".join(f"{k} MAE {res[k]['mae_deg']['overall']:.3f} deg ERR {res[k]['err']:.3f}" for k in ("none", "svm", "oracle", "inverse"))
         + f" -> {out / 'evaluation.json'}"
     )
+    return 0
+
+
+def _recorded(args, recs) -> int:
+    from ..pipeline.evaluate import run_recorded_evaluation
+    from ..recording import load_recording
+
+    given = [f"--{k.replace('_', '-')}" for k in ("model", "profile", *CLOSED_LOOP_DEFAULTS) if getattr(args, k) is not None]
+    if given:
+        raise InputError(None, f"{', '.join(given)} set(s) the simulated closed loop, which recorded runs do not run",
+                         "leave it out (recorded runs are evaluated as they were run), or evaluate with --simulate")
+    baseline = load_recording(args.baseline) if args.baseline else None
+    res = run_recorded_evaluation(recs, args.out, baseline=baseline, warmup_cycles=args.warmup_cycles or 0, overwrite=args.overwrite, rrd=args.rrd)
+    for name, e in res["recorded"].items():
+        if e.get("sync"):
+            s = e["sync"]
+            print(f"evaluate: {name} has frames but no jaw.csv: measured and synced them first ({s['method']}, offset {s['offset_s'] * 1e3:.3f} ms, "
+                  f"drift {s['drift_ppm']:.2f} ppm) -> {Path(args.out) / s['jaw_csv']}")
+    parts = []
+    for name, e in res["recorded"].items():
+        err = "" if e["err"] is None else (" (baseline)" if name == res["baseline"] else f" ERR {e['err']:.3f}")
+        parts.append(f"{name} MAE {e['mae_deg']['overall']:.3f} deg over {e['cycles'] - res['warmup_cycles']} cycle(s){err}")
+    print(f"evaluate: {len(res['recorded'])} recorded run(s), measured by {res['measured_by']}: " + ", ".join(parts) + f" -> {Path(args.out) / 'evaluation.json'}")
     return 0

@@ -9,6 +9,11 @@ measured by :mod:`jawgauge.vision.measure`) or from the simulator's truth, and
 compared with θe cycle by cycle (:mod:`jawgauge.control.evaluate`). Beside the
 step: its writers (``cycles.csv``, ``evaluation.json``), its per-cycle error
 plot and its Rerun logging.
+
+Runs made on a rig (:func:`run_recorded_evaluation`) have no instrument to
+run: their θe (``expected_deg``, else ``command_deg``) is compared with their
+measured jaw angle (``jaw.csv``, or their frames measured and synced first),
+cut into the same cycles, with ERR against an uncompensated baseline run.
 """
 
 from __future__ import annotations
@@ -24,13 +29,28 @@ from ..control.evaluate import cycle_bounds, cycle_errors, error_reduction
 from ..control.plant import PlantConfig, simulate_plant
 from ..control.profiles import PROFILES, motion_profile
 from ..control.stage import StageModel
-from ..io import InputError, atomic_directory, write_csv, write_json
+from ..io import InputError, atomic_directory, atomic_write_bytes, write_csv, write_json
 from ..progress import progress
 from ..recording import Recording, load_recording
 from .figures import png_bytes, pyplot
 from .train import train_simulated
 
-__all__ = ["ClosedLoopConfig", "plant_from_recording", "evaluate_closed_loop", "evaluation_columns", "write_evaluation", "plot_cycle_errors", "log_cycle_errors"]
+__all__ = [
+    "ClosedLoopConfig",
+    "plant_from_recording",
+    "evaluate_closed_loop",
+    "evaluation_columns",
+    "write_evaluation",
+    "plot_cycle_errors",
+    "log_cycle_errors",
+    "RecordedRun",
+    "recorded_run",
+    "recorded_cycle_errors",
+    "evaluate_recorded",
+    "recorded_columns",
+    "plot_recorded_cycles",
+    "run_recorded_evaluation",
+]
 
 
 def plant_from_recording(recording) -> PlantConfig:
@@ -338,3 +358,188 @@ def plot_cycle_errors(evaluation: dict) -> bytes:
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
     return png_bytes(fig)
+
+
+# ------------------------------------------------------------ recorded runs
+@dataclass(frozen=True)
+class RecordedRun:
+    """A run made on a rig, ready to be cut into cycles: θe and θa on the drive clock.
+
+    ``measured_by`` is ``"jaw.csv"`` (the recording's own jaw angle) or
+    ``"vision"`` (its frames measured and synced here, ``sync`` the fit);
+    ``theta_e_from`` names the drive.csv column θe came from.
+    """
+
+    name: str
+    path: Path
+    t_s: np.ndarray
+    expected_deg: np.ndarray
+    jaw_t_s: np.ndarray
+    jaw_deg: np.ndarray
+    measured_by: str
+    theta_e_from: str
+    sync: dict | None = None
+
+
+def recorded_run(recording, work_dir) -> RecordedRun:
+    """θe and the measured jaw angle of a recorded run; frames without ``jaw.csv`` are measured and synced into ``work_dir``.
+
+    Raises
+    ------
+    InputError
+        Without a jaw angle and without frames to measure one from.
+    """
+    from .sync import with_measured_jaw
+
+    rec = recording if isinstance(recording, Recording) else load_recording(recording)
+    path = Path(rec.path)
+    rec, sync = with_measured_jaw(rec, Path(work_dir) / path.name)
+    if rec.jaw is None:
+        raise InputError(path / "jaw.csv", "the recording has neither a measured jaw angle (jaw.csv) nor frames to measure one from",
+                         "add jaw.csv (the jaw angle on the drive clock) or the camera's frames (frames.csv with video.* or frames/)")
+    d = rec.drive
+    from_expected = d.expected_deg is not None
+    return RecordedRun(
+        name=path.name, path=path, t_s=np.asarray(d.t_s), expected_deg=np.asarray(d.expected_deg if from_expected else d.command_deg),
+        jaw_t_s=np.asarray(rec.jaw.t_s), jaw_deg=np.asarray(rec.jaw.jaw_angle_deg), measured_by="vision" if sync is not None else "jaw.csv",
+        theta_e_from="expected_deg" if from_expected else "command_deg",
+        sync=None if sync is None else {"method": sync.method, "offset_s": sync.offset_s, "drift_ppm": sync.drift_ppm, "jaw_csv": f"{path.name}/jaw.csv"},
+    )
+
+
+def recorded_cycle_errors(run: RecordedRun, *, warmup_cycles: int = 0) -> dict:
+    """Per-cycle MAE of a recorded run: cycles cut on θe as for simulated runs (:func:`~jawgauge.control.evaluate.cycle_bounds`).
+
+    Raises
+    ------
+    InputError
+        When θe does not move, has no complete cycle, the jaw angle misses
+        every cycle, or the warm-up leaves no cycle to count.
+    """
+    where = run.path / "drive.csv"
+    try:
+        bounds = cycle_bounds(run.t_s, run.expected_deg)
+    except ValueError:
+        raise InputError(where, f"theta_e ({run.theta_e_from}) does not move: there are no cycles to cut",
+                         "evaluate runs that follow a cyclic trajectory (expected_deg or command_deg)") from None
+    if len(bounds) < 2:
+        raise InputError(where, f"theta_e ({run.theta_e_from}) holds no complete cycle (one upward crossing of its midline to the next)",
+                         "record at least one whole cycle of the trajectory")
+    ce = cycle_errors(run.t_s, run.expected_deg, run.jaw_t_s, run.jaw_deg, bounds, warmup_cycles=warmup_cycles)
+    if not any(c > 0 for c in ce["samples"]):
+        raise InputError(run.path / "jaw.csv", "the jaw angle has no sample inside any cycle of theta_e",
+                         "check the clocks: jaw.csv must be on the drive clock (jawgauge sync)")
+    if not np.isfinite(ce["overall"]):
+        raise InputError(None, f"--warmup-cycles {warmup_cycles} leaves none of the {len(bounds) - 1} cycle(s) of {run.name} to count",
+                         "give a smaller --warmup-cycles (0 counts every cycle)")
+    return {
+        "mae_deg": {"overall": ce["overall"], "per_cycle": ce["per_cycle"]},
+        "cycles": int(len(bounds) - 1),
+        "samples_per_cycle": ce["samples"],
+        "cycle_start_s": [float(run.t_s[i]) for i in bounds[:-1]],
+        "cycle_end_s": [float(run.t_s[min(i, len(run.t_s) - 1)]) for i in bounds[1:]],
+        "measured_by": run.measured_by,
+        "theta_e_from": run.theta_e_from,
+        "path": str(run.path),
+        **({"sync": run.sync} if run.sync else {}),
+    }
+
+
+def evaluate_recorded(recordings, *, baseline=None, warmup_cycles: int = 0, work_dir, run_log=None) -> dict:
+    """The per-cycle error of runs recorded on a rig, and their ERR against a baseline run.
+
+    Parameters
+    ----------
+    recordings : recording folders (or :class:`Recording`) of runs made on a rig.
+    baseline : the uncompensated run of the same profile; ``err`` = 1 −
+        MAE/MAE_baseline for every run (it is evaluated too, with err 0).
+    warmup_cycles : first cycles listed but not counted in ``overall``.
+    work_dir : where recordings with frames only are measured and synced (a
+        folder per recording, holding its ``jaw.csv`` and ``sync.json``).
+    run_log : jawgauge.rerun_log.RunLog, optional
+        The first run's streams and every run's per-cycle error.
+
+    Returns
+    -------
+    dict in the evaluation.json contract for recorded runs (``recorded``,
+    ``baseline``, ``measured_by``) plus ``warmup_cycles``.
+
+    Raises
+    ------
+    InputError
+        For a run that cannot be cut into cycles or measured, and for two runs
+        of one folder name (the name is their key).
+    """
+    if warmup_cycles < 0:
+        raise InputError(None, "--warmup-cycles is negative", "give 0 or more")
+    recs = [r if isinstance(r, Recording) else load_recording(r) for r in recordings]
+    base = None if baseline is None else (baseline if isinstance(baseline, Recording) else load_recording(baseline))
+    if base is not None and all(Path(r.path).resolve() != Path(base.path).resolve() for r in recs):
+        recs.append(base)
+    names = [Path(r.path).name for r in recs]
+    dup = sorted({n for n in names if names.count(n) > 1})
+    if dup:
+        raise InputError(dup[0], "two recordings have this folder name, which is their key in evaluation.json",
+                         "evaluate recordings of different folder names (copy or rename one)")
+    bad = [n for n in names if any(c in n for c in ',"\n')]
+    if bad:
+        raise InputError(bad[0], "the folder name holds a comma, quote or line break, which cycles.csv cannot hold", "rename the folder")
+    runs = [recorded_run(r, work_dir) for r in progress(recs, desc="recordings", unit="run")]
+    out = {run.name: recorded_cycle_errors(run, warmup_cycles=warmup_cycles) for run in runs}
+    base_name = None if base is None else Path(base.path).name
+    for entry in out.values():
+        entry["err"] = error_reduction(entry["mae_deg"]["overall"], out[base_name]["mae_deg"]["overall"]) if base_name else None
+    kinds = {run.measured_by for run in runs}
+    result = {"recorded": out, "baseline": base_name, "measured_by": kinds.pop() if len(kinds) == 1 else "mixed", "warmup_cycles": int(warmup_cycles)}
+    if run_log is not None:
+        run_log.log_recording(recs[0])
+        if runs[0].measured_by == "vision":  # measured here: the jaw angle the errors were computed from
+            run_log.log_jaw_angle(runs[0].jaw_t_s, runs[0].jaw_deg)
+        for name, entry in out.items():
+            run_log.log_recorded_cycle_error(name, entry["cycle_end_s"], entry["mae_deg"]["per_cycle"])
+    return result
+
+
+def recorded_columns(res: dict) -> dict:
+    """``cycles.csv`` of recorded runs, one row per run and cycle: recording, cycle, warmup, mae_deg, samples, start_s, end_s."""
+    rows = [(name, c + 1, int(c < res["warmup_cycles"]), e["mae_deg"]["per_cycle"][c], e["samples_per_cycle"][c], e["cycle_start_s"][c], e["cycle_end_s"][c])
+            for name, e in res["recorded"].items() for c in range(e["cycles"])]
+    names = ("recording", "cycle", "warmup", "mae_deg", "samples", "start_s", "end_s")
+    cols = {n: [r[i] for r in rows] for i, n in enumerate(names)}
+    return {**cols, **{n: np.asarray(cols[n], dtype=np.int64) for n in ("cycle", "warmup", "samples")},
+            **{n: np.asarray(cols[n], dtype=float) for n in ("mae_deg", "start_s", "end_s")}}
+
+
+def plot_recorded_cycles(res: dict) -> bytes:
+    """Per-cycle MAE of every recorded run (and ERR against the baseline), as PNG bytes."""
+    fig, ax = pyplot().subplots(figsize=(8, 4))
+    for name, e in res["recorded"].items():
+        per = e["mae_deg"]["per_cycle"]
+        err = f", ERR {e['err']:.3f}" if e["err"] is not None and np.isfinite(e["err"]) else ""
+        tag = " (baseline)" if name == res["baseline"] else ""
+        ax.plot(np.arange(1, len(per) + 1), per, "o-", label=f"{name}{tag}: {e['mae_deg']['overall']:.3f}°{err}")
+    ax.set_xlabel("cycle")
+    ax.set_ylabel("MAE θe − θa [deg]")
+    values = np.array([v for e in res["recorded"].values() for v in e["mae_deg"]["per_cycle"]], dtype=float)
+    if np.all(values[np.isfinite(values)] > 0):  # a log axis needs positive errors
+        ax.set_yscale("log")
+    ax.set_title(f"per-cycle tracking error of recorded runs, θa from {res['measured_by']}")
+    ax.grid(alpha=0.3, which="both")
+    ax.legend(fontsize=8)
+    return png_bytes(fig)
+
+
+def run_recorded_evaluation(recordings, out, *, baseline=None, warmup_cycles: int = 0, overwrite: bool = False, rrd=None) -> dict:
+    """Evaluate recorded runs into the folder ``out`` (whole or not at all): cycles.csv, evaluation.json, cycles.png, and the synced jaw angles.
+
+    ``rrd`` is finished before ``out`` is put in place.
+    """
+    from ..rerun_log import open_run_log
+
+    with atomic_directory(Path(out), overwrite=overwrite) as tmp:
+        with open_run_log(rrd, recording_name="evaluate recorded") as run_log:
+            res = evaluate_recorded(recordings, baseline=baseline, warmup_cycles=warmup_cycles, work_dir=tmp, run_log=None if rrd is None else run_log)
+        write_csv(tmp / "cycles.csv", recorded_columns(res), {"cycle": "%d", "warmup": "%d", "samples": "%d", "start_s": "%.6f", "end_s": "%.6f"})
+        write_json(tmp / "evaluation.json", res)
+        atomic_write_bytes(tmp / "cycles.png", plot_recorded_cycles(res))
+    return res

@@ -28,7 +28,7 @@ from ..calibration.timesync import SyncConfig, SyncResult, estimate_clock_sync, 
 from ..io import InputError, atomic_write_bytes, format_csv, write_json
 from ..recording import Recording, load_jaw, load_recording
 
-__all__ = ["sync_recording", "measure_angles", "join_angles", "synced_recording", "write_sync_rrd"]
+__all__ = ["sync_recording", "measure_angles", "join_angles", "synced_recording", "with_measured_jaw", "write_sync_rrd"]
 
 #: what sync.json says about the two columns of jaw.csv beside the numbers
 JAW_ZERO_OFFSET_NOTE = ("jaw.csv jaw_angle_deg = vision theta_deg + jaw_zero_offset_deg: unscaled vision angle, "
@@ -232,6 +232,22 @@ def synced_recording(recording, out_path=None) -> Recording:
     if out_path is not None:
         rec = rec.replace(jaw=load_jaw(Path(out_path) / "jaw.csv"))
     return rec
+
+
+def with_measured_jaw(recording: Recording, out_dir) -> tuple[Recording, SyncResult | None]:
+    """The recording with a jaw angle on the drive clock: its own ``jaw.csv``, or its frames measured and synced into ``out_dir``.
+
+    A recording with frames but no ``jaw.csv`` is measured (or its
+    ``angles.csv`` taken) and synced; ``jaw.csv`` and ``sync.json`` go to
+    ``out_dir``, never into the recording. Returns the recording (with that
+    jaw angle) and the sync result, or the recording as it was and None when
+    it already has a jaw angle or has no frames to measure.
+    """
+    if recording.jaw is not None or recording.frames is None:
+        return recording, None
+    out_dir = Path(out_dir)
+    res, _ = sync_recording(recording, out_path=out_dir, force=True)
+    return recording.replace(jaw=load_jaw(out_dir / "jaw.csv")), res
 
 
 def write_sync_rrd(rrd_path, recording, result: SyncResult, out_path=None) -> None:
