@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 
 from . import __version__
@@ -45,6 +46,12 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: exit code when the reader of stdout went away (`jawgauge info REC | head`): 128 + SIGPIPE, as Unix tools end
+EXIT_BROKEN_PIPE = 141
+#: arguments that name a command's files, for the message of an unexpected error
+_FILE_ARGS = ("recording", "recordings", "file", "input", "images", "test", "baseline", "model", "out")
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -56,6 +63,26 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print(f"jawgauge {args.command}: interrupted; nothing was written", file=sys.stderr)
         return 130
+    except BrokenPipeError:
+        # the reader closed the pipe: stop quietly, and keep Python's exit flush from complaining again
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return EXIT_BROKEN_PIPE
+    except Exception as exc:  # the last resort: every known failure is an InputError raised where it happens
+        if os.environ.get("JAWGAUGE_DEBUG"):
+            raise
+        print(f"jawgauge {args.command}: internal error: {type(exc).__name__}: {exc} ({_files(args)}). "
+              "This is a bug in jawgauge: please report it with the command line (JAWGAUGE_DEBUG=1 shows the traceback)", file=sys.stderr)
+        return 1
+
+
+def _files(args) -> str:
+    """The files the failed command was given, as the user gave them (``recording a, out b``)."""
+    given = []
+    for name in _FILE_ARGS:
+        v = getattr(args, name, None)
+        if v:
+            given.append(f"{name} {', '.join(str(x) for x in (v if isinstance(v, (list, tuple)) else [v]))}")
+    return "; ".join(given) or "no files"
 
 
 if __name__ == "__main__":  # pragma: no cover

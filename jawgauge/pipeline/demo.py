@@ -147,6 +147,8 @@ def run_demo(out, *, sample: Path | None = None, config: DemoConfig = DemoConfig
 
     t_start = time.perf_counter()
     out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise InputError(out, "the demo's output folder is a file", "pass --out NEW_FOLDER")
     if out.exists() and any(out.iterdir()):
         raise InputError(out, "the demo's output folder exists and is not empty", "pass --out NEW_FOLDER or remove it")
     out.mkdir(parents=True, exist_ok=True)

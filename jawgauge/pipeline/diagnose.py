@@ -16,6 +16,7 @@ Examples
 
 from __future__ import annotations
 
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -23,7 +24,7 @@ import numpy as np
 
 from ..calibration.discrepancy import diagnose_signals, model_from_dict, public, residuals
 from ..io import InputError, atomic_write_bytes, read_json, write_json
-from ..recording import load_jaw, load_recording
+from ..recording import load_recording
 from .figures import png_bytes, pyplot
 
 __all__ = [
@@ -110,21 +111,35 @@ def run_diagnosis(recording, out, *, model=None, max_effects: int = 3, rrd=None)
     """Diagnose a recording into the folder ``out``: ``diagnosis.json``, ``diagnosis.png`` and a Rerun recording.
 
     A recording with frames but no ``jaw.csv`` is measured and synced first
-    into ``out`` (``jaw.csv``, ``sync.json``); the recording itself is never
-    modified. ``rrd`` defaults to ``out/diagnosis.rrd``.
+    (``jaw.csv``, ``sync.json`` into ``out``); the recording itself is never
+    modified. Nothing is written, and ``out`` is not created, until the
+    diagnosis has succeeded. ``rrd`` defaults to ``out/diagnosis.rrd``.
+
+    Raises
+    ------
+    InputError
+        For a recording that cannot be diagnosed (too short to hold cycles
+        out of the fit, a motor that does not move), naming it.
     """
+    from .sync import with_measured_jaw
+
     rec = recording if not isinstance(recording, (str, Path)) else load_recording(recording)
     if max_effects < 0:
         raise InputError(None, "--max-effects is negative", "give 0 or more")
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    sync = None
-    if rec.jaw is None and rec.frames is not None:
-        from .sync import sync_recording
-
-        sync, _ = sync_recording(rec, out_path=out, force=True)
-        rec = rec.replace(jaw=load_jaw(out / "jaw.csv"))
-    diag = diagnose_recording(rec, model=model, max_effects=max_effects)
+    with tempfile.TemporaryDirectory(prefix=".jawgauge-diagnose.") as work:
+        rec, sync = with_measured_jaw(rec, work)
+        try:
+            diag = diagnose_recording(rec, model=model, max_effects=max_effects)
+        except InputError:
+            raise
+        except ValueError as exc:
+            raise InputError(rec.path, f"cannot diagnose the recording ({exc})",
+                             "record a longer run: several cycles in which the motor reverses (the fit holds whole cycles out)") from None
+        out.mkdir(parents=True, exist_ok=True)
+        for name in ("sync.json", "jaw.csv"):  # sync's order, each whole or not at all
+            if (Path(work) / name).exists():
+                atomic_write_bytes(out / name, (Path(work) / name).read_bytes())
     rrd = Path(rrd) if rrd else out / "diagnosis.rrd"
     write_json(out / "diagnosis.json", public(diag))
     atomic_write_bytes(out / "diagnosis.png", plot_diagnosis(diag))
