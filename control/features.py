@@ -138,7 +138,7 @@ class FeatureConfig:
     reversal_threshold_A: float = 0.02
     reversal_source: str = "expected"
     reversal_deadband_deg: float = 1e-6
-    speed_span_s: float = 0.05
+    speed_span_s: float = 0.03
     speed_clip_deg_per_s: float = 5.0
     motor_deadband_deg: float = 0.2
 
@@ -556,7 +556,7 @@ class CurrentFeatures(TransformerMixin, BaseEstimator):
     """
 
     def __init__(self, rate_hz=1000.0, window_s=0.1, diff_s=0.01, reversal_threshold_A=0.02, reversal_source="expected", reversal_deadband_deg=1e-6,
-                 speed_span_s=0.05, speed_clip_deg_per_s=5.0, motor_deadband_deg=0.2, with_direction=False):
+                 speed_span_s=0.03, speed_clip_deg_per_s=5.0, motor_deadband_deg=0.2, with_direction=False):
         self.rate_hz = rate_hz
         self.window_s = window_s
         self.diff_s = diff_s
