@@ -253,10 +253,10 @@ def default_blueprint() -> rrb.Blueprint:
     )
     compensation = series_view("Compensation [deg]", [CONTROL_COMPENSATION])
     # recorded runs log one series per recording beneath the contract path (see log_recorded_cycle_error)
-    cycle_error = series_view("Per-cycle error [deg]", [f"{EVAL_CYCLE_ERROR}/**"], _BP_LEGEND["cycle_error"])
+    cycle_error = series_view("Per-cycle error [deg]", [EVAL_CYCLE_ERROR, f"{EVAL_CYCLE_ERROR}/**"], _BP_LEGEND["cycle_error"])
     compensated = series_view(
         "Per-cycle error, compensated [deg]",
-        [f"{EVAL_CYCLE_ERROR}/**"],
+        [EVAL_CYCLE_ERROR, f"{EVAL_CYCLE_ERROR}/**"],
         _BP_LEGEND["cycle_error_compensated"],
         overrides={
             EVAL_CYCLE_ERROR: rr.SeriesLines.from_fields(visible_series=[n != "none" for n in _BP_CYCLE_ERROR_ORDER])
