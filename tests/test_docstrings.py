@@ -12,11 +12,11 @@ import pytest
 
 def _modules():
     names = []
-    for pkg in ("jawgauge", "jawgauge.importers", "jawgauge.pipeline", "jawgauge.vision", "jawgauge.control", "jawgauge.calibration"):
+    for pkg in ("jawgauge", "jawgauge.importers", "jawgauge.pipeline", "jawgauge.vision", "jawgauge.control", "jawgauge.calibration", "jawgauge.validation"):
         mod = importlib.import_module(pkg)
         names.append(pkg)
         names += [f"{pkg}.{m.name}" for m in pkgutil.iter_modules(mod.__path__) if m.name not in ("__main__",)]
-    return sorted(set(names) - {"jawgauge.vision", "jawgauge.control", "jawgauge.calibration"})
+    return sorted(set(names) - {"jawgauge.vision", "jawgauge.control", "jawgauge.calibration", "jawgauge.validation"})
 
 
 @pytest.mark.parametrize("name", _modules())
