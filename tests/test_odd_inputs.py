@@ -40,6 +40,9 @@ STANDALONE_CASES = {
     "view": [(lambda d: ["view", _junk(d), "--dry-run"], 2), (lambda d: ["view", d / "missing.rrd", "--dry-run"], 2)],
     "demo": [(lambda d: ["demo", "--out", _junk(d)], 2)],  # a file where the report folder should go
     "measure": [(lambda d: ["measure", _junk(d)], 2)],
+    # commands other branches add (identify, batch): their cases run once they are in COMMANDS
+    "identify": [(lambda d: ["identify", _junk(d), "--out", d / "id", "--rrd", d / "id.txt"], 2)],
+    "batch": [(lambda d: ["batch", "diagnose", _junk(d), "--out", d / "b", "--max-effects", -1], 2)],
 }
 
 
@@ -49,7 +52,7 @@ def test_every_command_has_odd_inputs():
     assert not missing, f"add odd-input cases for: {', '.join(sorted(missing))}"
 
 
-@pytest.mark.parametrize("command", sorted(STANDALONE_CASES))
+@pytest.mark.parametrize("command", sorted(set(STANDALONE_CASES) & set(COMMANDS)))
 def test_commands_over_odd_files_and_options(capsys, tmp_path, command):
     for k, (argv, want) in enumerate(STANDALONE_CASES[command]):
         folder = tmp_path / str(k)
