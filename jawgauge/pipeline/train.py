@@ -252,12 +252,10 @@ def train_recordings(
     model = clf.model_
     parts = {"train": tr, "test": te}
     rates_out = {part: error_rates(normal_target(xk[sel], dk[sel]), model.normal(Fk[sel], dk[sel]), dk[sel]) for part, sel in parts.items()}
-    truth = np.concatenate([r.true_stage if r.true_stage is not None else np.full(len(r.t_s), -9) for r in runs])[keep]
+    truth = np.concatenate([r.true_stage for r in runs])[keep] if all(r.true_stage is not None for r in runs) else None
     held_lab = _label_runs(held, fc, label_params) if held else None
     if held_lab is not None:
-        Fh, xh, dh = np.vstack(held_lab.features), np.concatenate(held_lab.labels), np.concatenate(held_lab.directions)
-        on = dh != 0
-        rates_out["heldout"] = error_rates(normal_target(xh[on], dh[on]), model.normal(Fh[on], dh[on]), dh[on])
+        rates_out["heldout"], n_held = _heldout_rates(model, held_lab)
     info = _play_info(model, runs, lab, n_train=int(tr.sum()))
     model = replace(model, info=info)
     selected = set(model.features)
@@ -280,11 +278,18 @@ def train_recordings(
         "play": info,
         "feature_config": fc.to_dict(),
     }
-    if (truth != -9).all():
+    if truth is not None:
         report["error_rates_vs_true_stage"] = {part: error_rates(normal_target(truth[sel], dk[sel]), model.normal(Fk[sel], dk[sel]), dk[sel]) for part, sel in parts.items()}
     if held_lab is not None:
-        report["heldout"] = {"recordings": [r.name for r in held], "n_samples": int(on.sum())}
+        report["heldout"] = {"recordings": [r.name for r in held], "n_samples": n_held}
     return model, report
+
+
+def _heldout_rates(model: StageModel, held_lab) -> tuple[dict, int]:
+    """Table 2 of the model on held-out runs (each labelled from its own jaw angle), and the samples scored."""
+    F, xi, d = np.vstack(held_lab.features), np.concatenate(held_lab.labels), np.concatenate(held_lab.directions)
+    on = d != 0
+    return error_rates(normal_target(xi[on], d[on]), model.normal(F[on], d[on]), d[on]), int(on.sum())
 
 
 def _names(runs) -> str:
@@ -340,7 +345,7 @@ def _labels_report(lab, held_lab, xk, dk, truth) -> dict:
     if lab.truth_pairs:
         agreement = label_agreement(np.concatenate([a for a, _ in lab.truth_pairs]), np.concatenate([b for _, b in lab.truth_pairs]))
     out = {"runs": lab.entries, "agreement_with_true_stage": agreement, "floor": _pooled_floor(lab.entries)}
-    if (truth != -9).all():
+    if truth is not None:
         out["error_rates_vs_true_stage"] = error_rates(normal_target(truth, dk), normal_target(xk, dk), dk)
     if held_lab is not None:
         out["heldout_runs"] = held_lab.entries
