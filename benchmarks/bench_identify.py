@@ -48,7 +48,7 @@ def table5(seed):
     q = np.random.default_rng(seed).uniform(-40, 40, (100, 6))
     m = TRUE.motor_angles_deg(q)
     ident = identifiability(q, NOM.vector)
-    print(f"\n== 1. Table 5's experiment (0.1 mm on all 19, 100 random joint sets, noise-free) ==")
+    print("\n== 1. Table 5's experiment (0.1 mm on all 19, 100 random joint sets, noise-free) ==")
     print(f"rank {ident.rank} of 19; smallest singular values (relative): {', '.join(f'{v / ident.singular_values[0]:.1e}' for v in ident.singular_values[-4:])}")
     for w in ident.null_directions:
         print(f"  {w}")
@@ -117,7 +117,7 @@ def fig13(seed):
     ident = WireModel(tuple(est.params_))
     targets = np.array([[0, 30, -20, 20, 10, -10], [0, -30, 20, -20, -10, 10], [25, 10, 10, 10, 10, 10], [-25, -10, -10, -10, -10, -10]], float)
     seq = np.tile(targets, (5, 1))
-    print(f"\n== 3. Repeatability (ISO 9283) of the end effector, 4 targets x 5 repetitions (seed Fig. 13), seed Table 2 link lengths ==")
+    print("\n== 3. Repeatability (ISO 9283) of the end effector, 4 targets x 5 repetitions (seed Fig. 13), seed Table 2 link lengths ==")
     print(f"{'target':>6} {'RP nominal':>11} {'RP identified':>14} {'AP nominal':>11} {'AP identified':>14}   (mm)")
     out = {}
     for name, model in (("nominal", NOM), ("identified", ident)):
@@ -133,7 +133,7 @@ def fig13(seed):
 
 
 def diagnosis(seed):
-    print(f"\n== 4. The diagnosis on the arm (camera noise 0.02 deg, 40 unseen random poses) ==")
+    print("\n== 4. The diagnosis on the arm (camera noise 0.02 deg, 40 unseen random poses) ==")
     for effects in ((("dead_band", 0.4),), (("dead_band", 0.1),), (), (("elasticity", 0.3),)):
         arm = ArmConfig.seeded(seed, effects=effects)
         g = np.random.default_rng(seed)

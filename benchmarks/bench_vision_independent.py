@@ -119,8 +119,8 @@ def print_chessboard(n_cases):
     print(f"   reference: row/column line of sub-pixel corners fitted after undistortion; RMS reference sigma "
           f"{np.sqrt(np.mean(np.square([c.reference_sigma_deg for c in cases]))):.4f} deg; chord between the two corners vs reference: "
           f"RMS {np.sqrt(np.mean(d ** 2)):.4f} deg (chord sigma {np.median([c.chord_sigma_deg for c in cases]):.4f} deg)")
-    print(f"   ours: MeasureConfig(roi_px=case ROI, min_edge_length_px=60 % of the usable length, track=False); "
-          f"baselines with roi_px=ROI")
+    print("   ours: MeasureConfig(roi_px=case ROI, min_edge_length_px=60 % of the usable length, track=False); "
+          "baselines with roi_px=ROI")
     print(f"   {'method':14s} {'rmse':>9s} {'ref sig':>8s} {'rms(e/s)':>8s} {'e/s+ref':>8s} {'med sig':>8s} {'ok':>5s} {'bias':>9s} {'med|e|':>8s}  failures")
     rows = {}
     t0 = time.process_time()

@@ -138,7 +138,6 @@ def identifiability(joint_deg, params, *, rtol: float = 1e-9, min_travel_deg: fl
     p = WireModel.from_dict(params).vector if isinstance(params, dict) else np.asarray(params, float)
     q = np.atleast_2d(np.asarray(joint_deg, float))
     moved = np.ptp(q, axis=0) >= min_travel_deg if len(q) else np.zeros(N_JOINTS, bool)
-    idle = np.array([not any(moved[j - 1] for j in _joint_of(n)) for n in PARAMETER_NAMES])
     # a joint that never moves contributes only its noise: taken at rest, its parameters drop out exactly
     J = parameter_jacobian(np.where(moved, q, 0.0), p).reshape(-1, _P) * p
     sv = np.zeros(_P)

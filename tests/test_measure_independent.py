@@ -16,7 +16,6 @@ from scipy.special import erf
 
 from jawgauge.validation.conditions import render_condition, standard_conditions
 from jawgauge.validation.scoring import MethodRun, score_run
-from jawgauge.vision.linefit import wrap_line_deg
 from jawgauge.vision.measure import MeasureConfig, measure_frames, measure_image
 
 CONDITIONS = {c.name: c for c in standard_conditions(quick=True, photo=None)}

@@ -92,7 +92,7 @@ def _step(args):
     from ..pipeline import batch
 
     if args.step == "import":
-        return batch.ImportMrdStep(jaw_per_motor=args.gain, trim_glitches=not args.keep_glitches), args.inputs
+        return batch.ImportMrdStep(jaw_per_motor=args.gain, trim_glitches=not args.keep_glitches, command_source=args.command_source), args.inputs
     if args.step == "measure":
         return batch.MeasureStep(config=measure_config(args), fps=args.fps), args.inputs
     if args.step == "sync":

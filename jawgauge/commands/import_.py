@@ -41,11 +41,15 @@ def add_mrd_options(m) -> None:
     """The options of an MRD import, shared with ``jawgauge batch import mrd``."""
     m.add_argument("--gain", type=float, default=None, help="jaw/spindle gain to use instead of the estimate (e.g. -0.89)")
     m.add_argument("--keep-glitches", action="store_true", help="keep detected start transients in the data (they are still reported)")
+    # dest: `command` is the subcommand's name (cli.py)
+    m.add_argument("--command", dest="command_source", choices=("auto", "target", "header", "spindle"), default="auto",
+                   help="command_deg from the trajectory target (column 10), the header's sine, or the spindle angle; "
+                        "auto (default): the target if it moves, else the header's sine if the spindle follows it, else the spindle")
 
 
 def run(args) -> int:
     if args.kind == "mrd":
-        res = import_mrd(args.file, args.out, jaw_per_motor=args.gain, trim_glitches=not args.keep_glitches, overwrite=args.overwrite)
+        res = import_mrd(args.file, args.out, jaw_per_motor=args.gain, trim_glitches=not args.keep_glitches, command=args.command_source, overwrite=args.overwrite)
     else:
         res = import_emps(args.file, args.out, overwrite=args.overwrite)
     if args.rrd:

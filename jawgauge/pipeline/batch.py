@@ -103,6 +103,7 @@ class ImportMrdStep:
 
     jaw_per_motor: float | None = None
     trim_glitches: bool = True
+    command_source: str = "auto"
     title: ClassVar[str] = "import mrd"
     modules: ClassVar[tuple] = ("jawgauge.importers.mrd",)
 
@@ -112,7 +113,7 @@ class ImportMrdStep:
     def run(self, item: BatchItem) -> str:
         from ..importers.mrd import import_mrd
 
-        res = import_mrd(item.source, item.output, jaw_per_motor=self.jaw_per_motor, trim_glitches=self.trim_glitches, overwrite=True)
+        res = import_mrd(item.source, item.output, jaw_per_motor=self.jaw_per_motor, trim_glitches=self.trim_glitches, command=self.command_source, overwrite=True)
         return "; ".join([res.summary(), *(f"warning: {w}" for w in res.warnings)])
 
     def check_output(self, path: Path) -> None:
