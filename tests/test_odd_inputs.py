@@ -30,6 +30,21 @@ def _junk(tmp: Path) -> Path:
     return junk
 
 
+def _trajectory(tmp: Path, speed_m_per_s: float) -> Path:
+    """A marker trajectory moving at a constant speed (0: one long stop)."""
+    rows = ["frame,time_s,marker_id,x_m,y_m,z_m,rx_rad,ry_rad,rz_rad,reproj_px,ok"]
+    rows += [f"{k},{k / 30:.4f},0,{0.01 + speed_m_per_s * k / 30:.6f},0.02,0.5,0,0,0,0.1,1" for k in range(90)]
+    path = tmp / f"traj{speed_m_per_s:g}.csv"
+    path.write_text("\n".join(rows) + "\n")
+    return path
+
+
+def _signal_csv(tmp: Path) -> Path:
+    path = tmp / "signal.csv"
+    path.write_text("time_s,x_m\n" + "".join(f"{k / 100:.2f},{np.sin(k / 10):.6f}\n" for k in range(200)))
+    return path
+
+
 #: the other commands, each with its odd command lines (built in a fresh folder) and the exit code they must end with
 STANDALONE_CASES = {
     "simulate": [(lambda d: ["simulate", d / "s0", "--duration", 0], 2), (lambda d: ["simulate", d / "s1", "--effect", "wobble=3"], 2)],
@@ -42,6 +57,12 @@ STANDALONE_CASES = {
     # commands other branches add (identify, batch): their cases run once they are in COMMANDS
     "identify": [(lambda d: ["identify", _junk(d), "--out", d / "id", "--rrd", d / "id.txt"], 2)],
     "batch": [(lambda d: ["batch", "diagnose", _junk(d), "--out", d / "b", "--max-effects", -1], 2)],
+    "track-markers": [(lambda d: ["track-markers", _junk(d), "--camera", _junk(d), "--dict", "DICT_4X4_50", "--size-m", 0.04, "--out", d / "t.csv"], 2)],
+    "repeatability": [(lambda d: ["repeatability", _junk(d), "--out", d / "r0"], 2), 
+                      # one stop reached once: written, RP n/a with a note; a trajectory that never stops: refused
+                      (lambda d: ["repeatability", _trajectory(d, 0.0), "--out", d / "r1"], 0), (lambda d: ["repeatability", _trajectory(d, 0.05), "--out", d / "r2"], 2)],
+    "filter-tremor": [(lambda d: ["filter-tremor", _junk(d), "--rate-hz", 100, "--out", d / "f0.csv"], 2),
+                      (lambda d: ["filter-tremor", _signal_csv(d), "--rate-hz", 20, "--out", d / "f1.csv"], 2)],
 }
 
 
