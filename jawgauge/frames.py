@@ -323,7 +323,13 @@ def _open_video(path: Path):
     fourcc = int(cap.get(cv2.CAP_PROP_FOURCC)).to_bytes(4, "little").decode("ascii", "replace")
     if fourcc.upper() == "FFV1":
         cap.release()
-        cap = cv2.VideoCapture(str(path), cv2.CAP_FFMPEG, [cv2.CAP_PROP_CONVERT_RGB, 0])
+        # OpenCV warns that GRAY8/GRAY16LE are the only formats it has tested unconverted: ours are those
+        level = cv2.utils.logging.getLogLevel()
+        cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)
+        try:
+            cap = cv2.VideoCapture(str(path), cv2.CAP_FFMPEG, [cv2.CAP_PROP_CONVERT_RGB, 0])
+        finally:
+            cv2.utils.logging.setLogLevel(level)
     return cap
 
 
