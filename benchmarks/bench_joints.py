@@ -7,6 +7,13 @@ for ours and AVM side by side (AVM run in the same box around each link), the
 reported 1-σ against the actual error, and the frames per second. The seed
 reports 0.96° as AVM's largest difference from IC Measure on the real arm.
 
+The same poses are then drawn by a second camera written apart from
+``arm_render`` (:mod:`jawgauge.validation.arm_scene` on
+:mod:`jawgauge.validation.polyrender`: supersampled polygons, a sampled PSF),
+as the rig's camera would film them and with a defocus disc, 18 % vignetting
+and a 10 % light gradient, and measured with the same configuration, ours
+beside AVM.
+
 Run: ``python benchmarks/bench_joints.py [--quick]``
 """
 
@@ -18,17 +25,27 @@ import time
 import numpy as np
 
 from jawgauge.control.wire import protocol_joint_angles_deg
+from jawgauge.progress import progress
+from jawgauge.validation.arm_scene import render_arm_pose
+from jawgauge.validation.polyrender import PSF
 from jawgauge.vision.arm_render import ArmView, frame_fits, render_arm
 from jawgauge.vision.joints import joints_config_for, measure_joints_image
 
+#: the second camera's conditions: as the rig's own camera (a Gaussian blur), and with artefacts the rig's camera has not
+INDEPENDENT = {
+    "polyrender, Gaussian blur": {},
+    "polyrender, defocus disc + vignetting 18 % + light gradient 10 %": {"psf": PSF.from_rms(1.2), "vignetting": 0.18, "light_gradient": 0.10},
+}
 
-def run(view, poses, seed):
+
+def run(view, poses, seed, render=None, title="arm_render"):
     cfg = joints_config_for(view)
     rng = np.random.default_rng(seed)
+    render = render or (lambda q: render_arm(q, view, rng))
     err = {"ours": [], "avm": []}
     sig, secs = [], {"ours": 0.0, "avm": 0.0}
-    for q in poses:
-        img = render_arm(q, view, rng)
+    for q in progress(poses, desc=title):
+        img = render(q)
         for method in err:
             t0 = time.perf_counter()
             m = measure_joints_image(img, cfg, method=method)
@@ -37,7 +54,7 @@ def run(view, poses, seed):
             if method == "ours":
                 sig.append(m.joint_sigma_deg)
     n = len(poses)
-    print(f"\n-- {view.image_size[0]}x{view.image_size[1]}, {n} poses, links {view.link_length_px[0]:.0f} px x {view.link_width_px:.0f} px --")
+    print(f"\n-- {title}: {view.image_size[0]}x{view.image_size[1]}, {n} poses, links {view.link_length_px[0]:.0f} px x {view.link_width_px:.0f} px --")
     print(f"{'joint':>6} {'ours RMS':>9} {'ours max':>9} {'AVM RMS':>9} {'AVM max':>9} {'ours sigma':>10} {'ok ours/AVM':>12}")
     e_o, e_a, s = np.array(err["ours"]), np.array(err["avm"]), np.array(sig)
     for j in range(6):
@@ -60,6 +77,13 @@ def main(argv=None):
     poses = np.vstack([proto, rand])
     for v in (view, view.scaled((800, 600))):
         run(v, poses, 2)
+    # the second camera is slower (about 3 s a frame at 1600x1200): every third pose
+    few = poses[:: 3 if not args.quick else 2]
+    for v in (view.scaled((800, 600)), view):
+        rig = v.to_dict()
+        for k, (title, options) in enumerate(INDEPENDENT.items()):
+            rng_i = np.random.default_rng(10 + k)
+            run(v, few, 3, render=lambda q, rig=rig, options=options, rng_i=rng_i: render_arm_pose(q, rig, rng=rng_i, **options), title=title)
 
 
 if __name__ == "__main__":

@@ -111,3 +111,28 @@ def test_repeatability_is_iso_9283():
     assert r["rp_m"] == pytest.approx(l.mean() + 3 * np.sqrt(((l - l.mean()) ** 2).sum() / 4))
     assert r["ap_m"] == pytest.approx(np.linalg.norm(bary - [0.1, 0.2, 0.0]))
     assert planar_positions_mm([[0] * 6]).shape == (1, 7, 2)
+
+
+def test_every_joint_on_frames_of_the_second_camera():
+    """Frames drawn apart from arm_render (supersampled polygons, a sampled PSF, vignetting, a light gradient): σ still holds."""
+    from jawgauge.validation.arm_scene import render_arm_pose
+    from jawgauge.validation.polyrender import PSF
+    from jawgauge.vision.arm_render import ArmView, frame_fits
+    from jawgauge.vision.joints import joints_config_for, measure_joints_image
+
+    view = ArmView().scaled((800, 600))
+    rng = np.random.default_rng(4)
+    poses = [q for q in rng.uniform(-35, 35, (20, 6)) if frame_fits(q, view, 8.0)][:6]
+    cfg = joints_config_for(view)
+    err, sigma = [], []
+    for q in poses:
+        img = render_arm_pose(q, view.to_dict(), rng=rng, psf=PSF.from_rms(1.0), vignetting=0.18, light_gradient=0.1)
+        m = measure_joints_image(img, cfg)
+        err.append(m.joint_deg - q)
+        sigma.append(m.joint_sigma_deg)
+    err, sigma = np.array(err), np.array(sigma)
+    assert len(poses) == 6 and np.isfinite(err).all()
+    # 36 joint angles: each within 5 σ, and the RMS of error/σ inside chi-square's 99.9 % band for 36 draws
+    assert np.all(np.abs(err) < 5 * sigma), np.abs(err / sigma).max()
+    z = np.sqrt(np.mean((err / sigma) ** 2))
+    assert 0.6 < z < 1.45, z
