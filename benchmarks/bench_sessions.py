@@ -16,7 +16,7 @@ simulator. Printed, each configuration beside the other from the same run:
             per motor stroke.
 
 1. Table 2 on the real sessions: within a session (the seed's random 70/30
-   split of the samples, and 70/30 of whole strokes), across sessions
+   split of the samples, and 70/30 of whole strokes, pooled over four draws), across sessions
    (trained on one, ``--test`` the other), leave one file out (the mean over
    the four folds); the labels' own floor (their Table 2 against equally
    defensible labels, :func:`jawgauge.control.labels.label_floor`) beside.
@@ -68,6 +68,8 @@ CONFIGS = {
 }
 #: in simulation the previous default labelled with the jaw velocity over 0.01 s (its default then)
 SIM_CONFIGS = {**CONFIGS, "before": {**CONFIGS["before"], "label_params": {"method": "velocity"}}}
+#: draws of the whole-stroke split pooled into "within_strokes"
+STROKE_SPLITS = 4
 KINDS = (("B->N", "positive"), ("B->N", "negative"), ("N->B", "positive"), ("N->B", "negative"))
 
 
@@ -102,13 +104,14 @@ def real_table2(sessions: dict, config: dict, *, max_samples) -> dict:
     for name in names:
         runs = sessions[name]
         _, rep = train_recordings(runs, **kw)
-        _, rep_s = train_recordings(runs, split="strokes", **kw)
+        # a session has a few dozen strokes: one 70/30 draw of them is a noisy figure, so several are pooled
+        strokes = [train_recordings(runs, split="strokes", seed=seed, **kw)[1]["error_rates"]["test"] for seed in range(STROKE_SPLITS)]
         other = [n for n in names if n != name][0]
         _, rep_x = train_recordings(runs, test_recordings=sessions[other], **kw)
         folds = [train_recordings([r for r in runs if r != held], test_recordings=[held], **kw)[1]["error_rates"]["heldout"] for held in runs]
         res[name] = {
             "within_random": rep["error_rates"]["test"],
-            "within_strokes": rep_s["error_rates"]["test"],
+            f"within_strokes (x{STROKE_SPLITS})": pooled(strokes),
             f"across (-> {other})": rep_x["error_rates"]["heldout"],
             "leave_one_file_out": pooled(folds),
             "leave_one_file_out_folds": folds,
