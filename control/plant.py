@@ -138,6 +138,14 @@ class PlantConfig:
     hysteresis_shape: float = 0.5  #: Bouc–Wen A used by the hysteresis effect
     substeps: int = 0  #: integrator sub-steps per tick; 0 = automatic (ω_max·dt ≤ 0.35)
     effects: tuple = ()  #: extra effects (tuple of Effect) on top of this instrument
+    # --- a play that drifts during a run (wear, temperature, cable tension, load):
+    # clearance(t) = clearance · (1 + growth·t + swing·sin(2π·swing_hz·t) + load·|T̄|),
+    # T̄ the cable moment at the drum low-passed over clearance_load_time_s
+    clearance_growth_per_s: float = 0.0  #: relative growth of the clearance per second (wear, loosening)
+    clearance_swing: float = 0.0  #: relative amplitude of a slow oscillation of the clearance (temperature, tension)
+    clearance_swing_hz: float = 0.0  #: its frequency, Hz
+    clearance_load_per_Nm: float = 0.0  #: relative widening of the clearance per N·m of cable moment (a key that yields)
+    clearance_load_time_s: float = 0.05  #: time constant of the load the clearance follows, s
 
     def __post_init__(self):
         effs = []
@@ -171,7 +179,8 @@ class PlantConfig:
                 raise ValueError(f"PlantConfig.{name} must be > 0, got {v!r}")
         for name in ("motor_friction_Nm", "motor_viscous_Nms", "clearance_deg", "cable_damping_Nms",
                      "idler_viscous_Nms", "jaw_friction_Nm", "jaw_viscous_Nms", "current_noise_A",
-                     "kp_A_per_deg", "ki_A_per_deg_s", "kd_A_s_per_deg"):
+                     "kp_A_per_deg", "ki_A_per_deg_s", "kd_A_s_per_deg", "clearance_swing", "clearance_swing_hz",
+                     "clearance_load_per_Nm", "clearance_load_time_s"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ValueError(f"PlantConfig.{name} must be >= 0, got {v!r}")
@@ -241,6 +250,25 @@ class PlantConfig:
         return cls(**kw)
 
     # ----------------------------------------------------------- derived
+    @property
+    def play_drifts(self) -> bool:
+        """True when the clearance changes during a run (growth, swing or load)."""
+        return bool(self.clearance_growth_per_s or (self.clearance_swing and self.clearance_swing_hz) or self.clearance_load_per_Nm)
+
+    def clearance_factor(self, t_s, load_Nm=0.0):
+        """The clearance at time ``t_s`` under the low-passed cable moment ``load_Nm``, relative to its start value.
+
+        Examples
+        --------
+        >>> cfg = PlantConfig(clearance_growth_per_s=0.01)
+        >>> round(float(cfg.clearance_factor(25.0)), 3)
+        1.25
+        """
+        f = (1.0 + self.clearance_growth_per_s * np.asarray(t_s, float)
+             + self.clearance_swing * np.sin(2.0 * math.pi * self.clearance_swing_hz * np.asarray(t_s, float))
+             + self.clearance_load_per_Nm * np.abs(load_Nm))
+        return np.maximum(f, 0.0)
+
     @property
     def nominal_ratio(self) -> float:
         """Motor turns per jaw turn: gear ratio × jaw pulley radius / drum radius."""
@@ -405,6 +433,7 @@ class PlantResult:
     engaged: np.ndarray
     substeps: int
     config: PlantConfig = field(repr=False, default=None)
+    clearance_deg: np.ndarray = field(repr=False, default=None)  #: the clearance at each tick (it drifts with PlantConfig.clearance_*)
 
     def __len__(self) -> int:
         return len(self.t_s)
@@ -476,7 +505,7 @@ def simulate_plant(t_s, expected_deg, config: PlantConfig | None = None, *, rng,
         t_s=t.copy(), expected_deg=xe.copy(), command_deg=out["cmd"], motor_angle_deg=out["meas"],
         motor_current_A=out["Im"], jaw_angle_deg=jaw_true, jaw_measured_deg=jaw_meas, stage=out["stage"],
         current_true_A=out["I"], motor_true_deg=out["mot"], drum_angle_deg=out["drum"], cable_torque_Nm=out["ten"],
-        engaged=out["eng"], substeps=nsub, config=cfg,
+        engaged=out["eng"], substeps=nsub, config=cfg, clearance_deg=out["clear"],
     )
 
 
@@ -503,6 +532,7 @@ def _run_ticks(t, xe, cfg: PlantConfig, p: "_Resolved", nsub: int, noise: np.nda
     out = {k: np.empty(n) for k in ("cmd", "meas", "I", "Im", "jaw", "mot", "drum", "ten")}
     out["stage"] = np.zeros(n, dtype=np.int8)
     out["eng"] = np.zeros(n, dtype=np.int8)
+    out["clear"] = np.full(n, 2.0 * p.h / _DEG)
     out_cmd, out_meas, out_I, out_Im = out["cmd"], out["meas"], out["I"], out["Im"]
     out_jaw, out_mot, out_drum, out_ten, out_stage, out_eng = out["jaw"], out["mot"], out["drum"], out["ten"], out["stage"], out["eng"]
     drive = _Drive(cfg)
@@ -517,10 +547,14 @@ def _run_ticks(t, xe, cfg: PlantConfig, p: "_Resolved", nsub: int, noise: np.nda
     ctrl_step = controller.step if controller is not None else None
     observe = getattr(controller, "observe_truth", None) if controller is not None else None
     xj_prev = 0.0
+    drift = _PlayDrift(cfg, p.h) if cfg.play_drifts and p.h > 0 else None
     bar = progress(desc="plant", total=n, unit="tick")
     for k in range(n):
         if k % 5000 == 4999:
             bar.update(5000)
+        if drift is not None:
+            mech.h = drift.half_width(t_l[k], out_ten[k - 1] if k else 0.0)
+            out["clear"][k] = 2.0 * mech.h / _DEG
         # ---------------------------------------------------------- sample
         meas = round(mech.thm / _DEG * enc_per_deg) / enc_per_deg
         cmd = xe_l[k] if ctrl_step is None else float(ctrl_step(k, t_l[k], xe_l[k], meas, last_meas_I))
@@ -546,6 +580,22 @@ def _run_ticks(t, xe, cfg: PlantConfig, p: "_Resolved", nsub: int, noise: np.nda
     bar.update(n - bar.n)
     bar.close()
     return out
+
+
+class _PlayDrift:
+    """The half-clearance of a play that drifts (:meth:`PlantConfig.clearance_factor`), tick by tick."""
+
+    __slots__ = ("cfg", "h0", "load", "alpha")
+
+    def __init__(self, cfg: PlantConfig, h0: float):
+        self.cfg, self.h0, self.load = cfg, h0, 0.0
+        # the load the clearance follows is low-passed: a key yields over tens of
+        # milliseconds, and a clearance that jumped with the cable moment would chatter
+        self.alpha = 1.0 - math.exp(-1.0 / (cfg.rate_hz * max(cfg.clearance_load_time_s, 1e-9)))
+
+    def half_width(self, t_s: float, cable_torque_Nm: float) -> float:
+        self.load += self.alpha * (abs(cable_torque_Nm) - self.load)
+        return self.h0 * float(self.cfg.clearance_factor(t_s, self.load))
 
 
 class _Drive:

@@ -377,3 +377,40 @@ def test_none_effect_is_the_clean_instrument():
     b = _sim(PlantConfig.clean(), duration_s=2.0)
     np.testing.assert_array_equal(a.jaw_angle_deg, b.jaw_angle_deg)
     np.testing.assert_array_equal(a.motor_current_A, b.motor_current_A)
+
+
+def _varying_play(x, width):
+    """A play operator whose width changes sample by sample (written apart from the plant)."""
+    y = np.empty_like(x)
+    yk = x[0]
+    for k, (xk, wk) in enumerate(zip(x, width)):
+        yk = min(max(yk, xk - wk / 2), xk + wk / 2)
+        y[k] = yk
+    return y
+
+
+@pytest.mark.parametrize("drift", [{"clearance_growth_per_s": 0.3 / 6.0}, {"clearance_swing": 0.25, "clearance_swing_hz": 1 / 6.0}])
+def test_play_that_drifts_follows_its_law(drift):
+    from dataclasses import replace
+
+    cfg = replace(PlantConfig.clean([Effect("backlash", 2.5)]), **drift)
+    r = _sim(cfg, duration_s=6.0)
+    expected_width = 2.5 * cfg.clearance_factor(r.t_s)
+    assert np.allclose(r.clearance_deg, expected_width, atol=1e-9)
+    assert np.ptp(r.clearance_deg) >= 0.29 * 2.5  # 30 % growth, or ±25 %, over the run
+    # the jaw is the play operator of the drifting width (encoder steps and the stretch of a stiff cable bound it)
+    assert _rms(r.jaw_angle_deg - _varying_play(r.motor_angle_deg, r.clearance_deg)) < 0.02
+    # and not that of the constant start width
+    assert _rms(r.jaw_angle_deg - play_operator(r.motor_angle_deg, 2.5)) > 0.05
+
+
+def test_play_that_widens_with_load():
+    base = _sim(PlantConfig.seed_instrument(), duration_s=6.0)
+    r = _sim(PlantConfig(clearance_load_per_Nm=6.0), duration_s=6.0)
+    assert np.all(base.clearance_deg == 5.8)
+    # the key yields with the (low-passed) cable moment: wider while the cable pulls hard
+    pulling = np.abs(r.cable_torque_Nm) > 0.03
+    slack = np.abs(r.cable_torque_Nm) < 0.002
+    assert r.clearance_deg[pulling].mean() > 5.8 * (1 + 6.0 * 0.02)
+    assert r.clearance_deg[slack].mean() < r.clearance_deg[pulling].mean()
+    assert r.clearance_deg.min() >= 5.8
