@@ -27,8 +27,9 @@ passed back as the starting model of a later diagnosis.
 Model structure
 ---------------
 The jaw is the motor angle passed through the angle effects in the order of the
-transmission: ``scale_error`` (a pulley radius off) → ``backlash`` (play
-operator) → ``hysteresis`` (Bouc–Wen) → ``coulomb_friction`` (a play of
+transmission, the simulator's (:data:`jawgauge.control.effects.TRANSMISSION_ORDER`):
+``backlash`` (play operator, at the motor) → ``hysteresis`` (Bouc–Wen) →
+``scale_error`` (a pulley radius off) → ``coulomb_friction`` (a play of
 ``stretch_deg``: the friction moment stretching a compliant cable, 0 for a
 rigid cable) → ``cable_elasticity`` (second-order lag); ``time_delay`` delays
 only the *measured* jaw. The current is linear in
@@ -62,7 +63,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from scipy import ndimage, optimize, signal, stats
 
-from jawgauge.control.effects import EFFECT_NAMES, EFFECT_REGISTRY, EFFECTS
+from jawgauge.control.effects import EFFECT_NAMES, EFFECT_REGISTRY, EFFECTS, TRANSMISSION_ORDER
 from jawgauge.robust import difference_noise_sigma
 
 __all__ = [
@@ -89,9 +90,10 @@ BASELINE = "rigid"
 
 # The candidates: the vocabulary's effects (control.effects.EFFECT_REGISTRY), tried in its order.
 EFFECT_ORDER = EFFECT_NAMES
-# The model's structure: the angle effects in the order of the transmission (coulomb_friction
-# acts on the angle only through a compliant cable's stretch; time_delay only on the measurement).
-ANGLE_CHAIN = ("scale_error", "backlash", "hysteresis", "coulomb_friction", "cable_elasticity", "time_delay")
+# The model's structure: the angle effects in the order of the transmission, the simulator's own
+# (control.effects.TRANSMISSION_ORDER; coulomb_friction acts on the angle only through a compliant
+# cable's stretch; time_delay only on the measurement).
+ANGLE_CHAIN = TRANSMISSION_ORDER
 # Effects that make the true jaw move unlike the motor, so the jaw's share of the current follows
 # the jaw: those the registry says show in the current.
 _JAW_DYNAMICS = tuple(e for e in EFFECT_ORDER if "current" in EFFECT_REGISTRY[e].channels)

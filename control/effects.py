@@ -48,6 +48,7 @@ __all__ = [
     "EFFECT_NAMES",
     "EFFECTS",
     "EFFECT_RANGES",
+    "TRANSMISSION_ORDER",
     "Effect",
     "parse_effect",
     "play_operator",
@@ -116,6 +117,17 @@ EFFECTS = {n: EFFECT_REGISTRY[n].param for n in EFFECT_NAMES}
 
 #: accepted closed range (low, high) of each effect's parameter, "none" included (a view of :data:`EFFECT_REGISTRY`).
 EFFECT_RANGES = {n: spec.range for n, spec in EFFECT_REGISTRY.items()}
+
+
+#: The one order of operations, shared by the plant simulator and the diagnosis: the effects in
+#: the order the motion passes them from the motor to the observer. The clearance (``backlash``)
+#: sits at the motor (gearhead, drum key), the Bouc–Wen element (``hysteresis``) between drum and
+#: cable, the ratio (``scale_error``) where the cable leaves the drum; the jaw's friction
+#: (``coulomb_friction``) stretches the cable and the jaw follows through it
+#: (``cable_elasticity``); the observer sees the jaw late (``time_delay``). Widths and amplitudes
+#: are therefore motor-side (jaw-equivalent) values, scaled by the ratio after them.
+TRANSMISSION_ORDER = ("backlash", "hysteresis", "scale_error", "coulomb_friction", "cable_elasticity", "time_delay")
+assert set(TRANSMISSION_ORDER) == set(EFFECT_NAMES)
 
 
 def _vocabulary() -> str:

@@ -75,6 +75,24 @@ Effects (``PlantConfig.effects``, the vocabulary of docs/diagnosis.md)
                        between drum and cable: smooth lag saturating at a;
 ``scale_error=g``      the true ratio differs from the nominal one: the cable
                        moves g × the motor (jaw-equivalent), torque scales by g.
+
+They act in :data:`~jawgauge.control.effects.TRANSMISSION_ORDER`, the order the
+diagnosis' model uses too: clearance at the motor → Bouc–Wen between drum and
+cable → ratio → the cable with the jaw's friction and elasticity → the
+observer's delay.
+
+A play that drifts
+------------------
+``clearance_growth_per_s``, ``clearance_swing`` (at ``clearance_swing_hz``) and
+``clearance_load_per_Nm`` make the clearance change during a run (wear, cable
+tension and temperature, a key that yields under load); ``PlantResult.clearance_deg``
+holds it tick by tick.
+
+Replaying a recording
+---------------------
+:func:`replay_plant` imposes a recorded motor angle (an ideal position drive in
+place of the PID) and simulates the cable side: the re-simulation of
+``jawgauge simulate --like RECORDING --model diagnosis.json``.
 """
 
 from __future__ import annotations
@@ -88,7 +106,7 @@ from jawgauge.progress import progress
 
 from .effects import EFFECTS, Effect, bouc_wen_step, delay_signal
 
-__all__ = ["PlantConfig", "PlantResult", "simulate_plant"]
+__all__ = ["PlantConfig", "PlantResult", "simulate_plant", "replay_plant"]
 
 _DEG = math.pi / 180.0
 
@@ -509,6 +527,79 @@ def simulate_plant(t_s, expected_deg, config: PlantConfig | None = None, *, rng,
     )
 
 
+def replay_plant(t_s, motor_deg, config: PlantConfig | None = None, *, rng, expected_deg=None) -> PlantResult:
+    """Replay a recorded motor angle through the instrument: the motor follows it exactly, the cable side is simulated.
+
+    An ideal position drive takes the place of the PID, so the plant's jaw
+    answers the very motor motion a recording holds (a real rig's drive and
+    its tracking error are not those of the simulated drive). The current is
+    the inverse dynamics of the imposed motion (motor and, while the
+    clearance is closed, drum inertia, motor friction, the cable's moment) plus
+    the sensor's noise.
+
+    Parameters
+    ----------
+    t_s : (N,) array
+        Drive clock, uniform at ``config.rate_hz``.
+    motor_deg : (N,) array
+        Motor angle (jaw-equivalent degrees), e.g. a recording's ``motor_angle_deg``.
+    config : PlantConfig, optional
+        The instrument; default :meth:`PlantConfig.seed_instrument`.
+    rng : numpy.random.Generator or int
+        Source of the current-sensor noise.
+    expected_deg : (N,) array, optional
+        Kept as the result's θe and θc (default ``motor_deg``).
+
+    Examples
+    --------
+    >>> t = np.arange(0, 4, 1e-3)
+    >>> m = 20 * np.sin(2 * np.pi * 0.5 * t)
+    >>> r = replay_plant(t, m, PlantConfig.clean(["backlash=2"]), rng=0)
+    >>> bool(np.abs(r.motor_angle_deg - m).max() < 1e-9), round(float(np.ptp(r.motor_angle_deg - r.jaw_angle_deg)), 1)
+    (True, 2.0)
+    """
+    cfg = PlantConfig.seed_instrument() if config is None else config
+    if not isinstance(rng, np.random.Generator):
+        rng = np.random.default_rng(rng)
+    t, xm = _drive_clock(t_s, motor_deg, cfg.rate_hz)
+    xe = xm if expected_deg is None else np.asarray(expected_deg, dtype=float)
+    p = cfg._resolved()
+    nsub = cfg.substeps if cfg.substeps > 0 else p.substeps(cfg.rate_hz)
+    n = t.size
+    mech = _Mechanics(p, 1.0 / cfg.rate_hz / nsub, nsub)
+    mech.thm = mech.thd = xm[0] * _DEG  # at rest at the first angle, centred in the clearance
+    mech.x = [mech.g * mech.thd] * mech.m
+    drift = _PlayDrift(cfg, p.h) if cfg.play_drifts and p.h > 0 else None
+    out = {k: np.empty(n) for k in ("jaw", "drum", "ten", "clear")}
+    stage, eng = np.zeros(n, dtype=np.int8), np.zeros(n, dtype=np.int8)
+    xm_rad = (xm * _DEG).tolist()
+    xj_prev = mech.x[mech.jaw]
+    for k in range(n):
+        if drift is not None:
+            mech.h = drift.half_width(float(t[k]), out["ten"][k - 1] if k else 0.0)
+        out["clear"][k] = 2.0 * mech.h / _DEG
+        xj = mech.x[mech.jaw]
+        out["jaw"][k], out["drum"][k], eng[k] = xj / _DEG, mech.thd / _DEG, mech.eng
+        stage[k] = mech.stage(xj_prev)
+        xj_prev = xj
+        out["ten"][k] = -mech.advance_imposed(xm_rad[min(k + 1, n - 1)])
+    # inverse dynamics of the imposed motion: τ = J·θ̈ + B·θ̇ + F·sgn(θ̇) + cable moment (drum only while in contact)
+    dt = 1.0 / cfg.rate_hz
+    w = np.gradient(xm * _DEG, dt)
+    a = np.gradient(w, dt)
+    J = p.Jm + np.where((eng != 0) | (p.h <= 0), p.Jd, 0.0)
+    load = np.where((eng != 0) | (p.h <= 0), out["ten"], 0.0)
+    current = (J * a + p.Bm * w + p.Fm * np.sign(w) + load) / p.NCt
+    noise = rng.normal(0.0, cfg.current_noise_A, n) if cfg.current_noise_A > 0 else np.zeros(n)
+    jaw_meas = delay_signal(t, out["jaw"], p.delay) if p.delay > 0 else out["jaw"].copy()
+    return PlantResult(
+        t_s=t.copy(), expected_deg=np.asarray(xe, float).copy(), command_deg=np.asarray(xe, float).copy(), motor_angle_deg=xm.copy(),
+        motor_current_A=current + cfg.current_offset_A + noise, jaw_angle_deg=out["jaw"], jaw_measured_deg=jaw_meas, stage=stage,
+        current_true_A=current, motor_true_deg=xm.copy(), drum_angle_deg=out["drum"], cable_torque_Nm=out["ten"], engaged=eng,
+        substeps=nsub, config=cfg, clearance_deg=out["clear"],
+    )
+
+
 def _drive_clock(t_s, expected_deg, rate_hz: float):
     """``t_s`` and θe as float arrays, checked: 1-D, equal length >= 2, finite, uniform at ``rate_hz``."""
     t = np.asarray(t_s, dtype=float)
@@ -687,6 +778,79 @@ class _Mechanics:
             s = -1
         return s if s != 0 and (not self.has_clear or self.eng == s) else 0
 
+    def _ring(self, xD: float, vD: float) -> float:
+        """One sub-step of the cable ring driven at the drive point (angle ``xD``, rate ``vD``); the net cable moment there.
+
+        Segment j joins ring node j and j+1 (node 0 = the drive point).
+        """
+        ks, cs, Jn, Fn, Bn, m, dt, x, v = self.ks, self.cs, self.Jn, self.Fn, self.Bn, self.m, self.dt, self.x, self.v
+        f_prev = ks * (xD - x[0]) + cs * (vD - v[0])
+        fD = -f_prev
+        for i in range(m):
+            xi = x[i]
+            vi = v[i]
+            if i + 1 < m:
+                f_next = ks * (xi - x[i + 1]) + cs * (vi - v[i + 1])
+            else:
+                f_next = ks * (xi - xD) + cs * (vi - vD)
+            Fs = Fn[i]
+            fnf = f_prev - f_next - Bn[i] * vi
+            if vi == 0.0:
+                if fnf > Fs:
+                    vi = (fnf - Fs) / Jn[i] * dt
+                elif fnf < -Fs:
+                    vi = (fnf + Fs) / Jn[i] * dt
+            else:
+                vn = vi + (fnf - (Fs if vi > 0.0 else -Fs)) / Jn[i] * dt
+                if Fs > 0.0 and vn * vi < 0.0:
+                    vn = 0.0  # friction stops the pulley within the step: stick
+                vi = vn
+            v[i] = vi
+            x[i] = xi + vi * dt
+            f_prev = f_next
+        return fD + f_prev
+
+    def advance_imposed(self, thm_end: float) -> float:
+        """Integrate one tick with the motor angle imposed (moving linearly to ``thm_end``, rad).
+
+        An ideal position drive: the motor follows a recorded encoder angle
+        whatever the load (:func:`replay_plant`). The drum is carried by the
+        motor while the clearance is closed and the contact pushes; free inside
+        it; at contact it takes the motor's velocity (the motor's inertia is
+        infinite). Returns the cable's net moment at the drive point, as
+        :meth:`advance`.
+        """
+        g, h, Jd, amp, shape, has_clear, dt, nsub = self.g, self.h, self.Jd, self.amp, self.shape, self.has_clear, self.dt, self.nsub
+        thm, thd, wd, eng, z, zr = self.thm, self.thd, self.wd, self.eng, self.z, self.zr
+        wm = (thm_end - thm) / (dt * nsub)
+        fD = 0.0
+        for _ in range(nsub):
+            fD = self._ring(g * (thd - z), g * (wd - zr))
+            Tc = g * fD
+            thm += wm * dt
+            if has_clear and eng != 0 and (Jd * (wm - wd) / dt - Tc) * eng < 0.0:
+                eng = 0  # the contact would pull: the drum separates
+            if not has_clear or eng != 0:
+                thd_new = thm - eng * h if has_clear else thm
+                dthd = thd_new - thd
+                thd, wd = thd_new, wm
+            else:
+                wd += Tc / Jd * dt
+                dthd = wd * dt
+                thd += dthd
+                gap = thm - thd
+                if (gap >= h and wm >= wd) or (gap <= -h and wm <= wd):
+                    eng = 1 if gap > 0 else -1
+                    thd_new = thm - eng * h
+                    dthd += thd_new - thd
+                    thd, wd = thd_new, wm
+            if amp > 0.0:
+                z_new = bouc_wen_step(z, dthd, amp, shape)
+                zr = (z_new - z) / dt
+                z = z_new
+        self.thm, self.wm, self.thd, self.wd, self.eng, self.z, self.zr = thm, wm, thd, wd, eng, z, zr
+        return fD
+
     def advance(self, tau: float) -> float:
         """Integrate one tick under the motor torque ``tau`` (N·m, jaw-equivalent).
 
@@ -694,41 +858,13 @@ class _Mechanics:
         tick (jaw-equivalent N·m; its negative is the tick's ``cable_torque_Nm``).
         """
         # parameters and state as locals: the sub-step loop is the simulator's hot path
-        g, h, Jm, Fm, Bm, Jd, ks, cs = self.g, self.h, self.Jm, self.Fm, self.Bm, self.Jd, self.ks, self.cs
-        Jn, Fn, Bn, m = self.Jn, self.Fn, self.Bn, self.m
+        g, h, Jm, Fm, Bm, Jd = self.g, self.h, self.Jm, self.Fm, self.Bm, self.Jd
         amp, shape, has_clear, dt = self.amp, self.shape, self.has_clear, self.dt
-        x, v = self.x, self.v
         thm, wm, thd, wd, eng, z, zr = self.thm, self.wm, self.thd, self.wd, self.eng, self.z, self.zr
         fD = 0.0
+        ring = self._ring
         for _ in range(self.nsub):
-            xD = g * (thd - z)
-            vD = g * (wd - zr)
-            # cable ring: segment j joins ring node j and j+1 (node 0 = drive point)
-            f_prev = ks * (xD - x[0]) + cs * (vD - v[0])
-            fD = -f_prev
-            for i in range(m):
-                xi = x[i]
-                vi = v[i]
-                if i + 1 < m:
-                    f_next = ks * (xi - x[i + 1]) + cs * (vi - v[i + 1])
-                else:
-                    f_next = ks * (xi - xD) + cs * (vi - vD)
-                Fs = Fn[i]
-                fnf = f_prev - f_next - Bn[i] * vi
-                if vi == 0.0:
-                    if fnf > Fs:
-                        vi = (fnf - Fs) / Jn[i] * dt
-                    elif fnf < -Fs:
-                        vi = (fnf + Fs) / Jn[i] * dt
-                else:
-                    vn = vi + (fnf - (Fs if vi > 0.0 else -Fs)) / Jn[i] * dt
-                    if Fs > 0.0 and vn * vi < 0.0:
-                        vn = 0.0  # friction stops the pulley within the step: stick
-                    vi = vn
-                v[i] = vi
-                x[i] = xi + vi * dt
-                f_prev = f_next
-            fD += f_prev
+            fD = ring(g * (thd - z), g * (wd - zr))
             Tc = g * fD  # cable moment on the drum, motor-side coordinates
             # -- motor and drum
             merged = (not has_clear) or eng != 0

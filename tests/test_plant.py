@@ -414,3 +414,38 @@ def test_play_that_widens_with_load():
     assert r.clearance_deg[pulling].mean() > 5.8 * (1 + 6.0 * 0.02)
     assert r.clearance_deg[slack].mean() < r.clearance_deg[pulling].mean()
     assert r.clearance_deg.min() >= 5.8
+
+
+def test_replay_imposes_the_motor_and_applies_the_transmission_order():
+    from jawgauge.control.effects import TRANSMISSION_ORDER
+    from jawgauge.control.plant import replay_plant
+
+    t = np.arange(0, 8, 1e-3)
+    m = 30 * np.sin(2 * np.pi * 0.47 * t) + 3 * np.sin(2 * np.pi * 1.9 * t)
+    r = replay_plant(t, m, PlantConfig.clean(["scale_error=1.04", "hysteresis=1", "backlash=2"]), rng=0)
+    assert np.array_equal(r.motor_angle_deg, m)
+    # clearance at the motor, then Bouc–Wen, then the ratio: the order the diagnosis uses too
+    assert TRANSMISSION_ORDER.index("backlash") < TRANSMISSION_ORDER.index("hysteresis") < TRANSMISSION_ORDER.index("scale_error")
+    pred = 1.04 * bouc_wen(t, play_operator(m, 2.0), 1.0)
+    other_order = bouc_wen(t, play_operator(1.04 * m, 2.0), 1.0)
+    assert _rms(r.jaw_angle_deg - pred) < 0.005
+    assert _rms(r.jaw_angle_deg - other_order) > 4 * _rms(r.jaw_angle_deg - pred)
+    # the current is the imposed motion's inverse dynamics: on the clean instrument a·θ̈ + b·θ̇ (both > 0)
+    clean = replay_plant(t, m, PlantConfig.clean(), rng=0)
+    vel = np.gradient(m, t)
+    X = np.column_stack([np.gradient(vel, t), vel])[100:-100]
+    coef, *_ = np.linalg.lstsq(X, clean.current_true_A[100:-100], rcond=None)
+    assert np.all(coef > 0)
+    assert _rms(clean.current_true_A[100:-100] - X @ coef) < 0.02 * _rms(clean.current_true_A[100:-100])
+
+
+def test_replay_of_a_simulated_run_gives_back_its_jaw():
+    from jawgauge.control.plant import replay_plant
+
+    cfg = PlantConfig.clean(["backlash=3", "cable_elasticity=8"])
+    run = _sim(cfg, duration_s=6.0)
+    r = replay_plant(run.t_s, run.motor_true_deg, cfg, rng=1)
+    # an ideal drive imposing the same motor motion: the same jaw (the simulated drive's
+    # torque ripple and the start centred in the play bound the difference)
+    late = run.t_s > 1.0
+    assert _rms((r.jaw_angle_deg - run.jaw_angle_deg)[late]) < 0.02
