@@ -83,6 +83,7 @@ __all__ = [
     "diagnose_signals",
     "model_to_dict",
     "model_from_dict",
+    "plant_effects",
 ]
 
 FORMAT = "jawgauge-diagnosis/1"
@@ -898,6 +899,84 @@ def model_from_dict(data: dict, *, source=None) -> Model:
     if "coulomb_friction" in eff:
         coef["coulomb"] = eff["coulomb_friction"]["current_A"]
     return Model(effects=eff, offset_deg=float(data.get("offset_deg", 0.0)), current_coef=coef)
+
+
+def plant_effects(model, base=None) -> tuple[tuple, dict, list]:
+    """The effects of a diagnosis' model mapped onto the plant's own parameters.
+
+    One vocabulary, one order (:data:`~jawgauge.control.effects.TRANSMISSION_ORDER`):
+    each fitted effect is the plant's effect of the same name with the same
+    value; the lag's damping ratio becomes ``PlantConfig.elastic_damping_ratio``.
+    A value outside the range the simulator accepts is clipped to it and said
+    in the notes. ``coulomb_friction`` is split by where the fit says it acts:
+    the share that stretches the cable by the fitted ``stretch_deg`` (a
+    friction moment F on a drive stiffness K stretches it by 2F/K) sits on the
+    jaw (the plant's effect), the rest on the motor shaft
+    (``PlantConfig.motor_friction_Nm``), where it adds current without moving
+    the jaw unlike the motor.
+
+    Parameters
+    ----------
+    model : Model or dict
+        A diagnosis' ``model`` (:func:`model_to_dict`) or the whole diagnosis.
+    base : PlantConfig, optional
+        The instrument the effects go on (default the clean instrument, the
+        diagnosis' ``rigid`` baseline); its drive stiffness sets the split of the friction.
+
+    Returns
+    -------
+    (effects, overrides, notes)
+        ``effects`` a tuple of :class:`~jawgauge.control.effects.Effect`,
+        ``overrides`` keyword values for :class:`~jawgauge.control.plant.PlantConfig`,
+        ``notes`` what was clipped or left out, in words.
+
+    Examples
+    --------
+    >>> m = Model(effects={"backlash": {"width_deg": 2.0}, "cable_elasticity": {"natural_hz": 9.0, "damping_ratio": 0.3}})
+    >>> fx, over, notes = plant_effects(m)
+    >>> [str(e) for e in fx], over
+    (['backlash=2', 'cable_elasticity=9'], {'elastic_damping_ratio': 0.3})
+    """
+    from dataclasses import replace as _replace
+
+    from jawgauge.control.effects import Effect
+    from jawgauge.control.plant import PlantConfig
+
+    if isinstance(model, dict):
+        model = model_from_dict(model)
+    base = PlantConfig.clean() if base is None else base
+    effects, overrides, notes = [], {}, []
+    for name in TRANSMISSION_ORDER:
+        params = model.effects.get(name)
+        if params is None or name == "coulomb_friction":
+            continue
+        if name == "cable_elasticity":
+            overrides["elastic_damping_ratio"] = float(params.get("damping_ratio", 0.5))
+        effects.append(Effect(name, _clipped(name, float(params[EFFECTS[name]]), notes)))
+    fc = model.effects.get("coulomb_friction")
+    if fc is not None:
+        force_A = abs(float(fc["current_A"]))  # a friction moment opposes the motion: the sign is the current's convention
+        cfg = _replace(base, effects=tuple(base.effects) + tuple(effects), **overrides)
+        ncta = cfg.nominal_ratio * cfg.torque_constant_Nm_per_A  # jaw-equivalent N·m per ampere
+        stiffness = cfg.effective_parameters()["drive_stiffness_Nm_per_rad"]
+        jaw_A = min(force_A, 0.5 * math.radians(float(fc.get("stretch_deg", 0.0))) * stiffness / ncta)
+        effects.append(Effect("coulomb_friction", _clipped("coulomb_friction", jaw_A, notes)))
+        if force_A - jaw_A > 0:
+            overrides["motor_friction_Nm"] = base.motor_friction_Nm + (force_A - jaw_A) * cfg.torque_constant_Nm_per_A
+            notes.append(f"coulomb_friction: {jaw_A:.3g} A on the jaw (the fitted cable stretch {fc.get('stretch_deg', 0.0):.3g} deg), "
+                         f"{force_A - jaw_A:.3g} A on the motor shaft (it adds current without stretching the cable)")
+    order = {n: i for i, n in enumerate(TRANSMISSION_ORDER)}
+    return tuple(sorted(effects, key=lambda e: order[e.name])), overrides, notes
+
+
+def _clipped(name: str, value: float, notes: list) -> float:
+    """``value`` within the simulator's range for effect ``name`` (a note says when it was clipped)."""
+    lo, hi = EFFECT_REGISTRY[name].range
+    if lo <= value <= hi:
+        return value
+    clipped = min(max(value, lo), hi)
+    notes.append(f"{name}: {EFFECTS[name]} = {value:.4g} is outside the simulator's range [{lo:g}, {hi:g}]; clipped to {clipped:g}")
+    return clipped
 
 
 def _public_params(name: str, params: dict) -> dict:

@@ -140,3 +140,52 @@ def test_simulate_rrd_holds_the_run(tmp_path):
     assert data[DRIVE_CURRENT].rows == len(rec.drive) and data[JAW_TRUTH].rows == len(rec.truth)
     assert data[CAMERA_IMAGE].rows == len(rec.frames)
     np.testing.assert_allclose(data[DRIVE_CURRENT].scalars, rec.drive.motor_current_A)
+
+
+def _tree_bytes(folder):
+    return {p.relative_to(folder): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
+
+
+def test_simulate_like_replays_a_recording_with_the_diagnosed_effects(tmp_path, capsys):
+    from jawgauge.control.effects import bouc_wen, play_operator
+
+    src = tmp_path / "src"
+    main(["simulate", str(src), "--duration", "9", "--no-video", "--effect", "backlash=2", "--effect", "hysteresis=0.8", "--seed", "3"])
+    before = _tree_bytes(src)
+    diag = tmp_path / "diagnosis.json"
+    # a diagnosis' model (jawgauge-diagnosis/1 `model`), written as diagnose writes it
+    diag.write_text(json.dumps({"model": {"baseline": "rigid", "offset_deg": 0.0, "current_coef": {},
+                                          "effects": [{"effect": "backlash", "params": {"width_deg": 2.0}},
+                                                      {"effect": "hysteresis", "params": {"amplitude_deg": 0.8}}]}}))
+    out = tmp_path / "like"
+    assert main(["simulate", str(out), "--like", str(src), "--model", str(diag)]) == 0
+    assert "nominal" in capsys.readouterr().out
+    assert _tree_bytes(src) == before  # the input is never modified
+    rec, orig = load_recording(out), load_recording(src)
+    replay = rec.meta["replay"]
+    assert replay["effects"] == ["backlash=2", "hysteresis=0.8"]
+    np.testing.assert_array_equal(rec.drive.motor_angle_deg, orig.drive.motor_angle_deg)
+    # the replayed jaw is the transmission chain of the recorded motor (written apart: the operators)
+    pred = bouc_wen(rec.drive.t_s, play_operator(orig.drive.motor_angle_deg, 2.0), 0.8)
+    late = rec.drive.t_s > 2.0
+    assert np.sqrt(np.mean((rec.jaw.jaw_angle_deg - pred)[late] ** 2)) < 0.01
+    # gap to the measured jaw: the rigid nominal misses the play; with the effects only the
+    # sensor's noise (0.01 deg) and the start inside the play remain
+    assert replay["gap_before"]["angle_rms_deg"] > 0.5
+    assert replay["gap_after"]["angle_rms_deg"] < 0.03
+    # without a model: the nominal simulator, whose gap is the "before"
+    nominal = tmp_path / "nominal"
+    assert main(["simulate", str(nominal), "--like", str(src)]) == 0
+    assert load_recording(nominal).meta["replay"]["gap_after"] == replay["gap_before"]
+
+
+def test_simulate_like_needs_a_recording_and_a_diagnosis(tmp_path, capsys):
+    assert main(["simulate", str(tmp_path / "x"), "--model", str(tmp_path / "d.json")]) == 2
+    assert "--like" in capsys.readouterr().err
+    bad = tmp_path / "d.json"
+    bad.write_text("[1, 2]")
+    src = tmp_path / "src"
+    main(["simulate", str(src), "--duration", "2", "--no-video"])
+    assert main(["simulate", str(tmp_path / "y"), "--like", str(src), "--model", str(bad)]) == 2
+    assert "d.json" in capsys.readouterr().err
+    assert not (tmp_path / "y").exists()

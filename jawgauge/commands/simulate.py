@@ -39,10 +39,16 @@ def register(sub):
     p.add_argument("--drop-rate", type=float, default=0.01, metavar="P", help="probability that a frame is dropped")
     p.add_argument("--trigger", action="store_true", help="log camera trigger edges in drive.csv (hardware-triggered camera)")
     p.add_argument("--rrd", metavar="FILE", help="also write a Rerun recording of the run (drive, truth, stages, frames)")
+    p.add_argument("--like", metavar="RECORDING", help="replay this recording's motor angle through the plant (the profile, duration and "
+                   "camera options are then not used); prints the angle gap to its measured jaw before and after")
+    p.add_argument("--model", metavar="DIAGNOSIS", help="with --like: a diagnosis.json whose effects go on the plant "
+                   "(without it: the nominal simulator, the clean instrument)")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
+    if args.like is not None or args.model is not None:
+        return _run_like(args)
     if args.instrument == "arm6":
         return _run_arm(args)
     w, _, h = (args.image_size or "640x480").lower().partition("x")
@@ -96,4 +102,27 @@ def _run_arm(args) -> int:
     frames = "no frames" if args.no_video else f"{len(rig.frame)} frames {view.image_size[0]}x{view.image_size[1]}"
     print(f"simulate: {rig.path}: arm6, {int((~rig.heldout).sum())} protocol + {int(rig.heldout.sum())} validation poses, {frames}; "
           f"manufacturing errors +-{args.error_mm:g} mm; {fx}; {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+def _run_like(args) -> int:
+    from ..io import InputError
+    from ..pipeline.diagnose import read_start_model
+    from ..pipeline.simulate import simulate_like
+
+    if args.like is None:
+        raise InputError(None, "--model needs --like RECORDING (the run to re-simulate)", "add --like RECORDING")
+    model = read_start_model(args.model) if args.model else None
+    t0 = time.perf_counter()
+    rec, replay = simulate_like(args.out, args.like, model, model_source=args.model, seed=args.seed)
+    if args.rrd:
+        log_recording_rrd(args.rrd, rec, name=f"simulate {rec.path.name}")
+    fx = ", ".join(replay["effects"]) or "no effect (the nominal simulator)"
+    gap = ""
+    if "gap_before" in replay:
+        gap = (f"; held-out angle gap to the measured jaw {replay['gap_before']['angle_rms_deg']:.4g} deg (nominal) -> "
+               f"{replay['gap_after']['angle_rms_deg']:.4g} deg ({100 * (replay['shrink'] or 0):.0f} % shrink)")
+    print(f"simulate: {rec.path}: replayed {args.like} through the clean instrument + {fx}{gap}; {time.perf_counter() - t0:.1f} s")
+    for note in replay["notes"]:
+        print(f"  note: {note}")
     return 0

@@ -25,7 +25,7 @@ import numpy as np
 from .. import __version__
 from ..clock import CLOCK_MODEL, ClockModel
 from ..control.effects import Effect, delay_signal, parse_effect
-from ..control.plant import PlantConfig, PlantResult, simulate_plant
+from ..control.plant import PlantConfig, PlantResult, replay_plant, simulate_plant
 from ..control.profiles import PROFILES, motion_profile
 from ..frames import write_image_folder, write_video
 from ..io import InputError
@@ -36,7 +36,7 @@ from ..vision.render import CameraClock, RenderConfig, camera_timestamps, render
 # seed 001's arm rig (`simulate --instrument arm6`) lives in pipeline.arm; re-exported for the command
 from .arm import ArmRigSpec, ArmView, simulate_arm  # noqa: E402
 
-__all__ = ["ArmRigSpec", "ArmView", "simulate_arm", "SimulationSpec", "SimulationTiming", "simulate_recording", "simulate_streams", "add_camera", "observed_jaw_deg", "true_clock", "render_config_for"]
+__all__ = ["ArmRigSpec", "ArmView", "simulate_arm", "resimulate", "replay_gap", "simulate_like", "SimulationSpec", "SimulationTiming", "simulate_recording", "simulate_streams", "add_camera", "observed_jaw_deg", "true_clock", "render_config_for"]
 
 _VIDEO = {"png": None, "mkv": ("video.mkv", "FFV1"), "mp4": ("video.mp4", "mp4v")}
 
@@ -262,3 +262,93 @@ def _trigger_column(t_drive_s: np.ndarray, frame_mid_drive_s: np.ndarray, exposu
     idx = np.searchsorted(t_drive_s, starts)
     trig[idx[(idx >= 0) & (idx < len(trig))]] = 1
     return trig
+
+
+# ------------------------------------------------------------------ simulate --like RECORDING
+def resimulate(recording, model=None, *, seed: int = 0) -> tuple[PlantResult, list]:
+    """Replay a recording's motor angle through the plant with a diagnosis' effects.
+
+    The plant is the clean instrument (the diagnosis' ``rigid`` baseline)
+    plus the effects of ``model`` mapped onto its own parameters
+    (:func:`~jawgauge.calibration.discrepancy.plant_effects`); without a model it is the
+    nominal simulator (the clean instrument alone). The motor follows the
+    recorded angle exactly (:func:`~jawgauge.control.plant.replay_plant`): a
+    real rig's drive is not the simulated PID, so imposing its motion is what
+    makes the jaws comparable.
+
+    Returns
+    -------
+    (PlantResult, notes)
+    """
+    from ..calibration.discrepancy import plant_effects
+
+    rec = recording if isinstance(recording, Recording) else load_recording(recording)
+    effects, overrides, notes = plant_effects(model) if model is not None else ((), {}, [])
+    dr = rec.drive
+    rate = float(dr.rate_hz)
+    cfg = dataclasses.replace(PlantConfig.clean(effects=effects), rate_hz=rate, **overrides)
+    t = dr.t_s[0] + np.arange(len(dr.t_s)) / rate  # the drive clock, made exactly uniform
+    motor = np.interp(t, dr.t_s, dr.motor_angle_deg)
+    if np.max(np.abs(t - dr.t_s)) > 0.5 / rate:
+        notes.append("the drive clock is not uniform: the motor angle was interpolated onto a uniform clock")
+    return replay_plant(t, motor, cfg, rng=np.random.default_rng(seed), expected_deg=np.interp(t, dr.t_s, dr.command_deg)), notes
+
+
+def replay_gap(recording, result: PlantResult) -> dict:
+    """RMS angle gap between a re-simulated jaw and the recording's measured one.
+
+    On the diagnosis' held-out cycles (every other motion cycle,
+    :func:`~jawgauge.calibration.discrepancy.prepare_data`), after removing the
+    mean difference (the jaw sensor's zero is arbitrary), in degrees.
+    """
+    from ..calibration.discrepancy import prepare_data
+
+    rec = recording if isinstance(recording, Recording) else load_recording(recording)
+    if rec.jaw is None:
+        raise InputError(rec.path, "the recording has no jaw.csv to compare the re-simulated jaw with",
+                         "run `jawgauge measure` and `jawgauge sync` on it first")
+    dr = rec.drive
+    d = prepare_data(dr.t_s, dr.motor_angle_deg, dr.motor_current_A, rec.jaw.t_s, rec.jaw.jaw_angle_deg)
+    diff = d.jaw_deg - np.interp(d.jaw_t_s, result.t_s, result.jaw_measured_deg)
+    m = d.jaw_test
+    diff = diff - float(np.mean(diff[m]))
+    return {"angle_rms_deg": float(np.sqrt(np.mean(diff[m] ** 2))), "samples": int(m.sum()), "cycles": "held out (odd motion cycles)"}
+
+
+def simulate_like(out, recording, model=None, *, model_source=None, seed: int = 0, overwrite: bool = False) -> tuple[Recording, dict]:
+    """``jawgauge simulate OUT --like RECORDING [--model diagnosis.json]``: the re-simulated run as a recording.
+
+    ``out`` holds the replayed drive (the recorded motor angle, the plant's
+    current), the plant's truth and an ideal jaw sensor (``jaw.csv``, the
+    ``time_delay`` effect applied). ``meta.json``'s ``replay`` says the source,
+    the plant's effects and the angle gap to the measured jaw before (the
+    nominal simulator) and after (with the diagnosis' effects).
+    """
+    rec = recording if isinstance(recording, Recording) else load_recording(recording)
+    out = Path(out)
+    if out.exists() and not overwrite:
+        raise InputError(out, "the output folder already exists", "choose a new output path or remove the folder first")
+    nominal, _ = resimulate(rec, None, seed=seed)
+    res, notes = resimulate(rec, model, seed=seed) if model is not None else (nominal, [])
+    replay = {"like": str(rec.path) if rec.path else None, "model": str(model_source) if model_source else None,
+              "effects": [str(e) for e in res.config.effects], "notes": notes,
+              "drive": "the recorded motor angle imposed (ideal position drive); the current is the plant's inverse dynamics"}
+    if rec.jaw is not None:
+        replay["gap_before"] = replay_gap(rec, nominal)
+        replay["gap_after"] = replay_gap(rec, res)
+        b, a = replay["gap_before"]["angle_rms_deg"], replay["gap_after"]["angle_rms_deg"]
+        replay["shrink"] = 1.0 - a / b if b > 0 else None
+    meta = {
+        "generator": f"jawgauge {__version__} simulate --like",
+        "synthetic": True,
+        "notes": "Re-simulated run: a recording's motor angle replayed through the plant with the effects a diagnosis found.",
+        "rates_hz": {"drive": float(res.config.rate_hz)},
+        "instrument": "clean",
+        "effects": replay["effects"],
+        "true_parameters": {"plant": res.config.to_dict(), "effective": res.config.effective_parameters()},
+        "jaw_source": "ideal external angle sensor of the re-simulated jaw (time_delay effect applied), no noise",
+        "replay": replay,
+    }
+    streams = Recording(meta=meta, drive=DriveStream(**res.drive_columns()), truth=TruthStream(**res.truth_columns()), jaw=JawStream(**res.jaw_columns()))
+    write_recording(out, streams, overwrite=overwrite)
+    return load_recording(out), replay
