@@ -1101,6 +1101,80 @@ def _diagnose(d: DiagnosisData, *, model=None, max_effects=3, progress=None) -> 
         return _diagnose_loop(d, model=model, max_effects=max_effects, progress=progress)
 
 
+# Effects that explain the angle channel alike over a motion band: a second-order lag far below
+# its natural frequency is a pure delay, a Bouc–Wen loop is a rounded play. A greedy search can
+# adopt the one that also soaks up another effect's current and keep it once that other effect
+# is in the model; the exchange step (_settle) then tries the look-alike in its place.
+_LOOK_ALIKES = {"cable_elasticity": ("time_delay",), "time_delay": ("cable_elasticity",),
+                "hysteresis": ("backlash",), "backlash": ("hysteresis",)}
+
+
+def _outside_vocabulary(name: str, params: dict) -> bool:
+    """True when a fitted effect's parameter lies outside the vocabulary's range (e.g. a lag above 200 Hz: rigid at 1 kHz)."""
+    lo, hi = EFFECT_REGISTRY[name].range
+    v = params.get(EFFECTS[name])
+    return v is not None and name != "coulomb_friction" and not (lo <= abs(v) <= hi)
+
+
+def _settle(current: Model, found: list, dropped: list, baseline: Model, d: DiagnosisData) -> Model:
+    """After the forward/backward search: drop what the vocabulary does not name, exchange look-alikes.
+
+    1. An adopted effect whose final parameter left the vocabulary's range (a
+       joint refit moved a 10 Hz lag to 460 Hz: the cable is then rigid at
+       1 kHz) is not a named effect: it is dropped and the rest refit. A
+       backlash no wider than a cable's stretch (:data:`STRETCH_MAX_DEG`) next
+       to ``coulomb_friction`` is, by that bound's definition, the friction's
+       stretch: it is handed to it and the model refit (the held-out cost is
+       said in the reason).
+    2. An adopted effect is exchanged for a look-alike not in the model
+       (:data:`_LOOK_ALIKES`) when the exchanged model, refit jointly, is as
+       good on the held-out cycles (within :data:`PARSIMONY_MARGIN` of the
+       noise variance) with no more parameters, and its held-out BIC is higher
+       or it has fewer parameters.
+    """
+    for f in list(found):
+        name = f["effect"]
+        if name in current.effects and name not in baseline.effects and _outside_vocabulary(name, current.effects[name]):
+            without = _polish(fit_model(d, {k: v for k, v in current.effects.items() if k != name}), d)
+            found.remove(f)
+            dropped.append({"effect": name, "params": _public_params(name, current.effects[name]),
+                            "reason": f"its fitted {EFFECTS[name]} left the vocabulary's range {EFFECT_REGISTRY[name].range}"})
+            current = without
+    fb = next((f for f in found if f["effect"] == "backlash"), None)
+    if (fb is not None and "coulomb_friction" in current.effects and "backlash" not in baseline.effects
+            and current.effects["backlash"]["width_deg"] <= STRETCH_MAX_DEG):
+        # a play as narrow as a cable's stretch next to the friction that stretches it: the stretch
+        eff = {k: dict(v) for k, v in current.effects.items() if k != "backlash"}
+        w = current.effects["backlash"]["width_deg"]
+        eff["coulomb_friction"]["stretch_deg"] = min(STRETCH_MAX_DEG, eff["coulomb_friction"].get("stretch_deg", 0.0) + w)
+        merged = _polish(fit_model(d, eff), d)
+        c = compare(current, merged, d)
+        found.remove(fb)
+        dropped.append({"effect": "backlash", "params": _public_params("backlash", current.effects["backlash"]),
+                        "reason": f"a play of {w:.3g} deg (<= {STRETCH_MAX_DEG} deg) is the cable stretch of coulomb_friction "
+                                  f"(held-out noise variance {c['noise_gain']:+.3f} with it as the stretch)"})
+        current = merged
+    for f in found:
+        name = f["effect"]
+        if name in baseline.effects:
+            continue
+        for alt in _LOOK_ALIKES.get(name, ()):
+            if alt in current.effects or (not d.use_angle and alt in _ANGLE_ONLY):
+                continue
+            rest = {k: v for k, v in current.effects.items() if k != name}
+            swapped = _polish(fit_model(d, rest, new_effect=alt, refit_all=True), d)
+            c = compare(current, swapped, d)
+            fewer = _n_params(swapped) < _n_params(current)
+            if _n_params(swapped) <= _n_params(current) and c["noise_gain"] > -PARSIMONY_MARGIN and (fewer or c["bic_gain"] > 0):
+                dropped.append({"effect": name, "params": _public_params(name, current.effects[name]),
+                                "reason": f"exchanged for its look-alike {alt} (held-out BIC gain {c['bic_gain']:.1f}, "
+                                          f"{_n_params(swapped) - _n_params(current)} parameters)"})
+                f.update(effect=alt, params=_public_params(alt, swapped.effects[alt]))
+                current = swapped
+                break
+    return current
+
+
 def _diagnose_loop(d: DiagnosisData, *, model=None, max_effects=3, progress=None) -> dict:
     if not d.test.any() or not d.train.any():
         raise ValueError("the recording is too short to hold out cycles from the fit")
@@ -1147,6 +1221,7 @@ def _diagnose_loop(d: DiagnosisData, *, model=None, max_effects=3, progress=None
                 dropped.append({"effect": name, "params": f["params"],
                                 "reason": f"redundant once {winner} was added (held-out BIC gain of keeping it {keep['bic_gain']:.1f})"})
                 current = without
+    current = _settle(current, found, dropped, baseline, d)
     for f in found:
         # later joint refits move earlier effects' parameters: report the final ones
         f["params_at_step"] = f["params"]
