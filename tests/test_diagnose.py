@@ -185,3 +185,38 @@ def test_frames_only_recording_is_measured_and_synced_first(tmp_path, capsys):
     assert d["found"][0]["params"]["width_deg"] == pytest.approx(2.0, rel=0.1)
     assert (tmp_path / "d" / "jaw.csv").exists() and (tmp_path / "d" / "sync.json").exists()
     assert sorted(p.name for p in (tmp_path / "frames_only").iterdir()) == before  # input untouched
+
+
+@pytest.mark.parametrize("effects, profile", [
+    ((("time_delay", 0.01), ("coulomb_friction", 0.05)), "sine"),  # a delay, not the lag that also soaks up friction current
+    ((("time_delay", 0.01), ("coulomb_friction", 0.05)), "uniform"),  # the friction's cable stretch is not a backlash
+])
+def test_two_effects_are_both_named_and_nothing_else(tmp_path, effects, profile):
+    rec = make_recording(tmp_path / "rec", effects, profile=profile, seed=5)
+    d = diagnose_recording(rec)
+    assert sorted(f["effect"] for f in d["found"]) == sorted(e for e, _ in effects)
+    p = {f["effect"]: f["params"] for f in d["found"]}
+    assert p["time_delay"]["delay_s"] == pytest.approx(0.01, rel=0.05)
+    assert p["coulomb_friction"]["current_A"] == pytest.approx(0.05, rel=0.3)
+
+
+def test_real_bench_run_hysteretic_verdict_and_the_plant_reproduces_it(tmp_path):
+    """A real MRD run with a direction-dependent loop: a hysteretic verdict, and the re-simulated plant closes the gap as the lumped model does."""
+    src = DATA / "mrd-davinci-tool4-left" / "00.TXT"
+    if not src.exists():
+        pytest.skip(f"real bench data not present ({src})")
+    from jawgauge.importers.mrd import import_mrd
+    from jawgauge.pipeline.simulate import replay_gap, resimulate
+    from jawgauge.recording import load_recording
+
+    import_mrd(src, tmp_path / "rec")
+    rec = load_recording(tmp_path / "rec")
+    d = diagnose_recording(rec)
+    assert d["verdict"] in ("backlash", "hysteresis")  # the data show a loop of about 2–3 deg
+    lumped = 1 - d["final_gap"]["angle_rms_deg"] / d["baseline_gap"]["angle_rms_deg"]
+    before = replay_gap(rec, resimulate(rec, None)[0])["angle_rms_deg"]
+    after = replay_gap(rec, resimulate(rec, d["model"])[0])["angle_rms_deg"]
+    # an independent check: the plant's own physics, driven by the recorded motor, against the lumped fit
+    assert before == pytest.approx(d["baseline_gap"]["angle_rms_deg"], rel=0.05)
+    assert after < 1.1 * d["final_gap"]["angle_rms_deg"]
+    assert 1 - after / before > 0.75 and lumped > 0.75
