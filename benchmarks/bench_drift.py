@@ -60,7 +60,7 @@ def main(argv=None):
     report = {}
     by = "truth" if args.truth else "vision"
     print(f"ERR per compensator, θa measured by {by}; margin = svm − inverse (> 0: the adaptive law wins)")
-    print(f"  {'play':9s} {'profile':9s} " + " ".join(f"{c:>8s}" for c in COMPENSATORS) + "   margin  clearance range")
+    print(f"  {'play':9s} {'profile':9s} " + " ".join(f"{c:>8s}" for c in COMPENSATORS) + "   margin")
     for name, plant in drifting_plants(run_s).items():
         t0 = time.perf_counter()
         res = evaluate_closed_loop(model, ClosedLoopConfig(profiles=profiles, cycles=cycles, measured_by=by, camera_fps=50.0, plant_config=plant, seed=0))

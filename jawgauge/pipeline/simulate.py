@@ -299,7 +299,8 @@ def replay_gap(recording, result: PlantResult) -> dict:
 
     On the diagnosis' held-out cycles (every other motion cycle,
     :func:`~jawgauge.calibration.discrepancy.prepare_data`), after removing the
-    mean difference (the jaw sensor's zero is arbitrary), in degrees.
+    mean difference on the other (fitting) cycles, as the diagnosis fits its
+    offset (the jaw sensor's zero is arbitrary), in degrees.
     """
     from ..calibration.discrepancy import prepare_data
 
@@ -311,7 +312,7 @@ def replay_gap(recording, result: PlantResult) -> dict:
     d = prepare_data(dr.t_s, dr.motor_angle_deg, dr.motor_current_A, rec.jaw.t_s, rec.jaw.jaw_angle_deg)
     diff = d.jaw_deg - np.interp(d.jaw_t_s, result.t_s, result.jaw_measured_deg)
     m = d.jaw_test
-    diff = diff - float(np.mean(diff[m]))
+    diff = diff - float(np.mean(diff[d.jaw_train]))
     return {"angle_rms_deg": float(np.sqrt(np.mean(diff[m] ** 2))), "samples": int(m.sum()), "cycles": "held out (odd motion cycles)"}
 
 
