@@ -810,6 +810,11 @@ class _Mechanics:
             f_prev = f_next
         return fD + f_prev
 
+    def _lag_step(self, z: float, dthd: float) -> tuple:
+        """The Bouc–Wen lag between drum and cable after a drum increment ``dthd``: ``(z, its rate)``."""
+        z_new = bouc_wen_step(z, dthd, self.amp, self.shape)
+        return z_new, (z_new - z) / self.dt
+
     def advance_imposed(self, thm_end: float) -> float:
         """Integrate one tick with the motor angle imposed (moving linearly to ``thm_end``, rad).
 
@@ -820,7 +825,7 @@ class _Mechanics:
         infinite). Returns the cable's net moment at the drive point, as
         :meth:`advance`.
         """
-        g, h, Jd, amp, shape, has_clear, dt, nsub = self.g, self.h, self.Jd, self.amp, self.shape, self.has_clear, self.dt, self.nsub
+        g, h, Jd, amp, has_clear, dt, nsub = self.g, self.h, self.Jd, self.amp, self.has_clear, self.dt, self.nsub
         thm, thd, wd, eng, z, zr = self.thm, self.thd, self.wd, self.eng, self.z, self.zr
         wm = (thm_end - thm) / (dt * nsub)
         fD = 0.0
@@ -845,9 +850,7 @@ class _Mechanics:
                     dthd += thd_new - thd
                     thd, wd = thd_new, wm
             if amp > 0.0:
-                z_new = bouc_wen_step(z, dthd, amp, shape)
-                zr = (z_new - z) / dt
-                z = z_new
+                z, zr = self._lag_step(z, dthd)
         self.thm, self.wm, self.thd, self.wd, self.eng, self.z, self.zr = thm, wm, thd, wd, eng, z, zr
         return fD
 
@@ -859,7 +862,7 @@ class _Mechanics:
         """
         # parameters and state as locals: the sub-step loop is the simulator's hot path
         g, h, Jm, Fm, Bm, Jd = self.g, self.h, self.Jm, self.Fm, self.Bm, self.Jd
-        amp, shape, has_clear, dt = self.amp, self.shape, self.has_clear, self.dt
+        amp, has_clear, dt = self.amp, self.has_clear, self.dt
         thm, wm, thd, wd, eng, z, zr = self.thm, self.wm, self.thd, self.wd, self.eng, self.z, self.zr
         fD = 0.0
         ring = self._ring
@@ -921,8 +924,6 @@ class _Mechanics:
                     dthd += thd_new - thd
                     thd = thd_new
             if amp > 0.0:
-                z_new = bouc_wen_step(z, dthd, amp, shape)
-                zr = (z_new - z) / dt
-                z = z_new
+                z, zr = self._lag_step(z, dthd)
         self.thm, self.wm, self.thd, self.wd, self.eng, self.z, self.zr = thm, wm, thd, wd, eng, z, zr
         return fD
