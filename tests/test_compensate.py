@@ -120,3 +120,26 @@ def test_bias_curve_is_validated():
     for bad in (([1.0, 1.0], [0.0, 0.0]), ([1.0, 2.0], [0.0]), ([1.0, float("nan")], [0.0, 0.0]), {2: ([1.0], [0.0])}):
         with pytest.raises(ValueError):
             OracleCompensator(FeatureConfig(), CompensatorConfig(), play_bias_curve=bad)
+
+
+def test_adaptive_law_follows_a_growing_play_where_the_fixed_inverse_cannot():
+    """The play grows by 30 % over the run: the law's measured play follows it, the inverse keeps the trained width."""
+    from dataclasses import replace
+
+    cycles, f = 6, 0.47
+    grow = replace(PlantConfig.seed_instrument(), clearance_growth_per_s=0.30 * f / cycles)
+    trained_width = 7.5  # the engagement travel identified on the constant seed instrument (5.8° clearance + stretch)
+    law = make_compensator("oracle", width_deg=trained_width)
+    mae_law, r = _mae(grow, law, cycles=cycles, f=f)
+    mae_inv, _ = _mae(grow, InverseCompensator(trained_width), cycles=cycles, f=f)
+    none, _ = _mae(grow, None, cycles=cycles, f=f)
+    assert r.clearance_deg[-1] == pytest.approx(1.3 * 5.8, rel=0.01)
+    # the plays of the last cycle (measured 80–100 % into the run) are wider than the trained one
+    # by 80–100 % of the clearance's growth, up to the encoder's and the detection's 0.3°
+    growth = r.clearance_deg[-1] - r.clearance_deg[0]
+    assert 0.8 * growth - 0.3 < np.median(law.play_log_deg[-2:]) - trained_width < growth + 0.3
+    # a fixed inverse leaves half the growth on every late stroke; the law does not
+    assert 1 - mae_law / none > 1 - mae_inv / none + 0.03, (mae_law, mae_inv, none)
+    # and with the play as trained, the fixed inverse is the better one (it needs no detection)
+    const = PlantConfig.seed_instrument()
+    assert _mae(const, InverseCompensator(trained_width), cycles=4, f=f)[0] < _mae(const, make_compensator("oracle", width_deg=trained_width), cycles=4, f=f)[0]
