@@ -27,8 +27,9 @@ passed back as the starting model of a later diagnosis.
 Model structure
 ---------------
 The jaw is the motor angle passed through the angle effects in the order of the
-transmission: ``scale_error`` (a pulley radius off) → ``backlash`` (play
-operator) → ``hysteresis`` (Bouc–Wen) → ``coulomb_friction`` (a play of
+transmission, the simulator's (:data:`jawgauge.control.effects.TRANSMISSION_ORDER`):
+``backlash`` (play operator, at the motor) → ``hysteresis`` (Bouc–Wen) →
+``scale_error`` (a pulley radius off) → ``coulomb_friction`` (a play of
 ``stretch_deg``: the friction moment stretching a compliant cable, 0 for a
 rigid cable) → ``cable_elasticity`` (second-order lag); ``time_delay`` delays
 only the *measured* jaw. The current is linear in
@@ -62,7 +63,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 from scipy import ndimage, optimize, signal, stats
 
-from jawgauge.control.effects import EFFECT_NAMES, EFFECT_REGISTRY, EFFECTS
+from jawgauge.control.effects import EFFECT_NAMES, EFFECT_REGISTRY, EFFECTS, TRANSMISSION_ORDER
 from jawgauge.robust import difference_noise_sigma
 
 __all__ = [
@@ -82,6 +83,7 @@ __all__ = [
     "diagnose_signals",
     "model_to_dict",
     "model_from_dict",
+    "plant_effects",
 ]
 
 FORMAT = "jawgauge-diagnosis/1"
@@ -89,9 +91,10 @@ BASELINE = "rigid"
 
 # The candidates: the vocabulary's effects (control.effects.EFFECT_REGISTRY), tried in its order.
 EFFECT_ORDER = EFFECT_NAMES
-# The model's structure: the angle effects in the order of the transmission (coulomb_friction
-# acts on the angle only through a compliant cable's stretch; time_delay only on the measurement).
-ANGLE_CHAIN = ("scale_error", "backlash", "hysteresis", "coulomb_friction", "cable_elasticity", "time_delay")
+# The model's structure: the angle effects in the order of the transmission, the simulator's own
+# (control.effects.TRANSMISSION_ORDER; coulomb_friction acts on the angle only through a compliant
+# cable's stretch; time_delay only on the measurement).
+ANGLE_CHAIN = TRANSMISSION_ORDER
 # Effects that make the true jaw move unlike the motor, so the jaw's share of the current follows
 # the jaw: those the registry says show in the current.
 _JAW_DYNAMICS = tuple(e for e in EFFECT_ORDER if "current" in EFFECT_REGISTRY[e].channels)
@@ -898,6 +901,84 @@ def model_from_dict(data: dict, *, source=None) -> Model:
     return Model(effects=eff, offset_deg=float(data.get("offset_deg", 0.0)), current_coef=coef)
 
 
+def plant_effects(model, base=None) -> tuple[tuple, dict, list]:
+    """The effects of a diagnosis' model mapped onto the plant's own parameters.
+
+    One vocabulary, one order (:data:`~jawgauge.control.effects.TRANSMISSION_ORDER`):
+    each fitted effect is the plant's effect of the same name with the same
+    value; the lag's damping ratio becomes ``PlantConfig.elastic_damping_ratio``.
+    A value outside the range the simulator accepts is clipped to it and said
+    in the notes. ``coulomb_friction`` is split by where the fit says it acts:
+    the share that stretches the cable by the fitted ``stretch_deg`` (a
+    friction moment F on a drive stiffness K stretches it by 2F/K) sits on the
+    jaw (the plant's effect), the rest on the motor shaft
+    (``PlantConfig.motor_friction_Nm``), where it adds current without moving
+    the jaw unlike the motor.
+
+    Parameters
+    ----------
+    model : Model or dict
+        A diagnosis' ``model`` (:func:`model_to_dict`) or the whole diagnosis.
+    base : PlantConfig, optional
+        The instrument the effects go on (default the clean instrument, the
+        diagnosis' ``rigid`` baseline); its drive stiffness sets the split of the friction.
+
+    Returns
+    -------
+    (effects, overrides, notes)
+        ``effects`` a tuple of :class:`~jawgauge.control.effects.Effect`,
+        ``overrides`` keyword values for :class:`~jawgauge.control.plant.PlantConfig`,
+        ``notes`` what was clipped or left out, in words.
+
+    Examples
+    --------
+    >>> m = Model(effects={"backlash": {"width_deg": 2.0}, "cable_elasticity": {"natural_hz": 9.0, "damping_ratio": 0.3}})
+    >>> fx, over, notes = plant_effects(m)
+    >>> [str(e) for e in fx], over
+    (['backlash=2', 'cable_elasticity=9'], {'elastic_damping_ratio': 0.3})
+    """
+    from dataclasses import replace as _replace
+
+    from jawgauge.control.effects import Effect
+    from jawgauge.control.plant import PlantConfig
+
+    if isinstance(model, dict):
+        model = model_from_dict(model)
+    base = PlantConfig.clean() if base is None else base
+    effects, overrides, notes = [], {}, []
+    for name in TRANSMISSION_ORDER:
+        params = model.effects.get(name)
+        if params is None or name == "coulomb_friction":
+            continue
+        if name == "cable_elasticity":
+            overrides["elastic_damping_ratio"] = float(params.get("damping_ratio", 0.5))
+        effects.append(Effect(name, _clipped(name, float(params[EFFECTS[name]]), notes)))
+    fc = model.effects.get("coulomb_friction")
+    if fc is not None:
+        force_A = abs(float(fc["current_A"]))  # a friction moment opposes the motion: the sign is the current's convention
+        cfg = _replace(base, effects=tuple(base.effects) + tuple(effects), **overrides)
+        ncta = cfg.nominal_ratio * cfg.torque_constant_Nm_per_A  # jaw-equivalent N·m per ampere
+        stiffness = cfg.effective_parameters()["drive_stiffness_Nm_per_rad"]
+        jaw_A = min(force_A, 0.5 * math.radians(float(fc.get("stretch_deg", 0.0))) * stiffness / ncta)
+        effects.append(Effect("coulomb_friction", _clipped("coulomb_friction", jaw_A, notes)))
+        if force_A - jaw_A > 0:
+            overrides["motor_friction_Nm"] = base.motor_friction_Nm + (force_A - jaw_A) * cfg.torque_constant_Nm_per_A
+            notes.append(f"coulomb_friction: {jaw_A:.3g} A on the jaw (the fitted cable stretch {fc.get('stretch_deg', 0.0):.3g} deg), "
+                         f"{force_A - jaw_A:.3g} A on the motor shaft (it adds current without stretching the cable)")
+    order = {n: i for i, n in enumerate(TRANSMISSION_ORDER)}
+    return tuple(sorted(effects, key=lambda e: order[e.name])), overrides, notes
+
+
+def _clipped(name: str, value: float, notes: list) -> float:
+    """``value`` within the simulator's range for effect ``name`` (a note says when it was clipped)."""
+    lo, hi = EFFECT_REGISTRY[name].range
+    if lo <= value <= hi:
+        return value
+    clipped = min(max(value, lo), hi)
+    notes.append(f"{name}: {EFFECTS[name]} = {value:.4g} is outside the simulator's range [{lo:g}, {hi:g}]; clipped to {clipped:g}")
+    return clipped
+
+
 def _public_params(name: str, params: dict) -> dict:
     return {k: float(v) for k, v in params.items()}
 
@@ -1020,6 +1101,80 @@ def _diagnose(d: DiagnosisData, *, model=None, max_effects=3, progress=None) -> 
         return _diagnose_loop(d, model=model, max_effects=max_effects, progress=progress)
 
 
+# Effects that explain the angle channel alike over a motion band: a second-order lag far below
+# its natural frequency is a pure delay, a Bouc–Wen loop is a rounded play. A greedy search can
+# adopt the one that also soaks up another effect's current and keep it once that other effect
+# is in the model; the exchange step (_settle) then tries the look-alike in its place.
+_LOOK_ALIKES = {"cable_elasticity": ("time_delay",), "time_delay": ("cable_elasticity",),
+                "hysteresis": ("backlash",), "backlash": ("hysteresis",)}
+
+
+def _outside_vocabulary(name: str, params: dict) -> bool:
+    """True when a fitted effect's parameter lies outside the vocabulary's range (e.g. a lag above 200 Hz: rigid at 1 kHz)."""
+    lo, hi = EFFECT_REGISTRY[name].range
+    v = params.get(EFFECTS[name])
+    return v is not None and name != "coulomb_friction" and not (lo <= abs(v) <= hi)
+
+
+def _settle(current: Model, found: list, dropped: list, baseline: Model, d: DiagnosisData) -> Model:
+    """After the forward/backward search: drop what the vocabulary does not name, exchange look-alikes.
+
+    1. An adopted effect whose final parameter left the vocabulary's range (a
+       joint refit moved a 10 Hz lag to 460 Hz: the cable is then rigid at
+       1 kHz) is not a named effect: it is dropped and the rest refit. A
+       backlash no wider than a cable's stretch (:data:`STRETCH_MAX_DEG`) next
+       to ``coulomb_friction`` is, by that bound's definition, the friction's
+       stretch: it is handed to it and the model refit (the held-out cost is
+       said in the reason).
+    2. An adopted effect is exchanged for a look-alike not in the model
+       (:data:`_LOOK_ALIKES`) when the exchanged model, refit jointly, is as
+       good on the held-out cycles (within :data:`PARSIMONY_MARGIN` of the
+       noise variance) with no more parameters, and its held-out BIC is higher
+       or it has fewer parameters.
+    """
+    for f in list(found):
+        name = f["effect"]
+        if name in current.effects and name not in baseline.effects and _outside_vocabulary(name, current.effects[name]):
+            without = _polish(fit_model(d, {k: v for k, v in current.effects.items() if k != name}), d)
+            found.remove(f)
+            dropped.append({"effect": name, "params": _public_params(name, current.effects[name]),
+                            "reason": f"its fitted {EFFECTS[name]} left the vocabulary's range {EFFECT_REGISTRY[name].range}"})
+            current = without
+    fb = next((f for f in found if f["effect"] == "backlash"), None)
+    if (fb is not None and "coulomb_friction" in current.effects and "backlash" not in baseline.effects
+            and current.effects["backlash"]["width_deg"] <= STRETCH_MAX_DEG):
+        # a play as narrow as a cable's stretch next to the friction that stretches it: the stretch
+        eff = {k: dict(v) for k, v in current.effects.items() if k != "backlash"}
+        w = current.effects["backlash"]["width_deg"]
+        eff["coulomb_friction"]["stretch_deg"] = min(STRETCH_MAX_DEG, eff["coulomb_friction"].get("stretch_deg", 0.0) + w)
+        merged = _polish(fit_model(d, eff), d)
+        c = compare(current, merged, d)
+        found.remove(fb)
+        dropped.append({"effect": "backlash", "params": _public_params("backlash", current.effects["backlash"]),
+                        "reason": f"a play of {w:.3g} deg (<= {STRETCH_MAX_DEG} deg) is the cable stretch of coulomb_friction "
+                                  f"(held-out noise variance {c['noise_gain']:+.3f} with it as the stretch)"})
+        current = merged
+    for f in found:
+        name = f["effect"]
+        if name in baseline.effects:
+            continue
+        for alt in _LOOK_ALIKES.get(name, ()):
+            if alt in current.effects or (not d.use_angle and alt in _ANGLE_ONLY):
+                continue
+            rest = {k: v for k, v in current.effects.items() if k != name}
+            swapped = _polish(fit_model(d, rest, new_effect=alt, refit_all=True), d)
+            c = compare(current, swapped, d)
+            fewer = _n_params(swapped) < _n_params(current)
+            if _n_params(swapped) <= _n_params(current) and c["noise_gain"] > -PARSIMONY_MARGIN and (fewer or c["bic_gain"] > 0):
+                dropped.append({"effect": name, "params": _public_params(name, current.effects[name]),
+                                "reason": f"exchanged for its look-alike {alt} (held-out BIC gain {c['bic_gain']:.1f}, "
+                                          f"{_n_params(swapped) - _n_params(current)} parameters)"})
+                f.update(effect=alt, params=_public_params(alt, swapped.effects[alt]))
+                current = swapped
+                break
+    return current
+
+
 def _diagnose_loop(d: DiagnosisData, *, model=None, max_effects=3, progress=None) -> dict:
     if not d.test.any() or not d.train.any():
         raise ValueError("the recording is too short to hold out cycles from the fit")
@@ -1066,6 +1221,7 @@ def _diagnose_loop(d: DiagnosisData, *, model=None, max_effects=3, progress=None
                 dropped.append({"effect": name, "params": f["params"],
                                 "reason": f"redundant once {winner} was added (held-out BIC gain of keeping it {keep['bic_gain']:.1f})"})
                 current = without
+    current = _settle(current, found, dropped, baseline, d)
     for f in found:
         # later joint refits move earlier effects' parameters: report the final ones
         f["params_at_step"] = f["params"]

@@ -377,3 +377,75 @@ def test_none_effect_is_the_clean_instrument():
     b = _sim(PlantConfig.clean(), duration_s=2.0)
     np.testing.assert_array_equal(a.jaw_angle_deg, b.jaw_angle_deg)
     np.testing.assert_array_equal(a.motor_current_A, b.motor_current_A)
+
+
+def _varying_play(x, width):
+    """A play operator whose width changes sample by sample (written apart from the plant)."""
+    y = np.empty_like(x)
+    yk = x[0]
+    for k, (xk, wk) in enumerate(zip(x, width)):
+        yk = min(max(yk, xk - wk / 2), xk + wk / 2)
+        y[k] = yk
+    return y
+
+
+@pytest.mark.parametrize("drift", [{"clearance_growth_per_s": 0.3 / 6.0}, {"clearance_swing": 0.25, "clearance_swing_hz": 1 / 6.0}])
+def test_play_that_drifts_follows_its_law(drift):
+    from dataclasses import replace
+
+    cfg = replace(PlantConfig.clean([Effect("backlash", 2.5)]), **drift)
+    r = _sim(cfg, duration_s=6.0)
+    expected_width = 2.5 * cfg.clearance_factor(r.t_s)
+    assert np.allclose(r.clearance_deg, expected_width, atol=1e-9)
+    assert np.ptp(r.clearance_deg) >= 0.29 * 2.5  # 30 % growth, or ±25 %, over the run
+    # the jaw is the play operator of the drifting width (encoder steps and the stretch of a stiff cable bound it)
+    assert _rms(r.jaw_angle_deg - _varying_play(r.motor_angle_deg, r.clearance_deg)) < 0.02
+    # and not that of the constant start width
+    assert _rms(r.jaw_angle_deg - play_operator(r.motor_angle_deg, 2.5)) > 0.05
+
+
+def test_play_that_widens_with_load():
+    base = _sim(PlantConfig.seed_instrument(), duration_s=6.0)
+    r = _sim(PlantConfig(clearance_load_per_Nm=6.0), duration_s=6.0)
+    assert np.all(base.clearance_deg == 5.8)
+    # the key yields with the (low-passed) cable moment: wider while the cable pulls hard
+    pulling = np.abs(r.cable_torque_Nm) > 0.03
+    slack = np.abs(r.cable_torque_Nm) < 0.002
+    assert r.clearance_deg[pulling].mean() > 5.8 * (1 + 6.0 * 0.02)
+    assert r.clearance_deg[slack].mean() < r.clearance_deg[pulling].mean()
+    assert r.clearance_deg.min() >= 5.8
+
+
+def test_replay_imposes_the_motor_and_applies_the_transmission_order():
+    from jawgauge.control.effects import TRANSMISSION_ORDER
+    from jawgauge.control.plant import replay_plant
+
+    t = np.arange(0, 8, 1e-3)
+    m = 30 * np.sin(2 * np.pi * 0.47 * t) + 3 * np.sin(2 * np.pi * 1.9 * t)
+    r = replay_plant(t, m, PlantConfig.clean(["scale_error=1.04", "hysteresis=1", "backlash=2"]), rng=0)
+    assert np.array_equal(r.motor_angle_deg, m)
+    # clearance at the motor, then Bouc–Wen, then the ratio: the order the diagnosis uses too
+    assert TRANSMISSION_ORDER.index("backlash") < TRANSMISSION_ORDER.index("hysteresis") < TRANSMISSION_ORDER.index("scale_error")
+    pred = 1.04 * bouc_wen(t, play_operator(m, 2.0), 1.0)
+    other_order = bouc_wen(t, play_operator(1.04 * m, 2.0), 1.0)
+    assert _rms(r.jaw_angle_deg - pred) < 0.005
+    assert _rms(r.jaw_angle_deg - other_order) > 4 * _rms(r.jaw_angle_deg - pred)
+    # the current is the imposed motion's inverse dynamics: on the clean instrument a·θ̈ + b·θ̇ (both > 0)
+    clean = replay_plant(t, m, PlantConfig.clean(), rng=0)
+    vel = np.gradient(m, t)
+    X = np.column_stack([np.gradient(vel, t), vel])[100:-100]
+    coef, *_ = np.linalg.lstsq(X, clean.current_true_A[100:-100], rcond=None)
+    assert np.all(coef > 0)
+    assert _rms(clean.current_true_A[100:-100] - X @ coef) < 0.02 * _rms(clean.current_true_A[100:-100])
+
+
+def test_replay_of_a_simulated_run_gives_back_its_jaw():
+    from jawgauge.control.plant import replay_plant
+
+    cfg = PlantConfig.clean(["backlash=3", "cable_elasticity=8"])
+    run = _sim(cfg, duration_s=6.0)
+    r = replay_plant(run.t_s, run.motor_true_deg, cfg, rng=1)
+    # an ideal drive imposing the same motor motion: the same jaw (the simulated drive's
+    # torque ripple and the start centred in the play bound the difference)
+    late = run.t_s > 1.0
+    assert _rms((r.jaw_angle_deg - run.jaw_angle_deg)[late]) < 0.02
