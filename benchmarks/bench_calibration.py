@@ -17,7 +17,7 @@ Everything the calibration sees is rendered through that true camera:
 The angle error is that of θ relative to the first frame (``theta_deg`` of
 `measure`, the zero reference), against the true relative angle.
 
-    /work/venv/bin/python benchmarks/bench_calibration.py [--quick] [--tilt-deg 35] [--seed 0]
+    python benchmarks/bench_calibration.py [--quick] [--tilt-deg 35] [--seed 0]
 """
 
 from __future__ import annotations

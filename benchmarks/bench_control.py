@@ -1,6 +1,6 @@
 """Control benchmarks: the seed 000 Table 1/2/3 analogues, training time, latency, throughput.
 
-Run ``/work/venv/bin/python benchmarks/bench_control.py [--quick] [--out DIR]``.
+Run ``python benchmarks/bench_control.py [--quick] [--out DIR]``.
 
 Printed, each beside its baseline from the same run or the seed's figure:
 

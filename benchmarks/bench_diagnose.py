@@ -19,7 +19,7 @@ Figures printed:
 * two effects at once: both found;
 * gap shrink: held-out RMS gap before/after in the channel the effect acts on.
 
-Run: ``/work/venv/bin/python benchmarks/bench_diagnose.py [--quick] [--json FILE]``
+Run: ``python benchmarks/bench_diagnose.py [--quick] [--json FILE]``
 """
 
 from __future__ import annotations

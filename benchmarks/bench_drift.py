@@ -17,7 +17,7 @@ simulator's jaw angle at 1 kHz instead) and ERR = 1 − MAE/MAE(none) is
 printed per compensator and profile, with the adaptive law's margin over the
 fixed inverse (svm − inverse).
 
-Run: ``/work/venv/bin/python benchmarks/bench_drift.py [--quick] [--truth] [--json FILE]``
+Run: ``python benchmarks/bench_drift.py [--quick] [--truth] [--json FILE]``
 """
 
 from __future__ import annotations

@@ -12,7 +12,7 @@ beside it, the group delay of the instrument's jaw mode as a second-order lag
 independent prediction. The spread of the lag across the band is what a joint
 lag/clock estimate would have to resolve; the target is ±50 µs.
 
-Run: ``/work/venv/bin/python benchmarks/bench_lag.py [--quick]``
+Run: ``python benchmarks/bench_lag.py [--quick]``
 """
 
 from __future__ import annotations

@@ -4,7 +4,7 @@ For every motion profile: wall time to simulate the closed loop (1 kHz drive
 clock) against real time, for the seed instrument and the clean one; the
 uncompensated per-cycle MAE against the seed's 3.441 deg; the stage shares.
 
-    /work/venv/bin/python benchmarks/bench_plant.py [--quick] [--duration S]
+    python benchmarks/bench_plant.py [--quick] [--duration S]
 """
 
 from __future__ import annotations

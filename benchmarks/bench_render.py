@@ -17,7 +17,7 @@ time average of still renderings.
 Times are CPU seconds of this process (``time.process_time``; the machine is
 shared) and wall seconds, median over repetitions.
 
-    /work/venv/bin/python benchmarks/bench_render.py [--quick]
+    python benchmarks/bench_render.py [--quick]
 """
 
 from __future__ import annotations

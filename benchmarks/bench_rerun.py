@@ -13,7 +13,7 @@ properties, footer; measured on an empty run and printed) plus a part linear in
 duration (every frame and every drive sample is stored once), and only the linear
 part is scaled.
 
-    /work/venv/bin/python benchmarks/bench_rerun.py [--quick] [--size 640x480]
+    python benchmarks/bench_rerun.py [--quick] [--size 640x480]
 """
 
 from __future__ import annotations

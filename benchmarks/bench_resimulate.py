@@ -16,7 +16,7 @@ Recordings: the built-in demo sample (``samples/seed_sine``, the simulated
 seed instrument) and the shared real MRD bench runs (``../shared/data``,
 imported with ``jawgauge import mrd``; skipped when absent).
 
-Run: ``/work/venv/bin/python benchmarks/bench_resimulate.py [--quick] [--json FILE]``
+Run: ``python benchmarks/bench_resimulate.py [--quick] [--json FILE]``
 """
 
 from __future__ import annotations

@@ -30,7 +30,7 @@ measured on the drive clock itself (the same fit on the true jaw at 1 kHz).
 
 Usage::
 
-    /work/venv/bin/python benchmarks/bench_sync.py [--quick] [--seeds N]
+    python benchmarks/bench_sync.py [--quick] [--seeds N]
 """
 
 from __future__ import annotations

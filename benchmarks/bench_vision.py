@@ -1,7 +1,7 @@
 """Vision benchmark: angle error against truth as a ratio to the Cramér–Rao bound,
 ours beside seed 001's AVM and a plain Canny + fitLine; frames per second.
 
-    /work/venv/bin/python benchmarks/bench_vision.py [--quick] [--trials N]
+    python benchmarks/bench_vision.py [--quick] [--trials N]
 
 Scenes are exact: a bright plate (two long straight edges, short ends) with a
 Gaussian blur, 8-bit quantisation and Gaussian noise, so the bound
