@@ -47,7 +47,8 @@ def _signal_csv(tmp: Path) -> Path:
 
 #: the other commands, each with its odd command lines (built in a fresh folder) and the exit code they must end with
 STANDALONE_CASES = {
-    "simulate": [(lambda d: ["simulate", d / "s0", "--duration", 0], 2), (lambda d: ["simulate", d / "s1", "--effect", "wobble=3"], 2)],
+    "simulate": [(lambda d: ["simulate", d / "s0", "--duration", 0], 2), (lambda d: ["simulate", d / "s1", "--effect", "wobble=3"], 2),
+                 (lambda d: ["simulate", d / "s2", "--like", _junk(d)], 2), (lambda d: ["simulate", d / "s3", "--model", _junk(d)], 2)],
     "import": [(lambda d: ["import", "mrd", _junk(d), d / "i0"], 2), (lambda d: ["import", "mrd", d / "missing.TXT", d / "i1"], 2),
                (lambda d: ["import", "emps", _junk(d), d / "i2"], 2)],
     "calibrate": [(lambda d: ["calibrate", _junk(d), "--board", "chessboard:9x6:0.025", "--out", d / "cam.json"], 2)],
@@ -126,10 +127,11 @@ def odd(tmp_path_factory):
 
 
 def _assert_every_command_is_fine(capsys, rec: Path, out: Path) -> dict:
-    """info, train, evaluate, diagnose, sync and measure on one recording; their exit codes by command."""
+    """info, train, evaluate, diagnose, sync, measure and simulate --like on one recording; their exit codes by command."""
     extra = {"info": [], "train": ["--out", out / "train", "--max-samples", 20000], "evaluate": ["--out", out / "evaluate"],
              "diagnose": ["--out", out / "diagnose"], "sync": ["--out", out / "sync"], "measure": ["--out", out / "angles.csv"]}
     codes = {cmd: run_cli(capsys, cmd, rec, *extra[cmd])[0] for cmd in RECORDING_COMMANDS}
+    codes["simulate --like"] = run_cli(capsys, "simulate", out / "like", "--like", rec)[0]  # the recording's motor replayed
     for cmd, rc in codes.items():  # a refusal writes nothing
         if rc == 2 and cmd in ("train", "evaluate", "diagnose"):
             assert not (out / cmd).exists(), cmd

@@ -294,13 +294,14 @@ def resimulate(recording, model=None, *, seed: int = 0) -> tuple[PlantResult, li
     return replay_plant(t, motor, cfg, rng=np.random.default_rng(seed), expected_deg=np.interp(t, dr.t_s, dr.command_deg)), notes
 
 
-def replay_gap(recording, result: PlantResult) -> dict:
+def replay_gap(recording, result: PlantResult) -> dict | None:
     """RMS angle gap between a re-simulated jaw and the recording's measured one.
 
     On the diagnosis' held-out cycles (every other motion cycle,
     :func:`~jawgauge.calibration.discrepancy.prepare_data`), after removing the
     mean difference on the other (fitting) cycles, as the diagnosis fits its
-    offset (the jaw sensor's zero is arbitrary), in degrees.
+    offset (the jaw sensor's zero is arbitrary), in degrees. None when the
+    recording holds too few motion cycles to split into fitting and held-out ones.
     """
     from ..calibration.discrepancy import prepare_data
 
@@ -310,8 +311,10 @@ def replay_gap(recording, result: PlantResult) -> dict:
                          "run `jawgauge measure` and `jawgauge sync` on it first")
     dr = rec.drive
     d = prepare_data(dr.t_s, dr.motor_angle_deg, dr.motor_current_A, rec.jaw.t_s, rec.jaw.jaw_angle_deg)
-    diff = d.jaw_deg - np.interp(d.jaw_t_s, result.t_s, result.jaw_measured_deg)
     m = d.jaw_test
+    if not m.any() or not d.jaw_train.any():
+        return None
+    diff = d.jaw_deg - np.interp(d.jaw_t_s, result.t_s, result.jaw_measured_deg)
     diff = diff - float(np.mean(diff[d.jaw_train]))
     return {"angle_rms_deg": float(np.sqrt(np.mean(diff[m] ** 2))), "samples": int(m.sum()), "cycles": "held out (odd motion cycles)"}
 
@@ -334,8 +337,11 @@ def simulate_like(out, recording, model=None, *, model_source=None, seed: int = 
     replay = {"like": str(rec.path) if rec.path else None, "model": str(model_source) if model_source else None,
               "effects": [str(e) for e in res.config.effects], "notes": notes,
               "drive": "the recorded motor angle imposed (ideal position drive); the current is the plant's inverse dynamics"}
-    if rec.jaw is not None:
-        replay["gap_before"] = replay_gap(rec, nominal)
+    before = replay_gap(rec, nominal) if rec.jaw is not None else None
+    if rec.jaw is not None and before is None:
+        notes.append("the recording holds too few motion cycles to hold some out: no angle gap to the measured jaw")
+    if before is not None:
+        replay["gap_before"] = before
         replay["gap_after"] = replay_gap(rec, res)
         b, a = replay["gap_before"]["angle_rms_deg"], replay["gap_after"]["angle_rms_deg"]
         replay["shrink"] = 1.0 - a / b if b > 0 else None
