@@ -106,7 +106,10 @@ from jawgauge.progress import progress
 
 from .effects import EFFECTS, Effect, bouc_wen_step, delay_signal
 
-__all__ = ["PlantConfig", "PlantResult", "simulate_plant", "replay_plant"]
+__all__ = ["PlantConfig", "PlantResult", "simulate_plant", "replay_plant", "DRIFT_FIELDS"]
+
+#: the PlantConfig fields that make the play drift during a run (``jawgauge simulate --play-drift FIELD=VALUE``)
+DRIFT_FIELDS = ("clearance_growth_per_s", "clearance_swing", "clearance_swing_hz", "clearance_load_per_Nm", "clearance_load_time_s")
 
 _DEG = math.pi / 180.0
 

@@ -48,7 +48,8 @@ def _signal_csv(tmp: Path) -> Path:
 #: the other commands, each with its odd command lines (built in a fresh folder) and the exit code they must end with
 STANDALONE_CASES = {
     "simulate": [(lambda d: ["simulate", d / "s0", "--duration", 0], 2), (lambda d: ["simulate", d / "s1", "--effect", "wobble=3"], 2),
-                 (lambda d: ["simulate", d / "s2", "--like", _junk(d)], 2), (lambda d: ["simulate", d / "s3", "--model", _junk(d)], 2)],
+                 (lambda d: ["simulate", d / "s2", "--like", _junk(d)], 2), (lambda d: ["simulate", d / "s3", "--model", _junk(d)], 2),
+                 (lambda d: ["simulate", d / "s4", "--no-video", "--play-drift", "clearance_swing_hz=-1"], 2)],
     "import": [(lambda d: ["import", "mrd", _junk(d), d / "i0"], 2), (lambda d: ["import", "mrd", d / "missing.TXT", d / "i1"], 2),
                (lambda d: ["import", "emps", _junk(d), d / "i2"], 2)],
     "calibrate": [(lambda d: ["calibrate", _junk(d), "--board", "chessboard:9x6:0.025", "--out", d / "cam.json"], 2)],

@@ -189,3 +189,18 @@ def test_simulate_like_needs_a_recording_and_a_diagnosis(tmp_path, capsys):
     assert main(["simulate", str(tmp_path / "y"), "--like", str(src), "--model", str(bad)]) == 2
     assert "d.json" in capsys.readouterr().err
     assert not (tmp_path / "y").exists()
+
+
+def test_play_drift_from_the_command_line(tmp_path, capsys):
+    """--play-drift puts a drifting play on the simulated instrument: meta.json names it and the truth shows it grow."""
+    from jawgauge.pipeline.evaluate import plant_from_recording
+
+    assert main(["simulate", str(tmp_path / "d"), "--no-video", "--play-drift", "clearance_growth_per_s=0.015"]) == 0
+    assert "the play drifting (clearance_growth_per_s=0.015)" in capsys.readouterr().out
+    rec = load_recording(tmp_path / "d")
+    assert plant_from_recording(rec).clearance_growth_per_s == 0.015  # `jawgauge evaluate REC` runs this instrument
+    t, gap = rec.truth.t_s, rec.drive.motor_angle_deg - rec.truth.jaw_angle_deg
+    # the motor-jaw span is the play plus the cable's stretch; the play grows by 1.5 %/s: from ~1.04 (first 5 s) to ~1.26 (last 5 s) of its start
+    assert 1.1 < np.ptp(gap[t > 15]) / np.ptp(gap[t < 5]) < 1.3
+    assert main(["simulate", str(tmp_path / "e"), "--no-video", "--play-drift", "wobble=1"]) == 2
+    assert "unknown --play-drift field 'wobble'" in capsys.readouterr().err

@@ -29,6 +29,9 @@ def register(sub):
     p.add_argument("--duration", type=float, default=20.0, metavar="S", help="duration in seconds (default 20)")
     p.add_argument("--seed", type=int, default=0, metavar="N", help="random seed (default 0)")
     p.add_argument("--effect", action="append", default=None, metavar="NAME=VALUE", help="switch an effect on, e.g. backlash=2.5, time_delay=0.02; repeat to combine")
+    p.add_argument("--play-drift", action="append", default=None, metavar="FIELD=VALUE",
+                   help="a play that drifts during the run, e.g. clearance_growth_per_s=0.015 (+30 %% over 20 s), clearance_swing=0.25 "
+                        "with clearance_swing_hz=0.05, clearance_load_per_Nm=6; repeat to combine (docs/evaluation.md)")
     p.add_argument("--camera-fps", type=float, default=20.0, metavar="F", help="camera frame rate (default 20, the seed camera's)")
     p.add_argument("--no-video", action="store_true", help="write no frames; jaw.csv then holds an ideal external angle sensor's reading")
     p.add_argument("--video-format", default="png", choices=("png", "mkv", "mp4"), help="frames as a lossless PNG folder (default), lossless FFV1 .mkv, or lossy mp4v .mp4")
@@ -66,6 +69,7 @@ def run(args) -> int:
         clock_jitter_s=args.clock_jitter,
         drop_probability=args.drop_rate,
         trigger=args.trigger,
+        play_drift=tuple(_drift_pairs(args.play_drift or ())),
     )
     t0 = time.perf_counter()
     rec, timing = simulate_recording(args.out, spec)
@@ -79,6 +83,8 @@ def run(args) -> int:
         instrument = f"seed instrument (clearance {clearance:g} deg)"
     else:
         instrument = "clean instrument + " + (", ".join(effects) or "no effect")
+    if spec.play_drift:
+        instrument += ", the play drifting (" + ", ".join(f"{k}={v:g}" for k, v in spec.play_drift) + ")"
     print(
         f"simulate: {rec.path}: {args.profile} {args.duration:g} s, {s['drive']['samples']} drive samples{frames}; "
         f"{instrument}; {time.perf_counter() - t0:.1f} s"
@@ -126,3 +132,15 @@ def _run_like(args) -> int:
     for note in replay["notes"]:
         print(f"  note: {note}")
     return 0
+
+
+def _drift_pairs(items):
+    """``FIELD=VALUE`` strings of ``--play-drift`` as ``(field, value)`` pairs."""
+    from ..io import InputError
+
+    for item in items:
+        name, eq, value = item.partition("=")
+        try:
+            yield name.strip(), float(value)
+        except ValueError:
+            raise InputError(None, f"--play-drift {item!r} is not FIELD=VALUE", "e.g. --play-drift clearance_growth_per_s=0.015") from None

@@ -16,6 +16,7 @@ Examples
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,7 +26,7 @@ import numpy as np
 from .. import __version__
 from ..clock import CLOCK_MODEL, ClockModel
 from ..control.effects import Effect, delay_signal, parse_effect
-from ..control.plant import PlantConfig, PlantResult, replay_plant, simulate_plant
+from ..control.plant import DRIFT_FIELDS, PlantConfig, PlantResult, replay_plant, simulate_plant
 from ..control.profiles import PROFILES, motion_profile
 from ..frames import write_image_folder, write_video
 from ..io import InputError
@@ -64,6 +65,8 @@ class SimulationSpec:
     jaw_noise_deg: float = 0.01
     amplitude_deg: float = 30.0
     frequency_hz: float = 0.47
+    #: ``(field, value)`` pairs of :data:`~jawgauge.control.plant.DRIFT_FIELDS`: a play that drifts during the run
+    play_drift: tuple = ()
 
     def __post_init__(self):
         if self.profile not in PROFILES:
@@ -76,11 +79,16 @@ class SimulationSpec:
             raise InputError(None, f"unknown video format {self.video_format!r}", "use png, mkv or mp4")
         if self.effects is not None:
             object.__setattr__(self, "effects", tuple(e if isinstance(e, Effect) else parse_effect(str(e)) for e in self.effects))
+        object.__setattr__(self, "play_drift", tuple((str(k), float(v)) for k, v in self.play_drift))
+        for name, value in self.play_drift:
+            if name not in DRIFT_FIELDS:
+                raise InputError(None, f"unknown --play-drift field {name!r}", f"use one of {', '.join(DRIFT_FIELDS)}, e.g. clearance_growth_per_s=0.015")
+            if not math.isfinite(value) or (value < 0 and name not in ("clearance_growth_per_s", "clearance_load_per_Nm")):
+                raise InputError(None, f"--play-drift {name}={value:g} is not a usable value", "give a finite number (frequencies, amplitudes and times >= 0)")
 
     def plant_config(self) -> PlantConfig:
-        if self.effects is None:
-            return PlantConfig.seed_instrument()
-        return PlantConfig.clean(effects=tuple(e for e in self.effects if e.name != "none"))
+        base = PlantConfig.seed_instrument() if self.effects is None else PlantConfig.clean(effects=tuple(e for e in self.effects if e.name != "none"))
+        return dataclasses.replace(base, **dict(self.play_drift)) if self.play_drift else base
 
     def camera_clock(self) -> CameraClock:
         return CameraClock(
