@@ -207,5 +207,6 @@ def test_fit_is_idempotent_and_prediction_is_per_sample(run, fitted):
     assert np.array_equal(again.predict(X), pred)
     idx = np.random.default_rng(2).permutation(len(X))[:5000]
     assert np.array_equal(fitted.predict(X[idx]), pred[idx])  # subsets and order do not matter
+    # scikit-learn's estimator contract (joblib hands estimators to worker processes); models on disk are JSON (save_model)
     assert np.array_equal(pickle.loads(pickle.dumps(fitted)).predict(X), pred)
     assert fitted.n_features_in_ == X.shape[1] and list(fitted.classes_) == [-1, 0, 1]
