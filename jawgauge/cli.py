@@ -11,6 +11,7 @@ import argparse
 import importlib
 import os
 import sys
+from pathlib import Path
 
 from . import __version__
 from .io import InputError
@@ -57,10 +58,18 @@ EXIT_BROKEN_PIPE = 141
 _FILE_ARGS = ("recording", "recordings", "file", "input", "images", "test", "baseline", "model", "out")
 
 
+def _check_rrd_option(args) -> None:
+    """Every command's ``--rrd FILE`` is checked before any work: a name that is not ``*.rrd`` is an InputError."""
+    rrd = getattr(args, "rrd", None)
+    if rrd and Path(rrd).suffix != ".rrd":
+        raise InputError(rrd, "a Rerun recording file ends in .rrd", f"name it e.g. {args.command}.rrd")
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
+        _check_rrd_option(args)
         return int(args.func(args) or 0)
     except InputError as exc:
         print(f"jawgauge {args.command}: error: {exc}", file=sys.stderr)

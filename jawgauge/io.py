@@ -228,6 +228,26 @@ def not_increasing(values) -> np.ndarray:
     return np.concatenate([[False], np.diff(values) <= 0]) if values.size else np.zeros(0, bool)
 
 
+def check_outside_input(source, *outputs, option: str = "--out") -> None:
+    """An :class:`InputError` if an output is the input itself or lies inside an input folder (inputs are never modified).
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> d = Path(tempfile.mkdtemp())
+    >>> check_outside_input(d / "video.mp4", d / "angles.csv")
+    >>> check_outside_input(d / "video.mp4", d / "video.mp4")
+    Traceback (most recent call last):
+    ...
+    jawgauge.io.InputError: ...video.mp4: the output would be written inside the input ...video.mp4. Fix: choose --out outside the input (the input is never modified)
+    """
+    src = Path(source).resolve()
+    for out in map(Path, outputs):
+        target = out.resolve()
+        if target == src or (src.is_dir() and src in target.parents):
+            raise InputError(out, f"the output would be written inside the input {source}", f"choose {option} outside the input (the input is never modified)")
+
+
 def read_input_bytes(path, what: str, fix_missing: str) -> bytes:
     """The bytes of an input file, or :class:`InputError` if it is missing or a folder.
 

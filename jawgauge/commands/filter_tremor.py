@@ -50,8 +50,6 @@ def run(args) -> int:
     if out.is_dir():
         raise InputError(out, "--out is a folder", "give the output CSV's file name, e.g. --out filtered.csv")
     rrd = Path(args.rrd) if args.rrd else None
-    if rrd is not None and rrd.suffix != ".rrd":
-        raise InputError(rrd, "a Rerun recording file ends in .rrd", "name it e.g. tremor.rrd")
     run_ = filter_tremor_csv(src, out, rate_hz=args.rate_hz, method=args.filter, band_hz=band, order=args.order, zero_phase=args.zero_phase, rrd=rrd)
     print(f"filter-tremor: {src.name}: {run_.summary()} -> {out}")
     return 0

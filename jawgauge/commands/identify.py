@@ -7,8 +7,6 @@ Writes ``DIR/identification.json`` (format ``jawgauge-identification/1``),
 
 from __future__ import annotations
 
-from ..io import InputError
-
 
 def register(sub):
     p = sub.add_parser(
@@ -35,8 +33,6 @@ def register(sub):
 def run(args) -> int:
     from ..pipeline.identify import run_identification
 
-    if args.rrd and not args.rrd.endswith(".rrd"):
-        raise InputError(args.rrd, "a Rerun recording file ends in .rrd", "name it e.g. identification.rrd")
     done = run_identification(args.poses, args.out, method=args.method, nominal=args.nominal, seed=args.seed,
                               heldout=args.heldout, rrd=args.rrd, diagnose=not args.no_diagnose)
     r = done.result

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..io import InputError
+from ..io import InputError, check_outside_input
 
 _EPILOG = """\
 INPUT is a recording folder (timestamps from frames.csv), a video file (mp4, avi,
@@ -96,14 +96,8 @@ def run(args) -> int:
 
     src_path = Path(args.input)
     out = Path(args.out) if args.out else default_out(src_path)
-    resolved_in = src_path.resolve()
-    if out.resolve() == resolved_in or (resolved_in.is_dir() and resolved_in in out.resolve().parents):
-        raise InputError(out, "the output would be written inside the input", "choose --out outside the input (the input is never modified)")
-    rrd = None
-    if args.rrd:
-        rrd = Path(args.rrd)
-        if rrd.suffix != ".rrd":
-            raise InputError(rrd, "a Rerun recording file ends in .rrd", "name it e.g. measure.rrd")
+    check_outside_input(src_path, out)
+    rrd = Path(args.rrd) if args.rrd else None
     config = measure_config(args, keep_overlays=rrd is not None)
     result = measure_input(src_path, config, fps=args.fps, out=out, rrd=rrd)
     print(f"measure: {src_path.name}: {result.summary()} -> {out}")
@@ -117,11 +111,7 @@ def _run_joints(args) -> int:
 
     src = Path(args.input)
     out = Path(args.out) if args.out else Path.cwd() / f"{src.resolve().name or 'input'}_joints.csv"
-    for target in [out] + ([Path(args.poses)] if args.poses else []):
-        if src.resolve().is_dir() and src.resolve() in target.resolve().parents:
-            raise InputError(target, "the output would be written inside the input", "choose --out/--poses outside the input (the input is never modified)")
-    if args.rrd and not args.rrd.endswith(".rrd"):
-        raise InputError(args.rrd, "a Rerun recording file ends in .rrd", "name it e.g. joints.rrd")
+    check_outside_input(src, out, *([args.poses] if args.poses else []), option="--out/--poses")
     done = measure_joints(src, args.joints, out, poses=args.poses, rrd=args.rrd, method=args.joints_method)
     extra = f"; poses table ({len(done.poses)} poses) -> {done.poses_path}" if done.poses_path else ""
     print(f"measure: {src.name}: {done.result.summary()} ({args.joints_method}) -> {out}{extra}")

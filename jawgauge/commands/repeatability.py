@@ -41,8 +41,6 @@ def run(args) -> int:
         if value is not None and not value > 0:
             raise InputError(None, f"{name} {value} is not positive", f"give {name} in SI units, or leave it out")
     rrd = Path(args.rrd) if args.rrd else None
-    if rrd is not None and rrd.suffix != ".rrd":
-        raise InputError(rrd, "a Rerun recording file ends in .rrd", "name it e.g. repeatability.rrd")
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise InputError(out, "--out is a file, not a folder", "give a folder for the results (it is created if needed)")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..io import InputError
+from ..io import InputError, check_outside_input
 
 _EPILOG = """\
 INPUT is a recording folder, a video file or a folder of images (as for measure).
@@ -63,12 +63,8 @@ def run(args) -> int:
     config = MarkerConfig(dictionary=args.dictionary.upper(), size_m=args.size_m, ids=_ids(args.ids) if args.ids else None,
                           corners=args.corners, max_reproj_px=args.max_reproj_px, resolve_flips=not args.no_continuity)
     out = Path(args.out) if args.out else Path.cwd() / f"{(src.stem if src.is_file() else src.resolve().name) or 'input'}_markers.csv"
-    resolved = src.resolve()
-    if out.resolve() == resolved or (resolved.is_dir() and resolved in out.resolve().parents):
-        raise InputError(out, "the output would be written inside the input", "choose --out outside the input (the input is never modified)")
+    check_outside_input(src, out)
     rrd = Path(args.rrd) if args.rrd else None
-    if rrd is not None and rrd.suffix != ".rrd":
-        raise InputError(rrd, "a Rerun recording file ends in .rrd", "name it e.g. markers.rrd")
     track = track_input(src, camera, config, fps=args.fps, frame_ref=args.frame, out=out, rrd=rrd)
     print(f"track-markers: {src.name}: {track.summary()} -> {out}")
     return 0

@@ -56,7 +56,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import ClassVar
 
-from ..io import InputError, atomic_directory, atomic_write_text, read_json, write_json
+from ..io import InputError, atomic_directory, atomic_write_text, check_outside_input, read_json, write_json
 from ..progress import progress
 
 __all__ = [
@@ -342,9 +342,8 @@ def make_items(step, inputs, out_dir) -> list[BatchItem]:
         paths = [Path(s).expanduser().absolute() for s in inputs]
         sources = [str(p.resolve()) for p in paths]
         names = _unique_names([Path(s) for s in sources])
-        for p in map(Path, sources):
-            if p.is_dir() and (out_dir.resolve() == p or p in out_dir.resolve().parents):
-                raise InputError(out_dir, f"the output folder is inside the input {p}", "choose --out outside every input (inputs are never modified)")
+        for p in sources:
+            check_outside_input(p, out_dir)
     seen = {}
     for given, src in zip(inputs, sources):
         if src in seen:
