@@ -224,3 +224,13 @@ def test_a_closed_pipe_ends_quietly(tmp_path, odd):
     p.wait(timeout=60)
     assert "Traceback" not in err and "BrokenPipe" not in err, err
     assert p.returncode == 141
+
+
+@pytest.mark.parametrize("extra", [[], ["--joints", "joints.json"]])
+def test_an_output_that_is_the_input_is_refused_first(capsys, tmp_path, extra):
+    video = tmp_path / "run.mp4"
+    video.write_bytes(b"not decoded: the check comes first")
+    rc, _, err = run_cli(capsys, "measure", video, *extra, "--out", video)
+    assert rc == 2 and "the output would be written inside the input" in err
+    assert video.read_bytes() == b"not decoded: the check comes first"
+
