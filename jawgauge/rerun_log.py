@@ -952,11 +952,12 @@ class RunLog:
         self._t_last_s = max(self._t_last_s, float(t.max()))
 
     def log_filter_series(self, column: str, t_s, input_values, output_values) -> None:
-        """A tremor filter's input and output of one column, ``tremor/<column>/input|output``."""
+        """A tremor filter's input and output of one column, ``tremor/<column>/input|output`` (the column's name made path-safe)."""
         self._check_open()
         t = _times(t_s, "log_filter_series")
+        entity = _UNSAFE_NAME_RE.sub("_", column) or "column"
         for which, values, color in (("input", input_values, (150, 150, 150)), ("output", output_values, (230, 85, 13))):
-            path = f"{TREMOR}/{_check_name('column', column)}/{which}"
+            path = f"{TREMOR}/{entity}/{which}"
             self._style(path, name=f"{column} {which}", color=color)
             self._send_scalars(path, t, _series(values, t.size, f"{column} {which}"))
 

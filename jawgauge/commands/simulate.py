@@ -93,7 +93,7 @@ def run(args) -> int:
 
 
 def _run_arm(args) -> int:
-    from ..pipeline.simulate import ArmRigSpec, ArmView, simulate_arm
+    from ..pipeline.arm import ArmRigSpec, ArmView, simulate_arm
 
     view = ArmView()
     if args.image_size:

@@ -416,13 +416,12 @@ def _provenance(step, item: BatchItem) -> dict:
             "output": str(item.output), "fingerprint": input_fingerprint(_sources(step, item))}
 
 
-def _reason_to_redo(step, item: BatchItem) -> str | None:
-    """Why an existing output must be made again; None when it can be kept."""
+def _reason_to_redo(step, item: BatchItem, now: dict) -> str | None:
+    """Why an existing output must be made again (``now``: this run's provenance record); None when it can be kept."""
     try:
         record = read_json(_provenance_path(item))
     except InputError:
         return "it has no readable record of the run that made it"
-    now = _provenance(step, item)
     if record.get("options") != now["options"] or record.get("step") != now["step"]:
         return "it was made with other options"
     if record.get("input") != now["input"] or record.get("fingerprint") != now["fingerprint"]:
@@ -469,13 +468,13 @@ def run_item(step, item: BatchItem, force: bool = False) -> ItemResult:
     t0 = (time.perf_counter(), time.process_time())
     note = ""
     try:
+        record = _provenance(step, item)  # the input as it was read
         if item.output.exists() and not force:
-            reason = _reason_to_redo(step, item)
+            reason = _reason_to_redo(step, item, record)
             if reason is None:
                 return _result(item, "skipped", t0, "output exists and validates (pass --force to redo)")
             note = f" (made again: {reason})"
         _provenance_path(item).unlink(missing_ok=True)
-        record = _provenance(step, item)  # the input as it was read
         message = step.run(item)
         write_json(_provenance_path(item), {**record, "finished_utc": _utc_now()})
         return _result(item, "ok", t0, message + note)

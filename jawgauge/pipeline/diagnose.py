@@ -153,11 +153,17 @@ def format_params(p: dict) -> str:
 
 
 def residual_series(diag: dict):
-    """``(data, (angle before, after), (current before, after))``: the residuals of the starting and the final model on the full drive/jaw clocks."""
-    d = diag["_data"]
-    jb, cb = residuals(diag["_baseline_model"], d)
-    ja, ca = residuals(diag["_final_model"], d)
-    return d, (jb, ja), (cb, ca)
+    """``(data, (angle before, after), (current before, after))``: the residuals of the starting and the final model on the full drive/jaw clocks.
+
+    Computed once per diagnosis and kept in its private ``_residuals`` key (the
+    plot and the Rerun recording both show them).
+    """
+    if "_residuals" not in diag:
+        d = diag["_data"]
+        jb, cb = residuals(diag["_baseline_model"], d)
+        ja, ca = residuals(diag["_final_model"], d)
+        diag["_residuals"] = (d, (jb, ja), (cb, ca))
+    return diag["_residuals"]
 
 
 def plot_diagnosis(diag: dict) -> bytes:

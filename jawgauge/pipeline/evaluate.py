@@ -91,29 +91,28 @@ def _run_closed_loop(t, e, cfg, controller, seed, oracle=False):
     r = simulate_plant(t, e, cfg, rng=np.random.default_rng(seed), controller=controller)
     if oracle and calls["n"] == 0:
         raise RuntimeError("simulate_plant did not report the true stage (controller.observe_truth): the oracle cannot run")
-    return r, 1
+    return r
 
 
-def _vision_theta(t_s, jaw_deg, *, camera_fps, seed, render_config=None, measure_config=None):
+def _vision_theta(t_s, jaw_deg, *, camera_fps, seed):
     """θa through the vision pipeline: render frames of the jaw at the camera rate, measure them."""
     from ..vision.measure import MeasureConfig, measure_frames
     from ..vision.render import CameraClock, RenderConfig, camera_timestamps, render_frames
 
     clock = CameraClock(rate_hz=camera_fps, exposure_s=min(0.002, 0.5 / camera_fps))
     duration = float(t_s[-1] - t_s[0])
-    n, t_cam, t_drive = camera_timestamps(duration, clock, rng=np.random.default_rng(seed))
+    _, _, t_drive = camera_timestamps(duration, clock, rng=np.random.default_rng(seed))
     # a reference frame of the jaw at rest at the start (its zero, as an
     # experimenter takes one before the motion), then the run's frames
     t_drive = np.concatenate([[0.0], t_drive]) + float(t_s[0])
     n = np.arange(len(t_drive))
-    rcfg = render_config or RenderConfig(exposure_s=clock.exposure_s)
-    frames = render_frames(t_drive, (np.asarray(t_s), np.asarray(jaw_deg)), rcfg, rng=np.random.default_rng(seed + 1))
+    frames = render_frames(t_drive, (np.asarray(t_s), np.asarray(jaw_deg)), RenderConfig(exposure_s=clock.exposure_s), rng=np.random.default_rng(seed + 1))
     items = ((int(k), float(td), img) for k, td, img in zip(n, t_drive, frames))
     # every frame measured on its own (no frame-to-frame tracking): after the
     # jaw's dwell in the play it jumps by several degrees between frames at
     # 25–50 fps and the tracker loses the edge for good; the lower edge is the
     # one the seed measures (Fig. 13b)
-    res = measure_frames(items, measure_config or MeasureConfig(track=False, edge="lower"), total=len(n))
+    res = measure_frames(items, MeasureConfig(track=False, edge="lower"), total=len(n))
     # θ is relative to the reference frame: the jaw starts at rest at 0°
     # (θe(0) = 0, the motor inside the play)
     if not res.ok[0]:
@@ -121,7 +120,7 @@ def _vision_theta(t_s, jaw_deg, *, camera_fps, seed, render_config=None, measure
     theta = np.asarray(res.theta_deg, dtype=float) + float(jaw_deg[0])
     truth = np.interp(res.time_s, t_s, jaw_deg)
     ok = res.ok & np.isfinite(theta)
-    return res.time_s, theta, ok, truth, res
+    return res.time_s, theta, ok, truth
 
 
 @dataclass(frozen=True)
@@ -276,14 +275,14 @@ def _evaluate_profile(pi, prof, model, cfg: ClosedLoopConfig, plant: PlantConfig
     for name in cfg.compensators:
         t0 = time.perf_counter()
         c = make_compensator(name, model=model, width_deg=width, config=cfg.compensator_config, play_bias_deg=(bias_true or 0.0) if name == "oracle" else None)
-        r, _ = _run_closed_loop(t, e, plant, c, cfg.seed + 17 * pi, oracle=(name == "oracle"))
+        r = _run_closed_loop(t, e, plant, c, cfg.seed + 17 * pi, oracle=(name == "oracle"))
         sim_s = time.perf_counter() - t0
         truth_mae = cycle_errors(t, e, t, r.jaw_angle_deg, bounds, warmup_cycles=cfg.warmup_cycles)
         entry = {"truth_mae_deg": {"overall": truth_mae["overall"], "per_cycle": truth_mae["per_cycle"]}}
         vision = None
         if cfg.measured_by == "vision":
             t1 = time.perf_counter()
-            vision = _vision_theta(t, r.jaw_angle_deg, camera_fps=cfg.camera_fps, seed=cfg.seed + 101 * pi + 7)[:4]
+            vision = _vision_theta(t, r.jaw_angle_deg, camera_fps=cfg.camera_fps, seed=cfg.seed + 101 * pi + 7)
             ta, theta, ok, truth_at = vision
             m = cycle_errors(t, e, ta, theta, bounds, warmup_cycles=cfg.warmup_cycles, valid=ok)
             dv = theta[ok] - truth_at[ok]

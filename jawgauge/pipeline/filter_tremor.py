@@ -23,7 +23,6 @@ True
 
 from __future__ import annotations
 
-import re
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -110,5 +109,5 @@ def filter_tremor_csv(input_path, out_path, *, rate_hz: float, method: str = "se
     if rrd is not None:
         with open_run_log(rrd, recording_name=f"filter-tremor {path.name}", blueprint=spatial_blueprint()) as log:
             for k, c in enumerate(data):
-                log.log_filter_series(re.sub(r"[^A-Za-z0-9_\-]", "_", c), t, x[:, k], y[:, k])
+                log.log_filter_series(c, t, x[:, k], y[:, k])
     return FilterRun(len(t), tuple(data), method, bool(zero_phase), figures)

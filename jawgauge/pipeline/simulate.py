@@ -34,10 +34,7 @@ from ..recording import DriveStream, FramesStream, JawStream, Recording, TruthSt
 from ..vision.camera import CameraModel
 from ..vision.render import CameraClock, RenderConfig, camera_timestamps, render_frames
 
-# seed 001's arm rig (`simulate --instrument arm6`) lives in pipeline.arm; re-exported for the command
-from .arm import ArmRigSpec, ArmView, simulate_arm  # noqa: E402
-
-__all__ = ["ArmRigSpec", "ArmView", "simulate_arm", "resimulate", "replay_gap", "simulate_like", "SimulationSpec", "SimulationTiming", "simulate_recording", "simulate_streams", "add_camera", "observed_jaw_deg", "true_clock", "render_config_for"]
+__all__ = ["resimulate", "replay_gap", "simulate_like", "SimulationSpec", "SimulationTiming", "simulate_recording", "simulate_streams", "add_camera", "observed_jaw_deg", "true_clock", "render_config_for"]
 
 _VIDEO = {"png": None, "mkv": ("video.mkv", "FFV1"), "mp4": ("video.mp4", "mp4v")}
 

@@ -251,7 +251,8 @@ def train_recordings(
     train_seconds = time.perf_counter() - t0
     model = clf.model_
     parts = {"train": tr, "test": te}
-    rates_out = {part: error_rates(normal_target(xk[sel], dk[sel]), model.normal(Fk[sel], dk[sel]), dk[sel]) for part, sel in parts.items()}
+    normal = {part: model.normal(Fk[sel], dk[sel]) for part, sel in parts.items()}  # scored against the labels and, where known, the true stage
+    rates_out = {part: error_rates(normal_target(xk[sel], dk[sel]), normal[part], dk[sel]) for part, sel in parts.items()}
     truth = np.concatenate([r.true_stage for r in runs])[keep] if all(r.true_stage is not None for r in runs) else None
     held_lab = _label_runs(held, fc, label_params) if held else None
     if held_lab is not None:
@@ -279,7 +280,7 @@ def train_recordings(
         "feature_config": fc.to_dict(),
     }
     if truth is not None:
-        report["error_rates_vs_true_stage"] = {part: error_rates(normal_target(truth[sel], dk[sel]), model.normal(Fk[sel], dk[sel]), dk[sel]) for part, sel in parts.items()}
+        report["error_rates_vs_true_stage"] = {part: error_rates(normal_target(truth[sel], dk[sel]), normal[part], dk[sel]) for part, sel in parts.items()}
     if held_lab is not None:
         report["heldout"] = {"recordings": [r.name for r in held], "n_samples": n_held}
     return model, report
@@ -386,12 +387,19 @@ class _LabelledRuns:
     truth_pairs: list
 
 
+def _label_params(run: TrainingRun, label_params: dict | None) -> dict:
+    """:func:`stage_labels`' parameters for one run: the jaw's own noise (its ``sigma_deg``) unless the caller set one."""
+    params = dict(label_params or {})
+    if run.jaw_noise_deg is not None and "jaw_noise_deg" not in params:
+        params["jaw_noise_deg"] = run.jaw_noise_deg
+    return params
+
+
 def _label_runs(runs, fc: FeatureConfig, label_params: dict | None) -> _LabelledRuns:
     """Label every run from its measured jaw angle and compute its features."""
     features, directions, labels, widths, entries, truth_pairs = [], [], [], [], [], []
-    params = dict(label_params or {})
     for r in runs:
-        rp = {**params, "jaw_noise_deg": r.jaw_noise_deg} if r.jaw_noise_deg is not None and "jaw_noise_deg" not in params else params
+        rp = _label_params(r, label_params)
         try:
             xi, info = stage_labels(r.motor_angle_deg, r.jaw_angle_deg, rate_hz=r.rate_hz, **rp)
         except ValueError as exc:
@@ -577,7 +585,7 @@ def log_training(run_log, model: StageModel, recording, *, label_params: dict | 
     rec = recording if isinstance(recording, Recording) else load_recording(recording)
     run_log.log_recording(rec)
     r = run_from_recording(rec)
-    xi, _ = stage_labels(r.motor_angle_deg, r.jaw_angle_deg, rate_hz=r.rate_hz, **(label_params or {}))
+    xi, _ = stage_labels(r.motor_angle_deg, r.jaw_angle_deg, rate_hz=r.rate_hz, **_label_params(r, label_params))  # as trained on
     run_log.log_stage(r.t_s, xi, label="label")
     log_stages(run_log, rec, model)
 
