@@ -43,11 +43,10 @@ import numpy as np
 from jawgauge.control.wire import N_JOINTS, WireModel
 from jawgauge.poses import approach_signs
 
+from .discrepancy import FORMAT  # one diagnosis.json format for the instrument and the arm
 from .identify import WireIdentifier, rms
 
 __all__ = ["ARM_EFFECTS", "effect_basis", "diagnose_arm", "FORMAT"]
-
-FORMAT = "jawgauge-diagnosis/1"
 
 #: effect → (parameter name, what it does)
 ARM_EFFECTS = {

@@ -451,10 +451,6 @@ def _jaw_chain(model_effects: dict, d: DiagnosisData):
     return np.asarray(x, float), basis
 
 
-def _jaw_true(model_effects: dict, d: DiagnosisData) -> np.ndarray:
-    return _jaw_chain(model_effects, d)[0]
-
-
 def _jaw_measured(model_effects: dict, d: DiagnosisData, jaw_true) -> np.ndarray:
     if "time_delay" in model_effects:
         jaw_true = _ops().delay_signal(d.t_s, jaw_true, model_effects["time_delay"]["delay_s"])

@@ -35,7 +35,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy.linalg import qr
@@ -87,10 +87,6 @@ class Identifiability:
     null_directions: tuple
     groups: tuple
     warnings: tuple = ()
-
-    @property
-    def free(self) -> np.ndarray:
-        return self.identifiable
 
 
 def _joint_of(name: str) -> tuple:
@@ -269,7 +265,7 @@ class ParticleSwarm:
     velocity_share: float = 0.2
     r1: float | None = None
     r2: float | None = None
-    random_state: object = None
+    random_state: object = 0
     params_: np.ndarray = field(default=None, init=False, repr=False)
 
     def fit(self, joint_deg, motor_deg, nominal):
@@ -401,7 +397,7 @@ class WireIdentifier:
     method: str = "lm"
     nominal: WireModel | None = None
     pso: ParticleSwarm | None = None
-    random_state: object = None
+    random_state: object = 0
     rtol: float = 1e-9
 
     def fit(self, joint_deg, motor_deg, basis=None, joint_sigma_deg=None):
@@ -423,8 +419,7 @@ class WireIdentifier:
         start = nom
         white = whitening(q, nom, joint_sigma_deg)
         if self.method in ("pso", "both"):
-            swarm = ParticleSwarm(**{**(vars(self.pso) if self.pso else {}), "random_state": self.random_state})
-            swarm.params_ = None
+            swarm = replace(self.pso, random_state=self.random_state) if self.pso else ParticleSwarm(random_state=self.random_state)
             swarm.fit(q, m, nom)
             start = gauge_transport(swarm.params_, ident, nom)
             self.methods_["pso"] = {"fitness_deg": swarm.fitness_, "raw_mm": dict(zip(PARAMETER_NAMES, swarm.params_.tolist())),
@@ -542,9 +537,10 @@ def identify(table, *, method: str = "lm", nominal: WireModel | None = None, see
     if tests:
         hq = np.vstack([t.joint_deg for t in tests])
         hm = np.vstack([t.motor_deg for t in tests])
+        predicted = est.predict(hq)
         held = {"n_poses": int(len(hq)), "motor_rms_deg_nominal": rms(motor_angles_deg(hq, nom) - hm),
-                "motor_rms_deg_identified": rms(est.predict(hq) - hm),
-                "per_motor_rms_deg_identified": [rms(est.predict(hq)[:, j] - hm[:, j]) for j in range(N_JOINTS)]}
+                "motor_rms_deg_identified": rms(predicted - hm),
+                "per_motor_rms_deg_identified": [rms(predicted[:, j] - hm[:, j]) for j in range(N_JOINTS)]}
     return {
         "format": FORMAT,
         "parameters": params,

@@ -40,6 +40,7 @@ import numpy as np
 from jawgauge.io import InputError
 from jawgauge.poses import approach_signs
 
+from .effects import play_operator
 from .wire import N_JOINTS, PARAMETER_NAMES, WireModel, protocol_joint_angles_deg
 
 __all__ = [
@@ -144,7 +145,7 @@ def random_joint_angles_deg(n: int, rng, *, range_deg: float = 40.0) -> np.ndarr
     return np.random.default_rng(rng).uniform(-range_deg, range_deg, (n, N_JOINTS))
 
 
-def simulate_poses(target_deg, config: ArmConfig, rng=None, *, model: WireModel | None = None):
+def simulate_poses(target_deg, config: ArmConfig, rng, *, model: WireModel | None = None):
     """Set each pose in turn; return the true joint angles, the encoder readings and the approach signs.
 
     Parameters
@@ -201,12 +202,7 @@ def play(motor_deg, width_deg: float) -> np.ndarray:
     m = np.atleast_2d(np.asarray(motor_deg, float))
     if width_deg <= 0:
         return m.copy()
-    y = np.zeros(m.shape[1])
-    out = np.empty_like(m)
-    for k in range(len(m)):
-        y = np.clip(y, m[k] - width_deg / 2.0, m[k] + width_deg / 2.0)
-        out[k] = y
-    return out
+    return np.column_stack([play_operator(m[:, j], width_deg, initial_deg=0.0) for j in range(m.shape[1])])
 
 
 def planar_positions_mm(joint_deg, link_lengths_mm=SEED_LINK_LENGTHS_MM) -> np.ndarray:

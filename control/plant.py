@@ -689,7 +689,9 @@ class _PlayDrift:
 
     def half_width(self, t_s: float, cable_torque_Nm: float) -> float:
         self.load += self.alpha * (abs(cable_torque_Nm) - self.load)
-        return self.h0 * float(self.cfg.clearance_factor(t_s, self.load))
+        c = self.cfg  # clearance_factor on plain floats: this runs every tick, numpy's scalar overhead tripled its cost
+        f = 1.0 + c.clearance_growth_per_s * t_s + c.clearance_swing * math.sin(2.0 * math.pi * c.clearance_swing_hz * t_s) + c.clearance_load_per_Nm * abs(self.load)
+        return self.h0 * max(f, 0.0)
 
 
 class _Drive:

@@ -244,7 +244,6 @@ class _Canceller:
         self._hp_in.reset([0.0])
         self._hp_ref.reset(np.zeros(self._n_ref))
         self._first = None
-        self._k = 0
 
     def _prefiltered(self, x: float) -> float:
         if self._first is None:
@@ -256,7 +255,6 @@ class _Canceller:
         ref_f = self._hp_ref.step(ref)
         err = x_f - float(self.weights @ ref_f)
         self.weights += 2.0 * self.mu * err * ref_f
-        self._k += 1
         return x - float(self.weights @ ref)
 
     def filter(self, x) -> np.ndarray:
