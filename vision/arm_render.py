@@ -194,7 +194,9 @@ def render_arm(joint_deg, view: ArmView, rng=None, *, quantize: bool = True) -> 
         def disc_sdf(xx, yy, c=c, r=r):
             return np.hypot(xx - c[0], yy - c[1]) - r
         _sdf_into(d, (c[0] - r - band, c[1] - r - band, c[0] + r + band + 2, c[1] + r + band + 2), disc_sdf, w, h)
-    cover = ndtr(-d / view.effective_blur_px)
+    cover = np.zeros_like(d)  # far from every shape (d = +inf) nothing is covered: ndtr(-inf) = 0 exactly
+    near = np.isfinite(d)
+    cover[near] = ndtr(-d[near] / view.effective_blur_px)
     img = view.background_dn + (view.link_dn - view.background_dn) * cover
     if rng is not None:
         g = np.random.default_rng(rng)

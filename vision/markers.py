@@ -506,6 +506,7 @@ class MarkerTrack:
 
 def _detect_frame(row: int, image, detector, config: MarkerConfig, camera: CameraModel) -> list[Detection]:
     """The detections of one frame: corners (refined from the edges where asked) and both poses."""
+    image = _grey(image)  # once per frame, not once per marker (grey frames pass through unchanged)
     ids, corners = detect_markers(image, detector)
     out = []
     for mid, c in zip(ids, corners):

@@ -674,7 +674,7 @@ def _jaw_state(images, config: MeasureConfig) -> TrackState:
     scene = None
     if jaw.pivot_px is not None and jaw.sides and config.refine:
         shape = np.asarray(images[0]).shape[:2]
-        masks = [jaw.covered(shape, k) for k in range(len(images))]
+        masks = jaw.covered_frames(shape, range(len(images)))
         # a frame where the jaw was not found says nothing certain about the scene
         scene = static_scene(images, covered=[m if m is not None else np.ones(shape, bool) for m in masks])
     if not jaw.first or not config.track:

@@ -17,7 +17,7 @@ from jawgauge.robust import median
 
 from .linefit import LineFit, fit_line, wrap_line_deg
 
-__all__ = ["Segment", "straight_segments", "select_segment"]
+__all__ = ["Segment", "straight_segments", "select_segment", "salience"]
 
 
 @dataclass(frozen=True)
@@ -284,6 +284,11 @@ def _run_segment(run, xy, nv, first, *, min_length_px, end_trim_px, corr_factor,
                    run_endpoints_px=ends, pieces_px=intervals, contrast=con, flipped=flipped)
 
 
+def salience(seg: Segment) -> float:
+    """Length × contrast: the jaw is usually the long, strong edge; clutter is fainter."""
+    return seg.length_px * (seg.contrast if np.isfinite(seg.contrast) else 1.0)
+
+
 def select_segment(
     segments,
     edge: str = "auto",
@@ -336,9 +341,6 @@ def select_segment(
         segments = [s for s in segments if continues(s)]
         if not segments:
             return None
-    def salience(s):  # a long, strong edge; clutter is usually fainter than the jaw
-        return s.length_px * (s.contrast if np.isfinite(s.contrast) else 1.0)
-
     anchor = max(segments, key=salience)
     if edge == "auto" or previous is not None:
         return anchor

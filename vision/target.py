@@ -113,12 +113,26 @@ class JawTarget:
     def covered(self, shape, frame: int, *, margin_px: float = 10.0) -> np.ndarray | None:
         """Where the jaw lay in sampled frame ``frame`` (its sides, the clevis about the pivot),
         as a mask of ``shape``, grown by ``margin_px``; None when that frame did not show it."""
-        lines = self.frame_sides.get(frame)
-        if not lines or self.pivot_px is None:
-            return None
+        return self.covered_frames(shape, [frame], margin_px=margin_px)[0]
+
+    def covered_frames(self, shape, frames, *, margin_px: float = 10.0) -> list:
+        """:meth:`covered` for each of ``frames``, the pixel grid built once."""
+        pts = None
+        masks = []
+        for frame in frames:
+            lines = self.frame_sides.get(frame)
+            if not lines or self.pivot_px is None:
+                masks.append(None)
+                continue
+            if pts is None:
+                h, w = shape
+                yy, xx = np.mgrid[0:h, 0:w]
+                pts = np.stack([xx.ravel(), yy.ravel()], axis=1).astype(np.float64)
+            masks.append(self._covered_by(lines, pts, shape, margin_px))
+        return masks
+
+    def _covered_by(self, lines, pts, shape, margin_px) -> np.ndarray:
         h, w = shape
-        yy, xx = np.mgrid[0:h, 0:w]
-        pts = np.stack([xx.ravel(), yy.ravel()], axis=1).astype(np.float64)
         p = self.pivot_px
         main = lines[0]
         d_main = main.distance_to(p)

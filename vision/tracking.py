@@ -22,7 +22,7 @@ from jawgauge.robust import median
 from .edges import EdgePoints, noise_gain, subpixel_edges
 from .linefit import LineFit, correlation_factor, fit_line, wrap_line_deg
 from .profile import fit_edge_profile
-from .segments import Segment, select_segment, straight_segments
+from .segments import Segment, salience, select_segment, straight_segments
 from .target import JawTarget, edge_line
 
 __all__ = ["EdgeTrack", "SideResult", "SIGMA_CHOICES_PX"]
@@ -250,7 +250,7 @@ def choose_fresh(segs, config, jaw: JawTarget | None, n_sides: int, previous: tu
         want = (below, above) if n_sides == 2 else ((below,) if config.edge == "lower" else (above,))
         if not all(want):
             return None, "the jaw's " + (" and ".join(w for w, c in zip(("lower", "upper"), (below, above)) if not c) if n_sides == 2 else config.edge) + " side is not found"
-        out = [max(c, key=_salience) for c in want]
+        out = [max(c, key=salience) for c in want]
         return out, f"took the jaw's {'two sides' if n_sides == 2 else config.edge + ' side'} (below/above the pivot) among {total} straight edge(s)"
     if n_sides == 2:
         pair = select_pair(segs)
@@ -262,10 +262,6 @@ def choose_fresh(segs, config, jaw: JawTarget | None, n_sides: int, previous: tu
     what = {"auto": "the most salient (length x contrast)", "lower": "the lower side of the most salient pair", "upper": "the upper side of the most salient pair"}[edge]
     note = f"took {what} of {total} straight edge(s): {seg.length_px:.0f} px at {seg.fit.angle_deg:.2f} deg" if total > 1 else ""
     return [seg], note
-
-
-def _salience(seg: Segment) -> float:
-    return seg.length_px * (seg.contrast if np.isfinite(seg.contrast) else 1.0)
 
 
 def screen_side(seg: Segment, pivot_px) -> float:
