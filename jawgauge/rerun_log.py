@@ -81,6 +81,7 @@ from jawgauge.io import InputError
 
 __all__ = [
     "log_recording_rrd",
+    "viewer_image",
     "TIME",
     "FRAME",
     "CAMERA",
@@ -1008,6 +1009,22 @@ def open_run_log(path, **kwargs) -> RunLog | NullRunLog:
     return NullRunLog() if path is None else RunLog(path, **kwargs)
 
 
+def viewer_image(image) -> np.ndarray:
+    """An 8-bit copy of a frame for the viewer's JPEG (the measurement used all of its bits): 16-bit frames keep their top 8 bits, float frames in 0..1 are scaled.
+
+    Examples
+    --------
+    >>> viewer_image(np.array([[0, 51200]], np.uint16)).tolist()
+    [[0, 200]]
+    """
+    img = np.asarray(image)
+    if img.dtype == np.uint16:
+        return (img >> 8).astype(np.uint8)
+    if img.dtype != np.uint8:
+        return np.clip(np.asarray(img, float) * 255.0, 0, 255).astype(np.uint8)
+    return img
+
+
 def log_recording_rrd(path, recording, *, name: str | None = None, clock=None, notes=(), max_frames: int | None = None) -> Path:
     """Write one .rrd of a recording folder: its drive-clock streams and, if it has frames, the frames.
 
@@ -1024,7 +1041,7 @@ def log_recording_rrd(path, recording, *, name: str | None = None, clock=None, n
             for i, (n, t_cam, img) in enumerate(open_frames(fr)):
                 if max_frames is not None and i >= max_frames:
                     break
-                log.log_frame(int(n), float(clock.to_drive(t_cam)) if clock is not None else t_cam, img)
+                log.log_frame(int(n), float(clock.to_drive(t_cam)) if clock is not None else t_cam, viewer_image(img))
         for note in notes:
             log.log_text(note)
     return Path(path)

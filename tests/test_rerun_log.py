@@ -238,6 +238,22 @@ def test_raw_frames_stored_exactly(tmp_path):
     np.testing.assert_array_equal(cv2.imdecode(np.frombuffer(png, np.uint8), cv2.IMREAD_UNCHANGED), img)
 
 
+def test_a_16_bit_recording_is_logged_with_its_top_8_bits(tmp_path):
+    """log_recording_rrd (simulate/sync/import --rrd) on a 16-bit FFV1 recording: its frames are shown, not refused."""
+    from jawgauge.frames import write_video
+    from jawgauge.recording import DriveStream, FramesStream, Recording, load_recording, write_recording
+
+    t = np.arange(200) * 1e-3
+    rec_dir = tmp_path / "deep"
+    video = write_video(tmp_path / "video.mkv", [np.full((32, 48), 200 * 256, np.uint16)] * 3, fps=10.0, codec="FFV1")
+    write_recording(rec_dir, Recording(meta={"notes": "16-bit frames"}, drive=DriveStream(t_s=t, motor_angle_deg=0 * t, motor_current_A=0 * t, command_deg=0 * t),
+                                       frames=FramesStream(frame=np.arange(3), t_s=np.arange(3) / 10.0, video=video)))
+    rl.log_recording_rrd(tmp_path / "deep.rrd", load_recording(rec_dir))
+    e = rl.read_rrd(tmp_path / "deep.rrd")[rl.CAMERA_IMAGE]
+    grey = cv2.imdecode(np.frombuffer(e.columns["EncodedImage:blob"][0][0], np.uint8), cv2.IMREAD_UNCHANGED)
+    assert e.rows == 3 and grey.dtype == np.uint8 and np.all(np.abs(grey.astype(int) - 200) <= 1)
+
+
 @pytest.mark.parametrize("jpeg_quality", [90, None])
 def test_colour_frames_keep_their_channel_order(tmp_path, jpeg_quality):
     red_bgr = np.zeros((16, 16, 3), np.uint8)

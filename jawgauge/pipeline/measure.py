@@ -23,10 +23,10 @@ import numpy as np
 
 from ..frames import open_source
 from ..io import InputError
-from ..rerun_log import open_run_log
+from ..rerun_log import open_run_log, viewer_image
 from ..vision.measure import MeasureConfig, MeasureResult, measure_frames
 
-__all__ = ["measure_input", "viewer_image", "measure_joints", "JointsRun"]
+__all__ = ["measure_input", "measure_joints", "JointsRun"]
 
 
 def measure_input(path, config: MeasureConfig = MeasureConfig(), *, fps: float | None = None, out=None, rrd=None, show_progress: bool | None = None) -> MeasureResult:
@@ -40,16 +40,6 @@ def measure_input(path, config: MeasureConfig = MeasureConfig(), *, fps: float |
     if out is not None:
         result.to_csv(out)
     return result
-
-
-def viewer_image(image) -> np.ndarray:
-    """An 8-bit copy of a frame for the viewer (the measurement used all of its bits)."""
-    img = np.asarray(image)
-    if img.dtype == np.uint16:
-        return (img >> 8).astype(np.uint8)
-    if img.dtype != np.uint8:
-        return np.clip(np.asarray(img, float) * 255.0, 0, 255).astype(np.uint8)
-    return img
 
 
 def _measure_with_rerun(source, config: MeasureConfig, rrd: Path, show_progress) -> MeasureResult:

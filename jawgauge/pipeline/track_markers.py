@@ -25,10 +25,9 @@ import numpy as np
 
 from ..frames import open_source
 from ..io import InputError
-from ..rerun_log import open_run_log, spatial_blueprint
+from ..rerun_log import open_run_log, spatial_blueprint, viewer_image
 from ..vision.camera import CameraModel
 from ..vision.markers import MarkerConfig, MarkerTrack, NoMarkerError, suggest_dictionaries, track_markers
-from .measure import viewer_image
 
 __all__ = ["track_input", "MarkerConfig"]
 
