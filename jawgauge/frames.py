@@ -52,6 +52,8 @@ __all__ = [
     "read_image",
     "read_grey_image",
     "frame_filename",
+    "natural_key",
+    "IMAGE_ORDERS",
     "write_image_folder",
     "write_video",
     "LOSSLESS_CODECS",
@@ -259,6 +261,11 @@ class FrameSource:
     def __len__(self) -> int:
         return int(self.n_frames or 0)
 
+    @property
+    def file_names(self) -> tuple | None:
+        """An image folder's file names, one per frame in reading order (None for a video or a recording)."""
+        return tuple(f.name for f in self._files) if self.kind == "images" else None
+
     def __iter__(self):
         if self._video is not None:
             yield from self._iter_video()
@@ -338,17 +345,37 @@ def _frame_number(p: Path) -> int | None:
     return int(m.group(1)) if m else None
 
 
-def _image_folder(path: Path, fps: float | None) -> FrameSource:
-    files = sorted(p for p in path.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES)
-    if not files:
+#: how an image folder's files are ordered: ``natural`` (digit runs compared as numbers), ``name`` (plain text)
+IMAGE_ORDERS = ("natural", "name")
+_DIGIT_RUNS = re.compile(r"(\d+)")
+
+
+def natural_key(name: str) -> tuple:
+    """Sort key comparing digit runs as numbers: ``2_degree.jpg`` before ``10_degree.jpg``.
+
+    Examples
+    --------
+    >>> sorted(["10_degree.jpg", "2_degree.jpg", "1_degree.jpg"], key=natural_key)
+    ['1_degree.jpg', '2_degree.jpg', '10_degree.jpg']
+    """
+    # (kind, value, text) per run keeps the key total (a number never meets a string); numbers sort
+    # before text, as digits do before letters in plain order
+    return tuple((0, int(run), run) if run.isdigit() else (1, 0, run) for run in _DIGIT_RUNS.split(name) if run)
+
+
+def _image_folder(path: Path, fps: float | None, order: str = "natural") -> FrameSource:
+    found = [p for p in path.iterdir() if p.is_file() and p.suffix.lower() in IMAGE_SUFFIXES]
+    if not found:
         raise InputError(path, "the folder holds no images (png, tif, jpg ...)", "point to a folder of images, a video, or a recording folder")
+    files = sorted(found, key=(lambda p: natural_key(p.name)) if order == "natural" else (lambda p: p.name))
     numbers = [_frame_number(p) for p in files]
-    if all(n is not None for n in numbers) and len(set(numbers)) == len(numbers):
-        order = np.argsort(numbers, kind="stable")
-        files = [files[i] for i in order]
-        frames = [numbers[i] for i in order]
+    if all(n is not None for n in numbers) and len(set(numbers)) == len(numbers) and (order == "natural" or numbers == sorted(numbers)):
+        # names ending in distinct frame numbers (000123.png): read in number order, numbered by it
+        rank = np.argsort(numbers, kind="stable")
+        files = [files[i] for i in rank]
+        frames = [numbers[i] for i in rank]
     else:
-        # names without distinct numbers: frames are counted in name order
+        # otherwise frames are counted in the chosen order of the names
         frames = list(range(len(files)))
     times = [n / fps if fps else float("nan") for n in frames]
     return FrameSource(path, "images", len(files), fps, tuple(frames), tuple(times), tuple(files))
@@ -389,7 +416,7 @@ def open_frames(frames: FramesStream, *, path=None, fps: float | None = None) ->
     return FrameSource(where, "recording", len(numbers), fps, numbers, times, files)
 
 
-def open_source(path, fps: float | None = None) -> FrameSource:
+def open_source(path, fps: float | None = None, *, order: str = "natural") -> FrameSource:
     """Open a recording folder, a video file or a folder of images.
 
     Parameters
@@ -403,6 +430,11 @@ def open_source(path, fps: float | None = None) -> FrameSource:
         Frame rate for ``time_s = frame / fps`` where the source has no
         timestamps: image folders, and videos (default: the video's own rate).
         Recordings always use ``frames.csv``.
+    order : "natural" or "name"
+        How an image folder is ordered: ``natural`` (the default) compares the
+        digit runs of the names as numbers, so ``2_degree.jpg`` comes before
+        ``10_degree.jpg``; ``name`` is plain text order. Names ending in
+        distinct frame numbers (``000123.png``) are numbered by them.
 
     Returns
     -------
@@ -423,6 +455,8 @@ def open_source(path, fps: float | None = None) -> FrameSource:
     [(7, 0.7, (4, 6))]
     """
     path = Path(path)
+    if order not in IMAGE_ORDERS:
+        raise InputError(path, f"unknown image order {order!r}", f"use one of {', '.join(IMAGE_ORDERS)}")
     if fps is not None and not (np.isfinite(fps) and fps > 0):
         raise InputError(path, f"--fps must be a positive number, got {fps}", "pass the camera frame rate in frames per second")
     if not path.exists():
@@ -430,7 +464,7 @@ def open_source(path, fps: float | None = None) -> FrameSource:
     if path.is_dir():
         if (path / "meta.json").is_file() or (path / "frames.csv").is_file():
             return _recording(path, fps)
-        return _image_folder(path, fps)
+        return _image_folder(path, fps, order)
     if path.suffix.lower() in IMAGE_SUFFIXES:
         n = _frame_number(path)
         n = 0 if n is None else n

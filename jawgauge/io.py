@@ -8,6 +8,7 @@ the line and the fix for anything it cannot take as it is.
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 import os
@@ -130,9 +131,14 @@ def format_csv(columns: Mapping[str, Sequence], formats: Mapping[str, str] | Non
             txt[~np.isfinite(a)] = ""
             cols_txt.append(txt)
         else:
-            cols_txt.append(np.array(["" if v is None else str(v) for v in a]))
+            cols_txt.append(np.array(["" if v is None else _quoted(str(v)) for v in a]))
     body = "\n".join(",".join(row) for row in zip(*cols_txt)) if n else ""
     return ",".join(names) + "\n" + (body + "\n" if n else "")
+
+
+def _quoted(text: str) -> str:
+    """A text cell as RFC 4180 has it: quoted (quotes doubled) only when it holds a comma, quote or line break."""
+    return '"' + text.replace('"', '""') + '"' if any(c in text for c in ',"\r\n') else text
 
 
 def write_csv(path, columns: Mapping[str, Sequence], formats: Mapping[str, str] | None = None) -> Path:
@@ -276,6 +282,7 @@ def read_csv_columns(
     increasing: str | None = None,
     allow_empty: bool = False,
     known_extra: Callable[[str], bool] | None = None,
+    text: Sequence[str] = (),
 ) -> dict[str, np.ndarray]:
     """Read a header-first CSV into float (or int) columns, strictly.
 
@@ -297,6 +304,8 @@ def read_csv_columns(
         Column that must be strictly increasing (timestamps, frame numbers).
     allow_empty : bool
         Accept a file with a header and no rows.
+    text : sequence of str
+        Columns kept as text (file names; a cell may be quoted as RFC 4180 has it).
 
     Returns
     -------
@@ -323,7 +332,10 @@ def read_csv_columns(
         if name in header:
             j = header.index(name)
             col = [c[j].strip() for c in cells]
-            out[name] = _parse_column(path, name, col, name in integer, name in allow_empty_cells)
+            if name in text:
+                out[name] = np.array(col, dtype=object)
+            else:
+                out[name] = _parse_column(path, name, col, name in integer, name in allow_empty_cells)
     if increasing is not None and increasing in out and len(out[increasing]) > 1:
         _check_increasing(path, increasing, out[increasing])
     return out
@@ -402,7 +414,8 @@ def _csv_cells(path: Path, rows: list[str], ncol: int) -> list[list[str]]:
     """The data rows split into fields; a row with another field count than the header's is an error."""
     cells = []
     for i, ln in enumerate(rows):
-        parts = ln.split(",")
+        # a quoted text cell (a file name holding a comma) is split as RFC 4180 has it
+        parts = next(csv.reader([ln])) if '"' in ln else ln.split(",")
         if len(parts) != ncol:
             lineno = i + 2
             last = lineno == len(rows) + 1

@@ -75,7 +75,7 @@ def static_scene(images, *, covered=None, min_frames: int = 8, min_views: int = 
     a pixel seen uncovered in fewer than ``min_views`` images is NaN.
 
     None when there are fewer than ``min_frames`` images, they differ in
-    size, or they disagree with their median by more than three times their
+    size, no pixel is seen uncovered in ``min_views`` of them, or they disagree with their median by more than three times their
     noise (plus 0.4 % of full scale for compression): the camera moved, or
     the light changed.
     """
@@ -101,7 +101,13 @@ def static_scene(images, *, covered=None, min_frames: int = 8, min_views: int = 
         else:
             median[y0:y0 + rows_per_chunk] = np.median(chunk, axis=0)
     step = max(1, int(math.sqrt(h * w / 50000)))
-    spreads = [MAD_TO_SIGMA * float(np.nanmedian(np.abs(f[::step, ::step] - median[::step, ::step]))) for f in frames]
+    grid = median[::step, ::step]
+    known = np.isfinite(grid)
+    if not known.any():
+        # no pixel was seen uncovered often enough (the jaw was found in too few of the
+        # frames): there is no scene to model, and the fit keeps its smooth levels
+        return None
+    spreads = [MAD_TO_SIGMA * float(np.median(np.abs(f[::step, ::step][known] - grid[known]))) for f in frames]
     noise = float(np.median([_pixel_noise(f) for f in frames]))
     spread = float(np.median(spreads))
     if spread > 3.0 * noise + 0.004:

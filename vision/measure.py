@@ -487,6 +487,7 @@ class MeasureResult:
     taper_deg: np.ndarray | None = None
     note: str = ""
     pivot_px: tuple | None = None
+    source: tuple | None = None  # an image folder's file name per frame (the CSV's ``source`` column)
 
     def __len__(self) -> int:
         return len(self.frame)
@@ -504,10 +505,12 @@ class MeasureResult:
         cols = {name: values[name] for name in ANGLE_COLUMNS}
         if self.taper_deg is not None:
             cols["taper_deg"] = np.where(self.ok, self.taper_deg, np.nan)
+        if self.source is not None:
+            cols["source"] = np.array(self.source, dtype=object)
         return cols
 
     def to_csv(self, path) -> Path:
-        """Write ``frame, time_s, angle_deg, theta_deg, sigma_deg, ok`` [``, taper_deg``] (empty cells where not ok)."""
+        """Write ``frame, time_s, angle_deg, theta_deg, sigma_deg, ok`` [``, taper_deg``] [``, source``] (empty cells where not ok)."""
         return write_csv(path, self.columns(), formats={"time_s": "%.9f", "angle_deg": "%.6f", "theta_deg": "%.6f", "sigma_deg": "%.3e", "taper_deg": "%.6f"})
 
     def summary(self) -> str:

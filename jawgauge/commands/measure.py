@@ -8,9 +8,11 @@ from ..io import InputError, check_outside_input
 
 _EPILOG = """\
 INPUT is a recording folder (timestamps from frames.csv), a video file (mp4, avi,
-mkv) or a folder of images named by frame number (000123.png). The CSV has the
-columns frame, time_s, angle_deg, theta_deg, sigma_deg, ok (and taper_deg with
---edge axis); a frame without a trustworthy edge has ok = 0 and empty angle cells.
+mkv) or a folder of images, read in natural order (2_degree.jpg before 10_degree.jpg;
+--order name for plain text order; names ending in a frame number, 000123.png, give
+that frame number). The CSV has the columns frame, time_s, angle_deg, theta_deg,
+sigma_deg, ok (and taper_deg with --edge axis; source, the image's file name, for an
+image folder); a frame without a trustworthy edge has ok = 0 and empty angle cells.
 With no options the jaw is the straight edge that turns over the sequence:
 static edges in view (a table, the instrument's body) are left out. angle_deg is the edge's
 orientation in the image (or in the joint plane with --camera), counter-clockwise
@@ -28,6 +30,8 @@ def register(sub):
     p.add_argument("input", help="recording folder, video file, or folder of images")
     add_measure_options(p)
     p.add_argument("--out", help="output CSV (default ./<input-name>_angles.csv; the input is never modified)")
+    p.add_argument("--order", choices=("natural", "name"), default="natural",
+                   help="how an image folder is read: natural (default: 2_degree.jpg before 10_degree.jpg) or name (plain text order)")
     p.add_argument("--rrd", metavar="FILE", help="also write a Rerun recording with the frames, edge points and line")
     p.add_argument("--joints", metavar="joints.json", help="an arm (seed 001): measure every link and joint angle of each frame (jawgauge-joints/1); "
                                                           "the CSV then has frame, time_s, joint<k>_deg, joint<k>_sigma_deg, ok, link<k>_deg")
@@ -99,7 +103,7 @@ def run(args) -> int:
     check_outside_input(src_path, out)
     rrd = Path(args.rrd) if args.rrd else None
     config = measure_config(args, keep_overlays=rrd is not None)
-    result = measure_input(src_path, config, fps=args.fps, out=out, rrd=rrd)
+    result = measure_input(src_path, config, fps=args.fps, order=args.order, out=out, rrd=rrd)
     print(f"measure: {src_path.name}: {result.summary()} -> {out}")
     if result.note:
         print(f"measure: {result.note}")

@@ -16,6 +16,7 @@ Examples
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -29,14 +30,20 @@ from ..vision.measure import MeasureConfig, MeasureResult, measure_frames
 __all__ = ["measure_input", "measure_joints", "JointsRun"]
 
 
-def measure_input(path, config: MeasureConfig = MeasureConfig(), *, fps: float | None = None, out=None, rrd=None, show_progress: bool | None = None) -> MeasureResult:
+def measure_input(path, config: MeasureConfig = MeasureConfig(), *, fps: float | None = None, order: str = "natural",
+                  out=None, rrd=None, show_progress: bool | None = None) -> MeasureResult:
     """Measure a recording folder, video or image folder; write ``out`` (the angles CSV) and,
-    with ``rrd``, a Rerun recording of every frame with its edge points, line and angle."""
-    source = open_source(Path(path), fps=fps)
+    with ``rrd``, a Rerun recording of every frame with its edge points, line and angle.
+
+    An image folder is read in ``order`` (:func:`jawgauge.frames.open_source`) and its
+    result carries each frame's file name (``source``, a CSV column)."""
+    source = open_source(Path(path), fps=fps, order=order)
     if rrd is None:
         result = measure_frames(source, config, total=source.n_frames, show_progress=show_progress)
     else:
         result = _measure_with_rerun(source, config, Path(rrd), show_progress)
+    if source.file_names is not None:
+        result = dataclasses.replace(result, source=source.file_names)
     if out is not None:
         result.to_csv(out)
     return result
