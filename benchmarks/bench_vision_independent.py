@@ -25,6 +25,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import argparse  # noqa: E402
 import math  # noqa: E402
 import time  # noqa: E402
+from pathlib import Path  # noqa: E402
 
 import cv2  # noqa: E402
 import numpy as np  # noqa: E402
@@ -33,6 +34,7 @@ from jawgauge.validation import chessboard  # noqa: E402
 from jawgauge.validation.conditions import render_condition, standard_conditions  # noqa: E402
 from jawgauge.validation.scoring import MethodRun, score_cases, score_run  # noqa: E402
 from jawgauge.vision.baselines import avm_angle, canny_fitline_angle  # noqa: E402
+from jawgauge.vision.linefit import wrap_line_deg  # noqa: E402
 from jawgauge.vision.measure import MeasureConfig, measure_frames, measure_image  # noqa: E402
 
 cv2.setNumThreads(1)
@@ -138,6 +140,15 @@ def print_chessboard(n_cases):
         print(f"   {name:14s} {_f(sc.rmse_deg, '9.4f')} {_f(sc.reference_sigma_deg, '8.4f')} {_f(sc.rms_z_own, '8.1f')} "
               f"{_f(sc.rms_z_both, '8.1f')} {_f(sc.median_sigma_deg, '8.4f')} {sc.ok_share:5.0%} {_f(sc.bias_deg, '+9.4f')} "
               f"{_f(sc.median_abs_deg, '8.4f')}  {_reasons(sc.top_reasons)}")
+    # the lack-of-fit block rule was chosen looking at photos 01-06 only; 07-14 are reported on
+    photo = np.array([Path(c.image_path).stem for c in cases])
+    for label, part in (("chosen on left01-06", photo <= "left06"), ("reported, left07-14", photo > "left06")):
+        pick = [i for i in np.flatnonzero(part) if res[i].ok]
+        e = np.array([float(wrap_line_deg(res[i].angle_deg - cases[i].reference_deg)) for i in pick])
+        s_own = np.array([res[i].sigma_deg for i in pick])
+        s_ref = np.array([cases[i].reference_sigma_deg for i in pick])
+        print(f"   ours, {label}: {len(pick)} sides, rms(e/s) {np.sqrt(np.mean((e / s_own) ** 2)):.2f}, "
+              f"e/s+ref {np.sqrt(np.mean(e ** 2 / (s_own ** 2 + s_ref ** 2))):.2f}")
     print()
 
 

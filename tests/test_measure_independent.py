@@ -10,12 +10,15 @@ from __future__ import annotations
 
 import math
 
+import cv2
 import numpy as np
 import pytest
 from scipy.special import erf
 
+from jawgauge.validation import chessboard
 from jawgauge.validation.conditions import render_condition, standard_conditions
 from jawgauge.validation.scoring import MethodRun, score_run
+from jawgauge.vision.linefit import wrap_line_deg
 from jawgauge.vision.measure import MeasureConfig, measure_frames, measure_image
 
 CONDITIONS = {c.name: c for c in standard_conditions(quick=True, photo=None)}
@@ -113,3 +116,34 @@ def test_a_single_image_with_several_edges_says_which_it_took(tmp_path, capsys):
     assert m.ok and "took the most salient" in m.note and "straight edge(s)" in m.note
     assert cli_main(["measure", str(d), "--out", str(tmp_path / "a.csv")]) == 0
     assert "took the most salient" in capsys.readouterr().out
+
+
+# ----------------------------------------------------------------------------- real chessboard sides
+CHESS = chessboard.chessboard_folder()
+needs_chess = pytest.mark.skipif(CHESS is None, reason="../shared/data/opencv-chessboard-left is absent (not part of the project)")
+
+
+@pytest.fixture(scope="module")
+def chess_z():
+    """error / sqrt(own sigma² + reference sigma²) on every third real square side (about 360)."""
+    z = []
+    for c in chessboard.edge_cases(CHESS)[::3]:
+        m = measure_image(cv2.imread(c.image_path, cv2.IMREAD_GRAYSCALE),
+                          MeasureConfig(roi_px=c.roi_px, min_edge_length_px=chessboard.min_edge_length_px(c), track=False, keep_overlays=False))
+        if m.ok:
+            z.append(float(wrap_line_deg(m.angle_deg - c.reference_deg)) / math.hypot(m.sigma_deg, c.reference_sigma_deg))
+    return np.array(z)
+
+
+@needs_chess
+def test_sigma_on_real_chessboard_sides_is_not_overstated(chess_z):
+    # real edges only add to the noise: a sigma that covered more than the errors would be dishonest too
+    assert len(chess_z) > 300
+    assert math.sqrt(np.mean(chess_z**2)) >= 1.0 - _slack(len(chess_z))
+
+
+@needs_chess
+@pytest.mark.xfail(strict=True, reason="issue 20 item 4, not met: the sides' position wobbles at scales of the 19 px ROI, "
+                                       "which a fit inside the ROI cannot see (docs/measure.md, 'sigma on real edges')")
+def test_sigma_on_real_chessboard_sides_meets_the_target(chess_z):
+    assert math.sqrt(np.mean(chess_z**2)) <= 1.5 * (1 + _slack(len(chess_z)))

@@ -442,6 +442,23 @@ def _covariance(model, q, wts, r, aux):
     return factor * s2 * Hinv @ ((JW * wts) @ J.T) @ Hinv, s2, J
 
 
+def lack_of_fit_block_px(length_px: float) -> float:
+    """The block length of the lack-of-fit test for an edge of ``length_px``: 12 px, shorter on
+    short edges (a sixth of the length, at least 4 px) so that they too have blocks enough.
+
+    A block must be longer than the noise's correlation along the edge (compressed and
+    demosaiced pixels are correlated over 2–3 px), and an edge needs about six of them for the
+    test to see a wobble of its position: on a 19 px stretch one 12 px block saw nothing,
+    and ``sigma_deg`` kept only the white noise.
+
+    Examples
+    --------
+    >>> [lack_of_fit_block_px(n) for n in (19.0, 48.0, 300.0)]
+    [4.0, 8.0, 12.0]
+    """
+    return float(min(12.0, max(4.0, length_px / 6.0)))
+
+
 def _lack_of_fit(model: _StepModel, g, wts, r, s2, block_px) -> float:
     """Reduced χ² of the edge's local positions about the fitted line, floored at 1.
 
@@ -453,6 +470,8 @@ def _lack_of_fit(model: _StepModel, g, wts, r, s2, block_px) -> float:
     combining discrepant measurements). ``g`` is the Jacobian's row of the offset.
     """
     band = model.band
+    if block_px is None:
+        block_px = lack_of_fit_block_px(float(band.t.max() - band.t.min()))
     blk = np.floor((band.t - band.t0) / block_px).astype(np.int64)
     n_blk = int(blk.max()) + 1
     if n_blk < 4:
@@ -497,7 +516,7 @@ def fit_edge_profile(
     max_iter: int = 12,
     tukey_c: float = 4.685,
     check_px: float = 24.0,
-    block_px: float = 12.0,
+    block_px: float | None = None,
     own_levels: bool = False,
     background=None,
     jaw_side: float | None = None,
@@ -543,8 +562,9 @@ def fit_edge_profile(
         After the first fit, stretches of this length whose mean residual on
         either side of the edge is off by more than 5 standard errors (and 2 %
         of the contrast) are left out, and the fit is repeated once.
-    block_px : float
-        Block length for the lack-of-fit test that scales ``sigma_deg``.
+    block_px : float, optional
+        Block length for the lack-of-fit test that scales ``sigma_deg``
+        (default: :func:`lack_of_fit_block_px` of the band's length, 12 px on long edges).
     own_levels : bool
         Give each stretch of ``t_range_px`` its own level polynomials, so the
         contrast may change in size or sign from one to the next (the jaw's
