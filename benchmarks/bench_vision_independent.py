@@ -144,6 +144,9 @@ def print_chessboard(n_cases):
     photo = np.array([Path(c.image_path).stem for c in cases])
     for label, part in (("chosen on left01-06", photo <= "left06"), ("reported, left07-14", photo > "left06")):
         pick = [i for i in np.flatnonzero(part) if res[i].ok]
+        if not pick:
+            print(f"   ours, {label}: no ok side among the cases measured")
+            continue
         e = np.array([float(wrap_line_deg(res[i].angle_deg - cases[i].reference_deg)) for i in pick])
         s_own = np.array([res[i].sigma_deg for i in pick])
         s_ref = np.array([cases[i].reference_sigma_deg for i in pick])
