@@ -6,7 +6,10 @@ file or a folder of images as an iterable of ``(frame_number, time_s, image)``;
 :func:`open_frames` does the same for a loaded recording's frames stream.
 Images come out as they are stored (uint8 or uint16, grey or BGR colour; a
 16-bit FFV1 video stays 16-bit grey). Anything unreadable raises
-:class:`jawgauge.io.InputError` naming the file and the frame.
+:class:`jawgauge.io.InputError` naming the file and the frame; a source opened
+with ``unreadable="mark"`` instead yields an :class:`UnreadableFrame` in place
+of an image file that cannot be decoded, so that one bad file among many costs
+one frame, not the run.
 
 Writing: :func:`write_image_folder` writes one lossless PNG per frame, named
 by its frame number (``000123.png``), each file atomically (8-bit frames give
@@ -29,6 +32,7 @@ Examples
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import re
 import tempfile
@@ -47,6 +51,8 @@ from .recording import IMAGE_SUFFIXES, FramesStream, load_frames
 
 __all__ = [
     "FrameSource",
+    "UnreadableFrame",
+    "UNREADABLE",
     "open_source",
     "open_frames",
     "read_image",
@@ -233,6 +239,20 @@ def read_grey_image(path, *, frame: int | None = None) -> np.ndarray:
     return img
 
 
+#: how the reason of an :class:`UnreadableFrame` begins (a measurement's summary counts them by it)
+UNREADABLE = "unreadable image"
+
+
+@dataclass(frozen=True)
+class UnreadableFrame:
+    """Yielded in place of an image whose file cannot be read (a source opened with ``unreadable="mark"``).
+
+    ``reason`` says why, naming the file (the frame number travels beside it).
+    """
+
+    reason: str
+
+
 @dataclass(frozen=True)
 class FrameSource:
     """An iterable of ``(frame_number, time_s, image)``.
@@ -245,6 +265,9 @@ class FrameSource:
         video header; ``None`` when the video does not say)
     fps : frame rate used for ``time_s`` when the source carries no
         timestamps (None: times are NaN)
+    unreadable : "raise" (an image file that cannot be read raises
+        :class:`~jawgauge.io.InputError`) or "mark" (it is yielded as an
+        :class:`UnreadableFrame`)
     """
 
     path: Path
@@ -255,6 +278,7 @@ class FrameSource:
     _times: tuple = ()
     _files: tuple = ()
     _video: Path | None = None
+    unreadable: str = "raise"
 
     def __len__(self) -> int:
         return int(self.n_frames or 0)
@@ -264,7 +288,7 @@ class FrameSource:
             yield from self._iter_video()
         else:
             for n, t, f in zip(self._frames, self._times, self._files):
-                yield int(n), float(t), read_image(f, frame=int(n))
+                yield int(n), float(t), self._image(f, int(n))
 
     def sample(self, positions):
         """The frames at ``positions`` (row indices, increasing) as ``(frame_number, time_s, image)``:
@@ -272,7 +296,7 @@ class FrameSource:
         wanted = sorted(set(int(p) for p in positions))
         if self._video is None:
             for i in wanted:
-                yield int(self._frames[i]), float(self._times[i]), read_image(self._files[i], frame=int(self._frames[i]))
+                yield int(self._frames[i]), float(self._times[i]), self._image(self._files[i], int(self._frames[i]))
             return
         want = set(wanted)
         for k, item in enumerate(self):
@@ -280,6 +304,15 @@ class FrameSource:
                 yield item
             if k >= wanted[-1]:
                 return
+
+    def _image(self, path, n: int):
+        """The image of frame ``n``, or (``unreadable="mark"``) an :class:`UnreadableFrame` saying why not."""
+        try:
+            return read_image(path, frame=n)
+        except InputError as exc:
+            if self.unreadable != "mark":
+                raise
+            return UnreadableFrame(f"{UNREADABLE} {Path(path).name}: {exc.problem}")
 
     def _iter_video(self):
         path = self._video
@@ -389,7 +422,7 @@ def open_frames(frames: FramesStream, *, path=None, fps: float | None = None) ->
     return FrameSource(where, "recording", len(numbers), fps, numbers, times, files)
 
 
-def open_source(path, fps: float | None = None) -> FrameSource:
+def open_source(path, fps: float | None = None, *, unreadable: str = "raise") -> FrameSource:
     """Open a recording folder, a video file or a folder of images.
 
     Parameters
@@ -403,6 +436,10 @@ def open_source(path, fps: float | None = None) -> FrameSource:
         Frame rate for ``time_s = frame / fps`` where the source has no
         timestamps: image folders, and videos (default: the video's own rate).
         Recordings always use ``frames.csv``.
+    unreadable : "raise" or "mark"
+        What an image file that cannot be read does while iterating: raise
+        :class:`~jawgauge.io.InputError` (default), or come out as an
+        :class:`UnreadableFrame` in place of the image.
 
     Returns
     -------
@@ -423,6 +460,13 @@ def open_source(path, fps: float | None = None) -> FrameSource:
     [(7, 0.7, (4, 6))]
     """
     path = Path(path)
+    if unreadable not in ("raise", "mark"):
+        raise ValueError(f"unreadable must be 'raise' or 'mark', got {unreadable!r}")
+    source = _open_source(path, fps)
+    return dataclasses.replace(source, unreadable=unreadable) if unreadable != source.unreadable else source
+
+
+def _open_source(path: Path, fps: float | None) -> FrameSource:
     if fps is not None and not (np.isfinite(fps) and fps > 0):
         raise InputError(path, f"--fps must be a positive number, got {fps}", "pass the camera frame rate in frames per second")
     if not path.exists():

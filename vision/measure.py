@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from jawgauge.angles import ANGLE_COLUMNS
+from jawgauge.frames import UNREADABLE, UnreadableFrame
 from jawgauge.io import InputError, write_csv
 from jawgauge.progress import progress
 
@@ -519,6 +520,10 @@ class MeasureResult:
         line = f"{n} frames, {k} ok ({share:.1f} %), median sigma {med:.2g} deg, {self.fps:.0f} frames/s"
         if self.taper_deg is not None and k > 1:
             line += f", taper {np.mean(self.taper_deg[self.ok]):.3f} deg (spread {np.std(self.taper_deg[self.ok], ddof=1):.2g} deg)"
+        unreadable = [int(f) for f, r in zip(self.frame, self.reasons) if r.startswith(UNREADABLE)]
+        if unreadable:
+            shown = ", ".join(map(str, unreadable[:5])) + (", ..." if len(unreadable) > 5 else "")
+            line += f"; {len(unreadable)} unreadable (frame {shown})"
         if k < n:
             reasons = [r for r in self.reasons if r]
             common = max(set(reasons), key=reasons.count) if reasons else ""
@@ -562,6 +567,10 @@ def measure_frames(frames, config: MeasureConfig = MeasureConfig(), *, show_prog
     frames, state, busy = _acquire(frames, config, total)
     rows = []
     for n, t, image in progress(frames, desc="measure", total=total, unit="frame", enabled=show_progress):
+        if isinstance(image, UnreadableFrame):
+            # no image, no trustworthy edge: the frame is a row with ok = 0 and its reason; tracking carries on past it
+            rows.append(FrameMeasurement(int(n), float(t), float("nan"), float("nan"), False, image.reason, _NO_POINTS, np.full((2, 2), np.nan)))
+            continue
         t0 = time.perf_counter()
         try:
             m = measure_image(image, config, state)
@@ -648,7 +657,10 @@ def _acquire(frames, config: MeasureConfig, total):
             return rest, None, 0.0
         step = max(1, len(buffered) // config.acquire_frames)
         sample = buffered[::step]
-    state = _jaw_state([img for _, _, img in sample], config)
+    images = [img for _, _, img in sample if not isinstance(img, UnreadableFrame)]
+    if not images:
+        return rest, None, time.perf_counter() - t0
+    state = _jaw_state(images, config)
     return rest, state, time.perf_counter() - t0
 
 

@@ -10,7 +10,8 @@ _EPILOG = """\
 INPUT is a recording folder (timestamps from frames.csv), a video file (mp4, avi,
 mkv) or a folder of images named by frame number (000123.png). The CSV has the
 columns frame, time_s, angle_deg, theta_deg, sigma_deg, ok (and taper_deg with
---edge axis); a frame without a trustworthy edge has ok = 0 and empty angle cells.
+--edge axis); a frame without a trustworthy edge has ok = 0 and empty angle cells,
+and so has an image that cannot be decoded (the summary counts them; --strict stops).
 With no options the jaw is the straight edge that turns over the sequence:
 static edges in view (a table, the instrument's body) are left out. angle_deg is the edge's
 orientation in the image (or in the joint plane with --camera), counter-clockwise
@@ -32,6 +33,7 @@ def register(sub):
     p.add_argument("--joints", metavar="joints.json", help="an arm (seed 001): measure every link and joint angle of each frame (jawgauge-joints/1); "
                                                           "the CSV then has frame, time_s, joint<k>_deg, joint<k>_sigma_deg, ok, link<k>_deg")
     p.add_argument("--poses", metavar="POSES.csv", help="with --joints on an arm recording: also write the poses table (measured joints, motors.csv at rest)")
+    p.add_argument("--strict", action="store_true", help="stop at the first image that cannot be decoded (default: its row has ok = 0 and the summary counts it)")
     p.add_argument("--joints-method", choices=("ours", "avm"), default="ours", help="with --joints: our sub-pixel fit (default) or seed 001's AVM baseline")
     p.set_defaults(func=run)
 
@@ -99,7 +101,7 @@ def run(args) -> int:
     check_outside_input(src_path, out)
     rrd = Path(args.rrd) if args.rrd else None
     config = measure_config(args, keep_overlays=rrd is not None)
-    result = measure_input(src_path, config, fps=args.fps, out=out, rrd=rrd)
+    result = measure_input(src_path, config, fps=args.fps, out=out, rrd=rrd, strict=args.strict)
     print(f"measure: {src_path.name}: {result.summary()} -> {out}")
     if result.note:
         print(f"measure: {result.note}")

@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..frames import open_source
+from ..frames import UNREADABLE, open_source
 from ..io import InputError
 from ..rerun_log import open_run_log, viewer_image
 from ..vision.measure import MeasureConfig, MeasureResult, measure_frames
@@ -29,14 +29,24 @@ from ..vision.measure import MeasureConfig, MeasureResult, measure_frames
 __all__ = ["measure_input", "measure_joints", "JointsRun"]
 
 
-def measure_input(path, config: MeasureConfig = MeasureConfig(), *, fps: float | None = None, out=None, rrd=None, show_progress: bool | None = None) -> MeasureResult:
+def measure_input(path, config: MeasureConfig = MeasureConfig(), *, fps: float | None = None, out=None, rrd=None, show_progress: bool | None = None,
+                  strict: bool = False) -> MeasureResult:
     """Measure a recording folder, video or image folder; write ``out`` (the angles CSV) and,
-    with ``rrd``, a Rerun recording of every frame with its edge points, line and angle."""
-    source = open_source(Path(path), fps=fps)
+    with ``rrd``, a Rerun recording of every frame with its edge points, line and angle.
+
+    An image file that cannot be decoded is a frame without a trustworthy edge:
+    its row has ``ok = 0`` and the reason, and the summary counts it. Only when
+    no frame can be read does it stop (an :class:`InputError`); ``strict``
+    stops at the first unreadable image instead.
+    """
+    source = open_source(Path(path), fps=fps, unreadable="raise" if strict else "mark")
     if rrd is None:
         result = measure_frames(source, config, total=source.n_frames, show_progress=show_progress)
     else:
         result = _measure_with_rerun(source, config, Path(rrd), show_progress)
+    if len(result) and all(r.startswith(UNREADABLE) for r in result.reasons):
+        raise InputError(path, f"no frame can be read (frame {int(result.frame[0])}: {result.reasons[0]})",
+                         "re-export the images as PNG or TIFF (corrupt or truncated files)")
     if out is not None:
         result.to_csv(out)
     return result
