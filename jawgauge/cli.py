@@ -2,7 +2,9 @@
 
 Every command prints a one-line summary and writes machine-readable results
 (CSV/JSON) beside its human output. Bad input ends with exit code 2 and a
-message that names the file, the line or frame, and the fix.
+message that names the file, the line or frame, and the fix; a file operation
+the system refuses (disk full, read-only, permission, a path gone) with exit
+code 4, naming the path and the fix.
 """
 
 from __future__ import annotations
@@ -14,7 +16,7 @@ import sys
 from pathlib import Path
 
 from . import __version__
-from .io import InputError
+from .io import FileSystemError, InputError, file_system_error
 
 # Commands in the order `jawgauge --help` lists them; each is a module in
 # jawgauge.commands exposing register(subparsers).
@@ -52,6 +54,8 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+#: exit code when the system refused a file operation (disk full, read-only, permission denied, a path that vanished)
+EXIT_FILE_SYSTEM = 4
 #: exit code when the reader of stdout went away (`jawgauge info REC | head`): 128 + SIGPIPE, as Unix tools end
 EXIT_BROKEN_PIPE = 141
 #: arguments that name a command's files, for the message of an unexpected error
@@ -81,12 +85,23 @@ def main(argv=None) -> int:
         # the reader closed the pipe: stop quietly, and keep Python's exit flush from complaining again
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return EXIT_BROKEN_PIPE
+    except (FileSystemError, OSError) as exc:
+        # the system refused a file operation (disk full, read-only, permission, a path gone): the user's to fix
+        fault = file_system_error(exc)
+        if fault is None:
+            return _internal_error(args, exc)
+        print(f"jawgauge {args.command}: error: {fault}", file=sys.stderr)
+        return EXIT_FILE_SYSTEM
     except Exception as exc:  # the last resort: every known failure is an InputError raised where it happens
-        if os.environ.get("JAWGAUGE_DEBUG"):
-            raise
-        print(f"jawgauge {args.command}: internal error: {type(exc).__name__}: {exc} ({_files(args)}). "
-              "This is a bug in jawgauge: please report it with the command line (JAWGAUGE_DEBUG=1 shows the traceback)", file=sys.stderr)
-        return 1
+        return _internal_error(args, exc)
+
+
+def _internal_error(args, exc: Exception) -> int:
+    if os.environ.get("JAWGAUGE_DEBUG"):
+        raise exc
+    print(f"jawgauge {args.command}: internal error: {type(exc).__name__}: {exc} ({_files(args)}). "
+          "This is a bug in jawgauge: please report it with the command line (JAWGAUGE_DEBUG=1 shows the traceback)", file=sys.stderr)
+    return 1
 
 
 def _files(args) -> str:

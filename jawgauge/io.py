@@ -8,6 +8,7 @@ the line and the fix for anything it cannot take as it is.
 
 from __future__ import annotations
 
+import errno
 import json
 import math
 import os
@@ -21,6 +22,8 @@ import numpy as np
 
 __all__ = [
     "InputError",
+    "FileSystemError",
+    "file_system_error",
     "atomic_write_bytes",
     "atomic_write_text",
     "write_json",
@@ -50,6 +53,59 @@ class InputError(ValueError):
         super().__init__(f"{where}: {problem}. Fix: {fix}")
 
 
+#: what the operating system's refusals mean to a user, and what to do: errno → (problem, fix)
+_FILE_SYSTEM_FAULTS = {
+    errno.ENOSPC: ("no space is left on the device", "free some space there, or write to another disk"),
+    errno.EDQUOT: ("the disk quota is exhausted", "free some space there, or write to another disk"),
+    errno.EROFS: ("the file system is read-only", "write to a folder on a writable disk"),
+    errno.EACCES: ("permission denied", "write to a folder you may write to, or change its permissions"),
+    errno.EPERM: ("the operation is not permitted", "write to a folder you may write to, or change its permissions"),
+    errno.ENOENT: ("the path vanished while jawgauge was using it (removed, or its disk unmounted)", "check that the path is still there, then run the command again"),
+}
+
+
+class FileSystemError(Exception):
+    """The system refused a file operation (disk full, read-only, permission, a path that vanished): a user's error.
+
+    ``path`` is the file the user named (not a temporary file), ``errno`` the system's error number.
+
+    Examples
+    --------
+    >>> print(FileSystemError("out/angles.csv", errno.ENOSPC))
+    out/angles.csv: no space is left on the device. Fix: free some space there, or write to another disk
+    """
+
+    def __init__(self, path, error_number: int, detail: str = ""):
+        self.path = Path(path) if path is not None else None
+        self.errno = error_number
+        problem, self.fix = _FILE_SYSTEM_FAULTS[error_number]
+        self.problem = problem + (f" ({detail})" if detail else "")
+        super().__init__(f"{self.path if self.path is not None else '<output>'}: {self.problem}. Fix: {self.fix}")
+
+
+def file_system_error(exc: OSError, path=None) -> FileSystemError | None:
+    """``exc`` as a :class:`FileSystemError` naming ``path`` (default the path the system named), or None if it is no such fault."""
+    if isinstance(exc, FileSystemError):
+        return exc
+    if not isinstance(exc, OSError) or exc.errno not in _FILE_SYSTEM_FAULTS:
+        return None
+    where = path if path is not None else exc.filename
+    detail = f"at {exc.filename}" if path is not None and exc.filename and Path(exc.filename) != Path(path) and exc.errno == errno.ENOENT else ""
+    return FileSystemError(where, exc.errno, detail)
+
+
+@contextmanager
+def naming_the_output(path):
+    """Turn the system's refusal (:func:`file_system_error`) inside the block into a :class:`FileSystemError` naming ``path``."""
+    try:
+        yield
+    except OSError as exc:
+        fault = file_system_error(exc, path)
+        if fault is None:
+            raise
+        raise FileSystemError(path, fault.errno) from exc
+
+
 # --------------------------------------------------------------------- output
 def _umask() -> int:
     mask = os.umask(0)
@@ -60,19 +116,20 @@ def _umask() -> int:
 def atomic_write_bytes(path, data: bytes) -> Path:
     """Write ``data`` to ``path`` whole or not at all (temp file + rename)."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the file ordinary permissions
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    with naming_the_output(path):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                fh.write(data)
+                fh.flush()
+                os.fsync(fh.fileno())
+            os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the file ordinary permissions
+            os.replace(tmp, path)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
     return path
 
 
@@ -150,14 +207,20 @@ def atomic_directory(path, overwrite: bool = False):
     path = Path(path)
     if path.exists() and not overwrite:
         raise InputError(path, "the output folder already exists", "choose a new output path or remove the folder first")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+    with naming_the_output(path):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
     try:
-        yield tmp
-        os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes 0700
-        if path.exists():
-            shutil.rmtree(path)
-        os.replace(tmp, path)
+        # a file inside refused by the system is named by the folder the user asked for, not the temporary one
+        with naming_the_output(path):
+            try:
+                yield tmp
+            except FileSystemError as exc:
+                raise FileSystemError(path, exc.errno) from exc
+            os.chmod(tmp, 0o777 & ~_umask())  # mkdtemp makes 0700
+            if path.exists():
+                shutil.rmtree(path)
+            os.replace(tmp, path)
     except BaseException:
         shutil.rmtree(tmp, ignore_errors=True)
         raise

@@ -79,3 +79,67 @@ def test_when_no_frame_can_be_read_measure_stops(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "no frame can be read" in err and "000000.png" in err and "Fix:" in err
     assert not out.exists()
+
+
+# ------------------------------------------------------------------ 2. the system refuses a file operation
+@pytest.fixture
+def small_tmpfs(tmp_path):
+    """A real 64 KiB tmpfs mounted under ``tmp_path`` (skipped where this process may not mount one)."""
+    where = tmp_path / "disk"
+    where.mkdir()
+    done = subprocess.run(["mount", "-t", "tmpfs", "-o", "size=64k", "tmpfs", str(where)], capture_output=True, text=True)
+    if done.returncode != 0:
+        pytest.skip(f"cannot mount a tmpfs here ({done.stderr.strip() or 'mount failed'})")
+    try:
+        yield where
+    finally:
+        subprocess.run(["umount", "-l", str(where)], check=False)
+
+
+def _fill(folder: Path) -> None:
+    with pytest.raises(OSError) as exc:
+        with open(folder / "filler", "wb") as fh:
+            fh.write(b"x" * (1 << 20))
+            fh.flush()
+            os.fsync(fh.fileno())
+    assert exc.value.errno == 28
+
+
+def test_a_full_disk_is_the_users_error_named_with_its_own_exit_code(tmp_path, small_tmpfs, capsys):
+    _edge_frames(tmp_path / "frames", 5.0 + np.arange(5))
+    _fill(small_tmpfs)
+    out = small_tmpfs / "angles.csv"
+    assert main(["measure", str(tmp_path / "frames"), "--fps", "10", "--out", str(out)]) == 4
+    err = capsys.readouterr().err
+    assert f"{out}: no space is left on the device. Fix: free some space" in err
+    assert "internal error" not in err and "bug" not in err
+    assert sorted(p.name for p in small_tmpfs.iterdir()) == ["filler"]  # no partial file, no temporary file
+
+
+def test_a_read_only_disk_is_named_with_the_fix(tmp_path, small_tmpfs, capsys):
+    _edge_frames(tmp_path / "frames", 5.0 + np.arange(5))
+    done = subprocess.run(["mount", "-o", "remount,ro", str(small_tmpfs)], capture_output=True, text=True)
+    if done.returncode != 0:
+        pytest.skip(f"cannot remount the tmpfs read-only ({done.stderr.strip()})")
+    out = small_tmpfs / "run" / "angles.csv"
+    assert main(["measure", str(tmp_path / "frames"), "--fps", "10", "--out", str(out)]) == 4
+    err = capsys.readouterr().err
+    assert f"{out}: the file system is read-only. Fix: write to a folder on a writable disk" in err
+
+
+def test_a_folder_the_system_will_not_write_into_is_named_with_the_fix(tmp_path, capsys):
+    """Root passes every permission bit, not an immutable folder (``chattr +i``: EPERM); skipped where the file system has no such flag."""
+    _edge_frames(tmp_path / "frames", 5.0 + np.arange(5))
+    locked = tmp_path / "locked"
+    locked.mkdir()
+    done = subprocess.run(["chattr", "+i", str(locked)], capture_output=True, text=True)
+    if done.returncode != 0:
+        pytest.skip(f"cannot make a folder immutable here ({done.stderr.strip() or 'chattr failed'})")
+    try:
+        out = locked / "angles.csv"
+        assert main(["measure", str(tmp_path / "frames"), "--fps", "10", "--out", str(out)]) == 4
+        err = capsys.readouterr().err
+        assert f"{out}: the operation is not permitted. Fix: write to a folder you may write to, or change its permissions" in err
+        assert not any(locked.iterdir())
+    finally:
+        subprocess.run(["chattr", "-i", str(locked)], check=False)
