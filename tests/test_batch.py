@@ -149,6 +149,7 @@ def test_resume_skips_valid_outputs_and_redoes_the_rest(mrd_batch, cluster, caps
 
 
 def test_measure_then_sync_batches_match_the_single_commands(engine, sims, tmp_path):
+    from jawgauge.angles import read_angles_csv
     from jawgauge.calibration.timesync import SyncConfig
     from jawgauge.pipeline.measure import measure_input
     from jawgauge.pipeline.sync import sync_recording
@@ -163,7 +164,10 @@ def test_measure_then_sync_batches_match_the_single_commands(engine, sims, tmp_p
     res = run_batch(engine, step, make_items(step, inputs, tmp_path / "M"), tmp_path / "M", show_progress=False)
     status = {Path(r.input).name: r for r in res.rows}
     assert status["v1"].status == status["v2"].status == "ok"
-    assert status["vbad"].status == "failed" and "000007.png, frame 7" in status["vbad"].message
+    # a frame that cannot be decoded costs that frame (ok = 0, counted in the summary), not the input
+    assert status["vbad"].status == "ok" and "1 unreadable (frame 7)" in status["vbad"].message
+    bad_rows = read_angles_csv(tmp_path / "M" / "vbad_angles.csv")
+    assert bad_rows["ok"][bad_rows["frame"] == 7].tolist() == [0]
     measure_input(sims["v2"], MeasureConfig(), out=tmp_path / "single.csv")
     assert (tmp_path / "M" / "v2_angles.csv").read_bytes() == (tmp_path / "single.csv").read_bytes()
 

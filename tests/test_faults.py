@@ -143,3 +143,75 @@ def test_a_folder_the_system_will_not_write_into_is_named_with_the_fix(tmp_path,
         assert not any(locked.iterdir())
     finally:
         subprocess.run(["chattr", "-i", str(locked)], check=False)
+
+
+# ------------------------------------------------------------------ 5. Ctrl-C during a batch; two batches into one folder
+def _wait_for(predicate, timeout_s: float, what: str):
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        value = predicate()
+        if value:
+            return value
+        time.sleep(0.2)
+    pytest.fail(f"gave up after {timeout_s:.0f} s waiting for {what}")
+
+
+def _group_gone(pgid: int) -> bool:
+    try:
+        os.killpg(pgid, 0)
+    except ProcessLookupError:
+        return True
+    return False
+
+
+def test_ctrl_c_stops_a_batch_on_a_real_local_cluster_cleanly_and_a_second_batch_is_locked_out(tmp_path, capsys):
+    inputs = []
+    for k in range(5):
+        _edge_frames(tmp_path / f"in{k}", 5.0 + 0.3 * np.arange(60))
+        inputs.append(str(tmp_path / f"in{k}"))
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "jawgauge", "batch", "measure", *inputs, "--fps", "10", "--out", str(out), "--workers", "1", "--dashboard-address", ":0"]
+    # its own process group, as a terminal's foreground job: Ctrl-C reaches the command, the cluster's nannies and workers alike
+    child = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, start_new_session=True, cwd=tmp_path)
+    try:
+        _wait_for(lambda: list(out.glob("*_angles.csv")) or child.poll() is not None, 240, "the first input's output")
+        assert child.poll() is None, child.communicate()
+        # a second batch into the same folder meanwhile: stopped by the lock, naming the first one's pid
+        assert main(["batch", "measure", *inputs, "--fps", "10", "--out", str(out), "--workers", "1", "--dashboard-address", ":0"]) == 2
+        err = capsys.readouterr().err
+        assert f"another batch (pid {child.pid} on" in err and "choose another --out" in err
+        os.killpg(child.pid, signal.SIGINT)
+        stdout, stderr = child.communicate(timeout=240)
+    finally:
+        if child.poll() is None:
+            os.killpg(child.pid, signal.SIGKILL)
+            child.communicate()
+    assert child.returncode == 130, stderr
+    assert "interrupted after " in stderr and " of 5; run the same command again to resume" in stderr
+    assert "leaked semaphore" not in stderr and "Traceback" not in stderr and "WARNING" not in stderr, stderr
+    finished = int(stderr.split("interrupted after ")[1].split(" ")[0])
+    rows = [line.split(",")[1] for line in (out / "batch.csv").read_text().splitlines()[1:]]
+    assert 1 <= finished < 5 and rows.count("ok") == finished and rows.count("cancelled") == 5 - finished
+    _wait_for(lambda: _group_gone(child.pid), 30, "the batch's worker processes to end")
+    assert not (out / ".batch" / "lock").exists()
+    # resumed: the finished ones are skipped, the others done
+    assert main(["batch", "measure", *inputs, "--fps", "10", "--out", str(out), "--workers", "1", "--dashboard-address", ":0"]) == 0
+    capsys.readouterr()
+    rows = [line.split(",")[1] for line in (out / "batch.csv").read_text().splitlines()[1:]]
+    # the finished are skipped (so may be the one that was running at Ctrl-C: its worker let it return), the others done
+    assert rows.count("skipped") >= finished and rows.count("skipped") + rows.count("ok") == 5
+
+
+def test_a_stale_lock_of_a_process_that_is_gone_is_taken_over(tmp_path):
+    from jawgauge.pipeline.batch import batch_lock
+
+    gone = subprocess.Popen([sys.executable, "-c", "pass"])
+    gone.wait()  # a real pid, of a process that has ended
+    lock = tmp_path / ".batch" / "lock"
+    lock.parent.mkdir()
+    import socket
+
+    lock.write_text(f"{gone.pid} {socket.gethostname()}\n")
+    with batch_lock(tmp_path) as held:
+        assert held.read_text().split()[0] == str(os.getpid())
+    assert not lock.exists()

@@ -141,19 +141,25 @@ def _read_start_model(path):
 
 
 def run(args) -> int:
-    from ..pipeline.batch import make_items, open_engine, run_batch
+    from ..pipeline.batch import BatchInterrupted, batch_lock, make_items, open_engine, run_batch
 
     step, inputs = _step(args)
     items = make_items(step, inputs, args.out)
     title = f"batch {step.title}"
-    with open_engine(args.scheduler, workers=args.workers, scheduler_file=args.scheduler_file, dashboard_address=args.dashboard_address) as engine:
-        print(f"{title}: {len(items)} input(s) on {engine.describe()} (started in {engine.startup_seconds:.1f} s)", flush=True)
-        try:
-            res = run_batch(engine, step, items, args.out, force=args.force)
-        except KeyboardInterrupt:
-            print(f"{title}: interrupted; the finished inputs' outputs are in place and listed in {args.out}/batch.csv; "
-                  "run the same command again to resume", file=sys.stderr)
-            return 130
+    try:
+        with batch_lock(args.out), open_engine(args.scheduler, workers=args.workers, scheduler_file=args.scheduler_file,
+                                               dashboard_address=args.dashboard_address) as engine:
+            print(f"{title}: {len(items)} input(s) on {engine.describe()} (started in {engine.startup_seconds:.1f} s)", flush=True)
+            try:
+                res = run_batch(engine, step, items, args.out, force=args.force)
+            except BatchInterrupted as stop:
+                print(f"{title}: interrupted after {stop.finished} of {stop.total}; run the same command again to resume "
+                      f"(the finished inputs' outputs are in place, {stop.csv_path} lists the others as cancelled); "
+                      "stopping the workers once their running input returns", file=sys.stderr, flush=True)
+                return 130
+    except KeyboardInterrupt:
+        print(f"{title}: interrupted before any input ran; nothing was written", file=sys.stderr)
+        return 130
     s = res.summary
     for r in res.failed:
         print(f"{title}: {r.status}: {r.input}: {r.message}", file=sys.stderr)

@@ -45,8 +45,12 @@ import csv
 import dataclasses
 import hashlib
 import io
+import logging
 import os
+import signal
+import socket
 import sys
+import threading
 import time
 import traceback
 import uuid
@@ -78,6 +82,8 @@ __all__ = [
     "run_item",
     "open_engine",
     "run_batch",
+    "batch_lock",
+    "BatchInterrupted",
     "input_fingerprint",
     "read_batch_csv",
 ]
@@ -524,6 +530,63 @@ def _utc_now() -> str:
     return datetime.now(UTC).isoformat(timespec="seconds")
 
 
+# ----------------------------------------------------------------- the lock
+LOCK_NAME = "lock"
+
+
+@contextmanager
+def batch_lock(out_dir):
+    """Hold ``out_dir/.batch/lock`` (this process's pid and host) while a batch writes into ``out_dir``.
+
+    A second batch into the same folder stops with an :class:`InputError`
+    naming the process that holds it; a lock left by a process that is gone
+    (on this host) is taken over.
+    """
+    lock = Path(out_dir) / PROVENANCE_DIR / LOCK_NAME
+    lock.parent.mkdir(parents=True, exist_ok=True)
+    mine = f"{os.getpid()} {socket.gethostname()}\n"
+    while True:
+        try:
+            fd = os.open(lock, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o644)
+        except FileExistsError:
+            holder = _lock_holder(lock)
+            if holder is not None:
+                pid, host = holder
+                raise InputError(lock, f"another batch (pid {pid} on {host}) is writing into {out_dir}",
+                                 "wait for it to finish, or choose another --out; if that process is gone, delete the lock file") from None
+            lock.unlink(missing_ok=True)  # stale: its process is gone
+            continue
+        with os.fdopen(fd, "w") as fh:
+            fh.write(mine)
+        break
+    try:
+        yield lock
+    finally:
+        try:
+            if lock.read_text() == mine:
+                lock.unlink()
+        except OSError:
+            pass
+
+
+def _lock_holder(lock: Path) -> tuple[int, str] | None:
+    """The (pid, host) of a lock's live holder; None when the lock is stale (its process on this host is gone, or it is unreadable)."""
+    try:
+        pid_text, host = lock.read_text().split()
+        pid = int(pid_text)
+    except (OSError, ValueError):
+        return None  # half-written or removed meanwhile: taken as stale
+    if host != socket.gethostname():
+        return pid, host  # a process on another machine cannot be checked from here
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return None
+    except PermissionError:
+        pass  # it exists, under another user
+    return pid, host
+
+
 # --------------------------------------------------------------- the engine
 @dataclass(frozen=True)
 class Engine:
@@ -583,6 +646,7 @@ def open_engine(scheduler: str | None = None, *, workers: int | None = None, sch
         cluster = distributed.LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=dashboard_address,
                                            env={"JAWGAUGE_PROGRESS": "0"})
         client = distributed.Client(cluster)
+        _keep_sigint_from_the_workers(distributed, client)
     try:
         if cluster is None:
             _wait_for_a_worker(client, timeout_s)
@@ -594,7 +658,37 @@ def open_engine(scheduler: str | None = None, *, workers: int | None = None, sch
     finally:
         client.close()
         if cluster is not None:
+            cluster.sync(_stop_workers, list(cluster.workers.values()))
             cluster.close()
+
+
+async def _stop_workers(nannies) -> None:
+    """Stop the local workers, each once its running task (a cancelled batch's) has returned: a worker its nanny
+    has to kill mid-task leaks its semaphores."""
+    import asyncio
+
+    await asyncio.gather(*(n.close(timeout=_STOP_TIMEOUT_S) for n in nannies))
+
+
+#: how long a local worker may take to finish its running task when the batch stops (then it is killed)
+_STOP_TIMEOUT_S = 120.0
+
+
+def _keep_sigint_from_the_workers(distributed, client) -> None:
+    """Ctrl-C at a terminal goes to the whole process group: a local worker killed by it mid-task prints tracebacks
+    and leaks its semaphores. The workers ignore SIGINT (a plugin: a worker the nanny restarts too), so that only
+    this process gets it, and shuts the cluster down."""
+
+    class IgnoreSigint(distributed.WorkerPlugin):
+        name = "jawgauge-ignore-sigint"
+
+        def setup(self, worker):
+            if threading.current_thread() is threading.main_thread():
+                signal.signal(signal.SIGINT, signal.SIG_IGN)
+            # a task the batch cancelled is logged as a warning in the worker: the batch's own message says it better
+            logging.getLogger("distributed.worker.state_machine").setLevel(logging.ERROR)
+
+    client.register_plugin(IgnoreSigint())
 
 
 def _wait_for_a_worker(client, timeout_s: float) -> None:
@@ -625,13 +719,22 @@ class BatchResult:
         return [r for r in self.rows if r.status in ("failed", "cancelled")]
 
 
+class BatchInterrupted(KeyboardInterrupt):
+    """Ctrl-C during :func:`run_batch`: ``finished`` of ``total`` inputs were done; the table at ``csv_path`` lists the rest as cancelled."""
+
+    def __init__(self, finished: int, total: int, csv_path: Path):
+        super().__init__(f"interrupted after {finished} of {total}")
+        self.finished, self.total, self.csv_path = finished, total, csv_path
+
+
 def run_batch(engine: Engine, step, items: list[BatchItem], out_dir, *, force: bool = False, show_progress: bool | None = None) -> BatchResult:
     """Run ``step`` on every item on the engine's workers; write ``out_dir/batch.csv`` and ``out_dir/summary.json``.
 
     One task per input, submitted together; the scheduler hands each worker
     the next input as it finishes one. Interrupted (Ctrl-C), the tasks are
     cancelled, the table lists the unfinished inputs as ``cancelled``, and
-    :class:`KeyboardInterrupt` is raised again: run the batch again to resume.
+    :class:`BatchInterrupted` (a :class:`KeyboardInterrupt`) says how many
+    were finished: run the batch again to resume.
     """
     distributed = _distributed()
     t0 = time.perf_counter()
@@ -651,8 +754,8 @@ def run_batch(engine: Engine, step, items: list[BatchItem], out_dir, *, force: b
             bar.update(1)
     except KeyboardInterrupt:
         engine.client.cancel(list(futures))
-        _write_outputs(engine, step, items, _fill(rows, items, "cancelled", "interrupted before it finished"), out_dir, (time.perf_counter() - t0, warmup_s), force)
-        raise
+        done = _write_outputs(engine, step, items, _fill(rows, items, "cancelled", "interrupted before it finished"), out_dir, (time.perf_counter() - t0, warmup_s), force)
+        raise BatchInterrupted(sum(r is not None for r in rows), len(items), done.csv_path) from None
     finally:
         bar.close()
     return _write_outputs(engine, step, items, rows, out_dir, (time.perf_counter() - t0, warmup_s), force)
