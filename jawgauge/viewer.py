@@ -45,10 +45,12 @@ import contextlib
 import json
 import os
 import shutil
+import signal
 import socket
 import subprocess
 import sys
 import tempfile
+import threading
 import time
 import urllib.parse
 import urllib.request
@@ -67,6 +69,10 @@ __all__ = [
     "viewer_command",
     "viewer_environment",
     "scoped_environment",
+    "Stopped",
+    "stopping_on_signals",
+    "start_child",
+    "stop_child",
     "find_chromium",
     "chromium_command",
     "free_port",
@@ -441,15 +447,73 @@ def _tail(path: Path, n: int = 15) -> str:
     return "\n".join(lines[-n:])
 
 
-def _stop(proc: subprocess.Popen | None) -> None:
-    if proc is None or proc.poll() is not None:
+class Stopped(KeyboardInterrupt):
+    """SIGTERM or SIGHUP while a viewer runs (inside :func:`stopping_on_signals`): raised as Ctrl-C is, so that the
+    way out stops the children; ``signum`` is the signal (exit code ``128 + signum``)."""
+
+    def __init__(self, signum: int):
+        super().__init__(signal.Signals(signum).name)
+        self.signum = int(signum)
+
+
+@contextlib.contextmanager
+def stopping_on_signals():
+    """Inside the block SIGTERM and SIGHUP raise :class:`Stopped` (SIGINT raises KeyboardInterrupt anyway), so a
+    ``finally`` that stops a child runs on every signal a user or a service manager sends; the handlers are restored after."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
         return
-    proc.terminate()
+
+    def stop(signum, frame):
+        raise Stopped(signum)
+
+    before = {sig: signal.signal(sig, stop) for sig in (signal.SIGTERM, signal.SIGHUP)}
     try:
-        proc.wait(timeout=10)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        proc.wait(timeout=10)
+        yield
+    finally:
+        for sig, handler in before.items():
+            signal.signal(sig, handler)
+
+
+def _die_with_parent() -> None:  # pragma: no cover  (runs in the child, between fork and exec)
+    # PR_SET_PDEATHSIG = 1: the kernel sends the child SIGTERM when this process ends, however it ends (even SIGKILL)
+    import ctypes
+
+    ctypes.CDLL(None, use_errno=True).prctl(1, int(signal.SIGTERM), 0, 0, 0)
+
+
+def start_child(cmd, **popen_kwargs) -> subprocess.Popen:
+    """``subprocess.Popen(cmd, ...)`` for a child that must not outlive us (the viewer, Chromium).
+
+    It leads its own process group, which :func:`stop_child` ends as a whole
+    (Chromium's helper processes too); on Linux the kernel also ends it if this
+    process dies without cleaning up.
+    """
+    extra = {"start_new_session": True}
+    if sys.platform.startswith("linux"):
+        extra["preexec_fn"] = _die_with_parent
+    return subprocess.Popen(cmd, **popen_kwargs, **extra)
+
+
+def _signal_group(proc: subprocess.Popen, sig: int) -> None:
+    try:
+        os.killpg(proc.pid, sig)
+    except (ProcessLookupError, PermissionError):
+        pass
+
+
+def stop_child(proc: subprocess.Popen | None, timeout_s: float = 10.0) -> None:
+    """End a :func:`start_child` child and its process group: SIGTERM, then SIGKILL after ``timeout_s``."""
+    if proc is None:
+        return
+    if proc.poll() is None:
+        _signal_group(proc, signal.SIGTERM)
+        try:
+            proc.wait(timeout=timeout_s)
+        except subprocess.TimeoutExpired:
+            _signal_group(proc, signal.SIGKILL)
+            proc.wait(timeout=timeout_s)
+    _signal_group(proc, signal.SIGKILL)  # helpers left in its group once it has gone
 
 
 def _check_rrd(path: Path) -> None:
@@ -538,8 +602,8 @@ def screenshot(rrd, out, config: ScreenshotConfig = ScreenshotConfig(), *, bluep
         finally:
             if devtools is not None:
                 devtools.close()
-            _stop(browser)
-            _stop(viewer)
+            stop_child(browser)
+            stop_child(viewer)
     return out
 
 
@@ -555,7 +619,7 @@ def _start_viewer(rrd: Path, blueprint, tmp: Path, viewer_log: Path, config: Scr
     env = viewer_environment(tmp / "rerun-config", analytics=config.analytics)
     env.setdefault("RUST_LOG", "info")
     with open(viewer_log, "wb") as log:
-        viewer = subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env)
+        viewer = start_child(cmd, stdout=log, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env)
 
     def viewer_alive():
         if viewer.poll() is not None:
@@ -569,8 +633,8 @@ def _start_browser(chromium: str, profile: Path, browser_log: Path, config: Scre
     """Headless Chromium with a DevTools port, once it shows a page:
     ``(process, the page's DevTools websocket URL, alive_check)``."""
     with open(browser_log, "wb") as log:
-        browser = subprocess.Popen(chromium_command(chromium, profile, config.width_px, config.height_px),
-                                   stdout=subprocess.DEVNULL, stderr=log, stdin=subprocess.DEVNULL)
+        browser = start_child(chromium_command(chromium, profile, config.width_px, config.height_px),
+                              stdout=subprocess.DEVNULL, stderr=log, stdin=subprocess.DEVNULL)
 
     def browser_alive():
         viewer_alive()

@@ -215,3 +215,119 @@ def test_a_stale_lock_of_a_process_that_is_gone_is_taken_over(tmp_path):
     with batch_lock(tmp_path) as held:
         assert held.read_text().split()[0] == str(os.getpid())
     assert not lock.exists()
+
+
+# ------------------------------------------------------------------ 4. a signal to `jawgauge view --web` ends the viewer too
+def _port_free(port: int) -> bool:
+    import socket
+
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        try:
+            s.bind(("127.0.0.1", port))
+        except OSError:
+            return False
+    return True
+
+
+def _still_running(pids) -> list[int]:
+    """The pids among ``pids`` that still run (a zombie has ended)."""
+    import psutil
+
+    running = []
+    for pid in pids:
+        try:
+            if psutil.Process(pid).status() != psutil.STATUS_ZOMBIE:
+                running.append(pid)
+        except psutil.NoSuchProcess:
+            pass
+    return running
+
+
+def _descendants(pid: int) -> list[int]:
+    import psutil
+
+    try:
+        return [p.pid for p in psutil.Process(pid).children(recursive=True)]
+    except psutil.NoSuchProcess:
+        return []
+
+
+@pytest.fixture(scope="module")
+def small_rrd(tmp_path_factory):
+    pytest.importorskip("rerun")
+    from jawgauge.rerun_log import RunLog
+
+    path = tmp_path_factory.mktemp("rrd") / "run.rrd"
+    with RunLog(path, recording_name="faults test") as log:
+        log.log_jaw_angle(np.arange(10) / 10.0, np.linspace(0, 5, 10), sigma_deg=np.full(10, 0.01), frame=np.arange(10))
+    return path
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT, signal.SIGHUP])
+def test_a_signal_to_view_web_ends_the_viewer_and_frees_both_ports(small_rrd, tmp_path, sig):
+    import psutil
+    from jawgauge.viewer import free_port, rerun_binary
+
+    if not rerun_binary().exists():
+        pytest.skip("the Rerun viewer binary is not installed")
+    web, grpc = free_port(), free_port()
+    cmd = [sys.executable, "-m", "jawgauge", "view", str(small_rrd), "--web", "--web-port", str(web), "--port", str(grpc)]
+    child = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+    try:
+        _wait_for(lambda: (not _port_free(web) and not _port_free(grpc)) or child.poll() is not None, 120, "the viewer's two ports")
+        assert child.poll() is None, child.communicate()
+        viewers = _descendants(child.pid)
+        assert viewers, "the viewer runs as a child of jawgauge view"
+        child.send_signal(sig)
+        _, stderr = child.communicate(timeout=60)
+    finally:
+        if child.poll() is None:
+            child.kill()
+            child.communicate()
+    assert child.returncode == (130 if sig == signal.SIGINT else 128 + sig), stderr
+    assert "Traceback" not in stderr
+    # the viewer (and anything it started) is gone, and both ports are free for the next `jawgauge view`
+    _wait_for(lambda: not _still_running(viewers), 30, "the viewer to end")
+    _wait_for(lambda: _port_free(web) and _port_free(grpc), 30, "both ports to be free")
+
+
+def test_sigterm_during_a_screenshot_ends_the_viewer_and_chromium(small_rrd, tmp_path):
+    import psutil
+    from jawgauge.viewer import ViewerError, find_chromium
+
+    try:
+        find_chromium()
+    except ViewerError as exc:
+        pytest.skip(str(exc))
+    pytest.importorskip("websocket")
+    out = tmp_path / "shot.png"
+    cmd = [sys.executable, "-m", "jawgauge", "view", str(small_rrd), "--screenshot", str(out), "--wait-s", "120", "--size", "400x300"]
+    child = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, cwd=tmp_path)
+
+    def browser_started():
+        if child.poll() is not None:
+            return True
+        names = []
+        for p in _descendants(child.pid):
+            try:
+                names.append(psutil.Process(p).name())
+            except psutil.NoSuchProcess:
+                pass
+        return any("chrom" in n for n in names) and len(names) >= 3  # the viewer, Chromium and its helpers
+
+    try:
+        _wait_for(browser_started, 120, "the viewer and Chromium")
+        assert child.poll() is None, child.communicate()
+        time.sleep(2)  # let Chromium start its helper processes
+        started = _descendants(child.pid)
+        child.send_signal(signal.SIGTERM)
+        _, stderr = child.communicate(timeout=60)
+    finally:
+        if child.poll() is None:
+            child.kill()
+            child.communicate()
+    assert child.returncode == 128 + signal.SIGTERM and "stopped by SIGTERM" in stderr, stderr
+    _wait_for(lambda: not _still_running(started), 30,
+              f"the viewer, Chromium and its helpers ({len(started)} processes) to end")
+    assert not out.exists()

@@ -345,12 +345,12 @@ def test_view_passes_analytics_off_to_the_viewer(tmp_path, monkeypatch, capsys):
     rrd = build_run(tmp_path / "run.rrd")
     seen = []
 
-    def fake_call(cmd):
+    def fake_start(cmd, **kwargs):
         seen.append((cmd, os.environ.get("XDG_CONFIG_HOME"), os.environ.get("CI"), os.environ.get("FORCE_RERUN_ANALYTICS")))
-        return 0
+        return viewer.start_child(["true"], **kwargs)  # a real child that ends at once, in place of the viewer
 
     monkeypatch.setenv("FORCE_RERUN_ANALYTICS", "1")
-    monkeypatch.setattr("jawgauge.commands.view.subprocess.call", fake_call)
+    monkeypatch.setattr("jawgauge.commands.view.start_child", fake_start)
     monkeypatch.setattr("jawgauge.commands.view._has_display", lambda: True)
     assert main(["view", str(rrd)]) == 0
     cmd, xdg, ci, force = seen[-1]

@@ -17,7 +17,7 @@ from __future__ import annotations
 import json
 import os
 import shlex
-import subprocess
+import signal
 import sys
 import tempfile
 from pathlib import Path
@@ -27,11 +27,15 @@ from ..viewer import (
     BIND_ADDRESS,
     DEFAULT_WEB_PORT,
     ScreenshotConfig,
+    Stopped,
     ViewerError,
     parse_size,
     rerun_binary,
     scoped_environment,
     screenshot,
+    start_child,
+    stop_child,
+    stopping_on_signals,
     viewer_command,
     viewer_environment,
 )
@@ -96,7 +100,11 @@ def _run_screenshot(args, path: Path) -> int:
     if not args.json:
         print(f"view: {path.name}: rendering the default blueprint headless at {width}x{height} (about {config.wait_s:.0f} s or more)…")
     try:
-        screenshot(path, out, config)
+        with stopping_on_signals():
+            screenshot(path, out, config)
+    except Stopped as stop:
+        print(f"jawgauge view: stopped by {signal.Signals(stop.signum).name}; the viewer and Chromium were stopped too, no screenshot was written", file=sys.stderr)
+        return 128 + stop.signum
     except ViewerError as exc:
         print(f"jawgauge view: error: {exc}", file=sys.stderr)
         return 1
@@ -163,5 +171,12 @@ def run(args) -> int:
     with tempfile.TemporaryDirectory(prefix="jawgauge-rerun-config-") as config_dir:
         env = viewer_environment(config_dir, analytics=args.analytics)
         # The viewer inherits this environment (analytics off) for as long as it runs; ours is restored after.
-        with scoped_environment(env):
-            return subprocess.call(cmd)
+        with scoped_environment(env), stopping_on_signals():
+            viewer = start_child(cmd)
+            try:
+                return viewer.wait()
+            except Stopped as stop:
+                print(f"jawgauge view: stopped by {signal.Signals(stop.signum).name}; the viewer was stopped too", file=sys.stderr)
+                return 128 + stop.signum
+            finally:
+                stop_child(viewer)  # on every way out (Ctrl-C, SIGTERM, SIGHUP): no viewer left holding the ports
