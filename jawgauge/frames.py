@@ -39,6 +39,7 @@ import tempfile
 from collections import deque
 from collections.abc import Iterable
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -185,7 +186,8 @@ def write_video(path, frames_iter: Iterable[np.ndarray], fps: float, codec: str 
                     if codec not in LOSSLESS_CODECS:
                         raise ValueError(f"16-bit frames need the FFV1 codec ({codec} is 8-bit only)")
                     params += [cv2.VIDEOWRITER_PROP_DEPTH, cv2.CV_16U]
-                writer = cv2.VideoWriter(tmp, cv2.CAP_FFMPEG, fourcc, float(fps), (w, h), params)
+                with _quiet_video_io():  # a writer that cannot open is our RuntimeError below
+                    writer = cv2.VideoWriter(tmp, cv2.CAP_FFMPEG, fourcc, float(fps), (w, h), params)
                 if not writer.isOpened():
                     raise RuntimeError(f"cv2.VideoWriter could not open {codec} for {path.suffix} (try FFV1 with .mkv)")
             elif img.shape != shape or img.dtype != dtype:
@@ -346,10 +348,33 @@ class FrameSource:
             cap.release()
 
 
+@contextmanager
+def _quiet_video_io():
+    """OpenCV's and FFmpeg's own terminal messages off while a video is opened: on a bad file they print
+    ``[ WARN:0@…] global cap.cpp:… open VIDEOIO(FFMPEG)`` and ``[mov,mp4…] moov atom not found`` where our own
+    error (the file, the frame, the fix) says it better. OpenCV reads ``OPENCV_FFMPEG_LOGLEVEL`` once, when it first
+    uses FFmpeg in this process; the variable and the log level are restored after."""
+    level = cv2.utils.logging.getLogLevel()
+    before = os.environ.get(_FFMPEG_LOG_VARIABLE)
+    if before is None:
+        os.environ[_FFMPEG_LOG_VARIABLE] = "-8"  # AV_LOG_QUIET (a user's own setting is kept)
+    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)
+    try:
+        yield
+    finally:
+        cv2.utils.logging.setLogLevel(level)
+        if before is None:
+            os.environ.pop(_FFMPEG_LOG_VARIABLE, None)
+
+
+_FFMPEG_LOG_VARIABLE = "OPENCV_FFMPEG_LOGLEVEL"
+
+
 def _open_video(path: Path):
     """A ``cv2.VideoCapture`` on ``path``; an FFV1 video decodes as stored
     (GRAY8/GRAY16LE: no colour round trip, 16 bit kept)."""
-    cap = cv2.VideoCapture(str(path), cv2.CAP_FFMPEG)
+    with _quiet_video_io():
+        cap = cv2.VideoCapture(str(path), cv2.CAP_FFMPEG)
     if not cap.isOpened():
         cap.release()
         raise InputError(path, "the video cannot be opened (corrupt, truncated or an unknown codec)", "re-export the video (mp4/avi/mkv) or export the frames as PNG images")
@@ -357,12 +382,8 @@ def _open_video(path: Path):
     if fourcc.upper() == "FFV1":
         cap.release()
         # OpenCV warns that GRAY8/GRAY16LE are the only formats it has tested unconverted: ours are those
-        level = cv2.utils.logging.getLogLevel()
-        cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)
-        try:
+        with _quiet_video_io():
             cap = cv2.VideoCapture(str(path), cv2.CAP_FFMPEG, [cv2.CAP_PROP_CONVERT_RGB, 0])
-        finally:
-            cv2.utils.logging.setLogLevel(level)
     return cap
 
 

@@ -331,3 +331,24 @@ def test_sigterm_during_a_screenshot_ends_the_viewer_and_chromium(small_rrd, tmp
     _wait_for(lambda: not _still_running(started), 30,
               f"the viewer, Chromium and its helpers ({len(started)} processes) to end")
     assert not out.exists()
+
+
+# ------------------------------------------------------------------ 3. other libraries' terminal output
+@pytest.mark.parametrize("codec", ["mp4v", "FFV1"])
+def test_a_truncated_video_gets_our_message_only(tmp_path, codec):
+    """OpenCV's ``[ WARN:0@…] global cap.cpp`` and FFmpeg's ``moov atom not found`` / ``File ended prematurely``
+    stay off the terminal: the command's own line names the file, the frame and the fix (a fresh process, as a user's)."""
+    from jawgauge.frames import VIDEO_CODECS, write_video
+
+    frames = [cv2.GaussianBlur(np.where(np.arange(160)[None, :] + 0 * np.arange(120)[:, None] < 60 + k, 40, 200).astype(np.uint8), (0, 0), 1.5)
+              for k in range(30)]
+    full = write_video(tmp_path / f"full{VIDEO_CODECS[codec]}", frames, 30.0, codec=codec)
+    cut = tmp_path / f"cut{full.suffix}"
+    data = full.read_bytes()
+    cut.write_bytes(data[: len(data) // 2])
+    done = subprocess.run([sys.executable, "-m", "jawgauge", "measure", str(cut), "--out", str(tmp_path / "a.csv")],
+                          capture_output=True, text=True, cwd=tmp_path, timeout=300)
+    assert done.returncode == 2
+    lines = done.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"jawgauge measure: error: {cut}") and "Fix:" in lines[0], done.stderr
+    assert "WARN" not in done.stderr and "moov" not in done.stderr and "prematurely" not in done.stderr
