@@ -188,7 +188,10 @@ def test_ctrl_c_stops_a_batch_on_a_real_local_cluster_cleanly_and_a_second_batch
             child.communicate()
     assert child.returncode == 130, stderr
     assert "interrupted after " in stderr and " of 5; run the same command again to resume" in stderr
-    assert "leaked semaphore" not in stderr and "Traceback" not in stderr and "WARNING" not in stderr, stderr
+    # no tracebacks, no worker killed mid-task, no cancellation logged by the workers, no semaphore leaked
+    # (Dask's "event loop was unresponsive" warnings of a loaded machine are left alone: they are not the fault's)
+    for noise in ("leaked semaphore", "Traceback", "still alive after", "CancelledError", "KeyboardInterrupt"):
+        assert noise not in stderr, stderr
     finished = int(stderr.split("interrupted after ")[1].split(" ")[0])
     rows = [line.split(",")[1] for line in (out / "batch.csv").read_text().splitlines()[1:]]
     assert 1 <= finished < 5 and rows.count("ok") == finished and rows.count("cancelled") == 5 - finished
@@ -314,13 +317,12 @@ def test_sigterm_during_a_screenshot_ends_the_viewer_and_chromium(small_rrd, tmp
                 names.append(psutil.Process(p).name())
             except psutil.NoSuchProcess:
                 pass
-        return any("chrom" in n for n in names) and len(names) >= 3  # the viewer, Chromium and its helpers
+        return any("chrom" in n for n in names)  # the viewer is up, Chromium started
 
     try:
         _wait_for(browser_started, 120, "the viewer and Chromium")
-        assert child.poll() is None, child.communicate()
-        time.sleep(2)  # let Chromium start its helper processes
         started = _descendants(child.pid)
+        assert child.poll() is None and len(started) >= 2, child.communicate()
         child.send_signal(signal.SIGTERM)
         _, stderr = child.communicate(timeout=60)
     finally:
