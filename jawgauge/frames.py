@@ -6,7 +6,10 @@ file or a folder of images as an iterable of ``(frame_number, time_s, image)``;
 :func:`open_frames` does the same for a loaded recording's frames stream.
 Images come out as they are stored (uint8 or uint16, grey or BGR colour; a
 16-bit FFV1 video stays 16-bit grey). Anything unreadable raises
-:class:`jawgauge.io.InputError` naming the file and the frame.
+:class:`jawgauge.io.InputError` naming the file and the frame; a source opened
+with ``unreadable="mark"`` instead yields an :class:`UnreadableFrame` in place
+of an image file that cannot be decoded, so that one bad file among many costs
+one frame, not the run.
 
 Writing: :func:`write_image_folder` writes one lossless PNG per frame, named
 by its frame number (``000123.png``), each file atomically (8-bit frames give
@@ -29,12 +32,14 @@ Examples
 
 from __future__ import annotations
 
+import dataclasses
 import os
 import re
 import tempfile
 from collections import deque
 from collections.abc import Iterable
 from concurrent.futures import ThreadPoolExecutor
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -47,6 +52,8 @@ from .recording import IMAGE_SUFFIXES, FramesStream, load_frames
 
 __all__ = [
     "FrameSource",
+    "UnreadableFrame",
+    "UNREADABLE",
     "open_source",
     "open_frames",
     "read_image",
@@ -181,7 +188,8 @@ def write_video(path, frames_iter: Iterable[np.ndarray], fps: float, codec: str 
                     if codec not in LOSSLESS_CODECS:
                         raise ValueError(f"16-bit frames need the FFV1 codec ({codec} is 8-bit only)")
                     params += [cv2.VIDEOWRITER_PROP_DEPTH, cv2.CV_16U]
-                writer = cv2.VideoWriter(tmp, cv2.CAP_FFMPEG, fourcc, float(fps), (w, h), params)
+                with _quiet_video_io():  # a writer that cannot open is our RuntimeError below
+                    writer = cv2.VideoWriter(tmp, cv2.CAP_FFMPEG, fourcc, float(fps), (w, h), params)
                 if not writer.isOpened():
                     raise RuntimeError(f"cv2.VideoWriter could not open {codec} for {path.suffix} (try FFV1 with .mkv)")
             elif img.shape != shape or img.dtype != dtype:
@@ -235,6 +243,20 @@ def read_grey_image(path, *, frame: int | None = None) -> np.ndarray:
     return img
 
 
+#: how the reason of an :class:`UnreadableFrame` begins (a measurement's summary counts them by it)
+UNREADABLE = "unreadable image"
+
+
+@dataclass(frozen=True)
+class UnreadableFrame:
+    """Yielded in place of an image whose file cannot be read (a source opened with ``unreadable="mark"``).
+
+    ``reason`` says why, naming the file (the frame number travels beside it).
+    """
+
+    reason: str
+
+
 @dataclass(frozen=True)
 class FrameSource:
     """An iterable of ``(frame_number, time_s, image)``.
@@ -247,6 +269,9 @@ class FrameSource:
         video header; ``None`` when the video does not say)
     fps : frame rate used for ``time_s`` when the source carries no
         timestamps (None: times are NaN)
+    unreadable : "raise" (an image file that cannot be read raises
+        :class:`~jawgauge.io.InputError`) or "mark" (it is yielded as an
+        :class:`UnreadableFrame`)
     """
 
     path: Path
@@ -257,6 +282,7 @@ class FrameSource:
     _times: tuple = ()
     _files: tuple = ()
     _video: Path | None = None
+    unreadable: str = "raise"
 
     def __len__(self) -> int:
         return int(self.n_frames or 0)
@@ -271,7 +297,7 @@ class FrameSource:
             yield from self._iter_video()
         else:
             for n, t, f in zip(self._frames, self._times, self._files):
-                yield int(n), float(t), read_image(f, frame=int(n))
+                yield int(n), float(t), self._image(f, int(n))
 
     def sample(self, positions):
         """The frames at ``positions`` (row indices, increasing) as ``(frame_number, time_s, image)``:
@@ -279,7 +305,7 @@ class FrameSource:
         wanted = sorted(set(int(p) for p in positions))
         if self._video is None:
             for i in wanted:
-                yield int(self._frames[i]), float(self._times[i]), read_image(self._files[i], frame=int(self._frames[i]))
+                yield int(self._frames[i]), float(self._times[i]), self._image(self._files[i], int(self._frames[i]))
             return
         want = set(wanted)
         for k, item in enumerate(self):
@@ -287,6 +313,15 @@ class FrameSource:
                 yield item
             if k >= wanted[-1]:
                 return
+
+    def _image(self, path, n: int):
+        """The image of frame ``n``, or (``unreadable="mark"``) an :class:`UnreadableFrame` saying why not."""
+        try:
+            return read_image(path, frame=n)
+        except InputError as exc:
+            if self.unreadable != "mark":
+                raise
+            return UnreadableFrame(f"{UNREADABLE} {Path(path).name}: {exc.problem}")
 
     def _iter_video(self):
         path = self._video
@@ -320,10 +355,33 @@ class FrameSource:
             cap.release()
 
 
+@contextmanager
+def _quiet_video_io():
+    """OpenCV's and FFmpeg's own terminal messages off while a video is opened: on a bad file they print
+    ``[ WARN:0@…] global cap.cpp:… open VIDEOIO(FFMPEG)`` and ``[mov,mp4…] moov atom not found`` where our own
+    error (the file, the frame, the fix) says it better. OpenCV reads ``OPENCV_FFMPEG_LOGLEVEL`` once, when it first
+    uses FFmpeg in this process; the variable and the log level are restored after."""
+    level = cv2.utils.logging.getLogLevel()
+    before = os.environ.get(_FFMPEG_LOG_VARIABLE)
+    if before is None:
+        os.environ[_FFMPEG_LOG_VARIABLE] = "-8"  # AV_LOG_QUIET (a user's own setting is kept)
+    cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)
+    try:
+        yield
+    finally:
+        cv2.utils.logging.setLogLevel(level)
+        if before is None:
+            os.environ.pop(_FFMPEG_LOG_VARIABLE, None)
+
+
+_FFMPEG_LOG_VARIABLE = "OPENCV_FFMPEG_LOGLEVEL"
+
+
 def _open_video(path: Path):
     """A ``cv2.VideoCapture`` on ``path``; an FFV1 video decodes as stored
     (GRAY8/GRAY16LE: no colour round trip, 16 bit kept)."""
-    cap = cv2.VideoCapture(str(path), cv2.CAP_FFMPEG)
+    with _quiet_video_io():
+        cap = cv2.VideoCapture(str(path), cv2.CAP_FFMPEG)
     if not cap.isOpened():
         cap.release()
         raise InputError(path, "the video cannot be opened (corrupt, truncated or an unknown codec)", "re-export the video (mp4/avi/mkv) or export the frames as PNG images")
@@ -331,12 +389,8 @@ def _open_video(path: Path):
     if fourcc.upper() == "FFV1":
         cap.release()
         # OpenCV warns that GRAY8/GRAY16LE are the only formats it has tested unconverted: ours are those
-        level = cv2.utils.logging.getLogLevel()
-        cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)
-        try:
+        with _quiet_video_io():
             cap = cv2.VideoCapture(str(path), cv2.CAP_FFMPEG, [cv2.CAP_PROP_CONVERT_RGB, 0])
-        finally:
-            cv2.utils.logging.setLogLevel(level)
     return cap
 
 
@@ -416,7 +470,7 @@ def open_frames(frames: FramesStream, *, path=None, fps: float | None = None) ->
     return FrameSource(where, "recording", len(numbers), fps, numbers, times, files)
 
 
-def open_source(path, fps: float | None = None, *, order: str = "natural") -> FrameSource:
+def open_source(path, fps: float | None = None, *, order: str = "natural", unreadable: str = "raise") -> FrameSource:
     """Open a recording folder, a video file or a folder of images.
 
     Parameters
@@ -435,6 +489,10 @@ def open_source(path, fps: float | None = None, *, order: str = "natural") -> Fr
         digit runs of the names as numbers, so ``2_degree.jpg`` comes before
         ``10_degree.jpg``; ``name`` is plain text order. Names ending in
         distinct frame numbers (``000123.png``) are numbered by them.
+    unreadable : "raise" or "mark"
+        What an image file that cannot be read does while iterating: raise
+        :class:`~jawgauge.io.InputError` (default), or come out as an
+        :class:`UnreadableFrame` in place of the image.
 
     Returns
     -------
@@ -457,6 +515,13 @@ def open_source(path, fps: float | None = None, *, order: str = "natural") -> Fr
     path = Path(path)
     if order not in IMAGE_ORDERS:
         raise InputError(path, f"unknown image order {order!r}", f"use one of {', '.join(IMAGE_ORDERS)}")
+    if unreadable not in ("raise", "mark"):
+        raise ValueError(f"unreadable must be 'raise' or 'mark', got {unreadable!r}")
+    source = _open_source(path, fps, order)
+    return dataclasses.replace(source, unreadable=unreadable) if unreadable != source.unreadable else source
+
+
+def _open_source(path: Path, fps: float | None, order: str) -> FrameSource:
     if fps is not None and not (np.isfinite(fps) and fps > 0):
         raise InputError(path, f"--fps must be a positive number, got {fps}", "pass the camera frame rate in frames per second")
     if not path.exists():
