@@ -40,17 +40,19 @@ from __future__ import annotations
 
 import numpy as np
 
+from jawgauge.control.arm import ARM_EFFECTS
 from jawgauge.control.wire import N_JOINTS, WireModel
 from jawgauge.poses import approach_signs
 
 from .discrepancy import FORMAT  # one diagnosis.json format for the instrument and the arm
 from .identify import WireIdentifier, rms
 
-__all__ = ["ARM_EFFECTS", "effect_basis", "diagnose_arm", "FORMAT"]
+__all__ = ["DIAGNOSED_EFFECTS", "effect_basis", "diagnose_arm", "FORMAT"]
 
-#: effect → (parameter name, what it does)
-ARM_EFFECTS = {
-    "dead_band": ("width_deg", "friction dead band at reversals: the motor leads the joint by half the width in the direction of approach"),
+#: the effects a diagnosis tests → (parameter name, what it does); the dead band's parameter is the
+#: simulator's own (:data:`jawgauge.control.arm.ARM_EFFECTS`, the effects a simulated arm can hide)
+DIAGNOSED_EFFECTS = {
+    "dead_band": (ARM_EFFECTS["dead_band"], "friction dead band at reversals: the motor leads the joint by half the width in the direction of approach"),
     "motor_offset": ("offset_deg", "every reading of the motor is shifted by a constant"),
 }
 
@@ -67,7 +69,7 @@ def effect_basis(effect: str, signs) -> np.ndarray:
         return 0.5 * s[:, :, None] * eye
     if effect == "motor_offset":
         return np.broadcast_to(eye, (n, N_JOINTS, N_JOINTS)).copy()
-    raise ValueError(f"unknown arm effect {effect!r}; use one of {', '.join(ARM_EFFECTS)}")
+    raise ValueError(f"unknown arm effect {effect!r}; use one of {', '.join(DIAGNOSED_EFFECTS)}")
 
 
 def _fit(q, m, nominal, basis=None):
@@ -100,7 +102,7 @@ def _where(effect: str, resid, signs) -> str:
 
 
 def diagnose_arm(table, *, nominal: WireModel | None = None, heldout=None, folds: int = 5, min_shrink: float = 0.2) -> dict:
-    """Fit the wire model, test each effect of :data:`ARM_EFFECTS` on unseen poses, name the one that closes the gap.
+    """Fit the wire model, test each effect of :data:`DIAGNOSED_EFFECTS` on unseen poses, name the one that closes the gap.
 
     Parameters
     ----------
@@ -148,7 +150,7 @@ def diagnose_arm(table, *, nominal: WireModel | None = None, heldout=None, folds
 
     before = gaps(None)
     candidates, best = {}, None
-    for effect, (param, text) in ARM_EFFECTS.items():
+    for effect, (param, text) in DIAGNOSED_EFFECTS.items():
         b = effect_basis(effect, s)
         est = _fit(q, m, nominal, b)
         coef_sigma = np.sqrt(np.clip(np.diag(est.coef_cov_), 0, None))

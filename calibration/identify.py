@@ -506,7 +506,7 @@ def identify(table, *, method: str = "lm", nominal: WireModel | None = None, see
     Returns
     -------
     dict
-        Format ``jawgauge-identification/1`` (DESIGN.md): ``parameters``,
+        Format ``jawgauge-identification/1`` (docs/identification.md): ``parameters``,
         ``rank``, ``n_parameters``, ``identifiable_combinations``, ``fit``,
         ``methods``; and ``singular_values``, ``null_directions``, ``gauge``,
         ``noise_motor_deg``, ``heldout``, ``warnings``.

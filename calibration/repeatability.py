@@ -408,7 +408,7 @@ class RepeatabilityResult:
     notes: tuple[str, ...] = field(default=())
 
     def to_json(self) -> dict:
-        """``repeatability.json`` (format ``jawgauge-repeatability/1``, DESIGN.md)."""
+        """``repeatability.json`` (format ``jawgauge-repeatability/1``, docs/markers.md)."""
         return {
             "format": REPEATABILITY_FORMAT,
             "targets": [t.to_json() for t in self.targets],

@@ -589,7 +589,7 @@ def _trigger_edges(drive_t, trigger, reference, half_exposure_s):
     return lo + half_exposure_s, hi + half_exposure_s
 
 
-def _fit_trigger(tc, frame, edge_lo, edge_hi, tick_s, min_overlap, offset_hint_s=None, slope_prior=None):
+def _fit_trigger(tc, frame, edge_lo, edge_hi, tick_s, min_overlap, offset_hint_s=None, slope_prior=None, *, tukey_c):
     """Match frames to edges, then fit the clock line to the edge intervals.
 
     Two ways a camera can lose frames: the frame was triggered but lost in
@@ -648,7 +648,7 @@ def _fit_trigger(tc, frame, edge_lo, edge_hi, tick_s, min_overlap, offset_hint_s
     lo = edge_lo[j[valid]]
     hi = edge_hi[j[valid]]
     t_ref = float(x.mean())
-    fit = _interval_line(x - t_ref, lo, hi, tick_s, slope_prior)
+    fit = _interval_line(x - t_ref, lo, hi, tick_s, slope_prior, tukey_c=tukey_c)
     used = np.zeros(nf, bool)
     used[np.flatnonzero(valid)[fit["inlier"]]] = True
     return dict(t_ref=t_ref, intercept=fit["a"], slope=fit["b"], cov=fit["cov"], used=used, n=int(fit["inlier"].sum()),
@@ -686,7 +686,7 @@ def _log_interval_prob(mu, lo, hi, s):
     return la + np.log1p(-np.exp(np.minimum(lb - la, -1e-300)))
 
 
-def _interval_line(xc, lo, hi, tick_s, slope_prior=None):
+def _interval_line(xc, lo, hi, tick_s, slope_prior=None, *, tukey_c):
     """Interval regression: edge time a + b·xc + N(0, s) lies in (lo, hi] (one drive tick).
 
     Quantised edges of a slowly walking phase make least squares biased in the
@@ -706,7 +706,7 @@ def _interval_line(xc, lo, hi, tick_s, slope_prior=None):
         sol, *_ = np.linalg.lstsq(A * sw[:, None], mid * sw, rcond=None)
         res = mid - A @ sol
         sc = max(mad_sigma(res[w > 0]), tick_s / math.sqrt(12))
-        w = _tukey_weights(res, 4.685 * sc)
+        w = _tukey_weights(res, tukey_c * sc)
     inl = w > 0
     x, l, h = xc[inl], lo[inl], hi[inl]
     a0, b0 = float(sol[0]), float(sol[1])
@@ -1002,7 +1002,7 @@ def _trigger_result(tc, th, okm, sig, drive: _Drive, trigger, frame, exposure_s,
     if angle_fit is not None and angle_fit["cov"][1, 1] > 0:
         slope_prior = (1.0 + angle_fit["drift_ppm"] * 1e-6, math.sqrt(angle_fit["cov"][1, 1]) * 1e-6)
     offset_hint = angle_fit["offset_hint"] if angle_fit is not None else None
-    tf = _fit_trigger(tc, frame, edge_lo, edge_hi, tick, cfg.min_overlap, offset_hint, slope_prior)
+    tf = _fit_trigger(tc, frame, edge_lo, edge_hi, tick, cfg.min_overlap, offset_hint, slope_prior, tukey_c=cfg.tukey_c)
     notes.extend(_trigger_notes(tf, tick))
     t_ref = tf["t_ref"]
     cov = tf["cov"]

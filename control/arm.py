@@ -40,7 +40,7 @@ import numpy as np
 from jawgauge.io import InputError
 from jawgauge.poses import approach_signs
 
-from .effects import play_operator
+from .effects import parse_name_value, play_operator
 from .wire import N_JOINTS, PARAMETER_NAMES, WireModel, protocol_joint_angles_deg
 
 __all__ = [
@@ -70,16 +70,9 @@ def parse_arm_effect(text: str) -> tuple[str, float]:
     >>> parse_arm_effect("elasticity=0.3")
     ('elasticity', 0.3)
     """
-    name, _, value = str(text).partition("=")
-    name = name.strip()
-    if name not in ARM_EFFECTS:
-        raise InputError(None, f"unknown arm effect {name!r}", f"use one of {', '.join(f'{n}=DEG' for n in ARM_EFFECTS)}")
-    try:
-        v = float(value)
-    except ValueError:
-        raise InputError(None, f"effect {name!r} needs a value in degrees, got {value!r}", f"write e.g. {name}=0.5") from None
+    name, v = parse_name_value(text, ARM_EFFECTS, what="arm effect")
     if not (math.isfinite(v) and 0 <= v <= 10):
-        raise InputError(None, f"{name}={value} is outside 0…10 deg", f"give {ARM_EFFECTS[name]} between 0 and 10")
+        raise InputError(None, f"{name}={v:g} is outside 0…10 deg", f"give {ARM_EFFECTS[name]} between 0 and 10")
     return name, v
 
 

@@ -51,6 +51,7 @@ __all__ = [
     "TRANSMISSION_ORDER",
     "Effect",
     "parse_effect",
+    "parse_name_value",
     "play_operator",
     "play_step",
     "bouc_wen",
@@ -134,6 +135,41 @@ def _vocabulary() -> str:
     return ", ".join(f"{k}=<{v}>" for k, v in EFFECTS.items()) + ", none"
 
 
+def parse_name_value(text: str, params, *, what: str = "effect", vocabulary: str | None = None) -> tuple[str, float]:
+    """``"NAME=VALUE"`` → ``(NAME, float(VALUE))``, NAME one of ``params`` (name → its parameter).
+
+    The one parser of the NAME=VALUE options: the instrument's effects
+    (:func:`parse_effect`), the arm's (:func:`jawgauge.control.arm.parse_arm_effect`)
+    and the drifting play's fields. ``what`` names the thing in messages,
+    ``vocabulary`` (default: every ``name=<param>``) is the list the fix offers.
+
+    Raises
+    ------
+    jawgauge.io.InputError
+        (a ValueError) without ``=``, for an unknown name, or a value that is not a number.
+
+    Examples
+    --------
+    >>> parse_name_value("backlash=2.5", EFFECTS)
+    ('backlash', 2.5)
+    """
+    vocabulary = vocabulary or ", ".join(f"{k}=<{v}>" for k, v in params.items())
+    s = str(text).strip()
+    name, eq, value = s.partition("=")
+    name, value = name.strip(), value.strip()
+    if not eq:
+        fix = f"write {s}=<{params[s]}>" if s in params else f"write NAME=VALUE with NAME one of: {vocabulary}"
+        raise InputError(None, f"{what} {text!r} has no value", fix)
+    if name not in params:
+        raise InputError(None, f"unknown {what} {name!r} in {text!r}", f"use one of: {vocabulary}")
+    try:
+        v = float(value)
+    except ValueError:
+        raise InputError(None, f"{what} {name}: value {value!r} is not a number",
+                         f"write {name}=<{params[name]}> with a number, e.g. {name}=1.0") from None
+    return name, v
+
+
 @dataclass(frozen=True)
 class Effect:
     """One effect of the vocabulary with its parameter value.
@@ -204,24 +240,9 @@ def parse_effect(text: str) -> Effect:
     >>> parse_effect("none")
     Effect(name='none', value=0.0)
     """
-    s = str(text).strip()
-    if s == "none":
+    if str(text).strip() == "none":
         return Effect("none", 0.0)
-    if "=" not in s:
-        name = s if s in EFFECTS else None
-        fix = (f"write {s}=<{EFFECTS[s]}>" if name else f"write NAME=VALUE with NAME one of: {_vocabulary()}")
-        raise InputError(None, f"effect {text!r} has no value", fix)
-    name, _, value = s.partition("=")
-    name = name.strip()
-    value = value.strip()
-    if name not in EFFECTS:
-        raise InputError(None, f"unknown effect {name!r} in {text!r}", f"use one of: {_vocabulary()}")
-    try:
-        v = float(value)
-    except ValueError:
-        raise InputError(None, f"effect {name}: value {value!r} is not a number",
-                         f"write {name}=<{EFFECTS[name]}> with a number, e.g. {name}=1.0") from None
-    return Effect(name, v)
+    return Effect(*parse_name_value(text, EFFECTS, what="effect", vocabulary=_vocabulary()))
 
 
 # ----------------------------------------------------------------- operators

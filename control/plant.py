@@ -509,14 +509,8 @@ def simulate_plant(t_s, expected_deg, config: PlantConfig | None = None, *, rng,
     >>> sorted(set(r.stage.tolist()))
     [-1, 0, 1]
     """
-    cfg = PlantConfig.seed_instrument() if config is None else config
-    if not isinstance(rng, np.random.Generator):
-        rng = np.random.default_rng(rng)
-    t, xe = _drive_clock(t_s, expected_deg, cfg.rate_hz)
-    p = cfg._resolved()
-    nsub = cfg.substeps if cfg.substeps > 0 else p.substeps(cfg.rate_hz)
+    cfg, t, xe, p, nsub, noise = _prelude(t_s, expected_deg, config, rng)
     n = t.size
-    noise = rng.normal(0.0, cfg.current_noise_A, n) if cfg.current_noise_A > 0 else np.zeros(n)
     if controller is not None and hasattr(controller, "reset"):
         controller.reset()
     out = _run_ticks(t, xe, cfg, p, nsub, noise, controller)
@@ -561,13 +555,8 @@ def replay_plant(t_s, motor_deg, config: PlantConfig | None = None, *, rng, expe
     >>> bool(np.abs(r.motor_angle_deg - m).max() < 1e-9), round(float(np.ptp(r.motor_angle_deg - r.jaw_angle_deg)), 1)
     (True, 2.0)
     """
-    cfg = PlantConfig.seed_instrument() if config is None else config
-    if not isinstance(rng, np.random.Generator):
-        rng = np.random.default_rng(rng)
-    t, xm = _drive_clock(t_s, motor_deg, cfg.rate_hz)
+    cfg, t, xm, p, nsub, noise = _prelude(t_s, motor_deg, config, rng)
     xe = xm if expected_deg is None else np.asarray(expected_deg, dtype=float)
-    p = cfg._resolved()
-    nsub = cfg.substeps if cfg.substeps > 0 else p.substeps(cfg.rate_hz)
     n = t.size
     mech = _Mechanics(p, 1.0 / cfg.rate_hz / nsub, nsub)
     mech.thm = mech.thd = xm[0] * _DEG  # at rest at the first angle, centred in the clearance
@@ -593,7 +582,6 @@ def replay_plant(t_s, motor_deg, config: PlantConfig | None = None, *, rng, expe
     J = p.Jm + np.where((eng != 0) | (p.h <= 0), p.Jd, 0.0)
     load = np.where((eng != 0) | (p.h <= 0), out["ten"], 0.0)
     current = (J * a + p.Bm * w + p.Fm * np.sign(w) + load) / p.NCt
-    noise = rng.normal(0.0, cfg.current_noise_A, n) if cfg.current_noise_A > 0 else np.zeros(n)
     jaw_meas = delay_signal(t, out["jaw"], p.delay) if p.delay > 0 else out["jaw"].copy()
     return PlantResult(
         t_s=t.copy(), expected_deg=np.asarray(xe, float).copy(), command_deg=np.asarray(xe, float).copy(), motor_angle_deg=xm.copy(),
@@ -601,6 +589,19 @@ def replay_plant(t_s, motor_deg, config: PlantConfig | None = None, *, rng, expe
         current_true_A=current, motor_true_deg=xm.copy(), drum_angle_deg=out["drum"], cable_torque_Nm=out["ten"], engaged=eng,
         substeps=nsub, config=cfg, clearance_deg=out["clear"],
     )
+
+
+def _prelude(t_s, angle_deg, config, rng):
+    """What both runs start from: the config (default the seed instrument), the checked drive clock and
+    angle, the resolved parameters, the substeps per tick and the current sensor's noise (the rng's only draw)."""
+    cfg = PlantConfig.seed_instrument() if config is None else config
+    if not isinstance(rng, np.random.Generator):
+        rng = np.random.default_rng(rng)
+    t, x = _drive_clock(t_s, angle_deg, cfg.rate_hz)
+    p = cfg._resolved()
+    nsub = cfg.substeps if cfg.substeps > 0 else p.substeps(cfg.rate_hz)
+    noise = rng.normal(0.0, cfg.current_noise_A, t.size) if cfg.current_noise_A > 0 else np.zeros(t.size)
+    return cfg, t, x, p, nsub, noise
 
 
 def _drive_clock(t_s, expected_deg, rate_hz: float):

@@ -1,4 +1,4 @@
-"""The poses table of a multi-joint arm (DESIGN.md, seed 001, contract): one row per static pose.
+"""The poses table of a multi-joint arm (docs/identification.md, "Poses table"; seed 001): one row per static pose.
 
 Columns ``joint1_deg … joint6_deg`` (joint angles, from vision) and
 ``motor1_deg … motor6_deg`` (motor angles from the drive's encoders, at rest),

@@ -35,6 +35,8 @@ import numpy as np
 from .io import InputError, atomic_directory, check_rows, not_increasing, read_csv_columns, read_json, write_csv, write_json
 
 __all__ = [
+    "JAW_FILE",
+    "SYNC_FILE",
     "FORMAT",
     "InputError",
     "DriveStream",
@@ -53,6 +55,9 @@ __all__ = [
 ]
 
 FORMAT = "jawgauge-recording/1"
+#: the measured jaw angle on the drive clock and the clock sync that put it there (written by ``jawgauge sync``)
+JAW_FILE = "jaw.csv"
+SYNC_FILE = "sync.json"
 IMAGE_SUFFIXES = (".png", ".tif", ".tiff", ".jpg", ".jpeg", ".bmp", ".pgm", ".ppm")
 VIDEO_SUFFIXES = (".mkv", ".avi", ".mp4", ".mov", ".webm")
 
@@ -327,7 +332,7 @@ def load_recording(path) -> Recording:
     frames = load_frames(path) if (path / "frames.csv").exists() else None
     if frames is None and ((path / "frames").is_dir() or any(path.glob("video.*"))):
         raise InputError(path / "frames.csv", "frames are present but frames.csv is missing", "write frames.csv with columns frame,t_s (camera clock)")
-    jaw = load_jaw(path / "jaw.csv") if (path / "jaw.csv").exists() else None
+    jaw = load_jaw(path / JAW_FILE) if (path / JAW_FILE).exists() else None
     truth = load_truth(path / "truth.csv") if (path / "truth.csv").exists() else None
     return Recording(meta=meta, drive=drive, frames=frames, jaw=jaw, truth=truth, path=path)
 

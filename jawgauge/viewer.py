@@ -63,6 +63,7 @@ __all__ = [
     "CHROMIUM_NAMES",
     "ViewerError",
     "ScreenshotConfig",
+    "check_rrd",
     "rerun_binary",
     "viewer_command",
     "viewer_environment",
@@ -452,17 +453,26 @@ def _stop(proc: subprocess.Popen | None) -> None:
         proc.wait(timeout=10)
 
 
-def _check_rrd(path: Path) -> None:
+def check_rrd(path) -> dict:
+    """``path`` is a readable .rrd holding a recording; returns its :func:`~jawgauge.rerun_log.rrd_info`.
+
+    Raises
+    ------
+    InputError
+        Not a .rrd, missing, truncated, foreign, or a file holding only a blueprint.
+    """
     from .rerun_log import rrd_info
 
+    path = Path(path)
     if path.suffix != ".rrd":
         raise InputError(path, "not a .rrd file", "pass a Rerun recording ending in .rrd (written with --rrd)")
     info = rrd_info(path)  # InputError for a missing, truncated or foreign file
     if not info["recordings"]:
         raise InputError(path, "the file holds no recording (only a blueprint?)", "pass the .rrd of a run, not a .rbl layout")
+    return info
 
 
-def screenshot(rrd, out, config: ScreenshotConfig = ScreenshotConfig(), *, blueprint=None) -> Path:
+def screenshot(rrd, out, config: ScreenshotConfig = ScreenshotConfig(), *, blueprint=None, checked: bool = False) -> Path:
     """Render ``rrd`` with its default blueprint in Rerun's web viewer, headless, and write a PNG to ``out``.
 
     Starts the bundled viewer serving the web viewer on two free ports of
@@ -483,6 +493,8 @@ def screenshot(rrd, out, config: ScreenshotConfig = ScreenshotConfig(), *, bluep
     blueprint : path, optional
         A ``.rbl`` blueprint to use instead of the one stored in ``rrd`` (same
         application id), e.g. to try a layout without re-running a pipeline.
+    checked : bool
+        The caller has already passed ``rrd`` through :func:`check_rrd` (it is not read twice).
 
     Returns
     -------
@@ -502,7 +514,8 @@ def screenshot(rrd, out, config: ScreenshotConfig = ScreenshotConfig(), *, bluep
     >>> # screenshot("run.rrd", "run.png", ScreenshotConfig(wait_s=40))
     """
     rrd, out = Path(rrd), Path(out)
-    _check_rrd(rrd)
+    if not checked:
+        check_rrd(rrd)
     if out.suffix.lower() != ".png":
         raise ValueError(f"{out}: the screenshot is a PNG; give a file name ending in .png")
     chromium = find_chromium(config.chromium)

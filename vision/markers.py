@@ -95,7 +95,7 @@ __all__ = [
 DICTIONARY_NAMES = tuple(sorted(n for n in dir(cv2.aruco) if n.startswith("DICT_")))
 #: corner refinements: ours from the edges, or one of OpenCV's own
 CORNER_METHODS = ("edges", "subpix", "contour", "apriltag", "none")
-#: the track-markers CSV (DESIGN.md contract)
+#: the track-markers CSV (docs/markers.md, "The trajectory CSV")
 TRAJECTORY_COLUMNS = ("frame", "time_s", "marker_id", "x_m", "y_m", "z_m", "rx_rad", "ry_rad", "rz_rad", "reproj_px", "ok")
 
 _OPENCV_REFINE = {
@@ -464,7 +464,7 @@ class MarkerTrack:
         return tuple(int(i) for i in np.unique(self.marker_id))
 
     def columns(self) -> dict:
-        """The CSV's columns (DESIGN.md: frame, time_s, marker_id, x_m … rz_rad, reproj_px, ok)."""
+        """The CSV's columns (docs/markers.md: frame, time_s, marker_id, x_m … rz_rad, reproj_px, ok)."""
         return {
             "frame": self.frame, "time_s": self.time_s, "marker_id": self.marker_id,
             "x_m": self.position_m[:, 0], "y_m": self.position_m[:, 1], "z_m": self.position_m[:, 2],

@@ -136,11 +136,8 @@ def _run_like(args) -> int:
 
 def _drift_pairs(items):
     """``FIELD=VALUE`` strings of ``--play-drift`` as ``(field, value)`` pairs."""
-    from ..io import InputError
+    from ..control.effects import parse_name_value
+    from ..control.plant import DRIFT_FIELDS
 
     for item in items:
-        name, eq, value = item.partition("=")
-        try:
-            yield name.strip(), float(value)
-        except ValueError:
-            raise InputError(None, f"--play-drift {item!r} is not FIELD=VALUE", "e.g. --play-drift clearance_growth_per_s=0.015") from None
+        yield parse_name_value(item, dict.fromkeys(DRIFT_FIELDS, "number"), what="--play-drift field")

@@ -22,12 +22,12 @@ import sys
 import tempfile
 from pathlib import Path
 
-from ..io import InputError
 from ..viewer import (
     BIND_ADDRESS,
     DEFAULT_WEB_PORT,
     ScreenshotConfig,
     ViewerError,
+    check_rrd,
     parse_size,
     rerun_binary,
     scoped_environment,
@@ -96,7 +96,7 @@ def _run_screenshot(args, path: Path) -> int:
     if not args.json:
         print(f"view: {path.name}: rendering the default blueprint headless at {width}x{height} (about {config.wait_s:.0f} s or more)…")
     try:
-        screenshot(path, out, config)
+        screenshot(path, out, config, checked=True)
     except ViewerError as exc:
         print(f"jawgauge view: error: {exc}", file=sys.stderr)
         return 1
@@ -109,14 +109,8 @@ def _run_screenshot(args, path: Path) -> int:
 
 
 def run(args) -> int:
-    from ..rerun_log import rrd_info
-
     path = Path(args.file)
-    if path.suffix != ".rrd":
-        raise InputError(path, "not a .rrd file", "pass a Rerun recording ending in .rrd (written with --rrd)")
-    info = rrd_info(path)  # InputError for a missing, truncated or foreign file
-    if not info["recordings"]:
-        raise InputError(path, "the file holds no recording (only a blueprint?)", "pass the .rrd of a run, not a .rbl layout")
+    info = check_rrd(path)  # InputError for a missing, truncated, foreign or blueprint-only file
     binary = rerun_binary()
     if not binary.exists():
         print(f"jawgauge view: error: the Rerun viewer is missing at {binary}; reinstall rerun-sdk 0.41", file=sys.stderr)

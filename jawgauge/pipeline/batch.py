@@ -180,10 +180,10 @@ class SyncStep:
                 f"{res.drift_sigma_ppm:.2f} ppm, {res.n_used}/{res.n_frames} frames used, {doc['jaw_rows']} jaw rows")
 
     def check_output(self, path: Path) -> None:
-        from ..recording import load_jaw
+        from ..recording import JAW_FILE, SYNC_FILE, load_jaw
 
-        load_jaw(path / "jaw.csv")
-        _require_keys(path / "sync.json", ("offset_s", "drift_ppm"))
+        load_jaw(path / JAW_FILE)
+        _require_keys(path / SYNC_FILE, ("offset_s", "drift_ppm"))
 
     def extra_sources(self, item: BatchItem) -> list[Path]:
         angles = self.angles_path(item)

@@ -26,7 +26,7 @@ import numpy as np
 from ..angles import read_angles_csv
 from ..calibration.timesync import SyncConfig, SyncResult, estimate_clock_sync, synced_jaw
 from ..io import InputError, atomic_write_bytes, format_csv, write_json
-from ..recording import Recording, load_jaw, load_recording
+from ..recording import JAW_FILE, SYNC_FILE, Recording, load_jaw, load_recording
 
 __all__ = ["sync_recording", "measure_angles", "join_angles", "synced_recording", "with_measured_jaw", "write_sync_rrd"]
 
@@ -66,7 +66,7 @@ def sync_recording(recording, out_path=None, *, force: bool = False, angles=None
         raise ValueError("the recording has no folder (load it with load_recording)")
     rec_path = Path(rec.path)
     out_dir = Path(out_path) if out_path is not None else rec_path
-    jaw_out, sync_out = out_dir / "jaw.csv", out_dir / "sync.json"
+    jaw_out, sync_out = out_dir / JAW_FILE, out_dir / SYNC_FILE
     if rec.frames is None:
         raise InputError(rec_path / "frames.csv", "the recording has no camera frames to sync",
                          "add frames.csv with the frames (camera clock); a recording whose jaw.csv is already on the drive clock needs no sync")
@@ -124,7 +124,7 @@ def _recording_angles(rec_path: Path, angles, measure_config) -> tuple[dict, Pat
 
 def _write_both(out_dir: Path, doc: dict, jaw_bytes: bytes) -> None:
     """sync.json first, then jaw.csv: each whole-or-nothing; sync.json is undone if jaw.csv fails."""
-    jaw_out, sync_out = out_dir / "jaw.csv", out_dir / "sync.json"
+    jaw_out, sync_out = out_dir / JAW_FILE, out_dir / SYNC_FILE
     out_dir.mkdir(parents=True, exist_ok=True)
     old_sync = sync_out.read_bytes() if sync_out.exists() else None
     write_json(sync_out, doc)
@@ -230,7 +230,7 @@ def synced_recording(recording, out_path=None) -> Recording:
     """
     rec = load_recording(recording.path if isinstance(recording, Recording) else recording)
     if out_path is not None:
-        rec = rec.replace(jaw=load_jaw(Path(out_path) / "jaw.csv"))
+        rec = rec.replace(jaw=load_jaw(Path(out_path) / JAW_FILE))
     return rec
 
 
@@ -247,7 +247,7 @@ def with_measured_jaw(recording: Recording, out_dir) -> tuple[Recording, SyncRes
         return recording, None
     out_dir = Path(out_dir)
     res, _ = sync_recording(recording, out_path=out_dir, force=True)
-    return recording.replace(jaw=load_jaw(out_dir / "jaw.csv")), res
+    return recording.replace(jaw=load_jaw(out_dir / JAW_FILE)), res
 
 
 def write_sync_rrd(rrd_path, recording, result: SyncResult, out_path=None) -> None:
