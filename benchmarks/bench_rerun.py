@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 
 from jawgauge.io import write_csv
-from jawgauge.rerun_log import RunLog, read_rrd, CAMERA_IMAGE
+from jawgauge.rerun_log import RunLog, read_rrd, CAMERA_IMAGE, log_drive
 
 DRIVE_HZ = 1000.0
 
@@ -76,7 +76,7 @@ def write_run(path: Path, duration_s: float, fps: float | None, jpeg_quality, si
         frames = [(i, i / fps, bank[round(float(np.round(a, 0)), 1)], *edge_overlay(w, h, a)) for i, a in enumerate(angles)]
     t0 = time.perf_counter()
     with RunLog(path) as log:
-        log.log_drive(d["t_s"], d["motor_angle_deg"], d["motor_current_A"], d["command_deg"], expected_deg=d["expected_deg"])
+        log_drive(log, d["t_s"], d["motor_angle_deg"], d["motor_current_A"], d["command_deg"], expected_deg=d["expected_deg"])
         for i, tf, img, pts, line in frames:
             log.log_frame(i, tf, img, pts, line, jpeg_quality=jpeg_quality)
     return time.perf_counter() - t0

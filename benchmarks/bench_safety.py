@@ -35,6 +35,7 @@ from jawgauge.control.safety import LinearZone, Operator, SphericalZone, contact
 from jawgauge.io import atomic_write_bytes
 from jawgauge.pipeline.figures import png_bytes, pyplot
 from jawgauge.rerun_log import RunLog, spatial_blueprint
+from jawgauge.pipeline.scene import log_moving_point, log_world, log_zone
 
 OUT = Path(__file__).resolve().parent / "out" / "safety"
 ZONE = SphericalZone((0.0, 0.0, 0.0), 0.05)
@@ -113,11 +114,11 @@ def write_rrd(path):
     line = LinearZone((0.0, -0.05, 0.0), (0.0, 0.05, 0.0), tolerance_m=0.002)
     r2 = simulate_push(line, (0.0, 0.0, 0.0), (0.01, 0.03, 0.0), stiffness_n_per_m=1000.0, damping_n_s_per_m=10.0, operator=OP, rate_hz=1000.0)
     with RunLog(path, recording_name="safety zones", blueprint=spatial_blueprint()) as log:
-        log.log_world("camera")
-        log.log_zone("sphere", ZONE)
-        log.log_zone("line", line)
-        log.log_moving_point("hand", r.t_s, r.position_m, r.force_n)
-        log.log_moving_point("hand_on_line", r2.t_s, r2.position_m, r2.force_n)
+        log_world(log, "camera")
+        log_zone(log, "sphere", ZONE)
+        log_zone(log, "line", line)
+        log_moving_point(log, "hand", r.t_s, r.position_m, r.force_n)
+        log_moving_point(log, "hand_on_line", r2.t_s, r2.position_m, r2.force_n)
 
 
 def main():

@@ -58,6 +58,7 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -70,6 +71,7 @@ __all__ = [
     "FORMAT",
     "EFFECT_ORDER",
     "DiagnosisData",
+    "Diagnosis",
     "Model",
     "prepare_data",
     "noise_level",
@@ -1042,7 +1044,7 @@ def select_effect(model: Model, d: DiagnosisData, candidates=EFFECT_ORDER, progr
 
 
 def diagnose_signals(t_s, motor_deg, current_A, jaw_t_s=None, jaw_deg=None, *, model: Model | None = None,
-                     max_effects: int = 3, smooth_s: float = 0.03, progress=None, notes=()) -> dict:
+                     max_effects: int = 3, smooth_s: float = 0.03, progress=None, notes=()) -> Diagnosis:
     """The diagnosis of a set of signals: baseline ``rigid``, residual analysis, missing effects.
 
     Parameters
@@ -1060,11 +1062,11 @@ def diagnose_signals(t_s, motor_deg, current_A, jaw_t_s=None, jaw_deg=None, *, m
 
     Returns
     -------
-    dict
-        The ``jawgauge-diagnosis/1`` content (see docs/diagnosis.md) plus ``noise``,
+    Diagnosis
+        Reads as the ``jawgauge-diagnosis/1`` content (see docs/diagnosis.md) plus ``noise``,
         ``baseline_gap``, ``final_gap``, ``candidates`` (every candidate's
-        held-out evidence per round) and private ``_data``/``_*_model`` keys
-        (arrays, dropped by :func:`public`).
+        held-out evidence per round); its ``data``, ``baseline_model`` and
+        ``final_model`` are the arrays and models behind it, :meth:`Diagnosis.to_json` the document.
     """
     d = prepare_data(t_s, motor_deg, current_A, jaw_t_s, jaw_deg, smooth_s=smooth_s)
     if notes:
@@ -1171,7 +1173,7 @@ def _settle(current: Model, found: list, dropped: list, baseline: Model, d: Diag
     return current
 
 
-def _diagnose_loop(d: DiagnosisData, *, model=None, max_effects=3, progress=None) -> dict:
+def _diagnose_loop(d: DiagnosisData, *, model=None, max_effects=3, progress=None) -> Diagnosis:
     if not d.test.any() or not d.train.any():
         raise ValueError("the recording is too short to hold out cycles from the fit")
     baseline = model if model is not None else fit_model(d)
@@ -1223,7 +1225,7 @@ def _diagnose_loop(d: DiagnosisData, *, model=None, max_effects=3, progress=None
         f["params_at_step"] = f["params"]
         f["params"] = _public_params(f["effect"], current.effects[f["effect"]])
     final_analysis = analyse_model(current, d)
-    return {
+    report = {
         "format": FORMAT,
         "baseline": BASELINE,
         "verdict": max(found, key=lambda f: f["evidence"]["bic_gain"])["effect"] if found else "none",
@@ -1242,12 +1244,50 @@ def _diagnose_loop(d: DiagnosisData, *, model=None, max_effects=3, progress=None
                       "rule": "significant: held-out BIC gain (noise level from the data) > bic_margin and removed noise variance > noise_margin; "
                               "among candidates within parsimony_margin of the best removed noise variance, the fewest parameters wins"},
         "notes": list(d.notes),
-        "_data": d,
-        "_baseline_model": baseline,
-        "_final_model": current,
     }
+    return Diagnosis(report, d, baseline, current)
 
 
-def public(diagnosis: dict) -> dict:
-    """The diagnosis without its private (array) keys, ready for JSON."""
+@dataclass(frozen=True, eq=False)
+class Diagnosis(Mapping):
+    """What :func:`diagnose_signals` found: the report (``diagnosis.json``) and the data and models it came from.
+
+    It reads as the report (``diagnosis["verdict"]``, ``diagnosis["found"]``, a
+    read-only mapping); :meth:`to_json` is the document ``diagnosis.json``
+    holds. ``data`` is the prepared :class:`DiagnosisData`, ``baseline_model``
+    the starting (rigid) model and ``final_model`` the model with the found
+    effects; :attr:`residuals` are theirs on every sample, computed once.
+    """
+
+    report: dict
+    data: DiagnosisData
+    baseline_model: Model
+    final_model: Model
+
+    def __getitem__(self, key):
+        return self.report[key]
+
+    def __iter__(self):
+        return iter(self.report)
+
+    def __len__(self) -> int:
+        return len(self.report)
+
+    def to_json(self) -> dict:
+        """The ``diagnosis.json`` document (format :data:`FORMAT`)."""
+        return dict(self.report)
+
+    @functools.cached_property
+    def residuals(self):
+        """``((angle before, after), (current before, after))``: the starting and the final model's residuals (:func:`residuals`)."""
+        jb, cb = residuals(self.baseline_model, self.data)
+        ja, ca = residuals(self.final_model, self.data)
+        return (jb, ja), (cb, ca)
+
+
+def public(diagnosis) -> dict:
+    """The diagnosis' JSON document: a :class:`Diagnosis`' :meth:`~Diagnosis.to_json`, or a plain
+    dict (e.g. an identification's) without its private keys."""
+    if isinstance(diagnosis, Diagnosis):
+        return diagnosis.to_json()
     return {k: v for k, v in diagnosis.items() if not k.startswith("_")}

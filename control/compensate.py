@@ -67,6 +67,8 @@ import math
 
 import numpy as np
 
+from jawgauge.rerun_paths import COMPENSATORS  # the names, in order, live with the eval/cycle_error contract
+
 from .engagement import EngagementDetector, bias_curves_by_direction
 from .features import FeatureConfig, StreamingFeatures
 
@@ -80,8 +82,6 @@ __all__ = [
     "make_compensator",
     "COMPENSATORS",
 ]
-
-COMPENSATORS = ("none", "svm", "oracle", "inverse")
 
 
 class CompensatorConfig:
@@ -233,7 +233,9 @@ class OracleCompensator(StageFeedforward):
     The plant reports its true stage after each tick through
     :meth:`observe_truth` (``simulate_plant`` calls a controller's
     ``observe_truth(k, stage)`` when it has one); the oracle uses it at the next
-    tick, one tick late, as any real sensor would be.
+    tick, one tick late, as any real sensor would be. ``truths_seen`` counts
+    the reports since the last :meth:`reset`, so a loop can check the oracle
+    was shown the truth at all.
     """
 
     name = "oracle"
@@ -244,9 +246,11 @@ class OracleCompensator(StageFeedforward):
     def reset(self) -> None:
         super().reset()
         self._truth = 0
+        self.truths_seen = 0
 
     def observe_truth(self, k: int, stage: int) -> None:
         self._truth = int(stage)
+        self.truths_seen += 1
 
     def stage_at(self, k, row, direction):
         return self._truth

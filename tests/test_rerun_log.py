@@ -16,6 +16,9 @@ from jawgauge import rerun_log as rl
 from jawgauge.cli import COMMANDS, main
 from jawgauge.commands import view as view_cmd
 from jawgauge.io import InputError
+from jawgauge.pipeline.diagnose import log_residuals
+from jawgauge.pipeline.evaluate import log_compensation, log_cycle_error_series
+from jawgauge.rerun_log import log_drive, log_jaw_angle, log_recording, log_stage, log_truth
 
 # Rerun stores duration timelines as integer nanoseconds; RunLog rounds to the nearest one,
 # so a time comes back within half a nanosecond (plus float64 rounding of ~1e-15 s).
@@ -57,9 +60,9 @@ def full_run(tmp_path_factory):
     t_res = t[::50]
     res_before, res_after = np.sin(t_res), 0.1 * np.sin(t_res)
     with rl.RunLog(path, recording_name="full") as log:
-        log.log_drive(t, drive["motor"], drive["current"], drive["command"], expected_deg=drive["expected"])
-        log.log_truth(t, truth)
-        log.log_jaw_angle(t_frame, angle, sigma_deg=sigma, frame=frame_numbers)
+        log_drive(log, t, drive["motor"], drive["current"], drive["command"], expected_deg=drive["expected"])
+        log_truth(log, t, truth)
+        log_jaw_angle(log, t_frame, angle, sigma_deg=sigma, frame=frame_numbers)
         for k in range(n_frames):
             if np.isfinite(angle[k]):
                 pts = rng.uniform(0, 100, (20 + k, 2))
@@ -68,11 +71,11 @@ def full_run(tmp_path_factory):
                 pts = line = None
             edges[k] = (pts, line)
             log.log_frame(int(frame_numbers[k]), t_frame[k], _frame(0 if np.isnan(angle[k]) else angle[k]), pts, line)
-        log.log_stage(t, stage)
-        log.log_stage(t, stage_true, label="true")
-        log.log_compensation(t, comp)
-        log.log_cycle_errors(t_cycle, mae)
-        log.log_residuals(t_res, "angle", res_before, res_after)
+        log_stage(log, t, stage)
+        log_stage(log, t, stage_true, label="true")
+        log_compensation(log, t, comp)
+        log_cycle_error_series(log, t_cycle, mae)
+        log_residuals(log, t_res, "angle", res_before, res_after)
         log.log_text("evaluation finished")
     logged = dict(
         t=t, drive=drive, truth=truth, frame_numbers=frame_numbers, t_frame=t_frame, angle=angle, sigma=sigma,
@@ -302,12 +305,12 @@ def test_frames_from_several_threads(tmp_path):
 def test_nothing_written_until_close_and_nothing_on_error(tmp_path):
     path = tmp_path / "run.rrd"
     with rl.RunLog(path) as log:
-        log.log_truth([0.0, 0.001], [1.0, 2.0])
+        log_truth(log, [0.0, 0.001], [1.0, 2.0])
         assert not path.exists()
     first = path.read_bytes()
     with pytest.raises(ZeroDivisionError):
         with rl.RunLog(path) as log:
-            log.log_truth([0.0], [5.0])
+            log_truth(log, [0.0], [5.0])
             1 / 0
     assert path.read_bytes() == first  # the earlier run is untouched
     assert sorted(p.name for p in tmp_path.iterdir()) == ["run.rrd"]  # no temp file left behind
@@ -326,18 +329,18 @@ def test_bad_arguments_raise(tmp_path):
         rl.RunLog(tmp_path / "run.txt")
     with rl.RunLog(tmp_path / "r.rrd") as log:
         with pytest.raises(ValueError, match="values for"):
-            log.log_truth([0.0, 1.0], [1.0])
+            log_truth(log, [0.0, 1.0], [1.0])
         with pytest.raises(ValueError, match="finite"):
-            log.log_truth([0.0, np.nan], [1.0, 2.0])
+            log_truth(log, [0.0, np.nan], [1.0, 2.0])
         with pytest.raises(ValueError, match="uint8"):
             log.log_frame(0, 0.0, np.zeros((4, 4), np.float32))
         with pytest.raises(ValueError, match=r"\(N, 2\)"):
             log.log_frame(0, 0.0, np.zeros((4, 4), np.uint8), edge_points_px=np.zeros((3, 3)))
-        log.log_cycle_errors([1.0], {"none": [1.0], "svm": [0.5]})
+        log_cycle_error_series(log, [1.0], {"none": [1.0], "svm": [0.5]})
         with pytest.raises(ValueError, match="differ"):
-            log.log_cycle_errors([2.0], {"none": [1.0]})
+            log_cycle_error_series(log, [2.0], {"none": [1.0]})
         with pytest.raises(ValueError, match="entity path"):
-            log.log_stage([0.0], [1.0], label="a/b")
+            log_stage(log, [0.0], [1.0], label="a/b")
 
 
 def test_log_recording_streams(tmp_path):
@@ -351,7 +354,7 @@ def test_log_recording_streams(tmp_path):
         truth=TruthStream(t, np.sin(t) * 0.95, stage=np.where(t < 0.25, 1, -1)),
     )
     with rl.RunLog(tmp_path / "r.rrd") as log:
-        log.log_recording(rec)
+        log_recording(log, rec)
     data = rl.read_rrd(tmp_path / "r.rrd")
     np.testing.assert_array_equal(data[rl.DRIVE_EXPECTED].scalars, rec.drive.expected_deg)
     np.testing.assert_array_equal(data[rl.JAW_ANGLE].scalars, rec.jaw.jaw_angle_deg)
@@ -363,7 +366,7 @@ def test_log_recording_streams(tmp_path):
 
 def test_null_run_log_writes_nothing(tmp_path):
     with rl.open_run_log(None) as log:
-        log.log_drive([0.0], [1.0], [0.1], [1.0])
+        log_drive(log, [0.0], [1.0], [0.1], [1.0])
         log.log_frame(0, 0.0, np.zeros((4, 4), np.uint8))
     assert list(tmp_path.iterdir()) == []
     assert isinstance(rl.open_run_log(tmp_path / "x.rrd"), rl.RunLog)

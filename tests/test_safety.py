@@ -15,6 +15,7 @@ from jawgauge.control.safety import (
     zone_force,
 )
 from jawgauge.rerun_log import RunLog, read_rrd, spatial_blueprint
+from jawgauge.pipeline.scene import log_moving_point, log_world, log_zone
 
 
 def test_zone_geometry_and_force():
@@ -61,10 +62,10 @@ def test_zones_and_the_hand_in_rerun(tmp_path):
     zone = SphericalZone((0, 0, 0), 0.05)
     r = simulate_push(zone, (0, 0, 0), (0.07, 0, 0), stiffness_n_per_m=800.0, damping_n_s_per_m=10.0, rate_hz=500.0, duration_s=1.0)
     with RunLog(tmp_path / "zones.rrd", blueprint=spatial_blueprint()) as log:
-        log.log_world("camera")
-        log.log_zone("tumour", zone)
-        log.log_zone("insertion", LinearZone((0, 0, 0), (0, 0, 0.1), 0.002))
-        log.log_moving_point("hand", r.t_s, r.position_m, r.force_n)
+        log_world(log, "camera")
+        log_zone(log, "tumour", zone)
+        log_zone(log, "insertion", LinearZone((0, 0, 0), (0, 0, 0.1), 0.002))
+        log_moving_point(log, "hand", r.t_s, r.position_m, r.force_n)
     data = read_rrd(tmp_path / "zones.rrd")
     assert data["world/zones/tumour"].static["Ellipsoids3D:half_sizes"][0] == pytest.approx([0.05] * 3)
     assert "Capsules3D:lengths" in data["world/zones/insertion"].static

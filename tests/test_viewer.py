@@ -30,6 +30,9 @@ import rerun.blueprint as rrb
 from jawgauge import rerun_log as rl
 from jawgauge import viewer
 from jawgauge.cli import main
+from jawgauge.pipeline.diagnose import log_residuals
+from jawgauge.pipeline.evaluate import log_compensation, log_cycle_error_series
+from jawgauge.rerun_log import log_drive, log_jaw_angle, log_stage, log_truth
 
 SIZE = (1280, 800)
 TITLE_BAR_PX = 24  # a view's title bar (Rerun's default UI scale)
@@ -65,20 +68,20 @@ def build_run(path, blueprint=None):
     angle = 19 * np.sin(w * t_frame)
     t_cycle = np.array([1.5, 3.0, 4.5, 6.0])
     with rl.RunLog(path, recording_name="viewer test", blueprint=blueprint) as log:
-        log.log_drive(t, 20 * np.sin(w * t), 0.1 * np.cos(w * t) + rng.normal(0, 0.01, t.size), 20 * np.sin(w * t) + 0.3,
+        log_drive(log, t, 20 * np.sin(w * t), 0.1 * np.cos(w * t) + rng.normal(0, 0.01, t.size), 20 * np.sin(w * t) + 0.3,
                       expected_deg=20 * np.sin(w * t))
-        log.log_truth(t, truth)
-        log.log_jaw_angle(t_frame, angle, sigma_deg=np.full(60, 0.004), frame=np.arange(60))
+        log_truth(log, t, truth)
+        log_jaw_angle(log, t_frame, angle, sigma_deg=np.full(60, 0.004), frame=np.arange(60))
         for k in range(60):
             line = np.array([[30.0, 60.0], [150.0, 60.0 - 120 * np.tan(np.deg2rad(angle[k]))]])
             log.log_frame(k, t_frame[k], _frame(angle[k]), rng.uniform(20, 140, (30, 2)), line)
-        log.log_stage(t, stage)
-        log.log_stage(t, np.sign(np.cos(w * (t - 0.02))), label="true")
-        log.log_compensation(t, 2.9 * stage)
-        log.log_cycle_errors(t_cycle, {"none": [3.4, 3.5, 3.3, 3.4], "svm": [0.2, 0.15, 0.17, 0.16],
+        log_stage(log, t, stage)
+        log_stage(log, t, np.sign(np.cos(w * (t - 0.02))), label="true")
+        log_compensation(log, t, 2.9 * stage)
+        log_cycle_error_series(log, t_cycle, {"none": [3.4, 3.5, 3.3, 3.4], "svm": [0.2, 0.15, 0.17, 0.16],
                                        "oracle": [0.05, 0.04, 0.06, 0.05], "inverse": [0.1, 0.12, 0.09, 0.11]})
-        log.log_residuals(t[::20], "angle", np.sin(w * t[::20]), 0.1 * np.sin(3 * w * t[::20]))
-        log.log_residuals(t[::20], "current", 0.05 * np.cos(w * t[::20]), 0.01 * np.cos(3 * w * t[::20]))
+        log_residuals(log, t[::20], "angle", np.sin(w * t[::20]), 0.1 * np.sin(3 * w * t[::20]))
+        log_residuals(log, t[::20], "current", 0.05 * np.cos(w * t[::20]), 0.01 * np.cos(3 * w * t[::20]))
         for i, msg in enumerate(("measured 60 frames", "found backlash (width_deg=5.8)", "diagnosis verdict: backlash")):
             log.log_text(msg, t_s=2.0 * (i + 1))
     return path

@@ -24,7 +24,7 @@ from ..frames import open_frames
 from ..io import InputError, atomic_write_bytes, write_json
 from ..progress import progress
 from ..recording import load_recording
-from ..rerun_log import RunLog
+from ..rerun_log import RunLog, log_recording
 from .simulate import true_clock
 
 __all__ = ["sample_path", "run_demo", "DemoConfig", "DemoResult", "format_summary", "SAMPLE_COMMAND"]
@@ -236,7 +236,7 @@ def run_demo(out, *, sample: Path | None = None, config: DemoConfig = DemoConfig
         atomic_write_bytes(report_dir / "cycle_error.png", plot_cycle_errors(evaluation))
         atomic_write_bytes(report_dir / "vision.png", _plot_vision(rec, m, sync_result))
         atomic_write_bytes(report_dir / "diagnosis.png", plot_diagnosis(diag))
-        log.log_recording(rec)  # drive, the measured jaw (jaw.csv), the truth and its stages
+        log_recording(log, rec)  # drive, the measured jaw (jaw.csv), the truth and its stages
         _log_frames(log, rec, m, sync_result)
         log_stages(log, rec, model)
         log_cycle_errors(log, evaluation)

@@ -17,17 +17,19 @@ Examples
 from __future__ import annotations
 
 import tempfile
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
-from ..calibration.discrepancy import diagnose_signals, model_from_dict, public, residuals
+from ..calibration.discrepancy import Diagnosis, diagnose_signals, model_from_dict, public
 from ..io import InputError, atomic_write_bytes, read_json, write_json
-from ..recording import load_recording
+from ..recording import JAW_FILE, SYNC_FILE, load_recording
+from ..rerun_log import RunLog, as_times, log_drive, log_jaw_angle, log_truth, residual_path, run_logger
 from .figures import png_bytes, pyplot
 
 __all__ = [
+    "log_residuals",
     "recording_signals",
     "diagnose_recording",
     "read_start_model",
@@ -50,12 +52,12 @@ def recording_signals(recording):
     """
     dr = recording.drive
     if recording.jaw is not None:
-        return dr.t_s, dr.motor_angle_deg, dr.motor_current_A, recording.jaw.t_s, recording.jaw.jaw_angle_deg, "jaw.csv"
+        return dr.t_s, dr.motor_angle_deg, dr.motor_current_A, recording.jaw.t_s, recording.jaw.jaw_angle_deg, JAW_FILE
     src = "none (frames present: run `jawgauge measure` and `jawgauge sync` to write jaw.csv)" if recording.frames is not None else "none"
     return dr.t_s, dr.motor_angle_deg, dr.motor_current_A, None, None, src
 
 
-def diagnose_recording(recording, model=None, *, max_effects: int = 3, smooth_s: float = 0.03, progress=None) -> dict:
+def diagnose_recording(recording, model=None, *, max_effects: int = 3, smooth_s: float = 0.03, progress=None) -> Diagnosis:
     """Diagnose a recording: baseline ``rigid``, residual analysis, missing effects.
 
     Parameters
@@ -83,8 +85,7 @@ def diagnose_recording(recording, model=None, *, max_effects: int = 3, smooth_s:
     # a recording whose frames were never measured is diagnosed on its current alone: say so
     notes = (f"jaw angle source: {src}",) if jt is None and recording.frames is not None else ()
     out = diagnose_signals(t, m, c, jt, j, model=model, max_effects=max_effects, smooth_s=smooth_s, progress=progress, notes=notes)
-    out["jaw_source"] = src
-    return out
+    return replace(out, report={**out.report, "jaw_source": src})
 
 
 def read_start_model(path):
@@ -137,7 +138,7 @@ def run_diagnosis(recording, out, *, model=None, max_effects: int = 3, rrd=None)
             raise InputError(rec.path, f"cannot diagnose the recording ({exc})",
                              "record a longer run: several cycles in which the motor reverses (the fit holds whole cycles out)") from None
         out.mkdir(parents=True, exist_ok=True)
-        for name in ("sync.json", "jaw.csv"):  # sync's order, each whole or not at all
+        for name in (SYNC_FILE, JAW_FILE):  # sync's order, each whole or not at all
             if (Path(work) / name).exists():
                 atomic_write_bytes(out / name, (Path(work) / name).read_bytes())
     rrd = Path(rrd) if rrd else out / "diagnosis.rrd"
@@ -152,18 +153,11 @@ def format_params(p: dict) -> str:
     return "(" + ", ".join(f"{k}={v:.4g}" for k, v in p.items()) + ")"
 
 
-def residual_series(diag: dict):
-    """``(data, (angle before, after), (current before, after))``: the residuals of the starting and the final model on the full drive/jaw clocks.
-
-    Computed once per diagnosis and kept in its private ``_residuals`` key (the
-    plot and the Rerun recording both show them).
-    """
-    if "_residuals" not in diag:
-        d = diag["_data"]
-        jb, cb = residuals(diag["_baseline_model"], d)
-        ja, ca = residuals(diag["_final_model"], d)
-        diag["_residuals"] = (d, (jb, ja), (cb, ca))
-    return diag["_residuals"]
+def residual_series(diag):
+    """``(data, (angle before, after), (current before, after))``: the residuals of the starting and the final model
+    on the full drive/jaw clocks (:attr:`~jawgauge.calibration.discrepancy.Diagnosis.residuals`, computed once:
+    the plot and the Rerun recording both show them)."""
+    return (diag.data, *diag.residuals)
 
 
 def plot_diagnosis(diag: dict) -> bytes:
@@ -187,6 +181,14 @@ def plot_diagnosis(diag: dict) -> bytes:
     return png_bytes(fig)
 
 
+@run_logger
+def log_residuals(log, t_s, channel: str, before, after) -> None:
+    """Diagnosis residuals of one channel (e.g. ``angle`` in deg, ``current`` in A) at ``diagnosis/<channel>/before|after``."""
+    t = as_times(t_s, "log_residuals")
+    for which, values, color in (("before", before, (150, 150, 150)), ("after", after, (230, 85, 13))):
+        log.log_series(residual_path(channel, which), t, values, name=f"{channel} residual {which}", color=color, what=f"{channel} {which}")
+
+
 def log_diagnosis(log, diag: dict) -> None:
     """Log a diagnosis into an open :class:`jawgauge.rerun_log.RunLog`: residuals before/after, verdict.
 
@@ -196,8 +198,8 @@ def log_diagnosis(log, diag: dict) -> None:
     """
     d, (jb, ja), (cb, ca) = residual_series(diag)
     if jb is not None:
-        log.log_residuals(d.jaw_t_s, "angle", jb, ja)
-    log.log_residuals(d.t_s, "current", cb, ca)
+        log_residuals(log, d.jaw_t_s, "angle", jb, ja)
+    log_residuals(log, d.t_s, "current", cb, ca)
     for f in diag["found"]:
         log.log_text(f"found {f['effect']} {format_params(f['params'])}: {f['where']}", t_s=float(d.t_s[-1]))
     log.log_text(f"diagnosis verdict: {diag['verdict']}", t_s=float(d.t_s[-1]))
@@ -205,14 +207,12 @@ def log_diagnosis(log, diag: dict) -> None:
 
 def write_diagnosis_rrd(path, rec, diag: dict) -> Path:
     """One Rerun recording of the diagnosis: drive streams, jaw angle, residuals before/after, verdict."""
-    from ..rerun_log import RunLog
-
     dr = rec.drive
     with RunLog(path, recording_name=f"diagnose {rec.path.name if rec.path else ''}".strip()) as log:
-        log.log_drive(dr.t_s, dr.motor_angle_deg, dr.motor_current_A, dr.command_deg, dr.expected_deg)
+        log_drive(log, dr.t_s, dr.motor_angle_deg, dr.motor_current_A, dr.command_deg, dr.expected_deg)
         if rec.jaw is not None:
-            log.log_jaw_angle(rec.jaw.t_s, rec.jaw.jaw_angle_deg, rec.jaw.sigma_deg)
+            log_jaw_angle(log, rec.jaw.t_s, rec.jaw.jaw_angle_deg, rec.jaw.sigma_deg)
         if rec.truth is not None:
-            log.log_truth(rec.truth.t_s, rec.truth.jaw_angle_deg)
+            log_truth(log, rec.truth.t_s, rec.truth.jaw_angle_deg)
         log_diagnosis(log, diag)
     return Path(path)

@@ -19,10 +19,12 @@ cut into the same cycles, with ERR against an uncompensated baseline run.
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import rerun as rr
 
 from ..control.compensate import COMPENSATORS, CompensatorConfig, make_compensator
 from ..control.evaluate import cycle_bounds, cycle_errors, error_reduction
@@ -31,7 +33,21 @@ from ..control.profiles import PROFILES, motion_profile
 from ..control.stage import StageModel
 from ..io import InputError, atomic_directory, atomic_write_bytes, write_csv, write_json
 from ..progress import progress
-from ..recording import Recording, load_recording
+from ..recording import JAW_FILE, Recording, load_recording
+from ..rerun_log import (
+    CONTROL_COMPENSATION,
+    EVAL_CYCLE_ERROR,
+    as_series,
+    as_times,
+    check_name,
+    log_drive,
+    log_jaw_angle,
+    log_recording,
+    log_stage,
+    log_truth,
+    path_safe,
+    run_logger,
+)
 from .figures import png_bytes, pyplot
 from .train import train_simulated
 
@@ -44,6 +60,9 @@ __all__ = [
     "write_evaluation",
     "plot_cycle_errors",
     "log_cycle_errors",
+    "log_cycle_error_series",
+    "log_recorded_cycle_error",
+    "log_compensation",
     "RecordedRun",
     "recorded_run",
     "recorded_cycle_errors",
@@ -79,17 +98,8 @@ def _run_closed_loop(t, e, cfg, controller, seed, oracle=False):
     ``simulate_plant`` reports the true stage after each tick to a controller
     that has ``observe_truth(k, stage)``; the oracle uses it one tick late.
     """
-    calls = {"n": 0}
-    if oracle:
-        inner = controller.observe_truth
-
-        def counted(k, stage):
-            calls["n"] += 1
-            inner(k, stage)
-
-        controller.observe_truth = counted
     r = simulate_plant(t, e, cfg, rng=np.random.default_rng(seed), controller=controller)
-    if oracle and calls["n"] == 0:
+    if oracle and controller.truths_seen == 0:
         raise RuntimeError("simulate_plant did not report the true stage (controller.observe_truth): the oracle cannot run")
     return r
 
@@ -357,24 +367,74 @@ def write_evaluation(out, res: dict, *, overwrite: bool = False) -> Path:
 
 def _log_closed_loop(run_log, r, compensator, vision):
     """One closed-loop run in the Rerun recording: drive, jaw (true, measured), stage, θf."""
-    run_log.log_drive(r.t_s, r.motor_angle_deg, r.motor_current_A, r.command_deg, expected_deg=r.expected_deg)
-    run_log.log_truth(r.t_s, r.jaw_angle_deg)
-    run_log.log_stage(r.t_s, np.asarray(r.stage), label="true")
+    log_drive(run_log, r.t_s, r.motor_angle_deg, r.motor_current_A, r.command_deg, expected_deg=r.expected_deg)
+    log_truth(run_log, r.t_s, r.jaw_angle_deg)
+    log_stage(run_log, r.t_s, np.asarray(r.stage), label="true")
     xi = np.asarray(compensator.stage_log[: len(r.t_s)])
-    run_log.log_stage(r.t_s[: len(xi)], xi, label="svm")
-    run_log.log_compensation(r.t_s, np.asarray(r.command_deg) - np.asarray(r.expected_deg))
+    log_stage(run_log, r.t_s[: len(xi)], xi, label="svm")
+    log_compensation(run_log, r.t_s, np.asarray(r.command_deg) - np.asarray(r.expected_deg))
     if vision is not None:
         ta, theta, ok, truth_at = vision
         # θ is relative to the zero frame: put it on the truth's zero for the plot
         zero = float(np.mean(truth_at[ok] - theta[ok])) if ok.any() else 0.0
-        run_log.log_jaw_angle(ta[ok], theta[ok] + zero)
+        log_jaw_angle(run_log, ta[ok], theta[ok] + zero)
 
 
 def log_cycle_errors(run_log, evaluation: dict) -> None:
     """Every compensator's per-cycle error of the headline profile at ``eval/cycle_error`` (one row per cycle end)."""
     head = evaluation["profiles"][evaluation["profile"]]
     names = [k for k in evaluation if k in COMPENSATORS]  # in the order they were run
-    run_log.log_cycle_errors(np.asarray(head["cycle_end_s"], float), {k: evaluation[k]["mae_deg"]["per_cycle"] for k in names})
+    log_cycle_error_series(run_log, np.asarray(head["cycle_end_s"], float), {k: evaluation[k]["mae_deg"]["per_cycle"] for k in names})
+
+
+@run_logger
+def log_cycle_error_series(log, t_s_cycle_end, mae_deg_by_name: Mapping[str, Sequence[float]]) -> None:
+    """Per-cycle MAE of every compensator at ``eval/cycle_error``, one series per name.
+
+    All compensators share the entity (the contract path), one scalar per
+    name in each row, in the order of the first call; later calls must give
+    the same names.
+    """
+    t = as_times(t_s_cycle_end, "log_cycle_errors")
+    names = tuple(check_name("compensator name", n) for n in mae_deg_by_name)
+    if not names:
+        raise ValueError("log_cycle_errors: no compensators given")
+    first = log.series_names(EVAL_CYCLE_ERROR)
+    if first is None:
+        log.log_series_names(EVAL_CYCLE_ERROR, names)
+        first = names
+    elif set(names) != set(first):
+        raise ValueError(f"log_cycle_errors: names {sorted(names)} differ from the first call's {sorted(first)}")
+    values = np.column_stack([as_series(mae_deg_by_name[n], t.size, f"mae_deg[{n}]") for n in first])
+    if not np.all(np.isfinite(values)):
+        raise ValueError("log_cycle_errors: per-cycle errors must be finite")
+    log.send_columns(EVAL_CYCLE_ERROR, t, rr.Scalars.columns(scalars=values))
+
+
+@run_logger
+def log_recorded_cycle_error(log, name: str, t_s_cycle_end, mae_deg) -> str:
+    """One recorded run's per-cycle MAE at ``eval/cycle_error/<entity>``, on that run's own drive clock.
+
+    Recorded runs differ in their cycles' times and count, so each gets its
+    own series beneath the contract path (the compensators of a simulated
+    run share one entity, :func:`log_cycle_error_series`). ``name`` is the
+    series' label; the entity is ``name`` made path-safe. Cycles without a
+    valid sample (NaN) are left out. Returns the entity path.
+    """
+    t = as_times(t_s_cycle_end, "log_recorded_cycle_error")
+    v = as_series(mae_deg, t.size, "mae_deg")
+    path = f"{EVAL_CYCLE_ERROR}/{path_safe(name, 'run')}"
+    ok = np.isfinite(v)
+    log.log_series_names(path, [name], [log.next_colour(EVAL_CYCLE_ERROR)])
+    if ok.any():
+        log.send_columns(path, t[ok], rr.Scalars.columns(scalars=v[ok]))
+    return path
+
+
+@run_logger
+def log_compensation(log, t_s, theta_f_deg) -> None:
+    """Feedforward compensation theta_f added to the command (deg)."""
+    log.log_series(CONTROL_COMPENSATION, as_times(t_s, "log_compensation"), theta_f_deg, what="theta_f_deg")
 
 
 def plot_cycle_errors(evaluation: dict) -> bytes:
@@ -427,15 +487,15 @@ def recorded_run(recording, work_dir) -> RecordedRun:
     path = Path(rec.path)
     rec, sync = with_measured_jaw(rec, Path(work_dir) / path.name)
     if rec.jaw is None:
-        raise InputError(path / "jaw.csv", "the recording has neither a measured jaw angle (jaw.csv) nor frames to measure one from",
+        raise InputError(path / JAW_FILE, "the recording has neither a measured jaw angle (jaw.csv) nor frames to measure one from",
                          "add jaw.csv (the jaw angle on the drive clock) or the camera's frames (frames.csv with video.* or frames/)")
     d = rec.drive
     from_expected = d.expected_deg is not None
     return RecordedRun(
         name=path.name, path=path, t_s=np.asarray(d.t_s), expected_deg=np.asarray(d.expected_deg if from_expected else d.command_deg),
-        jaw_t_s=np.asarray(rec.jaw.t_s), jaw_deg=np.asarray(rec.jaw.jaw_angle_deg), measured_by="vision" if sync is not None else "jaw.csv",
+        jaw_t_s=np.asarray(rec.jaw.t_s), jaw_deg=np.asarray(rec.jaw.jaw_angle_deg), measured_by="vision" if sync is not None else JAW_FILE,
         theta_e_from="expected_deg" if from_expected else "command_deg",
-        sync=None if sync is None else {"method": sync.method, "offset_s": sync.offset_s, "drift_ppm": sync.drift_ppm, "jaw_csv": f"{path.name}/jaw.csv"},
+        sync=None if sync is None else {"method": sync.method, "offset_s": sync.offset_s, "drift_ppm": sync.drift_ppm, "jaw_csv": f"{path.name}/{JAW_FILE}"},
     )
 
 
@@ -459,7 +519,7 @@ def recorded_cycle_errors(run: RecordedRun, *, warmup_cycles: int = 0) -> dict:
                          "record at least one whole cycle of the trajectory")
     ce = cycle_errors(run.t_s, run.expected_deg, run.jaw_t_s, run.jaw_deg, bounds, warmup_cycles=warmup_cycles)
     if not any(c > 0 for c in ce["samples"]):
-        raise InputError(run.path / "jaw.csv", "the jaw angle has no sample inside any cycle of theta_e",
+        raise InputError(run.path / JAW_FILE, "the jaw angle has no sample inside any cycle of theta_e",
                          "check the clocks: jaw.csv must be on the drive clock (jawgauge sync)")
     if not np.isfinite(ce["overall"]):
         raise InputError(None, f"--warmup-cycles {warmup_cycles} leaves none of the {len(bounds) - 1} cycle(s) of {run.name} to count",
@@ -524,11 +584,11 @@ def evaluate_recorded(recordings, *, baseline=None, warmup_cycles: int = 0, work
     kinds = {run.measured_by for run in runs}
     result = {"recorded": out, "baseline": base_name, "measured_by": kinds.pop() if len(kinds) == 1 else "mixed", "warmup_cycles": int(warmup_cycles)}
     if run_log is not None:
-        run_log.log_recording(recs[0])
+        log_recording(run_log, recs[0])
         if runs[0].measured_by == "vision":  # measured here: the jaw angle the errors were computed from
-            run_log.log_jaw_angle(runs[0].jaw_t_s, runs[0].jaw_deg)
+            log_jaw_angle(run_log, runs[0].jaw_t_s, runs[0].jaw_deg)
         for name, entry in out.items():
-            run_log.log_recorded_cycle_error(name, entry["cycle_end_s"], entry["mae_deg"]["per_cycle"])
+            log_recorded_cycle_error(run_log, name, entry["cycle_end_s"], entry["mae_deg"]["per_cycle"])
     return result
 
 

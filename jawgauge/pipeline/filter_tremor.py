@@ -30,9 +30,9 @@ import numpy as np
 
 from ..control.tremor import WFLC, butterworth_bandstop, check_rate, filter_causal, filter_figures, filter_zero_phase, seed_bandstop, tf2sos
 from ..io import InputError, check_rows, csv_header, read_csv_columns, write_csv
-from ..rerun_log import open_run_log, spatial_blueprint
+from ..rerun_log import TREMOR, as_times, open_run_log, path_safe, run_logger, spatial_blueprint
 
-__all__ = ["FILTERS", "FilterRun", "filter_tremor_csv", "check_uniform_rate"]
+__all__ = ["FILTERS", "FilterRun", "filter_tremor_csv", "check_uniform_rate", "log_filter_series"]
 
 FILTERS = ("seed", "butterworth", "wflc")
 
@@ -109,5 +109,14 @@ def filter_tremor_csv(input_path, out_path, *, rate_hz: float, method: str = "se
     if rrd is not None:
         with open_run_log(rrd, recording_name=f"filter-tremor {path.name}", blueprint=spatial_blueprint()) as log:
             for k, c in enumerate(data):
-                log.log_filter_series(c, t, x[:, k], y[:, k])
+                log_filter_series(log, c, t, x[:, k], y[:, k])
     return FilterRun(len(t), tuple(data), method, bool(zero_phase), figures)
+
+
+@run_logger
+def log_filter_series(log, column: str, t_s, input_values, output_values) -> None:
+    """A tremor filter's input and output of one column, ``tremor/<column>/input|output`` (the column's name made path-safe)."""
+    t = as_times(t_s, "log_filter_series")
+    entity = path_safe(column, "column")
+    for which, values, color in (("input", input_values, (150, 150, 150)), ("output", output_values, (230, 85, 13))):
+        log.log_series(f"{TREMOR}/{entity}/{which}", t, values, name=f"{column} {which}", color=color, what=f"{column} {which}")

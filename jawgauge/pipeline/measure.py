@@ -20,13 +20,14 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import rerun as rr
 
 from ..frames import open_source
 from ..io import InputError
-from ..rerun_log import open_run_log, viewer_image
+from ..rerun_log import ARM_LINKS, PALETTE, as_points_px, check_name, log_jaw_angle, open_run_log, run_logger, viewer_image
 from ..vision.measure import MeasureConfig, MeasureResult, measure_frames
 
-__all__ = ["measure_input", "measure_joints", "JointsRun"]
+__all__ = ["measure_input", "measure_joints", "JointsRun", "log_arm_frame"]
 
 
 def measure_input(path, config: MeasureConfig = MeasureConfig(), *, fps: float | None = None, out=None, rrd=None, show_progress: bool | None = None) -> MeasureResult:
@@ -54,7 +55,7 @@ def _measure_with_rerun(source, config: MeasureConfig, rrd: Path, show_progress)
 
         result = measure_frames(source, config, total=source.n_frames, on_frame=log_one, show_progress=show_progress)
         t = np.where(np.isfinite(result.time_s), result.time_s, np.arange(len(result), dtype=float))
-        log.log_jaw_angle(t, result.angle_deg, sigma_deg=result.sigma_deg, frame=result.frame)
+        log_jaw_angle(log, t, result.angle_deg, sigma_deg=result.sigma_deg, frame=result.frame)
     return result
 
 
@@ -115,7 +116,7 @@ def _joints_with_rerun(source, config, method, rrd: Path, rig, show_progress):
     with RunLog(rrd, recording_name=f"measure --joints {Path(source.path).name}", blueprint=arm_blueprint()) as log:
         def log_one(image, n, t, m):
             t = t if np.isfinite(t) else float(n)
-            log.log_arm_frame(n, t, viewer_image(image), {nm: m.lines_px[k] if m.link_ok[k] else None for k, nm in enumerate(names)})
+            log_arm_frame(log, n, t, viewer_image(image), {nm: m.lines_px[k] if m.link_ok[k] else None for k, nm in enumerate(names)})
 
         result = measure_joint_frames(source, config, method=method, on_frame=log_one, total=source.n_frames, show_progress=show_progress)
         t = np.where(np.isfinite(result.time_s), result.time_s, result.frame.astype(float))
@@ -131,3 +132,15 @@ def _joints_with_rerun(source, config, method, rrd: Path, rig, show_progress):
                 if rig.truth is not None:
                     log.log_series(arm_path("joint", j + 1, "truth"), t[have], rig.truth[idx, j], frame=result.frame[have], name=f"joint {j + 1} true")
     return result
+
+
+@run_logger
+def log_arm_frame(log, frame: int, t_s: float, image, link_lines_px, jpeg_quality: int | None = 90) -> None:
+    """One frame of an arm with each link's fitted line at ``camera/links/<name>`` (``{name: (2, 2) px or None}``)."""
+    log.log_frame(frame, t_s, image, jpeg_quality=jpeg_quality)
+    links = {}
+    for k, (name, line) in enumerate(link_lines_px.items()):
+        pts = as_points_px(line if line is not None and np.all(np.isfinite(line)) else [], f"link {name}")
+        links[f"{ARM_LINKS}/{check_name('link', name)}"] = rr.LineStrips2D([pts] if len(pts) >= 2 else [], radii=rr.components.Radius.ui_points(1.5),
+                                                                            colors=[PALETTE[k % len(PALETTE)]])
+    log.log_at(float(t_s), links, frame=int(frame))

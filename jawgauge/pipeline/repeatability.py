@@ -27,13 +27,15 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import rerun as rr
 
 from ..calibration.repeatability import RepeatabilityResult, read_targets, read_trajectory, trajectory_repeatability
 from ..io import atomic_write_bytes, write_csv, write_json
-from ..rerun_log import open_run_log, spatial_blueprint
+from ..rerun_log import WORLD_TARGETS, as_points_m, open_run_log, run_logger, spatial_blueprint
 from .figures import png_bytes, pyplot
+from .scene import log_moving_point, log_world
 
-__all__ = ["run_repeatability", "repeatability_figure"]
+__all__ = ["run_repeatability", "repeatability_figure", "log_targets"]
 
 
 def run_repeatability(traj_path, out_dir, *, marker_id: int | None = None, targets_path=None, min_dwell_s: float = 0.5,
@@ -111,9 +113,27 @@ def repeatability_figure(traj, result: RepeatabilityResult):
 
 def _log_rrd(rrd, traj, result: RepeatabilityResult) -> None:
     with open_run_log(rrd, recording_name=f"repeatability marker {result.marker_id}", blueprint=spatial_blueprint()) as log:
-        log.log_world("camera")
-        log.log_moving_point(f"marker_{traj.marker_id}", traj.t_s, traj.position_m)
+        log_world(log, "camera")
+        log_moving_point(log, f"marker_{traj.marker_id}", traj.t_s, traj.position_m)
         ts = result.targets
-        log.log_targets([t.id for t in ts], [t.stats.barycentre_m for t in ts], [t.stats.rp_m if t.stats.n > 1 else np.nan for t in ts],
-                        [d.position_m for d in result.dwells], [f"stop {i}" for i in range(len(result.dwells))])
+        log_targets(log, [t.id for t in ts], [t.stats.barycentre_m for t in ts], [t.stats.rp_m if t.stats.n > 1 else np.nan for t in ts],
+                    [d.position_m for d in result.dwells], [f"stop {i}" for i in range(len(result.dwells))])
         log.log_text(f"repeatability: {result.summary()}")
+
+
+@run_logger
+def log_targets(log, names, barycentres_m, rp_m, attained_m=(), labels=()) -> None:
+    """Repeatability targets: barycentres labelled by name, a sphere of radius RP about each
+    (where known), and the attained positions (static, ``world/targets``)."""
+    bary = as_points_m(barycentres_m, "barycentres_m")
+    log.log_static(WORLD_TARGETS, rr.Points3D(bary, labels=[str(n) for n in names], radii=rr.components.Radius.ui_points(5.0),
+                                              colors=[(49, 130, 189)]))
+    rp = np.asarray(rp_m, float).ravel()
+    known = np.isfinite(rp) & (rp > 0)
+    if np.any(known):
+        log.log_static(WORLD_TARGETS + "/rp", rr.Ellipsoids3D(centers=bary[known], radii=rp[known], colors=[(49, 130, 189, 90)],
+                                                             fill_mode="MajorWireframe"))
+    att = as_points_m(attained_m, "attained_m")
+    if len(att):
+        log.log_static(WORLD_TARGETS + "/attained", rr.Points3D(att, labels=[str(x) for x in labels] or None,
+                                                               radii=rr.components.Radius.ui_points(3.0), colors=[(230, 85, 13)]))

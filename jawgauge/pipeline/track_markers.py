@@ -22,14 +22,16 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import rerun as rr
 
 from ..frames import open_source
 from ..io import InputError
-from ..rerun_log import open_run_log, spatial_blueprint, viewer_image
+from ..rerun_log import CAMERA_MARKERS, MARKERS, WORLD_PATHS, as_points_px, as_times, marker_path, open_run_log, run_logger, spatial_blueprint, viewer_image
 from ..vision.camera import CameraModel
 from ..vision.markers import MarkerConfig, MarkerTrack, NoMarkerError, suggest_dictionaries, track_markers
+from .scene import log_world
 
-__all__ = ["track_input", "MarkerConfig"]
+__all__ = ["track_input", "MarkerConfig", "log_marker_outlines", "log_marker_track"]
 
 
 def track_input(path, camera: CameraModel, config: MarkerConfig = MarkerConfig(), *, fps: float | None = None, frame_ref: str = "camera",
@@ -46,12 +48,12 @@ def track_input(path, camera: CameraModel, config: MarkerConfig = MarkerConfig()
                          "measure the board's pose with jawgauge calibrate --camera camera.json --plane-image IMG, or use --frame camera")
     source = open_source(Path(path), fps=fps)
     with open_run_log(rrd, recording_name=f"track-markers {Path(path).name}", blueprint=spatial_blueprint()) as log:
-        log.log_world(frame_ref, camera_matrix=camera.K, image_size=camera.image_size)
+        log_world(log, frame_ref, camera_matrix=camera.K, image_size=camera.image_size)
 
         def log_one(n, t, image, detections):
             t_log = t if np.isfinite(t) else float(n)
             log.log_frame(n, t_log, viewer_image(image))
-            log.log_marker_outlines(n, t_log, [d.marker_id for d in detections], [d.corners_px for d in detections])
+            log_marker_outlines(log, n, t_log, [d.marker_id for d in detections], [d.corners_px for d in detections])
 
         try:
             track = track_markers(source, camera, config, path=source.path, total=source.n_frames, show_progress=show_progress,
@@ -63,7 +65,7 @@ def track_input(path, camera: CameraModel, config: MarkerConfig = MarkerConfig()
         t = np.where(np.isfinite(track.time_s), track.time_s, track.frame.astype(float))
         for mid in track.ids:
             mine = track.marker_id == mid
-            log.log_marker_track(mid, t[mine], track.frame[mine], track.position_m[mine], track.rvec[mine], size_m=config.size_m)
+            log_marker_track(log, mid, t[mine], track.frame[mine], track.position_m[mine], track.rvec[mine], size_m=config.size_m)
         log.log_text(f"track-markers: {track.summary()}")
     if out is not None:
         track.to_csv(out)
@@ -83,3 +85,36 @@ def _with_suggestion(exc: NoMarkerError, source, config: MarkerConfig) -> InputE
     names = "; ".join(f"{name} (ids {ids})" for name, ids in found.items())
     return InputError(exc.path, exc.problem + f"; the frames do show markers of {names}",
                       f"pass --dict with the printed marker's dictionary (one of the family found, e.g. {next(iter(found))})", line=exc.line)
+
+
+@run_logger
+def log_marker_outlines(log, frame: int, t_s: float, ids, corners_px) -> None:
+    """The detected markers' outlines on the camera frame (closed quadrilaterals, labelled by id)."""
+    quads = [np.vstack([as_points_px(c, "corners_px"), as_points_px(c[:1], "corners_px")]) for c in np.asarray(corners_px, float).reshape(-1, 4, 2)]
+    log.log_at(float(t_s), {CAMERA_MARKERS: rr.LineStrips2D(quads, labels=[str(int(i)) for i in ids], colors=[(255, 64, 160)],
+                                                            radii=rr.components.Radius.ui_points(1.5))}, frame=int(frame))
+
+
+@run_logger
+def log_marker_track(log, marker_id: int, t_s, frame, position_m, rvec, *, size_m: float) -> None:
+    """One marker's poses: its axes and square at ``world/markers/<id>`` (ok frames only), its path as a
+    static line at ``world/paths/<id>``, and its x, y, z over time at ``markers/<id>/position``."""
+    from scipy.spatial.transform import Rotation
+
+    t = as_times(t_s, "log_marker_track")
+    pos = np.asarray(position_m, float).reshape(-1, 3)
+    rv = np.asarray(rvec, float).reshape(-1, 3)
+    ok = np.all(np.isfinite(pos), axis=1) & np.all(np.isfinite(rv), axis=1)
+    if not np.any(ok):
+        return
+    entity = marker_path(marker_id)
+    h = 0.5 * float(size_m)
+    log.log_static(entity + "/square", rr.LineStrips3D([[[-h, h, 0], [h, h, 0], [h, -h, 0], [-h, -h, 0], [-h, h, 0]]], colors=[(255, 64, 160)]))
+    log.log_static(entity, rr.TransformAxes3D(axis_length=2.0 * h))
+    frames = np.asarray(frame)[ok]
+    quat = Rotation.from_rotvec(rv[ok]).as_quat()  # x, y, z, w: Rerun's order
+    log.send_columns(entity, t[ok], rr.Transform3D.columns(translation=pos[ok], quaternion=quat), frame=frames)
+    log.log_static(f"{WORLD_PATHS}/{int(marker_id)}", rr.LineStrips3D([pos[ok]], colors=[(255, 64, 160)], labels=[f"marker {int(marker_id)}"]))
+    series = f"{MARKERS}/{int(marker_id)}/position"
+    log.log_series_names(series, ["x", "y", "z"], [(230, 85, 13), (49, 163, 84), (49, 130, 189)])
+    log.send_columns(series, t[ok], rr.Scalars.columns(scalars=pos[ok]), frame=frames)

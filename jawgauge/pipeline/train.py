@@ -34,7 +34,8 @@ from ..control.plant import PlantConfig, simulate_plant
 from ..control.profiles import motion_profile
 from ..control.stage import StageClassifier, StageModel, error_rates, normal_target, save_model, with_direction
 from ..io import InputError, atomic_directory, write_json
-from ..recording import Recording, load_recording
+from ..recording import JAW_FILE, Recording, load_recording
+from ..rerun_log import log_recording, log_stage
 
 __all__ = [
     "DEFAULT_FEATURES",
@@ -114,7 +115,7 @@ def run_from_recording(rec) -> TrainingRun:
     where = rec.path if rec.path is not None else Path("<recording>")
     if rec.jaw is None:
         raise InputError(
-            Path(where) / "jaw.csv",
+            Path(where) / JAW_FILE,
             "the recording has no measured jaw angle (jaw.csv) to label the movement stages from",
             "run `jawgauge sync RECORDING` first (it measures the frames and writes jaw.csv on the drive clock)",
         )
@@ -122,10 +123,9 @@ def run_from_recording(rec) -> TrainingRun:
     t = np.asarray(d.t_s)
     inside = (t >= rec.jaw.t_s[0]) & (t <= rec.jaw.t_s[-1])
     if inside.sum() < 100:
-        raise InputError(Path(where) / "jaw.csv", "jaw.csv overlaps fewer than 100 drive samples", "check the clocks: jaw.csv must be on the drive clock (jawgauge sync)")
-    # one contiguous block: the longest stretch inside the jaw's range
+        raise InputError(Path(where) / JAW_FILE, "jaw.csv overlaps fewer than 100 drive samples", "check the clocks: jaw.csv must be on the drive clock (jawgauge sync)")
+    # the drive clock only increases: the samples inside the jaw's time range are one contiguous block
     idx = np.flatnonzero(inside)
-    idx = idx[(idx >= idx[0]) & (idx <= idx[-1])]
     sl = slice(int(idx[0]), int(idx[-1]) + 1)
     jaw = np.interp(t[sl], rec.jaw.t_s, rec.jaw.jaw_angle_deg)
     expected = d.expected_deg if d.expected_deg is not None else d.command_deg
@@ -148,9 +148,11 @@ def run_from_recording(rec) -> TrainingRun:
 
 
 SPLITS = ("random", "strokes")
+#: the share of samples (or strokes) held out for the test part
+TEST_FRACTION = 0.3
 
 
-def _split(direction: np.ndarray, rng, how: str = "random", test_fraction: float = 0.3):
+def _split(direction: np.ndarray, rng, how: str = "random", test_fraction: float = TEST_FRACTION):
     """``(train, test)`` masks: a random share of the samples, or of whole strokes.
 
     ``"strokes"`` keeps every stroke (a run of one direction) whole on one
@@ -271,7 +273,7 @@ def train_recordings(
         "features": table1,
         "selected_features": list(model.features),
         "error_rates": rates_out,
-        "split": {"train": int(tr.sum()), "test": int(te.sum()), "test_fraction": 0.3, "seed": int(seed), "how": split},
+        "split": {"train": int(tr.sum()), "test": int(te.sum()), "test_fraction": TEST_FRACTION, "seed": int(seed), "how": split},
         "method": method,
         "hyper_parameters": model.hyper_parameters,
         "labels": _labels_report(lab, held_lab, xk, dk, truth),
@@ -583,16 +585,16 @@ def predict_recording_stages(model: StageModel, recording) -> tuple[np.ndarray, 
 def log_training(run_log, model: StageModel, recording, *, label_params: dict | None = None) -> None:
     """A training recording in the Rerun recording: its streams, the labels ξ and the trained classifier's stage."""
     rec = recording if isinstance(recording, Recording) else load_recording(recording)
-    run_log.log_recording(rec)
+    log_recording(run_log, rec)
     r = run_from_recording(rec)
     xi, _ = stage_labels(r.motor_angle_deg, r.jaw_angle_deg, rate_hz=r.rate_hz, **_label_params(r, label_params))  # as trained on
-    run_log.log_stage(r.t_s, xi, label="label")
+    log_stage(run_log, r.t_s, xi, label="label")
     log_stages(run_log, rec, model)
 
 
 def log_stages(run_log, recording, model: StageModel) -> None:
     """The classifier's stage on a recording (its true stage, where it has one, comes with
-    :meth:`~jawgauge.rerun_log.RunLog.log_recording`)."""
+    :func:`~jawgauge.rerun_recording.log_recording`)."""
     rec = recording if isinstance(recording, Recording) else load_recording(recording)
     t, xi = predict_recording_stages(model, rec)
-    run_log.log_stage(t, xi, label="svm")
+    log_stage(run_log, t, xi, label="svm")
