@@ -58,13 +58,13 @@ from __future__ import annotations
 
 import functools
 import math
-from collections.abc import Mapping
 from dataclasses import dataclass, field, replace
 
 import numpy as np
 from scipy import ndimage, optimize, signal, stats
 
 from jawgauge.control.effects import EFFECT_NAMES, EFFECT_REGISTRY, EFFECTS, TRANSMISSION_ORDER
+from jawgauge.report import JsonReport
 from jawgauge.robust import difference_noise_sigma
 
 __all__ = [
@@ -1249,7 +1249,7 @@ def _diagnose_loop(d: DiagnosisData, *, model=None, max_effects=3, progress=None
 
 
 @dataclass(frozen=True, eq=False)
-class Diagnosis(Mapping):
+class Diagnosis(JsonReport):
     """What :func:`diagnose_signals` found: the report (``diagnosis.json``) and the data and models it came from.
 
     It reads as the report (``diagnosis["verdict"]``, ``diagnosis["found"]``, a
@@ -1259,23 +1259,9 @@ class Diagnosis(Mapping):
     effects; :attr:`residuals` are theirs on every sample, computed once.
     """
 
-    report: dict
     data: DiagnosisData
     baseline_model: Model
     final_model: Model
-
-    def __getitem__(self, key):
-        return self.report[key]
-
-    def __iter__(self):
-        return iter(self.report)
-
-    def __len__(self) -> int:
-        return len(self.report)
-
-    def to_json(self) -> dict:
-        """The ``diagnosis.json`` document (format :data:`FORMAT`)."""
-        return dict(self.report)
 
     @functools.cached_property
     def residuals(self):

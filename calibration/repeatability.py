@@ -49,7 +49,7 @@ from pathlib import Path
 import numpy as np
 from jawgauge.vision.markers import TRAJECTORY_COLUMNS
 
-from jawgauge.io import InputError, check_rows, csv_header, not_increasing, read_csv_columns, read_input_bytes
+from jawgauge.io import InputError, ParameterError, check_rows, csv_header, not_increasing, read_csv_columns, read_input_bytes
 from jawgauge.robust import difference_noise_sigma
 
 __all__ = [
@@ -105,11 +105,11 @@ def read_trajectory(path, marker_id: int | None = None) -> Trajectory:
     ids = np.unique(cols["marker_id"])
     if marker_id is None:
         if len(ids) > 1:
-            raise InputError(path, f"the file holds markers {ids.tolist()}", "choose one with --marker ID")
+            raise ParameterError("marker", f"the file holds markers {ids.tolist()}", "choose one with {name} ID", path=path)
         marker_id = int(ids[0])
     mine = cols["marker_id"] == int(marker_id)
     if not np.any(mine):
-        raise InputError(path, f"marker {marker_id} is not in the file (it holds {ids.tolist()})", "pass --marker with one of those ids")
+        raise ParameterError("marker", f"marker {marker_id} is not in the file (it holds {ids.tolist()})", "pass {name} with one of those ids", path=path)
     lines = np.flatnonzero(mine) + 2
     frame, t, ok = cols["frame"][mine], cols["time_s"][mine], cols["ok"][mine]
     check_rows(path, ~np.isin(ok, (0, 1)), lambda i: f"ok is {ok[i]}, not 0 or 1", "write ok as 0 or 1", lines=lines)
@@ -221,7 +221,7 @@ def find_dwells(t_s, position_m, *, min_dwell_s: float = 0.5, speed_m_per_s: flo
     t = np.asarray(t_s, float)
     xyz = np.asarray(position_m, float).reshape(-1, 3)
     if not (min_dwell_s > 0):
-        raise InputError(None, f"--min-dwell-s {min_dwell_s} is not positive", "give the shortest stop in seconds, e.g. 0.5")
+        raise ParameterError("min_dwell_s", f"{{name}} {min_dwell_s} is not positive", "give the shortest stop in seconds, e.g. 0.5")
     half = 0.25 * min_dwell_s
     velocity, sxx = _window_velocity(t, xyz, half)
     if speed_m_per_s is not None:

@@ -183,9 +183,9 @@ class PlantConfig:
         names = [e.name for e in effs if e.name != "none"]
         dup = {n for n in names if names.count(n) > 1}
         if dup:
-            from jawgauge.io import InputError
+            from jawgauge.io import ParameterError
 
-            raise InputError(None, f"effect {sorted(dup)[0]} given twice", "give each effect once")
+            raise ParameterError("effect", f"{{name}} {sorted(dup)[0]} given twice", "give each {name} once")
         object.__setattr__(self, "effects", tuple(effs))
         object.__setattr__(self, "idler_inertia_kgm2", tuple(float(v) for v in self.idler_inertia_kgm2))
         object.__setattr__(self, "idler_friction_Nm", tuple(float(v) for v in self.idler_friction_Nm))

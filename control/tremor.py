@@ -51,7 +51,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
-from jawgauge.io import InputError
+from jawgauge.io import InputError, ParameterError
 
 __all__ = [
     "SEED_B",
@@ -95,7 +95,7 @@ def check_rate(rate_hz: float, band_hz=TREMOR_BAND_HZ) -> float:
     if not (0 < lo < hi):
         raise InputError(None, f"the band {lo:g}-{hi:g} Hz is not two increasing positive frequencies", "give the band as LOW,HIGH in Hz, e.g. 8,12")
     if not (np.isfinite(rate_hz) and rate_hz > 0):
-        raise InputError(None, f"--rate-hz {rate_hz} is not a positive sample rate", "give the rate the samples were taken at, in Hz (the seed's master device: 100)")
+        raise ParameterError("rate_hz", f"{{name}} {rate_hz} is not a positive sample rate", "give the rate the samples were taken at, in Hz (the seed's master device: 100)")
     if hi >= 0.5 * rate_hz:
         raise InputError(None, f"a sample rate of {rate_hz:g} Hz cannot serve a band-stop at {lo:g}-{hi:g} Hz: its Nyquist frequency is {0.5 * rate_hz:g} Hz",
                          f"sample faster than {2 * hi:g} Hz (the seed's master device runs at 100 Hz), or filter a band below {0.5 * rate_hz:g} Hz")
@@ -119,7 +119,7 @@ def butterworth_bandstop(order: int, rate_hz: float = 100.0, band_hz=TREMOR_BAND
     """
     check_rate(rate_hz, band_hz)
     if int(order) < 1:
-        raise InputError(None, f"--order {order} is not a positive filter order", "give an order of 1 (the seed's) or more")
+        raise ParameterError("order", f"{{name}} {order} is not a positive filter order", "give an order of 1 (the seed's) or more")
     return signal.butter(int(order), [float(band_hz[0]), float(band_hz[1])], btype="bandstop", fs=float(rate_hz), output="sos")
 
 
@@ -224,7 +224,7 @@ def filter_zero_phase(x, sos) -> np.ndarray:
     """Forwards and backwards (``scipy.signal.sosfiltfilt``) along axis 0: no delay, the magnitude squared."""
     x = np.asarray(x, float)
     if len(x) <= 3 * (2 * len(np.atleast_2d(sos)) + 1):
-        raise InputError(None, f"{len(x)} samples are too few for the zero-phase filter", "filter a longer record, or drop --zero-phase")
+        raise ParameterError("zero_phase", f"{len(x)} samples are too few for the zero-phase filter", "filter a longer record, or drop {name}")
     return signal.sosfiltfilt(np.atleast_2d(np.asarray(sos, float)), x, axis=0)
 
 

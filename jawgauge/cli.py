@@ -14,7 +14,7 @@ import sys
 from pathlib import Path
 
 from . import __version__
-from .io import InputError
+from .io import InputError, ParameterError
 
 # Commands in the order `jawgauge --help` lists them; each is a module in
 # jawgauge.commands exposing register(subparsers).
@@ -73,6 +73,9 @@ def main(argv=None) -> int:
         return int(args.func(args) or 0)
     except InputError as exc:
         print(f"jawgauge {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except ParameterError as exc:  # a library's bad parameter: said with its command-line flag
+        print(f"jawgauge {args.command}: error: {exc.as_input_error()}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"jawgauge {args.command}: interrupted; nothing was written", file=sys.stderr)

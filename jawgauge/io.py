@@ -21,6 +21,7 @@ import numpy as np
 
 __all__ = [
     "InputError",
+    "ParameterError",
     "atomic_write_bytes",
     "atomic_write_text",
     "write_json",
@@ -48,6 +49,40 @@ class InputError(ValueError):
         if line is not None:
             where += f", {what} {line}"
         super().__init__(f"{where}: {problem}. Fix: {fix}")
+
+
+class ParameterError(ValueError):
+    """A parameter value a library function cannot use, in the library's words (no command-line flags).
+
+    ``problem`` and ``fix`` name the parameter as ``{name}``: from Python that
+    reads as the parameter itself (``rate_hz``); the front door turns the
+    error into an :class:`InputError` with the command-line flag there
+    (:meth:`as_input_error`, ``--rate-hz``), which is where the wording of the
+    CLI lives.
+
+    Examples
+    --------
+    >>> e = ParameterError("rate_hz", "{name} 0 is not a positive sample rate", "give the rate in Hz")
+    >>> str(e)
+    'rate_hz 0 is not a positive sample rate. Fix: give the rate in Hz'
+    >>> str(e.as_input_error())
+    '<input>: --rate-hz 0 is not a positive sample rate. Fix: give the rate in Hz'
+    """
+
+    def __init__(self, parameter: str, problem: str, fix: str, *, path=None, line: int | None = None, what: str = "line"):
+        self.parameter, self.problem, self.fix = parameter, problem, fix
+        self.where = {"path": path, "line": line, "what": what}  # the file (and line or frame) the value was used on, if any
+        text = f"{problem.replace('{name}', parameter)}. Fix: {fix.replace('{name}', parameter)}"
+        if path is not None or line is not None:
+            text = str(self._input_error(parameter))
+        super().__init__(text)
+
+    def _input_error(self, name: str) -> InputError:
+        return InputError(self.where["path"], self.problem.replace("{name}", name), self.fix.replace("{name}", name), self.where["line"], self.where["what"])
+
+    def as_input_error(self, flag: str | None = None) -> InputError:
+        """The same error for the command line: ``{name}`` becomes ``flag`` (default ``--`` + the parameter, '_' → '-')."""
+        return self._input_error(flag or "--" + self.parameter.replace("_", "-"))
 
 
 # --------------------------------------------------------------------- output
@@ -81,6 +116,8 @@ def atomic_write_text(path, text: str) -> Path:
 
 
 def _json_default(obj):
+    if hasattr(obj, "to_json"):  # a step's typed result writes its own document
+        return obj.to_json()
     if isinstance(obj, np.generic):
         return obj.item()
     if isinstance(obj, np.ndarray):

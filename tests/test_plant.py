@@ -19,7 +19,7 @@ from jawgauge.control.effects import (
 from jawgauge.control.evaluate import cycle_bounds_by_time, cycle_errors
 from jawgauge.control.plant import PlantConfig, PlantResult, simulate_plant
 from jawgauge.control.profiles import PROFILES, motion_profile
-from jawgauge.io import InputError
+from jawgauge.io import InputError, ParameterError
 
 F_SEED = 0.47  # Hz, the seed's sinusoid θe = 30 sin(2π·0.47 t)
 
@@ -280,7 +280,7 @@ def test_invalid_effects_rejected():
         PlantConfig.clean(["gravity=1"])
     with pytest.raises(InputError, match="outside"):
         PlantConfig.seed_instrument(["time_delay=5"])
-    with pytest.raises(InputError, match="given twice"):
+    with pytest.raises(ParameterError, match="effect backlash given twice"):  # the library's words; the CLI's --effect: test_simulate
         PlantConfig.clean(["backlash=1", "backlash=2"])
     with pytest.raises(ValueError, match="rate_hz"):
         t, th = motion_profile("sine", duration_s=1.0, rate_hz=500.0)

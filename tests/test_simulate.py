@@ -77,6 +77,7 @@ def test_effects_from_the_command_line(tmp_path):
 @pytest.mark.parametrize("argv, message", [
     (["--effect", "gravity=3"], "gravity"),
     (["--effect", "backlash=-1"], "backlash"),
+    (["--effect", "backlash=1", "--effect", "backlash=2"], "--effect backlash given twice"),  # the plant's ParameterError, in the CLI's words
     (["--duration", "0"], "duration"),
 ])
 def test_bad_arguments_exit_2_with_a_fix(tmp_path, capsys, argv, message):

@@ -24,7 +24,7 @@ from jawgauge.control.tremor import (
     simulate_hand_motion,
     tf2sos,
 )
-from jawgauge.io import InputError, read_csv_columns, write_csv
+from jawgauge.io import InputError, ParameterError, read_csv_columns, write_csv
 
 
 def _bilinear_bandstop(f1, f2, fs):
@@ -91,7 +91,7 @@ def test_butterworth_order_and_the_canceller_on_simulated_hand_motion():
 def test_a_rate_the_filter_cannot_serve():
     with pytest.raises(InputError, match="Nyquist frequency is 10 Hz"):
         check_rate(20.0)
-    with pytest.raises(InputError, match="positive sample rate"):
+    with pytest.raises(ParameterError, match="rate_hz nan is not a positive sample rate"):
         check_rate(float("nan"))
     assert check_rate(25.0) == 25.0
 

@@ -64,7 +64,7 @@ from dataclasses import dataclass, field, replace
 import cv2
 import numpy as np
 
-from jawgauge.io import InputError, write_csv
+from jawgauge.io import InputError, ParameterError, write_csv
 from jawgauge.progress import progress
 
 from .camera import CameraModel, undistort_pixels
@@ -163,7 +163,7 @@ class MarkerConfig:
 
     def __post_init__(self):
         if not (np.isfinite(self.size_m) and self.size_m > 0):
-            raise InputError(None, f"--size-m {self.size_m} is not a positive length", "give the printed marker's side in metres, e.g. --size-m 0.04")
+            raise ParameterError("size_m", f"{{name}} {self.size_m} is not a positive length", "give the printed marker's side in metres, e.g. {name} 0.04")
         if self.corners not in CORNER_METHODS:
             raise ValueError(f"corners must be one of {CORNER_METHODS}, got {self.corners!r}")
         if not (self.max_reproj_px > 0 and self.turn_sigma_deg > 0 and self.edge_sigma_px > 0.3):

@@ -46,6 +46,7 @@ def add_closed_loop_options(p) -> None:
 
 
 def run(args) -> int:
+    from ..pipeline.evaluate import evaluation_mode
     from ..recording import load_recording
 
     if bool(args.recording) == bool(args.simulate):
@@ -53,19 +54,14 @@ def run(args) -> int:
     if Path(args.out).exists() and not args.overwrite:
         raise InputError(args.out, "the output folder already exists", "choose a new --out or pass --overwrite")
     recs = [load_recording(r) for r in args.recording]
-    synthetic = len(recs) == 1 and recs[0].meta.get("true_parameters", {}).get("plant") is not None
-    if args.simulate or (synthetic and not args.as_recorded and args.baseline is None):
+    if evaluation_mode(recs, simulate=args.simulate, as_recorded=args.as_recorded, baseline=args.baseline) == "closed_loop":
         return _closed_loop(args, recs[0] if recs else None)
     return _recorded(args, recs)
 
 
 def _closed_loop(args, rec) -> int:
-    from dataclasses import replace
-
     from ..control.stage import load_model
-    from ..pipeline.evaluate import closed_loop_config, evaluate_closed_loop, plant_from_recording, write_evaluation
-    from ..pipeline.train import train_recordings
-    from ..rerun_log import open_run_log
+    from ..pipeline.evaluate import closed_loop_config, run_closed_loop_evaluation
 
     if args.baseline or args.as_recorded:
         raise InputError(None, "--baseline and --as-recorded evaluate recorded runs, not the simulated closed loop", "give the recordings, not --simulate")
@@ -73,16 +69,10 @@ def _closed_loop(args, rec) -> int:
     config = closed_loop_config(profiles=profiles, cycles=args.cycles, seed=args.seed, measured_by=args.measured_by, camera_fps=args.camera_fps,
                                 warmup_cycles=args.warmup_cycles)
     model = load_model(args.model) if args.model else None
-    plant = None
-    if rec is not None:
-        plant = plant_from_recording(rec)
-        if model is None:
-            print(f"evaluate: training on {rec.path} first (no --model given)")
-            model, _ = train_recordings([rec])
-    with open_run_log(args.rrd, recording_name="evaluate") as run_log:
-        res = evaluate_closed_loop(model, replace(config, plant_config=plant), log=lambda m: print(f"evaluate: {m}"), run_log=None if args.rrd is None else run_log)
+    res = run_closed_loop_evaluation(rec, args.out, model=model, config=config, log=lambda m: print(f"evaluate: {m}"), rrd=args.rrd,
+                                     overwrite=args.overwrite)
+    out = Path(args.out)
     head = res["profiles"][profiles[0]]
-    out = write_evaluation(args.out, res, overwrite=args.overwrite)
     ve = res["vision_error_deg"]
     ve_txt = f", vision error {ve:.4f} deg RMS at {res['camera_fps']:g} fps" if res["measured_by"] == "vision" and ve is not None else ""
     print(

@@ -20,12 +20,19 @@ from pathlib import Path
 
 import numpy as np
 
+from ..control.plant import PlantConfig
+from ..control.stage import save_model
 from ..frames import open_frames
 from ..io import InputError, atomic_write_bytes, write_json
 from ..progress import progress
 from ..recording import load_recording
 from ..rerun_log import RunLog, log_recording
-from .simulate import true_clock
+from ..vision.measure import MeasureConfig, measure_path
+from .diagnose import diagnose_recording, log_diagnosis, plot_diagnosis
+from .evaluate import ClosedLoopConfig, evaluate_closed_loop, log_cycle_errors, plot_cycle_errors, write_evaluation
+from .simulate import SimulationSpec, add_camera, true_clock
+from .sync import sync_recording
+from .train import log_stages, train_recordings
 
 __all__ = ["sample_path", "run_demo", "DemoConfig", "DemoResult", "format_summary", "SAMPLE_COMMAND"]
 
@@ -135,16 +142,6 @@ def run_demo(out, *, sample: Path | None = None, config: DemoConfig = DemoConfig
 
     Returns the summary (also written to ``out/summary.json``).
     """
-    from ..calibration.discrepancy import public
-    from ..control.plant import PlantConfig
-    from ..control.stage import save_model
-    from ..vision.measure import MeasureConfig, measure_path
-    from .diagnose import diagnose_recording, log_diagnosis, plot_diagnosis
-    from .evaluate import ClosedLoopConfig, evaluate_closed_loop, log_cycle_errors, plot_cycle_errors, write_evaluation
-    from .simulate import SimulationSpec, add_camera
-    from .sync import sync_recording
-    from .train import log_stages, train_recordings
-
     t_start = time.perf_counter()
     out = Path(out)
     if out.exists() and not out.is_dir():
@@ -208,11 +205,11 @@ def run_demo(out, *, sample: Path | None = None, config: DemoConfig = DemoConfig
         evaluation = evaluate_closed_loop(None, ClosedLoopConfig(profiles=("sine",), cycles=config.cycles, measured_by="vision", camera_fps=spec.camera_fps, seed=spec.seed,
                                                                  plant_config=PlantConfig.from_dict(rec.meta["true_parameters"]["plant"]), train_kwargs=config.train_kwargs))
         write_evaluation(out / "evaluate", evaluation)
-        svm = evaluation["profiles"][evaluation["profile"]]["svm"]
+        svm = evaluation.headline["svm"]
         summary["evaluate"] = {
             "measured_by": evaluation["measured_by"],
             "vision_error_deg": evaluation["vision_error_deg"],
-            **{k: {"mae_deg": evaluation[k]["mae_deg"]["overall"], "err": evaluation[k]["err"]} for k in ("none", "svm", "oracle", "inverse")},
+            **{k: evaluation.overall(k) for k in ("none", "svm", "oracle", "inverse")},
             "svm_stage_agreement": svm.get("stage_agreement"),
             "svm_plays": {"measured": svm.get("plays_measured"), "rejected": svm.get("plays_rejected")},
             "classifier_trained_on": "simulated open- and closed-loop runs of the sample's instrument",
@@ -223,7 +220,7 @@ def run_demo(out, *, sample: Path | None = None, config: DemoConfig = DemoConfig
         step("diagnose")
         diag = diagnose_recording(rec)
         (out / "diagnose").mkdir(exist_ok=True)
-        write_json(out / "diagnose" / "diagnosis.json", public(diag))
+        write_json(out / "diagnose" / "diagnosis.json", diag.to_json())
         summary["diagnose"] = {
             "verdict": diag["verdict"],
             "found": [{k: f[k] for k in ("effect", "params", "where", "gap_before", "gap_after")} for f in diag["found"]],

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..calibration.discrepancy import Diagnosis, diagnose_signals, model_from_dict, public
+from ..calibration.discrepancy import Diagnosis, diagnose_signals, model_from_dict
 from ..io import InputError, atomic_write_bytes, read_json, write_json
 from ..recording import JAW_FILE, SYNC_FILE, load_recording
 from ..rerun_log import RunLog, as_times, log_drive, log_jaw_angle, log_truth, residual_path, run_logger
@@ -142,7 +142,7 @@ def run_diagnosis(recording, out, *, model=None, max_effects: int = 3, rrd=None)
             if (Path(work) / name).exists():
                 atomic_write_bytes(out / name, (Path(work) / name).read_bytes())
     rrd = Path(rrd) if rrd else out / "diagnosis.rrd"
-    write_json(out / "diagnosis.json", public(diag))
+    write_json(out / "diagnosis.json", diag.to_json())
     atomic_write_bytes(out / "diagnosis.png", plot_diagnosis(diag))
     write_diagnosis_rrd(rrd, rec, diag)
     return DiagnosisRun(diagnosis=diag, recording=rec, json_path=out / "diagnosis.json", plot_path=out / "diagnosis.png", rrd_path=rrd, sync=sync)

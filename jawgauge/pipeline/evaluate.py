@@ -34,6 +34,7 @@ from ..control.stage import StageModel
 from ..io import InputError, atomic_directory, atomic_write_bytes, write_csv, write_json
 from ..progress import progress
 from ..recording import JAW_FILE, Recording, load_recording
+from ..report import JsonReport
 from ..rerun_log import (
     CONTROL_COMPENSATION,
     EVAL_CYCLE_ERROR,
@@ -53,12 +54,17 @@ from .train import train_simulated
 
 __all__ = [
     "ClosedLoopConfig",
+    "Evaluation",
+    "RecordedEvaluation",
     "closed_loop_config",
     "plant_from_recording",
     "evaluate_closed_loop",
     "evaluation_columns",
     "write_evaluation",
     "plot_cycle_errors",
+    "EVALUATION_MODES",
+    "evaluation_mode",
+    "run_closed_loop_evaluation",
     "log_cycle_errors",
     "log_cycle_error_series",
     "log_recorded_cycle_error",
@@ -184,6 +190,25 @@ class ClosedLoopConfig:
         return "svm" in self.compensators or self.inverse_width_deg is None
 
 
+@dataclass(frozen=True, eq=False)
+class Evaluation(JsonReport):
+    """The closed loop's result: reads as (and :meth:`to_json` writes) ``evaluation.json`` (docs/evaluation.md)."""
+
+    @property
+    def headline(self) -> dict:
+        """The headline (first) profile's entry: per compensator, its cycles, stage agreement and plays."""
+        return self.report["profiles"][self.report["profile"]]
+
+    def overall(self, compensator: str) -> dict:
+        """``{"mae_deg": overall MAE, "err": error reduction}`` of one compensator on the headline profile."""
+        return {"mae_deg": self.report[compensator]["mae_deg"]["overall"], "err": self.report[compensator]["err"]}
+
+
+@dataclass(frozen=True, eq=False)
+class RecordedEvaluation(JsonReport):
+    """Recorded runs' result: reads as (and :meth:`to_json` writes) ``evaluation.json`` of recorded runs (docs/evaluation.md)."""
+
+
 def closed_loop_config(*, profiles=("sine",), cycles: int | None = None, seed: int = 0, measured_by: str | None = None, camera_fps: float | None = None,
                        warmup_cycles: int | None = None, **more) -> ClosedLoopConfig:
     """A :class:`ClosedLoopConfig` from a command's options, checked: an :class:`InputError` names the option and the fix.
@@ -216,7 +241,7 @@ def closed_loop_config(*, profiles=("sine",), cycles: int | None = None, seed: i
     return ClosedLoopConfig(profiles=tuple(profiles), seed=seed, **opts, **more)
 
 
-def evaluate_closed_loop(model: StageModel | None = None, config: ClosedLoopConfig = ClosedLoopConfig(), *, log=None, run_log=None) -> dict:
+def evaluate_closed_loop(model: StageModel | None = None, config: ClosedLoopConfig = ClosedLoopConfig(), *, log=None, run_log=None) -> Evaluation:
     """Closed-loop evaluation of the compensators on the simulated instrument.
 
     Parameters
@@ -234,7 +259,7 @@ def evaluate_closed_loop(model: StageModel | None = None, config: ClosedLoopConf
 
     Returns
     -------
-    dict in the evaluation.json contract for the first profile, plus
+    Evaluation : reads as (and writes) the evaluation.json contract for the first profile, plus
     ``profiles`` (the same per profile), ``truth_mae_deg`` (truth-sampled
     figures beside the vision ones), ``model`` info and timings.
     """
@@ -272,7 +297,7 @@ def evaluate_closed_loop(model: StageModel | None = None, config: ClosedLoopConf
         result["training"] = {k: train_report[k] for k in ("n_samples", "train_seconds", "error_rates", "training_runs") if k in train_report}
     if run_log is not None:
         log_cycle_errors(run_log, result)
-    return result
+    return Evaluation(result)
 
 
 def _evaluate_profile(pi, prof, model, cfg: ClosedLoopConfig, plant: PlantConfig, width, bias_true, run_log) -> dict:
@@ -537,7 +562,7 @@ def recorded_cycle_errors(run: RecordedRun, *, warmup_cycles: int = 0) -> dict:
     }
 
 
-def evaluate_recorded(recordings, *, baseline=None, warmup_cycles: int = 0, work_dir, run_log=None) -> dict:
+def evaluate_recorded(recordings, *, baseline=None, warmup_cycles: int = 0, work_dir, run_log=None) -> RecordedEvaluation:
     """The per-cycle error of runs recorded on a rig, and their ERR against a baseline run.
 
     Parameters
@@ -589,7 +614,7 @@ def evaluate_recorded(recordings, *, baseline=None, warmup_cycles: int = 0, work
             log_jaw_angle(run_log, runs[0].jaw_t_s, runs[0].jaw_deg)
         for name, entry in out.items():
             log_recorded_cycle_error(run_log, name, entry["cycle_end_s"], entry["mae_deg"]["per_cycle"])
-    return result
+    return RecordedEvaluation(result)
 
 
 def recorded_columns(res: dict) -> dict:
@@ -621,7 +646,7 @@ def plot_recorded_cycles(res: dict) -> bytes:
     return png_bytes(fig)
 
 
-def run_recorded_evaluation(recordings, out, *, baseline=None, warmup_cycles: int = 0, overwrite: bool = False, rrd=None) -> dict:
+def run_recorded_evaluation(recordings, out, *, baseline=None, warmup_cycles: int = 0, overwrite: bool = False, rrd=None) -> RecordedEvaluation:
     """Evaluate recorded runs into the folder ``out`` (whole or not at all): cycles.csv, evaluation.json, cycles.png, and the synced jaw angles.
 
     ``rrd`` is finished before ``out`` is put in place.
@@ -634,4 +659,55 @@ def run_recorded_evaluation(recordings, out, *, baseline=None, warmup_cycles: in
         write_csv(tmp / "cycles.csv", recorded_columns(res), {"cycle": "%d", "warmup": "%d", "samples": "%d", "start_s": "%.6f", "end_s": "%.6f"})
         write_json(tmp / "evaluation.json", res)
         atomic_write_bytes(tmp / "cycles.png", plot_recorded_cycles(res))
+    return res
+
+
+#: the two evaluations: the compensators in closed loop on a simulated instrument, or runs recorded on a rig
+EVALUATION_MODES = ("closed_loop", "recorded")
+
+
+def evaluation_mode(recordings, *, simulate: bool = False, as_recorded: bool = False, baseline=None) -> str:
+    """Which evaluation ``jawgauge evaluate`` runs: ``"closed_loop"`` or ``"recorded"``.
+
+    The closed loop for ``simulate``, or for one synthetic recording (its
+    ``meta.json`` names its instrument, ``true_parameters.plant``) unless it is
+    to be evaluated ``as_recorded`` or against a ``baseline``; every other set
+    of recordings is evaluated as recorded runs.
+
+    Examples
+    --------
+    >>> evaluation_mode([], simulate=True)
+    'closed_loop'
+    """
+    synthetic = len(recordings) == 1 and recordings[0].meta.get("true_parameters", {}).get("plant") is not None
+    return "closed_loop" if simulate or (synthetic and not as_recorded and baseline is None) else "recorded"
+
+
+def run_closed_loop_evaluation(recording=None, out=None, *, model=None, config: ClosedLoopConfig = ClosedLoopConfig(), log=None,
+                               rrd=None, overwrite: bool = False) -> Evaluation:
+    """The closed loop on ``recording``'s simulated instrument (None: the built-in one), written to ``out``.
+
+    Without ``model`` the classifier is trained first: on ``recording`` when
+    one is given (``log`` says so), else by :func:`evaluate_closed_loop` on
+    separate simulated runs. ``rrd`` (a path) gets the headline profile's svm
+    run and every compensator's per-cycle error; ``out`` (when given) gets
+    ``cycles.csv`` and ``evaluation.json`` (:func:`write_evaluation`).
+    Returns the evaluation.
+    """
+    from dataclasses import replace
+
+    from ..rerun_log import open_run_log
+    from .train import train_recordings
+
+    plant = None
+    if recording is not None:
+        plant = plant_from_recording(recording)
+        if model is None:
+            if log is not None:
+                log(f"training on {recording.path} first (no --model given)")
+            model, _ = train_recordings([recording])
+    with open_run_log(rrd, recording_name="evaluate") as run_log:
+        res = evaluate_closed_loop(model, replace(config, plant_config=plant), log=log, run_log=None if rrd is None else run_log)
+    if out is not None:
+        write_evaluation(out, res, overwrite=overwrite)
     return res
