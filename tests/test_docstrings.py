@@ -16,6 +16,7 @@ def _modules():
         mod = importlib.import_module(pkg)
         names.append(pkg)
         names += [f"{pkg}.{m.name}" for m in pkgutil.iter_modules(mod.__path__) if m.name not in ("__main__",)]
+    names += ["jawgauge.cli", "jawgauge.commands"]  # the front door's, installed from frontdoor/ (not under jawgauge/'s folder)
     return sorted(set(names) - {"jawgauge.vision", "jawgauge.control", "jawgauge.calibration", "jawgauge.validation"})
 
 

@@ -13,8 +13,8 @@ import os
 import sys
 from pathlib import Path
 
-from . import __version__
-from .io import InputError, ParameterError
+from .. import __version__
+from ..io import InputError, ParameterError
 
 # Commands in the order `jawgauge --help` lists them; each is a module in
 # jawgauge.commands exposing register(subparsers).
@@ -48,7 +48,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub.required = True
     for name in COMMANDS:
         module = "import_" if name == "import" else name.replace("-", "_")  # `import` is a Python keyword
-        importlib.import_module(f".commands.{module}", __package__).register(sub)
+        importlib.import_module(f"..commands.{module}", __package__).register(sub)
     return parser
 
 
