@@ -64,7 +64,7 @@ from dataclasses import dataclass, field, replace
 import cv2
 import numpy as np
 
-from jawgauge.io import InputError, write_csv
+from jawgauge.io import InputError, ParameterError, write_csv
 from jawgauge.progress import progress
 
 from .camera import CameraModel, undistort_pixels
@@ -95,7 +95,7 @@ __all__ = [
 DICTIONARY_NAMES = tuple(sorted(n for n in dir(cv2.aruco) if n.startswith("DICT_")))
 #: corner refinements: ours from the edges, or one of OpenCV's own
 CORNER_METHODS = ("edges", "subpix", "contour", "apriltag", "none")
-#: the track-markers CSV (DESIGN.md contract)
+#: the track-markers CSV (docs/markers.md, "The trajectory CSV")
 TRAJECTORY_COLUMNS = ("frame", "time_s", "marker_id", "x_m", "y_m", "z_m", "rx_rad", "ry_rad", "rz_rad", "reproj_px", "ok")
 
 _OPENCV_REFINE = {
@@ -163,7 +163,7 @@ class MarkerConfig:
 
     def __post_init__(self):
         if not (np.isfinite(self.size_m) and self.size_m > 0):
-            raise InputError(None, f"--size-m {self.size_m} is not a positive length", "give the printed marker's side in metres, e.g. --size-m 0.04")
+            raise ParameterError("size_m", f"{{name}} {self.size_m} is not a positive length", "give the printed marker's side in metres, e.g. {name} 0.04")
         if self.corners not in CORNER_METHODS:
             raise ValueError(f"corners must be one of {CORNER_METHODS}, got {self.corners!r}")
         if not (self.max_reproj_px > 0 and self.turn_sigma_deg > 0 and self.edge_sigma_px > 0.3):
@@ -464,7 +464,7 @@ class MarkerTrack:
         return tuple(int(i) for i in np.unique(self.marker_id))
 
     def columns(self) -> dict:
-        """The CSV's columns (DESIGN.md: frame, time_s, marker_id, x_m … rz_rad, reproj_px, ok)."""
+        """The CSV's columns (docs/markers.md: frame, time_s, marker_id, x_m … rz_rad, reproj_px, ok)."""
         return {
             "frame": self.frame, "time_s": self.time_s, "marker_id": self.marker_id,
             "x_m": self.position_m[:, 0], "y_m": self.position_m[:, 1], "z_m": self.position_m[:, 2],

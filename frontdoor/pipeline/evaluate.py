@@ -19,10 +19,12 @@ cut into the same cycles, with ERR against an uncompensated baseline run.
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import rerun as rr
 
 from ..control.compensate import COMPENSATORS, CompensatorConfig, make_compensator
 from ..control.evaluate import cycle_bounds, cycle_errors, error_reduction
@@ -31,19 +33,42 @@ from ..control.profiles import PROFILES, motion_profile
 from ..control.stage import StageModel
 from ..io import InputError, atomic_directory, atomic_write_bytes, write_csv, write_json
 from ..progress import progress
-from ..recording import Recording, load_recording
+from ..recording import JAW_FILE, Recording, load_recording
+from ..report import JsonReport
+from ..rerun_log import (
+    CONTROL_COMPENSATION,
+    EVAL_CYCLE_ERROR,
+    as_series,
+    as_times,
+    check_name,
+    log_drive,
+    log_jaw_angle,
+    log_recording,
+    log_stage,
+    log_truth,
+    path_safe,
+    run_logger,
+)
 from .figures import png_bytes, pyplot
 from .train import train_simulated
 
 __all__ = [
     "ClosedLoopConfig",
+    "Evaluation",
+    "RecordedEvaluation",
     "closed_loop_config",
     "plant_from_recording",
     "evaluate_closed_loop",
     "evaluation_columns",
     "write_evaluation",
     "plot_cycle_errors",
+    "EVALUATION_MODES",
+    "evaluation_mode",
+    "run_closed_loop_evaluation",
     "log_cycle_errors",
+    "log_cycle_error_series",
+    "log_recorded_cycle_error",
+    "log_compensation",
     "RecordedRun",
     "recorded_run",
     "recorded_cycle_errors",
@@ -79,17 +104,8 @@ def _run_closed_loop(t, e, cfg, controller, seed, oracle=False):
     ``simulate_plant`` reports the true stage after each tick to a controller
     that has ``observe_truth(k, stage)``; the oracle uses it one tick late.
     """
-    calls = {"n": 0}
-    if oracle:
-        inner = controller.observe_truth
-
-        def counted(k, stage):
-            calls["n"] += 1
-            inner(k, stage)
-
-        controller.observe_truth = counted
     r = simulate_plant(t, e, cfg, rng=np.random.default_rng(seed), controller=controller)
-    if oracle and calls["n"] == 0:
+    if oracle and controller.truths_seen == 0:
         raise RuntimeError("simulate_plant did not report the true stage (controller.observe_truth): the oracle cannot run")
     return r
 
@@ -174,6 +190,25 @@ class ClosedLoopConfig:
         return "svm" in self.compensators or self.inverse_width_deg is None
 
 
+@dataclass(frozen=True, eq=False)
+class Evaluation(JsonReport):
+    """The closed loop's result: reads as (and :meth:`to_json` writes) ``evaluation.json`` (docs/evaluation.md)."""
+
+    @property
+    def headline(self) -> dict:
+        """The headline (first) profile's entry: per compensator, its cycles, stage agreement and plays."""
+        return self.report["profiles"][self.report["profile"]]
+
+    def overall(self, compensator: str) -> dict:
+        """``{"mae_deg": overall MAE, "err": error reduction}`` of one compensator on the headline profile."""
+        return {"mae_deg": self.report[compensator]["mae_deg"]["overall"], "err": self.report[compensator]["err"]}
+
+
+@dataclass(frozen=True, eq=False)
+class RecordedEvaluation(JsonReport):
+    """Recorded runs' result: reads as (and :meth:`to_json` writes) ``evaluation.json`` of recorded runs (docs/evaluation.md)."""
+
+
 def closed_loop_config(*, profiles=("sine",), cycles: int | None = None, seed: int = 0, measured_by: str | None = None, camera_fps: float | None = None,
                        warmup_cycles: int | None = None, **more) -> ClosedLoopConfig:
     """A :class:`ClosedLoopConfig` from a command's options, checked: an :class:`InputError` names the option and the fix.
@@ -206,7 +241,7 @@ def closed_loop_config(*, profiles=("sine",), cycles: int | None = None, seed: i
     return ClosedLoopConfig(profiles=tuple(profiles), seed=seed, **opts, **more)
 
 
-def evaluate_closed_loop(model: StageModel | None = None, config: ClosedLoopConfig = ClosedLoopConfig(), *, log=None, run_log=None) -> dict:
+def evaluate_closed_loop(model: StageModel | None = None, config: ClosedLoopConfig = ClosedLoopConfig(), *, log=None, run_log=None) -> Evaluation:
     """Closed-loop evaluation of the compensators on the simulated instrument.
 
     Parameters
@@ -224,7 +259,7 @@ def evaluate_closed_loop(model: StageModel | None = None, config: ClosedLoopConf
 
     Returns
     -------
-    dict in the evaluation.json contract for the first profile, plus
+    Evaluation : reads as (and writes) the evaluation.json contract for the first profile, plus
     ``profiles`` (the same per profile), ``truth_mae_deg`` (truth-sampled
     figures beside the vision ones), ``model`` info and timings.
     """
@@ -262,7 +297,7 @@ def evaluate_closed_loop(model: StageModel | None = None, config: ClosedLoopConf
         result["training"] = {k: train_report[k] for k in ("n_samples", "train_seconds", "error_rates", "training_runs") if k in train_report}
     if run_log is not None:
         log_cycle_errors(run_log, result)
-    return result
+    return Evaluation(result)
 
 
 def _evaluate_profile(pi, prof, model, cfg: ClosedLoopConfig, plant: PlantConfig, width, bias_true, run_log) -> dict:
@@ -357,24 +392,74 @@ def write_evaluation(out, res: dict, *, overwrite: bool = False) -> Path:
 
 def _log_closed_loop(run_log, r, compensator, vision):
     """One closed-loop run in the Rerun recording: drive, jaw (true, measured), stage, θf."""
-    run_log.log_drive(r.t_s, r.motor_angle_deg, r.motor_current_A, r.command_deg, expected_deg=r.expected_deg)
-    run_log.log_truth(r.t_s, r.jaw_angle_deg)
-    run_log.log_stage(r.t_s, np.asarray(r.stage), label="true")
+    log_drive(run_log, r.t_s, r.motor_angle_deg, r.motor_current_A, r.command_deg, expected_deg=r.expected_deg)
+    log_truth(run_log, r.t_s, r.jaw_angle_deg)
+    log_stage(run_log, r.t_s, np.asarray(r.stage), label="true")
     xi = np.asarray(compensator.stage_log[: len(r.t_s)])
-    run_log.log_stage(r.t_s[: len(xi)], xi, label="svm")
-    run_log.log_compensation(r.t_s, np.asarray(r.command_deg) - np.asarray(r.expected_deg))
+    log_stage(run_log, r.t_s[: len(xi)], xi, label="svm")
+    log_compensation(run_log, r.t_s, np.asarray(r.command_deg) - np.asarray(r.expected_deg))
     if vision is not None:
         ta, theta, ok, truth_at = vision
         # θ is relative to the zero frame: put it on the truth's zero for the plot
         zero = float(np.mean(truth_at[ok] - theta[ok])) if ok.any() else 0.0
-        run_log.log_jaw_angle(ta[ok], theta[ok] + zero)
+        log_jaw_angle(run_log, ta[ok], theta[ok] + zero)
 
 
 def log_cycle_errors(run_log, evaluation: dict) -> None:
     """Every compensator's per-cycle error of the headline profile at ``eval/cycle_error`` (one row per cycle end)."""
     head = evaluation["profiles"][evaluation["profile"]]
     names = [k for k in evaluation if k in COMPENSATORS]  # in the order they were run
-    run_log.log_cycle_errors(np.asarray(head["cycle_end_s"], float), {k: evaluation[k]["mae_deg"]["per_cycle"] for k in names})
+    log_cycle_error_series(run_log, np.asarray(head["cycle_end_s"], float), {k: evaluation[k]["mae_deg"]["per_cycle"] for k in names})
+
+
+@run_logger
+def log_cycle_error_series(log, t_s_cycle_end, mae_deg_by_name: Mapping[str, Sequence[float]]) -> None:
+    """Per-cycle MAE of every compensator at ``eval/cycle_error``, one series per name.
+
+    All compensators share the entity (the contract path), one scalar per
+    name in each row, in the order of the first call; later calls must give
+    the same names.
+    """
+    t = as_times(t_s_cycle_end, "log_cycle_errors")
+    names = tuple(check_name("compensator name", n) for n in mae_deg_by_name)
+    if not names:
+        raise ValueError("log_cycle_errors: no compensators given")
+    first = log.series_names(EVAL_CYCLE_ERROR)
+    if first is None:
+        log.log_series_names(EVAL_CYCLE_ERROR, names)
+        first = names
+    elif set(names) != set(first):
+        raise ValueError(f"log_cycle_errors: names {sorted(names)} differ from the first call's {sorted(first)}")
+    values = np.column_stack([as_series(mae_deg_by_name[n], t.size, f"mae_deg[{n}]") for n in first])
+    if not np.all(np.isfinite(values)):
+        raise ValueError("log_cycle_errors: per-cycle errors must be finite")
+    log.send_columns(EVAL_CYCLE_ERROR, t, rr.Scalars.columns(scalars=values))
+
+
+@run_logger
+def log_recorded_cycle_error(log, name: str, t_s_cycle_end, mae_deg) -> str:
+    """One recorded run's per-cycle MAE at ``eval/cycle_error/<entity>``, on that run's own drive clock.
+
+    Recorded runs differ in their cycles' times and count, so each gets its
+    own series beneath the contract path (the compensators of a simulated
+    run share one entity, :func:`log_cycle_error_series`). ``name`` is the
+    series' label; the entity is ``name`` made path-safe. Cycles without a
+    valid sample (NaN) are left out. Returns the entity path.
+    """
+    t = as_times(t_s_cycle_end, "log_recorded_cycle_error")
+    v = as_series(mae_deg, t.size, "mae_deg")
+    path = f"{EVAL_CYCLE_ERROR}/{path_safe(name, 'run')}"
+    ok = np.isfinite(v)
+    log.log_series_names(path, [name], [log.next_colour(EVAL_CYCLE_ERROR)])
+    if ok.any():
+        log.send_columns(path, t[ok], rr.Scalars.columns(scalars=v[ok]))
+    return path
+
+
+@run_logger
+def log_compensation(log, t_s, theta_f_deg) -> None:
+    """Feedforward compensation theta_f added to the command (deg)."""
+    log.log_series(CONTROL_COMPENSATION, as_times(t_s, "log_compensation"), theta_f_deg, what="theta_f_deg")
 
 
 def plot_cycle_errors(evaluation: dict) -> bytes:
@@ -427,15 +512,15 @@ def recorded_run(recording, work_dir) -> RecordedRun:
     path = Path(rec.path)
     rec, sync = with_measured_jaw(rec, Path(work_dir) / path.name)
     if rec.jaw is None:
-        raise InputError(path / "jaw.csv", "the recording has neither a measured jaw angle (jaw.csv) nor frames to measure one from",
+        raise InputError(path / JAW_FILE, "the recording has neither a measured jaw angle (jaw.csv) nor frames to measure one from",
                          "add jaw.csv (the jaw angle on the drive clock) or the camera's frames (frames.csv with video.* or frames/)")
     d = rec.drive
     from_expected = d.expected_deg is not None
     return RecordedRun(
         name=path.name, path=path, t_s=np.asarray(d.t_s), expected_deg=np.asarray(d.expected_deg if from_expected else d.command_deg),
-        jaw_t_s=np.asarray(rec.jaw.t_s), jaw_deg=np.asarray(rec.jaw.jaw_angle_deg), measured_by="vision" if sync is not None else "jaw.csv",
+        jaw_t_s=np.asarray(rec.jaw.t_s), jaw_deg=np.asarray(rec.jaw.jaw_angle_deg), measured_by="vision" if sync is not None else JAW_FILE,
         theta_e_from="expected_deg" if from_expected else "command_deg",
-        sync=None if sync is None else {"method": sync.method, "offset_s": sync.offset_s, "drift_ppm": sync.drift_ppm, "jaw_csv": f"{path.name}/jaw.csv"},
+        sync=None if sync is None else {"method": sync.method, "offset_s": sync.offset_s, "drift_ppm": sync.drift_ppm, "jaw_csv": f"{path.name}/{JAW_FILE}"},
     )
 
 
@@ -459,7 +544,7 @@ def recorded_cycle_errors(run: RecordedRun, *, warmup_cycles: int = 0) -> dict:
                          "record at least one whole cycle of the trajectory")
     ce = cycle_errors(run.t_s, run.expected_deg, run.jaw_t_s, run.jaw_deg, bounds, warmup_cycles=warmup_cycles)
     if not any(c > 0 for c in ce["samples"]):
-        raise InputError(run.path / "jaw.csv", "the jaw angle has no sample inside any cycle of theta_e",
+        raise InputError(run.path / JAW_FILE, "the jaw angle has no sample inside any cycle of theta_e",
                          "check the clocks: jaw.csv must be on the drive clock (jawgauge sync)")
     if not np.isfinite(ce["overall"]):
         raise InputError(None, f"--warmup-cycles {warmup_cycles} leaves none of the {len(bounds) - 1} cycle(s) of {run.name} to count",
@@ -477,7 +562,7 @@ def recorded_cycle_errors(run: RecordedRun, *, warmup_cycles: int = 0) -> dict:
     }
 
 
-def evaluate_recorded(recordings, *, baseline=None, warmup_cycles: int = 0, work_dir, run_log=None) -> dict:
+def evaluate_recorded(recordings, *, baseline=None, warmup_cycles: int = 0, work_dir, run_log=None) -> RecordedEvaluation:
     """The per-cycle error of runs recorded on a rig, and their ERR against a baseline run.
 
     Parameters
@@ -524,12 +609,12 @@ def evaluate_recorded(recordings, *, baseline=None, warmup_cycles: int = 0, work
     kinds = {run.measured_by for run in runs}
     result = {"recorded": out, "baseline": base_name, "measured_by": kinds.pop() if len(kinds) == 1 else "mixed", "warmup_cycles": int(warmup_cycles)}
     if run_log is not None:
-        run_log.log_recording(recs[0])
+        log_recording(run_log, recs[0])
         if runs[0].measured_by == "vision":  # measured here: the jaw angle the errors were computed from
-            run_log.log_jaw_angle(runs[0].jaw_t_s, runs[0].jaw_deg)
+            log_jaw_angle(run_log, runs[0].jaw_t_s, runs[0].jaw_deg)
         for name, entry in out.items():
-            run_log.log_recorded_cycle_error(name, entry["cycle_end_s"], entry["mae_deg"]["per_cycle"])
-    return result
+            log_recorded_cycle_error(run_log, name, entry["cycle_end_s"], entry["mae_deg"]["per_cycle"])
+    return RecordedEvaluation(result)
 
 
 def recorded_columns(res: dict) -> dict:
@@ -561,7 +646,7 @@ def plot_recorded_cycles(res: dict) -> bytes:
     return png_bytes(fig)
 
 
-def run_recorded_evaluation(recordings, out, *, baseline=None, warmup_cycles: int = 0, overwrite: bool = False, rrd=None) -> dict:
+def run_recorded_evaluation(recordings, out, *, baseline=None, warmup_cycles: int = 0, overwrite: bool = False, rrd=None) -> RecordedEvaluation:
     """Evaluate recorded runs into the folder ``out`` (whole or not at all): cycles.csv, evaluation.json, cycles.png, and the synced jaw angles.
 
     ``rrd`` is finished before ``out`` is put in place.
@@ -574,4 +659,55 @@ def run_recorded_evaluation(recordings, out, *, baseline=None, warmup_cycles: in
         write_csv(tmp / "cycles.csv", recorded_columns(res), {"cycle": "%d", "warmup": "%d", "samples": "%d", "start_s": "%.6f", "end_s": "%.6f"})
         write_json(tmp / "evaluation.json", res)
         atomic_write_bytes(tmp / "cycles.png", plot_recorded_cycles(res))
+    return res
+
+
+#: the two evaluations: the compensators in closed loop on a simulated instrument, or runs recorded on a rig
+EVALUATION_MODES = ("closed_loop", "recorded")
+
+
+def evaluation_mode(recordings, *, simulate: bool = False, as_recorded: bool = False, baseline=None) -> str:
+    """Which evaluation ``jawgauge evaluate`` runs: ``"closed_loop"`` or ``"recorded"``.
+
+    The closed loop for ``simulate``, or for one synthetic recording (its
+    ``meta.json`` names its instrument, ``true_parameters.plant``) unless it is
+    to be evaluated ``as_recorded`` or against a ``baseline``; every other set
+    of recordings is evaluated as recorded runs.
+
+    Examples
+    --------
+    >>> evaluation_mode([], simulate=True)
+    'closed_loop'
+    """
+    synthetic = len(recordings) == 1 and recordings[0].meta.get("true_parameters", {}).get("plant") is not None
+    return "closed_loop" if simulate or (synthetic and not as_recorded and baseline is None) else "recorded"
+
+
+def run_closed_loop_evaluation(recording=None, out=None, *, model=None, config: ClosedLoopConfig = ClosedLoopConfig(), log=None,
+                               rrd=None, overwrite: bool = False) -> Evaluation:
+    """The closed loop on ``recording``'s simulated instrument (None: the built-in one), written to ``out``.
+
+    Without ``model`` the classifier is trained first: on ``recording`` when
+    one is given (``log`` says so), else by :func:`evaluate_closed_loop` on
+    separate simulated runs. ``rrd`` (a path) gets the headline profile's svm
+    run and every compensator's per-cycle error; ``out`` (when given) gets
+    ``cycles.csv`` and ``evaluation.json`` (:func:`write_evaluation`).
+    Returns the evaluation.
+    """
+    from dataclasses import replace
+
+    from ..rerun_log import open_run_log
+    from .train import train_recordings
+
+    plant = None
+    if recording is not None:
+        plant = plant_from_recording(recording)
+        if model is None:
+            if log is not None:
+                log(f"training on {recording.path} first (no --model given)")
+            model, _ = train_recordings([recording])
+    with open_run_log(rrd, recording_name="evaluate") as run_log:
+        res = evaluate_closed_loop(model, replace(config, plant_config=plant), log=log, run_log=None if rrd is None else run_log)
+    if out is not None:
+        write_evaluation(out, res, overwrite=overwrite)
     return res

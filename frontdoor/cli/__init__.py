@@ -15,8 +15,8 @@ import os
 import sys
 from pathlib import Path
 
-from . import __version__
-from .io import FileSystemError, InputError, file_system_error
+from .. import __version__
+from ..io import FileSystemError, InputError, ParameterError, file_system_error
 
 # Commands in the order `jawgauge --help` lists them; each is a module in
 # jawgauge.commands exposing register(subparsers).
@@ -50,7 +50,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub.required = True
     for name in COMMANDS:
         module = "import_" if name == "import" else name.replace("-", "_")  # `import` is a Python keyword
-        importlib.import_module(f".commands.{module}", __package__).register(sub)
+        importlib.import_module(f"..commands.{module}", __package__).register(sub)
     return parser
 
 
@@ -77,6 +77,9 @@ def main(argv=None) -> int:
         return int(args.func(args) or 0)
     except InputError as exc:
         print(f"jawgauge {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except ParameterError as exc:  # a library's bad parameter: said with its command-line flag
+        print(f"jawgauge {args.command}: error: {exc.as_input_error()}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"jawgauge {args.command}: interrupted; nothing was written", file=sys.stderr)
