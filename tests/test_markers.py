@@ -29,6 +29,7 @@ from jawgauge.validation.markers import (
 )
 from jawgauge.vision.camera import CameraModel
 from jawgauge.vision.markers import (
+    FLIP_COLUMN,
     TRAJECTORY_COLUMNS,
     MarkerConfig,
     NoMarkerError,
@@ -177,11 +178,13 @@ def test_track_markers_cli_csv_ok_flags_and_rerun(tmp_path):
     rc = main(["track-markers", str(tmp_path / "frames"), "--camera", str(tmp_path / "camera.json"), "--dict", "DICT_4X4_50",
                "--size-m", "0.04", "--fps", "10", "--out", str(out), "--rrd", str(rrd)])
     assert rc == 0
-    assert out.read_text().splitlines()[0] == ",".join(TRAJECTORY_COLUMNS)
-    cols = read_csv_columns(out, list(TRAJECTORY_COLUMNS), integer=("frame", "marker_id", "ok"),
-                            allow_empty_cells=("time_s", "reproj_px", "x_m", "y_m", "z_m", "rx_rad", "ry_rad", "rz_rad"))
+    assert out.read_text().splitlines()[0] == ",".join(TRAJECTORY_COLUMNS + (FLIP_COLUMN,))
+    cols = read_csv_columns(out, list(TRAJECTORY_COLUMNS) + [FLIP_COLUMN], integer=("frame", "marker_id", "ok"),
+                            allow_empty_cells=("time_s", "reproj_px", "x_m", "y_m", "z_m", "rx_rad", "ry_rad", "rz_rad", FLIP_COLUMN))
     assert cols["ok"].tolist() == [1, 1, 1, 0, 1, 1, 1, 1]
-    assert np.isnan(cols["x_m"][3]) and np.isnan(cols["reproj_px"][3])
+    assert np.isnan(cols["x_m"][3]) and np.isnan(cols["reproj_px"][3]) and np.isnan(cols[FLIP_COLUMN][3])
+    # tilted 22 deg: the other IPPE pose is ruled out (odds below the trusted limit) in every frame it is seen
+    assert np.all(cols[FLIP_COLUMN][cols["ok"] == 1] < MarkerConfig().max_flip_ratio)
     assert np.allclose(cols["time_s"], np.arange(n) / 10)
     good = cols["ok"] == 1
     err = np.column_stack([cols["x_m"], cols["y_m"], cols["z_m"]])[good] - tv[good]

@@ -56,6 +56,8 @@ __all__ = [
     "chessboard_cases",
     "board_square",
     "marker_on_photo",
+    "photo_blur_px",
+    "markers_on_photo",
     "edge_corner_sigma_px",
     "neighbour_pull_px",
     "pose_sigma",
@@ -357,3 +359,48 @@ def pose_sigma(size_m: float, K, rvec, tvec, corner_sigma_px: float) -> tuple[np
     J = jac[:, :6]
     cov = corner_sigma_px**2 * np.linalg.inv(J.T @ J)
     return np.sqrt(np.diag(cov)[3:]), math.degrees(math.sqrt(np.trace(cov[:3, :3])))
+
+
+def photo_blur_px(case: PhotoCase, *, filter_px: float = 1.0) -> float:
+    """The photograph's own blur σ (px): the board's edge profiles' width less the pixel and the derivative filter.
+
+    From the median profile width of the strong edges inside the board's
+    outline (``vision.edges.subpixel_edges`` reports the width of the
+    gradient profile, which is ``sqrt(blur² + 1/12 + filter²)``).
+    """
+    from jawgauge.vision.edges import subpixel_edges
+
+    hull = cv2.convexHull(case.corners_px.reshape(-1, 2).astype(np.float32)).astype(np.int32)
+    mask = np.zeros(case.image.shape, np.uint8)
+    cv2.fillConvexPoly(mask, hull, 1)
+    pts = subpixel_edges(case.image, sigma_px=filter_px, low_threshold=0.05, high_threshold=0.1)
+    inside = mask[np.clip(np.rint(pts.xy_px[:, 1]).astype(int), 0, mask.shape[0] - 1), np.clip(np.rint(pts.xy_px[:, 0]).astype(int), 0, mask.shape[1] - 1)] > 0
+    width = float(np.median(pts.width_px[inside & (pts.contrast > 0.3)]))
+    return math.sqrt(max(width**2 - 1.0 / 12.0 - filter_px**2, 0.04))
+
+
+def markers_on_photo(case: PhotoCase, scenes, centres_board_m, *, blur_px: float, gamma: float = 2.2, noise_dn: float = 1.0,
+                     jpeg_quality: int | None = 90, rng=None, supersample: int = 4):
+    """Markers printed on the board's plane, composited into the photograph as a camera would see them.
+
+    The photograph is taken back to linear light (``(dn/255)^gamma``), the
+    markers are rendered into it through the real lens at the board's pose,
+    the whole is blurred by ``blur_px`` (the photograph's own, e.g.
+    :func:`photo_blur_px`) in linear light, then encoded again
+    (``^(1/gamma)``: the camera's response, which moves every blurred edge
+    towards its dark side), given ``noise_dn`` of noise, rounded and JPEG'd.
+    ``gamma = 1`` is a linear camera. Returns ``(image, [(rvec, tvec), ...])``.
+    """
+    h, w = case.image.shape
+    lin = 255.0 * (case.image.astype(float) / 255.0) ** gamma
+    img = np.clip(np.rint(lin), 0, 255).astype(np.uint8)
+    poses = []
+    for scene, centre in zip(scenes, centres_board_m):
+        rvec, tvec = _marker_on_board_pose(case, centre)
+        img = render_marker(scene, case.K, case.dist, rvec, tvec, (w, h), supersample=supersample, background=img)
+        poses.append((rvec, tvec))
+    out = np.asarray(img, float)
+    if blur_px > 0:
+        out = cv2.GaussianBlur(out, (0, 0), sigmaX=float(blur_px), sigmaY=float(blur_px), borderType=cv2.BORDER_REPLICATE)
+    out = 255.0 * (np.clip(out, 0, 255) / 255.0) ** (1.0 / gamma)
+    return degrade(out, noise_dn=noise_dn, jpeg_quality=jpeg_quality, rng=rng), poses

@@ -75,6 +75,7 @@ __all__ = [
     "DICTIONARY_NAMES",
     "CORNER_METHODS",
     "TRAJECTORY_COLUMNS",
+    "FLIP_COLUMN",
     "aruco_dictionary",
     "NoMarkerError",
     "MarkerConfig",
@@ -84,6 +85,9 @@ __all__ = [
     "PoseCandidates",
     "pose_candidates",
     "choose_poses",
+    "FlipChoice",
+    "estimate_corner_sigma_px",
+    "orientation_sigma_deg",
     "Detection",
     "MarkerTrack",
     "track_markers",
@@ -97,6 +101,8 @@ DICTIONARY_NAMES = tuple(sorted(n for n in dir(cv2.aruco) if n.startswith("DICT_
 CORNER_METHODS = ("edges", "subpix", "contour", "apriltag", "none")
 #: the track-markers CSV (DESIGN.md contract)
 TRAJECTORY_COLUMNS = ("frame", "time_s", "marker_id", "x_m", "y_m", "z_m", "rx_rad", "ry_rad", "rz_rad", "reproj_px", "ok")
+#: the column after them (DESIGN.md): the odds of the IPPE pose not taken; files without it are still read
+FLIP_COLUMN = "flip_ratio"
 
 _OPENCV_REFINE = {
     "edges": "CORNER_REFINE_SUBPIX",
@@ -145,11 +151,25 @@ class MarkerConfig:
     max_reproj_px : float
         Largest RMS reprojection error of a trusted pose (px); worse is ``ok = 0``.
     resolve_flips : bool
-        Choose between the two IPPE poses by continuity in time
-        (:func:`choose_poses`); ``False`` takes the one with the smaller
-        reprojection error in every frame.
+        Let continuity in time weigh in where the frames are a sequence
+        (:func:`choose_poses`); ``False``: every frame on its own evidence.
     turn_sigma_deg : float
         Scale of a plausible change of orientation from one frame to the next (deg).
+    max_flip_ratio : float
+        Largest odds of the other IPPE pose (``flip_ratio``) for a trusted
+        pose; above it the flip is undecided and the row is ``ok = 0`` (unless
+        the two poses agree within ``flip_sigmas`` of the orientation's own σ).
+    flip_sigmas : float
+        Two candidates closer than this many σ of the orientation (from the
+        corner noise) are one pose: no flip to decide.
+    sequence_share : float
+        Continuity ties two frames only where the motion between them is less
+        than this share of the two poses' difference (:func:`choose_poses`).
+    edge_shift : bool
+        Remove the edges' common shift towards the dark side, measured on the
+        border's inner edge (:func:`edge_corners`, ``pair_edge_at``).
+    corner_floor_px : float
+        Floor of the corner noise σ estimated from the fits (px).
     """
 
     dictionary: str = "DICT_4X4_50"
@@ -160,6 +180,11 @@ class MarkerConfig:
     max_reproj_px: float = 1.0
     resolve_flips: bool = True
     turn_sigma_deg: float = 5.0
+    max_flip_ratio: float = 0.05
+    flip_sigmas: float = 3.0
+    sequence_share: float = 0.5
+    edge_shift: bool = True
+    corner_floor_px: float = 0.02
 
     def __post_init__(self):
         if not (np.isfinite(self.size_m) and self.size_m > 0):
@@ -168,6 +193,8 @@ class MarkerConfig:
             raise ValueError(f"corners must be one of {CORNER_METHODS}, got {self.corners!r}")
         if not (self.max_reproj_px > 0 and self.turn_sigma_deg > 0 and self.edge_sigma_px > 0.3):
             raise ValueError("max_reproj_px and turn_sigma_deg must be > 0, edge_sigma_px > 0.3")
+        if not (0 < self.max_flip_ratio <= 1 and self.flip_sigmas >= 0 and 0 < self.sequence_share and self.corner_floor_px > 0):
+            raise ValueError("max_flip_ratio must be in (0, 1], flip_sigmas >= 0, sequence_share and corner_floor_px > 0")
         if self.ids is not None:
             object.__setattr__(self, "ids", tuple(sorted({int(i) for i in self.ids})))
 
@@ -211,8 +238,37 @@ def _undistorted_px(points_px, camera: CameraModel) -> np.ndarray:
     return np.column_stack([norm, np.ones(len(norm))]) @ camera.K[:2].T
 
 
+def _intersections(lines) -> np.ndarray | None:
+    """Corner i where side i-1 (from corner i-1) meets side i (to corner i+1); lines as (point, direction)."""
+    out = np.empty((4, 2))
+    for i in range(4):
+        (p1, d1), (p2, d2) = lines[i - 1], lines[i]
+        A = np.column_stack([d1, -d2])
+        if abs(np.linalg.det(A)) < 1e-6:
+            return None
+        s = np.linalg.solve(A, p2 - p1)
+        out[i] = p1 + s[0] * d1
+    return out
+
+
+def _square_homography(corners_u: np.ndarray) -> np.ndarray:
+    """Unit square (0,0), (1,0), (1,1), (0,1) → the 4 corners (ArUco's order)."""
+    unit = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
+    return cv2.getPerspectiveTransform(unit.astype(np.float32), corners_u.astype(np.float32)).astype(float)
+
+
+def _apply_h(H, uv) -> np.ndarray:
+    p = np.column_stack([uv, np.ones(len(uv))]) @ H.T
+    return p[:, :2] / p[:, 2:3]
+
+
+#: per side, the unit-square point at its middle and the unit inward direction (sides 0..3: top, right, bottom, left)
+_SIDE_MID = np.array([[0.5, 0.0], [1.0, 0.5], [0.5, 1.0], [0.0, 0.5]])
+_SIDE_IN = np.array([[0.0, 1.0], [-1.0, 0.0], [0.0, -1.0], [1.0, 0.0]])
+
+
 def edge_corners(image, corners_px, camera: CameraModel, *, sigma_px: float = 1.0, end_share: float = 0.12, gate_px: float = 1.5,
-                 min_points: int = 6) -> np.ndarray | None:
+                 min_points: int = 6, pair_edge_at: float | None = None, min_shift_sigmas: float = 3.0, details: bool = False):
     """The marker's corners from its four sides' lines, in *undistorted* pixels (4, 2), or None.
 
     Parameters
@@ -231,11 +287,42 @@ def edge_corners(image, corners_px, camera: CameraModel, *, sigma_px: float = 1.
         Largest distance of an edge point from the detector's side (undistorted px).
     min_points : int
         Fewest edge points per side.
+    pair_edge_at : float, optional
+        Where the nearest parallel edge of the other polarity lies, as a share
+        of the side, inwards: ``1 / cells`` for a marker (the inner edge of its
+        one-cell black border, wherever a white cell lies against it), ``-1``
+        for a chessboard square (the far side of its white neighbour). With
+        it, the edges' common shift towards the dark side is measured and
+        removed (see Notes). None: the lines as found.
+    min_shift_sigmas : float
+        The shift is removed only where it exceeds this many of its standard
+        errors (on an image without it, e.g. a linear render, the estimate is
+        noise and moving the sides by it would only add that noise).
+    details : bool
+        Also return ``{"shift_px": δ, "shift_se_px": its standard error,
+        "pair_points": n, "applied": bool}`` (δ 0 and n 0 where no pair edge
+        was seen or ``pair_edge_at`` is None).
 
     Returns
     -------
     ndarray (4, 2) or None
-        None when a side has too few edge points.
+        None when a side has too few edge points. With ``details``, ``(corners, dict)``.
+
+    Notes
+    -----
+    In a photograph an edge's gradient peak is not where the print's edge
+    is: the camera's response to light is not linear (gamma, tone curve) and
+    the blur happens before it, so every black/white edge moves towards its
+    dark side by some δ (0–0.4 px in OpenCV's chessboard photographs,
+    depending on the photo's focus and exposure). A black square then comes
+    out too small, and its pose too far: +0.5–2 % of the range for a marker
+    of 40–60 px. δ is the same on every edge with the same two grey levels,
+    whatever the (monotonic) response and (symmetric) blur, so it shows as
+    the gap between two edges of opposite polarity at a known spacing: a
+    dark strip (the marker's border) looks 2δ narrower, a bright one 2δ
+    wider. The spacing is predicted from the square's own homography, δ
+    solved from it (pooled over the sides, weighted by their points), and
+    the four sides moved out by δ.
 
     Examples
     --------
@@ -248,26 +335,29 @@ def edge_corners(image, corners_px, camera: CameraModel, *, sigma_px: float = 1.
     img = _grey(image)
     c = np.asarray(corners_px, float).reshape(4, 2)
     h, w = img.shape
-    pad = int(math.ceil(4 * sigma_px + gate_px + 2))
+    span = float(np.ptp(c, axis=0).max())
+    reach = abs(pair_edge_at) * span if pair_edge_at is not None and pair_edge_at < 0 else 0.0  # an outside pair edge widens the crop
+    pad = int(math.ceil(4 * sigma_px + gate_px + 2 + 1.3 * reach))
     x0, y0 = max(0, int(math.floor(c[:, 0].min())) - pad), max(0, int(math.floor(c[:, 1].min())) - pad)
     x1, y1 = min(w, int(math.ceil(c[:, 0].max())) + pad + 1), min(h, int(math.ceil(c[:, 1].max())) + pad + 1)
     crop = img[y0:y1, x0:x1]
+    nothing = (None, {"shift_px": 0.0, "shift_se_px": math.inf, "pair_points": 0, "applied": False}) if details else None
     if min(crop.shape) < 8:
-        return None
+        return nothing
     # a marker crop is mostly edges, so the noise-based thresholds would be far too high: scale them to the step itself
     contrast = float(np.percentile(crop, 95) - np.percentile(crop, 5)) / 255.0
     if contrast <= 0.05:
-        return None
+        return nothing
     pts = subpixel_edges(crop, sigma_px=sigma_px, low_threshold=0.02 * contrast, high_threshold=0.04 * contrast)
     if len(pts) < 4 * min_points:
-        return None
+        return nothing
     xy = pts.xy_px + np.array([x0, y0], float)
     ahead = pts.xy_px + np.array([x0, y0], float) + 0.5 * pts.normal  # a step along dark → bright, to turn the normals with the lens
     xy_u, ahead_u, c_u = (_undistorted_px(p, camera) for p in (xy, ahead, c))
     normal_u = ahead_u - xy_u
     normal_u /= np.linalg.norm(normal_u, axis=1, keepdims=True)
     centre = c_u.mean(axis=0)
-    lines = []
+    lines, frames = [], []
     for i in range(4):
         a, b = c_u[i], c_u[(i + 1) % 4]
         length = float(np.linalg.norm(b - a))
@@ -278,20 +368,98 @@ def edge_corners(image, corners_px, camera: CameraModel, *, sigma_px: float = 1.
         t, r = (xy_u - a) @ u, (xy_u - a) @ n
         side = (t > end_share * length) & (t < (1 - end_share) * length) & (np.abs(r) < gate_px) & (normal_u @ n > 0.9)
         if np.count_nonzero(side) < min_points:
-            return None
+            return nothing
         fit = fit_line(xy_u[side])
-        lines.append((fit.point_px, fit.direction))
-    out = np.empty((4, 2))
-    for i in range(4):  # corner i joins side i-1 (from corner i-1) and side i (to corner i+1)
-        (p1, d1), (p2, d2) = lines[i - 1], lines[i]
-        A = np.column_stack([d1, -d2])
-        if abs(np.linalg.det(A)) < 1e-6:
-            return None
-        s = np.linalg.solve(A, p2 - p1)
-        out[i] = p1 + s[0] * d1
-    if np.max(np.linalg.norm(out - c_u, axis=1)) > 2 * gate_px:
-        return None
-    return out
+        d = fit.direction if fit.direction @ u > 0 else -fit.direction
+        lines.append((fit.point_px, d))
+        frames.append((a, u, length, np.array([-d[1], d[0]]) * (1.0 if np.array([-d[1], d[0]]) @ n > 0 else -1.0), int(np.count_nonzero(side))))
+    out = _intersections(lines)
+    if out is None:
+        return nothing
+    shift, shift_se, n_pair, applied = 0.0, math.inf, 0, False
+    if pair_edge_at is not None:
+        shift, shift_se, move, n_pair = _edge_shift(lines, frames, xy_u, normal_u, pts.width_px, float(pair_edge_at), end_share, gate_px, min_points)
+        applied = n_pair > 0 and abs(shift) > min_shift_sigmas * shift_se
+        if applied:
+            moved = [(p + m * fr[3], d) for (p, d), fr, m in zip(lines, frames, move)]
+            out = _intersections(moved)
+            if out is None:
+                return nothing
+    if np.max(np.linalg.norm(out - c_u, axis=1)) > 2 * gate_px + abs(shift):
+        return nothing
+    info = {"shift_px": float(shift), "shift_se_px": float(shift_se), "pair_points": int(n_pair), "applied": bool(applied)}
+    return (out, info) if details else out
+
+
+def _edge_shift(lines, frames, xy_u, normal_u, width_px, pair_at: float, end_share: float, gate_px: float,
+                min_points: int, iterations: int = 3) -> tuple[float, float, np.ndarray, int]:
+    """δ, the common shift of the edges towards the dark side (px), from the pair edges, and its standard
+    error; how far to move each side out (4,), and the number of pair-edge points (0: none seen, nothing moved).
+
+    Per side, the pair edge's points (the other polarity: normals inwards)
+    near where the square's homography puts it; their median distance from
+    the side's line is the measured gap ``g`` (inwards positive). The side
+    found lies δ inside the true one and the pair edge δ towards its own
+    dark side, which for both a marker's border and a chessboard's white
+    neighbour is outwards. Where the strip between the two edges is narrow
+    against the blur, each edge's gradient peak is also pushed away from the
+    other by ``p = w·exp(−w²/2σe²)`` (``w`` the strip, ``σe`` the edge
+    profile's width): the side only where its pair edge is (a share ``f``
+    of it). So ``g = E − 2δ + ς(1 + f)p`` (ς = +1 for a pair edge inside,
+    −1 outside), ``E`` the true gap from the homography of the square with
+    each side moved out by ``δ − ςfp`` (``dE/dδ ≈ 2·pair_at``); δ is solved
+    by Newton's method. A strip narrower than 2σe is not used (the
+    push is then no longer a small correction). The standard error is the
+    larger of the gaps' (each a median: 1.25 σ/√n, σ from the points' MAD)
+    carried through, and the scatter of the sides' gaps about the fit.
+    """
+    sign = 1.0 if pair_at > 0 else -1.0
+    shrink = max(pair_at, 0.0)  # an inside pair edge stops a cell short of the corners
+    gaps, weights, sides, share, push, gap_se = [], [], [], np.zeros(4), np.zeros(4), []
+    base = _intersections(lines)
+    H = _square_homography(base)
+    for i, ((p, d), (a, u, length, n, n_side)) in enumerate(zip(lines, frames)):
+        mid, far = _apply_h(H, np.array([_SIDE_MID[i], _SIDE_MID[i] + pair_at * _SIDE_IN[i]]))
+        expect = float((mid - far) @ n)  # > 0: the pair edge lies inside
+        t, r = (xy_u - p) @ d, (xy_u - p) @ n
+        t0 = (a - p) @ d
+        lo, hi = t0 + (end_share + shrink) * length, t0 + (1 - end_share - shrink) * length
+        tol = max(gate_px, 0.25 * abs(expect))
+        sel = (t > lo) & (t < hi) & (np.abs(-r - expect) < tol) & (normal_u @ n < -0.9)
+        if np.count_nonzero(sel) < min_points:
+            continue
+        sigma_e = float(np.median(width_px[sel]))
+        if abs(expect) < 2.0 * sigma_e:
+            continue
+        gaps.append(float(np.median(-r[sel])))
+        weights.append(float(np.count_nonzero(sel)))
+        gap_se.append(1.2533 * 1.4826 * float(np.median(np.abs(-r[sel] - gaps[-1]))) / math.sqrt(weights[-1]))
+        sides.append(i)
+        share[i] = min(1.0, np.count_nonzero(sel) / (1 - 2 * end_share - 2 * shrink) / (n_side / (1 - 2 * end_share)))
+        push[i] = abs(expect) * math.exp(-(expect**2) / (2.0 * sigma_e**2))
+    if not gaps:
+        return 0.0, math.inf, np.zeros(4), 0
+    gaps, weights = np.array(gaps), np.array(weights)
+    slope = 2.0 * pair_at - 2.0
+    se = float(np.sqrt(np.sum((weights * np.array(gap_se)) ** 2)) / weights.sum() / abs(slope))
+    delta = 0.0
+    for _ in range(iterations):
+        move = delta - sign * share * push
+        moved = _intersections([(p + m * fr[3], d) for (p, d), fr, m in zip(lines, frames, move)])
+        if moved is None:
+            return 0.0, math.inf, np.zeros(4), 0
+        Hm = _square_homography(moved)
+        pred = []
+        for i in sides:
+            mid, far = _apply_h(Hm, np.array([_SIDE_MID[i], _SIDE_MID[i] + pair_at * _SIDE_IN[i]]))
+            pred.append(float((mid - far) @ frames[i][3]) - 2.0 * delta + sign * (1.0 + share[i]) * push[i])
+        per_side = gaps - np.array(pred)
+        resid = float(np.sum(weights * per_side) / weights.sum())
+        delta += resid / slope
+    if len(sides) > 1:  # the sides' own scatter: correlated points and each side's pattern make the within-side error optimistic
+        spread = float(np.sqrt(np.sum(weights * (per_side - resid) ** 2) / weights.sum() * len(sides) / (len(sides) - 1)))
+        se = max(se, spread / math.sqrt(len(sides)) / abs(slope))
+    return float(delta), se, delta - sign * share * push, int(weights.sum())
 
 
 @dataclass(frozen=True)
@@ -365,59 +533,118 @@ def rotation_angles_deg(rvecs_a, rvecs_b) -> np.ndarray:
     return out
 
 
-def choose_poses(candidates: list[PoseCandidates], frames, *, turn_sigma_deg: float = 5.0, corner_sigma_px: float | None = None) -> np.ndarray:
-    """Which of the two IPPE poses to take in each frame of one marker (0 or 1 per detection).
+def estimate_corner_sigma_px(candidates: list[PoseCandidates], floor_px: float = 0.02) -> float:
+    """The corners' noise σ (px per axis) from the best fits: the median of their SSE over ``2 ln 2``.
 
-    The cost of a path through the candidates is the sum of
+    The best pose leaves a χ² with 8 − 6 = 2 degrees of freedom, whose
+    median is ``2 ln 2 · σ²``; pooled over every detection given (all markers
+    of an input), floored at ``floor_px``.
+    """
+    if not candidates:
+        return float(floor_px)
+    sse = np.array([c.sse_px2[0] for c in candidates])
+    return max(math.sqrt(float(np.median(sse)) / (2.0 * math.log(2.0))), float(floor_px))
 
-    * per frame: ``sse / (2 σc²)``, the negative log-likelihood of the corners
-      under Gaussian noise σc (estimated from the best fits: the median of
-      their SSE over ``2 ln 2``, the median of a χ² with the 8 − 6 = 2 degrees
-      of freedom; floored at 0.01 px), so the reprojection-error ratio weighs
-      in as a likelihood ratio;
-    * between detections: ``θ² / (2 σt² · gap)``, the orientation change θ
-      under a random walk of ``turn_sigma_deg`` per frame (``gap`` frames apart).
 
-    No frame is decided by its ratio alone: with corners good to a few
-    hundredths of a pixel, a small marker seen within some 15° of head-on
-    can fit its wrong pose several times better than its right one
-    (``benchmarks/bench_markers.py``), and its neighbours then outvote it.
+def orientation_sigma_deg(size_m: float, K, rvec, tvec, corner_sigma_px: float) -> float:
+    """1-σ of a square marker's orientation (deg) from corners of σ per axis (Fisher information, 8 coordinates → 6)."""
+    _, jac = cv2.projectPoints(_square_points(size_m), np.asarray(rvec, float), np.asarray(tvec, float), np.asarray(K, float), None)
+    info = jac[:, :6].T @ jac[:, :6]
+    try:
+        cov = np.linalg.inv(info)
+    except np.linalg.LinAlgError:
+        return float("inf")
+    return math.degrees(corner_sigma_px * math.sqrt(max(float(np.trace(cov[:3, :3])), 0.0)))
 
-    The cheapest path is found by dynamic programming (Viterbi), both
-    directions of time at once: a frame seen head-on takes the pose that
-    continues its clear neighbours.
+
+@dataclass(frozen=True)
+class FlipChoice:
+    """Which IPPE pose each detection of one marker takes, and how sure that is.
+
+    ``pick`` (n,) 0 or 1; ``flip_ratio`` (n,) the posterior probability of
+    the pose not taken over the taken one's (0 = ruled out, 1 =
+    indistinguishable); ``linked`` (n,) True where the detection is tied to
+    the one before it by continuity (a sequence, see :func:`choose_poses`);
+    ``apart_deg`` (n,) the angle between the two candidates.
+    """
+
+    pick: np.ndarray
+    flip_ratio: np.ndarray
+    linked: np.ndarray
+    apart_deg: np.ndarray
+
+
+def _logsumexp(a, axis):
+    m = np.max(a, axis=axis, keepdims=True)
+    return np.squeeze(m, axis=axis) + np.log(np.sum(np.exp(a - m), axis=axis))
+
+
+def choose_poses(candidates: list[PoseCandidates], frames, *, turn_sigma_deg: float = 5.0, corner_sigma_px: float | None = None,
+                 sequence_share: float = 0.5, continuity: bool = True) -> FlipChoice:
+    """Which of the two IPPE poses to take in each frame of one marker, with the odds of the other.
+
+    Each detection's two poses are weighed by the likelihood of its corners
+    under Gaussian noise σc (``exp(−sse / 2σc²)``; σc from
+    :func:`estimate_corner_sigma_px` unless given). Continuity in time adds evidence
+    **only where the frames are a sequence**, which is decided from the data,
+    link by link: two consecutive detections are tied when the smallest
+    rotation between a candidate of one and a candidate of the other is
+
+    * less than ``sequence_share`` × the larger of the two frames' candidate
+      separations (the motion is small against the difference the flip
+      makes, so it can tell the two branches apart), and
+    * less than 3 ``turn_sigma_deg`` √gap (a plausible motion between frames).
+
+    A folder of unrelated views fails these, so each view stands on its own
+    evidence. Along tied detections the orientation is a random walk of
+    ``turn_sigma_deg`` per frame; the posterior of each frame's two poses
+    is computed over the whole chain (forward–backward), the more probable
+    one is taken and ``flip_ratio`` is the other's probability over it.
 
     Examples
     --------
     >>> up, tilt = np.zeros(3), np.array([0.3, 0.0, 0.0])
     >>> sure = PoseCandidates(np.array([tilt, up]), np.zeros((2, 3)), np.array([0.01, 0.5]))
     >>> unsure = PoseCandidates(np.array([up, tilt + 0.01]), np.zeros((2, 3)), np.array([0.010, 0.011]))
-    >>> choose_poses([sure, unsure, sure], [0, 1, 2]).tolist()    # frame 1 follows its neighbours
-    [0, 1, 0]
+    >>> choice = choose_poses([sure, unsure, sure], [0, 1, 2])   # frame 1 follows its neighbours
+    >>> choice.pick.tolist(), choice.linked.tolist(), bool(choice.flip_ratio[1] < 1e-3)
+    ([0, 1, 0], [False, True, True], True)
+    >>> alone = choose_poses([unsure], [0])                     # on its own, a coin toss: the odds say so
+    >>> alone.pick.tolist(), bool(alone.flip_ratio[0] > 0.9)
+    ([0], True)
     """
     n = len(candidates)
     if n == 0:
-        return np.zeros(0, np.int64)
+        z = np.zeros(0)
+        return FlipChoice(z.astype(np.int64), z, z.astype(bool), z)
     sse = np.array([c.sse_px2 for c in candidates])
     if corner_sigma_px is None:
-        corner_sigma_px = math.sqrt(float(np.median(sse[:, 0])) / (2.0 * math.log(2.0)))
-    var_c = max(corner_sigma_px, 0.01) ** 2
-    unary = sse / (2.0 * var_c)
+        corner_sigma_px = estimate_corner_sigma_px(candidates)
+    loglik = -sse / (2.0 * max(corner_sigma_px, 1e-6) ** 2)
+    apart = np.array([rotation_angles_deg(c.rvecs[:1], c.rvecs[1:])[0] for c in candidates])
     frames = np.asarray(frames, float)
-    cost = unary[0].copy()
-    back = np.zeros((n, 2), np.int64)
-    for t in range(1, n):
+    log_t = np.zeros((n, 2, 2))  # log P(branch j at t | branch i at t-1); uniform where not linked
+    log_t[:] = math.log(0.5)
+    linked = np.zeros(n, bool)
+    for t in range(1, n if continuity else 0):
         gap = max(frames[t] - frames[t - 1], 1.0)
-        prev, cur = candidates[t - 1].rvecs, candidates[t].rvecs
-        theta = rotation_angles_deg(np.repeat(prev, 2, axis=0), np.tile(cur, (2, 1))).reshape(2, 2)  # [from, to]
-        total = cost[:, None] + theta**2 / (2.0 * turn_sigma_deg**2 * gap)
-        back[t] = np.argmin(total, axis=0)
-        cost = total[back[t], [0, 1]] + unary[t]
-    path = np.empty(n, np.int64)
-    path[-1] = int(np.argmin(cost))
+        theta = rotation_angles_deg(np.repeat(candidates[t - 1].rvecs, 2, axis=0), np.tile(candidates[t].rvecs, (2, 1))).reshape(2, 2)
+        move = float(theta.min())
+        if move < sequence_share * max(apart[t - 1], apart[t]) and move < 3.0 * turn_sigma_deg * math.sqrt(gap):
+            linked[t] = True
+            lt = -(theta**2) / (2.0 * turn_sigma_deg**2 * gap)
+            log_t[t] = lt - _logsumexp(lt, axis=1)[:, None]
+    fwd = np.empty((n, 2))
+    fwd[0] = loglik[0]
+    for t in range(1, n):
+        fwd[t] = loglik[t] + _logsumexp(fwd[t - 1][:, None] + log_t[t], axis=0)
+    bwd = np.zeros((n, 2))
     for t in range(n - 1, 0, -1):
-        path[t - 1] = back[t, path[t]]
-    return path
+        bwd[t - 1] = _logsumexp(log_t[t] + (loglik[t] + bwd[t])[None, :], axis=1)
+    post = fwd + bwd
+    pick = np.argmax(post, axis=1).astype(np.int64)
+    ratio = np.exp(post[np.arange(n), 1 - pick] - post[np.arange(n), pick])
+    return FlipChoice(pick, ratio, linked, apart)
 
 
 @dataclass(frozen=True)
@@ -437,7 +664,7 @@ class MarkerTrack:
 
     Arrays of length N = frames × markers, in frame order then id order;
     ``position_m`` (N, 3) and ``rvec`` (N, 3) are NaN where ``ok`` is 0;
-    ``reproj_px`` is NaN where the marker was not found.
+    ``reproj_px`` and ``flip_ratio`` are NaN where the marker was not found.
     ``frame_ref`` says in which frame the poses are: ``"camera"`` or ``"plane"``.
     """
 
@@ -448,10 +675,12 @@ class MarkerTrack:
     rvec: np.ndarray
     reproj_px: np.ndarray
     ok: np.ndarray
+    flip_ratio: np.ndarray | None = None
     frame_ref: str = "camera"
     n_frames: int = 0
     n_edge_fallback: int = 0
-    n_ambiguous: int = 0
+    n_undecided: int = 0
+    n_linked: int = 0
     n_continuity: int = 0
     n_duplicates: int = 0
     detections: tuple = field(default=(), repr=False)
@@ -464,18 +693,19 @@ class MarkerTrack:
         return tuple(int(i) for i in np.unique(self.marker_id))
 
     def columns(self) -> dict:
-        """The CSV's columns (DESIGN.md: frame, time_s, marker_id, x_m … rz_rad, reproj_px, ok)."""
+        """The CSV's columns (DESIGN.md: frame, time_s, marker_id, x_m … rz_rad, reproj_px, ok, flip_ratio)."""
+        flip = self.flip_ratio if self.flip_ratio is not None else np.full(len(self.frame), np.nan)
         return {
             "frame": self.frame, "time_s": self.time_s, "marker_id": self.marker_id,
             "x_m": self.position_m[:, 0], "y_m": self.position_m[:, 1], "z_m": self.position_m[:, 2],
             "rx_rad": self.rvec[:, 0], "ry_rad": self.rvec[:, 1], "rz_rad": self.rvec[:, 2],
-            "reproj_px": self.reproj_px, "ok": self.ok.astype(np.int64),
+            "reproj_px": self.reproj_px, "ok": self.ok.astype(np.int64), FLIP_COLUMN: flip,
         }
 
     def to_csv(self, path):
         """Write the trajectory CSV whole or not at all (empty cells where there is no value)."""
         fmt = {c: "%.9g" for c in ("x_m", "y_m", "z_m", "rx_rad", "ry_rad", "rz_rad")}
-        fmt.update({"time_s": "%.9g", "reproj_px": "%.5g"})
+        fmt.update({"time_s": "%.9g", "reproj_px": "%.5g", FLIP_COLUMN: "%.3g"})
         return write_csv(path, self.columns(), fmt)
 
     def in_plane(self, camera: CameraModel) -> "MarkerTrack":
@@ -495,8 +725,12 @@ class MarkerTrack:
     def summary(self) -> str:
         ok = int(self.ok.sum())
         text = f"{self.n_frames} frames, markers {list(self.ids)}, {ok} of {len(self)} marker-frames ok"
-        if self.n_ambiguous:
-            text += f", {self.n_ambiguous} near head-on (flip decided by continuity in {self.n_continuity})"
+        if self.n_undecided:
+            text += f", flip undecided in {self.n_undecided} (ok = 0)"
+        if self.n_linked:
+            text += f", {self.n_linked} frame pairs a sequence (continuity changed {self.n_continuity} choices)"
+        else:
+            text += ", no frames a sequence (each pose on its own evidence)"
         if self.n_edge_fallback:
             text += f", {self.n_edge_fallback} with the detector's corners (too few edge points)"
         if self.n_duplicates:
@@ -507,6 +741,7 @@ class MarkerTrack:
 def _detect_frame(row: int, image, detector, config: MarkerConfig, camera: CameraModel) -> list[Detection]:
     """The detections of one frame: corners (refined from the edges where asked) and both poses."""
     image = _grey(image)  # once per frame, not once per marker (grey frames pass through unchanged)
+    pair_at = 1.0 / (detector.getDictionary().markerSize + 2) if config.edge_shift else None  # the border is one cell of markerSize + 2
     ids, corners = detect_markers(image, detector)
     out = []
     for mid, c in zip(ids, corners):
@@ -514,7 +749,7 @@ def _detect_frame(row: int, image, detector, config: MarkerConfig, camera: Camer
             continue
         refined = None
         if config.corners == "edges":
-            refined = edge_corners(image, c, camera, sigma_px=config.edge_sigma_px)
+            refined = edge_corners(image, c, camera, sigma_px=config.edge_sigma_px, pair_edge_at=pair_at)
         if refined is not None:
             cand = pose_candidates(refined, config.size_m, camera.K, None)
         else:
@@ -576,18 +811,21 @@ def track_markers(frames: Iterable, camera: CameraModel, config: MarkerConfig = 
         which = f"with ids {list(config.ids)} " if config.ids is not None else ""
         raise NoMarkerError(path, f"no {config.dictionary} marker {which}was found in any of the {len(numbers)} frames",
                          "check --dict (the printed marker's dictionary) and --ids, and that the marker is in view, in focus and lit")
-    return _assemble(np.array(numbers), np.array(times), dets, config)
+    return _assemble(np.array(numbers), np.array(times), dets, config, camera)
 
 
-def _assemble(numbers: np.ndarray, times: np.ndarray, dets: list[Detection], config: MarkerConfig) -> MarkerTrack:
+def _assemble(numbers: np.ndarray, times: np.ndarray, dets: list[Detection], config: MarkerConfig, camera: CameraModel) -> MarkerTrack:
     """One row per marker per frame from the detections, the flips decided per marker."""
     ids = sorted(config.ids) if config.ids is not None else sorted({d.marker_id for d in dets})
     n_f, n_m = len(numbers), len(ids)
     pos = np.full((n_f, n_m, 3), np.nan)
     rvec = np.full((n_f, n_m, 3), np.nan)
     reproj = np.full((n_f, n_m), np.nan)
+    flip = np.full((n_f, n_m), np.nan)
     ok = np.zeros((n_f, n_m), bool)
-    n_amb = n_cont = n_dup = 0
+    # one corner noise for the whole input: a marker seen once cannot estimate its own
+    sigma_c = estimate_corner_sigma_px([d.candidates for d in dets], config.corner_floor_px)
+    n_undecided = n_linked = n_cont = n_dup = 0
     for j, mid in enumerate(ids):
         mine = [d for d in dets if d.marker_id == mid]
         rows = np.array([d.row for d in mine])
@@ -597,24 +835,28 @@ def _assemble(numbers: np.ndarray, times: np.ndarray, dets: list[Detection], con
         if not mine:
             continue
         cands = [d.candidates for d in mine]
-        if config.resolve_flips:
-            pick = choose_poses(cands, numbers[[d.row for d in mine]], turn_sigma_deg=config.turn_sigma_deg)
-        else:
-            pick = np.zeros(len(mine), np.int64)
-        n_amb += sum(c.ratio < 2.0 for c in cands)
-        n_cont += int(np.count_nonzero(pick))
-        for d, k in zip(mine, pick):
+        choice = choose_poses(cands, numbers[[d.row for d in mine]], turn_sigma_deg=config.turn_sigma_deg, corner_sigma_px=sigma_c,
+                              sequence_share=config.sequence_share, continuity=config.resolve_flips)
+        n_linked += int(choice.linked.sum())
+        n_cont += int(np.count_nonzero(choice.pick))  # the candidates are sorted best first: 1 = not the frame's own best
+        for d, k, ratio, apart in zip(mine, choice.pick, choice.flip_ratio, choice.apart_deg):
             err = float(d.candidates.rms_px[k])
             reproj[d.row, j] = err
-            if err <= config.max_reproj_px:
-                ok[d.row, j] = True
-                pos[d.row, j] = d.candidates.tvecs[k]
-                rvec[d.row, j] = d.candidates.rvecs[k]
+            flip[d.row, j] = ratio
+            if err > config.max_reproj_px:
+                continue
+            if ratio > config.max_flip_ratio and apart > config.flip_sigmas * orientation_sigma_deg(
+                    config.size_m, camera.K, d.candidates.rvecs[k], d.candidates.tvecs[k], sigma_c):
+                n_undecided += 1  # two clearly different poses, neither ruled out: not a pose to trust
+                continue
+            ok[d.row, j] = True
+            pos[d.row, j] = d.candidates.tvecs[k]
+            rvec[d.row, j] = d.candidates.rvecs[k]
     return MarkerTrack(
         frame=np.repeat(numbers, n_m), time_s=np.repeat(times, n_m), marker_id=np.tile(np.array(ids, np.int64), n_f),
-        position_m=pos.reshape(-1, 3), rvec=rvec.reshape(-1, 3), reproj_px=reproj.ravel(), ok=ok.ravel(),
+        position_m=pos.reshape(-1, 3), rvec=rvec.reshape(-1, 3), reproj_px=reproj.ravel(), ok=ok.ravel(), flip_ratio=flip.ravel(),
         n_frames=n_f, n_edge_fallback=sum(config.corners == "edges" and not d.edge_refined for d in dets),
-        n_ambiguous=n_amb, n_continuity=n_cont, n_duplicates=n_dup, detections=tuple(dets),
+        n_undecided=n_undecided, n_linked=n_linked, n_continuity=n_cont, n_duplicates=n_dup, detections=tuple(dets),
     )
 
 
