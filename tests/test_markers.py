@@ -34,9 +34,13 @@ from jawgauge.vision.markers import (
     MarkerConfig,
     NoMarkerError,
     aruco_dictionary,
+    choose_poses,
     detect_markers,
+    estimate_corner_sigma_px,
     edge_corners,
+    frame_edge_corners,
     make_detector,
+    orientation_sigma_deg,
     pose_candidates,
     rotation_angles_deg,
     track_markers,
@@ -235,3 +239,168 @@ def test_bad_inputs_exit_2_with_the_fix(tmp_path, capsys):
     with pytest.raises(NoMarkerError):
         track_markers([(0, 0.0, img)], CAM, MarkerConfig(dictionary="DICT_6X6_250", size_m=0.04, ids=(3,)), show_progress=False)
     assert not (tmp_path / "t.csv").exists()  # no output for bad input
+
+
+# ---------------------------------------------------------------- flips: sequences, unrelated views, undecided
+def _flip_frames(scene, rvecs, tvecs, seed, blur_px=1.0, noise_dn=3.0):
+    return list(render_sequence(scene, CAM.K, None, rvecs, tvecs, CAM.image_size, blur_px=blur_px, noise_dn=noise_dn, seed=seed))
+
+
+def test_unrelated_views_get_no_continuity():
+    """A folder of views of one small marker at unrelated orientations: no frame pair is a sequence, and each
+    view's flip odds are its own (the same as when it is tracked alone with the same corner noise)."""
+    scene = MarkerScene(size_m=0.025)
+    rng = np.random.default_rng(4)
+    rvecs = [facing_rvec(*rng.uniform(-25, 25, 2), spin_deg=rng.uniform(-180, 180)) for _ in range(8)]
+    tvecs = [[rng.uniform(-0.1, 0.1), rng.uniform(-0.07, 0.07), 0.7] for _ in range(8)]
+    frames = _flip_frames(scene, rvecs, tvecs, seed=2)
+    track = track_markers(frames, CAM, MarkerConfig(size_m=0.025), show_progress=False)
+    assert track.n_linked == 0 and "no frames a sequence" in track.summary()
+    cands = [d.candidates for d in track.detections]
+    sigma = estimate_corner_sigma_px(cands)
+    joint = choose_poses(cands, [d.row for d in track.detections], corner_sigma_px=sigma)
+    assert not joint.linked.any()
+    for k, c in enumerate(cands):
+        alone = choose_poses([c], [0], corner_sigma_px=sigma)
+        assert alone.pick[0] == joint.pick[k] and alone.flip_ratio[0] == pytest.approx(joint.flip_ratio[k], rel=1e-9)
+
+
+def test_a_sequence_gets_continuity():
+    """The same small marker turning smoothly: every frame pair is a sequence, and continuity decides the flips
+    that the frames alone leave open (fewer undecided rows, none of the trusted ones flipped)."""
+    scene = MarkerScene(size_m=0.025)
+    tilts = np.linspace(-30, 30, 31)
+    rvecs = [facing_rvec(a, 0.3 * a, spin_deg=12) for a in tilts]
+    frames = _flip_frames(scene, rvecs, [[0.02, 0.01, 0.8]] * len(tilts), seed=1)
+    seq = track_markers(frames, CAM, MarkerConfig(size_m=0.025), show_progress=False)
+    alone = track_markers(frames, CAM, MarkerConfig(size_m=0.025, resolve_flips=False), show_progress=False)
+    # every consecutive pair is tied but the one or two right at head-on, where the two poses meet (there the motion is
+    # not small against their difference, and which of them is taken matters least)
+    assert seq.n_linked >= len(seq.detections) - 3 and alone.n_linked == 0
+    assert seq.n_undecided < alone.n_undecided
+    assert seq.ok.sum() > alone.ok.sum()
+    errs = rotation_angles_deg(seq.rvec[seq.ok], np.array(rvecs)[seq.ok])
+    assert np.all(errs < 5.0)
+
+
+def test_an_undecided_flip_is_ok_0_and_the_trusted_ones_are_right():
+    """Single views of a 20 px marker near head-on: where the other IPPE pose is not ruled out (flip_ratio above
+    the limit, the two poses clearly apart) the row is ok = 0 with empty pose cells; among the trusted rows
+    the wrong pose is taken no more often than their own odds allow."""
+    scene = MarkerScene(size_m=0.02)
+    cfg = MarkerConfig(size_m=0.02)
+    rng = np.random.default_rng(9)
+    undecided = wrong = 0
+    expected_wrong = 0.0
+    for k in range(24):
+        rv = facing_rvec(*rng.uniform(-18, 18, 2), spin_deg=rng.uniform(-180, 180))
+        frames = _flip_frames(scene, [rv], [[0.0, 0.0, 0.7]], seed=100 + k)
+        try:
+            track = track_markers(frames, CAM, cfg, show_progress=False)
+        except NoMarkerError:
+            continue
+        ratio = track.flip_ratio[0]
+        d = track.detections[0]
+        apart = rotation_angles_deg(d.candidates.rvecs[:1], d.candidates.rvecs[1:])[0]
+        sigma_rot = orientation_sigma_deg(0.02, CAM.K, d.candidates.rvecs[0], d.candidates.tvecs[0],
+                                          estimate_corner_sigma_px([d.candidates], cfg.corner_floor_px))
+        if ratio > cfg.max_flip_ratio and apart > cfg.flip_sigmas * sigma_rot:
+            undecided += 1
+            assert not track.ok[0] and np.all(np.isnan(track.position_m[0])) and np.all(np.isnan(track.rvec[0]))
+            assert track.n_undecided == 1 and "flip undecided in 1 (ok = 0)" in track.summary()
+        if track.ok[0]:
+            expected_wrong += ratio / (1 + ratio)
+            e = rotation_angles_deg(d.candidates.rvecs, [rv, rv])
+            chosen = rotation_angles_deg(track.rvec[:1], [rv])[0]
+            wrong += bool(chosen > e.min() + 1e-6 and apart > 5.0)
+    assert undecided >= 3  # the case is exercised
+    # the trusted rows' own odds: wrong picks are a Poisson count of mean expected_wrong
+    assert wrong <= expected_wrong + 3 * np.sqrt(expected_wrong) + 1
+
+
+# ---------------------------------------------------------------- range bias on real photographs
+def _black_square_offsets(case, pair_edge_at):
+    """Outward offsets (px) of each black square's sides, found from its edges, from the lines through the board's
+    X-junction corners (which neither blur nor the tone curve moves), undistorted; and the squares' range errors (%)."""
+    from jawgauge.vision.markers import _undistorted_px
+
+    cam = CameraModel((640, 480), case.K, case.dist)
+    C = case.corners_px
+    Cu = _undistorted_px(C.reshape(-1, 2), cam).reshape(C.shape)
+    Rb = cv2.Rodrigues(case.board_rvec)[0]
+    offsets, ranges, squares = [], [], []
+    for j in range(5):
+        for i in range(8):
+            q = np.array([C[j, i], C[j, i + 1], C[j + 1, i + 1], C[j + 1, i]])
+            inner = np.round(q.mean(0) + 0.5 * (q - q.mean(0))).astype(np.int32)
+            mask = np.zeros(case.image.shape, np.uint8)
+            cv2.fillConvexPoly(mask, inner, 1)
+            if case.image[mask > 0].mean() < 100:
+                squares.append((i, j, q))  # a black square
+    found, _ = frame_edge_corners(case.image, [q for *_, q in squares], cam, pair_edge_at=pair_edge_at)
+    for (i, j, q), ec in zip(squares, found):
+            if ec is None:
+                continue
+            qu = np.array([Cu[j, i], Cu[j, i + 1], Cu[j + 1, i + 1], Cu[j + 1, i]])
+            centre = qu.mean(0)
+            for s in range(4):
+                a, b = qu[s], qu[(s + 1) % 4]
+                u = (b - a) / np.linalg.norm(b - a)
+                n = np.array([-u[1], u[0]])
+                n = n if n @ (a - centre) > 0 else -n
+                offsets.append(((ec[s] + ec[(s + 1) % 4]) / 2 - (a + b) / 2) @ n)
+            ref = Rb @ (np.array([i + 0.5, j + 0.5, 0.0]) * 0.025) + case.board_tvec
+            t = pose_candidates(ec, 0.025, case.K, None).tvecs[0]
+            ranges.append(100 * (np.linalg.norm(t) / np.linalg.norm(ref) - 1))
+    return np.array(offsets), np.array(ranges)
+
+
+def test_real_squares_edge_shift_is_measured_and_removed():
+    """Real photographs, nothing rendered: the black squares' sides as found lie inside the X-junction lines by a
+    photo-dependent shift (the tone curve under blur); measured from the white neighbours' far sides and removed,
+    every photograph's median offset is within 4 standard errors of zero (the sides' scatter and the reference
+    lines' own error from the board's corner scatter), and the squares' median range error within its own
+    statistical bound."""
+    cases = _need_photos()
+    shifted_photos = 0
+    all_ranges = []
+    for case in cases:
+        before, _ = _black_square_offsets(case, None)
+        after, ranges = _black_square_offsets(case, -1.0)
+        # median of n sides: 1.25 s / sqrt(n); each reference side midpoint: the corner scatter / sqrt(2), 4 sides a square
+        se = 1.25 * 1.4826 * np.median(np.abs(after - np.median(after))) / np.sqrt(len(after)) + case.rms_px / np.sqrt(2 * len(after) / 4)
+        shifted_photos += abs(np.median(before)) > 4 * se
+        assert abs(np.median(after)) < 4 * se, (case.name, np.median(before), np.median(after), se)
+        all_ranges.append(np.median(ranges))
+    assert shifted_photos >= 3  # the effect is there to remove: several photographs show it beyond their error
+    all_ranges = np.array(all_ranges)
+    # photo medians scatter with the reference's own range error (54 corners) and the squares': their spread is the scale
+    assert abs(np.median(all_ranges)) < 3 * 1.25 * all_ranges.std(ddof=1) / np.sqrt(len(all_ranges)) + 0.1
+
+
+def test_range_bias_of_markers_composited_into_real_photographs():
+    """30 mm DICT_6X6_250 markers printed on the board plane of four real photographs (held out from the choice of
+    the rules: left08, 09, 12, 14), seen through a camera's tone curve (gamma 2.2, the blur the photograph's own):
+    their range comes out too far by over 1 % with the sides as found; with the shift removed, the median range
+    error is within 4 standard errors of its median of zero (those errors' own scatter)."""
+    from jawgauge.validation.markers import markers_on_photo, photo_blur_px
+
+    cases = [c for c in _need_photos() if c.name in ("left08.jpg", "left09.jpg", "left12.jpg", "left14.jpg")]
+    spots = ((1.5, 1.5), (6.5, 1.5), (1.5, 3.5), (6.5, 3.5))
+    rng = np.random.default_rng(5)
+    errs = {True: [], False: []}
+    for case in cases:
+        scenes = [MarkerScene(dictionary="DICT_6X6_250", marker_id=k, size_m=0.03) for k in range(len(spots))]
+        img, poses = markers_on_photo(case, scenes, [(a * 0.025, b * 0.025, 0.0) for a, b in spots], blur_px=photo_blur_px(case),
+                                      gamma=2.2, rng=rng)
+        cam = CameraModel((640, 480), case.K, case.dist)
+        for shift in (True, False):
+            track = track_markers([(0, 0.0, img)], cam, MarkerConfig(dictionary="DICT_6X6_250", size_m=0.03, edge_shift=shift),
+                                  show_progress=False)
+            assert track.ok.all(), case.name
+            for mid, t in zip(track.marker_id, track.position_m):
+                errs[shift].append(100 * (np.linalg.norm(t) / np.linalg.norm(poses[mid][1]) - 1))
+    after, before = np.array(errs[True]), np.array(errs[False])
+    se = 1.25 * after.std(ddof=1) / np.sqrt(len(after))
+    assert np.median(before) > 1.0 and np.median(before) > 10 * se
+    assert abs(np.median(after)) < 4 * se, (np.median(after), se)

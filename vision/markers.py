@@ -82,6 +82,8 @@ __all__ = [
     "make_detector",
     "detect_markers",
     "edge_corners",
+    "shifted_corners",
+    "frame_edge_corners",
     "PoseCandidates",
     "pose_candidates",
     "choose_poses",
@@ -167,7 +169,11 @@ class MarkerConfig:
         than this share of the two poses' difference (:func:`choose_poses`).
     edge_shift : bool
         Remove the edges' common shift towards the dark side, measured on the
-        border's inner edge (:func:`edge_corners`, ``pair_edge_at``).
+        border's inner edge (:func:`edge_corners`, ``pair_edge_at``) and
+        pooled over the frame's markers.
+    shift_sigmas : float
+        The shift is removed only where it exceeds this many of its standard
+        errors (else it is noise: on a linear render there is none).
     corner_floor_px : float
         Floor of the corner noise σ estimated from the fits (px).
     """
@@ -180,10 +186,11 @@ class MarkerConfig:
     max_reproj_px: float = 1.0
     resolve_flips: bool = True
     turn_sigma_deg: float = 5.0
-    max_flip_ratio: float = 0.05
+    max_flip_ratio: float = 0.1
     flip_sigmas: float = 3.0
     sequence_share: float = 0.5
     edge_shift: bool = True
+    shift_sigmas: float = 3.0
     corner_floor_px: float = 0.02
 
     def __post_init__(self):
@@ -262,6 +269,9 @@ def _apply_h(H, uv) -> np.ndarray:
     return p[:, :2] / p[:, 2:3]
 
 
+#: narrowest strip between a side and its pair edge that measures the shift, in edge-profile σ (chosen on the renders and
+#: the composites of left01-07: narrower strips under a tone curve give too small a shift)
+STRIP_SIGMAS = 4.0
 #: per side, the unit-square point at its middle and the unit inward direction (sides 0..3: top, right, bottom, left)
 _SIDE_MID = np.array([[0.5, 0.0], [1.0, 0.5], [0.5, 1.0], [0.0, 0.5]])
 _SIDE_IN = np.array([[0.0, 1.0], [-1.0, 0.0], [0.0, -1.0], [1.0, 0.0]])
@@ -376,25 +386,31 @@ def edge_corners(image, corners_px, camera: CameraModel, *, sigma_px: float = 1.
     out = _intersections(lines)
     if out is None:
         return nothing
-    shift, shift_se, n_pair, applied = 0.0, math.inf, 0, False
-    if pair_edge_at is not None:
-        shift, shift_se, move, n_pair = _edge_shift(lines, frames, xy_u, normal_u, pts.width_px, float(pair_edge_at), end_share, gate_px, min_points)
-        applied = n_pair > 0 and abs(shift) > min_shift_sigmas * shift_se
-        if applied:
-            moved = [(p + m * fr[3], d) for (p, d), fr, m in zip(lines, frames, move)]
-            out = _intersections(moved)
-            if out is None:
-                return nothing
-    if np.max(np.linalg.norm(out - c_u, axis=1)) > 2 * gate_px + abs(shift):
+    if np.max(np.linalg.norm(out - c_u, axis=1)) > 2 * gate_px:
         return nothing
-    info = {"shift_px": float(shift), "shift_se_px": float(shift_se), "pair_points": int(n_pair), "applied": bool(applied)}
+    shift, shift_se, push, n_pair = 0.0, math.inf, np.zeros(4), 0
+    if pair_edge_at is not None:
+        shift, shift_se, push, n_pair = _edge_shift(lines, frames, xy_u, normal_u, pts.width_px, float(pair_edge_at), end_share, gate_px, min_points)
+    info = {"shift_px": float(shift), "shift_se_px": float(shift_se), "pair_points": int(n_pair), "applied": False,
+            "sides": tuple((p, d, fr[3]) for (p, d), fr in zip(lines, frames)), "push_px": push, "found": out}
+    if n_pair and abs(shift) > min_shift_sigmas * shift_se:
+        moved = shifted_corners(info, shift)
+        if moved is not None:
+            out, info["applied"] = moved, True
     return (out, info) if details else out
+
+
+def shifted_corners(info: dict, shift_px: float) -> np.ndarray | None:
+    """The corners of :func:`edge_corners` (its ``details``) with the sides moved out by ``shift_px``
+    (less the push of the pair edge that was measured): e.g. a frame's pooled shift. None if two sides are parallel."""
+    return _intersections([(p + (shift_px - q) * n, d) for (p, d, n), q in zip(info["sides"], info["push_px"])])
 
 
 def _edge_shift(lines, frames, xy_u, normal_u, width_px, pair_at: float, end_share: float, gate_px: float,
                 min_points: int, iterations: int = 3) -> tuple[float, float, np.ndarray, int]:
     """δ, the common shift of the edges towards the dark side (px), from the pair edges, and its standard
-    error; how far to move each side out (4,), and the number of pair-edge points (0: none seen, nothing moved).
+    error; the push of each side's pair edge on it (4,, px outwards), and the number of pair-edge points
+    (0: none seen, nothing to move).
 
     Per side, the pair edge's points (the other polarity: normals inwards)
     near where the square's homography puts it; their median distance from
@@ -408,8 +424,9 @@ def _edge_shift(lines, frames, xy_u, normal_u, width_px, pair_at: float, end_sha
     of it). So ``g = E − 2δ + ς(1 + f)p`` (ς = +1 for a pair edge inside,
     −1 outside), ``E`` the true gap from the homography of the square with
     each side moved out by ``δ − ςfp`` (``dE/dδ ≈ 2·pair_at``); δ is solved
-    by Newton's method. A strip narrower than 2σe is not used (the
-    push is then no longer a small correction). The standard error is the
+    by Newton's method. A strip narrower than ``STRIP_SIGMAS`` σe is not used (the
+    push is then no longer a small correction, and other edges near by
+    push too). The standard error is the
     larger of the gaps' (each a median: 1.25 σ/√n, σ from the points' MAD)
     carried through, and the scatter of the sides' gaps about the fit.
     """
@@ -429,7 +446,7 @@ def _edge_shift(lines, frames, xy_u, normal_u, width_px, pair_at: float, end_sha
         if np.count_nonzero(sel) < min_points:
             continue
         sigma_e = float(np.median(width_px[sel]))
-        if abs(expect) < 2.0 * sigma_e:
+        if abs(expect) < STRIP_SIGMAS * sigma_e:
             continue
         gaps.append(float(np.median(-r[sel])))
         weights.append(float(np.count_nonzero(sel)))
@@ -445,7 +462,7 @@ def _edge_shift(lines, frames, xy_u, normal_u, width_px, pair_at: float, end_sha
     delta = 0.0
     for _ in range(iterations):
         move = delta - sign * share * push
-        moved = _intersections([(p + m * fr[3], d) for (p, d), fr, m in zip(lines, frames, move)])
+        moved = _intersections([(p + m * fr[3], d) for (p, d), fr, m in zip(lines, frames, move)])  # as shifted_corners
         if moved is None:
             return 0.0, math.inf, np.zeros(4), 0
         Hm = _square_homography(moved)
@@ -459,7 +476,7 @@ def _edge_shift(lines, frames, xy_u, normal_u, width_px, pair_at: float, end_sha
     if len(sides) > 1:  # the sides' own scatter: correlated points and each side's pattern make the within-side error optimistic
         spread = float(np.sqrt(np.sum(weights * (per_side - resid) ** 2) / weights.sum() * len(sides) / (len(sides) - 1)))
         se = max(se, spread / math.sqrt(len(sides)) / abs(slope))
-    return float(delta), se, delta - sign * share * push, int(weights.sum())
+    return float(delta), se, sign * share * push, int(weights.sum())
 
 
 @dataclass(frozen=True)
@@ -656,6 +673,7 @@ class Detection:
     corners_px: np.ndarray
     candidates: PoseCandidates
     edge_refined: bool
+    shift_px: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -743,19 +761,44 @@ def _detect_frame(row: int, image, detector, config: MarkerConfig, camera: Camer
     image = _grey(image)  # once per frame, not once per marker (grey frames pass through unchanged)
     pair_at = 1.0 / (detector.getDictionary().markerSize + 2) if config.edge_shift else None  # the border is one cell of markerSize + 2
     ids, corners = detect_markers(image, detector)
+    keep = [k for k, mid in enumerate(ids) if config.ids is None or int(mid) in config.ids]
+    refined, shift = [None] * len(keep), 0.0
+    if config.corners == "edges" and keep:
+        refined, shift = frame_edge_corners(image, corners[keep], camera, sigma_px=config.edge_sigma_px, pair_edge_at=pair_at,
+                                            shift_sigmas=config.shift_sigmas)
     out = []
-    for mid, c in zip(ids, corners):
-        if config.ids is not None and int(mid) not in config.ids:
-            continue
-        refined = None
-        if config.corners == "edges":
-            refined = edge_corners(image, c, camera, sigma_px=config.edge_sigma_px, pair_edge_at=pair_at)
-        if refined is not None:
-            cand = pose_candidates(refined, config.size_m, camera.K, None)
+    for k, ref in zip(keep, refined):
+        if ref is not None:
+            cand = pose_candidates(ref, config.size_m, camera.K, None)
         else:
-            cand = pose_candidates(c, config.size_m, camera.K, camera.dist)
-        out.append(Detection(row, int(mid), c, cand, refined is not None))
+            cand = pose_candidates(corners[k], config.size_m, camera.K, camera.dist)
+        out.append(Detection(row, int(ids[k]), corners[k], cand, ref is not None, shift if ref is not None else 0.0))
     return out
+
+
+def frame_edge_corners(image, rough_corners_px, camera: CameraModel, *, sigma_px: float = 1.0, pair_edge_at: float | None = None,
+                       shift_sigmas: float = 3.0) -> tuple[list, float]:
+    """:func:`edge_corners` of every square of one frame, with one shift towards the dark side for them all.
+
+    The shift belongs to the photograph (its blur and tone curve), not to a
+    square, so the squares' estimates are pooled (inverse variance) and a
+    square whose cells are too narrow to show it takes the one the others
+    show. It is removed only where it exceeds ``shift_sigmas`` of its
+    standard error. Returns the corners (undistorted px, None where a
+    square's sides were not found) and the shift removed (0 if none).
+    """
+    found = [edge_corners(image, c, camera, sigma_px=sigma_px, pair_edge_at=pair_edge_at, min_shift_sigmas=math.inf, details=True)
+             for c in rough_corners_px]
+    est = [(i["shift_px"], i["shift_se_px"]) for c, i in found if c is not None and i["pair_points"] and 0 < i["shift_se_px"] < math.inf]
+    shift = 0.0
+    if est:
+        d, se = np.array(est).T
+        w = 1.0 / se**2
+        pooled, pooled_se = float(np.sum(w * d) / w.sum()), float(1.0 / math.sqrt(w.sum()))
+        shift = pooled if abs(pooled) > shift_sigmas * pooled_se else 0.0
+    if not shift:
+        return [c for c, _ in found], 0.0
+    return [None if c is None else shifted_corners(i, shift) for c, i in found], shift
 
 
 def _check_size(image, camera: CameraModel, path, frame: int) -> None:
