@@ -27,6 +27,11 @@ A. Markers composited into the photographs: 4 DICT_6X6_250 markers printed on th
    tilt off the line of sight); range error = (|t| - |t_ref|) / |t_ref|; lateral = the
    position error across the line of sight.
 
+R. Rendered markers (validation.markers, no tone curve) in a folder of 40 unrelated views, a
+   video of a marker turning through head-on three times, and the same pass repeated (each
+   jump back lands on the mirror pose: what continuity cannot tell from a small motion),
+   through both trees' track-markers.
+
 Usage::
 
     python benchmarks/bench_marker_photos.py [--baseline-python /work/venvs/base/bin/python] [--sizes-mm 20,30]
@@ -158,8 +163,8 @@ def make_folders(cases, sizes_mm, gammas, work: Path, seed: int = 0):
     return folders, blur
 
 
-def track(python, tree, folder: Path, camera: Path, size_mm, out: Path):
-    cmd = [python, "-m", "jawgauge", "track-markers", str(folder), "--camera", str(camera), "--dict", "DICT_6X6_250",
+def track(python, tree, folder: Path, camera: Path, size_mm, out: Path, dictionary: str = "DICT_6X6_250"):
+    cmd = [python, "-m", "jawgauge", "track-markers", str(folder), "--camera", str(camera), "--dict", dictionary,
            "--size-m", f"{size_mm * 1e-3}", "--out", str(out)]
     res = subprocess.run(cmd, cwd=tree, capture_output=True, text=True)
     if res.returncode != 0:
@@ -212,12 +217,52 @@ def composites(cases, sizes_mm, gammas, baseline_python, baseline_tree):
                     print(_binned(both, "tilt_deg", [0, 20, 30, 40, 50, 70], "all photos by tilt [deg]"))
 
 
+def rendered(baseline_python, baseline_tree, seed: int = 3):
+    """R: rendered markers on a flat background (validation.markers, no tone curve): a folder of unrelated views and
+    a folder of a marker turning through head-on, through both trees' track-markers."""
+    from jawgauge.validation.markers import facing_rvec, render_sequence
+
+    cam = CameraModel.ideal((640, 480), 800.0)
+    rng = np.random.default_rng(seed)
+    sets = []
+    n = 40
+    rv = [facing_rvec(*rng.uniform(-30, 30, 2), spin_deg=rng.uniform(-180, 180)) for _ in range(n)]
+    tv = [np.array([rng.uniform(-0.1, 0.1), rng.uniform(-0.07, 0.07), rng.uniform(0.6, 0.9)]) for _ in range(n)]
+    sets.append(("unrelated views, 25 mm at 0.6-0.9 m (22-33 px)", rv, tv))
+    tilts = np.linspace(-30, 30, 31)
+    rv = sum(([facing_rvec(a, 0.3 * a, spin_deg=spin) for a in tilts] for spin in (12, 70, 140)), [])
+    tv = [np.array([0.02, 0.01, 0.8])] * len(rv)
+    sets.append(("a video of 3 passes turning -30..30 deg through head-on (spin 12, 70, 140 deg), 25 mm at 0.8 m (25 px)", rv, tv))
+    rv = [facing_rvec(a, 0.3 * a, spin_deg=12) for a in tilts] * 3
+    sets.append(("the same pass 3 times: each jump lands on the other pose's mirror (the known limit)", rv, tv))
+    print("\nR. rendered 25 mm DICT_4X4_50 markers (blur 1 px, noise 3 DN), through `jawgauge track-markers`")
+    with tempfile.TemporaryDirectory() as tmp:
+        work = Path(tmp)
+        camera = work / "camera.json"
+        cam.to_json(camera)
+        for k, (label, rv, tv) in enumerate(sets):
+            folder = work / f"set{k}"
+            folder.mkdir()
+            for m, _, img in render_sequence(MarkerScene(size_m=0.025), cam.K, None, rv, tv, cam.image_size, blur_px=1.0, noise_dn=3.0, seed=k):
+                cv2.imwrite(str(folder / f"{m:06d}.png"), img)
+            refs = {(m, 0): ("render", r, t) for m, (r, t) in enumerate(zip(rv, tv))}
+            print(f"  {label}")
+            for tag, python, tree in (("before", baseline_python, baseline_tree), ("after ", sys.executable, ROOT)):
+                if python is None:
+                    continue
+                out = work / f"set{k}_{tag.strip()}.csv"
+                said = track(python, tree, folder, camera, 25, out, dictionary="DICT_4X4_50")
+                rows = composite_rows(out, refs, 25, cam.K)
+                print(f"   {tag} " + _summary(rows[False], "all") + f"\n          ({said.split(': ', 2)[-1].rsplit(' -> ', 1)[0]})")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--baseline-python", default="/work/venvs/base/bin/python", help="Python of the 'before' tree ('' to skip)")
     ap.add_argument("--baseline-tree", default="/work/base", help="the 'before' tree (its working directory)")
     ap.add_argument("--sizes-mm", default="20,30", help="marker sizes of the composites")
     ap.add_argument("--gammas", default="2.2,1", help="tone curves of the composites")
+    ap.add_argument("--skip-renders", action="store_true", help="leave out section R")
     args = ap.parse_args()
     folder = chessboard_folder(ROOT)
     if folder is None:
@@ -226,6 +271,8 @@ def main():
     t0 = time.perf_counter()
     cases = chessboard_cases(folder)
     base = args.baseline_python if args.baseline_python and Path(args.baseline_python).exists() else None
+    if not args.skip_renders:
+        rendered(base, args.baseline_tree)
     squares(cases)
     composites(cases, [int(v) for v in args.sizes_mm.split(",")], [float(v) for v in args.gammas.split(",")], base, args.baseline_tree)
     print(f"\n({time.perf_counter() - t0:.0f} s)")

@@ -54,7 +54,8 @@ from jawgauge.validation.markers import (
     render_sequence,
 )
 from jawgauge.vision.camera import CameraModel
-from jawgauge.vision.markers import CORNER_METHODS, MarkerConfig, NoMarkerError, choose_poses, pose_candidates, rotation_angles_deg, track_markers
+from jawgauge.vision.markers import (CORNER_METHODS, MarkerConfig, NoMarkerError, choose_poses, estimate_corner_sigma_px, pose_candidates,
+                                     rotation_angles_deg, track_markers)
 
 ROOT = Path(__file__).resolve().parents[1]
 IDEAL = CameraModel.ideal((640, 480), 800.0)
@@ -139,7 +140,7 @@ def flip_counts(size_m, distance_m, corners, seeds):
         tr = track_markers(frames, IDEAL, MarkerConfig(size_m=size_m, corners=corners, resolve_flips=False, max_reproj_px=5.0), show_progress=False)
         cands = [d.candidates for d in tr.detections]
         rows = [d.row for d in tr.detections]
-        for pick, slot in ((np.zeros(len(cands), int), 0), (choose_poses(cands, rows), 1)):
+        for pick, slot in ((np.zeros(len(cands), int), 0), (choose_poses(cands, rows, corner_sigma_px=estimate_corner_sigma_px(cands)).pick, 1)):
             n = 0
             for d, k in zip(tr.detections, pick):
                 e = rotation_angles_deg(d.candidates.rvecs, [rvecs[d.row]] * 2)

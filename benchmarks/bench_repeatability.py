@@ -22,6 +22,9 @@ B. The ISO estimator itself (RP = l + 3 S_l about the sample barycentre) on n
 C. The whole chain from rendered frames (render -> track-markers -> repeatability),
    40 mm marker at ~0.5 m, 20 fps, against the ISO RP of the reached positions.
 
+D. The chain of C with a camera's tone curve (the markers' range bias on real photographs),
+   through the CLIs of the baseline tree and of this one on the same frames: AP and RP.
+
 Usage::
 
     python benchmarks/bench_repeatability.py [--quick]
@@ -107,14 +110,72 @@ def print_chain(quick):
         print(f"{tg.id:>7s} {tg.stats.rp_m * 1e3:11.4f} {rp_t * 1e3:14.4f} {100 * (tg.stats.rp_m / rp_t - 1):6.2f}% {tg.stats.ap_m * 1e3:11.4f} {ap_t * 1e3:14.4f}")
 
 
+def print_chain_trees(quick, baseline_python, baseline_tree):
+    """D: the chain with a camera's tone curve, through the CLIs (track-markers, then repeatability --targets) of
+    the baseline tree and of this one, on the same frames: how the range bias (and any flip) moves AP and RP."""
+    import json
+    import subprocess
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    import cv2
+
+    from jawgauge.validation.markers import camera_response, render_marker
+
+    cam = CameraModel.ideal((640, 480), 800.0)
+    reps = 2 if quick else 4
+    tr = visit_targets(TARGETS, repetitions=reps, dwell_s=1.0, move_s=0.5, rate_hz=20.0, repeat_sigma_m=5e-4, seed=3)
+    scene = MarkerScene(dictionary="DICT_6X6_250", size_m=0.03, marker_id=2)
+    rng = np.random.default_rng(8)
+    print(f"\nD. rendered frames with a tone curve (gamma 2.2, blur 1 px in linear light, 1 DN noise), 30 mm DICT_6X6_250 at ~0.5 m"
+          f" (48 px), {len(tr.t_s)} frames -> track-markers -> repeatability --targets, through each tree's CLI")
+    with tempfile.TemporaryDirectory() as tmp:
+        work = Path(tmp)
+        (work / "frames").mkdir()
+        for n, (t, p) in enumerate(zip(tr.t_s, tr.position_m)):
+            rv = facing_rvec(18.0 + 4 * math.sin(t), 8.0, spin_deg=15.0)
+            img = camera_response(render_marker(scene, cam.K, None, rv, p, cam.image_size, supersample=3), blur_px=1.0, gamma=2.2,
+                                  noise_dn=1.0, rng=rng)
+            cv2.imwrite(str(work / "frames" / f"{n:06d}.png"), img)
+        cam.to_json(work / "camera.json")
+        (work / "targets.csv").write_text("id,x_m,y_m,z_m\n" + "".join(f"{nm},{x},{y},{z}\n" for nm, (x, y, z) in zip(NAMES, TARGETS)))
+        print(f"{'tree':>7s} {'target':>7s} {'RP mm':>8s} {'RP reached':>11s} {'AP mm':>8s} {'AP reached':>11s} {'z bias mm':>10s}")
+        for tag, python, tree in (("before", baseline_python, baseline_tree), ("after", sys.executable, Path(__file__).resolve().parents[1])):
+            if python is None:
+                continue
+            traj, out = work / f"{tag}.csv", work / f"rep_{tag}"
+            for cmd in (["track-markers", str(work / "frames"), "--camera", str(work / "camera.json"), "--dict", "DICT_6X6_250",
+                         "--size-m", "0.03", "--fps", "20", "--out", str(traj)],
+                        ["repeatability", str(traj), "--out", str(out), "--targets", str(work / "targets.csv")]):
+                res = subprocess.run([python, "-m", "jawgauge", *cmd], cwd=tree, capture_output=True, text=True)
+                if res.returncode:
+                    raise RuntimeError(res.stderr)
+            doc = json.loads((out / "repeatability.json").read_text())
+            for k, tg in enumerate(doc["targets"]):
+                idx = NAMES.index(tg["id"])
+                truth = tr.attained_m[tr.target_index == idx]
+                ap_t = float(np.linalg.norm(truth.mean(axis=0) - TARGETS[idx]))
+                zb = (tg["barycentre_m"][2] - truth.mean(axis=0)[2]) * 1e3
+                print(f"{tag:>7s} {tg['id']:>7s} {tg['rp_m'] * 1e3:8.4f} {iso_rp_m(truth) * 1e3:11.4f} {tg['ap_m'] * 1e3:8.4f} {ap_t * 1e3:11.4f} {zb:10.3f}")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer seeds, draws and frames")
+    ap.add_argument("--baseline-python", default="/work/venvs/base/bin/python", help="Python of the 'before' tree for D ('' to skip)")
+    ap.add_argument("--baseline-tree", default="/work/base", help="the 'before' tree (its working directory)")
+    ap.add_argument("--only-trees", action="store_true", help="run section D only")
     args = ap.parse_args()
     t0 = time.perf_counter()
-    print_recovery(args.quick)
-    print_estimator(args.quick)
-    print_chain(args.quick)
+    if not args.only_trees:
+        print_recovery(args.quick)
+        print_estimator(args.quick)
+        print_chain(args.quick)
+    from pathlib import Path
+
+    base = args.baseline_python if args.baseline_python and Path(args.baseline_python).exists() else None
+    print_chain_trees(args.quick, base, args.baseline_tree)
     print(f"\n({time.perf_counter() - t0:.0f} s)")
 
 

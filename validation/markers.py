@@ -58,6 +58,7 @@ __all__ = [
     "marker_on_photo",
     "photo_blur_px",
     "markers_on_photo",
+    "camera_response",
     "edge_corner_sigma_px",
     "neighbour_pull_px",
     "pose_sigma",
@@ -399,8 +400,22 @@ def markers_on_photo(case: PhotoCase, scenes, centres_board_m, *, blur_px: float
         rvec, tvec = _marker_on_board_pose(case, centre)
         img = render_marker(scene, case.K, case.dist, rvec, tvec, (w, h), supersample=supersample, background=img)
         poses.append((rvec, tvec))
-    out = np.asarray(img, float)
+    return camera_response(img, blur_px=blur_px, gamma=gamma, noise_dn=noise_dn, jpeg_quality=jpeg_quality, rng=rng), poses
+
+
+def camera_response(linear, *, blur_px: float, gamma: float = 2.2, noise_dn: float = 0.0, jpeg_quality: int | None = None, rng=None) -> np.ndarray:
+    """What a camera makes of a scene in linear light (0–255): the optics' Gaussian blur, then its tone curve
+    ``255·(v/255)^(1/gamma)``, then noise, 8-bit rounding and JPEG (:func:`degrade`). ``gamma = 1``: a linear camera.
+
+    Examples
+    --------
+    >>> step = np.zeros((8, 40)); step[:, 20:] = 255.0
+    >>> out = camera_response(step, blur_px=1.5, gamma=2.2).astype(float)
+    >>> bool(out[4, 19] > 127)   # the 50 % point of the encoded edge lies inside the dark side
+    True
+    """
+    out = np.asarray(linear, float)
     if blur_px > 0:
         out = cv2.GaussianBlur(out, (0, 0), sigmaX=float(blur_px), sigmaY=float(blur_px), borderType=cv2.BORDER_REPLICATE)
     out = 255.0 * (np.clip(out, 0, 255) / 255.0) ** (1.0 / gamma)
-    return degrade(out, noise_dn=noise_dn, jpeg_quality=jpeg_quality, rng=rng), poses
+    return degrade(out, noise_dn=noise_dn, jpeg_quality=jpeg_quality, rng=rng)

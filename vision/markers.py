@@ -15,17 +15,27 @@ The steps, per frame and marker:
    it is, so its lines give the corner without that bias and from many more
    pixels (``benchmarks/bench_markers.py``). Where a side shows too few edge
    points the detector's corners are used and the frame is counted.
+   In a photograph every black/white edge also lies some δ towards its dark
+   side (the camera's tone curve applied after the blur: 0–0.4 px in
+   OpenCV's chessboard photographs), which shrinks the marker and puts it
+   too far (+1–2 % of the range at 30–50 px). δ is measured on the border's
+   inner edge, one cell inside (a dark strip looks 2δ narrower), pooled
+   over the frame's markers and removed (:func:`edge_corners`,
+   :func:`frame_edge_corners`; ``benchmarks/bench_marker_photos.py``).
 3. **Pose** by ``cv2.solvePnPGeneric`` with ``SOLVEPNP_IPPE_SQUARE``. A square
    seen nearly head-on has two poses that fit its corners almost equally well
    (the normal tilted towards or away from the line of sight: the "flip");
    IPPE returns both, with their reprojection errors, and both are kept.
-4. **The flip** is resolved over the whole sequence of each marker
-   (:func:`choose_poses`): the reprojection errors give each candidate a
-   likelihood (their ratio is the evidence of one frame) and the orientation
-   may only change smoothly from frame to frame (continuity in time); the
-   path of candidates with the least total cost wins (Viterbi). A frame whose
-   wrong candidate fits much worse keeps its best; frames seen near head-on
-   follow their neighbours.
+4. **The flip** (:func:`choose_poses`): the reprojection errors give each
+   candidate a likelihood under the corner noise (estimated from all the
+   input's fits). Continuity in time is further evidence only between
+   frames that are a sequence, decided from the data: the motion between
+   them is small against the difference between the two poses. Along such
+   frames the orientation is a random walk and each frame's two poses get
+   their posterior over the chain (forward–backward); a folder of unrelated
+   views is no chain, each view on its own evidence. ``flip_ratio`` is the
+   posterior odds of the pose not taken; above ``max_flip_ratio`` (with the
+   two poses clearly apart) the flip is undecided and the row is ``ok = 0``.
 
 How good: on rendered markers (``benchmarks/bench_markers.py``) the corners
 from the edges are within 0.01–0.06 px of the truth where ``cornerSubPix``'s
@@ -596,8 +606,21 @@ def _logsumexp(a, axis):
     return np.squeeze(m, axis=axis) + np.log(np.sum(np.exp(a - m), axis=axis))
 
 
+def _forward_backward(loglik: np.ndarray, log_t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Log forward and backward messages of a two-state chain (``log_t[t]``: from t-1 to t)."""
+    n = len(loglik)
+    fwd = np.empty((n, 2))
+    fwd[0] = loglik[0]
+    for t in range(1, n):
+        fwd[t] = loglik[t] + _logsumexp(fwd[t - 1][:, None] + log_t[t], axis=0)
+    bwd = np.zeros((n, 2))
+    for t in range(n - 1, 0, -1):
+        bwd[t - 1] = _logsumexp(log_t[t] + (loglik[t] + bwd[t])[None, :], axis=1)
+    return fwd, bwd
+
+
 def choose_poses(candidates: list[PoseCandidates], frames, *, turn_sigma_deg: float = 5.0, corner_sigma_px: float | None = None,
-                 sequence_share: float = 0.5, continuity: bool = True) -> FlipChoice:
+                 sequence_share: float = 0.5, continuity: bool = True, sure_ratio: float = 0.01) -> FlipChoice:
     """Which of the two IPPE poses to take in each frame of one marker, with the odds of the other.
 
     Each detection's two poses are weighed by the likelihood of its corners
@@ -613,7 +636,12 @@ def choose_poses(candidates: list[PoseCandidates], frames, *, turn_sigma_deg: fl
     * less than 3 ``turn_sigma_deg`` √gap (a plausible motion between frames).
 
     A folder of unrelated views fails these, so each view stands on its own
-    evidence. Along tied detections the orientation is a random walk of
+    evidence. Nor are two frames tied whose own evidence is each sure (odds
+    of the other pose below ``sure_ratio``) of poses that the closest
+    pairing does not join: unrelated views that happen to face alike. What
+    this cannot see: a jump between two frames that lands near the other
+    pose's mirror image, with neither frame sure, looks like a small motion
+    (the flip is that mirror) and ties the two parts. Along tied detections the orientation is a random walk of
     ``turn_sigma_deg`` per frame; the posterior of each frame's two poses
     is computed over the whole chain (forward–backward), the more probable
     one is taken and ``flip_ratio`` is the other's probability over it.
@@ -647,17 +675,15 @@ def choose_poses(candidates: list[PoseCandidates], frames, *, turn_sigma_deg: fl
         gap = max(frames[t] - frames[t - 1], 1.0)
         theta = rotation_angles_deg(np.repeat(candidates[t - 1].rvecs, 2, axis=0), np.tile(candidates[t].rvecs, (2, 1))).reshape(2, 2)
         move = float(theta.min())
-        if move < sequence_share * max(apart[t - 1], apart[t]) and move < 3.0 * turn_sigma_deg * math.sqrt(gap):
+        own = np.argmax(loglik[t - 1]), np.argmax(loglik[t])
+        sure = all(abs(loglik[k, 0] - loglik[k, 1]) > -math.log(sure_ratio) for k in (t - 1, t))
+        # the two frames' own evidence, each sure, joined by the closest pairing into different branches: no continuation
+        against = sure and int(np.argmin(theta[own[0]])) != own[1]
+        if move < sequence_share * max(apart[t - 1], apart[t]) and move < 3.0 * turn_sigma_deg * math.sqrt(gap) and not against:
             linked[t] = True
             lt = -(theta**2) / (2.0 * turn_sigma_deg**2 * gap)
             log_t[t] = lt - _logsumexp(lt, axis=1)[:, None]
-    fwd = np.empty((n, 2))
-    fwd[0] = loglik[0]
-    for t in range(1, n):
-        fwd[t] = loglik[t] + _logsumexp(fwd[t - 1][:, None] + log_t[t], axis=0)
-    bwd = np.zeros((n, 2))
-    for t in range(n - 1, 0, -1):
-        bwd[t - 1] = _logsumexp(log_t[t] + (loglik[t] + bwd[t])[None, :], axis=1)
+    fwd, bwd = _forward_backward(loglik, log_t)
     post = fwd + bwd
     pick = np.argmax(post, axis=1).astype(np.int64)
     ratio = np.exp(post[np.arange(n), 1 - pick] - post[np.arange(n), pick])

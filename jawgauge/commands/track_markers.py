@@ -10,10 +10,14 @@ _EPILOG = """\
 INPUT is a recording folder, a video file or a folder of images (as for measure).
 One row per marker per frame: frame, time_s, marker_id, x_m, y_m, z_m (the
 marker centre), rx_rad, ry_rad, rz_rad (its rotation, a Rodrigues vector),
-reproj_px, ok. Poses are marker -> camera in OpenCV's camera axes (x right,
-y down, z forward), or in the joint plane's frame with --frame plane. A frame
-without the marker, or whose pose does not reproject within --max-reproj-px,
-has ok = 0 and empty pose cells.
+reproj_px, ok, flip_ratio (the odds of the other of the two poses that fit a
+square: 0 = ruled out, 1 = as likely). Poses are marker -> camera in OpenCV's
+camera axes (x right, y down, z forward), or in the joint plane's frame with
+--frame plane. A frame without the marker, whose pose does not reproject
+within --max-reproj-px, or whose flip is undecided (flip_ratio above
+--max-flip-ratio) has ok = 0 and empty pose cells. Continuity in time is used
+only between frames that are a sequence (small motion against the two poses'
+difference), so a folder of unrelated photos is fine.
 """
 
 
@@ -34,7 +38,11 @@ def register(sub):
     p.add_argument("--corners", choices=("edges", "subpix", "contour", "apriltag", "none"), default="edges",
                    help="corner refinement: edges = lines fitted to the marker's sub-pixel edges (default); the others are OpenCV's")
     p.add_argument("--max-reproj-px", type=float, default=1.0, help="largest RMS reprojection error of a trusted pose (default 1 px)")
-    p.add_argument("--no-continuity", action="store_true", help="take the IPPE pose of least reprojection error in every frame (no flip resolution over time)")
+    p.add_argument("--no-continuity", action="store_true", help="decide every frame's flip on its own evidence, even where the frames are a sequence")
+    p.add_argument("--max-flip-ratio", type=float, default=0.1,
+                   help="largest odds of the other IPPE pose for a trusted pose (default 0.1); above it the flip is undecided: ok = 0")
+    p.add_argument("--no-edge-shift", action="store_true",
+                   help="keep the marker's sides where their edges are found (default: remove the edges' common shift towards the dark side)")
     p.add_argument("--fps", type=float, help="frame rate for time_s where the input has no timestamps (image folders)")
     p.add_argument("--rrd", metavar="FILE", help="also write a Rerun recording: frames with marker outlines, 3-D poses and paths")
     p.set_defaults(func=run)
@@ -60,8 +68,11 @@ def run(args) -> int:
     camera = CameraModel.from_json(args.camera)
     if not (args.max_reproj_px > 0):
         raise InputError(None, f"--max-reproj-px {args.max_reproj_px} is not positive", "give the largest trusted reprojection error in pixels, e.g. 1")
+    if not (0 < args.max_flip_ratio <= 1):
+        raise InputError(None, f"--max-flip-ratio {args.max_flip_ratio} is not in (0, 1]", "give the largest trusted odds of the other pose, e.g. 0.1")
     config = MarkerConfig(dictionary=args.dictionary.upper(), size_m=args.size_m, ids=_ids(args.ids) if args.ids else None,
-                          corners=args.corners, max_reproj_px=args.max_reproj_px, resolve_flips=not args.no_continuity)
+                          corners=args.corners, max_reproj_px=args.max_reproj_px, resolve_flips=not args.no_continuity,
+                          max_flip_ratio=args.max_flip_ratio, edge_shift=not args.no_edge_shift)
     out = Path(args.out) if args.out else Path.cwd() / f"{(src.stem if src.is_file() else src.resolve().name) or 'input'}_markers.csv"
     check_outside_input(src, out)
     rrd = Path(args.rrd) if args.rrd else None
