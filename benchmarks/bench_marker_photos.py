@@ -53,7 +53,8 @@ from jawgauge.io import read_csv_columns
 from jawgauge.validation.chessboard import chessboard_folder
 from jawgauge.validation.markers import MarkerScene, chessboard_cases, markers_on_photo, photo_blur_px, rotation_angle_deg
 from jawgauge.vision.camera import CameraModel
-from jawgauge.vision.markers import TRAJECTORY_COLUMNS, frame_edge_corners, pose_candidates
+from jawgauge.vision.markers import (TRAJECTORY_COLUMNS, choose_poses, estimate_corner_sigma_px, flip_undecided, frame_edge_corners,
+                                     pose_candidates)
 
 ROOT = Path(__file__).resolve().parents[1]
 CHOICE = {f"left0{k}.jpg" for k in range(1, 8)}
@@ -121,10 +122,13 @@ def squares(cases):
                     if case.image[mask > 0].mean() < 100:
                         squares.append((i, j, q))  # a black square
             found, _ = frame_edge_corners(case.image, [q for *_, q in squares], cam, pair_edge_at=pair)  # one shift a photo
-            for (i, j, q), ec in zip(squares, found):
-                    if ec is None:
-                        continue
-                    cand = pose_candidates(ec, 0.025, case.K, None)
+            kept = [(sq, pose_candidates(ec, 0.025, case.K, None)) for sq, ec in zip(squares, found) if ec is not None]
+            sigma_c = estimate_corner_sigma_px([c for _, c in kept])
+            for (i, j, q), cand in kept:
+                    # each square on its own evidence, as track-markers decides a view that is no sequence; ok by its rule
+                    choice = choose_poses([cand], [0], corner_sigma_px=sigma_c)
+                    k = int(choice.pick[0])
+                    ok = not flip_undecided(cand, k, choice.flip_ratio[0], choice.apart_deg[0], size_m=0.025, K=case.K, corner_sigma_px=sigma_c)
                     # the square's frame: x along the board's x, z out of the board towards the camera (board z is into it)
                     R = Rb @ np.diag([1.0, -1.0, -1.0])
                     ref_t = Rb @ (np.array([i + 0.5, j + 0.5, 0.0]) * 0.025) + case.board_tvec
@@ -132,9 +136,9 @@ def squares(cases):
                     # IPPE's square frame has its own axes order: compare normals for the flip, positions for the rest
                     n_ref = R[:, 2]
                     normal_err = [np.degrees(np.arccos(np.clip(abs(cv2.Rodrigues(r)[0][:, 2] @ n_ref), -1, 1))) for r in cand.rvecs]
-                    rng_pct, lat, _ = _errors(cand.tvecs[0], cand.rvecs[0], ref_t, ref_r)
-                    side = float(np.mean(np.linalg.norm(ec - np.roll(ec, 1, axis=0), axis=1)))
-                    rows[case.name in CHOICE].append({"ok": True, "flipped": normal_err[0] > FLIP_DEG, "range_pct": rng_pct,
+                    rng_pct, lat, _ = _errors(cand.tvecs[k], cand.rvecs[k], ref_t, ref_r)
+                    side = 0.025 * case.K[0, 0] / ref_t[2]
+                    rows[case.name in CHOICE].append({"ok": ok, "flipped": normal_err[k] > FLIP_DEG, "range_pct": rng_pct,
                                                       "lateral_mm": lat, "side_px": side, "tilt_deg": _tilt_deg(ref_r, ref_t)})
         print(f"  {label}")
         print("   " + _summary(rows[True], "choice photos left01-07"))

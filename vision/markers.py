@@ -100,6 +100,7 @@ __all__ = [
     "FlipChoice",
     "estimate_corner_sigma_px",
     "orientation_sigma_deg",
+    "flip_undecided",
     "Detection",
     "MarkerTrack",
     "track_markers",
@@ -196,7 +197,7 @@ class MarkerConfig:
     max_reproj_px: float = 1.0
     resolve_flips: bool = True
     turn_sigma_deg: float = 5.0
-    max_flip_ratio: float = 0.1
+    max_flip_ratio: float = 0.05
     flip_sigmas: float = 3.0
     sequence_share: float = 0.5
     edge_shift: bool = True
@@ -690,6 +691,16 @@ def choose_poses(candidates: list[PoseCandidates], frames, *, turn_sigma_deg: fl
     return FlipChoice(pick, ratio, linked, apart)
 
 
+def flip_undecided(candidates: PoseCandidates, pick: int, flip_ratio: float, apart_deg: float, *, size_m: float, K,
+                   corner_sigma_px: float, max_flip_ratio: float = 0.05, flip_sigmas: float = 3.0) -> bool:
+    """True where the pose taken is not to be trusted for its flip: the other pose's odds are above
+    ``max_flip_ratio`` and the two are further apart than ``flip_sigmas`` σ of the orientation (closer, they are one pose)."""
+    if not flip_ratio > max_flip_ratio:
+        return False
+    sigma = orientation_sigma_deg(size_m, K, candidates.rvecs[pick], candidates.tvecs[pick], corner_sigma_px)
+    return bool(apart_deg > flip_sigmas * sigma)
+
+
 @dataclass(frozen=True)
 class Detection:
     """One marker in one frame: where its corners are and its two candidate poses."""
@@ -914,9 +925,9 @@ def _assemble(numbers: np.ndarray, times: np.ndarray, dets: list[Detection], con
             flip[d.row, j] = ratio
             if err > config.max_reproj_px:
                 continue
-            if ratio > config.max_flip_ratio and apart > config.flip_sigmas * orientation_sigma_deg(
-                    config.size_m, camera.K, d.candidates.rvecs[k], d.candidates.tvecs[k], sigma_c):
-                n_undecided += 1  # two clearly different poses, neither ruled out: not a pose to trust
+            if flip_undecided(d.candidates, k, ratio, apart, size_m=config.size_m, K=camera.K, corner_sigma_px=sigma_c,
+                              max_flip_ratio=config.max_flip_ratio, flip_sigmas=config.flip_sigmas):
+                n_undecided += 1
                 continue
             ok[d.row, j] = True
             pos[d.row, j] = d.candidates.tvecs[k]

@@ -39,8 +39,8 @@ def register(sub):
                    help="corner refinement: edges = lines fitted to the marker's sub-pixel edges (default); the others are OpenCV's")
     p.add_argument("--max-reproj-px", type=float, default=1.0, help="largest RMS reprojection error of a trusted pose (default 1 px)")
     p.add_argument("--no-continuity", action="store_true", help="decide every frame's flip on its own evidence, even where the frames are a sequence")
-    p.add_argument("--max-flip-ratio", type=float, default=0.1,
-                   help="largest odds of the other IPPE pose for a trusted pose (default 0.1); above it the flip is undecided: ok = 0")
+    p.add_argument("--max-flip-ratio", type=float, default=0.05,
+                   help="largest odds of the other IPPE pose for a trusted pose (default 0.05); above it the flip is undecided: ok = 0")
     p.add_argument("--no-edge-shift", action="store_true",
                    help="keep the marker's sides where their edges are found (default: remove the edges' common shift towards the dark side)")
     p.add_argument("--fps", type=float, help="frame rate for time_s where the input has no timestamps (image folders)")
@@ -69,7 +69,7 @@ def run(args) -> int:
     if not (args.max_reproj_px > 0):
         raise InputError(None, f"--max-reproj-px {args.max_reproj_px} is not positive", "give the largest trusted reprojection error in pixels, e.g. 1")
     if not (0 < args.max_flip_ratio <= 1):
-        raise InputError(None, f"--max-flip-ratio {args.max_flip_ratio} is not in (0, 1]", "give the largest trusted odds of the other pose, e.g. 0.1")
+        raise InputError(None, f"--max-flip-ratio {args.max_flip_ratio} is not in (0, 1]", "give the largest trusted odds of the other pose, e.g. 0.05")
     config = MarkerConfig(dictionary=args.dictionary.upper(), size_m=args.size_m, ids=_ids(args.ids) if args.ids else None,
                           corners=args.corners, max_reproj_px=args.max_reproj_px, resolve_flips=not args.no_continuity,
                           max_flip_ratio=args.max_flip_ratio, edge_shift=not args.no_edge_shift)
