@@ -20,7 +20,7 @@ The steps, per frame and marker:
    OpenCV's chessboard photographs), which shrinks the marker and puts it
    too far (+1–2 % of the range at 30–50 px). δ is measured on the border's
    inner edge, one cell inside (a dark strip looks 2δ narrower), pooled
-   over the frame's markers and removed (:func:`edge_corners`,
+   over the frame's markers (else the input's) and removed (:func:`edge_corners`,
    :func:`frame_edge_corners`; ``benchmarks/bench_marker_photos.py``).
 3. **Pose** by ``cv2.solvePnPGeneric`` with ``SOLVEPNP_IPPE_SQUARE``. A square
    seen nearly head-on has two poses that fit its corners almost equally well
@@ -94,6 +94,7 @@ __all__ = [
     "edge_corners",
     "shifted_corners",
     "frame_edge_corners",
+    "pooled_shift",
     "PoseCandidates",
     "pose_candidates",
     "choose_poses",
@@ -181,7 +182,8 @@ class MarkerConfig:
     edge_shift : bool
         Remove the edges' common shift towards the dark side, measured on the
         border's inner edge (:func:`edge_corners`, ``pair_edge_at``) and
-        pooled over the frame's markers.
+        pooled over the frame's markers (a frame that shows none takes the
+        whole input's).
     shift_sigmas : float
         The shift is removed only where it exceeds this many of its standard
         errors (else it is noise: on a linear render there is none).
@@ -283,6 +285,9 @@ def _apply_h(H, uv) -> np.ndarray:
 #: narrowest strip between a side and its pair edge that measures the shift, in edge-profile σ (chosen on the renders and
 #: the composites of left01-07: narrower strips under a tone curve give too small a shift)
 STRIP_SIGMAS = 4.0
+#: smallest shift worth removing (px): above the estimator's own bias on linear renders (−0.002 to −0.02 px,
+#: ``benchmarks/bench_markers.py``), which pooling over many frames would otherwise make "significant"
+SHIFT_FLOOR_PX = 0.03
 #: per side, the unit-square point at its middle and the unit inward direction (sides 0..3: top, right, bottom, left)
 _SIDE_MID = np.array([[0.5, 0.0], [1.0, 0.5], [0.5, 1.0], [0.0, 0.5]])
 _SIDE_IN = np.array([[0.0, 1.0], [-1.0, 0.0], [0.0, -1.0], [1.0, 0.0]])
@@ -711,6 +716,7 @@ class Detection:
     candidates: PoseCandidates
     edge_refined: bool
     shift_px: float = 0.0
+    edge_info: dict | None = field(default=None, repr=False, compare=False)
 
 
 @dataclass(frozen=True)
@@ -786,6 +792,9 @@ class MarkerTrack:
             text += f", {self.n_linked} frame pairs a sequence (continuity changed {self.n_continuity} choices)"
         else:
             text += ", no frames a sequence (each pose on its own evidence)"
+        shifts = [d.shift_px for d in self.detections if d.shift_px]
+        if shifts:
+            text += f", edges' shift towards the dark side removed in {len(shifts)} (median {np.median(shifts):.2f} px)"
         if self.n_edge_fallback:
             text += f", {self.n_edge_fallback} with the detector's corners (too few edge points)"
         if self.n_duplicates:
@@ -799,22 +808,39 @@ def _detect_frame(row: int, image, detector, config: MarkerConfig, camera: Camer
     pair_at = 1.0 / (detector.getDictionary().markerSize + 2) if config.edge_shift else None  # the border is one cell of markerSize + 2
     ids, corners = detect_markers(image, detector)
     keep = [k for k, mid in enumerate(ids) if config.ids is None or int(mid) in config.ids]
-    refined, shift = [None] * len(keep), 0.0
+    refined, shift, infos = [None] * len(keep), 0.0, [None] * len(keep)
     if config.corners == "edges" and keep:
-        refined, shift = frame_edge_corners(image, corners[keep], camera, sigma_px=config.edge_sigma_px, pair_edge_at=pair_at,
-                                            shift_sigmas=config.shift_sigmas)
+        refined, shift, infos = frame_edge_corners(image, corners[keep], camera, sigma_px=config.edge_sigma_px, pair_edge_at=pair_at,
+                                                   shift_sigmas=config.shift_sigmas, details=True)
     out = []
-    for k, ref in zip(keep, refined):
+    for k, ref, info in zip(keep, refined, infos):
         if ref is not None:
             cand = pose_candidates(ref, config.size_m, camera.K, None)
         else:
             cand = pose_candidates(corners[k], config.size_m, camera.K, camera.dist)
-        out.append(Detection(row, int(ids[k]), corners[k], cand, ref is not None, shift if ref is not None else 0.0))
+        out.append(Detection(row, int(ids[k]), corners[k], cand, ref is not None, shift if ref is not None else 0.0,
+                             info if ref is not None else None))
+    return out
+
+
+def _input_shift(dets: list[Detection], config: MarkerConfig, camera: CameraModel) -> list[Detection]:
+    """Frames that showed no shift of their own take the one the whole input shows (one camera, one focus and
+    exposure: the same tone curve and blur), e.g. where the marker's cells are too narrow to measure it."""
+    shift = pooled_shift([d.edge_info for d in dets if d.edge_info is not None], config.shift_sigmas)
+    if not shift:
+        return dets
+    out = []
+    for d in dets:
+        if d.edge_info is not None and d.shift_px == 0.0:
+            moved = shifted_corners(d.edge_info, shift)
+            if moved is not None:
+                d = replace(d, candidates=pose_candidates(moved, config.size_m, camera.K, None), shift_px=shift)
+        out.append(d)
     return out
 
 
 def frame_edge_corners(image, rough_corners_px, camera: CameraModel, *, sigma_px: float = 1.0, pair_edge_at: float | None = None,
-                       shift_sigmas: float = 3.0) -> tuple[list, float]:
+                       shift_sigmas: float = 3.0, details: bool = False) -> tuple:
     """:func:`edge_corners` of every square of one frame, with one shift towards the dark side for them all.
 
     The shift belongs to the photograph (its blur and tone curve), not to a
@@ -822,20 +848,27 @@ def frame_edge_corners(image, rough_corners_px, camera: CameraModel, *, sigma_px
     square whose cells are too narrow to show it takes the one the others
     show. It is removed only where it exceeds ``shift_sigmas`` of its
     standard error. Returns the corners (undistorted px, None where a
-    square's sides were not found) and the shift removed (0 if none).
+    square's sides were not found) and the shift removed (0 if none); with
+    ``details`` also each square's :func:`edge_corners` details.
     """
     found = [edge_corners(image, c, camera, sigma_px=sigma_px, pair_edge_at=pair_edge_at, min_shift_sigmas=math.inf, details=True)
              for c in rough_corners_px]
-    est = [(i["shift_px"], i["shift_se_px"]) for c, i in found if c is not None and i["pair_points"] and 0 < i["shift_se_px"] < math.inf]
-    shift = 0.0
-    if est:
-        d, se = np.array(est).T
-        w = 1.0 / se**2
-        pooled, pooled_se = float(np.sum(w * d) / w.sum()), float(1.0 / math.sqrt(w.sum()))
-        shift = pooled if abs(pooled) > shift_sigmas * pooled_se else 0.0
-    if not shift:
-        return [c for c, _ in found], 0.0
-    return [None if c is None else shifted_corners(i, shift) for c, i in found], shift
+    shift = pooled_shift([i for c, i in found if c is not None], shift_sigmas)
+    corners = [c if c is None or not shift else shifted_corners(i, shift) for c, i in found]
+    return (corners, shift, [i for _, i in found]) if details else (corners, shift)
+
+
+def pooled_shift(infos: list[dict], sigmas: float = 3.0, floor_px: float = None) -> float:
+    """The squares' shift estimates (:func:`edge_corners` ``details``) pooled by inverse variance; 0 unless the
+    pooled shift exceeds ``sigmas`` of its standard error and ``floor_px`` (default :data:`SHIFT_FLOOR_PX`)."""
+    floor_px = SHIFT_FLOOR_PX if floor_px is None else floor_px
+    est = [(i["shift_px"], i["shift_se_px"]) for i in infos if i is not None and i["pair_points"] and 0 < i["shift_se_px"] < math.inf]
+    if not est:
+        return 0.0
+    d, se = np.array(est).T
+    w = 1.0 / se**2
+    pooled, pooled_se = float(np.sum(w * d) / w.sum()), float(1.0 / math.sqrt(w.sum()))
+    return pooled if abs(pooled) > max(sigmas * pooled_se, floor_px) else 0.0
 
 
 def _check_size(image, camera: CameraModel, path, frame: int) -> None:
@@ -891,6 +924,8 @@ def track_markers(frames: Iterable, camera: CameraModel, config: MarkerConfig = 
         which = f"with ids {list(config.ids)} " if config.ids is not None else ""
         raise NoMarkerError(path, f"no {config.dictionary} marker {which}was found in any of the {len(numbers)} frames",
                          "check --dict (the printed marker's dictionary) and --ids, and that the marker is in view, in focus and lit")
+    if config.edge_shift and config.corners == "edges":
+        dets = _input_shift(dets, config, camera)
     return _assemble(np.array(numbers), np.array(times), dets, config, camera)
 
 
