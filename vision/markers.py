@@ -287,7 +287,7 @@ def _apply_h(H, uv) -> np.ndarray:
 STRIP_SIGMAS = 4.0
 #: smallest shift worth removing (px): above the estimator's own bias on linear renders (−0.002 to −0.02 px,
 #: ``benchmarks/bench_markers.py``), which pooling over many frames would otherwise make "significant"
-SHIFT_FLOOR_PX = 0.03
+SHIFT_FLOOR_PX = 0.05
 #: per side, the unit-square point at its middle and the unit inward direction (sides 0..3: top, right, bottom, left)
 _SIDE_MID = np.array([[0.5, 0.0], [1.0, 0.5], [0.5, 1.0], [0.0, 0.5]])
 _SIDE_IN = np.array([[0.0, 1.0], [-1.0, 0.0], [0.0, -1.0], [1.0, 0.0]])
