@@ -32,9 +32,13 @@ Two ways to find it:
 
 What the angle method cannot separate: a constant transmission lag (cable
 elasticity's phase lag at low frequency, a measurement delay) looks exactly like
-a clock offset; the angle method reports their sum. The trigger method measures
-the clocks alone; with both available sync.json reports the difference as
-``apparent_transmission_lag_s``.
+a clock offset; the angle method reports their sum. So its σ says so: a lag
+given by the lab (``transmission_lag_s``, ``--lag-s``) is added back with its
+own σ; without one the lag is bounded by the worst plausible cable of the
+instrument class (:func:`jawgauge.calibration.transmission.instrument_class_lag`)
+and that bound goes into ``offset_sigma_s`` (``lag_limited``, ``lag_warning``
+name the fix). The trigger method measures the clocks alone; with both
+available sync.json reports the difference as ``apparent_transmission_lag_s``.
 
 This module holds the estimators, on arrays; the ``jawgauge sync`` step that
 loads a recording, measures its frames and writes ``jaw.csv`` and
@@ -63,6 +67,7 @@ import numpy as np
 from scipy import optimize, signal
 from scipy.interpolate import CubicSpline
 
+from jawgauge.calibration.transmission import TransmissionLag, instrument_class_lag
 from jawgauge.clock import CLOCK_MODEL, ClockModel
 from jawgauge.control.features import turning_points
 from jawgauge.robust import difference_noise_sigma, mad_sigma
@@ -115,6 +120,16 @@ class SyncConfig:
         Which instant of a trigger pulse the frame's timestamp (its exposure
         midpoint) corresponds to: ``rise`` = rising edge + exposure_s/2
         (exposure from frames.csv, else 0), ``centre`` = midpoint of the pulse.
+    transmission_lag_s : float or None
+        Angle method: the jaw's known lag behind the motor (a lab's
+        measurement, or a triggered run's ``apparent_transmission_lag_s``);
+        it is added to the offset. ``None`` = not known: the offset keeps the
+        lag and its σ takes the instrument class's bound.
+    transmission_lag_sigma_s : float
+        1-σ of a given ``transmission_lag_s``.
+    lag_class_min_natural_hz, lag_class_max_damping_ratio : float
+        The instrument class whose worst plausible cable bounds an unknown lag
+        (:func:`jawgauge.calibration.transmission.instrument_class_lag`).
     """
 
     method: str = "auto"
@@ -129,13 +144,24 @@ class SyncConfig:
     coarse_rate_hz: float = 200.0
     model_jitter: bool = True
     trigger_reference: str = "rise"
-    transmission_lag_s: float = 0.0
+    transmission_lag_s: float | None = None
+    transmission_lag_sigma_s: float = 0.0
+    lag_class_min_natural_hz: float = 5.0
+    lag_class_max_damping_ratio: float = 1.0
 
     def __post_init__(self):
         if self.method not in ("auto", "angle", "trigger"):
             raise ValueError(f"method must be auto, angle or trigger, not {self.method!r}")
         if self.trigger_reference not in ("rise", "centre"):
             raise ValueError(f"trigger_reference must be rise or centre, not {self.trigger_reference!r}")
+        if not (self.transmission_lag_sigma_s >= 0):
+            raise ValueError(f"transmission_lag_sigma_s must be >= 0, not {self.transmission_lag_sigma_s!r}")
+
+    def transmission_lag(self) -> TransmissionLag:
+        """The lag the angle method adds back: the given one, else the instrument class's bound."""
+        if self.transmission_lag_s is not None:
+            return TransmissionLag(float(self.transmission_lag_s), float(self.transmission_lag_sigma_s), "given")
+        return instrument_class_lag(self.lag_class_min_natural_hz, self.lag_class_max_damping_ratio)
 
 
 @dataclass(frozen=True)
@@ -146,6 +172,12 @@ class SyncResult:
     the camera clock's zero lies far from the recording it is strongly
     correlated with the drift, so ``offset_ref_s`` gives the offset at
     ``t_ref_cam_s`` (the middle of the used frames), nearly uncorrelated.
+
+    With the angle method the offset is ``clock offset − transmission lag``
+    plus the lag sync added back (``transmission_lag_s``): ``offset_sigma_s``
+    and ``offset_ref_sigma_s`` hold the fit's own σ (``clock_offset_sigma_s``,
+    ``clock_offset_ref_sigma_s``) and the lag's (``transmission_lag_sigma_s``)
+    in quadrature. With the trigger method the offset is the clocks' alone.
     """
 
     offset_s: float
@@ -174,6 +206,12 @@ class SyncResult:
     trigger_residual_rms_s: float = float("nan")
     angle_offset_ref_s: float = float("nan")
     angle_offset_ref_sigma_s: float = float("nan")
+    clock_offset_sigma_s: float = float("nan")
+    clock_offset_ref_sigma_s: float = float("nan")
+    transmission_lag_s: float = 0.0
+    transmission_lag_sigma_s: float = 0.0
+    transmission_lag_source: str = "trigger"
+    transmission_lag_bound_s: tuple = (float("nan"), float("nan"))
     notes: tuple = ()
     used: np.ndarray | None = field(default=None, repr=False, compare=False)
 
@@ -182,10 +220,37 @@ class SyncResult:
         """The fitted camera → drive clock model."""
         return ClockModel(self.offset_s, self.drift_ppm)
 
+    @property
+    def lag_limited(self) -> bool:
+        """Whether the offset is known only as well as an unmeasured transmission lag allows.
+
+        True when the lag's σ is the instrument class's bound rather than a
+        measurement (angle method, no ``--lag-s``): the offset may then be off
+        by anything in ``transmission_lag_bound_s``.
+        """
+        return self.method == "angle" and self.transmission_lag_source == "instrument class"
+
+    def lag_warning(self) -> str:
+        """The sentence a summary line carries when the offset cannot be trusted beyond the lag's bound ("" otherwise)."""
+        if not self.lag_limited:
+            return ""
+        hi = self.transmission_lag_bound_s[1]
+        return (f"offset includes the transmission lag (anything in 0–{hi * 1e3:.3g} ms for the instrument class), "
+                f"which the angles cannot tell from the clock: sigma {self.offset_sigma_s * 1e3:.3g} ms. "
+                "Fix: record the camera trigger (drive.csv trigger column: --method trigger, microseconds), "
+                "or pass --lag-s S with the lag measured on a triggered run (apparent_transmission_lag_s)")
+
     def to_dict(self) -> dict:
         """Plain data for sync.json (the ``used`` mask is left out)."""
         d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "used"}
         d["direction_offsets_deg"] = {"up": float(self.direction_offsets_deg[0]), "down": float(self.direction_offsets_deg[1])}
+        d["transmission_lag_bound_s"] = [float(v) for v in self.transmission_lag_bound_s]
+        d["offset_composition"] = (
+            "clock offset minus the jaw's transmission lag behind the motor, plus transmission_lag_s added back; "
+            "offset_sigma_s = sqrt(clock_offset_sigma_s^2 + transmission_lag_sigma_s^2)" if self.method == "angle"
+            else "clock offset alone (trigger edges): no transmission lag in it")
+        d["lag_limited"] = self.lag_limited
+        d["lag_warning"] = self.lag_warning() or None
         d["notes"] = list(self.notes)
         if self.method == "trigger" and math.isfinite(self.angle_offset_ref_s):
             # jaw behind motor: the angles see the drive clock early by the lag
@@ -927,9 +992,14 @@ def _angle_result(f: dict, tc, okm, cfg: SyncConfig, notes: list) -> SyncResult:
     sd_o = math.sqrt(max(var_o, 0.0))
     sd_d = math.sqrt(max(var_d, 0.0))
     corr = float(cov_od / (sd_o * sd_d)) if sd_o > 0 and sd_d > 0 else float("nan")
-    o_ref, dppm = f["o_ref"] + cfg.transmission_lag_s, f["drift_ppm"]
-    if cfg.transmission_lag_s:
-        notes.append(f"a known transmission lag of {cfg.transmission_lag_s * 1e3:.4g} ms was added to the offset")
+    lag = cfg.transmission_lag()
+    o_ref, dppm = f["o_ref"] + lag.lag_s, f["drift_ppm"]
+    if lag.known:
+        notes.append(f"a known transmission lag of {lag.lag_s * 1e3:.4g} ± {lag.sigma_s * 1e3:.3g} ms was added to the offset")
+    else:
+        notes.append(f"transmission lag unknown: bounded by the instrument class (cable mode >= {cfg.lag_class_min_natural_hz:g} Hz, "
+                     f"damping ratio <= {cfg.lag_class_max_damping_ratio:g}: 0–{lag.bound_s[1] * 1e3:.3g} ms), "
+                     f"sigma {lag.sigma_s * 1e3:.3g} ms in offset_sigma_s")
     offset = o_ref - t_ref * dppm * 1e-6
     # offset at t_cam = 0: o = o_ref − t_ref·d
     var_off0 = var_o + (t_ref * 1e-6) ** 2 * var_d - 2 * t_ref * 1e-6 * cov_od
@@ -943,10 +1013,13 @@ def _angle_result(f: dict, tc, okm, cfg: SyncConfig, notes: list) -> SyncResult:
     used = np.zeros(n_frames, bool)
     used[np.flatnonzero(okm)[f["used"]]] = True
     c_up, c_dn = f["c"]
+    sd_off0 = math.sqrt(max(var_off0, 0.0))
     return SyncResult(
-        offset_s=float(offset), drift_ppm=float(dppm), offset_sigma_s=math.sqrt(max(var_off0, 0.0)),
+        offset_s=float(offset), drift_ppm=float(dppm), offset_sigma_s=math.hypot(sd_off0, lag.sigma_s),
         drift_sigma_ppm=sd_d, method="angle", n_frames=n_frames, n_used=int(used.sum()),
-        residual_rms_deg=f["resid_rms"], t_ref_cam_s=t_ref, offset_ref_s=float(o_ref), offset_ref_sigma_s=sd_o,
+        residual_rms_deg=f["resid_rms"], t_ref_cam_s=t_ref, offset_ref_s=float(o_ref), offset_ref_sigma_s=math.hypot(sd_o, lag.sigma_s),
+        clock_offset_sigma_s=sd_off0, clock_offset_ref_sigma_s=sd_o, transmission_lag_s=lag.lag_s,
+        transmission_lag_sigma_s=lag.sigma_s, transmission_lag_source=lag.source, transmission_lag_bound_s=lag.bound_s,
         offset_drift_correlation=corr, jaw_zero_offset_deg=float(-0.5 * (c_up + c_dn)),
         jaw_motor_gain=float(f["g"]), direction_offsets_deg=(float(c_up), float(c_dn)),
         play_deg=float(f["play"]), exclusion_travel_deg=float(f["excl"]), jitter_s=float(f["jitter"]),
@@ -1028,6 +1101,7 @@ def _trigger_result(tc, th, okm, sig, drive: _Drive, trigger, frame, exposure_s,
             extra["residual_rms_deg"] = af["resid_rms"]
     return SyncResult(
         offset_s=float(offset), drift_ppm=float(dppm), offset_sigma_s=math.sqrt(max(var_off0, 0.0)),
+        clock_offset_sigma_s=math.sqrt(max(var_off0, 0.0)), clock_offset_ref_sigma_s=sd_o,
         drift_sigma_ppm=sd_d, method="trigger", n_frames=int(tc.size), n_used=tf["n"],
         residual_rms_deg=float(extra.get("residual_rms_deg", float("nan"))), t_ref_cam_s=t_ref,
         offset_ref_s=float(o_ref), offset_ref_sigma_s=sd_o, offset_drift_correlation=corr,

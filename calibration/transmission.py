@@ -1,4 +1,8 @@
-"""Motor→jaw transmission gain from a drive-side and a jaw-side angle.
+"""Motor→jaw transmission: its gain from a drive-side and a jaw-side angle, and its time lag.
+
+The lag (:class:`TransmissionLag`) is what the angle method of clock sync
+cannot tell from a clock offset: given by the lab, or bounded by the instrument
+class (:func:`instrument_class_lag`) when nothing better is known.
 
 The MRD importer (:mod:`jawgauge.importers.mrd`) uses it to make a spindle
 encoder jaw-equivalent (docs/README.md: the encoder angle divided by the nominal
@@ -19,7 +23,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.ndimage import uniform_filter1d
 
-__all__ = ["Transmission", "estimate_transmission"]
+__all__ = ["Transmission", "estimate_transmission", "TransmissionLag", "second_order_lag_s", "instrument_class_lag"]
 
 
 @dataclass(frozen=True)
@@ -96,3 +100,75 @@ def estimate_transmission(motor_deg, jaw_deg, *, window_samples: int = 51, still
             "the direction term h absorbs the direction-dependent loop"
         ),
     )
+
+
+# ------------------------------------------------------------------ transmission lag
+@dataclass(frozen=True)
+class TransmissionLag:
+    """How far the jaw runs behind the motor in time, and how well that is known.
+
+    The angle method of :mod:`jawgauge.calibration.timesync` measures the
+    clock offset *minus* this lag (the two are indistinguishable for motion
+    far below the cable's mode); ``lag_s`` is what sync adds back and
+    ``sigma_s`` goes into its ``offset_sigma_s``.
+
+    ``source`` says where the number comes from: ``"given"`` (``--lag-s``, a
+    lab's own measurement), ``"trigger"`` (a triggered run's
+    ``apparent_transmission_lag_s``, passed as given) or ``"instrument class"``
+    (nothing known: ``lag_s = 0``, the lag lies in ``bound_s`` and ``sigma_s`` is
+    the RMS error of not correcting a lag spread uniformly over it).
+    """
+
+    lag_s: float
+    sigma_s: float
+    source: str
+    bound_s: tuple = (float("nan"), float("nan"))
+
+    @property
+    def known(self) -> bool:
+        """Whether the lag was measured (given), not only bounded by the instrument class."""
+        return self.source != "instrument class"
+
+
+def second_order_lag_s(natural_hz: float, damping_ratio: float, frequency_hz: float = 0.0) -> float:
+    """Group delay of a second-order lag (a jaw on an elastic cable) at ``frequency_hz``.
+
+    At low frequency it is ``2ζ/ωn`` (= viscous load / cable stiffness), the
+    constant delay that a clock offset cannot be told from.
+
+    Examples
+    --------
+    >>> round(second_order_lag_s(25.0, 0.5) * 1e3, 3)
+    6.366
+    """
+    w = 2.0 * np.pi * natural_hz
+    if frequency_hz <= 0:
+        return float(2.0 * damping_ratio / w)
+    r = frequency_hz / natural_hz
+    # d(phase)/dω of ωn²/(s² + 2ζωn·s + ωn²)
+    return float(2.0 * damping_ratio * (1 + r * r) / (w * ((1 - r * r) ** 2 + (2 * damping_ratio * r) ** 2)))
+
+
+def instrument_class_lag(min_natural_hz: float = 5.0, max_damping_ratio: float = 1.0) -> TransmissionLag:
+    """The lag bound of the worst plausible cable of an instrument class, when nothing better is known.
+
+    A cable whose jaw mode is no slower than ``min_natural_hz`` and no more
+    damped than ``max_damping_ratio`` lags by at most ``2ζ/ωn`` (
+    :func:`second_order_lag_s`). The lag is not corrected (``lag_s = 0``);
+    ``sigma_s = L_max/√3`` is the RMS error of that for a lag anywhere in
+    ``[0, L_max]`` (uniform), so the error never exceeds ``√3·σ``.
+
+    The defaults, 5 Hz and ζ = 1, span the cables of cable-driven surgical
+    jaws: stiff ones ring near 50–100 Hz, real da Vinci tools show apparent
+    modes of 3–6 Hz (slower than 5 Hz is a different class: pass its bound).
+
+    Examples
+    --------
+    >>> b = instrument_class_lag()
+    >>> round(b.bound_s[1] * 1e3, 2), round(b.sigma_s * 1e3, 2)
+    (63.66, 36.76)
+    """
+    if min_natural_hz <= 0 or max_damping_ratio < 0:
+        raise ValueError("the instrument class needs min_natural_hz > 0 and max_damping_ratio >= 0")
+    worst = second_order_lag_s(min_natural_hz, max_damping_ratio)
+    return TransmissionLag(0.0, float(worst / np.sqrt(3.0)), "instrument class", (0.0, float(worst)))

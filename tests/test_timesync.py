@@ -86,7 +86,7 @@ def check_close(r, offset_s, drift_ppm):
     eo, ed = r.offset_s - offset_s, r.drift_ppm - drift_ppm
     assert abs(eo) <= OFFSET_TARGET_S, f"offset error {eo * 1e6:.1f} us"
     assert abs(ed) <= DRIFT_TARGET_PPM, f"drift error {ed:.2f} ppm"
-    assert abs(eo) <= Z_MAX * r.offset_sigma_s, f"offset error {eo * 1e6:.1f} us vs sigma {r.offset_sigma_s * 1e6:.1f} us"
+    assert abs(eo) <= Z_MAX * r.clock_offset_sigma_s, f"offset error {eo * 1e6:.1f} us vs sigma {r.clock_offset_sigma_s * 1e6:.1f} us"
     assert abs(ed) <= Z_MAX * r.drift_sigma_ppm, f"drift error {ed:.2f} vs sigma {r.drift_sigma_ppm:.2f} ppm"
 
 
@@ -134,7 +134,7 @@ def test_backlash_would_pull_a_fit_that_keeps_the_dead_band():
     good = fit(c)
     naive = fit(c, config=SyncConfig(exclusion_factor=0.0, exclusion_margin_deg=0.0, tukey_c=1e9, model_jitter=False))
     assert abs(good.offset_s - 0.0123) < OFFSET_TARGET_S
-    assert abs(naive.offset_s - 0.0123) > 3 * abs(good.offset_s - 0.0123) + 2 * good.offset_sigma_s
+    assert abs(naive.offset_s - 0.0123) > 3 * abs(good.offset_s - 0.0123) + 2 * good.clock_offset_sigma_s
 
 
 def test_large_offset_negative_drift_and_mirrored_camera():
@@ -145,7 +145,7 @@ def test_large_offset_negative_drift_and_mirrored_camera():
     # offset at camera time 0 is 1000 s from the data: judge it where it is measured
     t_ref = r.t_ref_cam_s
     true_ref = t_ref * (-80e-6) + o
-    assert abs(r.offset_ref_s - true_ref) <= min(OFFSET_TARGET_S, Z_MAX * r.offset_ref_sigma_s)
+    assert abs(r.offset_ref_s - true_ref) <= min(OFFSET_TARGET_S, Z_MAX * r.clock_offset_ref_sigma_s)
     assert abs(r.drift_ppm + 80.0) <= min(DRIFT_TARGET_PPM, Z_MAX * r.drift_sigma_ppm)
     assert r.jaw_motor_gain == pytest.approx(-0.9, abs=2e-3)
     assert any("opposite signs" in n for n in r.notes)
@@ -161,7 +161,7 @@ def test_heavy_drops_and_jitter():
     c = synthetic(7, drop=0.25, jitter_s=300e-6)
     r = fit(c)
     eo, ed = r.offset_s - 0.0123, r.drift_ppm - 35.0
-    assert abs(eo) <= Z_MAX * r.offset_sigma_s and abs(ed) <= Z_MAX * r.drift_sigma_ppm
+    assert abs(eo) <= Z_MAX * r.clock_offset_sigma_s and abs(ed) <= Z_MAX * r.drift_sigma_ppm
     # the noise model finds the timestamp jitter (300 us) to within a factor 1.5
     assert 200e-6 < r.jitter_s < 450e-6
 
@@ -171,9 +171,9 @@ def test_sigmas_match_the_spread_over_seeds():
     z_o, z_d, sig_o = [], [], []
     for seed in range(32):
         r = fit(synthetic(100 + seed, duration_s=20.0))
-        z_o.append((r.offset_ref_s - (r.t_ref_cam_s * 35e-6 + 0.0123)) / r.offset_ref_sigma_s)
+        z_o.append((r.offset_ref_s - (r.t_ref_cam_s * 35e-6 + 0.0123)) / r.clock_offset_ref_sigma_s)
         z_d.append((r.drift_ppm - 35.0) / r.drift_sigma_ppm)
-        sig_o.append(r.offset_ref_sigma_s)
+        sig_o.append(r.clock_offset_ref_sigma_s)
     # rms z of 32 honest draws lies in [0.69, 1.33] with 99 % probability (chi2, 32 dof)
     for z in (z_o, z_d):
         rms = float(np.sqrt(np.mean(np.square(z))))
@@ -247,7 +247,7 @@ def test_trigger_edges(drift_ppm):
     eo, ed = r.offset_s - 0.0123, r.drift_ppm - drift_ppm
     # precise to the drive tick: offset within a tick; both within the reported σ
     assert abs(eo) < 1e-3
-    assert abs(eo) <= Z_MAX * r.offset_sigma_s and abs(ed) <= Z_MAX * r.drift_sigma_ppm
+    assert abs(eo) <= Z_MAX * r.clock_offset_sigma_s and abs(ed) <= Z_MAX * r.drift_sigma_ppm
     # σ is at most the quantisation bound of a single edge for the offset at mid-recording
     assert r.offset_ref_sigma_s <= 1e-3 / math.sqrt(12) * 1.2
 
@@ -318,7 +318,7 @@ def test_sync_recording_writes_jaw_and_sync_json(tmp_path):
     for key in ("offset_s", "drift_ppm", "offset_sigma_s", "drift_sigma_ppm", "model", "jaw_zero_offset_deg"):
         assert key in sj
     assert sj["model"] == "t_drive = t_cam*(1 + drift_ppm*1e-6) + offset_s"
-    assert abs(sj["offset_s"] - 0.0123) < Z_MAX * sj["offset_sigma_s"]
+    assert abs(sj["offset_s"] - 0.0123) < Z_MAX * sj["clock_offset_sigma_s"]
     assert np.allclose(rec.jaw.jaw_angle_deg, np.delete(c["th"], 5) + sj["jaw_zero_offset_deg"], atol=1e-5)
     assert np.allclose(rec.jaw.sigma_deg, 0.01)
     # refuses to overwrite, then --force replaces and says so
@@ -453,7 +453,7 @@ def test_end_to_end_rendered_frames(tmp_path):
     assert not (path / "angles.csv").exists()  # sync adds jaw.csv and sync.json only
     # 8 s instead of 30 s: the offset target scales as T^-1/2, the drift target as T^-3/2; the
     # clean cable's ~20 us transmission lag is inside the offset error (angles cannot see it)
-    assert abs(res.offset_s - 0.0123) < max(OFFSET_TARGET_S * math.sqrt(30 / T), Z_MAX * res.offset_sigma_s)
+    assert abs(res.offset_s - 0.0123) < max(OFFSET_TARGET_S * math.sqrt(30 / T), Z_MAX * res.clock_offset_sigma_s)
     assert abs(res.drift_ppm - 35.0) < max(DRIFT_TARGET_PPM * (30 / T) ** 1.5, Z_MAX * res.drift_sigma_ppm)
     assert res.jaw_motor_gain == pytest.approx(1.0, abs=0.01)
 

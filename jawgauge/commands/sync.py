@@ -32,15 +32,17 @@ def add_sync_options(p) -> None:
     p.add_argument("--no-gain", action="store_true", help="do not fit a jaw/motor scale (assume 1)")
     p.add_argument("--trigger-reference", default="rise", choices=("rise", "centre"),
                    help="frame time = rising edge + exposure/2 (rise) or the pulse centre (centre)")
-    p.add_argument("--transmission-lag", type=float, default=0.0, metavar="S",
-                   help="known lag of the jaw behind the motor (e.g. apparent_transmission_lag_s from a triggered run); "
-                        "the angle method adds it to the offset")
+    p.add_argument("--lag-s", "--transmission-lag", dest="lag_s", type=float, default=None, metavar="S",
+                   help="measured lag of the jaw behind the motor (e.g. apparent_transmission_lag_s of a triggered run of the "
+                        "same rig); the angle method adds it to the offset. Without it the lag is bounded by the instrument class "
+                        "(a cable mode of at least 5 Hz: up to 64 ms) and that bound goes into offset_sigma_s")
+    p.add_argument("--lag-sigma-s", type=float, default=0.0, metavar="S", help="1-sigma of --lag-s (default 0)")
 
 
 def sync_config(args) -> SyncConfig:
     """The :class:`SyncConfig` of the options :func:`add_sync_options` added."""
     return SyncConfig(method=args.method, fit_gain=not args.no_gain, trigger_reference=args.trigger_reference,
-                      transmission_lag_s=args.transmission_lag)
+                      transmission_lag_s=args.lag_s, transmission_lag_sigma_s=args.lag_sigma_s)
 
 
 def run(args) -> int:
@@ -54,5 +56,6 @@ def run(args) -> int:
         f"sync: {args.recording}: {res.method}, offset {res.offset_s * 1e3:.4f} ± {res.offset_sigma_s * 1e3:.4f} ms, "
         f"drift {res.drift_ppm:.2f} ± {res.drift_sigma_ppm:.2f} ppm, {res.n_used}/{res.n_frames} frames used, "
         f"residual {res.residual_rms_deg:.4f} deg; wrote jaw.csv ({doc['jaw_rows']} rows) and sync.json"
+        + (f". NOT TRUSTED beyond the lag bound: {res.lag_warning()}" if res.lag_limited else "")
     )
     return 0
