@@ -12,17 +12,30 @@ beside it, the group delay of the instrument's jaw mode as a second-order lag
 independent prediction. The spread of the lag across the band is what a joint
 lag/clock estimate would have to resolve; the target is ±50 µs.
 
-Run: ``python benchmarks/bench_lag.py [--quick]``
+``--sweep`` (issue 23) prints the sync error and the stated σ on simulated
+instruments across cable stiffness (jaw mode 5–100 Hz) and damping (ζ 0.1–1),
+the seed's clearance kept: without a trigger (the lag unknown: the instrument
+class bounds it), with the camera trigger, and with ``--lag-s`` taken from a
+triggered calibration run of the same instrument on another motion and seed
+(``apparent_transmission_lag_s`` with its σ). The camera: 50 fps on its own
+clock (offset 12.3 ms, drift 35 ppm, jitter 50 µs, 0.005° noise) filming the
+true jaw: the angle arrays go straight to ``estimate_clock_sync`` (no frames
+rendered; ``jawgauge sync`` on rendered frames of two of these instruments is
+in the note). Run it with /work/base's Python for the "before" σ (the same
+code path, σ of the fit alone). The test: |error| ≤ 2σ + 20 µs.
+
+Run: ``python benchmarks/bench_lag.py [--quick] [--sweep]``
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 
 import numpy as np
 
-from jawgauge.calibration.timesync import estimate_clock_sync
+from jawgauge.calibration.timesync import SyncConfig, estimate_clock_sync
 from jawgauge.control.plant import PlantConfig, simulate_plant
 from jawgauge.control.profiles import motion_profile
 
@@ -34,14 +47,102 @@ def apparent_lag_s(r) -> float:
 
 
 def group_delay_s(f_hz: float, fn_hz: float, zeta: float) -> float:
+    """Phase delay (phase / ω) of a second-order lag at ``f_hz``: what a sine sees."""
     r = f_hz / fn_hz
     return math.atan2(2 * zeta * r, 1 - r * r) / (2 * math.pi * f_hz)
 
 
+def second_order_lag_s(fn_hz: float, zeta: float) -> float:
+    """Low-frequency lag 2ζ/ωn (calibration.transmission.second_order_lag_s, copied so that /work/base runs this too)."""
+    return 2 * zeta / (2 * math.pi * fn_hz)
+
+
+def camera_view(r, *, seed: int, fps: float = 50.0, offset_s: float = 0.0123, drift_ppm: float = 35.0,
+                jitter_s: float = 50e-6, noise_deg: float = 0.005, exposure_s: float = 0.002):
+    """The true jaw filmed on a camera clock: (t_cam, θ, frame, trigger column on the drive ticks, true offset at t_cam = 0)."""
+    rng = np.random.default_rng(seed)
+    td = r.t_s
+    tc = np.arange(0.5, td[-1] - 0.5, 1.0 / fps)
+    t_true = (tc + rng.normal(0.0, jitter_s, tc.size)) * (1 + drift_ppm * 1e-6) + offset_s
+    theta = np.interp(t_true, td, r.jaw_angle_deg) + rng.normal(0.0, noise_deg, tc.size)
+    trig = np.zeros(td.size, np.int8)
+    tick = td[1] - td[0]
+    for a, b in zip(np.ceil((t_true - exposure_s / 2 - td[0]) / tick), np.ceil((t_true + exposure_s / 2 - td[0]) / tick)):
+        trig[int(a):int(b)] = 1
+    # frame times are exposure midpoints: rising edge + exposure/2
+    return tc, theta, np.arange(tc.size), trig, offset_s
+
+
+def _sync_kwargs(lag=None):
+    """SyncConfig with a given lag, on this tree or on /work/base (no lag σ there)."""
+    if lag is None:
+        return {}
+    try:
+        return {"config": SyncConfig(transmission_lag_s=lag[0], transmission_lag_sigma_s=lag[1])}
+    except TypeError:
+        return {"config": SyncConfig(transmission_lag_s=lag[0])}
+
+
+def sweep(quick: bool) -> None:
+    """Sync error and stated σ across cable mode and damping: no trigger, trigger, --lag-s from a triggered calibration run."""
+    fns = (5.0, 25.0, 100.0) if quick else (5.0, 10.0, 25.0, 50.0, 100.0)
+    zetas = (0.1, 1.0) if quick else (0.1, 0.5, 1.0)
+    instruments = [("seed", PlantConfig.seed_instrument())]
+    for fn in fns:
+        for z in zetas:
+            instruments.append((f"{fn:g} Hz ζ {z:g}", dataclasses.replace(PlantConfig.seed_instrument(), elastic_damping_ratio=z).with_effects(f"cable_elasticity={fn}")))
+    t, e = motion_profile("sine", duration_s=12.0, frequency_hz=0.47, amplitude_deg=30.0)
+    tcal, ecal = motion_profile("mixed", duration_s=12.0)
+    print(f"{'instrument':16s} {'2ζ/ωn':>8s} | {'no trigger: err':>15s} {'σ':>9s} | {'trigger: err':>12s} {'σ':>6s} | {'--lag-s: err':>12s} {'σ':>6s} | ok (|err| <= 2σ + 20 us)")
+    worst = 0.0
+    for k, (name, cfg) in enumerate(instruments):
+        r = simulate_plant(t, e, cfg, rng=np.random.default_rng(100 + k))
+        tc, th, fr, trig, o_true = camera_view(r, seed=200 + k)
+        rows, oks = [], []
+        # the lab's calibration run: another motion and seed, with the trigger
+        rc = simulate_plant(tcal, ecal, cfg, rng=np.random.default_rng(300 + k))
+        tcc, thc, frc, trc, _ = camera_view(rc, seed=400 + k)
+        try:
+            cal = estimate_clock_sync(tcc, thc, None, rc.t_s, rc.motor_angle_deg, trigger=trc, frame=frc, exposure_s=0.002)
+            cal_lag = (cal.offset_ref_s - cal.angle_offset_ref_s, math.hypot(cal.offset_ref_sigma_s, cal.angle_offset_ref_sigma_s))
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            cal, cal_lag = None, (float("nan"), float("nan"))
+            print(f"  {name}: the calibration run's sync failed ({type(exc).__name__}: {exc})")
+        if not all(map(math.isfinite, cal_lag)):
+            if cal is not None:
+                print(f"  {name}: the calibration run's angle fit failed ({cal.notes[1] if len(cal.notes) > 1 else cal.notes})")
+            cal_lag = None
+        for kw in ({}, {"trigger": trig, "frame": fr, "exposure_s": 0.002}, _sync_kwargs(cal_lag)):
+            if kw == {} and rows:  # no calibration lag: leave the column out
+                rows.append((float("nan"), float("nan")))
+                oks.append(True)
+                continue
+            try:
+                s = estimate_clock_sync(tc, th, None, r.t_s, r.motor_angle_deg, **kw)
+            except (ValueError, np.linalg.LinAlgError) as exc:  # sync refuses: nothing stated (a LinAlgError is a bug: counted)
+                print(f"  {name}: sync refused ({type(exc).__name__}: {exc})")
+                rows.append((float("nan"), float("nan")))
+                oks.append(True)
+                continue
+            err = s.offset_s - o_true
+            rows.append((err, s.offset_sigma_s))
+            oks.append(abs(err) <= 2 * s.offset_sigma_s + 20e-6)
+            worst = max(worst, abs(err) / (2 * s.offset_sigma_s + 20e-6))
+        fe = cfg.effect("cable_elasticity")
+        pred = second_order_lag_s(fe, cfg.elastic_damping_ratio) if fe else float("nan")
+        (e0, s0), (e1, s1), (e2, s2) = rows
+        print(f"{name:16s} {pred * 1e6:8.0f} | {e0 * 1e6:13.1f}us {s0 * 1e6:9.1f} | {e1 * 1e6:10.1f}us {s1 * 1e6:6.1f} | {e2 * 1e6:10.1f}us {s2 * 1e6:6.1f} | "
+              + " ".join("yes" if o else "NO" for o in oks))
+    print(f"worst |error| / (2σ + 20 us): {worst:.3f} (<= 1 passes)")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--quick", action="store_true", help="three frequencies")
+    ap.add_argument("--quick", action="store_true", help="three frequencies (with --sweep: 6 instruments and the seed)")
+    ap.add_argument("--sweep", action="store_true", help="sync error and stated sigma across cable mode and damping (issue 23)")
     args = ap.parse_args(argv)
+    if args.sweep:
+        return sweep(args.quick)
     cfg = PlantConfig.seed_instrument()
     eff = cfg.effective_parameters()
     fn, zeta = eff["jaw_natural_hz"], eff["jaw_damping_ratio"]

@@ -697,8 +697,13 @@ def _fit_trigger(tc, frame, edge_lo, edge_hi, tick_s, min_overlap, offset_hint_s
     if len(good) == 1:
         mode, shift = good[0][:2]
     elif offset_hint_s is not None:
-        mode, shift = min(good, key=lambda c: abs(c[3] - offset_hint_s))[:2]
-        how = "angles"
+        # the angles see the clock early by the transmission lag (>= 0: the jaw
+        # follows the motor), so the clock is at or after the hint: take the
+        # first shift from 5 % of a period before it (right for a lag below 95 % of a period)
+        period = float(np.median(np.diff(tc))) if tc.size > 1 else 0.0
+        after = [c for c in good if c[3] >= offset_hint_s - 0.05 * period]
+        mode, shift = (min(after, key=lambda c: c[3]) if after else min(good, key=lambda c: abs(c[3] - offset_hint_s)))[:2]
+        how = "angles (clock at or after the angles' offset: the jaw lags the motor)"
     else:
         default = [c for c in good if c[1] == modes[c[0]][1]]
         if not default:
@@ -1050,7 +1055,8 @@ def _trigger_notes(tf: dict, tick_s: float) -> list[str]:
         notes.append("trigger band narrowed by the angles' drift (2-sigma bound); offset from the trigger edges")
     if tf["n_ambiguous"] > 1:
         notes.append(f"frame-to-edge match chosen by {tf['match']} among {tf['n_ambiguous']} equally good shifts "
-                     "(a regular frame rate leaves the offset ambiguous by whole frame periods)")
+                     "(a regular frame rate leaves the offset ambiguous by whole frame periods; a transmission lag over 95 % "
+                     "of a frame period picks a period too early: pass --lag-s, or start the trigger log with frame 0)")
     notes.append("trigger edges indexed by " + ("frame number (dropped frames fired the trigger)" if tf["index_mode"] == "frame numbers"
                                                  else "row (dropped frames never fired)"))
     if tf["resid_rms"] > 5 * tick_s + 1e-3:
@@ -1075,6 +1081,8 @@ def _trigger_result(tc, th, okm, sig, drive: _Drive, trigger, frame, exposure_s,
     if angle_fit is not None and angle_fit["cov"][1, 1] > 0:
         slope_prior = (1.0 + angle_fit["drift_ppm"] * 1e-6, math.sqrt(angle_fit["cov"][1, 1]) * 1e-6)
     offset_hint = angle_fit["offset_hint"] if angle_fit is not None else None
+    if offset_hint is not None and cfg.transmission_lag_s is not None:
+        offset_hint += cfg.transmission_lag_s
     tf = _fit_trigger(tc, frame, edge_lo, edge_hi, tick, cfg.min_overlap, offset_hint, slope_prior)
     notes.extend(_trigger_notes(tf, tick))
     t_ref = tf["t_ref"]

@@ -481,3 +481,76 @@ def test_simulated_recording_with_trigger_seed_instrument(tmp_path):
     assert abs(sj["drift_ppm"] - meta["true_drift_ppm"]) <= max(Z_MAX * sj["drift_sigma_ppm"], DRIFT_TARGET_PPM)
     # the jaw trails the motor through the elastic cable: a positive lag, well above the trigger's σ
     assert sj["apparent_transmission_lag_s"] > 3 * sj["offset_ref_sigma_s"]
+
+
+# ------------------------------------------------------------------ the transmission lag (issue 23)
+LAG_S = 0.016  # 0.8 of the 50 fps frame period: a soft cable
+
+
+def lagged(seed, lag_s=LAG_S, **kw):
+    """synthetic() whose jaw runs lag_s behind the motor on a 0.0123 s clock: the data see the clock early by the lag."""
+    c = synthetic(seed, offset_s=0.0123 - lag_s, fps=50.0, duration_s=12.0, **kw)
+    c["t_clock"] = c["t_true"] + lag_s  # where the frames really are on the drive clock
+    return c
+
+
+def test_an_unknown_lag_is_bounded_by_the_instrument_class_and_said():
+    from jawgauge.calibration.transmission import instrument_class_lag
+
+    r = fit(lagged(30))
+    bound = instrument_class_lag()
+    # the offset holds clock − lag: the fit's own σ cannot cover it, the class bound does (|err| <= sqrt(3) σ by construction)
+    err = r.offset_s - 0.0123
+    assert abs(err + LAG_S) <= Z_MAX * r.clock_offset_sigma_s
+    assert abs(err) > 10 * r.clock_offset_sigma_s
+    assert r.transmission_lag_sigma_s == pytest.approx(bound.sigma_s)
+    assert r.offset_sigma_s == pytest.approx(math.hypot(r.clock_offset_sigma_s, bound.sigma_s))
+    assert abs(err) <= math.sqrt(3) * r.offset_sigma_s
+    assert r.lag_limited and "--lag-s" in r.lag_warning() and "trigger" in r.lag_warning()
+    d = r.to_dict()
+    assert d["lag_limited"] and d["transmission_lag_source"] == "instrument class" and d["transmission_lag_bound_s"][1] == pytest.approx(bound.bound_s[1])
+
+
+def test_a_given_lag_is_added_back_with_its_sigma():
+    sigma_lag = 30e-6
+    rng = np.random.default_rng(31)
+    errs = []
+    for seed in range(8):
+        # the lab's measurement of the lag, itself off by its 1-σ
+        given = LAG_S + rng.normal(0.0, sigma_lag)
+        r = fit(lagged(40 + seed), config=SyncConfig(transmission_lag_s=given, transmission_lag_sigma_s=sigma_lag))
+        assert not r.lag_limited and r.lag_warning() == "" and r.transmission_lag_source == "given"
+        assert r.offset_sigma_s == pytest.approx(math.hypot(r.clock_offset_sigma_s, sigma_lag))
+        errs.append((r.offset_s - 0.0123) / r.offset_sigma_s)
+    # z of 8 honest draws: rms in [0.35, 1.75] with 99 % probability (chi2, 8 dof)
+    rms = float(np.sqrt(np.mean(np.square(errs))))
+    assert 0.35 < rms < 1.75, rms
+
+
+def test_trigger_match_is_not_fooled_by_a_lag_below_a_frame_period():
+    c = lagged(32, drop=0.0)
+    trig = trigger_column(c["td"], c["t_clock"], 0.002)
+    r = estimate_clock_sync(c["tc"], c["th"], None, c["td"], c["m"], sigma_deg=c["sig"], trigger=trig, frame=c["frame"], exposure_s=0.002)
+    assert r.method == "trigger" and not r.lag_limited
+    # the clock within the drive tick (1 ms); the old nearest-to-the-angles rule took the edge one period (20 ms) early
+    assert abs(r.offset_s - 0.0123) < 1e-3
+    assert r.to_dict()["apparent_transmission_lag_s"] == pytest.approx(LAG_S, abs=1e-3)
+
+
+def test_sync_command_says_when_it_cannot_be_trusted(tmp_path, capsys):
+    from jawgauge.cli import main
+
+    c = lagged(33, drop=0.02)
+    path = _tiny_recording(tmp_path, c)
+    assert main(["sync", str(path)]) == 0
+    line = capsys.readouterr().out.strip().splitlines()[-1]
+    assert "NOT TRUSTED" in line and "--lag-s" in line and "trigger" in line
+    sj = json.loads((path / "sync.json").read_text())
+    assert sj["lag_limited"] and sj["offset_sigma_s"] > sj["clock_offset_sigma_s"]
+    assert abs(sj["offset_s"] - 0.0123) <= 2 * sj["offset_sigma_s"]
+    assert main(["sync", str(path), "--force", "--lag-s", str(LAG_S), "--lag-sigma-s", "5e-5"]) == 0
+    line = capsys.readouterr().out.strip().splitlines()[-1]
+    assert "NOT TRUSTED" not in line
+    sj = json.loads((path / "sync.json").read_text())
+    assert not sj["lag_limited"] and sj["transmission_lag_s"] == pytest.approx(LAG_S)
+    assert abs(sj["offset_s"] - 0.0123) <= Z_MAX * sj["offset_sigma_s"]

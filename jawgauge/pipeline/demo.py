@@ -50,8 +50,18 @@ class DemoResult:
 
 
 def _clock_error(rec, sync) -> dict:
+    from ..control.evaluate import cycle_bounds
+    from .evaluate import lag_mae_shift
+
     cam = rec.meta["camera"]
+    d = rec.drive
+    shift = lag_mae_shift(d.t_s, d.expected_deg, rec.jaw.t_s, rec.jaw.jaw_angle_deg, cycle_bounds(d.t_s, d.expected_deg),
+                          sync.transmission_lag_sigma_s) if sync.transmission_lag_sigma_s > 0 else None
     return {
+        "transmission_lag_sigma_s": sync.transmission_lag_sigma_s,
+        "transmission_lag_source": sync.transmission_lag_source,
+        "lag_limited": sync.lag_limited,
+        "lag_mae_shift_deg": shift,
         "offset_true_s": cam["true_offset_s"],
         "offset_s": sync.offset_s,
         "offset_error_s": sync.offset_s - cam["true_offset_s"],
@@ -261,6 +271,9 @@ def format_summary(s: dict) -> str:
         f"(median σ {v['median_sigma_deg']:.4f} deg, Cramér–Rao {crb.get('lower', float('nan')):.4f} deg), {v['frames_per_s']:.0f} frames/s",
         f"sync      offset {sy['offset_s'] * 1e3:.4f} ms (true {sy['offset_true_s'] * 1e3:.4f}, error {sy['offset_error_s'] * 1e6:+.1f} µs ± {sy['offset_sigma_s'] * 1e6:.1f}), "
         f"drift {sy['drift_ppm']:.2f} ppm (true {sy['drift_true_ppm']:.2f}, error {sy['drift_error_ppm']:+.2f} ± {sy['drift_sigma_ppm']:.2f})",
+        *([f"          of that σ, {sy['transmission_lag_sigma_s'] * 1e6:.0f} µs is the transmission lag ({sy['transmission_lag_source']}"
+           + (": not trusted beyond it, fix: --trigger or --lag-s" if sy["lag_limited"] else "")
+           + f"); it moves the per-cycle MAE by up to {sy['lag_mae_shift_deg']['max']:.3f} deg"] if sy.get("lag_mae_shift_deg") else []),
         "",
         "Table 2  error rates (fractions)      positive     negative",
     ]

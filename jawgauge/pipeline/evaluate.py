@@ -47,6 +47,7 @@ __all__ = [
     "RecordedRun",
     "recorded_run",
     "recorded_cycle_errors",
+    "lag_mae_shift",
     "evaluate_recorded",
     "recorded_columns",
     "plot_recorded_cycles",
@@ -435,8 +436,37 @@ def recorded_run(recording, work_dir) -> RecordedRun:
         name=path.name, path=path, t_s=np.asarray(d.t_s), expected_deg=np.asarray(d.expected_deg if from_expected else d.command_deg),
         jaw_t_s=np.asarray(rec.jaw.t_s), jaw_deg=np.asarray(rec.jaw.jaw_angle_deg), measured_by="vision" if sync is not None else "jaw.csv",
         theta_e_from="expected_deg" if from_expected else "command_deg",
-        sync=None if sync is None else {"method": sync.method, "offset_s": sync.offset_s, "drift_ppm": sync.drift_ppm, "jaw_csv": f"{path.name}/jaw.csv"},
+        sync=None if sync is None else {"method": sync.method, "offset_s": sync.offset_s, "drift_ppm": sync.drift_ppm, "jaw_csv": f"{path.name}/jaw.csv",
+                                        "offset_sigma_s": sync.offset_sigma_s, "transmission_lag_sigma_s": sync.transmission_lag_sigma_s,
+                                        "lag_limited": sync.lag_limited},
     )
+
+
+def lag_mae_shift(t_s, expected_deg, jaw_t_s, jaw_deg, bounds, sigma_s: float, *, warmup_cycles: int = 0) -> dict:
+    """How a clock error of ``sigma_s`` (the sync's remaining lag uncertainty) moves the per-cycle MAE.
+
+    The jaw's times are moved by ``+sigma_s`` and ``-sigma_s``; per cycle the
+    larger change of the MAE is kept (degrees, ≥ 0).
+
+    Returns
+    -------
+    dict
+        ``sigma_s``, ``per_cycle`` (list), ``max`` and ``overall`` (the change
+        of the overall MAE).
+
+    Examples
+    --------
+    >>> t = np.linspace(0, 4, 4001); e = 30 * np.sin(2 * np.pi * 0.5 * t)
+    >>> b = cycle_bounds(t, e)
+    >>> d = lag_mae_shift(t, e, t, e, b, 0.01)
+    >>> 0.5 < d["max"] < 1.1  # 30° at 0.5 Hz: |ė| ≈ 60°/s mean → 0.6° per 10 ms
+    True
+    """
+    base = cycle_errors(t_s, expected_deg, jaw_t_s, jaw_deg, bounds, warmup_cycles=warmup_cycles)
+    shifted = [cycle_errors(t_s, expected_deg, np.asarray(jaw_t_s) + d, jaw_deg, bounds, warmup_cycles=warmup_cycles) for d in (sigma_s, -sigma_s)]
+    per = np.max([np.abs(np.asarray(c["per_cycle"], float) - np.asarray(base["per_cycle"], float)) for c in shifted], axis=0)
+    return {"sigma_s": float(sigma_s), "per_cycle": [float(v) for v in per], "max": float(np.nanmax(per)) if per.size else float("nan"),
+            "overall": float(max(abs(c["overall"] - base["overall"]) for c in shifted))}
 
 
 def recorded_cycle_errors(run: RecordedRun, *, warmup_cycles: int = 0) -> dict:
@@ -474,6 +504,10 @@ def recorded_cycle_errors(run: RecordedRun, *, warmup_cycles: int = 0) -> dict:
         "theta_e_from": run.theta_e_from,
         "path": str(run.path),
         **({"sync": run.sync} if run.sync else {}),
+        # the sync's remaining lag uncertainty in degrees of MAE (vision-synced runs only)
+        **({"lag_mae_shift_deg": lag_mae_shift(run.t_s, run.expected_deg, run.jaw_t_s, run.jaw_deg, bounds,
+                                               run.sync["transmission_lag_sigma_s"], warmup_cycles=warmup_cycles)}
+           if run.sync and run.sync.get("transmission_lag_sigma_s") else {}),
     }
 
 
