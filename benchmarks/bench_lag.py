@@ -136,11 +136,54 @@ def sweep(quick: bool) -> None:
     print(f"worst |error| / (2σ + 20 us): {worst:.3f} (<= 1 passes)")
 
 
+def mrd(data_dir: str) -> None:
+    """The same on the real MRD runs: the jaw encoder (drive clock) filmed by a 50 fps camera on its own clock, synced.
+
+    The true lag is the angle method's on the drive clock itself (jaw encoder
+    against the spindle, both on one clock, 100 Hz). A shortcut beside the
+    user's path: the camera samples the jaw encoder (no frames rendered).
+    """
+    import tempfile
+    from pathlib import Path
+
+    from jawgauge.importers.mrd import import_mrd
+    from jawgauge.recording import load_recording
+
+    files = sorted(Path(data_dir).glob("mrd-davinci-*/*.TXT"))
+    print(f"{'run':34s} {'true lag':>9s} | {'no trigger: err':>15s} {'σ':>9s} | {'trigger: err':>12s} {'σ':>6s} | ok")
+    with tempfile.TemporaryDirectory() as tmp:
+        for k, f in enumerate(files):
+            name = f"{f.parent.name.removeprefix('mrd-davinci-')}/{f.stem}"
+            try:
+                rec = load_recording(import_mrd(f, Path(tmp) / f"r{k}").path)
+            except Exception as exc:  # an importer refusal is reported, not counted
+                print(f"{name:34s} import refused: {exc}")
+                continue
+            td, m, jaw = np.asarray(rec.drive.t_s), np.asarray(rec.drive.motor_angle_deg), np.asarray(rec.jaw.jaw_angle_deg)
+            true_lag = -estimate_clock_sync(td[::10], jaw[::10], None, td, m).offset_ref_s
+            view = type("View", (), {"t_s": td, "jaw_angle_deg": jaw})
+            tc, th, fr, trig, o_true = camera_view(view, seed=500 + k)
+            rows = []
+            for kw in ({}, {"trigger": trig, "frame": fr, "exposure_s": 0.002}):
+                try:
+                    s = estimate_clock_sync(tc, th, None, td, m, **kw)
+                    rows.append((s.offset_s - o_true, s.offset_sigma_s))
+                except (ValueError, np.linalg.LinAlgError) as exc:
+                    print(f"  {name}: sync refused ({type(exc).__name__}: {exc})")
+                    rows.append((float("nan"), float("nan")))
+            ok = " ".join("yes" if not abs(e) > 2 * sg + 20e-6 else "NO" for e, sg in rows)
+            (e0, s0), (e1, s1) = rows
+            print(f"{name:34s} {true_lag * 1e6:7.0f}us | {e0 * 1e6:13.1f}us {s0 * 1e6:9.1f} | {e1 * 1e6:10.1f}us {s1 * 1e6:6.1f} | {ok}")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="three frequencies (with --sweep: 6 instruments and the seed)")
     ap.add_argument("--sweep", action="store_true", help="sync error and stated sigma across cable mode and damping (issue 23)")
+    ap.add_argument("--mrd", metavar="DATA", help="the real MRD runs under DATA (e.g. /work/shared/data) filmed by a camera on its own clock")
     args = ap.parse_args(argv)
+    if args.mrd:
+        return mrd(args.mrd)
     if args.sweep:
         return sweep(args.quick)
     cfg = PlantConfig.seed_instrument()

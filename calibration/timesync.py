@@ -127,8 +127,9 @@ class SyncConfig:
         lag and its σ takes the instrument class's bound.
     transmission_lag_sigma_s : float
         1-σ of a given ``transmission_lag_s``.
-    lag_class_min_natural_hz, lag_class_max_damping_ratio : float
-        The instrument class whose worst plausible cable bounds an unknown lag
+    lag_class_min_natural_hz, lag_class_max_damping_ratio, lag_class_max_lead_s : float
+        The instrument class whose worst plausible cable bounds an unknown lag,
+        and how far a loop's shape may make the jaw appear to lead
         (:func:`jawgauge.calibration.transmission.instrument_class_lag`).
     """
 
@@ -148,6 +149,7 @@ class SyncConfig:
     transmission_lag_sigma_s: float = 0.0
     lag_class_min_natural_hz: float = 5.0
     lag_class_max_damping_ratio: float = 1.0
+    lag_class_max_lead_s: float = 0.010
 
     def __post_init__(self):
         if self.method not in ("auto", "angle", "trigger"):
@@ -161,7 +163,7 @@ class SyncConfig:
         """The lag the angle method adds back: the given one, else the instrument class's bound."""
         if self.transmission_lag_s is not None:
             return TransmissionLag(float(self.transmission_lag_s), float(self.transmission_lag_sigma_s), "given")
-        return instrument_class_lag(self.lag_class_min_natural_hz, self.lag_class_max_damping_ratio)
+        return instrument_class_lag(self.lag_class_min_natural_hz, self.lag_class_max_damping_ratio, self.lag_class_max_lead_s)
 
 
 @dataclass(frozen=True)
@@ -235,7 +237,8 @@ class SyncResult:
         if not self.lag_limited:
             return ""
         hi = self.transmission_lag_bound_s[1]
-        return (f"offset includes the transmission lag (anything in 0–{hi * 1e3:.3g} ms for the instrument class), "
+        lo = self.transmission_lag_bound_s[0]
+        return (f"offset includes the transmission lag (anything in {lo * 1e3:.3g}…{hi * 1e3:.3g} ms for the instrument class), "
                 f"which the angles cannot tell from the clock: sigma {self.offset_sigma_s * 1e3:.3g} ms. "
                 "Fix: record the camera trigger (drive.csv trigger column: --method trigger, microseconds), "
                 "or pass --lag-s S with the lag measured on a triggered run (apparent_transmission_lag_s)")
@@ -654,7 +657,8 @@ def _trigger_edges(drive_t, trigger, reference, half_exposure_s):
     return lo + half_exposure_s, hi + half_exposure_s
 
 
-def _fit_trigger(tc, frame, edge_lo, edge_hi, tick_s, min_overlap, offset_hint_s=None, slope_prior=None):
+def _fit_trigger(tc, frame, edge_lo, edge_hi, tick_s, min_overlap, offset_hint_s=None, slope_prior=None,
+                 lag_window_s=(-np.inf, np.inf)):
     """Match frames to edges, then fit the clock line to the edge intervals.
 
     Two ways a camera can lose frames: the frame was triggered but lost in
@@ -665,6 +669,9 @@ def _fit_trigger(tc, frame, edge_lo, edge_hi, tick_s, min_overlap, offset_hint_s
     so the shift is chosen by ``offset_hint_s`` (t_drive − t_cam from the
     angles, at the mean frame time) when given, else by assuming that the
     first edge in the drive log belongs to frame 0 (or to the first row).
+    With the hint, ``lag_window_s`` is where the transmission lag may lie
+    (the clock = hint + lag): the first-edge match is kept when it falls
+    inside, else the shift nearest the hint.
     """
     f_num = np.asarray(frame, np.int64) - int(frame[0])
     edge_t = 0.5 * (edge_lo + edge_hi)
@@ -697,13 +704,15 @@ def _fit_trigger(tc, frame, edge_lo, edge_hi, tick_s, min_overlap, offset_hint_s
     if len(good) == 1:
         mode, shift = good[0][:2]
     elif offset_hint_s is not None:
-        # the angles see the clock early by the transmission lag (>= 0: the jaw
-        # follows the motor), so the clock is at or after the hint: take the
-        # first shift from 5 % of a period before it (right for a lag below 95 % of a period)
-        period = float(np.median(np.diff(tc))) if tc.size > 1 else 0.0
-        after = [c for c in good if c[3] >= offset_hint_s - 0.05 * period]
-        mode, shift = (min(after, key=lambda c: c[3]) if after else min(good, key=lambda c: abs(c[3] - offset_hint_s)))[:2]
-        how = "angles (clock at or after the angles' offset: the jaw lags the motor)"
+        # the angles see the clock early by the transmission lag: the clock lies in
+        # [hint + lag_lo, hint + lag_hi]. Inside that window the first edge belonging
+        # to the first frame is taken when it is a candidate (the usual log), else
+        # the shift nearest the hint (a lag beyond half a period then picks wrong)
+        lo, hi = lag_window_s
+        inside = [c for c in good if offset_hint_s + lo <= c[3] <= offset_hint_s + hi]
+        first = [c for c in inside if c[1] == modes[c[0]][1]]
+        mode, shift = (first or [min(inside or good, key=lambda c: abs(c[3] - offset_hint_s))])[0][:2]
+        how = "angles and first edge = first frame" if first else "angles"
     else:
         default = [c for c in good if c[1] == modes[c[0]][1]]
         if not default:
@@ -1003,7 +1012,8 @@ def _angle_result(f: dict, tc, okm, cfg: SyncConfig, notes: list) -> SyncResult:
         notes.append(f"a known transmission lag of {lag.lag_s * 1e3:.4g} ± {lag.sigma_s * 1e3:.3g} ms was added to the offset")
     else:
         notes.append(f"transmission lag unknown: bounded by the instrument class (cable mode >= {cfg.lag_class_min_natural_hz:g} Hz, "
-                     f"damping ratio <= {cfg.lag_class_max_damping_ratio:g}: 0–{lag.bound_s[1] * 1e3:.3g} ms), "
+                     f"damping ratio <= {cfg.lag_class_max_damping_ratio:g}, apparent lead <= {cfg.lag_class_max_lead_s * 1e3:g} ms: "
+                     f"{lag.bound_s[0] * 1e3:.3g}…{lag.bound_s[1] * 1e3:.3g} ms), "
                      f"sigma {lag.sigma_s * 1e3:.3g} ms in offset_sigma_s")
     offset = o_ref - t_ref * dppm * 1e-6
     # offset at t_cam = 0: o = o_ref − t_ref·d
@@ -1055,8 +1065,8 @@ def _trigger_notes(tf: dict, tick_s: float) -> list[str]:
         notes.append("trigger band narrowed by the angles' drift (2-sigma bound); offset from the trigger edges")
     if tf["n_ambiguous"] > 1:
         notes.append(f"frame-to-edge match chosen by {tf['match']} among {tf['n_ambiguous']} equally good shifts "
-                     "(a regular frame rate leaves the offset ambiguous by whole frame periods; a transmission lag over 95 % "
-                     "of a frame period picks a period too early: pass --lag-s, or start the trigger log with frame 0)")
+                     "(a regular frame rate leaves the offset ambiguous by whole frame periods; the angles are late by the "
+                     "transmission lag: without the first frame's edge a lag over half a period picks a wrong period, pass --lag-s)")
     notes.append("trigger edges indexed by " + ("frame number (dropped frames fired the trigger)" if tf["index_mode"] == "frame numbers"
                                                  else "row (dropped frames never fired)"))
     if tf["resid_rms"] > 5 * tick_s + 1e-3:
@@ -1081,9 +1091,11 @@ def _trigger_result(tc, th, okm, sig, drive: _Drive, trigger, frame, exposure_s,
     if angle_fit is not None and angle_fit["cov"][1, 1] > 0:
         slope_prior = (1.0 + angle_fit["drift_ppm"] * 1e-6, math.sqrt(angle_fit["cov"][1, 1]) * 1e-6)
     offset_hint = angle_fit["offset_hint"] if angle_fit is not None else None
-    if offset_hint is not None and cfg.transmission_lag_s is not None:
-        offset_hint += cfg.transmission_lag_s
-    tf = _fit_trigger(tc, frame, edge_lo, edge_hi, tick, cfg.min_overlap, offset_hint, slope_prior)
+    lag = cfg.transmission_lag()
+    if offset_hint is not None:
+        offset_hint += lag.lag_s
+    window = lag.bound_s if not lag.known else (-3 * lag.sigma_s - tick, 3 * lag.sigma_s + tick)
+    tf = _fit_trigger(tc, frame, edge_lo, edge_hi, tick, cfg.min_overlap, offset_hint, slope_prior, window)
     notes.extend(_trigger_notes(tf, tick))
     t_ref = tf["t_ref"]
     cov = tf["cov"]
@@ -1100,7 +1112,10 @@ def _trigger_result(tc, th, okm, sig, drive: _Drive, trigger, frame, exposure_s,
         # jaw zero offset at the trigger clock, and the angle method's view for comparison
         tca, tha = tc[okm], th[okm]
         siga = sig[okm] if sig is not None else np.ones(tca.size)
-        extra.update(_linear_at_clock(tca, tha, siga, drive, offset, dppm, cfg))
+        try:
+            extra.update(_linear_at_clock(tca, tha, siga, drive, offset, dppm, cfg))
+        except ValueError as exc:
+            notes.append(f"jaw zero offset not fitted at the trigger clock: {exc}")
         if angle_fit is not None:
             af = angle_fit
             # compare at the trigger fit's reference time
@@ -1147,7 +1162,9 @@ def _linear_at_clock(tc, th, sig, drive: _Drive, offset, dppm, cfg: SyncConfig):
     w = np.ones(tc.size) / sig ** 2
     excl = cfg.exclusion_margin_deg + drive.threshold_deg
     for _ in range(8):
-        mask = inside & (direction != 0) & (travel > excl)
+        mask = inside & (direction != 0) & (travel > excl) & (w > 0)
+        if mask.sum() < 10:  # a play (or lag) that leaves no engaged frame: no zero to fit
+            raise ValueError(f"fewer than 10 frames where the transmission moves normally (motor travel > {excl:.3g} deg after a reversal)")
         g, c, _ = _gain_and_offsets(th, m, direction, mask, w, 1.0, cfg.fit_gain)
         r = (th - g * m - np.where(direction == 1, c[0], c[1])) * np.sqrt(w)
         s = mad_sigma(r[mask])

@@ -149,26 +149,32 @@ def second_order_lag_s(natural_hz: float, damping_ratio: float, frequency_hz: fl
     return float(2.0 * damping_ratio * (1 + r * r) / (w * ((1 - r * r) ** 2 + (2 * damping_ratio * r) ** 2)))
 
 
-def instrument_class_lag(min_natural_hz: float = 5.0, max_damping_ratio: float = 1.0) -> TransmissionLag:
+def instrument_class_lag(min_natural_hz: float = 5.0, max_damping_ratio: float = 1.0, max_lead_s: float = 0.010) -> TransmissionLag:
     """The lag bound of the worst plausible cable of an instrument class, when nothing better is known.
 
     A cable whose jaw mode is no slower than ``min_natural_hz`` and no more
-    damped than ``max_damping_ratio`` lags by at most ``2ζ/ωn`` (
-    :func:`second_order_lag_s`). The lag is not corrected (``lag_s = 0``);
-    ``sigma_s = L_max/√3`` is the RMS error of that for a lag anywhere in
-    ``[0, L_max]`` (uniform), so the error never exceeds ``√3·σ``.
+    damped than ``max_damping_ratio`` lags by at most ``L = 2ζ/ωn``
+    (:func:`second_order_lag_s`). A direction-dependent loop that is not a
+    pure play (stretch under load, hysteresis) can make the jaw *appear* to
+    lead the motor: up to ``max_lead_s``. The lag is not corrected
+    (``lag_s = 0``); the lag lies in ``[a, b] = [−max_lead_s, L]`` and
+    ``sigma_s = max(|a|, b)/√3``, the RMS error of not correcting a lag spread
+    uniformly over ``[0, max(|a|, b)]`` (at least the RMS over ``[a, b]``), so
+    the error never exceeds ``√3·σ``.
 
-    The defaults, 5 Hz and ζ = 1, span the cables of cable-driven surgical
-    jaws: stiff ones ring near 50–100 Hz, real da Vinci tools show apparent
-    modes of 3–6 Hz (slower than 5 Hz is a different class: pass its bound).
+    The defaults span the cables of cable-driven surgical jaws: stiff ones
+    ring near 50–100 Hz, real da Vinci tools show apparent modes of 3–6 Hz
+    (slower than 5 Hz is a different class: pass its bound). The 10 ms lead
+    was chosen on the MRD tool 4 runs 00, 09, 22, 41 (apparent lags −6.6 to
+    +4.3 ms between jaw and spindle encoder on one clock).
 
     Examples
     --------
     >>> b = instrument_class_lag()
-    >>> round(b.bound_s[1] * 1e3, 2), round(b.sigma_s * 1e3, 2)
-    (63.66, 36.76)
+    >>> [round(v * 1e3, 2) for v in b.bound_s], round(b.sigma_s * 1e3, 2)
+    ([-10.0, 63.66], 36.76)
     """
-    if min_natural_hz <= 0 or max_damping_ratio < 0:
-        raise ValueError("the instrument class needs min_natural_hz > 0 and max_damping_ratio >= 0")
-    worst = second_order_lag_s(min_natural_hz, max_damping_ratio)
-    return TransmissionLag(0.0, float(worst / np.sqrt(3.0)), "instrument class", (0.0, float(worst)))
+    if min_natural_hz <= 0 or max_damping_ratio < 0 or max_lead_s < 0:
+        raise ValueError("the instrument class needs min_natural_hz > 0, max_damping_ratio >= 0 and max_lead_s >= 0")
+    a, b = -float(max_lead_s), second_order_lag_s(min_natural_hz, max_damping_ratio)
+    return TransmissionLag(0.0, float(max(-a, b) / np.sqrt(3.0)), "instrument class", (a, float(b)))
