@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 import pytest
@@ -53,6 +54,11 @@ def test_demo_end_to_end_on_a_short_sample(tmp_path):
     assert s["vision"]["rms_error_deg"] < 0.02
     # sync found the true clock (the seed instrument's cable lag biases the angle method by < 1 ms)
     assert abs(s["sync"]["offset_error_s"]) < 2e-3 and abs(s["sync"]["drift_error_ppm"]) < 50
+    # no trigger, no --lag-s: the stated σ covers the lag (the class bound), and says what it does to the MAE:
+    # a clock error δ moves θe − θa by at most |θ̇e|max·δ (30°, 0.47 Hz: 88.6°/s)
+    sy = s["sync"]
+    assert sy["lag_limited"] and abs(sy["offset_error_s"]) <= 2 * sy["offset_sigma_s"]
+    assert 0 < sy["lag_mae_shift_deg"]["max"] <= 2 * math.pi * 0.47 * 30.0 * sy["transmission_lag_sigma_s"]
     ev = s["evaluate"]
     assert ev["measured_by"] == "vision" and ev["none"]["mae_deg"] > 2.0 and ev["inverse"]["err"] > 0.5
     # the seed instrument's missing effect, seen from a rigid model, is backlash
@@ -67,6 +73,7 @@ def test_demo_end_to_end_on_a_short_sample(tmp_path):
     assert read_blueprint_views(out / "demo.rrd")
     text = format_summary(s)
     assert "Table 2" in text and "Table 3" in text and "diagnose verdict" in text
+    assert "transmission lag" in text and "--lag-s" in text
 
 
 def test_demo_refuses_a_non_empty_output(tmp_path, capsys):

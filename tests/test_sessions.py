@@ -218,6 +218,11 @@ def test_recorded_runs_with_frames_only_are_measured_and_synced_first(tmp_path, 
         dev = float(np.mean(np.abs(jaw.jaw_angle_deg[sel] - truth[sel])))
         assert abs(v - w) <= dev + 1e-12 and dev < 0.1, (c, v, w, dev)
     assert e["mae_deg"]["overall"] == pytest.approx(3.4, abs=0.1)  # the seed instrument uncompensated: ≈ 3.43 deg
+    # no trigger: the lag's σ (the instrument class's bound) and what it does to each cycle's MAE, at most |θ̇e|max·σ
+    shift = e["lag_mae_shift_deg"]
+    assert e["sync"]["lag_limited"] and shift["sigma_s"] == e["sync"]["transmission_lag_sigma_s"] > 0.01
+    assert len(shift["per_cycle"]) == len(e["mae_deg"]["per_cycle"])
+    assert 0 < shift["max"] <= np.max(np.abs(np.gradient(th_e, t))) * shift["sigma_s"] * 1.01
 
 
 def test_recorded_mrd_runs_match_the_raw_files(tmp_path):

@@ -554,3 +554,15 @@ def test_sync_command_says_when_it_cannot_be_trusted(tmp_path, capsys):
     sj = json.loads((path / "sync.json").read_text())
     assert not sj["lag_limited"] and sj["transmission_lag_s"] == pytest.approx(LAG_S)
     assert abs(sj["offset_s"] - 0.0123) <= Z_MAX * sj["offset_sigma_s"]
+
+
+def test_trigger_match_without_the_first_frames_edge_takes_the_shift_nearest_the_angles():
+    # the drive log's trigger starts 30 frames late: "first edge = first frame" is 0.6 s off, outside any
+    # plausible lag, so the shift nearest the angles' offset is taken (right for a lag below half a period)
+    c = lagged(34, lag_s=0.004, drop=0.0)
+    trig = trigger_column(c["td"], c["t_clock"], 0.002)
+    first_late = np.flatnonzero(np.diff(trig.astype(int)) == 1)[30]
+    trig[:first_late] = 0
+    r = estimate_clock_sync(c["tc"], c["th"], None, c["td"], c["m"], sigma_deg=c["sig"], trigger=trig, frame=c["frame"], exposure_s=0.002)
+    assert abs(r.offset_s - 0.0123) < 1e-3
+    assert any("chosen by angles among" in n for n in r.notes)
