@@ -85,7 +85,8 @@ def sync_recording(recording, out_path=None, *, force: bool = False, angles=None
         )
     except ValueError as exc:
         raise InputError(rec_path, f"cannot sync the clocks: {exc}",
-                         "check that the frames and drive.csv cover the same motion (the motor must move, with reversals and changing speed)") from None
+                         "check that the frames and drive.csv cover the same motion (the motor must move, with reversals and changing speed); "
+                         "a soft cable whose lag swallows the strokes needs the camera trigger (drive.csv trigger column, --method trigger)") from None
     t_s, jaw_deg, sg = synced_jaw(tc, theta, ok, sig_arg, res)
     notes = list(res.notes)
     if not agree:
