@@ -131,6 +131,15 @@ class SyncConfig:
         The instrument class whose worst plausible cable bounds an unknown lag,
         and how far a loop's shape may make the jaw appear to lead
         (:func:`jawgauge.calibration.transmission.instrument_class_lag`).
+    lag_change_s : float
+        How far the transmission lag may change during a run (a loop that
+        changes with load, temperature, wear). A lag changing by ΔL over the
+        used frames' span T fakes a drift of up to ΔL/T, which the angles
+        cannot tell from a clock drift: the angle method's ``drift_sigma_ppm``
+        takes ``ΔL/(√3·T)`` in quadrature (``lag_drift_sigma_ppm``), and the
+        trigger method's band is narrowed by the angles' drift only within that.
+        20 ms was chosen on the MRD tool 4 runs 00, 09, 22, 41 (the angles'
+        drift off by up to 1050 ppm over 19 s); 0 trusts the angles' drift.
     """
 
     method: str = "auto"
@@ -150,14 +159,21 @@ class SyncConfig:
     lag_class_min_natural_hz: float = 5.0
     lag_class_max_damping_ratio: float = 1.0
     lag_class_max_lead_s: float = 0.010
+    lag_change_s: float = 0.020
 
     def __post_init__(self):
         if self.method not in ("auto", "angle", "trigger"):
             raise ValueError(f"method must be auto, angle or trigger, not {self.method!r}")
         if self.trigger_reference not in ("rise", "centre"):
             raise ValueError(f"trigger_reference must be rise or centre, not {self.trigger_reference!r}")
+        if not (self.lag_change_s >= 0):
+            raise ValueError(f"lag_change_s must be >= 0, not {self.lag_change_s!r}")
         if not (self.transmission_lag_sigma_s >= 0):
             raise ValueError(f"transmission_lag_sigma_s must be >= 0, not {self.transmission_lag_sigma_s!r}")
+
+    def lag_drift_sigma_ppm(self, span_s: float) -> float:
+        """1-σ of the drift a lag changing by up to ``lag_change_s`` over ``span_s`` fakes, in ppm."""
+        return float(self.lag_change_s / (math.sqrt(3.0) * span_s) * 1e6) if span_s > 0 else 0.0
 
     def transmission_lag(self) -> TransmissionLag:
         """The lag the angle method adds back: the given one, else the instrument class's bound."""
@@ -214,6 +230,8 @@ class SyncResult:
     transmission_lag_sigma_s: float = 0.0
     transmission_lag_source: str = "trigger"
     transmission_lag_bound_s: tuple = (float("nan"), float("nan"))
+    clock_drift_sigma_ppm: float = float("nan")
+    lag_drift_sigma_ppm: float = 0.0
     notes: tuple = ()
     used: np.ndarray | None = field(default=None, repr=False, compare=False)
 
@@ -250,7 +268,8 @@ class SyncResult:
         d["transmission_lag_bound_s"] = [float(v) for v in self.transmission_lag_bound_s]
         d["offset_composition"] = (
             "clock offset minus the jaw's transmission lag behind the motor, plus transmission_lag_s added back; "
-            "offset_sigma_s = sqrt(clock_offset_sigma_s^2 + transmission_lag_sigma_s^2)" if self.method == "angle"
+            "offset_ref_sigma_s = sqrt(clock_offset_ref_sigma_s^2 + transmission_lag_sigma_s^2), offset_sigma_s also adds "
+            "t_ref_cam_s * lag_drift_sigma_ppm (a lag that changes during the run fakes a drift)" if self.method == "angle"
             else "clock offset alone (trigger edges): no transmission lag in it")
         d["lag_limited"] = self.lag_limited
         d["lag_warning"] = self.lag_warning() or None
@@ -1018,6 +1037,9 @@ def _angle_result(f: dict, tc, okm, cfg: SyncConfig, notes: list) -> SyncResult:
     offset = o_ref - t_ref * dppm * 1e-6
     # offset at t_cam = 0: o = o_ref − t_ref·d
     var_off0 = var_o + (t_ref * 1e-6) ** 2 * var_d - 2 * t_ref * 1e-6 * cov_od
+    # a lag that changes during the run fakes a drift: its σ widens the drift and, through t_ref, offset_s
+    tca = tc[okm]
+    sd_lag_drift = cfg.lag_drift_sigma_ppm(float(tca.max() - tca.min()))
     conditioning = _conditioning(f["cond"], corr)
     if conditioning != "good":
         notes.append(f"{conditioning} conditioning (condition number {f['cond']:.3g}): the motion has little velocity variety")
@@ -1030,8 +1052,9 @@ def _angle_result(f: dict, tc, okm, cfg: SyncConfig, notes: list) -> SyncResult:
     c_up, c_dn = f["c"]
     sd_off0 = math.sqrt(max(var_off0, 0.0))
     return SyncResult(
-        offset_s=float(offset), drift_ppm=float(dppm), offset_sigma_s=math.hypot(sd_off0, lag.sigma_s),
-        drift_sigma_ppm=sd_d, method="angle", n_frames=n_frames, n_used=int(used.sum()),
+        offset_s=float(offset), drift_ppm=float(dppm),
+        offset_sigma_s=float(np.sqrt(sd_off0 ** 2 + lag.sigma_s ** 2 + (t_ref * sd_lag_drift * 1e-6) ** 2)),
+        drift_sigma_ppm=math.hypot(sd_d, sd_lag_drift), clock_drift_sigma_ppm=sd_d, lag_drift_sigma_ppm=sd_lag_drift, method="angle", n_frames=n_frames, n_used=int(used.sum()),
         residual_rms_deg=f["resid_rms"], t_ref_cam_s=t_ref, offset_ref_s=float(o_ref), offset_ref_sigma_s=math.hypot(sd_o, lag.sigma_s),
         clock_offset_sigma_s=sd_off0, clock_offset_ref_sigma_s=sd_o, transmission_lag_s=lag.lag_s,
         transmission_lag_sigma_s=lag.sigma_s, transmission_lag_source=lag.source, transmission_lag_bound_s=lag.bound_s,
@@ -1089,7 +1112,9 @@ def _trigger_result(tc, th, okm, sig, drive: _Drive, trigger, frame, exposure_s,
     edge_lo, edge_hi = _trigger_edges(td, trig, cfg.trigger_reference, half_exp)
     slope_prior = None
     if angle_fit is not None and angle_fit["cov"][1, 1] > 0:
-        slope_prior = (1.0 + angle_fit["drift_ppm"] * 1e-6, math.sqrt(angle_fit["cov"][1, 1]) * 1e-6)
+        tca = tc[okm]
+        sd = math.hypot(math.sqrt(angle_fit["cov"][1, 1]), cfg.lag_drift_sigma_ppm(float(tca.max() - tca.min())))
+        slope_prior = (1.0 + angle_fit["drift_ppm"] * 1e-6, sd * 1e-6)
     offset_hint = angle_fit["offset_hint"] if angle_fit is not None else None
     lag = cfg.transmission_lag()
     if offset_hint is not None:
@@ -1125,7 +1150,7 @@ def _trigger_result(tc, th, okm, sig, drive: _Drive, trigger, frame, exposure_s,
     return SyncResult(
         offset_s=float(offset), drift_ppm=float(dppm), offset_sigma_s=math.sqrt(max(var_off0, 0.0)),
         clock_offset_sigma_s=math.sqrt(max(var_off0, 0.0)), clock_offset_ref_sigma_s=sd_o,
-        drift_sigma_ppm=sd_d, method="trigger", n_frames=int(tc.size), n_used=tf["n"],
+        drift_sigma_ppm=sd_d, clock_drift_sigma_ppm=sd_d, method="trigger", n_frames=int(tc.size), n_used=tf["n"],
         residual_rms_deg=float(extra.get("residual_rms_deg", float("nan"))), t_ref_cam_s=t_ref,
         offset_ref_s=float(o_ref), offset_ref_sigma_s=sd_o, offset_drift_correlation=corr,
         jaw_zero_offset_deg=float(extra.get("zero", float("nan"))), jaw_motor_gain=float(extra.get("g", float("nan"))),

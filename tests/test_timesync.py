@@ -87,7 +87,7 @@ def check_close(r, offset_s, drift_ppm):
     assert abs(eo) <= OFFSET_TARGET_S, f"offset error {eo * 1e6:.1f} us"
     assert abs(ed) <= DRIFT_TARGET_PPM, f"drift error {ed:.2f} ppm"
     assert abs(eo) <= Z_MAX * r.clock_offset_sigma_s, f"offset error {eo * 1e6:.1f} us vs sigma {r.clock_offset_sigma_s * 1e6:.1f} us"
-    assert abs(ed) <= Z_MAX * r.drift_sigma_ppm, f"drift error {ed:.2f} vs sigma {r.drift_sigma_ppm:.2f} ppm"
+    assert abs(ed) <= Z_MAX * r.clock_drift_sigma_ppm, f"drift error {ed:.2f} vs sigma {r.clock_drift_sigma_ppm:.2f} ppm"
 
 
 # ------------------------------------------------------------------ drive-side helper
@@ -146,7 +146,7 @@ def test_large_offset_negative_drift_and_mirrored_camera():
     t_ref = r.t_ref_cam_s
     true_ref = t_ref * (-80e-6) + o
     assert abs(r.offset_ref_s - true_ref) <= min(OFFSET_TARGET_S, Z_MAX * r.clock_offset_ref_sigma_s)
-    assert abs(r.drift_ppm + 80.0) <= min(DRIFT_TARGET_PPM, Z_MAX * r.drift_sigma_ppm)
+    assert abs(r.drift_ppm + 80.0) <= min(DRIFT_TARGET_PPM, Z_MAX * r.clock_drift_sigma_ppm)
     assert r.jaw_motor_gain == pytest.approx(-0.9, abs=2e-3)
     assert any("opposite signs" in n for n in r.notes)
 
@@ -161,7 +161,7 @@ def test_heavy_drops_and_jitter():
     c = synthetic(7, drop=0.25, jitter_s=300e-6)
     r = fit(c)
     eo, ed = r.offset_s - 0.0123, r.drift_ppm - 35.0
-    assert abs(eo) <= Z_MAX * r.clock_offset_sigma_s and abs(ed) <= Z_MAX * r.drift_sigma_ppm
+    assert abs(eo) <= Z_MAX * r.clock_offset_sigma_s and abs(ed) <= Z_MAX * r.clock_drift_sigma_ppm
     # the noise model finds the timestamp jitter (300 us) to within a factor 1.5
     assert 200e-6 < r.jitter_s < 450e-6
 
@@ -172,7 +172,7 @@ def test_sigmas_match_the_spread_over_seeds():
     for seed in range(32):
         r = fit(synthetic(100 + seed, duration_s=20.0))
         z_o.append((r.offset_ref_s - (r.t_ref_cam_s * 35e-6 + 0.0123)) / r.clock_offset_ref_sigma_s)
-        z_d.append((r.drift_ppm - 35.0) / r.drift_sigma_ppm)
+        z_d.append((r.drift_ppm - 35.0) / r.clock_drift_sigma_ppm)
         sig_o.append(r.clock_offset_ref_sigma_s)
     # rms z of 32 honest draws lies in [0.69, 1.33] with 99 % probability (chi2, 32 dof)
     for z in (z_o, z_d):
@@ -454,7 +454,7 @@ def test_end_to_end_rendered_frames(tmp_path):
     # 8 s instead of 30 s: the offset target scales as T^-1/2, the drift target as T^-3/2; the
     # clean cable's ~20 us transmission lag is inside the offset error (angles cannot see it)
     assert abs(res.offset_s - 0.0123) < max(OFFSET_TARGET_S * math.sqrt(30 / T), Z_MAX * res.clock_offset_sigma_s)
-    assert abs(res.drift_ppm - 35.0) < max(DRIFT_TARGET_PPM * (30 / T) ** 1.5, Z_MAX * res.drift_sigma_ppm)
+    assert abs(res.drift_ppm - 35.0) < max(DRIFT_TARGET_PPM * (30 / T) ** 1.5, Z_MAX * res.clock_drift_sigma_ppm)
     assert res.jaw_motor_gain == pytest.approx(1.0, abs=0.01)
 
 
@@ -504,7 +504,10 @@ def test_an_unknown_lag_is_bounded_by_the_instrument_class_and_said():
     assert abs(err + LAG_S) <= Z_MAX * r.clock_offset_sigma_s
     assert abs(err) > 10 * r.clock_offset_sigma_s
     assert r.transmission_lag_sigma_s == pytest.approx(bound.sigma_s)
-    assert r.offset_sigma_s == pytest.approx(math.hypot(r.clock_offset_sigma_s, bound.sigma_s))
+    assert r.offset_ref_sigma_s == pytest.approx(math.hypot(r.clock_offset_ref_sigma_s, bound.sigma_s))
+    # at camera time 0 the lag's possible change during the run adds t_ref × its drift σ
+    assert r.offset_sigma_s == pytest.approx(math.hypot(r.clock_offset_sigma_s, bound.sigma_s, r.t_ref_cam_s * r.lag_drift_sigma_ppm * 1e-6))
+    assert r.drift_sigma_ppm == pytest.approx(math.hypot(r.clock_drift_sigma_ppm, r.lag_drift_sigma_ppm))
     assert abs(err) <= math.sqrt(3) * r.offset_sigma_s
     assert r.lag_limited and "--lag-s" in r.lag_warning() and "trigger" in r.lag_warning()
     d = r.to_dict()
@@ -520,8 +523,8 @@ def test_a_given_lag_is_added_back_with_its_sigma():
         given = LAG_S + rng.normal(0.0, sigma_lag)
         r = fit(lagged(40 + seed), config=SyncConfig(transmission_lag_s=given, transmission_lag_sigma_s=sigma_lag))
         assert not r.lag_limited and r.lag_warning() == "" and r.transmission_lag_source == "given"
-        assert r.offset_sigma_s == pytest.approx(math.hypot(r.clock_offset_sigma_s, sigma_lag))
-        errs.append((r.offset_s - 0.0123) / r.offset_sigma_s)
+        assert r.offset_ref_sigma_s == pytest.approx(math.hypot(r.clock_offset_ref_sigma_s, sigma_lag))
+        errs.append((r.offset_ref_s - (0.0123 + r.t_ref_cam_s * 35e-6)) / r.offset_ref_sigma_s)
     # z of 8 honest draws: rms in [0.35, 1.75] with 99 % probability (chi2, 8 dof)
     rms = float(np.sqrt(np.mean(np.square(errs))))
     assert 0.35 < rms < 1.75, rms
@@ -566,3 +569,17 @@ def test_trigger_match_without_the_first_frames_edge_takes_the_shift_nearest_the
     r = estimate_clock_sync(c["tc"], c["th"], None, c["td"], c["m"], sigma_deg=c["sig"], trigger=trig, frame=c["frame"], exposure_s=0.002)
     assert abs(r.offset_s - 0.0123) < 1e-3
     assert any("chosen by angles among" in n for n in r.notes)
+
+
+def test_a_lag_that_changes_during_the_run_is_covered_by_the_drift_sigma():
+    # the jaw's lag grows from 0 to 15 ms over the 12 s run (a loop that changes with load): the angles see a
+    # drift of about -15 ms / 12 s = -1250 ppm, which lag_change_s (20 ms) covers; lag_change_s = 0 trusts the fit
+    c = synthetic(35, fps=50.0, duration_s=12.0)
+    lag = 0.015 * (c["tc"] - c["tc"][0]) / np.ptp(c["tc"])
+    th = np.interp(c["t_true"] - lag, c["td"], c["jaw_td"]) + np.random.default_rng(35).normal(0, 0.01, c["tc"].size)
+    r = estimate_clock_sync(c["tc"], th, None, c["td"], c["m"], sigma_deg=c["sig"])
+    ed = r.drift_ppm - 35.0
+    assert abs(ed) > 20 * r.clock_drift_sigma_ppm
+    assert abs(ed) <= math.sqrt(3) * r.drift_sigma_ppm
+    naive = estimate_clock_sync(c["tc"], th, None, c["td"], c["m"], sigma_deg=c["sig"], config=SyncConfig(lag_change_s=0.0))
+    assert naive.drift_sigma_ppm == pytest.approx(naive.clock_drift_sigma_ppm) and abs(naive.drift_ppm - 35.0) > 20 * naive.drift_sigma_ppm
