@@ -131,15 +131,17 @@ class SyncConfig:
         The instrument class whose worst plausible cable bounds an unknown lag,
         and how far a loop's shape may make the jaw appear to lead
         (:func:`jawgauge.calibration.transmission.instrument_class_lag`).
-    lag_change_s : float
+    lag_change_s : float or None
         How far the transmission lag may change during a run (a loop that
         changes with load, temperature, wear). A lag changing by ΔL over the
         used frames' span T fakes a drift of up to ΔL/T, which the angles
         cannot tell from a clock drift: the angle method's ``drift_sigma_ppm``
         takes ``ΔL/(√3·T)`` in quadrature (``lag_drift_sigma_ppm``), and the
         trigger method's band is narrowed by the angles' drift only within that.
-        20 ms was chosen on the MRD tool 4 runs 00, 09, 22, 41 (the angles'
-        drift off by up to 1050 ppm over 19 s); 0 trusts the angles' drift.
+        ``None``: 20 ms when the lag is unknown (the instrument class; chosen
+        on the MRD tool 4 runs 00, 09, 22, 41, where the angles' drift was off
+        by up to 1050 ppm over 19 s), 0 when ``transmission_lag_s`` is given
+        (the lab characterised its transmission: give its change here too).
     """
 
     method: str = "auto"
@@ -159,21 +161,22 @@ class SyncConfig:
     lag_class_min_natural_hz: float = 5.0
     lag_class_max_damping_ratio: float = 1.0
     lag_class_max_lead_s: float = 0.010
-    lag_change_s: float = 0.020
+    lag_change_s: float | None = None
 
     def __post_init__(self):
         if self.method not in ("auto", "angle", "trigger"):
             raise ValueError(f"method must be auto, angle or trigger, not {self.method!r}")
         if self.trigger_reference not in ("rise", "centre"):
             raise ValueError(f"trigger_reference must be rise or centre, not {self.trigger_reference!r}")
-        if not (self.lag_change_s >= 0):
+        if self.lag_change_s is not None and not (self.lag_change_s >= 0):
             raise ValueError(f"lag_change_s must be >= 0, not {self.lag_change_s!r}")
         if not (self.transmission_lag_sigma_s >= 0):
             raise ValueError(f"transmission_lag_sigma_s must be >= 0, not {self.transmission_lag_sigma_s!r}")
 
     def lag_drift_sigma_ppm(self, span_s: float) -> float:
         """1-σ of the drift a lag changing by up to ``lag_change_s`` over ``span_s`` fakes, in ppm."""
-        return float(self.lag_change_s / (math.sqrt(3.0) * span_s) * 1e6) if span_s > 0 else 0.0
+        change = self.lag_change_s if self.lag_change_s is not None else (0.020 if self.transmission_lag_s is None else 0.0)
+        return float(change / (math.sqrt(3.0) * span_s) * 1e6) if span_s > 0 else 0.0
 
     def transmission_lag(self) -> TransmissionLag:
         """The lag the angle method adds back: the given one, else the instrument class's bound."""

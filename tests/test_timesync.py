@@ -583,3 +583,9 @@ def test_a_lag_that_changes_during_the_run_is_covered_by_the_drift_sigma():
     assert abs(ed) <= math.sqrt(3) * r.drift_sigma_ppm
     naive = estimate_clock_sync(c["tc"], th, None, c["td"], c["m"], sigma_deg=c["sig"], config=SyncConfig(lag_change_s=0.0))
     assert naive.drift_sigma_ppm == pytest.approx(naive.clock_drift_sigma_ppm) and abs(naive.drift_ppm - 35.0) > 20 * naive.drift_sigma_ppm
+
+
+def test_the_lag_change_allowance_is_the_class_default_and_off_with_a_given_lag():
+    assert SyncConfig().lag_drift_sigma_ppm(10.0) == pytest.approx(0.020 / (math.sqrt(3) * 10.0) * 1e6)
+    assert SyncConfig(transmission_lag_s=0.001).lag_drift_sigma_ppm(10.0) == 0.0
+    assert SyncConfig(transmission_lag_s=0.001, lag_change_s=0.002).lag_drift_sigma_ppm(10.0) > 0

@@ -37,12 +37,16 @@ def add_sync_options(p) -> None:
                         "same rig); the angle method adds it to the offset. Without it the lag is bounded by the instrument class "
                         "(a cable mode of at least 5 Hz: up to 64 ms) and that bound goes into offset_sigma_s")
     p.add_argument("--lag-sigma-s", type=float, default=0.0, metavar="S", help="1-sigma of --lag-s (default 0)")
+    p.add_argument("--lag-change-s", type=float, default=None, metavar="S",
+                   help="how far the lag may change during a run; it fakes a drift and widens drift_sigma_ppm "
+                        "(default 0.02 without --lag-s, 0 with it)")
 
 
 def sync_config(args) -> SyncConfig:
     """The :class:`SyncConfig` of the options :func:`add_sync_options` added."""
     return SyncConfig(method=args.method, fit_gain=not args.no_gain, trigger_reference=args.trigger_reference,
-                      transmission_lag_s=args.lag_s, transmission_lag_sigma_s=args.lag_sigma_s)
+                      transmission_lag_s=args.lag_s, transmission_lag_sigma_s=args.lag_sigma_s,
+                      lag_change_s=args.lag_change_s)
 
 
 def run(args) -> int:
