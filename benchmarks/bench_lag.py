@@ -150,7 +150,7 @@ def mrd(data_dir: str) -> None:
     from jawgauge.recording import load_recording
 
     files = sorted(Path(data_dir).glob("mrd-davinci-*/*.TXT"))
-    print(f"{'run':34s} {'true lag':>9s} | {'no trigger: err':>15s} {'σ':>9s} | {'trigger: err':>12s} {'σ':>6s} | ok")
+    print(f"{'run':34s} {'true lag':>9s} | {'no trigger: err':>15s} {'σ':>9s} {'drift err':>9s} {'σ':>7s} | {'trigger: err':>12s} {'σ':>6s} | ok (offset, drift, trigger)")
     with tempfile.TemporaryDirectory() as tmp:
         for k, f in enumerate(files):
             name = f"{f.parent.name.removeprefix('mrd-davinci-')}/{f.stem}"
@@ -163,17 +163,19 @@ def mrd(data_dir: str) -> None:
             true_lag = -estimate_clock_sync(td[::10], jaw[::10], None, td, m).offset_ref_s
             view = type("View", (), {"t_s": td, "jaw_angle_deg": jaw})
             tc, th, fr, trig, o_true = camera_view(view, seed=500 + k)
-            rows = []
+            rows, drift = [], (float("nan"), float("nan"))
             for kw in ({}, {"trigger": trig, "frame": fr, "exposure_s": 0.002}):
                 try:
                     s = estimate_clock_sync(tc, th, None, td, m, **kw)
                     rows.append((s.offset_s - o_true, s.offset_sigma_s))
+                    if not kw:
+                        drift = (s.drift_ppm - 35.0, s.drift_sigma_ppm)  # camera_view's drift
                 except (ValueError, np.linalg.LinAlgError) as exc:
                     print(f"  {name}: sync refused ({type(exc).__name__}: {exc})")
                     rows.append((float("nan"), float("nan")))
-            ok = " ".join("yes" if not abs(e) > 2 * sg + 20e-6 else "NO" for e, sg in rows)
+            ok = " ".join("yes" if not abs(e) > 2 * sg + tol else "NO" for (e, sg), tol in zip([rows[0], drift, rows[1]], (20e-6, 0.0, 20e-6)))
             (e0, s0), (e1, s1) = rows
-            print(f"{name:34s} {true_lag * 1e6:7.0f}us | {e0 * 1e6:13.1f}us {s0 * 1e6:9.1f} | {e1 * 1e6:10.1f}us {s1 * 1e6:6.1f} | {ok}")
+            print(f"{name:34s} {true_lag * 1e6:7.0f}us | {e0 * 1e6:13.1f}us {s0 * 1e6:9.1f} {drift[0]:7.1f}ppm {drift[1]:7.1f} | {e1 * 1e6:10.1f}us {s1 * 1e6:6.1f} | {ok}")
 
 
 def main(argv=None):
