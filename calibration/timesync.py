@@ -261,7 +261,7 @@ class SyncResult:
         lo = self.transmission_lag_bound_s[0]
         return (f"offset includes the transmission lag (anything in {lo * 1e3:.3g}…{hi * 1e3:.3g} ms for the instrument class), "
                 f"which the angles cannot tell from the clock: sigma {self.offset_sigma_s * 1e3:.3g} ms. "
-                "Fix: record the camera trigger (drive.csv trigger column: --method trigger, microseconds), "
+                "Fix: record the camera trigger (drive.csv trigger column: --method trigger, to the drive tick), "
                 "or pass --lag-s S with the lag measured on a triggered run (apparent_transmission_lag_s)")
 
     def to_dict(self) -> dict:
