@@ -32,9 +32,13 @@ Two ways to find it:
 
 What the angle method cannot separate: a constant transmission lag (cable
 elasticity's phase lag at low frequency, a measurement delay) looks exactly like
-a clock offset; the angle method reports their sum. The trigger method measures
-the clocks alone; with both available sync.json reports the difference as
-``apparent_transmission_lag_s``.
+a clock offset; the angle method reports their sum. So its σ says so: a lag
+given by the lab (``transmission_lag_s``, ``--lag-s``) is added back with its
+own σ; without one the lag is bounded by the worst plausible cable of the
+instrument class (:func:`jawgauge.calibration.transmission.instrument_class_lag`)
+and that bound goes into ``offset_sigma_s`` (``lag_limited``, ``lag_warning``
+name the fix). The trigger method measures the clocks alone; with both
+available sync.json reports the difference as ``apparent_transmission_lag_s``.
 
 This module holds the estimators, on arrays; the ``jawgauge sync`` step that
 loads a recording, measures its frames and writes ``jaw.csv`` and
@@ -63,6 +67,7 @@ import numpy as np
 from scipy import optimize, signal
 from scipy.interpolate import CubicSpline
 
+from jawgauge.calibration.transmission import TransmissionLag, instrument_class_lag
 from jawgauge.clock import CLOCK_MODEL, ClockModel
 from jawgauge.control.features import turning_points
 from jawgauge.robust import difference_noise_sigma, mad_sigma
@@ -115,6 +120,28 @@ class SyncConfig:
         Which instant of a trigger pulse the frame's timestamp (its exposure
         midpoint) corresponds to: ``rise`` = rising edge + exposure_s/2
         (exposure from frames.csv, else 0), ``centre`` = midpoint of the pulse.
+    transmission_lag_s : float or None
+        Angle method: the jaw's known lag behind the motor (a lab's
+        measurement, or a triggered run's ``apparent_transmission_lag_s``);
+        it is added to the offset. ``None`` = not known: the offset keeps the
+        lag and its σ takes the instrument class's bound.
+    transmission_lag_sigma_s : float
+        1-σ of a given ``transmission_lag_s``.
+    lag_class_min_natural_hz, lag_class_max_damping_ratio, lag_class_max_lead_s : float
+        The instrument class whose worst plausible cable bounds an unknown lag,
+        and how far a loop's shape may make the jaw appear to lead
+        (:func:`jawgauge.calibration.transmission.instrument_class_lag`).
+    lag_change_s : float or None
+        How far the transmission lag may change during a run (a loop that
+        changes with load, temperature, wear). A lag changing by ΔL over the
+        used frames' span T fakes a drift of up to ΔL/T, which the angles
+        cannot tell from a clock drift: the angle method's ``drift_sigma_ppm``
+        takes ``ΔL/(√3·T)`` in quadrature (``lag_drift_sigma_ppm``), and the
+        trigger method's band is narrowed by the angles' drift only within that.
+        ``None``: 20 ms when the lag is unknown (the instrument class; chosen
+        on the MRD tool 4 runs 00, 09, 22, 41, where the angles' drift was off
+        by up to 1050 ppm over 19 s), 0 when ``transmission_lag_s`` is given
+        (the lab characterised its transmission: give its change here too).
     """
 
     method: str = "auto"
@@ -129,13 +156,33 @@ class SyncConfig:
     coarse_rate_hz: float = 200.0
     model_jitter: bool = True
     trigger_reference: str = "rise"
-    transmission_lag_s: float = 0.0
+    transmission_lag_s: float | None = None
+    transmission_lag_sigma_s: float = 0.0
+    lag_class_min_natural_hz: float = 5.0
+    lag_class_max_damping_ratio: float = 1.0
+    lag_class_max_lead_s: float = 0.010
+    lag_change_s: float | None = None
 
     def __post_init__(self):
         if self.method not in ("auto", "angle", "trigger"):
             raise ValueError(f"method must be auto, angle or trigger, not {self.method!r}")
         if self.trigger_reference not in ("rise", "centre"):
             raise ValueError(f"trigger_reference must be rise or centre, not {self.trigger_reference!r}")
+        if self.lag_change_s is not None and not (self.lag_change_s >= 0):
+            raise ValueError(f"lag_change_s must be >= 0, not {self.lag_change_s!r}")
+        if not (self.transmission_lag_sigma_s >= 0):
+            raise ValueError(f"transmission_lag_sigma_s must be >= 0, not {self.transmission_lag_sigma_s!r}")
+
+    def lag_drift_sigma_ppm(self, span_s: float) -> float:
+        """1-σ of the drift a lag changing by up to ``lag_change_s`` over ``span_s`` fakes, in ppm."""
+        change = self.lag_change_s if self.lag_change_s is not None else (0.020 if self.transmission_lag_s is None else 0.0)
+        return float(change / (math.sqrt(3.0) * span_s) * 1e6) if span_s > 0 else 0.0
+
+    def transmission_lag(self) -> TransmissionLag:
+        """The lag the angle method adds back: the given one, else the instrument class's bound."""
+        if self.transmission_lag_s is not None:
+            return TransmissionLag(float(self.transmission_lag_s), float(self.transmission_lag_sigma_s), "given")
+        return instrument_class_lag(self.lag_class_min_natural_hz, self.lag_class_max_damping_ratio, self.lag_class_max_lead_s)
 
 
 @dataclass(frozen=True)
@@ -146,6 +193,12 @@ class SyncResult:
     the camera clock's zero lies far from the recording it is strongly
     correlated with the drift, so ``offset_ref_s`` gives the offset at
     ``t_ref_cam_s`` (the middle of the used frames), nearly uncorrelated.
+
+    With the angle method the offset is ``clock offset − transmission lag``
+    plus the lag sync added back (``transmission_lag_s``): ``offset_sigma_s``
+    and ``offset_ref_sigma_s`` hold the fit's own σ (``clock_offset_sigma_s``,
+    ``clock_offset_ref_sigma_s``) and the lag's (``transmission_lag_sigma_s``)
+    in quadrature. With the trigger method the offset is the clocks' alone.
     """
 
     offset_s: float
@@ -174,6 +227,14 @@ class SyncResult:
     trigger_residual_rms_s: float = float("nan")
     angle_offset_ref_s: float = float("nan")
     angle_offset_ref_sigma_s: float = float("nan")
+    clock_offset_sigma_s: float = float("nan")
+    clock_offset_ref_sigma_s: float = float("nan")
+    transmission_lag_s: float = 0.0
+    transmission_lag_sigma_s: float = 0.0
+    transmission_lag_source: str = "trigger"
+    transmission_lag_bound_s: tuple = (float("nan"), float("nan"))
+    clock_drift_sigma_ppm: float = float("nan")
+    lag_drift_sigma_ppm: float = 0.0
     notes: tuple = ()
     used: np.ndarray | None = field(default=None, repr=False, compare=False)
 
@@ -182,10 +243,39 @@ class SyncResult:
         """The fitted camera → drive clock model."""
         return ClockModel(self.offset_s, self.drift_ppm)
 
+    @property
+    def lag_limited(self) -> bool:
+        """Whether the offset is known only as well as an unmeasured transmission lag allows.
+
+        True when the lag's σ is the instrument class's bound rather than a
+        measurement (angle method, no ``--lag-s``): the offset may then be off
+        by anything in ``transmission_lag_bound_s``.
+        """
+        return self.method == "angle" and self.transmission_lag_source == "instrument class"
+
+    def lag_warning(self) -> str:
+        """The sentence a summary line carries when the offset cannot be trusted beyond the lag's bound ("" otherwise)."""
+        if not self.lag_limited:
+            return ""
+        hi = self.transmission_lag_bound_s[1]
+        lo = self.transmission_lag_bound_s[0]
+        return (f"offset includes the transmission lag (anything in {lo * 1e3:.3g}…{hi * 1e3:.3g} ms for the instrument class), "
+                f"which the angles cannot tell from the clock: sigma {self.offset_sigma_s * 1e3:.3g} ms. "
+                "Fix: record the camera trigger (drive.csv trigger column: --method trigger, to the drive tick), "
+                "or pass --lag-s S with the lag measured on a triggered run (apparent_transmission_lag_s)")
+
     def to_dict(self) -> dict:
         """Plain data for sync.json (the ``used`` mask is left out)."""
         d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "used"}
         d["direction_offsets_deg"] = {"up": float(self.direction_offsets_deg[0]), "down": float(self.direction_offsets_deg[1])}
+        d["transmission_lag_bound_s"] = [float(v) for v in self.transmission_lag_bound_s]
+        d["offset_composition"] = (
+            "clock offset minus the jaw's transmission lag behind the motor, plus transmission_lag_s added back; "
+            "offset_ref_sigma_s = sqrt(clock_offset_ref_sigma_s^2 + transmission_lag_sigma_s^2), offset_sigma_s also adds "
+            "t_ref_cam_s * lag_drift_sigma_ppm (a lag that changes during the run fakes a drift)" if self.method == "angle"
+            else "clock offset alone (trigger edges): no transmission lag in it")
+        d["lag_limited"] = self.lag_limited
+        d["lag_warning"] = self.lag_warning() or None
         d["notes"] = list(self.notes)
         if self.method == "trigger" and math.isfinite(self.angle_offset_ref_s):
             # jaw behind motor: the angles see the drive clock early by the lag
@@ -589,7 +679,8 @@ def _trigger_edges(drive_t, trigger, reference, half_exposure_s):
     return lo + half_exposure_s, hi + half_exposure_s
 
 
-def _fit_trigger(tc, frame, edge_lo, edge_hi, tick_s, min_overlap, offset_hint_s=None, slope_prior=None, *, tukey_c):
+def _fit_trigger(tc, frame, edge_lo, edge_hi, tick_s, min_overlap, offset_hint_s=None, slope_prior=None,
+                 lag_window_s=(-np.inf, np.inf), *, tukey_c):
     """Match frames to edges, then fit the clock line to the edge intervals.
 
     Two ways a camera can lose frames: the frame was triggered but lost in
@@ -600,6 +691,9 @@ def _fit_trigger(tc, frame, edge_lo, edge_hi, tick_s, min_overlap, offset_hint_s
     so the shift is chosen by ``offset_hint_s`` (t_drive − t_cam from the
     angles, at the mean frame time) when given, else by assuming that the
     first edge in the drive log belongs to frame 0 (or to the first row).
+    With the hint, ``lag_window_s`` is where the transmission lag may lie
+    (the clock = hint + lag): the first-edge match is kept when it falls
+    inside, else the shift nearest the hint.
     """
     f_num = np.asarray(frame, np.int64) - int(frame[0])
     edge_t = 0.5 * (edge_lo + edge_hi)
@@ -632,8 +726,15 @@ def _fit_trigger(tc, frame, edge_lo, edge_hi, tick_s, min_overlap, offset_hint_s
     if len(good) == 1:
         mode, shift = good[0][:2]
     elif offset_hint_s is not None:
-        mode, shift = min(good, key=lambda c: abs(c[3] - offset_hint_s))[:2]
-        how = "angles"
+        # the angles see the clock early by the transmission lag: the clock lies in
+        # [hint + lag_lo, hint + lag_hi]. Inside that window the first edge belonging
+        # to the first frame is taken when it is a candidate (the usual log), else
+        # the shift nearest the hint (a lag beyond half a period then picks wrong)
+        lo, hi = lag_window_s
+        inside = [c for c in good if offset_hint_s + lo <= c[3] <= offset_hint_s + hi]
+        first = [c for c in inside if c[1] == modes[c[0]][1]]
+        mode, shift = (first or [min(inside or good, key=lambda c: abs(c[3] - offset_hint_s))])[0][:2]
+        how = "angles and first edge = first frame" if first else "angles"
     else:
         default = [c for c in good if c[1] == modes[c[0]][1]]
         if not default:
@@ -927,12 +1028,21 @@ def _angle_result(f: dict, tc, okm, cfg: SyncConfig, notes: list) -> SyncResult:
     sd_o = math.sqrt(max(var_o, 0.0))
     sd_d = math.sqrt(max(var_d, 0.0))
     corr = float(cov_od / (sd_o * sd_d)) if sd_o > 0 and sd_d > 0 else float("nan")
-    o_ref, dppm = f["o_ref"] + cfg.transmission_lag_s, f["drift_ppm"]
-    if cfg.transmission_lag_s:
-        notes.append(f"a known transmission lag of {cfg.transmission_lag_s * 1e3:.4g} ms was added to the offset")
+    lag = cfg.transmission_lag()
+    o_ref, dppm = f["o_ref"] + lag.lag_s, f["drift_ppm"]
+    if lag.known:
+        notes.append(f"a known transmission lag of {lag.lag_s * 1e3:.4g} ± {lag.sigma_s * 1e3:.3g} ms was added to the offset")
+    else:
+        notes.append(f"transmission lag unknown: bounded by the instrument class (cable mode >= {cfg.lag_class_min_natural_hz:g} Hz, "
+                     f"damping ratio <= {cfg.lag_class_max_damping_ratio:g}, apparent lead <= {cfg.lag_class_max_lead_s * 1e3:g} ms: "
+                     f"{lag.bound_s[0] * 1e3:.3g}…{lag.bound_s[1] * 1e3:.3g} ms), "
+                     f"sigma {lag.sigma_s * 1e3:.3g} ms in offset_sigma_s")
     offset = o_ref - t_ref * dppm * 1e-6
     # offset at t_cam = 0: o = o_ref − t_ref·d
     var_off0 = var_o + (t_ref * 1e-6) ** 2 * var_d - 2 * t_ref * 1e-6 * cov_od
+    # a lag that changes during the run fakes a drift: its σ widens the drift and, through t_ref, offset_s
+    tca = tc[okm]
+    sd_lag_drift = cfg.lag_drift_sigma_ppm(float(tca.max() - tca.min()))
     conditioning = _conditioning(f["cond"], corr)
     if conditioning != "good":
         notes.append(f"{conditioning} conditioning (condition number {f['cond']:.3g}): the motion has little velocity variety")
@@ -943,10 +1053,14 @@ def _angle_result(f: dict, tc, okm, cfg: SyncConfig, notes: list) -> SyncResult:
     used = np.zeros(n_frames, bool)
     used[np.flatnonzero(okm)[f["used"]]] = True
     c_up, c_dn = f["c"]
+    sd_off0 = math.sqrt(max(var_off0, 0.0))
     return SyncResult(
-        offset_s=float(offset), drift_ppm=float(dppm), offset_sigma_s=math.sqrt(max(var_off0, 0.0)),
-        drift_sigma_ppm=sd_d, method="angle", n_frames=n_frames, n_used=int(used.sum()),
-        residual_rms_deg=f["resid_rms"], t_ref_cam_s=t_ref, offset_ref_s=float(o_ref), offset_ref_sigma_s=sd_o,
+        offset_s=float(offset), drift_ppm=float(dppm),
+        offset_sigma_s=float(np.sqrt(sd_off0 ** 2 + lag.sigma_s ** 2 + (t_ref * sd_lag_drift * 1e-6) ** 2)),
+        drift_sigma_ppm=math.hypot(sd_d, sd_lag_drift), clock_drift_sigma_ppm=sd_d, lag_drift_sigma_ppm=sd_lag_drift, method="angle", n_frames=n_frames, n_used=int(used.sum()),
+        residual_rms_deg=f["resid_rms"], t_ref_cam_s=t_ref, offset_ref_s=float(o_ref), offset_ref_sigma_s=math.hypot(sd_o, lag.sigma_s),
+        clock_offset_sigma_s=sd_off0, clock_offset_ref_sigma_s=sd_o, transmission_lag_s=lag.lag_s,
+        transmission_lag_sigma_s=lag.sigma_s, transmission_lag_source=lag.source, transmission_lag_bound_s=lag.bound_s,
         offset_drift_correlation=corr, jaw_zero_offset_deg=float(-0.5 * (c_up + c_dn)),
         jaw_motor_gain=float(f["g"]), direction_offsets_deg=(float(c_up), float(c_dn)),
         play_deg=float(f["play"]), exclusion_travel_deg=float(f["excl"]), jitter_s=float(f["jitter"]),
@@ -977,7 +1091,8 @@ def _trigger_notes(tf: dict, tick_s: float) -> list[str]:
         notes.append("trigger band narrowed by the angles' drift (2-sigma bound); offset from the trigger edges")
     if tf["n_ambiguous"] > 1:
         notes.append(f"frame-to-edge match chosen by {tf['match']} among {tf['n_ambiguous']} equally good shifts "
-                     "(a regular frame rate leaves the offset ambiguous by whole frame periods)")
+                     "(a regular frame rate leaves the offset ambiguous by whole frame periods; the angles are late by the "
+                     "transmission lag: without the first frame's edge a lag over half a period picks a wrong period, pass --lag-s)")
     notes.append("trigger edges indexed by " + ("frame number (dropped frames fired the trigger)" if tf["index_mode"] == "frame numbers"
                                                  else "row (dropped frames never fired)"))
     if tf["resid_rms"] > 5 * tick_s + 1e-3:
@@ -1000,9 +1115,15 @@ def _trigger_result(tc, th, okm, sig, drive: _Drive, trigger, frame, exposure_s,
     edge_lo, edge_hi = _trigger_edges(td, trig, cfg.trigger_reference, half_exp)
     slope_prior = None
     if angle_fit is not None and angle_fit["cov"][1, 1] > 0:
-        slope_prior = (1.0 + angle_fit["drift_ppm"] * 1e-6, math.sqrt(angle_fit["cov"][1, 1]) * 1e-6)
+        tca = tc[okm]
+        sd = math.hypot(math.sqrt(angle_fit["cov"][1, 1]), cfg.lag_drift_sigma_ppm(float(tca.max() - tca.min())))
+        slope_prior = (1.0 + angle_fit["drift_ppm"] * 1e-6, sd * 1e-6)
     offset_hint = angle_fit["offset_hint"] if angle_fit is not None else None
-    tf = _fit_trigger(tc, frame, edge_lo, edge_hi, tick, cfg.min_overlap, offset_hint, slope_prior, tukey_c=cfg.tukey_c)
+    lag = cfg.transmission_lag()
+    if offset_hint is not None:
+        offset_hint += lag.lag_s
+    window = lag.bound_s if not lag.known else (-3 * lag.sigma_s - tick, 3 * lag.sigma_s + tick)
+    tf = _fit_trigger(tc, frame, edge_lo, edge_hi, tick, cfg.min_overlap, offset_hint, slope_prior, window, tukey_c=cfg.tukey_c)
     notes.extend(_trigger_notes(tf, tick))
     t_ref = tf["t_ref"]
     cov = tf["cov"]
@@ -1019,7 +1140,10 @@ def _trigger_result(tc, th, okm, sig, drive: _Drive, trigger, frame, exposure_s,
         # jaw zero offset at the trigger clock, and the angle method's view for comparison
         tca, tha = tc[okm], th[okm]
         siga = sig[okm] if sig is not None else np.ones(tca.size)
-        extra.update(_linear_at_clock(tca, tha, siga, drive, offset, dppm, cfg))
+        try:
+            extra.update(_linear_at_clock(tca, tha, siga, drive, offset, dppm, cfg))
+        except ValueError as exc:
+            notes.append(f"jaw zero offset not fitted at the trigger clock: {exc}")
         if angle_fit is not None:
             af = angle_fit
             # compare at the trigger fit's reference time
@@ -1028,7 +1152,8 @@ def _trigger_result(tc, th, okm, sig, drive: _Drive, trigger, frame, exposure_s,
             extra["residual_rms_deg"] = af["resid_rms"]
     return SyncResult(
         offset_s=float(offset), drift_ppm=float(dppm), offset_sigma_s=math.sqrt(max(var_off0, 0.0)),
-        drift_sigma_ppm=sd_d, method="trigger", n_frames=int(tc.size), n_used=tf["n"],
+        clock_offset_sigma_s=math.sqrt(max(var_off0, 0.0)), clock_offset_ref_sigma_s=sd_o,
+        drift_sigma_ppm=sd_d, clock_drift_sigma_ppm=sd_d, method="trigger", n_frames=int(tc.size), n_used=tf["n"],
         residual_rms_deg=float(extra.get("residual_rms_deg", float("nan"))), t_ref_cam_s=t_ref,
         offset_ref_s=float(o_ref), offset_ref_sigma_s=sd_o, offset_drift_correlation=corr,
         jaw_zero_offset_deg=float(extra.get("zero", float("nan"))), jaw_motor_gain=float(extra.get("g", float("nan"))),
@@ -1065,7 +1190,9 @@ def _linear_at_clock(tc, th, sig, drive: _Drive, offset, dppm, cfg: SyncConfig):
     w = np.ones(tc.size) / sig ** 2
     excl = cfg.exclusion_margin_deg + drive.threshold_deg
     for _ in range(8):
-        mask = inside & (direction != 0) & (travel > excl)
+        mask = inside & (direction != 0) & (travel > excl) & (w > 0)
+        if mask.sum() < 10:  # a play (or lag) that leaves no engaged frame: no zero to fit
+            raise ValueError(f"fewer than 10 frames where the transmission moves normally (motor travel > {excl:.3g} deg after a reversal)")
         g, c, _ = _gain_and_offsets(th, m, direction, mask, w, 1.0, cfg.fit_gain)
         r = (th - g * m - np.where(direction == 1, c[0], c[1])) * np.sqrt(w)
         s = mad_sigma(r[mask])

@@ -86,8 +86,8 @@ def check_close(r, offset_s, drift_ppm):
     eo, ed = r.offset_s - offset_s, r.drift_ppm - drift_ppm
     assert abs(eo) <= OFFSET_TARGET_S, f"offset error {eo * 1e6:.1f} us"
     assert abs(ed) <= DRIFT_TARGET_PPM, f"drift error {ed:.2f} ppm"
-    assert abs(eo) <= Z_MAX * r.offset_sigma_s, f"offset error {eo * 1e6:.1f} us vs sigma {r.offset_sigma_s * 1e6:.1f} us"
-    assert abs(ed) <= Z_MAX * r.drift_sigma_ppm, f"drift error {ed:.2f} vs sigma {r.drift_sigma_ppm:.2f} ppm"
+    assert abs(eo) <= Z_MAX * r.clock_offset_sigma_s, f"offset error {eo * 1e6:.1f} us vs sigma {r.clock_offset_sigma_s * 1e6:.1f} us"
+    assert abs(ed) <= Z_MAX * r.clock_drift_sigma_ppm, f"drift error {ed:.2f} vs sigma {r.clock_drift_sigma_ppm:.2f} ppm"
 
 
 # ------------------------------------------------------------------ drive-side helper
@@ -134,7 +134,7 @@ def test_backlash_would_pull_a_fit_that_keeps_the_dead_band():
     good = fit(c)
     naive = fit(c, config=SyncConfig(exclusion_factor=0.0, exclusion_margin_deg=0.0, tukey_c=1e9, model_jitter=False))
     assert abs(good.offset_s - 0.0123) < OFFSET_TARGET_S
-    assert abs(naive.offset_s - 0.0123) > 3 * abs(good.offset_s - 0.0123) + 2 * good.offset_sigma_s
+    assert abs(naive.offset_s - 0.0123) > 3 * abs(good.offset_s - 0.0123) + 2 * good.clock_offset_sigma_s
 
 
 def test_large_offset_negative_drift_and_mirrored_camera():
@@ -145,8 +145,8 @@ def test_large_offset_negative_drift_and_mirrored_camera():
     # offset at camera time 0 is 1000 s from the data: judge it where it is measured
     t_ref = r.t_ref_cam_s
     true_ref = t_ref * (-80e-6) + o
-    assert abs(r.offset_ref_s - true_ref) <= min(OFFSET_TARGET_S, Z_MAX * r.offset_ref_sigma_s)
-    assert abs(r.drift_ppm + 80.0) <= min(DRIFT_TARGET_PPM, Z_MAX * r.drift_sigma_ppm)
+    assert abs(r.offset_ref_s - true_ref) <= min(OFFSET_TARGET_S, Z_MAX * r.clock_offset_ref_sigma_s)
+    assert abs(r.drift_ppm + 80.0) <= min(DRIFT_TARGET_PPM, Z_MAX * r.clock_drift_sigma_ppm)
     assert r.jaw_motor_gain == pytest.approx(-0.9, abs=2e-3)
     assert any("opposite signs" in n for n in r.notes)
 
@@ -161,7 +161,7 @@ def test_heavy_drops_and_jitter():
     c = synthetic(7, drop=0.25, jitter_s=300e-6)
     r = fit(c)
     eo, ed = r.offset_s - 0.0123, r.drift_ppm - 35.0
-    assert abs(eo) <= Z_MAX * r.offset_sigma_s and abs(ed) <= Z_MAX * r.drift_sigma_ppm
+    assert abs(eo) <= Z_MAX * r.clock_offset_sigma_s and abs(ed) <= Z_MAX * r.clock_drift_sigma_ppm
     # the noise model finds the timestamp jitter (300 us) to within a factor 1.5
     assert 200e-6 < r.jitter_s < 450e-6
 
@@ -171,9 +171,9 @@ def test_sigmas_match_the_spread_over_seeds():
     z_o, z_d, sig_o = [], [], []
     for seed in range(32):
         r = fit(synthetic(100 + seed, duration_s=20.0))
-        z_o.append((r.offset_ref_s - (r.t_ref_cam_s * 35e-6 + 0.0123)) / r.offset_ref_sigma_s)
-        z_d.append((r.drift_ppm - 35.0) / r.drift_sigma_ppm)
-        sig_o.append(r.offset_ref_sigma_s)
+        z_o.append((r.offset_ref_s - (r.t_ref_cam_s * 35e-6 + 0.0123)) / r.clock_offset_ref_sigma_s)
+        z_d.append((r.drift_ppm - 35.0) / r.clock_drift_sigma_ppm)
+        sig_o.append(r.clock_offset_ref_sigma_s)
     # rms z of 32 honest draws lies in [0.69, 1.33] with 99 % probability (chi2, 32 dof)
     for z in (z_o, z_d):
         rms = float(np.sqrt(np.mean(np.square(z))))
@@ -247,7 +247,7 @@ def test_trigger_edges(drift_ppm):
     eo, ed = r.offset_s - 0.0123, r.drift_ppm - drift_ppm
     # precise to the drive tick: offset within a tick; both within the reported σ
     assert abs(eo) < 1e-3
-    assert abs(eo) <= Z_MAX * r.offset_sigma_s and abs(ed) <= Z_MAX * r.drift_sigma_ppm
+    assert abs(eo) <= Z_MAX * r.clock_offset_sigma_s and abs(ed) <= Z_MAX * r.drift_sigma_ppm
     # σ is at most the quantisation bound of a single edge for the offset at mid-recording
     assert r.offset_ref_sigma_s <= 1e-3 / math.sqrt(12) * 1.2
 
@@ -318,7 +318,7 @@ def test_sync_recording_writes_jaw_and_sync_json(tmp_path):
     for key in ("offset_s", "drift_ppm", "offset_sigma_s", "drift_sigma_ppm", "model", "jaw_zero_offset_deg"):
         assert key in sj
     assert sj["model"] == "t_drive = t_cam*(1 + drift_ppm*1e-6) + offset_s"
-    assert abs(sj["offset_s"] - 0.0123) < Z_MAX * sj["offset_sigma_s"]
+    assert abs(sj["offset_s"] - 0.0123) < Z_MAX * sj["clock_offset_sigma_s"]
     assert np.allclose(rec.jaw.jaw_angle_deg, np.delete(c["th"], 5) + sj["jaw_zero_offset_deg"], atol=1e-5)
     assert np.allclose(rec.jaw.sigma_deg, 0.01)
     # refuses to overwrite, then --force replaces and says so
@@ -453,8 +453,8 @@ def test_end_to_end_rendered_frames(tmp_path):
     assert not (path / "angles.csv").exists()  # sync adds jaw.csv and sync.json only
     # 8 s instead of 30 s: the offset target scales as T^-1/2, the drift target as T^-3/2; the
     # clean cable's ~20 us transmission lag is inside the offset error (angles cannot see it)
-    assert abs(res.offset_s - 0.0123) < max(OFFSET_TARGET_S * math.sqrt(30 / T), Z_MAX * res.offset_sigma_s)
-    assert abs(res.drift_ppm - 35.0) < max(DRIFT_TARGET_PPM * (30 / T) ** 1.5, Z_MAX * res.drift_sigma_ppm)
+    assert abs(res.offset_s - 0.0123) < max(OFFSET_TARGET_S * math.sqrt(30 / T), Z_MAX * res.clock_offset_sigma_s)
+    assert abs(res.drift_ppm - 35.0) < max(DRIFT_TARGET_PPM * (30 / T) ** 1.5, Z_MAX * res.clock_drift_sigma_ppm)
     assert res.jaw_motor_gain == pytest.approx(1.0, abs=0.01)
 
 
@@ -481,3 +481,111 @@ def test_simulated_recording_with_trigger_seed_instrument(tmp_path):
     assert abs(sj["drift_ppm"] - meta["true_drift_ppm"]) <= max(Z_MAX * sj["drift_sigma_ppm"], DRIFT_TARGET_PPM)
     # the jaw trails the motor through the elastic cable: a positive lag, well above the trigger's σ
     assert sj["apparent_transmission_lag_s"] > 3 * sj["offset_ref_sigma_s"]
+
+
+# ------------------------------------------------------------------ the transmission lag (issue 23)
+LAG_S = 0.016  # 0.8 of the 50 fps frame period: a soft cable
+
+
+def lagged(seed, lag_s=LAG_S, **kw):
+    """synthetic() whose jaw runs lag_s behind the motor on a 0.0123 s clock: the data see the clock early by the lag."""
+    c = synthetic(seed, offset_s=0.0123 - lag_s, fps=50.0, duration_s=12.0, **kw)
+    c["t_clock"] = c["t_true"] + lag_s  # where the frames really are on the drive clock
+    return c
+
+
+def test_an_unknown_lag_is_bounded_by_the_instrument_class_and_said():
+    from jawgauge.calibration.transmission import instrument_class_lag
+
+    r = fit(lagged(30))
+    bound = instrument_class_lag()
+    # the offset holds clock − lag: the fit's own σ cannot cover it, the class bound does (|err| <= sqrt(3) σ by construction)
+    err = r.offset_s - 0.0123
+    assert abs(err + LAG_S) <= Z_MAX * r.clock_offset_sigma_s
+    assert abs(err) > 10 * r.clock_offset_sigma_s
+    assert r.transmission_lag_sigma_s == pytest.approx(bound.sigma_s)
+    assert r.offset_ref_sigma_s == pytest.approx(math.hypot(r.clock_offset_ref_sigma_s, bound.sigma_s))
+    # at camera time 0 the lag's possible change during the run adds t_ref × its drift σ
+    assert r.offset_sigma_s == pytest.approx(math.hypot(r.clock_offset_sigma_s, bound.sigma_s, r.t_ref_cam_s * r.lag_drift_sigma_ppm * 1e-6))
+    assert r.drift_sigma_ppm == pytest.approx(math.hypot(r.clock_drift_sigma_ppm, r.lag_drift_sigma_ppm))
+    assert abs(err) <= math.sqrt(3) * r.offset_sigma_s
+    assert r.lag_limited and "--lag-s" in r.lag_warning() and "trigger" in r.lag_warning()
+    d = r.to_dict()
+    assert d["lag_limited"] and d["transmission_lag_source"] == "instrument class" and d["transmission_lag_bound_s"][1] == pytest.approx(bound.bound_s[1])
+
+
+def test_a_given_lag_is_added_back_with_its_sigma():
+    sigma_lag = 30e-6
+    rng = np.random.default_rng(31)
+    errs = []
+    for seed in range(8):
+        # the lab's measurement of the lag, itself off by its 1-σ
+        given = LAG_S + rng.normal(0.0, sigma_lag)
+        r = fit(lagged(40 + seed), config=SyncConfig(transmission_lag_s=given, transmission_lag_sigma_s=sigma_lag))
+        assert not r.lag_limited and r.lag_warning() == "" and r.transmission_lag_source == "given"
+        assert r.offset_ref_sigma_s == pytest.approx(math.hypot(r.clock_offset_ref_sigma_s, sigma_lag))
+        errs.append((r.offset_ref_s - (0.0123 + r.t_ref_cam_s * 35e-6)) / r.offset_ref_sigma_s)
+    # z of 8 honest draws: rms in [0.35, 1.75] with 99 % probability (chi2, 8 dof)
+    rms = float(np.sqrt(np.mean(np.square(errs))))
+    assert 0.35 < rms < 1.75, rms
+
+
+def test_trigger_match_is_not_fooled_by_a_lag_below_a_frame_period():
+    c = lagged(32, drop=0.0)
+    trig = trigger_column(c["td"], c["t_clock"], 0.002)
+    r = estimate_clock_sync(c["tc"], c["th"], None, c["td"], c["m"], sigma_deg=c["sig"], trigger=trig, frame=c["frame"], exposure_s=0.002)
+    assert r.method == "trigger" and not r.lag_limited
+    # the clock within the drive tick (1 ms); the old nearest-to-the-angles rule took the edge one period (20 ms) early
+    assert abs(r.offset_s - 0.0123) < 1e-3
+    assert r.to_dict()["apparent_transmission_lag_s"] == pytest.approx(LAG_S, abs=1e-3)
+
+
+def test_sync_command_says_when_it_cannot_be_trusted(tmp_path, capsys):
+    from jawgauge.cli import main
+
+    c = lagged(33, drop=0.02)
+    path = _tiny_recording(tmp_path, c)
+    assert main(["sync", str(path)]) == 0
+    line = capsys.readouterr().out.strip().splitlines()[-1]
+    assert "NOT TRUSTED" in line and "--lag-s" in line and "trigger" in line
+    sj = json.loads((path / "sync.json").read_text())
+    assert sj["lag_limited"] and sj["offset_sigma_s"] > sj["clock_offset_sigma_s"]
+    assert abs(sj["offset_s"] - 0.0123) <= 2 * sj["offset_sigma_s"]
+    assert main(["sync", str(path), "--force", "--lag-s", str(LAG_S), "--lag-sigma-s", "5e-5"]) == 0
+    line = capsys.readouterr().out.strip().splitlines()[-1]
+    assert "NOT TRUSTED" not in line
+    sj = json.loads((path / "sync.json").read_text())
+    assert not sj["lag_limited"] and sj["transmission_lag_s"] == pytest.approx(LAG_S)
+    assert abs(sj["offset_s"] - 0.0123) <= Z_MAX * sj["offset_sigma_s"]
+
+
+def test_trigger_match_without_the_first_frames_edge_takes_the_shift_nearest_the_angles():
+    # the drive log's trigger starts 30 frames late: "first edge = first frame" is 0.6 s off, outside any
+    # plausible lag, so the shift nearest the angles' offset is taken (right for a lag below half a period)
+    c = lagged(34, lag_s=0.004, drop=0.0)
+    trig = trigger_column(c["td"], c["t_clock"], 0.002)
+    first_late = np.flatnonzero(np.diff(trig.astype(int)) == 1)[30]
+    trig[:first_late] = 0
+    r = estimate_clock_sync(c["tc"], c["th"], None, c["td"], c["m"], sigma_deg=c["sig"], trigger=trig, frame=c["frame"], exposure_s=0.002)
+    assert abs(r.offset_s - 0.0123) < 1e-3
+    assert any("chosen by angles among" in n for n in r.notes)
+
+
+def test_a_lag_that_changes_during_the_run_is_covered_by_the_drift_sigma():
+    # the jaw's lag grows from 0 to 15 ms over the 12 s run (a loop that changes with load): the angles see a
+    # drift of about -15 ms / 12 s = -1250 ppm, which lag_change_s (20 ms) covers; lag_change_s = 0 trusts the fit
+    c = synthetic(35, fps=50.0, duration_s=12.0)
+    lag = 0.015 * (c["tc"] - c["tc"][0]) / np.ptp(c["tc"])
+    th = np.interp(c["t_true"] - lag, c["td"], c["jaw_td"]) + np.random.default_rng(35).normal(0, 0.01, c["tc"].size)
+    r = estimate_clock_sync(c["tc"], th, None, c["td"], c["m"], sigma_deg=c["sig"])
+    ed = r.drift_ppm - 35.0
+    assert abs(ed) > 20 * r.clock_drift_sigma_ppm
+    assert abs(ed) <= math.sqrt(3) * r.drift_sigma_ppm
+    naive = estimate_clock_sync(c["tc"], th, None, c["td"], c["m"], sigma_deg=c["sig"], config=SyncConfig(lag_change_s=0.0))
+    assert naive.drift_sigma_ppm == pytest.approx(naive.clock_drift_sigma_ppm) and abs(naive.drift_ppm - 35.0) > 20 * naive.drift_sigma_ppm
+
+
+def test_the_lag_change_allowance_is_the_class_default_and_off_with_a_given_lag():
+    assert SyncConfig().lag_drift_sigma_ppm(10.0) == pytest.approx(0.020 / (math.sqrt(3) * 10.0) * 1e6)
+    assert SyncConfig(transmission_lag_s=0.001).lag_drift_sigma_ppm(10.0) == 0.0
+    assert SyncConfig(transmission_lag_s=0.001, lag_change_s=0.002).lag_drift_sigma_ppm(10.0) > 0
