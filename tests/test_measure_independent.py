@@ -90,7 +90,8 @@ def test_an_edge_of_pieces_too_short_for_the_profile_keeps_its_edge_points_line(
     starts = np.arange(10.0, 70.0, 8.0)
     pieces = np.stack([np.stack([[a0, 20.3], [a0 + 3.0, 20.3]]) for a0 in starts])
     seg = Segment(fit=fit, index=np.arange(xs.size), polarity=np.array([0.0, 1.0]), length_px=3.0 * len(starts), pieces_px=pieces)
-    prof, reason = refine_line(img, np.zeros(2), fit, np.full(xs.size, 1.5), 1.0, seg, np.stack([xs, np.full(xs.size, 20.3)], 1), np.zeros((0, 2)))
+    prof, reason = refine_line(img, np.zeros(2), fit, width_px=np.full(xs.size, 1.5), sigma_px=1.0, seg=seg,
+                                pts_xy=np.stack([xs, np.full(xs.size, 20.3)], 1), others_px=np.zeros((0, 2)))
     assert prof is None and reason == ""
     # and a whole frame of such an edge is measured from its edge points, not refused
     m = measure_image((img * 255).astype(np.uint8), MeasureConfig(min_edge_length_px=5.0))

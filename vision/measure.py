@@ -24,12 +24,14 @@ from jawgauge.io import InputError, write_csv
 from jawgauge.progress import progress
 
 from .background import StaticScene, static_scene
-from .edges import to_float_image
+from .colour import Channel, choose_channel, to_channel
+from .config import EDGES, MeasureConfig
 from .linefit import wrap_line_deg
 from .target import JawTarget, edge_line, find_jaw
 from .tracking import (
     SIGMA_CHOICES_PX,
     EdgeTrack,
+    SceneBehind,
     SideResult,
     choose_fresh,
     choose_sigma,
@@ -54,133 +56,7 @@ __all__ = [
     "EDGES",
 ]
 
-#: what ``edge`` may be
-EDGES = ("auto", "lower", "upper", "axis")
 _NO_POINTS = np.zeros((0, 2))
-
-
-@dataclass(frozen=True)
-class MeasureConfig:
-    """How to measure the jaw edge.
-
-    Parameters
-    ----------
-    roi_px : (x, y, w, h), optional
-        Only look inside this box (pixels); default the whole frame.
-    edge : {"auto", "lower", "upper", "axis"}
-        ``auto``: in a sequence the straight edge that turns (the jaw's side),
-        on one image the most salient (length × contrast), then the same edge
-        frame to frame; ``lower``/``upper``: of the jaw's two long sides the
-        one lower/higher on screen in the first frame, then tracked;
-        ``axis``: both sides, reporting their bisector (the jaw's axis: √2
-        less noise, and biases common to both sides cancel) and the taper
-        (the angle between them).
-    pivot_px : (x, y), optional
-        The jaw's hinge in the image, a hint: the jaw's straight sides keep
-        their distances from it whatever the angle. Default: fitted over the
-        sequence when the jaw turns enough.
-    sigma_px : float, optional
-        Gaussian derivative filter (pixels) for finding the edge. Default
-        None: the smallest of 1, 1.5, 2, 3, 4 px at which the edge stands
-        clear of the noise, chosen on the first frame. The angle itself comes
-        from the pixel-level refinement, which does not depend on it.
-    low_threshold, high_threshold : float, optional
-        Hysteresis thresholds (gradient, 0–1 intensity per pixel); default
-        from the image noise.
-    min_contrast : float
-        Weakest step worth an edge (0–1 scale).
-    min_edge_length_px : float
-        A shorter target edge gives ``ok = False`` ("too short").
-    max_residual_px : float
-        Robust RMS distance of the edge points from the line above which the
-        edge is not straight or not clean enough (``ok = False``).
-    angle_tol_deg, max_gap_px, end_trim_px :
-        Segmentation (see :func:`jawgauge.vision.segments.straight_segments`);
-        ``end_trim_px=None`` trims ``3 * sigma_px + 1``.
-    track : bool
-        Search the next frame only near the last edge (faster, and keeps
-        the same edge).
-    track_margin_px : float
-        Margin around the last edge's bounding box, plus the last motion.
-    max_turn_deg, max_shift_px : float
-        How far the tracked edge may turn / move between frames at most; once
-        it was found in two frames running the gates shrink to a few times
-        its last motion (2x turn + 4°, 3x shift + 10 px), so an occluder's
-        edge cannot take over.
-    occlusion_share : float
-        ``ok = False`` ("occluded") when the edge is shorter than this share of
-        its median length over the previous ok frames.
-    saturation_share : float
-        ``ok = False`` ("saturated") when more than this share of the samples
-        just either side of the edge are clipped at the full-scale value.
-    camera : CameraModel, optional
-        With a camera the edge points are undistorted and mapped into the
-        joint plane (:func:`jawgauge.vision.camera.image_to_plane`) before the
-        line fit, so the angle is the angle in the joint plane.
-    zero_frame : int, optional
-        Frame number whose angle is ``theta = 0``; default the first ok frame.
-    keep_overlays : bool
-        Keep each frame's edge points and line in the result (for Rerun).
-    refine : bool
-        Refine the line by fitting a blurred step to the pixels along it
-        (:func:`jawgauge.vision.profile.fit_edge_profile`): reaches the
-        Cramér–Rao bound; without it the edge points' robust line is used.
-        Skipped with a distorting camera (the edge points are undistorted
-        and fitted in the plane instead).
-    acquire_frames : int
-        How many frames of a sequence (spread over it) are searched for the
-        edge that turns before measuring (:func:`jawgauge.vision.target.find_jaw`).
-    min_turn_deg : float
-        An edge that turns less than this over those frames counts as still.
-    """
-
-    roi_px: tuple | None = None
-    edge: str = "auto"
-    pivot_px: tuple | None = None
-    sigma_px: float | None = None
-    low_threshold: float | None = None
-    high_threshold: float | None = None
-    min_contrast: float = 0.02
-    min_edge_length_px: float = 40.0
-    max_residual_px: float = 1.0
-    angle_tol_deg: float = 6.0
-    max_gap_px: float = 4.0
-    end_trim_px: float | None = None
-    track: bool = True
-    track_margin_px: float = 16.0
-    max_turn_deg: float = 10.0
-    max_shift_px: float = 40.0
-    occlusion_share: float = 0.6
-    saturation_share: float = 0.2
-    camera: object | None = None
-    zero_frame: int | None = None
-    keep_overlays: bool = True
-    refine: bool = True
-    acquire_frames: int = 24
-    min_turn_deg: float = 1.0
-
-    def __post_init__(self):
-        if self.edge not in EDGES:
-            raise ValueError(f"edge must be one of {', '.join(EDGES)}, got {self.edge!r}")
-        if self.roi_px is not None:
-            roi = tuple(int(v) for v in self.roi_px)
-            if len(roi) != 4 or roi[2] <= 0 or roi[3] <= 0 or roi[0] < 0 or roi[1] < 0:
-                raise ValueError(f"roi_px must be (x, y, w, h) with w, h > 0 and x, y >= 0, got {self.roi_px}")
-            object.__setattr__(self, "roi_px", roi)
-        if self.pivot_px is not None:
-            pivot = tuple(float(v) for v in self.pivot_px)
-            if len(pivot) != 2 or not all(np.isfinite(pivot)):
-                raise ValueError(f"pivot_px must be (x, y), got {self.pivot_px}")
-            object.__setattr__(self, "pivot_px", pivot)
-        if self.sigma_px is not None and self.sigma_px <= 0.3:
-            raise ValueError("sigma_px must be > 0.3 (or None: chosen from the image)")
-        if self.acquire_frames < 1:
-            raise ValueError("acquire_frames must be at least 1")
-
-    @property
-    def n_sides(self) -> int:
-        """How many edges each frame measures: 2 for the axis, else 1."""
-        return 2 if self.edge == "axis" else 1
 
 
 @dataclass(frozen=True)
@@ -191,6 +67,7 @@ class TrackState:
     sigma_px: float | None = None
     jaw: JawTarget | None = None
     scene: StaticScene | None = None
+    channel: Channel | None = None  # the colour channel the frames are measured in (None: grey)
 
     @property
     def fit(self):
@@ -290,7 +167,7 @@ def _crop(raw, config: MeasureConfig, state: TrackState | None) -> _Crop:
     pad = int(np.ceil(4 * SIGMA_CHOICES_PX[-1])) + 4 + 26
     ox, oy = max(0, x0 - pad), max(0, y0 - pad)
     ya, xa = min(raw.shape[0], y1 + pad), min(raw.shape[1], x1 + pad)
-    img, saturation = to_float_image(raw[oy:ya, ox:xa])
+    img, saturation = to_channel(raw[oy:ya, ox:xa], state.channel if state is not None else None)
     scene = views = None
     if state is not None and state.scene is not None and state.scene.image.shape == raw.shape[:2]:
         scene = state.scene.image[oy:ya, ox:xa]
@@ -366,15 +243,16 @@ def measure_image(image, config: MeasureConfig = MeasureConfig(), state: TrackSt
     jaw = state.jaw if state is not None else None
     tracks = state.sides if state is not None and state.sides and config.track else ()
     tracked = bool(tracks) and all(t for _, t in crop.boxes) and all(tr.lost == 0 for tr in tracks)
-    if tracked:
-        return _measure_tracked(crop, config, state, tracks, jaw)
-    return _measure_fresh(crop, config, state, tracks, jaw)
+    m = _measure_tracked(crop, config, state, tracks, jaw) if tracked else _measure_fresh(crop, config, state, tracks, jaw)
+    if state is not None and state.channel is not None and m.state is not None:
+        m = dataclasses.replace(m, state=dataclasses.replace(m.state, channel=state.channel))
+    return m
 
 
 def _restart_if_lost_long(state: TrackState | None) -> TrackState | None:
     """After more than 10 lost frames the old edge says nothing any more: start afresh."""
     if state is not None and state.sides and all(t.lost > 10 for t in state.sides):
-        return TrackState(sigma_px=state.sigma_px, jaw=state.jaw, scene=state.scene)
+        return dataclasses.replace(state, sides=())
     return state
 
 
@@ -387,8 +265,8 @@ def _measure_tracked(crop: _Crop, config, state: TrackState, tracks, jaw) -> Fra
         if seg is None:
             sides.append(SideResult(False, why, float("nan"), float("nan"), pts_near.xy_px[:0], np.full((2, 2), np.nan), track.lost_one_more()))
             continue
-        sides.append(measure_segment(crop.img, crop.off, crop.saturation, pts_near, seg, config, sigma, track, others_px=pts.xy_px,
-                                     behind=_behind(crop, jaw, side)))
+        sides.append(measure_segment(crop.img, crop.off, crop.saturation, pts_near, seg, config=config, sigma_px=sigma, track=track,
+                                     others_px=pts.xy_px, behind=_behind(crop, jaw, side)))
     return _combine(sides, config, sigma, jaw, crop, "", state.scene)
 
 
@@ -408,18 +286,18 @@ def _measure_fresh(crop: _Crop, config, state: TrackState | None, tracks, jaw) -
         priors = tracks
     else:
         priors = (None,) * len(chosen)
-    sides = [measure_segment(crop.img, crop.off, crop.saturation, pts, seg, config, sigma, prior, behind=_behind(crop, jaw, k))
+    sides = [measure_segment(crop.img, crop.off, crop.saturation, pts, seg, config=config, sigma_px=sigma, track=prior, behind=_behind(crop, jaw, k))
              for k, (seg, prior) in enumerate(zip(chosen, priors))]
     return _combine(sides, config, sigma, jaw, crop, note if not tracks else "", state.scene if state is not None else None)
 
 
-def _behind(crop: _Crop, jaw: JawTarget | None, side: int):
-    """``(scene crop, its views, its noise, jaw side along the edge's polarity)`` for the occlusion model,
-    or None (no static scene, or no pivot to say on which side of the edge the jaw lies)."""
+def _behind(crop: _Crop, jaw: JawTarget | None, side: int) -> SceneBehind | None:
+    """The static scene behind the jaw in this crop, for the occlusion model, or None (no
+    static scene, or no pivot to say on which side of the edge the jaw lies)."""
     if crop.scene is None or jaw is None or jaw.pivot_px is None or side >= len(jaw.sides):
         return None
     # the pivot lies inside the jaw: at the side's signed distance along its polarity normal
-    return crop.scene, crop.views, crop.scene_noise, float(np.sign(jaw.sides[side][1]))
+    return SceneBehind(crop.scene, crop.views, crop.scene_noise, float(np.sign(jaw.sides[side][1])))
 
 
 def _failed(reason, config, sigma, jaw, tracks, crop, pts=None, scene=None) -> FrameMeasurement:
@@ -656,9 +534,11 @@ def _jaw_state(images, config: MeasureConfig) -> TrackState:
     """The jaw found in ``images`` (the first is the sequence's first frame) and the
     tracking state that starts the measurement on it."""
     sigma = config.sigma_px
+    channel = choose_channel(images) if config.colour else None
+    seed = TrackState(channel=channel)
     per_frame, first_segs = [], None
     for img in images:
-        crop = _crop(np.asarray(img), config, None)
+        crop = _crop(np.asarray(img), config, seed)
         sig, pts, segs = _filter_and_points(crop, config, TrackState(sigma_px=sigma), crop.boxes[0][0])
         sigma = sig
         # many segments: a cluttered scene's long static edges can fill the first places
@@ -669,6 +549,8 @@ def _jaw_state(images, config: MeasureConfig) -> TrackState:
         # short straight pieces, all tangent to one circle about the pivot)
         per_frame.append([edge_line(s, k) for k, s in enumerate(segs) if s.length_px >= 0.5 * config.min_edge_length_px])
     jaw = find_jaw(per_frame, pivot_px=config.pivot_px, min_turn_deg=config.min_turn_deg)
+    if channel is not None:
+        jaw = dataclasses.replace(jaw, note=f"{jaw.note}; measured in the {channel.describe()}")
     # the scene behind the jaw, where the jaw turned about a known pivot (which says
     # on which side of its edge the jaw lies)
     scene = None
@@ -676,21 +558,21 @@ def _jaw_state(images, config: MeasureConfig) -> TrackState:
         shape = np.asarray(images[0]).shape[:2]
         masks = jaw.covered_frames(shape, range(len(images)))
         # a frame where the jaw was not found says nothing certain about the scene
-        scene = static_scene(images, covered=[m if m is not None else np.ones(shape, bool) for m in masks])
+        scene = static_scene([to_channel(im, channel)[0] for im in images] if channel is not None else images, covered=[m if m is not None else np.ones(shape, bool) for m in masks])
     if not jaw.first or not config.track:
-        return TrackState(sigma_px=sigma, jaw=jaw, scene=scene)
+        return TrackState(sigma_px=sigma, jaw=jaw, scene=scene, channel=channel)
     chosen = [first_segs[k] for k in jaw.first]
     if config.n_sides == 2 or config.edge in ("lower", "upper"):
         below = [s for s in chosen if screen_side(s, jaw.pivot_px) > 0] if jaw.pivot_px is not None else []
         above = [s for s in chosen if screen_side(s, jaw.pivot_px) < 0] if jaw.pivot_px is not None else []
         want = (below, above) if config.n_sides == 2 else ((below,) if config.edge == "lower" else (above,))
         if not all(want):
-            return TrackState(sigma_px=sigma, jaw=jaw, scene=scene)  # the first frame chooses afresh
+            return TrackState(sigma_px=sigma, jaw=jaw, scene=scene, channel=channel)  # the first frame chooses afresh
         chosen = [c[0] for c in want]
     else:
         chosen = chosen[:1]
     sides = tuple(EdgeTrack(fit=s.fit, polarity=s.polarity) for s in chosen)
-    return TrackState(sides=sides, sigma_px=sigma, jaw=jaw, scene=scene)
+    return TrackState(sides=sides, sigma_px=sigma, jaw=jaw, scene=scene, channel=channel)
 
 
 def measure_path(path, config: MeasureConfig = MeasureConfig(), fps: float | None = None, *, show_progress: bool | None = None) -> MeasureResult:

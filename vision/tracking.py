@@ -19,13 +19,14 @@ import numpy as np
 
 from jawgauge.robust import median
 
+from .config import MeasureConfig
 from .edges import EdgePoints, noise_gain, subpixel_edges
 from .linefit import LineFit, correlation_factor, fit_line, wrap_line_deg
 from .profile import fit_edge_profile
 from .segments import Segment, salience, select_segment, straight_segments
 from .target import JawTarget, edge_line
 
-__all__ = ["EdgeTrack", "SideResult", "SIGMA_CHOICES_PX"]
+__all__ = ["EdgeTrack", "SideResult", "SceneBehind", "SIGMA_CHOICES_PX"]
 
 #: the derivative filters the measurement chooses from (pixels)
 SIGMA_CHOICES_PX = (1.0, 1.5, 2.0, 3.0, 4.0)
@@ -46,6 +47,23 @@ class EdgeTrack:
 
     def lost_one_more(self) -> "EdgeTrack":
         return dataclasses.replace(self, lost=self.lost + 1, motion_known=False)
+
+
+@dataclass(frozen=True)
+class SceneBehind:
+    """The static scene behind the jaw, cut to one frame's crop, for the occlusion model of
+    :func:`~jawgauge.vision.profile.fit_edge_profile`.
+
+    ``image`` is the scene (0–1, the crop's pixels), ``views`` how many sampled
+    frames saw each of its pixels (None: all), ``noise`` the pixel noise of the
+    frames it was made from, ``jaw_side`` the side (+1/-1) of the edge's
+    polarity normal the jaw lies on.
+    """
+
+    image: np.ndarray
+    views: np.ndarray | None
+    noise: float | None
+    jaw_side: float
 
 
 @dataclass(frozen=True)
@@ -75,7 +93,7 @@ def box_intersect(a, b):
     return (x0, y0, x1 - x0, y1 - y0)
 
 
-def base_box(shape, config):
+def base_box(shape, config: MeasureConfig):
     """The whole frame, or the config's ROI within it."""
     h, w = shape
     base = (0, 0, w, h)
@@ -86,7 +104,7 @@ def base_box(shape, config):
     return base
 
 
-def search_box(shape, config, track: EdgeTrack | None):
+def search_box(shape, config: MeasureConfig, track: EdgeTrack | None):
     """Where to look for ``track``'s edge: near its last line, or the whole base box.
 
     Returns ``(box, tracked)``.
@@ -102,7 +120,7 @@ def search_box(shape, config, track: EdgeTrack | None):
     return (box if box is not None else base), box is not None
 
 
-def edge_points(img, box, config, sigma_px: float, origin=(0, 0)) -> EdgePoints:
+def edge_points(img, box, config: MeasureConfig, sigma_px: float, origin=(0, 0)) -> EdgePoints:
     """Edges in ``box`` (pixels of ``img``), in coordinates of the frame ``img`` was cut
     from at ``origin``; the crop is padded so the filter sees real pixels at its border."""
     h, w = img.shape
@@ -147,7 +165,7 @@ def choose_sigma(pts: EdgePoints, segs) -> float:
     return SIGMA_CHOICES_PX[-1]
 
 
-def straight_candidates(pts: EdgePoints, config, sigma_px: float, *, max_segments: int = 8, fold_polarity: bool = False) -> list[Segment]:
+def straight_candidates(pts: EdgePoints, config: MeasureConfig, sigma_px: float, *, max_segments: int = 8, fold_polarity: bool = False) -> list[Segment]:
     """The straight segments of ``pts`` with the config's segmentation settings."""
     trim = config.end_trim_px if config.end_trim_px is not None else 3.0 * sigma_px + 1.0
     return straight_segments(
@@ -158,7 +176,7 @@ def straight_candidates(pts: EdgePoints, config, sigma_px: float, *, max_segment
     )
 
 
-def track_gates(config, track: EdgeTrack) -> tuple[float, float]:
+def track_gates(config: MeasureConfig, track: EdgeTrack) -> tuple[float, float]:
     """``(shift_px, turn_deg)``: how far the tracked edge may move and turn in this frame.
 
     Once the edge was found in two frames running the gates shrink to a few
@@ -187,7 +205,7 @@ def without_static(pts: EdgePoints, jaw: JawTarget | None, keep_near: LineFit | 
     return pts if not drop.any() else pts.take(~drop)
 
 
-def continue_edge(pts: EdgePoints, config, sigma_px, track: EdgeTrack, jaw: JawTarget | None, side: int = 0):
+def continue_edge(pts: EdgePoints, config: MeasureConfig, sigma_px, track: EdgeTrack, jaw: JawTarget | None, side: int = 0):
     """The segment continuing ``track``'s edge (jaw side ``side``) among ``pts`` (either
     polarity), or ``(None, reason)``."""
     prev = track.fit
@@ -222,7 +240,7 @@ def _oriented(seg: Segment, polarity) -> Segment:
     return dataclasses.replace(seg, polarity=-seg.polarity, flipped=flipped if flipped.any() else None)
 
 
-def choose_fresh(segs, config, jaw: JawTarget | None, n_sides: int, previous: tuple = ()):
+def choose_fresh(segs, config: MeasureConfig, jaw: JawTarget | None, n_sides: int, previous: tuple = ()):
     """The segment(s) to measure when nothing is tracked, and a note on the choice.
 
     Static lines and, with a pivot, segments that do not keep the jaw's distance
@@ -281,15 +299,14 @@ def select_pair(segs):
     return lower, upper
 
 
-def measure_segment(img, off, saturation, pts: EdgePoints, seg: Segment, config, sigma_px, track: EdgeTrack | None, others_px=None, behind=None) -> SideResult:
+def measure_segment(img, off, saturation, pts: EdgePoints, seg: Segment, *, config: MeasureConfig, sigma_px: float,
+                    track: EdgeTrack | None, others_px=None, behind: SceneBehind | None = None) -> SideResult:
     """Quality checks, the pixel-profile refinement and the joint-plane angle of one segment.
 
     ``img`` is the converted crop of the frame at offset ``off``; ``pts`` and
     ``seg`` are in frame pixels; ``others_px`` are all edge points of the
     search region (default ``pts``), which keep the profile's band off other
-    edges; ``behind`` is ``(scene crop, its views, noise, side)``: the static scene
-    behind the jaw, how many frames saw each of its pixels, its noise, and the side of
-    the edge's polarity normal the jaw lies on.
+    edges; ``behind`` is the static scene behind the jaw (:class:`SceneBehind`).
     """
     fit = _spacing_corrected(seg, sigma_px)
     sel = seg.index[fit.inliers]  # the points the line rests on
@@ -311,7 +328,8 @@ def measure_segment(img, off, saturation, pts: EdgePoints, seg: Segment, config,
     angle, sigma_deg, line_px, profile = fit.angle_deg, fit.sigma_deg, fit.endpoints_px, None
     cam = config.camera
     if config.refine and (cam is None or not cam.has_distortion):
-        profile, disagree = refine_line(img, off, fit, pts.width_px[sel], sigma_px, seg, pts.xy_px, pts.xy_px if others_px is None else others_px,
+        profile, disagree = refine_line(img, off, fit, width_px=pts.width_px[sel], sigma_px=sigma_px, seg=seg, pts_xy=pts.xy_px,
+                                        others_px=pts.xy_px if others_px is None else others_px,
                                         behind=behind, noise=pts.noise, blur_px=prior.blur_px)
         if disagree:
             return fail(disagree)
@@ -402,7 +420,8 @@ def _stretches(fit: LineFit, seg: Segment, pts_xy, blur0: float):
     return ranges[ranges[:, 1] - ranges[:, 0] >= 2.0], own
 
 
-def refine_line(img, off, fit: LineFit, width_px, sigma_px, seg: Segment, pts_xy, others_px, *, behind=None, noise=float("nan"), blur_px=float("nan")):
+def refine_line(img, off, fit: LineFit, *, width_px, sigma_px: float, seg: Segment, pts_xy, others_px,
+                behind: SceneBehind | None = None, noise: float = float("nan"), blur_px: float = float("nan")):
     """Fit the blurred-step model to the pixels along the edge (:func:`~jawgauge.vision.profile.fit_edge_profile`).
 
     Returns ``(profile or None, reason)``: the profile fit in frame pixels, or
@@ -424,10 +443,9 @@ def refine_line(img, off, fit: LineFit, width_px, sigma_px, seg: Segment, pts_xy
         # the jaw in front of the static scene: texture, clutter and objects behind no longer
         # pull the edge; where the scene is not what lies behind (the jaw rested there, the
         # light changed) the residuals say so, and smooth levels take over
-        scene, views, scene_noise, side_along_polarity = behind
-        side = side_along_polarity * (1.0 if float(fit.normal @ seg.polarity) >= 0 else -1.0)
-        prof = fit_edge_profile(img, fit_c, t_range_px=ranges, blur_px=blur0, band_px=band, background=scene, jaw_side=side,
-                                background_views=views, background_noise=scene_noise, settled_start=settled)
+        side = behind.jaw_side * (1.0 if float(fit.normal @ seg.polarity) >= 0 else -1.0)
+        prof = fit_edge_profile(img, fit_c, t_range_px=ranges, blur_px=blur0, band_px=band, background=behind.image, jaw_side=side,
+                                background_views=behind.views, background_noise=behind.noise, settled_start=settled)
         if prof is not None and (not prof.converged or (np.isfinite(noise) and prof.noise > 2.0 * noise + 0.002)):
             prof = None
     if prof is None:
