@@ -244,9 +244,20 @@ def measure_image(image, config: MeasureConfig = MeasureConfig(), state: TrackSt
     tracks = state.sides if state is not None and state.sides and config.track else ()
     tracked = bool(tracks) and all(t for _, t in crop.boxes) and all(tr.lost == 0 for tr in tracks)
     m = _measure_tracked(crop, config, state, tracks, jaw) if tracked else _measure_fresh(crop, config, state, tracks, jaw)
+    if tracked and not m.ok and jaw is not None and jaw.shapes and config.edge == "auto":
+        # re-acquisition in the same frame: the jaw itself (its distance, hand and stretch
+        # about the pivot) is looked for in the whole search region, the reason kept
+        again = _measure_fresh(_crop(raw, config, _untracked(state)), config, state, m.state.sides if m.state is not None else tracks, jaw)
+        if again.ok:
+            m = dataclasses.replace(again, note=f"re-acquired the jaw ({m.reason})")
     if state is not None and state.channel is not None and m.state is not None:
         m = dataclasses.replace(m, state=dataclasses.replace(m.state, channel=state.channel))
     return m
+
+
+def _untracked(state: TrackState) -> TrackState:
+    """``state`` without its tracked edges: the whole search region is looked at."""
+    return dataclasses.replace(state, sides=())
 
 
 def _restart_if_lost_long(state: TrackState | None) -> TrackState | None:
@@ -462,7 +473,7 @@ def _result(rows, config: MeasureConfig, busy: float, wall: float, jaw: JawTarge
     frame = np.array([r.frame for r in rows], dtype=np.int64)
     ok = np.array([r.ok for r in rows], dtype=bool)
     angle = np.array([r.angle_deg for r in rows], dtype=float)
-    theta, zero = _theta(frame, ok, angle, rows, config)
+    theta, zero = _theta(frame, ok, angle, rows, config, _pointing(rows, ok, angle, jaw))
     note = jaw.note if jaw is not None else (rows[0].note if rows else "")
     return MeasureResult(
         frame=frame,
@@ -484,15 +495,49 @@ def _result(rows, config: MeasureConfig, busy: float, wall: float, jaw: JawTarge
     )
 
 
-def _theta(frame, ok, angle, rows, config: MeasureConfig):
-    """The angle unwrapped over the sequence, relative to the zero frame; and that frame."""
+def _pointing(rows, ok, angle, jaw: JawTarget | None):
+    """Per frame the direction the jaw points in (deg, CCW, screen y up; NaN where not ok):
+    the measured line turned to point away from the pivot, so a line's 180 deg ambiguity
+    is gone. None without a pivot, or when a line passes too near the pivot to tell."""
+    if jaw is None or jaw.pivot_px is None or not np.any(ok):
+        return None
+    p = np.asarray(jaw.pivot_px, float)
+    out = np.full(len(rows), np.nan)
+    for i in np.flatnonzero(ok):
+        e = np.asarray(rows[i].line_px, float)
+        mid = e.mean(0)
+        u = np.array([np.cos(np.radians(angle[i])), -np.sin(np.radians(angle[i]))])
+        along = float((mid - p) @ u)
+        if not np.all(np.isfinite(e)) or abs(along) < 10.0:
+            return None
+        out[i] = angle[i] if along > 0 else angle[i] + 180.0
+    return out
+
+
+def _theta(frame, ok, angle, rows, config: MeasureConfig, pointing=None):
+    """The angle unwrapped over the sequence, relative to the zero frame; and that frame.
+
+    With the jaw's pointing (a pivot known), frames may come in any order: when
+    consecutive ok frames turn by less than 90 deg the pointing is unwrapped (more than
+    a turn is kept); else each frame is taken within half a turn of the sequence's
+    circular mean.
+    """
     k = len(frame)
     if not np.any(ok):
         if config.zero_frame is not None and k:
             raise InputError(None, f"the zero frame {config.zero_frame} has no trustworthy edge (no frame has one)", "check the ROI and the edge choice", line=config.zero_frame, what="frame")
         return np.full(k, np.nan), None
     unwrapped = np.full(k, np.nan)
-    unwrapped[ok] = np.unwrap(angle[ok], period=180.0)
+    if pointing is None:
+        unwrapped[ok] = np.unwrap(angle[ok], period=180.0)
+    else:
+        a = pointing[ok]
+        steps = np.abs((np.diff(a) + 180.0) % 360.0 - 180.0)
+        if np.all(steps < 90.0):
+            unwrapped[ok] = np.unwrap(a, period=360.0)
+        else:
+            mean = np.degrees(np.angle(np.mean(np.exp(1j * np.radians(a)))))
+            unwrapped[ok] = mean + (a - mean + 180.0) % 360.0 - 180.0
     if config.zero_frame is not None:
         hit = np.flatnonzero(frame == config.zero_frame)
         if hit.size == 0:

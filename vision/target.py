@@ -36,7 +36,7 @@ import numpy as np
 
 from .linefit import wrap_line_deg
 
-__all__ = ["EdgeLine", "JawTarget", "find_jaw", "edge_line"]
+__all__ = ["EdgeLine", "JawTarget", "find_jaw", "edge_line", "side_shape"]
 
 
 @dataclass(frozen=True)
@@ -109,6 +109,7 @@ class JawTarget:
     note: str = ""
     pivot_tol_px: float = 4.0
     frame_sides: dict = field(default_factory=dict, repr=False, compare=False)
+    shapes: tuple = ()  # per side: its (hand, along_px, length_px) about the pivot (:func:`side_shape`)
 
     def covered(self, shape, frame: int, *, margin_px: float = 10.0) -> np.ndarray | None:
         """Where the jaw lay in sampled frame ``frame`` (its sides, the clevis about the pivot),
@@ -157,9 +158,49 @@ class JawTarget:
         sides = self.sides if side is None or side >= len(self.sides) else self.sides[side:side + 1]
         return any(abs(d - dist) <= self.pivot_tol_px + 0.03 * abs(dist) for _, dist in sides)
 
+    def fits_side(self, line: EdgeLine, side: int = 0) -> bool:
+        """Whether ``line`` can be jaw side ``side`` in any frame: it keeps that side's distance
+        from the pivot (either polarity: the jaw's contrast can flip along its edge), lies on
+        the same hand of the jaw (the two sides of a symmetric jaw keep the same distance)
+        and along the same stretch from the pivot (a line elsewhere on the same circle is not
+        the jaw). True without a pivot (nothing to check against)."""
+        if self.pivot_px is None or not self.sides or side >= len(self.sides):
+            return True
+        dist = self.sides[side][1]
+        d = line.distance_to(self.pivot_px)
+        # loose in distance (a real jaw seen at an angle, a horn that wobbles, a pivot fitted
+        # to a pixel or two: its side's distance wanders by a third), tight in what the
+        # distance alone cannot tell: the hand and the stretch
+        if abs(abs(d) - abs(dist)) > self.pivot_tol_px + 0.3 * abs(dist):
+            return False
+        if side >= len(self.shapes):
+            return True
+        hand, along, length = self.shapes[side]
+        hand_now, along_now = side_shape(line, self.pivot_px)[:2]
+        if hand != 0 and hand_now != 0 and abs(dist) > 2.0 * self.pivot_tol_px and hand_now != hand:
+            return False
+        # the segment may be cut short (occlusion, a flip of contrast): its stretch overlaps the side's
+        half = 0.5 * line.length_px
+        return along_now + half > along - 0.5 * length - self.pivot_tol_px and along_now - half < along + 0.5 * length + self.pivot_tol_px
+
     def is_static(self, line: EdgeLine, *, angle_deg: float = 0.5, offset_px: float = 2.0) -> bool:
         """Whether ``line`` is one of the scene's static lines."""
         return any(_same_line(line, s, angle_deg, offset_px) for s in self.static)
+
+
+def side_shape(line: EdgeLine, pivot_px) -> tuple[int, float, float]:
+    """``(hand, along_px, length_px)`` of a line about the pivot, the same whatever the jaw's
+    angle: ``along_px`` how far its middle lies along it from the pivot's foot; ``hand``
+    (+1/-1, 0 through the pivot) on which side of the line, looking from the foot toward
+    its middle, the pivot lies (the jaw's left or right side)."""
+    p = np.asarray(pivot_px, float)
+    n = line.normal
+    foot = p - line.distance_to(p) * n
+    u = np.array([-n[1], n[0]])
+    a = float((line.mid_px - foot) @ u)
+    t = u if a >= 0 else -u
+    cross = float(t[0] * (p - foot)[1] - t[1] * (p - foot)[0])
+    return int(np.sign(cross)) if abs(cross) > 1e-6 else 0, abs(a), float(line.length_px)
 
 
 def _same_line(a: EdgeLine, b: EdgeLine, angle_deg: float, offset_px: float) -> bool:
@@ -223,6 +264,12 @@ def find_jaw(
     if found is None:
         return _without_pivot(frames, moving, static, n_f, min_turn_deg)
     pivot, dist, turned, inliers, main_lines = found
+    # a real jaw's tangents miss the pivot's circle by more than a rendered one's (the horn
+    # wobbles, the camera looks at an angle, JPEG): the tracking tolerance follows what
+    # the sample showed, four robust σ of the inliers' misses
+    miss = np.array([line.distance_to(pivot) - dist for _, line in main_lines])
+    spread_px = 1.4826 * float(np.median(np.abs(miss - np.median(miss)))) if miss.size >= 3 else 0.0
+    keep_tol = max(tol_px, 3.0, 4.0 * spread_px)
     dist2 = _partner_distance(moving, main_lines, pivot, dist, tol_px, min_frames=max(3, int(np.ceil(0.4 * n_f))))
     first = _first_sides(frames[0], static, pivot, dist, dist2, tol_px, static_deg, static_px)
     if not first:
@@ -236,8 +283,18 @@ def find_jaw(
     for fi, m in main_lines:
         partner = [line for line in moving[fi] if dist2 is not None and _is_partner(line, m, pivot) and abs(line.distance_to(pivot) - dist2) <= 2 * tol_px]
         frame_sides[fi] = (m, *partner[:1])
-    return JawTarget(pivot, sides=sides, static=static, first=first, turned_deg=turned, note=note, pivot_tol_px=max(tol_px, 3.0),
-                     frame_sides=frame_sides)
+    # each side's shape about the pivot: over the frames that showed it (the first frame's
+    # segment may be cut short by an edge it lies along)
+    shapes = []
+    for k, line0 in zip(range(len(first)), (frames[0][i] for i in first)):
+        seen = [fs[k] for fs in frame_sides.values() if len(fs) > k] or [line0]
+        hands = [side_shape(line, pivot)[0] for line in seen]
+        hand = side_shape(line0, pivot)[0] or int(np.sign(np.sum(hands)))
+        alongs = np.array([side_shape(line, pivot)[1] for line in seen])
+        lengths = np.array([line.length_px for line in seen])
+        shapes.append((hand, float(np.median(alongs)), float(np.max(lengths))))
+    return JawTarget(pivot, sides=sides, static=static, first=first, turned_deg=turned, note=note, pivot_tol_px=keep_tol,
+                     frame_sides=frame_sides, shapes=tuple(shapes))
 
 
 def _without_pivot(frames, moving, static, n_f, min_turn_deg) -> JawTarget:
@@ -344,7 +401,13 @@ def _pivot_and_distance(moving, pivot, tol_px, min_turn_deg, seed, min_frames=3)
     L = np.array([line.length_px for _, line in lines])
     rng = np.random.default_rng(seed)
     best = None
-    trials = 1 if pivot is not None else 400
+    trials = 1 if pivot is not None else 1500
+    # draws weighted by length: the jaw's sides are long, a real scene's clutter (arc pieces,
+    # a cable, texture) is many short lines that would make a draw of three sides rare
+    draw_p = L / L.sum()
+    # a pivot far outside the scene the lines span is a coincidence of near-parallel lines
+    lo, hi = M.min(0), M.max(0)
+    reach = lo - (hi - lo) - 50.0, hi + (hi - lo) + 50.0
     for _ in range(trials):
         if pivot is not None:
             p = pivot
@@ -352,7 +415,7 @@ def _pivot_and_distance(moving, pivot, tol_px, min_turn_deg, seed, min_frames=3)
             # the distance with the most frames behind it
             cand = [float(d) for d in dists]
         else:
-            pick = rng.choice(len(lines), 3, replace=False)
+            pick = rng.choice(len(lines), 3, replace=False, p=draw_p)
             if len(set(fr[pick].tolist())) < 3:
                 continue
             A = np.column_stack([N[pick], -np.ones(3)])
@@ -360,6 +423,8 @@ def _pivot_and_distance(moving, pivot, tol_px, min_turn_deg, seed, min_frames=3)
                 continue
             sol = np.linalg.solve(A, C[pick])
             p, cand = sol[:2], [float(sol[2])]
+            if np.any(p < reach[0]) or np.any(p > reach[1]):
+                continue
         for dist in cand:
             res = np.abs(N @ p - C - dist)
             inl = _one_per_frame(res <= tol_px, -L, fr)

@@ -222,7 +222,7 @@ def continue_edge(pts: EdgePoints, config: MeasureConfig, sigma_px, track: EdgeT
     if not segs:
         return None, "no straight edge found", pts
     if jaw is not None:
-        kept = [s for s in segs if jaw.keeps_distance(edge_line(s), side)]
+        kept = [s for s in segs if jaw.fits_side(edge_line(s), side)]
         if not kept:
             return None, "the edge found does not keep the jaw's distance from the pivot", pts
         segs = kept
@@ -241,15 +241,35 @@ def _oriented(seg: Segment, polarity) -> Segment:
 
 
 def choose_fresh(segs, config: MeasureConfig, jaw: JawTarget | None, n_sides: int, previous: tuple = ()):
-    """The segment(s) to measure when nothing is tracked, and a note on the choice.
+    """The segment(s) to measure when nothing is tracked (the first frame, or after a loss),
+    and a note on the choice.
 
-    Static lines and, with a pivot, segments that do not keep the jaw's distance
-    from it are left out; ``previous`` (the tracks of edges lost in earlier
-    frames) must be continued when given.
+    With the jaw found over the sequence, side ``k`` is the most salient segment that
+    fits it (:meth:`~jawgauge.vision.target.JawTarget.fits_side`: its distance from the
+    pivot, its hand and its stretch), static lines left out: whatever the last frame
+    showed, a frame is measured from the jaw itself, so a big step, a reordered sequence
+    or a loss does not hand the jaw to another edge. ``previous`` (the tracks of edges
+    lost in earlier frames) breaks ties: among the fitting segments the one that continues
+    it is preferred. Without a jaw: the most salient segment (or pair).
     """
     total = len(segs)
     if jaw is not None:
-        segs = [s for s in segs if not jaw.is_static(edge_line(s)) and jaw.keeps_distance(edge_line(s))]
+        segs = [s for s in segs if not jaw.is_static(edge_line(s))]
+    if jaw is not None and jaw.pivot_px is not None and jaw.shapes and config.edge == "auto":
+        out = []
+        for k in range(n_sides):
+            fitting = [s for s in segs if jaw.fits_side(edge_line(s), k)]
+            if not fitting:
+                what = "the jaw's side" if n_sides == 1 else f"the jaw's side {k + 1}"
+                return None, f"{what} is not found among the {total} straight edge(s) (none keeps its distance, hand and stretch about the pivot)"
+            seg = None
+            if previous and k < len(previous) and previous[k].fit is not None:
+                shift, turn = track_gates(config, previous[k])
+                seg = select_segment(fitting, "auto", previous=previous[k].fit, previous_polarity=None, max_turn_deg=turn, max_shift_px=shift)
+            out.append(seg if seg is not None else max(fitting, key=salience))
+        return out, f"took the jaw's {'side' if n_sides == 1 else 'two sides'} about the pivot among {total} straight edge(s)"
+    if jaw is not None:
+        segs = [s for s in segs if jaw.keeps_distance(edge_line(s))]
     if previous and previous[0].fit is not None:
         out = []
         for track in previous[:n_sides]:
@@ -318,7 +338,7 @@ def measure_segment(img, off, saturation, pts: EdgePoints, seg: Segment, *, conf
         return SideResult(False, reason, float("nan"), float("nan"), xy_in, fit.endpoints_px, prior.lost_one_more(),
                           length_px=seg.length_px, rms_px=fit.rms_px, contrast=contrast)
 
-    reason = _quality(seg, fit, prior, config)
+    reason = _quality(seg, fit, prior, config, width_px=float(median(pts.width_px[sel])))
     if not reason:
         clipped = _clipped_share(img, xy_in - off, pts.normal[sel], pts.width_px[sel], saturation)
         if clipped > config.saturation_share:
@@ -358,16 +378,22 @@ def _spacing_corrected(seg: Segment, sigma_px) -> LineFit:
     return dataclasses.replace(fit, sigma_deg=fit.sigma_deg * k, sigma_offset_px=fit.sigma_offset_px * k)
 
 
-def _quality(seg: Segment, fit: LineFit, track: EdgeTrack, config) -> str:
-    """Why the edge cannot be trusted (length, occlusion, straightness), or ''."""
+def _quality(seg: Segment, fit: LineFit, track: EdgeTrack, config: MeasureConfig, width_px: float = 0.0) -> str:
+    """Why the edge cannot be trusted (length, occlusion, straightness), or ''.
+
+    The straightness limit is ``config.max_residual_px`` or half the edge's width,
+    whichever is larger: the points of a blurred real edge (JPEG blocks, chroma at half
+    resolution) wander on the scale of its width while the line through them holds.
+    """
     if seg.length_px < config.min_edge_length_px:
         return f"edge too short ({seg.length_px:.0f} px < {config.min_edge_length_px:.0f} px)"
     if len(track.lengths_px) >= 3:
         ref = median(np.asarray(track.lengths_px, float))
         if seg.length_px < config.occlusion_share * ref:
             return f"edge occluded or cut short ({seg.length_px:.0f} px of usual {ref:.0f} px)"
-    if fit.rms_px > config.max_residual_px:
-        return f"residuals too large ({fit.rms_px:.2f} px > {config.max_residual_px:.2f} px)"
+    limit = max(config.max_residual_px, 0.5 * width_px) if np.isfinite(width_px) else config.max_residual_px
+    if fit.rms_px > limit:
+        return f"residuals too large ({fit.rms_px:.2f} px > {limit:.2f} px)"
     return ""
 
 
