@@ -35,6 +35,10 @@ from .edges import to_float_image
 
 __all__ = ["Channel", "choose_channel", "to_channel"]
 
+#: the least colour (channels' spread about their mean, 0-1) of the jaw or the scene behind it
+#: worth a channel of its own: 10/255, well above JPEG's and video codecs' chroma noise
+MIN_CHROMA = 10.0 / 255.0
+
 #: OpenCV's grey conversion (BGR order)
 GREY_BGR = np.array([0.114, 0.587, 0.299])
 
@@ -95,13 +99,21 @@ def choose_channel(images, *, min_gain: float = 2.0, step_px: int = 2) -> Channe
     stack = np.stack([to_float_rgb(im[::step_px, ::step_px]) for im in imgs])  # (n, h, w, 3)
     scene = np.median(stack, axis=0)
     diff = stack - scene
+    # a frame's exposure or white balance drifting moves every pixel a little: not the jaw
+    diff -= np.median(diff, axis=(1, 2), keepdims=True)
     noise = 1.4826 * np.median(np.abs(diff), axis=(0, 1, 2)) + 1e-4
     moving = np.max(np.abs(diff) / noise, axis=-1) > 6.0
     moving &= np.max(np.abs(diff), axis=-1) > 0.06  # well above JPEG and lighting flicker
     if np.count_nonzero(moving) < 200:
         return None
     jaw = stack[moving].astype(np.float64)
-    behind = np.broadcast_to(scene, stack.shape)[moving].astype(np.float64)
+    behind = (stack - diff)[moving].astype(np.float64)  # the scene, at each frame's exposure
+    # grey frames stored as colour (a grey video, say) carry only the codec's chroma noise:
+    # nothing a channel could gain from
+    def chroma(c):
+        return float(np.median(np.max(np.abs(c - c.mean(1, keepdims=True)), axis=1)))
+    if max(chroma(jaw), chroma(behind)) < MIN_CHROMA:
+        return None
     delta = jaw.mean(0) - behind.mean(0)
     spread = np.cov(jaw.T) + np.cov(behind.T) + np.diag(noise.astype(np.float64) ** 2)
     w = np.linalg.solve(spread, delta)

@@ -596,6 +596,8 @@ def _jaw_state(images, config: MeasureConfig) -> TrackState:
     jaw = find_jaw(per_frame, pivot_px=config.pivot_px, min_turn_deg=config.min_turn_deg)
     if channel is not None:
         jaw = dataclasses.replace(jaw, note=f"{jaw.note}; measured in the {channel.describe()}")
+    if config.sigma_px is None and jaw.first:
+        sigma = _sigma_for_jaw(images, config, seed, jaw, sigma)
     # the scene behind the jaw, where the jaw turned about a known pivot (which says
     # on which side of its edge the jaw lies)
     scene = None
@@ -618,6 +620,42 @@ def _jaw_state(images, config: MeasureConfig) -> TrackState:
         chosen = chosen[:1]
     sides = tuple(EdgeTrack(fit=s.fit, polarity=s.polarity) for s in chosen)
     return TrackState(sides=sides, sigma_px=sigma, jaw=jaw, scene=scene, channel=channel)
+
+
+def _sigma_for_jaw(images, config: MeasureConfig, seed: TrackState, jaw: JawTarget, sigma: float) -> float:
+    """The smallest derivative filter, from ``sigma`` (the noise's choice) up, at which the
+    jaw's side comes out whole, in up to three sampled frames that showed it (the median
+    of their choices): JPEG blocks and chroma at half resolution are not white noise and
+    break a real edge into pieces at a filter the noise level alone would allow."""
+    shown = sorted(jaw.frame_sides)
+    if not shown:
+        return sigma
+    picks = [shown[i] for i in np.unique(np.linspace(0, len(shown) - 1, min(3, len(shown))).round().astype(int))]
+    choices = []
+    for fi in picks:
+        line = jaw.frame_sides[fi][0]
+        image = np.asarray(images[fi])
+        u = np.array([-line.normal[1], line.normal[0]])
+        e = np.array([line.mid_px - 0.5 * line.length_px * u, line.mid_px + 0.5 * line.length_px * u])
+        h, w = image.shape[:2]
+        x0, y0 = max(0, int(e[:, 0].min()) - 12), max(0, int(e[:, 1].min()) - 12)
+        x1, y1 = min(w, int(e[:, 0].max()) + 13), min(h, int(e[:, 1].max()) + 13)
+        if x1 - x0 < 8 or y1 - y0 < 8:
+            continue
+        crop = _crop(image, config, seed)
+        lengths = {}
+        for s in (c for c in SIGMA_CHOICES_PX if c >= sigma):
+            pts = edge_points(crop.img, _local((x0, y0, x1 - x0, y1 - y0), crop.off), config, s, (int(crop.off[0]), int(crop.off[1])))
+            segs = straight_candidates(pts, config, s, max_segments=4) if len(pts) >= 3 else []
+            # the side's segment, counted only when straight enough to pass (as measure_segment checks)
+            along = [c.length_px for c in segs if abs(wrap_line_deg(c.fit.angle_deg - line.angle_deg)) < 5.0
+                     and abs(abs(float(line.normal @ c.mean_xy_px)) - abs(line.offset_px)) < 6.0
+                     and c.fit.rms_px <= max(config.max_residual_px, 0.5 * float(np.median(pts.width_px[c.index])))]
+            lengths[s] = max(along, default=0.0)
+        best = max(lengths.values(), default=0.0)
+        if best > 0:
+            choices.append(min(s for s, n in lengths.items() if n >= 0.85 * best))
+    return float(np.median(choices)) if choices else sigma
 
 
 def measure_path(path, config: MeasureConfig = MeasureConfig(), fps: float | None = None, *, show_progress: bool | None = None) -> MeasureResult:

@@ -200,7 +200,9 @@ def side_shape(line: EdgeLine, pivot_px) -> tuple[int, float, float]:
     a = float((line.mid_px - foot) @ u)
     t = u if a >= 0 else -u
     cross = float(t[0] * (p - foot)[1] - t[1] * (p - foot)[0])
-    return int(np.sign(cross)) if abs(cross) > 1e-6 else 0, abs(a), float(line.length_px)
+    # a line that runs past the pivot's foot (a bar about a central pivot) has no hand
+    straddles = abs(a) < 0.25 * line.length_px
+    return (int(np.sign(cross)) if abs(cross) > 1e-6 and not straddles else 0), abs(a), float(line.length_px)
 
 
 def _same_line(a: EdgeLine, b: EdgeLine, angle_deg: float, offset_px: float) -> bool:
@@ -289,7 +291,7 @@ def find_jaw(
     for k, line0 in zip(range(len(first)), (frames[0][i] for i in first)):
         seen = [fs[k] for fs in frame_sides.values() if len(fs) > k] or [line0]
         hands = [side_shape(line, pivot)[0] for line in seen]
-        hand = side_shape(line0, pivot)[0] or int(np.sign(np.sum(hands)))
+        hand = side_shape(line0, pivot)[0] if all(hands) else 0
         alongs = np.array([side_shape(line, pivot)[1] for line in seen])
         lengths = np.array([line.length_px for line in seen])
         shapes.append((hand, float(np.median(alongs)), float(np.max(lengths))))
@@ -400,7 +402,7 @@ def _pivot_and_distance(moving, pivot, tol_px, min_turn_deg, seed, min_frames=3)
     M = np.array([line.mid_px for _, line in lines])
     L = np.array([line.length_px for _, line in lines])
     rng = np.random.default_rng(seed)
-    best = None
+    hypotheses = []
     trials = 1 if pivot is not None else 1500
     # draws weighted by length: the jaw's sides are long, a real scene's clutter (arc pieces,
     # a cable, texture) is many short lines that would make a draw of three sides rare
@@ -437,17 +439,23 @@ def _pivot_and_distance(moving, pivot, tol_px, min_turn_deg, seed, min_frames=3)
             # around the pivot (a servo body, say) also keep their distance, in few directions
             if _distinct_directions(N[inl]) < max(3, n_frames // 2):
                 continue
-            if _spread_deg(N[inl], robust=True) < max(min_turn_deg, 0.5):
+            spread = _spread_deg(N[inl], robust=True)
+            if spread < max(min_turn_deg, 0.5):
                 continue
             # MSAC: every inlier counts by how well it fits, so the true pivot, on whose
             # circle the tangents lie to a fraction of a pixel, beats a loose coincidence,
             # and by its length: the clevis's arc also yields short tangents of one circle
             score = float(np.sum((1.0 - (res[inl] / tol_px) ** 2) * L[inl]))
-            if best is None or score > best[0]:
-                best = (score, p, dist, inl)
-    if best is None:
+            hypotheses.append((score, spread, p, dist, inl))
+    if not hypotheses:
         return None
-    _, p, dist, inl = best
+    # and by how far they turn: long scene edges that JPEG noise makes wobble by a few
+    # degrees are tangents of some circle too, while the jaw sweeps. A hypothesis turning
+    # much less than the strong ones loses weight (none does when all turn alike)
+    top = max(h[0] for h in hypotheses)
+    sweep = max(h[1] for h in hypotheses if h[0] >= 0.3 * top)
+    ref = min(20.0, 0.5 * sweep)
+    _, _, p, dist, inl = max(hypotheses, key=lambda h: h[0] * min(1.0, h[1] / ref))
     if pivot is None:  # least squares over the inliers
         A = np.column_stack([N[inl], -np.ones(int(inl.sum()))])
         sol, *_ = np.linalg.lstsq(A, C[inl], rcond=None)

@@ -222,7 +222,10 @@ def continue_edge(pts: EdgePoints, config: MeasureConfig, sigma_px, track: EdgeT
     if not segs:
         return None, "no straight edge found", pts
     if jaw is not None:
-        kept = [s for s in segs if jaw.fits_side(edge_line(s), side)]
+        # auto follows the jaw's side 0 by its shape about the pivot; lower/upper/axis keep
+        # their screen order, which the jaw's sides (found by the pivot fit) do not share
+        fits = jaw.fits_side if config.edge == "auto" else jaw.keeps_distance
+        kept = [s for s in segs if fits(edge_line(s), side)]
         if not kept:
             return None, "the edge found does not keep the jaw's distance from the pivot", pts
         segs = kept
