@@ -192,6 +192,7 @@ def main(argv=None):
     print(f"  ours: {r.note}")
     print(f"  ours: {r.summary()}")
     curves = [("ours, commanded order", commanded, s_ours[4]), ("mask + fitLine", commanded, s_ref[4])]
+    _edge_figure(images, commanded, r)
     if not args.no_cli:
         th, ok, cmd_cli, secs, text = cli(args.data)
         s_cli = score(th, ok, cmd_cli)
@@ -218,6 +219,27 @@ def main(argv=None):
     print(f"variants meeting >= 95 % ok, <= 1.5 deg RMS, max <= 5 deg: {int(met.sum())} of {len(rows)}"
           + ("" if met.all() else " (not: " + ", ".join(n for (n, _), m in zip(rows, met) if not m) + ")"))
     _plot(curves)
+
+
+def _edge_figure(images, commanded, r, shown=(0, 60, 120)):
+    """Photos with the edge the tool took (red: the fitted line; green dots: its edge points)."""
+    OUT.mkdir(parents=True, exist_ok=True)
+    tiles = []
+    for n in shown:
+        i = int(np.flatnonzero(commanded == n)[0])
+        im = images[i].copy()
+        if r.edge_points_px is not None:
+            for x, y in np.asarray(r.edge_points_px[i])[::2]:
+                cv2.circle(im, (int(round(x)), int(round(y))), 1, (0, 200, 255), -1)
+        if r.ok[i]:
+            e = np.asarray(r.line_px[i])
+            cv2.line(im, tuple(int(v) for v in e[0]), tuple(int(v) for v in e[1]), (0, 0, 255), 2)
+        label = f"cmd {n} deg: theta {r.theta_deg[i]:.1f}" if r.ok[i] else f"cmd {n} deg: {r.reasons[i]}"
+        cv2.putText(im, label, (10, 25), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (0, 0, 255), 2)
+        tiles.append(im[90:390, 140:620])
+    path = OUT / "vision_real_edge.png"
+    cv2.imwrite(str(path), np.hstack(tiles))
+    print(f"wrote {path}")
 
 
 def _plot(curves):

@@ -404,20 +404,22 @@ def _pivot_and_distance(moving, pivot, tol_px, min_turn_deg, seed, min_frames=3)
     rng = np.random.default_rng(seed)
     hypotheses = []
     trials = 1 if pivot is not None else 1500
-    # draws weighted by length: the jaw's sides are long, a real scene's clutter (arc pieces,
-    # a cable, texture) is many short lines that would make a draw of three sides rare
+    # every other draw weighted by length: the jaw's sides are long, a real scene's clutter
+    # (arc pieces, a cable) is many short lines that would make a draw of three sides rare;
+    # the plain draws keep a jaw whose sides are not the longest lines in reach
     draw_p = L / L.sum()
     # a pivot far outside the scene the lines span is a coincidence of near-parallel lines
     lo, hi = M.min(0), M.max(0)
-    reach = lo - (hi - lo) - 50.0, hi + (hi - lo) + 50.0
-    for _ in range(trials):
+    span = float(np.max(hi - lo))
+    reach = lo - 2.0 * span - 50.0, hi + 2.0 * span + 50.0
+    for trial in range(trials):
         if pivot is not None:
             p = pivot
             dists = N @ p - C
             # the distance with the most frames behind it
             cand = [float(d) for d in dists]
         else:
-            pick = rng.choice(len(lines), 3, replace=False, p=draw_p)
+            pick = rng.choice(len(lines), 3, replace=False, p=draw_p if trial % 2 else None)
             if len(set(fr[pick].tolist())) < 3:
                 continue
             A = np.column_stack([N[pick], -np.ones(3)])
