@@ -53,7 +53,9 @@ class MeasureConfig:
         A shorter target edge gives ``ok = False`` ("too short").
     max_residual_px : float
         Robust RMS distance of the edge points from the line above which the
-        edge is not straight or not clean enough (``ok = False``).
+        edge is not straight or not clean enough (``ok = False``); half the
+        edge's width when that is larger (a blurred real edge's points wander
+        on the scale of its width).
     angle_tol_deg, max_gap_px, end_trim_px :
         Segmentation (see :func:`jawgauge.vision.segments.straight_segments`);
         ``end_trim_px=None`` trims ``3 * sigma_px + 1``.
