@@ -24,7 +24,7 @@ Examples
 --------
 >>> lines = [[EdgeLine(0, 10.0 * k, np.array([0.0, 1.0]), 5.0, 300.0, 0.3, np.zeros(2))] for k in range(3)]
 >>> find_jaw(lines).note
-'no edge turned in the 3 sampled frames; took the most salient straight edge'
+'unsure: no edge turned in the 3 sampled frames; took the most salient straight edge'
 """
 
 from __future__ import annotations
@@ -281,6 +281,9 @@ def find_jaw(
     how = "given" if pivot_px is not None else "fitted"
     note = (f"the edge that turned ({turned:.1f} deg over {inliers} of {n_f} sampled frames) about the {how} pivot "
             f"({pivot[0]:.1f}, {pivot[1]:.1f}) px; {len(static)} static edge(s) ignored")
+    if inliers < 0.6 * n_f:
+        # few sampled frames agree: the pivot (and so the edge) may be a coincidence of lines
+        note += f"; unsure: only {inliers} of {n_f} sampled frames agree on this pivot"
     frame_sides = {}
     for fi, m in main_lines:
         partner = [line for line in moving[fi] if dist2 is not None and _is_partner(line, m, pivot) and abs(line.distance_to(pivot) - dist2) <= 2 * tol_px]
@@ -309,9 +312,9 @@ def _without_pivot(frames, moving, static, n_f, min_turn_deg) -> JawTarget:
         # a jaw that rests for much of the sample leaves "static" copies of itself: not scene edges
         static = tuple(st for st in static if not _same_line(st, best, 2.0, 10.0))
         return JawTarget(None, static=static, first=(best.index,), turned_deg=turned,
-                         note=f"took the most salient edge of those that moved (too little turning about one point for a pivot fit); {len(static)} static edge(s) ignored")
+                         note=f"unsure: took the most salient edge of those that moved (too little turning about one point for a pivot fit); {len(static)} static edge(s) ignored")
     best = max(frames[0], key=lambda line: line.salience)
-    return JawTarget(None, first=(best.index,), note=f"no edge turned in the {n_f} sampled frames; took the most salient straight edge")
+    return JawTarget(None, first=(best.index,), note=f"unsure: no edge turned in the {n_f} sampled frames; took the most salient straight edge")
 
 
 def _static_by_chains(frames, share, angle_deg, offset_px, min_turn_deg):
