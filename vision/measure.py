@@ -25,12 +25,14 @@ from jawgauge.io import InputError, write_csv
 from jawgauge.progress import progress
 
 from .background import StaticScene, static_scene
-from .edges import to_float_image
+from .colour import Channel, choose_channel, to_channel
+from .config import EDGES, MeasureConfig
 from .linefit import wrap_line_deg
 from .target import JawTarget, edge_line, find_jaw
 from .tracking import (
     SIGMA_CHOICES_PX,
     EdgeTrack,
+    SceneBehind,
     SideResult,
     choose_fresh,
     choose_sigma,
@@ -55,133 +57,7 @@ __all__ = [
     "EDGES",
 ]
 
-#: what ``edge`` may be
-EDGES = ("auto", "lower", "upper", "axis")
 _NO_POINTS = np.zeros((0, 2))
-
-
-@dataclass(frozen=True)
-class MeasureConfig:
-    """How to measure the jaw edge.
-
-    Parameters
-    ----------
-    roi_px : (x, y, w, h), optional
-        Only look inside this box (pixels); default the whole frame.
-    edge : {"auto", "lower", "upper", "axis"}
-        ``auto``: in a sequence the straight edge that turns (the jaw's side),
-        on one image the most salient (length × contrast), then the same edge
-        frame to frame; ``lower``/``upper``: of the jaw's two long sides the
-        one lower/higher on screen in the first frame, then tracked;
-        ``axis``: both sides, reporting their bisector (the jaw's axis: √2
-        less noise, and biases common to both sides cancel) and the taper
-        (the angle between them).
-    pivot_px : (x, y), optional
-        The jaw's hinge in the image, a hint: the jaw's straight sides keep
-        their distances from it whatever the angle. Default: fitted over the
-        sequence when the jaw turns enough.
-    sigma_px : float, optional
-        Gaussian derivative filter (pixels) for finding the edge. Default
-        None: the smallest of 1, 1.5, 2, 3, 4 px at which the edge stands
-        clear of the noise, chosen on the first frame. The angle itself comes
-        from the pixel-level refinement, which does not depend on it.
-    low_threshold, high_threshold : float, optional
-        Hysteresis thresholds (gradient, 0–1 intensity per pixel); default
-        from the image noise.
-    min_contrast : float
-        Weakest step worth an edge (0–1 scale).
-    min_edge_length_px : float
-        A shorter target edge gives ``ok = False`` ("too short").
-    max_residual_px : float
-        Robust RMS distance of the edge points from the line above which the
-        edge is not straight or not clean enough (``ok = False``).
-    angle_tol_deg, max_gap_px, end_trim_px :
-        Segmentation (see :func:`jawgauge.vision.segments.straight_segments`);
-        ``end_trim_px=None`` trims ``3 * sigma_px + 1``.
-    track : bool
-        Search the next frame only near the last edge (faster, and keeps
-        the same edge).
-    track_margin_px : float
-        Margin around the last edge's bounding box, plus the last motion.
-    max_turn_deg, max_shift_px : float
-        How far the tracked edge may turn / move between frames at most; once
-        it was found in two frames running the gates shrink to a few times
-        its last motion (2x turn + 4°, 3x shift + 10 px), so an occluder's
-        edge cannot take over.
-    occlusion_share : float
-        ``ok = False`` ("occluded") when the edge is shorter than this share of
-        its median length over the previous ok frames.
-    saturation_share : float
-        ``ok = False`` ("saturated") when more than this share of the samples
-        just either side of the edge are clipped at the full-scale value.
-    camera : CameraModel, optional
-        With a camera the edge points are undistorted and mapped into the
-        joint plane (:func:`jawgauge.vision.camera.image_to_plane`) before the
-        line fit, so the angle is the angle in the joint plane.
-    zero_frame : int, optional
-        Frame number whose angle is ``theta = 0``; default the first ok frame.
-    keep_overlays : bool
-        Keep each frame's edge points and line in the result (for Rerun).
-    refine : bool
-        Refine the line by fitting a blurred step to the pixels along it
-        (:func:`jawgauge.vision.profile.fit_edge_profile`): reaches the
-        Cramér–Rao bound; without it the edge points' robust line is used.
-        Skipped with a distorting camera (the edge points are undistorted
-        and fitted in the plane instead).
-    acquire_frames : int
-        How many frames of a sequence (spread over it) are searched for the
-        edge that turns before measuring (:func:`jawgauge.vision.target.find_jaw`).
-    min_turn_deg : float
-        An edge that turns less than this over those frames counts as still.
-    """
-
-    roi_px: tuple | None = None
-    edge: str = "auto"
-    pivot_px: tuple | None = None
-    sigma_px: float | None = None
-    low_threshold: float | None = None
-    high_threshold: float | None = None
-    min_contrast: float = 0.02
-    min_edge_length_px: float = 40.0
-    max_residual_px: float = 1.0
-    angle_tol_deg: float = 6.0
-    max_gap_px: float = 4.0
-    end_trim_px: float | None = None
-    track: bool = True
-    track_margin_px: float = 16.0
-    max_turn_deg: float = 10.0
-    max_shift_px: float = 40.0
-    occlusion_share: float = 0.6
-    saturation_share: float = 0.2
-    camera: object | None = None
-    zero_frame: int | None = None
-    keep_overlays: bool = True
-    refine: bool = True
-    acquire_frames: int = 24
-    min_turn_deg: float = 1.0
-
-    def __post_init__(self):
-        if self.edge not in EDGES:
-            raise ValueError(f"edge must be one of {', '.join(EDGES)}, got {self.edge!r}")
-        if self.roi_px is not None:
-            roi = tuple(int(v) for v in self.roi_px)
-            if len(roi) != 4 or roi[2] <= 0 or roi[3] <= 0 or roi[0] < 0 or roi[1] < 0:
-                raise ValueError(f"roi_px must be (x, y, w, h) with w, h > 0 and x, y >= 0, got {self.roi_px}")
-            object.__setattr__(self, "roi_px", roi)
-        if self.pivot_px is not None:
-            pivot = tuple(float(v) for v in self.pivot_px)
-            if len(pivot) != 2 or not all(np.isfinite(pivot)):
-                raise ValueError(f"pivot_px must be (x, y), got {self.pivot_px}")
-            object.__setattr__(self, "pivot_px", pivot)
-        if self.sigma_px is not None and self.sigma_px <= 0.3:
-            raise ValueError("sigma_px must be > 0.3 (or None: chosen from the image)")
-        if self.acquire_frames < 1:
-            raise ValueError("acquire_frames must be at least 1")
-
-    @property
-    def n_sides(self) -> int:
-        """How many edges each frame measures: 2 for the axis, else 1."""
-        return 2 if self.edge == "axis" else 1
 
 
 @dataclass(frozen=True)
@@ -192,6 +68,7 @@ class TrackState:
     sigma_px: float | None = None
     jaw: JawTarget | None = None
     scene: StaticScene | None = None
+    channel: Channel | None = None  # the colour channel the frames are measured in (None: grey)
 
     @property
     def fit(self):
@@ -291,7 +168,7 @@ def _crop(raw, config: MeasureConfig, state: TrackState | None) -> _Crop:
     pad = int(np.ceil(4 * SIGMA_CHOICES_PX[-1])) + 4 + 26
     ox, oy = max(0, x0 - pad), max(0, y0 - pad)
     ya, xa = min(raw.shape[0], y1 + pad), min(raw.shape[1], x1 + pad)
-    img, saturation = to_float_image(raw[oy:ya, ox:xa])
+    img, saturation = to_channel(raw[oy:ya, ox:xa], state.channel if state is not None else None)
     scene = views = None
     if state is not None and state.scene is not None and state.scene.image.shape == raw.shape[:2]:
         scene = state.scene.image[oy:ya, ox:xa]
@@ -367,15 +244,27 @@ def measure_image(image, config: MeasureConfig = MeasureConfig(), state: TrackSt
     jaw = state.jaw if state is not None else None
     tracks = state.sides if state is not None and state.sides and config.track else ()
     tracked = bool(tracks) and all(t for _, t in crop.boxes) and all(tr.lost == 0 for tr in tracks)
-    if tracked:
-        return _measure_tracked(crop, config, state, tracks, jaw)
-    return _measure_fresh(crop, config, state, tracks, jaw)
+    m = _measure_tracked(crop, config, state, tracks, jaw) if tracked else _measure_fresh(crop, config, state, tracks, jaw)
+    if tracked and not m.ok and jaw is not None and jaw.shapes and config.edge == "auto":
+        # re-acquisition in the same frame: the jaw itself (its distance, hand and stretch
+        # about the pivot) is looked for in the whole search region, the reason kept
+        again = _measure_fresh(_crop(raw, config, _untracked(state)), config, state, m.state.sides if m.state is not None else tracks, jaw)
+        if again.ok:
+            m = dataclasses.replace(again, note=f"re-acquired the jaw ({m.reason})")
+    if state is not None and state.channel is not None and m.state is not None:
+        m = dataclasses.replace(m, state=dataclasses.replace(m.state, channel=state.channel))
+    return m
+
+
+def _untracked(state: TrackState) -> TrackState:
+    """``state`` without its tracked edges: the whole search region is looked at."""
+    return dataclasses.replace(state, sides=())
 
 
 def _restart_if_lost_long(state: TrackState | None) -> TrackState | None:
     """After more than 10 lost frames the old edge says nothing any more: start afresh."""
     if state is not None and state.sides and all(t.lost > 10 for t in state.sides):
-        return TrackState(sigma_px=state.sigma_px, jaw=state.jaw, scene=state.scene)
+        return dataclasses.replace(state, sides=())
     return state
 
 
@@ -388,8 +277,8 @@ def _measure_tracked(crop: _Crop, config, state: TrackState, tracks, jaw) -> Fra
         if seg is None:
             sides.append(SideResult(False, why, float("nan"), float("nan"), pts_near.xy_px[:0], np.full((2, 2), np.nan), track.lost_one_more()))
             continue
-        sides.append(measure_segment(crop.img, crop.off, crop.saturation, pts_near, seg, config, sigma, track, others_px=pts.xy_px,
-                                     behind=_behind(crop, jaw, side)))
+        sides.append(measure_segment(crop.img, crop.off, crop.saturation, pts_near, seg, config=config, sigma_px=sigma, track=track,
+                                     others_px=pts.xy_px, behind=_behind(crop, jaw, side)))
     return _combine(sides, config, sigma, jaw, crop, "", state.scene)
 
 
@@ -409,18 +298,18 @@ def _measure_fresh(crop: _Crop, config, state: TrackState | None, tracks, jaw) -
         priors = tracks
     else:
         priors = (None,) * len(chosen)
-    sides = [measure_segment(crop.img, crop.off, crop.saturation, pts, seg, config, sigma, prior, behind=_behind(crop, jaw, k))
+    sides = [measure_segment(crop.img, crop.off, crop.saturation, pts, seg, config=config, sigma_px=sigma, track=prior, behind=_behind(crop, jaw, k))
              for k, (seg, prior) in enumerate(zip(chosen, priors))]
     return _combine(sides, config, sigma, jaw, crop, note if not tracks else "", state.scene if state is not None else None)
 
 
-def _behind(crop: _Crop, jaw: JawTarget | None, side: int):
-    """``(scene crop, its views, its noise, jaw side along the edge's polarity)`` for the occlusion model,
-    or None (no static scene, or no pivot to say on which side of the edge the jaw lies)."""
+def _behind(crop: _Crop, jaw: JawTarget | None, side: int) -> SceneBehind | None:
+    """The static scene behind the jaw in this crop, for the occlusion model, or None (no
+    static scene, or no pivot to say on which side of the edge the jaw lies)."""
     if crop.scene is None or jaw is None or jaw.pivot_px is None or side >= len(jaw.sides):
         return None
     # the pivot lies inside the jaw: at the side's signed distance along its polarity normal
-    return crop.scene, crop.views, crop.scene_noise, float(np.sign(jaw.sides[side][1]))
+    return SceneBehind(crop.scene, crop.views, crop.scene_noise, float(np.sign(jaw.sides[side][1])))
 
 
 def _failed(reason, config, sigma, jaw, tracks, crop, pts=None, scene=None) -> FrameMeasurement:
@@ -596,7 +485,7 @@ def _result(rows, config: MeasureConfig, busy: float, wall: float, jaw: JawTarge
     frame = np.array([r.frame for r in rows], dtype=np.int64)
     ok = np.array([r.ok for r in rows], dtype=bool)
     angle = np.array([r.angle_deg for r in rows], dtype=float)
-    theta, zero = _theta(frame, ok, angle, rows, config)
+    theta, zero = _theta(frame, ok, angle, rows, config, _pointing(rows, ok, angle, jaw))
     note = jaw.note if jaw is not None else (rows[0].note if rows else "")
     return MeasureResult(
         frame=frame,
@@ -618,15 +507,49 @@ def _result(rows, config: MeasureConfig, busy: float, wall: float, jaw: JawTarge
     )
 
 
-def _theta(frame, ok, angle, rows, config: MeasureConfig):
-    """The angle unwrapped over the sequence, relative to the zero frame; and that frame."""
+def _pointing(rows, ok, angle, jaw: JawTarget | None):
+    """Per frame the direction the jaw points in (deg, CCW, screen y up; NaN where not ok):
+    the measured line turned to point away from the pivot, so a line's 180 deg ambiguity
+    is gone. None without a pivot, or when a line passes too near the pivot to tell."""
+    if jaw is None or jaw.pivot_px is None or not np.any(ok):
+        return None
+    p = np.asarray(jaw.pivot_px, float)
+    out = np.full(len(rows), np.nan)
+    for i in np.flatnonzero(ok):
+        e = np.asarray(rows[i].line_px, float)
+        mid = e.mean(0)
+        u = np.array([np.cos(np.radians(angle[i])), -np.sin(np.radians(angle[i]))])
+        along = float((mid - p) @ u)
+        if not np.all(np.isfinite(e)) or abs(along) < 10.0:
+            return None
+        out[i] = angle[i] if along > 0 else angle[i] + 180.0
+    return out
+
+
+def _theta(frame, ok, angle, rows, config: MeasureConfig, pointing=None):
+    """The angle unwrapped over the sequence, relative to the zero frame; and that frame.
+
+    With the jaw's pointing (a pivot known), frames may come in any order: when
+    consecutive ok frames turn by less than 90 deg the pointing is unwrapped (more than
+    a turn is kept); else each frame is taken within half a turn of the sequence's
+    circular mean.
+    """
     k = len(frame)
     if not np.any(ok):
         if config.zero_frame is not None and k:
             raise InputError(None, f"the zero frame {config.zero_frame} has no trustworthy edge (no frame has one)", "check the ROI and the edge choice", line=config.zero_frame, what="frame")
         return np.full(k, np.nan), None
     unwrapped = np.full(k, np.nan)
-    unwrapped[ok] = np.unwrap(angle[ok], period=180.0)
+    if pointing is None:
+        unwrapped[ok] = np.unwrap(angle[ok], period=180.0)
+    else:
+        a = pointing[ok]
+        steps = np.abs((np.diff(a) + 180.0) % 360.0 - 180.0)
+        if np.all(steps < 90.0):
+            unwrapped[ok] = np.unwrap(a, period=360.0)
+        else:
+            mean = np.degrees(np.angle(np.mean(np.exp(1j * np.radians(a)))))
+            unwrapped[ok] = mean + (a - mean + 180.0) % 360.0 - 180.0
     if config.zero_frame is not None:
         hit = np.flatnonzero(frame == config.zero_frame)
         if hit.size == 0:
@@ -671,9 +594,11 @@ def _jaw_state(images, config: MeasureConfig) -> TrackState:
     """The jaw found in ``images`` (the first is the sequence's first frame) and the
     tracking state that starts the measurement on it."""
     sigma = config.sigma_px
+    channel = choose_channel(images) if config.colour else None
+    seed = TrackState(channel=channel)
     per_frame, first_segs = [], None
     for img in images:
-        crop = _crop(np.asarray(img), config, None)
+        crop = _crop(np.asarray(img), config, seed)
         sig, pts, segs = _filter_and_points(crop, config, TrackState(sigma_px=sigma), crop.boxes[0][0])
         sigma = sig
         # many segments: a cluttered scene's long static edges can fill the first places
@@ -684,6 +609,10 @@ def _jaw_state(images, config: MeasureConfig) -> TrackState:
         # short straight pieces, all tangent to one circle about the pivot)
         per_frame.append([edge_line(s, k) for k, s in enumerate(segs) if s.length_px >= 0.5 * config.min_edge_length_px])
     jaw = find_jaw(per_frame, pivot_px=config.pivot_px, min_turn_deg=config.min_turn_deg)
+    if channel is not None:
+        jaw = dataclasses.replace(jaw, note=f"{jaw.note}; measured in the {channel.describe()}")
+    if config.sigma_px is None and jaw.first:
+        sigma = _sigma_for_jaw(images, config, seed, jaw, sigma)
     # the scene behind the jaw, where the jaw turned about a known pivot (which says
     # on which side of its edge the jaw lies)
     scene = None
@@ -691,21 +620,57 @@ def _jaw_state(images, config: MeasureConfig) -> TrackState:
         shape = np.asarray(images[0]).shape[:2]
         masks = jaw.covered_frames(shape, range(len(images)))
         # a frame where the jaw was not found says nothing certain about the scene
-        scene = static_scene(images, covered=[m if m is not None else np.ones(shape, bool) for m in masks])
+        scene = static_scene([to_channel(im, channel)[0] for im in images] if channel is not None else images, covered=[m if m is not None else np.ones(shape, bool) for m in masks])
     if not jaw.first or not config.track:
-        return TrackState(sigma_px=sigma, jaw=jaw, scene=scene)
+        return TrackState(sigma_px=sigma, jaw=jaw, scene=scene, channel=channel)
     chosen = [first_segs[k] for k in jaw.first]
     if config.n_sides == 2 or config.edge in ("lower", "upper"):
         below = [s for s in chosen if screen_side(s, jaw.pivot_px) > 0] if jaw.pivot_px is not None else []
         above = [s for s in chosen if screen_side(s, jaw.pivot_px) < 0] if jaw.pivot_px is not None else []
         want = (below, above) if config.n_sides == 2 else ((below,) if config.edge == "lower" else (above,))
         if not all(want):
-            return TrackState(sigma_px=sigma, jaw=jaw, scene=scene)  # the first frame chooses afresh
+            return TrackState(sigma_px=sigma, jaw=jaw, scene=scene, channel=channel)  # the first frame chooses afresh
         chosen = [c[0] for c in want]
     else:
         chosen = chosen[:1]
     sides = tuple(EdgeTrack(fit=s.fit, polarity=s.polarity) for s in chosen)
-    return TrackState(sides=sides, sigma_px=sigma, jaw=jaw, scene=scene)
+    return TrackState(sides=sides, sigma_px=sigma, jaw=jaw, scene=scene, channel=channel)
+
+
+def _sigma_for_jaw(images, config: MeasureConfig, seed: TrackState, jaw: JawTarget, sigma: float) -> float:
+    """The smallest derivative filter, from ``sigma`` (the noise's choice) up, at which the
+    jaw's side comes out whole, in up to three sampled frames that showed it (the median
+    of their choices): JPEG blocks and chroma at half resolution are not white noise and
+    break a real edge into pieces at a filter the noise level alone would allow."""
+    shown = sorted(jaw.frame_sides)
+    if not shown:
+        return sigma
+    picks = [shown[i] for i in np.unique(np.linspace(0, len(shown) - 1, min(3, len(shown))).round().astype(int))]
+    choices = []
+    for fi in picks:
+        line = jaw.frame_sides[fi][0]
+        image = np.asarray(images[fi])
+        u = np.array([-line.normal[1], line.normal[0]])
+        e = np.array([line.mid_px - 0.5 * line.length_px * u, line.mid_px + 0.5 * line.length_px * u])
+        h, w = image.shape[:2]
+        x0, y0 = max(0, int(e[:, 0].min()) - 12), max(0, int(e[:, 1].min()) - 12)
+        x1, y1 = min(w, int(e[:, 0].max()) + 13), min(h, int(e[:, 1].max()) + 13)
+        if x1 - x0 < 8 or y1 - y0 < 8:
+            continue
+        crop = _crop(image, config, seed)
+        lengths = {}
+        for s in (c for c in SIGMA_CHOICES_PX if c >= sigma):
+            pts = edge_points(crop.img, _local((x0, y0, x1 - x0, y1 - y0), crop.off), config, s, (int(crop.off[0]), int(crop.off[1])))
+            segs = straight_candidates(pts, config, s, max_segments=4) if len(pts) >= 3 else []
+            # the side's segment, counted only when straight enough to pass (as measure_segment checks)
+            along = [c.length_px for c in segs if abs(wrap_line_deg(c.fit.angle_deg - line.angle_deg)) < 5.0
+                     and abs(abs(float(line.normal @ c.mean_xy_px)) - abs(line.offset_px)) < 6.0
+                     and c.fit.rms_px <= max(config.max_residual_px, 0.5 * float(np.median(pts.width_px[c.index])))]
+            lengths[s] = max(along, default=0.0)
+        best = max(lengths.values(), default=0.0)
+        if best > 0:
+            choices.append(min(s for s, n in lengths.items() if n >= 0.85 * best))
+    return float(np.median(choices)) if choices else sigma
 
 
 def measure_path(path, config: MeasureConfig = MeasureConfig(), fps: float | None = None, *, show_progress: bool | None = None) -> MeasureResult:

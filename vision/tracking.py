@@ -19,13 +19,14 @@ import numpy as np
 
 from jawgauge.robust import median
 
+from .config import MeasureConfig
 from .edges import EdgePoints, noise_gain, subpixel_edges
 from .linefit import LineFit, correlation_factor, fit_line, wrap_line_deg
 from .profile import fit_edge_profile
 from .segments import Segment, salience, select_segment, straight_segments
 from .target import JawTarget, edge_line
 
-__all__ = ["EdgeTrack", "SideResult", "SIGMA_CHOICES_PX"]
+__all__ = ["EdgeTrack", "SideResult", "SceneBehind", "SIGMA_CHOICES_PX"]
 
 #: the derivative filters the measurement chooses from (pixels)
 SIGMA_CHOICES_PX = (1.0, 1.5, 2.0, 3.0, 4.0)
@@ -46,6 +47,23 @@ class EdgeTrack:
 
     def lost_one_more(self) -> "EdgeTrack":
         return dataclasses.replace(self, lost=self.lost + 1, motion_known=False)
+
+
+@dataclass(frozen=True)
+class SceneBehind:
+    """The static scene behind the jaw, cut to one frame's crop, for the occlusion model of
+    :func:`~jawgauge.vision.profile.fit_edge_profile`.
+
+    ``image`` is the scene (0–1, the crop's pixels), ``views`` how many sampled
+    frames saw each of its pixels (None: all), ``noise`` the pixel noise of the
+    frames it was made from, ``jaw_side`` the side (+1/-1) of the edge's
+    polarity normal the jaw lies on.
+    """
+
+    image: np.ndarray
+    views: np.ndarray | None
+    noise: float | None
+    jaw_side: float
 
 
 @dataclass(frozen=True)
@@ -75,7 +93,7 @@ def box_intersect(a, b):
     return (x0, y0, x1 - x0, y1 - y0)
 
 
-def base_box(shape, config):
+def base_box(shape, config: MeasureConfig):
     """The whole frame, or the config's ROI within it."""
     h, w = shape
     base = (0, 0, w, h)
@@ -86,7 +104,7 @@ def base_box(shape, config):
     return base
 
 
-def search_box(shape, config, track: EdgeTrack | None):
+def search_box(shape, config: MeasureConfig, track: EdgeTrack | None):
     """Where to look for ``track``'s edge: near its last line, or the whole base box.
 
     Returns ``(box, tracked)``.
@@ -102,7 +120,7 @@ def search_box(shape, config, track: EdgeTrack | None):
     return (box if box is not None else base), box is not None
 
 
-def edge_points(img, box, config, sigma_px: float, origin=(0, 0)) -> EdgePoints:
+def edge_points(img, box, config: MeasureConfig, sigma_px: float, origin=(0, 0)) -> EdgePoints:
     """Edges in ``box`` (pixels of ``img``), in coordinates of the frame ``img`` was cut
     from at ``origin``; the crop is padded so the filter sees real pixels at its border."""
     h, w = img.shape
@@ -147,7 +165,7 @@ def choose_sigma(pts: EdgePoints, segs) -> float:
     return SIGMA_CHOICES_PX[-1]
 
 
-def straight_candidates(pts: EdgePoints, config, sigma_px: float, *, max_segments: int = 8, fold_polarity: bool = False) -> list[Segment]:
+def straight_candidates(pts: EdgePoints, config: MeasureConfig, sigma_px: float, *, max_segments: int = 8, fold_polarity: bool = False) -> list[Segment]:
     """The straight segments of ``pts`` with the config's segmentation settings."""
     trim = config.end_trim_px if config.end_trim_px is not None else 3.0 * sigma_px + 1.0
     return straight_segments(
@@ -158,7 +176,7 @@ def straight_candidates(pts: EdgePoints, config, sigma_px: float, *, max_segment
     )
 
 
-def track_gates(config, track: EdgeTrack) -> tuple[float, float]:
+def track_gates(config: MeasureConfig, track: EdgeTrack) -> tuple[float, float]:
     """``(shift_px, turn_deg)``: how far the tracked edge may move and turn in this frame.
 
     Once the edge was found in two frames running the gates shrink to a few
@@ -187,7 +205,7 @@ def without_static(pts: EdgePoints, jaw: JawTarget | None, keep_near: LineFit | 
     return pts if not drop.any() else pts.take(~drop)
 
 
-def continue_edge(pts: EdgePoints, config, sigma_px, track: EdgeTrack, jaw: JawTarget | None, side: int = 0):
+def continue_edge(pts: EdgePoints, config: MeasureConfig, sigma_px, track: EdgeTrack, jaw: JawTarget | None, side: int = 0):
     """The segment continuing ``track``'s edge (jaw side ``side``) among ``pts`` (either
     polarity), or ``(None, reason)``."""
     prev = track.fit
@@ -204,7 +222,10 @@ def continue_edge(pts: EdgePoints, config, sigma_px, track: EdgeTrack, jaw: JawT
     if not segs:
         return None, "no straight edge found", pts
     if jaw is not None:
-        kept = [s for s in segs if jaw.keeps_distance(edge_line(s), side)]
+        # auto follows the jaw's side 0 by its shape about the pivot; lower/upper/axis keep
+        # their screen order, which the jaw's sides (found by the pivot fit) do not share
+        fits = jaw.fits_side if config.edge == "auto" else jaw.keeps_distance
+        kept = [s for s in segs if fits(edge_line(s), side)]
         if not kept:
             return None, "the edge found does not keep the jaw's distance from the pivot", pts
         segs = kept
@@ -222,16 +243,36 @@ def _oriented(seg: Segment, polarity) -> Segment:
     return dataclasses.replace(seg, polarity=-seg.polarity, flipped=flipped if flipped.any() else None)
 
 
-def choose_fresh(segs, config, jaw: JawTarget | None, n_sides: int, previous: tuple = ()):
-    """The segment(s) to measure when nothing is tracked, and a note on the choice.
+def choose_fresh(segs, config: MeasureConfig, jaw: JawTarget | None, n_sides: int, previous: tuple = ()):
+    """The segment(s) to measure when nothing is tracked (the first frame, or after a loss),
+    and a note on the choice.
 
-    Static lines and, with a pivot, segments that do not keep the jaw's distance
-    from it are left out; ``previous`` (the tracks of edges lost in earlier
-    frames) must be continued when given.
+    With the jaw found over the sequence, side ``k`` is the most salient segment that
+    fits it (:meth:`~jawgauge.vision.target.JawTarget.fits_side`: its distance from the
+    pivot, its hand and its stretch), static lines left out: whatever the last frame
+    showed, a frame is measured from the jaw itself, so a big step, a reordered sequence
+    or a loss does not hand the jaw to another edge. ``previous`` (the tracks of edges
+    lost in earlier frames) breaks ties: among the fitting segments the one that continues
+    it is preferred. Without a jaw: the most salient segment (or pair).
     """
     total = len(segs)
     if jaw is not None:
-        segs = [s for s in segs if not jaw.is_static(edge_line(s)) and jaw.keeps_distance(edge_line(s))]
+        segs = [s for s in segs if not jaw.is_static(edge_line(s))]
+    if jaw is not None and jaw.pivot_px is not None and jaw.shapes and config.edge == "auto":
+        out = []
+        for k in range(n_sides):
+            fitting = [s for s in segs if jaw.fits_side(edge_line(s), k)]
+            if not fitting:
+                what = "the jaw's side" if n_sides == 1 else f"the jaw's side {k + 1}"
+                return None, f"{what} is not found among the {total} straight edge(s) (none keeps its distance, hand and stretch about the pivot)"
+            seg = None
+            if previous and k < len(previous) and previous[k].fit is not None:
+                shift, turn = track_gates(config, previous[k])
+                seg = select_segment(fitting, "auto", previous=previous[k].fit, previous_polarity=None, max_turn_deg=turn, max_shift_px=shift)
+            out.append(seg if seg is not None else max(fitting, key=salience))
+        return out, f"took the jaw's {'side' if n_sides == 1 else 'two sides'} about the pivot among {total} straight edge(s)"
+    if jaw is not None:
+        segs = [s for s in segs if jaw.keeps_distance(edge_line(s))]
     if previous and previous[0].fit is not None:
         out = []
         for track in previous[:n_sides]:
@@ -281,15 +322,14 @@ def select_pair(segs):
     return lower, upper
 
 
-def measure_segment(img, off, saturation, pts: EdgePoints, seg: Segment, config, sigma_px, track: EdgeTrack | None, others_px=None, behind=None) -> SideResult:
+def measure_segment(img, off, saturation, pts: EdgePoints, seg: Segment, *, config: MeasureConfig, sigma_px: float,
+                    track: EdgeTrack | None, others_px=None, behind: SceneBehind | None = None) -> SideResult:
     """Quality checks, the pixel-profile refinement and the joint-plane angle of one segment.
 
     ``img`` is the converted crop of the frame at offset ``off``; ``pts`` and
     ``seg`` are in frame pixels; ``others_px`` are all edge points of the
     search region (default ``pts``), which keep the profile's band off other
-    edges; ``behind`` is ``(scene crop, its views, noise, side)``: the static scene
-    behind the jaw, how many frames saw each of its pixels, its noise, and the side of
-    the edge's polarity normal the jaw lies on.
+    edges; ``behind`` is the static scene behind the jaw (:class:`SceneBehind`).
     """
     fit = _spacing_corrected(seg, sigma_px)
     sel = seg.index[fit.inliers]  # the points the line rests on
@@ -301,7 +341,7 @@ def measure_segment(img, off, saturation, pts: EdgePoints, seg: Segment, config,
         return SideResult(False, reason, float("nan"), float("nan"), xy_in, fit.endpoints_px, prior.lost_one_more(),
                           length_px=seg.length_px, rms_px=fit.rms_px, contrast=contrast)
 
-    reason = _quality(seg, fit, prior, config)
+    reason = _quality(seg, fit, prior, config, width_px=float(median(pts.width_px[sel])))
     if not reason:
         clipped = _clipped_share(img, xy_in - off, pts.normal[sel], pts.width_px[sel], saturation)
         if clipped > config.saturation_share:
@@ -311,7 +351,8 @@ def measure_segment(img, off, saturation, pts: EdgePoints, seg: Segment, config,
     angle, sigma_deg, line_px, profile = fit.angle_deg, fit.sigma_deg, fit.endpoints_px, None
     cam = config.camera
     if config.refine and (cam is None or not cam.has_distortion):
-        profile, disagree = refine_line(img, off, fit, pts.width_px[sel], sigma_px, seg, pts.xy_px, pts.xy_px if others_px is None else others_px,
+        profile, disagree = refine_line(img, off, fit, width_px=pts.width_px[sel], sigma_px=sigma_px, seg=seg, pts_xy=pts.xy_px,
+                                        others_px=pts.xy_px if others_px is None else others_px,
                                         behind=behind, noise=pts.noise, blur_px=prior.blur_px)
         if disagree:
             return fail(disagree)
@@ -340,16 +381,22 @@ def _spacing_corrected(seg: Segment, sigma_px) -> LineFit:
     return dataclasses.replace(fit, sigma_deg=fit.sigma_deg * k, sigma_offset_px=fit.sigma_offset_px * k)
 
 
-def _quality(seg: Segment, fit: LineFit, track: EdgeTrack, config) -> str:
-    """Why the edge cannot be trusted (length, occlusion, straightness), or ''."""
+def _quality(seg: Segment, fit: LineFit, track: EdgeTrack, config: MeasureConfig, width_px: float = 0.0) -> str:
+    """Why the edge cannot be trusted (length, occlusion, straightness), or ''.
+
+    The straightness limit is ``config.max_residual_px`` or half the edge's width,
+    whichever is larger: the points of a blurred real edge (JPEG blocks, chroma at half
+    resolution) wander on the scale of its width while the line through them holds.
+    """
     if seg.length_px < config.min_edge_length_px:
         return f"edge too short ({seg.length_px:.0f} px < {config.min_edge_length_px:.0f} px)"
     if len(track.lengths_px) >= 3:
         ref = median(np.asarray(track.lengths_px, float))
         if seg.length_px < config.occlusion_share * ref:
             return f"edge occluded or cut short ({seg.length_px:.0f} px of usual {ref:.0f} px)"
-    if fit.rms_px > config.max_residual_px:
-        return f"residuals too large ({fit.rms_px:.2f} px > {config.max_residual_px:.2f} px)"
+    limit = max(config.max_residual_px, 0.5 * width_px) if np.isfinite(width_px) else config.max_residual_px
+    if fit.rms_px > limit:
+        return f"residuals too large ({fit.rms_px:.2f} px > {limit:.2f} px)"
     return ""
 
 
@@ -402,7 +449,8 @@ def _stretches(fit: LineFit, seg: Segment, pts_xy, blur0: float):
     return ranges[ranges[:, 1] - ranges[:, 0] >= 2.0], own
 
 
-def refine_line(img, off, fit: LineFit, width_px, sigma_px, seg: Segment, pts_xy, others_px, *, behind=None, noise=float("nan"), blur_px=float("nan")):
+def refine_line(img, off, fit: LineFit, *, width_px, sigma_px: float, seg: Segment, pts_xy, others_px,
+                behind: SceneBehind | None = None, noise: float = float("nan"), blur_px: float = float("nan")):
     """Fit the blurred-step model to the pixels along the edge (:func:`~jawgauge.vision.profile.fit_edge_profile`).
 
     Returns ``(profile or None, reason)``: the profile fit in frame pixels, or
@@ -424,10 +472,9 @@ def refine_line(img, off, fit: LineFit, width_px, sigma_px, seg: Segment, pts_xy
         # the jaw in front of the static scene: texture, clutter and objects behind no longer
         # pull the edge; where the scene is not what lies behind (the jaw rested there, the
         # light changed) the residuals say so, and smooth levels take over
-        scene, views, scene_noise, side_along_polarity = behind
-        side = side_along_polarity * (1.0 if float(fit.normal @ seg.polarity) >= 0 else -1.0)
-        prof = fit_edge_profile(img, fit_c, t_range_px=ranges, blur_px=blur0, band_px=band, background=scene, jaw_side=side,
-                                background_views=views, background_noise=scene_noise, settled_start=settled)
+        side = behind.jaw_side * (1.0 if float(fit.normal @ seg.polarity) >= 0 else -1.0)
+        prof = fit_edge_profile(img, fit_c, t_range_px=ranges, blur_px=blur0, band_px=band, background=behind.image, jaw_side=side,
+                                background_views=behind.views, background_noise=behind.noise, settled_start=settled)
         if prof is not None and (not prof.converged or (np.isfinite(noise) and prof.noise > 2.0 * noise + 0.002)):
             prof = None
     if prof is None:
