@@ -11,10 +11,7 @@ from __future__ import annotations
 
 import sys
 
-from ..calibration.intrinsics import calibrate_images, camera_json, parse_board
-from ..calibration.plane import estimate_plane_pose
 from ..io import InputError, read_json, write_json
-from ..vision.camera import CameraModel
 
 
 def register(sub):
@@ -43,6 +40,11 @@ def register(sub):
 
 
 def run(args) -> int:
+    # OpenCV is imported here, when used: `jawgauge --help` stays quick (issue #24)
+    from ..calibration.intrinsics import calibrate_images, camera_json, parse_board
+    from ..calibration.plane import estimate_plane_pose
+    from ..vision.camera import CameraModel
+
     board = parse_board(args.board)
     if args.camera and args.images:
         raise InputError(args.camera, "both --camera and calibration images were given", "pass images to calibrate, or --camera to reuse intrinsics, not both")

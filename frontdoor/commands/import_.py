@@ -7,8 +7,6 @@ from __future__ import annotations
 
 import sys
 
-from ..importers import import_emps, import_mrd
-
 
 def register(sub):
     p = sub.add_parser("import", help="convert real bench data (MRD da Vinci tool, EMPS) into a recording folder")
@@ -48,6 +46,9 @@ def add_mrd_options(m) -> None:
 
 
 def run(args) -> int:
+    # the importers (scipy) are imported here, when used: `jawgauge --help` stays quick (issue #24)
+    from ..importers import import_emps, import_mrd
+
     if args.kind == "mrd":
         res = import_mrd(args.file, args.out, jaw_per_motor=args.gain, trim_glitches=not args.keep_glitches, command=args.command_source, overwrite=args.overwrite)
     else:

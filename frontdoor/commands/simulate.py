@@ -4,8 +4,7 @@ from __future__ import annotations
 
 import time
 
-from ..pipeline.simulate import SimulationSpec, simulate_recording
-from ..rerun_log import log_recording_rrd
+from ..control.profiles import PROFILES
 
 
 def register(sub):
@@ -25,7 +24,7 @@ def register(sub):
     p.add_argument("--validation-poses", type=int, default=50, metavar="N", help="arm6: random multi-joint poses after the protocol (default 50)")
     p.add_argument("--error-mm", type=float, default=0.1, metavar="MM", help="arm6: manufacturing errors uniform in +-MM on all 19 parameters (default 0.1)")
     p.add_argument("--step-deg", type=float, default=5.0, metavar="DEG", help="arm6: step of the protocol sweeps over -40..40 deg (default 5)")
-    p.add_argument("--profile", default="sine", choices=("sine", "uniform", "accel", "variable", "mixed"), help="motion profile of the expected angle θe (seed Fig. 12)")
+    p.add_argument("--profile", default="sine", choices=PROFILES, help="motion profile of the expected angle θe (seed Fig. 12)")
     p.add_argument("--duration", type=float, default=20.0, metavar="S", help="duration in seconds (default 20)")
     p.add_argument("--seed", type=int, default=0, metavar="N", help="random seed (default 0)")
     p.add_argument("--effect", action="append", default=None, metavar="NAME=VALUE", help="switch an effect on, e.g. backlash=2.5, time_delay=0.02; repeat to combine")
@@ -50,6 +49,10 @@ def register(sub):
 
 
 def run(args) -> int:
+    # the simulator, scipy and rerun are imported here, when used: `jawgauge --help` stays quick (issue #24)
+    from ..pipeline.simulate import SimulationSpec, simulate_recording
+    from ..rerun_log import log_recording_rrd
+
     if args.like is not None or args.model is not None:
         return _run_like(args)
     if args.instrument == "arm6":
@@ -115,6 +118,7 @@ def _run_like(args) -> int:
     from ..io import InputError
     from ..pipeline.diagnose import read_start_model
     from ..pipeline.simulate import simulate_like
+    from ..rerun_log import log_recording_rrd
 
     if args.like is None:
         raise InputError(None, "--model needs --like RECORDING (the run to re-simulate)", "add --like RECORDING")

@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
-from ..calibration.timesync import SyncConfig
-from ..pipeline.sync import sync_recording, write_sync_rrd
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # imported when used (scipy, sklearn): `jawgauge --help` stays quick (issue #24)
+    from ..calibration.timesync import SyncConfig
 
 
 def register(sub):
@@ -44,12 +46,16 @@ def add_sync_options(p) -> None:
 
 def sync_config(args) -> SyncConfig:
     """The :class:`SyncConfig` of the options :func:`add_sync_options` added."""
+    from ..calibration.timesync import SyncConfig
+
     return SyncConfig(method=args.method, fit_gain=not args.no_gain, trigger_reference=args.trigger_reference,
                       transmission_lag_s=args.lag_s, transmission_lag_sigma_s=args.lag_sigma_s,
                       lag_change_s=args.lag_change_s)
 
 
 def run(args) -> int:
+    from ..pipeline.sync import sync_recording, write_sync_rrd
+
     cfg = sync_config(args)
     res, doc = sync_recording(args.recording, out_path=args.out, force=args.force, angles=args.angles, config=cfg)
     if args.rrd:
