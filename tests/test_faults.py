@@ -259,11 +259,11 @@ def _descendants(pid: int) -> list[int]:
 @pytest.fixture(scope="module")
 def small_rrd(tmp_path_factory):
     pytest.importorskip("rerun")
-    from jawgauge.rerun_log import RunLog
+    from jawgauge.rerun_log import RunLog, log_jaw_angle
 
     path = tmp_path_factory.mktemp("rrd") / "run.rrd"
     with RunLog(path, recording_name="faults test") as log:
-        log.log_jaw_angle(np.arange(10) / 10.0, np.linspace(0, 5, 10), sigma_deg=np.full(10, 0.01), frame=np.arange(10))
+        log_jaw_angle(log, np.arange(10) / 10.0, np.linspace(0, 5, 10), sigma_deg=np.full(10, 0.01), frame=np.arange(10))
     return path
 
 

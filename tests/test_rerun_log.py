@@ -400,9 +400,21 @@ def test_view_dry_run(full_run, capsys):
     assert "--bind 127.0.0.1" in out and "default blueprint" in out
 
 
+class _ExitedViewer:
+    """Stands in for the viewer child: it has exited with 0 (the real child is tested in test_faults.py)."""
+
+    def wait(self):
+        return 0
+
+
+def _no_viewer(monkeypatch, start):
+    monkeypatch.setattr(view_cmd, "start_child", start)
+    monkeypatch.setattr(view_cmd, "stop_child", lambda child: None)
+
+
 def test_view_starts_the_viewer_with_that_command(full_run, monkeypatch, capsys):
     calls = []
-    monkeypatch.setattr(view_cmd.subprocess, "call", lambda cmd: calls.append(cmd) or 0)
+    _no_viewer(monkeypatch, lambda cmd: calls.append(cmd) or _ExitedViewer())
     monkeypatch.setattr(view_cmd, "_has_display", lambda: True)
     assert main(["view", str(full_run[0])]) == 0
     assert calls == [view_cmd.viewer_command(full_run[0])]
@@ -411,7 +423,7 @@ def test_view_starts_the_viewer_with_that_command(full_run, monkeypatch, capsys)
 
 
 def test_view_without_display_says_use_web(full_run, monkeypatch, capsys):
-    monkeypatch.setattr(view_cmd.subprocess, "call", lambda cmd: pytest.fail("viewer started without a display"))
+    _no_viewer(monkeypatch, lambda cmd: pytest.fail("viewer started without a display"))
     monkeypatch.setattr(view_cmd, "_has_display", lambda: False)
     assert main(["view", str(full_run[0])]) == 1
     assert "--web" in capsys.readouterr().err
@@ -420,7 +432,7 @@ def test_view_without_display_says_use_web(full_run, monkeypatch, capsys):
 @pytest.mark.parametrize("content, problem", [(None, "no such"), (b"RRF2 but garbage", "not a readable"),
                                               (b"plain text", "not a readable")])
 def test_view_fails_clearly_on_missing_or_invalid_file(tmp_path, monkeypatch, capsys, content, problem):
-    monkeypatch.setattr(view_cmd.subprocess, "call", lambda cmd: pytest.fail("viewer started on a bad file"))
+    _no_viewer(monkeypatch, lambda cmd: pytest.fail("viewer started on a bad file"))
     path = tmp_path / "run.rrd"
     if content is not None:
         path.write_bytes(content)
@@ -430,7 +442,7 @@ def test_view_fails_clearly_on_missing_or_invalid_file(tmp_path, monkeypatch, ca
 
 
 def test_view_truncated_file(full_run, tmp_path, monkeypatch, capsys):
-    monkeypatch.setattr(view_cmd.subprocess, "call", lambda cmd: pytest.fail("viewer started on a bad file"))
+    _no_viewer(monkeypatch, lambda cmd: pytest.fail("viewer started on a bad file"))
     cut = tmp_path / "cut.rrd"
     cut.write_bytes(full_run[0].read_bytes()[: full_run[0].stat().st_size // 2])
     assert main(["view", str(cut)]) == 2

@@ -362,22 +362,45 @@ def pose_sigma(size_m: float, K, rvec, tvec, corner_sigma_px: float) -> tuple[np
     return np.sqrt(np.diag(cov)[3:]), math.degrees(math.sqrt(np.trace(cov[:3, :3])))
 
 
-def photo_blur_px(case: PhotoCase, *, filter_px: float = 1.0) -> float:
-    """The photograph's own blur σ (px): the board's edge profiles' width less the pixel and the derivative filter.
+def photo_blur_px(case: PhotoCase, *, half_width_px: float = 5.0) -> float:
+    """The photograph's own blur σ (px), from the edge-spread profiles across the board's inner square sides.
 
-    From the median profile width of the strong edges inside the board's
-    outline (``vision.edges.subpixel_edges`` reports the width of the
-    gradient profile, which is ``sqrt(blur² + 1/12 + filter²)``).
+    Each side between two neighbouring inner corners separates a black and a
+    white square. Across its middle half the image is sampled on lines normal
+    to it (bilinear, 0.25 px steps), the mean profile is fitted with a
+    blurred step ``a + b·Φ(d/s)`` (a free centre), and the pixel's own width
+    (1/12 px² for a box) is taken out of ``s²``. The median over all sides is
+    returned. Written apart from ``vision/``: no edge detector of the project.
     """
-    from jawgauge.vision.edges import subpixel_edges
+    from scipy.optimize import curve_fit
+    from scipy.special import ndtr
 
-    hull = cv2.convexHull(case.corners_px.reshape(-1, 2).astype(np.float32)).astype(np.int32)
-    mask = np.zeros(case.image.shape, np.uint8)
-    cv2.fillConvexPoly(mask, hull, 1)
-    pts = subpixel_edges(case.image, sigma_px=filter_px, low_threshold=0.05, high_threshold=0.1)
-    inside = mask[np.clip(np.rint(pts.xy_px[:, 1]).astype(int), 0, mask.shape[0] - 1), np.clip(np.rint(pts.xy_px[:, 0]).astype(int), 0, mask.shape[1] - 1)] > 0
-    width = float(np.median(pts.width_px[inside & (pts.contrast > 0.3)]))
-    return math.sqrt(max(width**2 - 1.0 / 12.0 - filter_px**2, 0.04))
+    img = case.image.astype(np.float32)
+    grid = case.corners_px.reshape(6, 9, 2).astype(float)
+    d = np.arange(-half_width_px, half_width_px + 1e-9, 0.25)
+    u = np.linspace(0.25, 0.75, 9)
+    sigmas = []
+    for a, b in [(grid[r, c], grid[r, c + 1]) for r in range(6) for c in range(8)] + [(grid[r, c], grid[r + 1, c]) for r in range(5) for c in range(9)]:
+        along = b - a
+        length = float(np.hypot(*along))
+        if length < 4 * half_width_px:
+            continue
+        tangent = along / length
+        normal = np.array([-tangent[1], tangent[0]])
+        pts = a[None, None, :] + (u[:, None, None] * along[None, None, :]) + d[None, :, None] * normal[None, None, :]
+        samples = cv2.remap(img, pts[..., 0].astype(np.float32), pts[..., 1].astype(np.float32), cv2.INTER_LINEAR)
+        profile = samples.mean(axis=0)
+        lo, hi = float(profile[:4].mean()), float(profile[-4:].mean())
+        try:
+            (_, _, _, s), _ = curve_fit(lambda x, o, g, c, s: o + g * ndtr((x - c) / s), d, profile, p0=(lo, hi - lo, 0.0, 1.0), maxfev=2000)
+        except RuntimeError:
+            continue
+        if np.isfinite(s) and 0.1 < abs(s) < half_width_px:
+            sigmas.append(abs(s))
+    if not sigmas:
+        raise ValueError(f"{case.name}: no inner square side gave an edge profile")
+    s = float(np.median(sigmas))
+    return math.sqrt(max(s**2 - 1.0 / 12.0, 0.04))
 
 
 def markers_on_photo(case: PhotoCase, scenes, centres_board_m, *, blur_px: float, gamma: float = 2.2, noise_dn: float = 1.0,
