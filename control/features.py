@@ -20,6 +20,10 @@ expected angle ``θe`` sampled at a fixed rate, each sample gets
 ``motor_speed_deg_per_s`` s·θ̇m over ``speed_span_s`` (a coarse encoder needs
                           a longer span than ``diff_s``), clipped to
                           ±``speed_clip_deg_per_s``
+``theta_mx_rel``          θmx / ŵ: the travel as a share of the play ŵ this
+                          run's own earlier strokes showed in the current
+                          (:class:`PlayTracker`), so a model carries over to
+                          an instrument of another play
 ========================  ==================================================
 
 plus the direction ``s`` (±1, 0 before the first reversal): by default the
@@ -75,6 +79,8 @@ __all__ = [
     "batch_features",
     "reversal_state",
     "turning_points",
+    "PlayTracker",
+    "current_plays",
     "StreamingFeatures",
     "CurrentFeatures",
 ]
@@ -89,6 +95,7 @@ FEATURE_NAMES = (
     "theta_mr_deg",
     "theta_mx_deg",
     "motor_speed_deg_per_s",
+    "theta_mx_rel",
 )
 SEED_SYMBOLS = {  # the seed's names, for tables
     "F1_A": "F1",
@@ -100,6 +107,7 @@ SEED_SYMBOLS = {  # the seed's names, for tables
     "theta_mr_deg": "θmr",
     "theta_mx_deg": "θmx",
     "motor_speed_deg_per_s": "s·θ̇m",
+    "theta_mx_rel": "θmx/ŵ",
 }
 
 
@@ -130,6 +138,11 @@ class FeatureConfig:
     motor_deadband_deg : with ``reversal_source="motor"``, the motor has turned
         once it has come back this far from its extreme (above the encoder's
         counts and noise).
+    play_prior_deg : the play ``theta_mx_rel`` divides by until the run's own
+        strokes have measured one (:class:`PlayTracker`); training stores the
+        median its runs measured. None: 1° (``theta_mx_rel`` = θmx until then).
+    play_memory : strokes per direction whose measured plays are medianed.
+    current_smooth_s : running mean of the current before its rise is found.
     """
 
     rate_hz: float = 1000.0
@@ -141,6 +154,9 @@ class FeatureConfig:
     speed_span_s: float = 0.03
     speed_clip_deg_per_s: float = 5.0
     motor_deadband_deg: float = 0.2
+    play_prior_deg: float | None = None
+    play_memory: int = 5
+    current_smooth_s: float = 0.01
 
     def __post_init__(self):
         if self.reversal_source not in REVERSAL_SOURCES:
@@ -149,6 +165,10 @@ class FeatureConfig:
             raise ValueError("rate_hz, window_s, diff_s and speed_span_s must be > 0")
         if not (self.speed_clip_deg_per_s > 0 and self.motor_deadband_deg > 0):
             raise ValueError("speed_clip_deg_per_s and motor_deadband_deg must be > 0")
+        if not (self.play_memory >= 1 and self.current_smooth_s > 0):
+            raise ValueError("play_memory must be >= 1 and current_smooth_s > 0")
+        if self.play_prior_deg is not None and not (self.play_prior_deg > 0 and np.isfinite(self.play_prior_deg)):
+            raise ValueError("play_prior_deg must be a finite number > 0 (or None)")
 
     @property
     def window_n(self) -> int:
@@ -161,6 +181,10 @@ class FeatureConfig:
     @property
     def speed_n(self) -> int:
         return max(1, int(round(self.speed_span_s * self.rate_hz)))
+
+    @property
+    def smooth_n(self) -> int:
+        return max(1, int(round(self.current_smooth_s * self.rate_hz)))
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -326,7 +350,7 @@ def batch_features(current_A, motor_angle_deg, expected_deg, config: FeatureConf
 
     Returns
     -------
-    features : (n, 9) float array, columns :data:`FEATURE_NAMES`.
+    features : (n, 10) float array, columns :data:`FEATURE_NAMES`.
     direction : (n,) int array, −1/0/+1 (see :func:`reversal_state`).
 
     Examples
@@ -372,7 +396,141 @@ def batch_features(current_A, motor_angle_deg, expected_deg, config: FeatureConf
     s = np.where(direction >= 0, 1.0, -1.0)
     lim = config.speed_clip_deg_per_s
     speed = np.clip(s * _backward_diff(th_m, config.speed_n, dt), -lim, lim)
-    return np.column_stack([f1, f2, f3, vel, acc, th_er, th_mr, th_mx, speed]), direction
+    play, _ = current_plays(cur, th_mx, direction, config)
+    return np.column_stack([f1, f2, f3, vel, acc, th_er, th_mr, th_mx, speed, th_mx / play]), direction
+
+
+# ------------------------------------------------------------ the play, online
+def _stroke_play(travel: list, drive: list, smooth_n: int = 10) -> float | None:
+    """The travel at which a finished stroke's current took up the load, or None.
+
+    ``travel`` is |θmx| and ``drive`` the smoothed current in the stroke's
+    direction, s·Ī, per sample of the stroke. While the motor crosses the play it
+    moves only itself (a current near zero, after the previous stroke's current
+    has unwound); once the cable takes up the load the current rises to the
+    stroke's driving level, the median of its second half. The play is the
+    travel where s·Ī last rises through half that level in the stroke's first
+    half and stays above it. A stroke whose driving level is not positive, or
+    whose current is still below half of it at mid-stroke, gives none.
+    """
+    n = len(drive)
+    if n < 8:
+        return None
+    half = n // 2
+    x = np.asarray(drive, dtype=float)
+    hi = float(np.median(x[half:]))
+    if not hi > 0:
+        return None
+    below = np.flatnonzero(x[:half] <= 0.5 * hi)
+    if not below.size or below[-1] >= half - 1:
+        return None
+    c = int(below[-1]) + 1
+    # a take-up is a step: low before it, near the driving level soon after it
+    # (a current that only drifts up through the stroke, or sits on an offset, gives none)
+    m = max(4, smooth_n)
+    if c < 2 * m or not (np.median(x[c - 2 * m : c - m]) < 0.3 * hi and np.median(x[c + m : c + 2 * m]) > 0.7 * hi):
+        return None
+    return float(travel[c])
+
+
+class PlayTracker:
+    """The play per stroke direction, measured online from the current where the cable takes up the load.
+
+    Step it once per sample with :meth:`update` (direction s, θmx, current);
+    :attr:`play_deg` (or :meth:`play_for`) is the median of the last
+    ``memory`` plays measured in that direction (:func:`_stroke_play`, once a
+    stroke has ended), the other direction's before its own has one, and
+    ``prior_deg`` before either has. Nothing here uses the jaw: it runs in the
+    controller on a new instrument as well as in training.
+
+    Examples
+    --------
+    >>> tr = PlayTracker(prior_deg=2.0, smooth_n=1)
+    >>> travel = np.r_[np.linspace(0, 3, 30), np.linspace(3, 20, 70)]
+    >>> current = np.where(travel < 1.5, 0.01, 0.2)
+    >>> for s in (1, -1, 1, -1):
+    ...     for m, i in zip(travel, current):
+    ...         _ = tr.update(s, s * m, s * i)
+    >>> round(tr.play_for(1), 2), round(tr.play_for(-1), 2)
+    (1.55, 1.55)
+    """
+
+    __slots__ = ("prior_deg", "memory", "smooth_n", "_plays", "_dir", "_strokes", "_travel", "_drive", "_ring", "_sum", "_pos", "_filled")
+
+    def __init__(self, prior_deg: float | None = None, memory: int = 5, smooth_n: int = 10):
+        self.prior_deg = 1.0 if prior_deg is None else float(prior_deg)
+        self.memory = int(memory)
+        self.smooth_n = int(smooth_n)
+        self.reset()
+
+    def reset(self) -> None:
+        self._plays = {1: [], -1: []}
+        self._dir = 0
+        self._strokes = 0
+        self._travel, self._drive = [], []
+        self._ring = [0.0] * self.smooth_n
+        self._sum = 0.0
+        self._pos = 0
+        self._filled = 0
+
+    def play_for(self, direction: int) -> float:
+        """The present play estimate for strokes in ``direction`` (deg)."""
+        own = self._plays.get(1 if direction >= 0 else -1)
+        other = self._plays.get(-1 if direction >= 0 else 1)
+        for plays in (own, other):
+            if plays:
+                return float(np.median(plays[-self.memory :]))
+        return self.prior_deg
+
+    @property
+    def play_deg(self) -> float:
+        return self.play_for(self._dir)
+
+    @property
+    def measured(self) -> list:
+        """Every play measured so far, positive strokes then negative."""
+        return self._plays[1] + self._plays[-1]
+
+    def update(self, direction: int, theta_mx_deg: float, current_A: float) -> float:
+        """One sample; returns the play the present stroke's θmx is to be divided by."""
+        # running mean of the current over smooth_n samples (plain floats: the 1 kHz loop)
+        old = self._ring[self._pos]
+        self._ring[self._pos] = current_A
+        self._pos = (self._pos + 1) % self.smooth_n
+        self._sum += current_A - (old if self._filled >= self.smooth_n else 0.0)
+        self._filled = min(self._filled + 1, self.smooth_n)
+        mean = self._sum / self._filled
+        if direction != self._dir:
+            # the first stroke starts from an unknown place in the play: its travel is no play
+            if self._dir != 0 and self._strokes > 1:
+                play = _stroke_play(self._travel, self._drive, self.smooth_n)
+                if play is not None and play > 0:
+                    self._plays[self._dir].append(play)
+                    del self._plays[self._dir][: -self.memory]
+            self._dir = direction
+            self._strokes += 1
+            self._travel, self._drive = [], []
+        if direction != 0:
+            self._travel.append(abs(theta_mx_deg))
+            self._drive.append(direction * mean)
+        return self.play_for(direction)
+
+
+def current_plays(current_A, theta_mx_deg, direction, config: "FeatureConfig") -> tuple[np.ndarray, list]:
+    """The play estimate ŵ per sample (:class:`PlayTracker` over a run) and the plays measured.
+
+    Examples
+    --------
+    >>> w, plays = current_plays(np.zeros(10), np.zeros(10), np.zeros(10, int), FeatureConfig(play_prior_deg=3.0))
+    >>> float(w[0]), plays
+    (3.0, [])
+    """
+    tr = PlayTracker(config.play_prior_deg, config.play_memory, config.smooth_n)
+    cur = np.asarray(current_A, float).tolist()
+    mx = np.asarray(theta_mx_deg, float).tolist()
+    d = np.asarray(direction).tolist()
+    w = np.array([tr.update(d[k], mx[k], cur[k]) for k in range(len(cur))], dtype=float)
+    return w, tr.measured
 
 
 # -------------------------------------------------------------- streaming
@@ -473,6 +631,7 @@ class StreamingFeatures:
         self._d_v = _Delay(self._h)
         self._d_speed = _Delay(self.config.speed_n)
         self._turns = _MotorTurns(self.config.motor_deadband_deg)
+        self.play_tracker = PlayTracker(self.config.play_prior_deg, self.config.play_memory, self.config.smooth_n)
         self.direction = 0
         self._th_ek = None
         self._th_mk = None
@@ -509,7 +668,9 @@ class StreamingFeatures:
         self._m_ext = min(self._m_ext, th_m) if s > 0 else max(self._m_ext, th_m)
         lim = self.config.speed_clip_deg_per_s
         speed = min(max(s * speed, -lim), lim)
-        return np.array([f1, f2, f3, vel, acc, e - self._th_ek, th_m - self._th_mk, th_m - self._m_ext, speed])
+        mx = th_m - self._m_ext
+        play = self.play_tracker.update(self.direction, mx, x)
+        return np.array([f1, f2, f3, vel, acc, e - self._th_ek, th_m - self._th_mk, mx, speed, mx / play])
 
     def _update_direction(self, x: float, th_m: float, e: float) -> None:
         """The direction s and the anchors (θm, θe, the extreme for θmx) after this sample."""
@@ -550,9 +711,9 @@ class CurrentFeatures(TransformerMixin, BaseEstimator):
     >>> import numpy as np
     >>> X = np.zeros((300, 3))
     >>> CurrentFeatures().fit_transform(X).shape
-    (300, 9)
-    >>> CurrentFeatures(with_direction=True).fit_transform(X).shape
     (300, 10)
+    >>> CurrentFeatures(with_direction=True).fit_transform(X).shape
+    (300, 11)
     """
 
     def __init__(self, rate_hz=1000.0, window_s=0.1, diff_s=0.01, reversal_threshold_A=0.02, reversal_source="expected", reversal_deadband_deg=1e-6,

@@ -18,7 +18,10 @@ This is the simulator's true stage by construction. Two ways to tell it:
     dated back to the last sample at that rest level (within half a count or
     2σ). From there on the jaw is driven, ξ = s, wherever the motor moves:
     its travel over ``motor_span_s`` (centred, cut at the stroke's ends)
-    exceeds the encoder's count and noise; where it stands, ξ = 0. A
+    exceeds the encoder's count and noise; where it stands, ξ = 0. For a jaw
+    angle whose white noise exceeds its count (a camera's), the departure must
+    also clear the spread of the stroke's noisy samples (≈ 2√(2 ln n)·σ + 2σ) and the
+    rest level is the resting stretch's median, not its lowest sample. A
     position criterion resolves the engagement to about one count of the jaw
     encoder, and the motor's (finer) encoder tells its pauses.
 ``method="velocity"``
@@ -227,14 +230,22 @@ def _stroke_labels(m, j, direction_sign, *, rate_hz, noise, q_jaw, motor_span_s,
     xi = np.zeros(n, dtype=np.int64)
     bounds = np.r_[turns, n]
     engaged_strokes = 0
+    noisy = noise > 0.5 * q_jaw  # white noise above the jaw's count (a camera), not an encoder resting on a count
     for a, b, s in zip(bounds[:-1], bounds[1:], dirs):
         seg = s * direction_sign * j[a:b]
         i_rest = int(np.argmin(seg))
         rise = seg[i_rest:] - seg[i_rest]
-        up = np.flatnonzero(rise > depart)
+        if noisy:
+            # the lowest of n noisy samples lies ≈ √(2 ln n)·σ below the rest level, and the
+            # highest as far above it: a departure must clear that spread as well
+            up = np.flatnonzero(rise > max(depart, (2.0 * np.sqrt(2.0 * np.log(max(b - a, 2))) + 2.0) * noise))
+        else:  # a rest on one encoder count has no such spread
+            up = np.flatnonzero(rise > depart)
         if not up.size:
             continue  # the motor turned inside the play: the jaw never moved
-        still = np.flatnonzero(rise[: up[0]] <= at_rest)
+        # dated back to the last sample at the rest level: for a noisy angle the resting stretch's median, not its lowest sample
+        level = float(np.median(rise[: up[0]])) if noisy else 0.0
+        still = np.flatnonzero(rise[: up[0]] <= level + at_rest)
         k0 = a + i_rest + (int(still[-1]) + 1 if still.size else 0)
         k = np.arange(k0, b)
         lo, hi = np.maximum(k - h, a), np.minimum(k + h, b - 1)

@@ -8,8 +8,10 @@ from jawgauge.control.features import (
     FEATURE_NAMES,
     CurrentFeatures,
     FeatureConfig,
+    PlayTracker,
     StreamingFeatures,
     batch_features,
+    current_plays,
     reversal_state,
     turning_points,
 )
@@ -32,7 +34,7 @@ def _tolerances(cfg, current, motor):
     base = 8 * N * EPS * np.max(np.abs(current))
     ang = 8 * EPS * np.max(np.abs(motor))
     hs = cfg.speed_n / cfg.rate_hz
-    return np.array([base, 2 * base / hd, 4 * base / hd**2, 2 * ang / hd, 4 * ang / hd**2, 0.0, 0.0, 0.0, 2 * ang / hs])
+    return np.array([base, 2 * base / hd, 4 * base / hd**2, 2 * ang / hd, 4 * ang / hd**2, 0.0, 0.0, 0.0, 2 * ang / hs, 0.0])
 
 
 @pytest.mark.parametrize("source", ["expected", "current", "motor"])
@@ -141,3 +143,49 @@ def test_transformer_is_a_clonable_sklearn_estimator():
     assert list(tr.get_feature_names_out()) == list(FEATURE_NAMES)
     with pytest.raises(ValueError):
         tr.transform(X[:, :2])
+
+
+def _play_runs(scale, growth_per_s=0.0, duration_s=20.0):
+    from dataclasses import replace
+
+    from jawgauge.control.engagement import engagement_plays
+    from jawgauge.control.plant import PlantConfig
+    from jawgauge.pipeline.train import simulated_run
+
+    seed = PlantConfig.seed_instrument()
+    pc = replace(seed, clearance_deg=seed.clearance_deg * scale, clearance_growth_per_s=growth_per_s)
+    r = simulated_run("sine", duration_s=duration_s, seed=5, plant_config=pc)
+    cfg = FeatureConfig()
+    F, d = batch_features(r.motor_current_A, r.motor_angle_deg, r.expected_deg, cfg)
+    w, measured = current_plays(r.motor_current_A, F[:, 7], d, cfg)
+    return w, measured, engagement_plays(r.motor_angle_deg, d, r.true_stage), F, d
+
+
+@pytest.mark.parametrize("scale", [0.7, 1.0, 1.3])
+def test_play_tracker_follows_the_clearance_without_the_jaw(scale):
+    """The current's take-up of the load gives the play of a clearance ±30 % off the seed's,
+    in a fixed ratio to the true engagement travel (the simulator's stage, never given to the tracker)."""
+    w, measured, true_plays, _, _ = _play_runs(scale)
+    assert len(measured) == 2 * FeatureConfig().play_memory  # the last plays of each direction are kept: both measured
+    ratio = np.median(measured) / np.median(true_plays)
+    # the running mean (10 ms) and the half-level crossing read the take-up ≈ 0.4 deg early at these speeds
+    assert 0.88 < ratio < 1.0, ratio
+    assert abs(w[-1] - np.median(measured)) < 0.05 * np.median(measured)
+
+
+def test_play_tracker_follows_a_growing_play():
+    w, measured, true_plays, _, d = _play_runs(1.0, growth_per_s=0.3 / 20.0)
+    # the clearance grows by 30 % over the run, 21 % from a quarter of it to its end: so does
+    # the estimate, less the tracker's lag (the median of the last 5 strokes, ≈ 2 s here)
+    assert w[-1] > 1.12 * w[len(w) // 4]
+    assert 1.0 < true_plays[-1] / w[-1] < 1.12
+
+
+def test_play_tracker_keeps_its_prior_without_a_take_up():
+    """A current that never steps (here: constant) gives no play: the prior stays, θmx_rel = θmx / prior."""
+    cfg = FeatureConfig(play_prior_deg=2.5)
+    _, mot, exp = _signals()
+    F, d = batch_features(np.full(len(mot), 0.1), mot, exp, cfg)
+    assert np.allclose(F[:, 9], F[:, 7] / 2.5)
+    tr = PlayTracker(prior_deg=2.5)
+    assert tr.play_for(1) == tr.play_for(-1) == 2.5

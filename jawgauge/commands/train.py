@@ -70,6 +70,8 @@ def run(args) -> int:
         f"test {_table2(rates['test'])}{held} (positive/negative), "
         f"trained in {report['train_seconds']:.1f} s -> {out / 'model.json'}"
     )
+    for run in report.get("heldout", {}).get("per_run", []):
+        print(f"train: heldout {Path(run['name']).name}: {_table2(run['error_rates'])}, labels' floor {_table2(run['floor'])}")
     return 0
 
 

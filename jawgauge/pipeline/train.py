@@ -28,7 +28,7 @@ import numpy as np
 
 from ..control.compensate import make_compensator
 from ..control.engagement import engagement_plays, play_bias_curves
-from ..control.features import REVERSAL_SOURCES, SEED_SYMBOLS, FeatureConfig, batch_features
+from ..control.features import REVERSAL_SOURCES, SEED_SYMBOLS, FeatureConfig, batch_features, current_plays
 from ..control.labels import label_agreement, label_floor, stage_labels
 from ..control.plant import PlantConfig, simulate_plant
 from ..control.profiles import motion_profile
@@ -53,7 +53,9 @@ __all__ = [
 
 #: the motor's travel from its turn and whether it moves (see control.features for why, and
 #: benchmarks/bench_sessions.py for the figures on real sessions and in simulation)
-DEFAULT_FEATURES = ("theta_mx_deg", "motor_speed_deg_per_s")
+DEFAULT_FEATURES = ("theta_mx_rel", "motor_speed_deg_per_s")
+#: the default before theta_mx_rel: the travel in degrees, which lands a threshold at the wrong place on an instrument of another play
+TRAVEL_FEATURES = ("theta_mx_deg", "motor_speed_deg_per_s")
 #: the default before: the seed's current features F1-F3 and θmr, kept for comparison
 SEED_FEATURES = ("F1_A", "F2_A_per_s", "F3_A_per_s2", "theta_mr_deg")
 
@@ -237,6 +239,7 @@ def train_recordings(
     fc, direction_note = _feature_config(runs + held, feature_config, direction)
     _check_rates(runs, held)
     lab = _label_runs(runs, fc, label_params)
+    fc, play_note = _with_play_prior(runs, fc, lab)
     F, xi, d = np.vstack(lab.features), np.concatenate(lab.labels), np.concatenate(lab.directions)
     keep = _thinned(d != 0, max_samples)  # before the first reversal there is no stroke to classify
     Fk, xk, dk = F[keep], xi[keep], d[keep]
@@ -256,7 +259,7 @@ def train_recordings(
     truth = np.concatenate([r.true_stage for r in runs])[keep] if all(r.true_stage is not None for r in runs) else None
     held_lab = _label_runs(held, fc, label_params) if held else None
     if held_lab is not None:
-        rates_out["heldout"], n_held = _heldout_rates(model, held_lab)
+        rates_out["heldout"], n_held, held_per_run = _heldout_rates(model, held_lab)
     info = _play_info(model, runs, lab, n_train=int(tr.sum()))
     model = replace(model, info=info)
     selected = set(model.features)
@@ -277,20 +280,32 @@ def train_recordings(
         "labels": _labels_report(lab, held_lab, xk, dk, truth),
         "direction": direction_note,
         "play": info,
+        "play_tracking": play_note,
         "feature_config": fc.to_dict(),
     }
     if truth is not None:
         report["error_rates_vs_true_stage"] = {part: error_rates(normal_target(truth[sel], dk[sel]), normal[part], dk[sel]) for part, sel in parts.items()}
     if held_lab is not None:
-        report["heldout"] = {"recordings": [r.name for r in held], "n_samples": n_held}
+        report["heldout"] = {"recordings": [r.name for r in held], "n_samples": n_held, "per_run": held_per_run}
     return model, report
 
 
-def _heldout_rates(model: StageModel, held_lab) -> tuple[dict, int]:
-    """Table 2 of the model on held-out runs (each labelled from its own jaw angle), and the samples scored."""
-    F, xi, d = np.vstack(held_lab.features), np.concatenate(held_lab.labels), np.concatenate(held_lab.directions)
-    on = d != 0
-    return error_rates(normal_target(xi[on], d[on]), model.normal(F[on], d[on]), d[on]), int(on.sum())
+def _heldout_rates(model: StageModel, held_lab) -> tuple[dict, int, list]:
+    """Table 2 of the model on held-out runs (each labelled from its own jaw angle), the samples scored, and the same per run.
+
+    Per run: ``name``, ``n_samples``, ``error_rates`` and the labels' ``floor``
+    of that run (a pooled figure hides the one run of a new session that fails).
+    """
+    pooled_true, pooled_pred, pooled_d, per_run = [], [], [], []
+    for F, xi, d, entry in zip(held_lab.features, held_lab.labels, held_lab.directions, held_lab.entries):
+        on = d != 0
+        t, p = normal_target(xi[on], d[on]), model.normal(F[on], d[on])
+        pooled_true.append(t)
+        pooled_pred.append(p)
+        pooled_d.append(d[on])
+        per_run.append({"name": entry["name"], "n_samples": int(on.sum()), "error_rates": error_rates(t, p, d[on]), "floor": entry["floor"]})
+    d_all = np.concatenate(pooled_d)
+    return error_rates(np.concatenate(pooled_true), np.concatenate(pooled_pred), d_all), int(len(d_all)), per_run
 
 
 def _names(runs) -> str:
@@ -320,6 +335,31 @@ def _feature_config(runs, feature_config: FeatureConfig | None, direction: str) 
         raise InputError(flat[0], "theta_e (expected_deg, else command_deg) never moves: it gives no motor direction to classify the stages in",
                          "record or import the command (e.g. `jawgauge import mrd --command header`), add expected_deg, or train with --direction motor")
     return fc, {"source": chosen, "why": why}
+
+
+def _with_play_prior(runs, fc: FeatureConfig, lab) -> tuple[FeatureConfig, dict]:
+    """The extractor with the play ``theta_mx_rel`` starts from, and the training features recomputed with it.
+
+    The prior only serves a run's first strokes, until the current has shown
+    the run's own play (:class:`~jawgauge.control.features.PlayTracker`). It is
+    the median of the plays the tracker measured on the training runs; where
+    their current shows no take-up of the load (fewer than five strokes), the
+    median travel to the labels' engagement. The last feature column of every
+    training run is recomputed with it (as ``batch_features`` would give).
+    """
+    if fc.play_prior_deg is not None:
+        return fc, {"prior_deg": fc.play_prior_deg, "prior_from": "given"}
+    measured = [p for F, d, r in zip(lab.features, lab.directions, runs) for p in current_plays(r.motor_current_A, F[:, 7], d, fc)[1]]
+    if len(measured) >= 5:
+        prior, source = float(np.median(measured)), "the current's take-up of the load in the training runs"
+    else:
+        engaged = np.concatenate([engagement_plays(r.motor_angle_deg, d, x) for r, d, x in zip(runs, lab.directions, lab.labels)])
+        engaged = engaged[engaged > 0]
+        prior, source = (float(np.median(engaged)), "the labels' engagements (the training runs' current shows no take-up)") if engaged.size else (1.0, "none found: 1 deg")
+    fc = replace(fc, play_prior_deg=prior)
+    for F, d, r in zip(lab.features, lab.directions, runs):
+        F[:, -1] = F[:, 7] / current_plays(r.motor_current_A, F[:, 7], d, fc)[0]
+    return fc, {"prior_deg": prior, "prior_from": source, "measured_strokes": len(measured)}
 
 
 def _check_rates(runs, held) -> None:
