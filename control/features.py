@@ -406,12 +406,16 @@ def _stroke_play(travel: list, drive: list, smooth_n: int = 10) -> float | None:
 
     ``travel`` is |θmx| and ``drive`` the smoothed current in the stroke's
     direction, s·Ī, per sample of the stroke. While the motor crosses the play it
-    moves only itself (a current near zero, after the previous stroke's current
-    has unwound); once the cable takes up the load the current rises to the
-    stroke's driving level, the median of its second half. The play is the
-    travel where s·Ī last rises through half that level in the stroke's first
-    half and stays above it. A stroke whose driving level is not positive, or
-    whose current is still below half of it at mid-stroke, gives none.
+    moves only itself (a small current, once the previous stroke's current has
+    unwound through zero); once the cable takes up the load the current rises to
+    the stroke's driving level, the median of its second half. The play is the
+    travel where s·Ī first rises through half that level after it has unwound,
+    in the stroke's first half. It must be a step: below :data:`LOW_SHARE` of
+    the level over the ``smooth_n`` samples a window before the crossing (the
+    running mean blurs it), above :data:`HIGH_SHARE` of it over the
+    ``4·smooth_n`` after (a jaw that bounces off the drum dips the current for a
+    few ms). A stroke whose driving level is not positive, or whose current
+    rises without such a step (drifts up, sits on an offset), gives none.
     """
     n = len(drive)
     if n < 8:
@@ -421,16 +425,25 @@ def _stroke_play(travel: list, drive: list, smooth_n: int = 10) -> float | None:
     hi = float(np.median(x[half:]))
     if not hi > 0:
         return None
-    below = np.flatnonzero(x[:half] <= 0.5 * hi)
-    if not below.size or below[-1] >= half - 1:
+    unwound = np.flatnonzero(x[:half] >= 0.0)  # the previous stroke's current has unwound through zero
+    if not unwound.size:
         return None
-    c = int(below[-1]) + 1
+    i0 = int(unwound[0])
+    up = np.flatnonzero(x[i0:half] > 0.5 * hi)
+    if not up.size:
+        return None
+    c = i0 + int(up[0])
     # a take-up is a step: low before it, near the driving level soon after it
     # (a current that only drifts up through the stroke, or sits on an offset, gives none)
     m = max(4, smooth_n)
-    if c < 2 * m or not (np.median(x[c - 2 * m : c - m]) < 0.3 * hi and np.median(x[c + m : c + 2 * m]) > 0.7 * hi):
+    # (after it over 4 windows: a jaw that bounces off the drum dips the current for a few ms)
+    if c < 2 * m or not (np.median(x[c - 2 * m : c - m]) < LOW_SHARE * hi and np.median(x[c : c + 4 * m]) > HIGH_SHARE * hi):
         return None
     return float(travel[c])
+
+
+#: the current's step at the take-up: below LOW_SHARE of the driving level before it, above HIGH_SHARE after
+LOW_SHARE, HIGH_SHARE = 0.4, 0.6
 
 
 class PlayTracker:

@@ -139,6 +139,22 @@ def test_held_out_recordings_are_scored_and_never_trained_on(sim_runs, trained):
     assert rep_b["heldout"]["n_samples"] == int(on.sum())
 
 
+def test_held_out_runs_are_reported_one_by_one(sim_runs):
+    """Per held-out run its own Table 2, the same as scoring that run alone; the pooled figure weighs them by samples."""
+    others = [simulated_run("uniform", duration_s=8.0, seed=13), simulated_run("sine", duration_s=8.0, seed=14)]
+    model, rep = train_recordings(sim_runs, seed=0, test_recordings=others, max_samples=15000)
+    per_run = rep["heldout"]["per_run"]
+    assert [r["name"] for r in per_run] == [o.name for o in others]
+    fc = FeatureConfig.from_model(model)
+    for run, o in zip(per_run, others):
+        xi, _ = stage_labels(o.motor_angle_deg, o.jaw_angle_deg)
+        F, d = batch_features(o.motor_current_A, o.motor_angle_deg, o.expected_deg, fc)
+        on = d != 0
+        assert run["error_rates"] == error_rates(normal_target(xi[on], d[on]), model.normal(F[on], d[on]), d[on])
+        assert run["n_samples"] == int(on.sum()) and set(run["floor"]) >= {"B->N", "N->B"}
+    assert rep["heldout"]["n_samples"] == sum(r["n_samples"] for r in per_run)
+
+
 def test_train_test_cli_across_the_two_real_sessions(tmp_path, capsys):
     recs = {}
     for name, folder in (("t4", TOOL4), ("t5", TOOL5)):

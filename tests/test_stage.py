@@ -174,7 +174,7 @@ def test_classifier_follows_the_sklearn_estimator_conventions(run):
     assert {name: results[name] for name in structural} == {name: "passed" for name in structural}
     with pytest.raises(ValueError, match="direction"):
         clf.fit(with_direction(F, np.full(len(F), 0.5)), xi)
-    with pytest.raises(ValueError, match="10 columns"):
+    with pytest.raises(ValueError, match=f"{len(FEATURE_NAMES) + 1} columns"):
         clf.fit(F, xi)
 
 

@@ -51,8 +51,8 @@ __all__ = [
     "log_stages",
 ]
 
-#: the motor's travel from its turn and whether it moves (see control.features for why, and
-#: benchmarks/bench_sessions.py for the figures on real sessions and in simulation)
+#: the motor's travel from its turn as a share of the play the drive's current shows online, and whether
+#: it moves (see control.features; benchmarks/bench_cross_session.py and bench_cross_instrument.py for the figures)
 DEFAULT_FEATURES = ("theta_mx_rel", "motor_speed_deg_per_s")
 #: the default before theta_mx_rel: the travel in degrees, which lands a threshold at the wrong place on an instrument of another play
 TRAVEL_FEATURES = ("theta_mx_deg", "motor_speed_deg_per_s")
@@ -195,7 +195,9 @@ def train_recordings(
         with the direction source ``direction``.
     features : feature names for the classifier, or ``"auto"`` (MI ranking,
         see :class:`StageClassifier`). The default is the motor's travel from
-        where it turned (θmx) and its clipped speed in the direction s: on
+        where it turned as a share of the play the run's current showed
+        (θmx/ŵ, :class:`~jawgauge.control.features.PlayTracker`) and its clipped
+        speed in the direction s: on
         real sessions the seed's current features F1–F3 carry little, and the
         motor's own encoder tells how far the play has been crossed (θer stops
         telling it in the compensated loop, where the motor no longer follows
