@@ -468,7 +468,7 @@ class PlayTracker:
     (1.55, 1.55)
     """
 
-    __slots__ = ("prior_deg", "memory", "smooth_n", "_plays", "_dir", "_strokes", "_travel", "_drive", "_ring", "_sum", "_pos", "_filled")
+    __slots__ = ("prior_deg", "memory", "smooth_n", "_plays", "_estimate", "_dir", "_strokes", "_travel", "_drive", "_ring", "_sum", "_pos", "_filled")
 
     def __init__(self, prior_deg: float | None = None, memory: int = 5, smooth_n: int = 10):
         self.prior_deg = 1.0 if prior_deg is None else float(prior_deg)
@@ -478,6 +478,7 @@ class PlayTracker:
 
     def reset(self) -> None:
         self._plays = {1: [], -1: []}
+        self._estimate = {1: self.prior_deg, -1: self.prior_deg}
         self._dir = 0
         self._strokes = 0
         self._travel, self._drive = [], []
@@ -488,12 +489,12 @@ class PlayTracker:
 
     def play_for(self, direction: int) -> float:
         """The present play estimate for strokes in ``direction`` (deg)."""
-        own = self._plays.get(1 if direction >= 0 else -1)
-        other = self._plays.get(-1 if direction >= 0 else 1)
-        for plays in (own, other):
-            if plays:
-                return float(np.median(plays[-self.memory :]))
-        return self.prior_deg
+        return self._estimate[1 if direction >= 0 else -1]
+
+    def _update_estimate(self) -> None:
+        """Each direction's median (the other's, then the prior, without its own): once per stroke, not per sample."""
+        med = {k: float(np.median(v)) if v else None for k, v in self._plays.items()}
+        self._estimate = {k: next((m for m in (med[k], med[-k]) if m is not None), self.prior_deg) for k in (1, -1)}
 
     @property
     def play_deg(self) -> float:
@@ -520,6 +521,7 @@ class PlayTracker:
                 if play is not None and play > 0:
                     self._plays[self._dir].append(play)
                     del self._plays[self._dir][: -self.memory]
+                    self._update_estimate()
             self._dir = direction
             self._strokes += 1
             self._travel, self._drive = [], []
