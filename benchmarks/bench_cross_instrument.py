@@ -1,6 +1,6 @@
 """The simulator's cross-instrument Table 2: trained on the seed instrument, tested on others; per-sample latency.
 
-Run ``python benchmarks/bench_cross_instrument.py [--json FILE]``; for the figures before
+Run ``python benchmarks/bench_cross_instrument.py [--features theta_mx_rel,motor_speed_deg_per_s] [--json FILE]``; for the figures before
 this branch run the same file with the base tree's Python
 (``cd /work/base && /work/venvs/base/bin/python /work/wt-i28/benchmarks/bench_cross_instrument.py``):
 it trains with the defaults of whatever ``jawgauge`` is installed.
@@ -76,9 +76,11 @@ def latency_us(model, run, n=10_000) -> dict:
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--json", help="write the figures here")
+    ap.add_argument("--features", help="comma-separated features (default: train_recordings' default), e.g. theta_mx_rel,motor_speed_deg_per_s")
     args = ap.parse_args(argv)
     train = [simulated_run("mixed", duration_s=30.0, seed=11), simulated_run("sine", duration_s=15.0, seed=12)]
-    model, rep = train_recordings(train, seed=0)
+    kw = {"features": tuple(args.features.split(","))} if args.features else {}
+    model, rep = train_recordings(train, seed=0, **kw)
     print(f"trained on the seed instrument: features {', '.join(model.features)}; jawgauge from {__import__('jawgauge').__file__}")
     res = {"features": list(model.features), "play_tracking": rep.get("play_tracking"), "table": {}}
     print("Table 2 against the simulator's true stage [%] (B->N pos, neg, N->B pos, neg, mean)")

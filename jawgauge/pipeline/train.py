@@ -53,9 +53,12 @@ __all__ = [
 
 #: the motor's travel from its turn as a share of the play the drive's current shows online, and whether
 #: it moves (see control.features; benchmarks/bench_cross_session.py and bench_cross_instrument.py for the figures)
-DEFAULT_FEATURES = ("theta_mx_rel", "motor_speed_deg_per_s")
-#: the default before theta_mx_rel: the travel in degrees, which lands a threshold at the wrong place on an instrument of another play
-TRAVEL_FEATURES = ("theta_mx_deg", "motor_speed_deg_per_s")
+#: (the play-relative travel, PLAY_FEATURES, carries over to other clearances in simulation but not on the MRD
+#: bench, whose current shows no take-up: there it raised the cross-session rates, so it is opt-in)
+DEFAULT_FEATURES = ("theta_mx_deg", "motor_speed_deg_per_s")
+#: the travel as a share of the play the drive's current shows online (control.features.PlayTracker)
+PLAY_FEATURES = ("theta_mx_rel", "motor_speed_deg_per_s")
+TRAVEL_FEATURES = DEFAULT_FEATURES
 #: the default before: the seed's current features F1-F3 and θmr, kept for comparison
 SEED_FEATURES = ("F1_A", "F2_A_per_s", "F3_A_per_s2", "theta_mr_deg")
 
@@ -195,9 +198,8 @@ def train_recordings(
         with the direction source ``direction``.
     features : feature names for the classifier, or ``"auto"`` (MI ranking,
         see :class:`StageClassifier`). The default is the motor's travel from
-        where it turned as a share of the play the run's current showed
-        (θmx/ŵ, :class:`~jawgauge.control.features.PlayTracker`) and its clipped
-        speed in the direction s: on
+        where it turned (θmx; :data:`PLAY_FEATURES` has it as a share of the
+        play the run's current showed, θmx/ŵ) and its clipped speed in the direction s: on
         real sessions the seed's current features F1–F3 carry little, and the
         motor's own encoder tells how far the play has been crossed (θer stops
         telling it in the compensated loop, where the motor no longer follows
