@@ -4,7 +4,8 @@ A recording is a folder::
 
     meta.json      {"format": "jawgauge-recording/1", ...}        required
     drive.csv      t_s, motor_angle_deg, motor_current_A, command_deg
-                   [, expected_deg] [, trigger]                     required
+                   [, expected_deg] [, trigger]
+                   [, spindle_torque_Nm] [, load_torque_Nm]         required
     frames.csv     frame, t_s [, exposure_s]  + video.* or frames/  optional
     jaw.csv        t_s, jaw_angle_deg [, sigma_deg]  (drive clock)  optional
     truth.csv      t_s, jaw_angle_deg [, stage]      (synthetic)    optional
@@ -120,7 +121,9 @@ class DriveStream(_Stream):
     """The drive's log on the drive clock (1 kHz in the simulator).
 
     ``motor_angle_deg`` is jaw-equivalent: the encoder angle divided by the
-    nominal transmission ratio.
+    nominal transmission ratio. ``spindle_torque_Nm`` (the drive side) and
+    ``load_torque_Nm`` (the jaw side, what loads the cable) are measured
+    torques where the bench has torque sensors (``import mrd``), else None.
     """
 
     _NAME = "drive"
@@ -132,6 +135,8 @@ class DriveStream(_Stream):
     command_deg: np.ndarray
     expected_deg: np.ndarray | None = None
     trigger: np.ndarray | None = None
+    spindle_torque_Nm: np.ndarray | None = None
+    load_torque_Nm: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -232,7 +237,7 @@ class Recording:
 
 # ---------------------------------------------------------------- loaders
 _DRIVE_REQUIRED = ("t_s", "motor_angle_deg", "motor_current_A", "command_deg")
-_DRIVE_OPTIONAL = ("expected_deg", "trigger")
+_DRIVE_OPTIONAL = ("expected_deg", "trigger", "spindle_torque_Nm", "load_torque_Nm")
 
 
 def load_drive(path) -> DriveStream:

@@ -269,3 +269,54 @@ def test_python_control_is_not_shadowed():
     import jawgauge.control
 
     assert hasattr(control, "tf") and jawgauge.control.__name__ == "jawgauge.control"
+
+
+# ------------------------------------------------- measured torques (optional drive columns)
+def _with_torques(rec_dir, spindle="0.01", load="-0.02", header=("spindle_torque_Nm", "load_torque_Nm")):
+    def add(L):
+        out = [L[0] + "," + ",".join(header)]
+        out += [ln + f",{spindle},{load}" if ln else ln for ln in L[1:]]
+        return out
+
+    _edit(rec_dir / "drive.csv", add)
+
+
+def test_torque_columns_load_when_present_and_are_none_when_absent(rec_dir, capsys):
+    from jawgauge.cli import main
+
+    before = load_recording(rec_dir).drive
+    assert before.spindle_torque_Nm is None and before.load_torque_Nm is None
+    _with_torques(rec_dir, spindle="0.0125", load="-0.0375")
+    drive = load_recording(rec_dir).drive
+    assert drive.spindle_torque_Nm.tolist() == [0.0125] * 20
+    assert drive.load_torque_Nm.tolist() == [-0.0375] * 20
+    np.testing.assert_array_equal(drive.motor_angle_deg, before.motor_angle_deg)
+    assert main(["info", str(rec_dir), "--json"]) == 0
+    cols = json.loads(capsys.readouterr().out)["streams"]["drive"]["columns"]
+    assert "spindle_torque_Nm" in cols and "load_torque_Nm" in cols
+
+
+@pytest.mark.parametrize(
+    "kw, match, line",
+    [
+        ({"load": "abc"}, "column 'load_torque_Nm' holds 'abc', which is not a number", 2),
+        ({"spindle": "nan"}, "column 'spindle_torque_Nm' holds a non-finite value", 2),
+        ({"header": ("spindle_torque_Nm", "load_torque_mNm")}, "unit 'mNm'", 1),
+        ({"header": ("spindle_torque_counts", "load_torque_Nm")}, "unit 'counts'", 1),
+    ],
+    ids=["text", "nan", "milli-newton-metre", "raw-counts"],
+)
+def test_malformed_torque_column_names_file_line_and_fix(rec_dir, kw, match, line):
+    _with_torques(rec_dir, **kw)
+    with pytest.raises(InputError, match=match) as exc:
+        load_recording(rec_dir)
+    assert exc.value.path == rec_dir / "drive.csv" and exc.value.line == line
+    assert "Fix:" in str(exc.value)
+
+
+def test_committed_sample_still_loads_without_torques():
+    sample = Path(__file__).resolve().parents[1] / "samples" / "seed_sine"
+    if not (sample / "meta.json").exists():
+        pytest.skip("samples/seed_sine is absent")
+    drive = load_recording(sample).drive
+    assert drive.spindle_torque_Nm is None and drive.load_torque_Nm is None
