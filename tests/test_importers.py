@@ -18,10 +18,12 @@ DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
 MRD = DATA / "mrd-davinci-tool4-left"
 EMPS = DATA / "emps" / "DATA_EMPS.mat"
 RUNS = ("00", "09", "22", "41")
+ROLL = DATA / "mrd-davinci-tool4-left-roll-1"
+FUTEK_NM_PER_COUNT = 0.000039811  # ../shared/data/README.md, columns 3 and 6
 
 
-def _mrd(run):
-    p = MRD / f"{run}.TXT"
+def _mrd(run, folder=MRD):
+    p = folder / f"{run}.TXT"
     if not p.is_file():
         pytest.skip(f"MRD bench file {p} is absent (shared data not present)")
     return p
@@ -199,3 +201,96 @@ def test_emps_bad_file_is_an_input_error(tmp_path, capsys):
         import_emps(p, tmp_path / "out")
     assert main(["import", "emps", str(p), str(tmp_path / "out")]) == 2
     assert not (tmp_path / "out").exists()
+
+
+# ------------------------------------------------- the Futek torques and the header's conditions
+def _raw_rows(path):
+    """The file's data rows read apart from read_mrd (numpy's own parser), for an independent check."""
+    return np.loadtxt(path, delimiter=",", comments="%")
+
+
+@pytest.mark.parametrize("folder, run", [(MRD, "22"), (MRD, "09"), (ROLL, "203"), (ROLL, "000")])
+def test_torques_are_the_futek_columns_in_newton_metres(tmp_path, folder, run):
+    src = _mrd(run, folder)
+    drive = load_recording(import_mrd(src, tmp_path / "rec").path).drive
+    raw = _raw_rows(src)
+    rows = np.searchsorted(raw[:, 0], drive.t_s)  # the kept samples (a start transient may be trimmed)
+    np.testing.assert_array_equal(raw[rows, 0], drive.t_s)
+    np.testing.assert_allclose(drive.spindle_torque_Nm, raw[rows, 2] * FUTEK_NM_PER_COUNT, rtol=1e-12, atol=0)
+    np.testing.assert_allclose(drive.load_torque_Nm, raw[rows, 5] * FUTEK_NM_PER_COUNT, rtol=1e-12, atol=0)
+    # a da Vinci tool's cable drive: milli- to a few tenths of a newton metre, never tens
+    for x in (drive.spindle_torque_Nm, drive.load_torque_Nm):
+        assert 1e-3 < np.quantile(np.abs(x), 0.99) < 1.0
+
+
+def test_load_torque_grows_with_the_headers_reaction_torque(tmp_path):
+    """The jaw-side torque follows the load the header states: 10 % < 30 % < 100 % (tool 4 L_2)."""
+    load = {}
+    for run in ("00", "22", "09"):
+        rec = load_recording(import_mrd(_mrd(run), tmp_path / run).path)
+        load[rec.meta["reaction_torque_percent"]] = float(np.median(np.abs(rec.drive.load_torque_Nm)))
+    assert sorted(load) == [10.0, 30.0, 100.0]
+    assert load[10.0] < load[30.0] < load[100.0]
+
+
+def test_meta_json_keeps_the_headers_conditions(tmp_path):
+    rec = load_recording(import_mrd(_mrd("22"), tmp_path / "rec").path)
+    assert rec.meta["sine_frequency_hz"] == 0.3 and rec.meta["reaction_torque_percent"] == 30.0
+    assert rec.meta["sine_amplitude_deg"] == 30.0
+    assert rec.meta["header_values"]["torque0AverageTorque"] == 338.56
+    assert set(rec.meta["columns"]) >= {"drive.spindle_torque_Nm", "drive.load_torque_Nm"}
+
+
+# the README's file naming: ZXY.TXT, Z the wrist yaw, Y the torque level
+ROLL_YAW_RAD = {"0": 0.52, "1": 0.0, "2": -0.52, "3": -1.05, "4": -1.57}
+ROLL_TORQUE_PERCENT = {"0": 20.0, "3": 80.0}
+
+
+@pytest.mark.parametrize("run", ["000", "003", "200", "203", "400", "403"])
+def test_roll_session_header_values_follow_the_file_names(tmp_path, run):
+    src = _mrd(run, ROLL)
+    res = import_mrd(src, tmp_path / run)
+    meta = load_recording(res.path).meta
+    values = meta["header_values"]
+    assert values["Yaw_rad"] == ROLL_YAW_RAD[run[0]]
+    assert values["Freq_Hz"] == 0.3 and meta["sine_frequency_hz"] == 0.3
+    assert values["Torque_Pct"] == ROLL_TORQUE_PERCENT[run[2]] == meta["reaction_torque_percent"]
+    assert not any("%Used line" in w for w in res.warnings)  # the two statements agree in these files
+
+
+def test_header_name_value_lines_stand_in_and_disagreements_are_warned(tmp_path):
+    src = _synthetic_mrd(tmp_path)
+    text = src.read_text()
+    no_used = tmp_path / "N.TXT"
+    no_used.write_text("%Freq_Hz=1.00\n%Torque_Pct=40.00\n%Yaw_rad=-0.52\n" + text.split("\n", 1)[1])
+    meta = load_recording(import_mrd(no_used, tmp_path / "n").path).meta
+    assert meta["sine_frequency_hz"] == 1.0 and meta["reaction_torque_percent"] == 40.0
+    assert meta["header_values"] == {"Freq_Hz": 1.0, "Torque_Pct": 40.0, "Yaw_rad": -0.52}
+    both = tmp_path / "B.TXT"
+    both.write_text("%Torque_Pct=40.00\n" + text)  # the %Used line says 10 %
+    res = import_mrd(both, tmp_path / "b")
+    assert load_recording(res.path).meta["reaction_torque_percent"] == 10.0
+    assert any("reaction_torque_percent 10 in its %Used line and 40 in %Torque_Pct=" in w for w in res.warnings)
+
+
+def test_synthetic_torques_are_scaled(tmp_path):
+    drive = load_recording(import_mrd(_synthetic_mrd(tmp_path), tmp_path / "rec").path).drive
+    np.testing.assert_allclose(drive.spindle_torque_Nm, 400 * FUTEK_NM_PER_COUNT)
+    np.testing.assert_allclose(drive.load_torque_Nm, -220 * FUTEK_NM_PER_COUNT)
+
+
+@pytest.mark.parametrize("bad, words", [("-22o", "'-22o' is not a number"), ("nan", "non-finite"), ("", "'' is not a number")],
+                         ids=["typo", "nan", "empty"])
+def test_malformed_torque_column_is_an_input_error_naming_the_line(tmp_path, bad, words):
+    src = _synthetic_mrd(tmp_path)
+    lines = src.read_text().split("\n")
+    line = 2 + 1 + 40  # two header lines, then the 41st data row
+    cells = lines[line - 1].split(",")
+    cells[5] = bad  # column 6, the jaw-side Futek torque
+    lines[line - 1] = ",".join(cells)
+    src.write_text("\n".join(lines))
+    before = src.read_bytes()
+    with pytest.raises(InputError, match=words) as exc:
+        import_mrd(src, tmp_path / "rec")
+    assert exc.value.line == line and exc.value.path == src and "Fix:" in str(exc.value)
+    assert not (tmp_path / "rec").exists() and src.read_bytes() == before

@@ -59,6 +59,8 @@ MRD_COLUMNS = (
     "target_counts",
 )
 MRD_COMMAND_SOURCES = ("auto", "target", "header", "spindle")
+#: meta.json conditions and the ``%Name=value`` header lines that state them too (the roll session's)
+HEADER_CONDITION_LINES = {"sine_frequency_hz": "Freq_Hz", "reaction_torque_percent": "Torque_Pct"}
 # the rebuilt sine must follow the spindle as closely as a real target does
 # (tool 4's targets: spindle/target gain 1.02-1.03, 0.5-0.9 deg RMS after the lag)
 HEADER_SINE_GAIN_TOLERANCE = 0.1
@@ -141,6 +143,23 @@ def _parse_mrd_header(header: list[str]) -> dict:
                 out.setdefault("header_values", {})[k.strip()] = float(v)
             except ValueError:
                 out.setdefault("header_values", {})[k.strip()] = v.strip()
+    # some sessions (the roll session) state the conditions again as %Name=value lines:
+    # they stand in where the %Used line names none
+    values = out.get("header_values", {})
+    for key, name in HEADER_CONDITION_LINES.items():
+        if key not in out and isinstance(values.get(name), float):
+            out[key] = values[name]
+    return out
+
+
+def _header_disagreements(header_info: dict) -> list[str]:
+    """Where the ``%Used`` line and a ``%Name=value`` line state one condition differently (a warning each)."""
+    values = header_info.get("header_values", {})
+    out = []
+    for key, name in HEADER_CONDITION_LINES.items():
+        v = values.get(name)
+        if isinstance(v, float) and key in header_info and abs(header_info[key] - v) > 1e-6 * max(1.0, abs(v)):
+            out.append(f"the header states {key} {header_info[key]:g} in its %Used line and {v:g} in %{name}=: meta.json keeps the %Used value")
     return out
 
 
@@ -245,9 +264,13 @@ def import_mrd(
       measured current (column 4); ``command_deg`` = the trajectory target
       (column 10, which counts the spindle encoder, 8192/rev), converted the same way;
       see ``command`` for a target column that never moves.
+      ``spindle_torque_Nm`` and ``load_torque_Nm``: the two Futek torques
+      (columns 3 and 6, the jaw side), 0.000039811 N·m/count.
     * ``jaw.csv``: the jaw encoder (column 5, 4000 counts/rev) in degrees.
-    * ``meta.json``: the source, header values, the estimated transmission and
-      how, units, the glitches found and what was trimmed.
+    * ``meta.json``: the source, the header's conditions (``sine_frequency_hz``,
+      ``sine_amplitude_deg``, ``reaction_torque_percent`` from the ``%Used``
+      line, every ``%Name=value`` line under ``header_values``), the estimated
+      transmission and how, units, the glitches found and what was trimmed.
 
     Parameters
     ----------
@@ -297,7 +320,9 @@ def import_mrd(
     header_info = _parse_mrd_header(header)
     source, command_spindle_deg, source_check, note = _command_source(path, command, t, target_deg, spindle_deg, header_info)
     command_deg = g * command_spindle_deg + offset
-    drive = DriveStream(t_s=t, motor_angle_deg=motor_deg, motor_current_A=c["current_A"], command_deg=command_deg)
+    drive = DriveStream(t_s=t, motor_angle_deg=motor_deg, motor_current_A=c["current_A"], command_deg=command_deg,
+                        spindle_torque_Nm=c["spindle_torque_counts"] * MRD_TORQUE_NM_PER_COUNT,
+                        load_torque_Nm=c["jaw_torque_counts"] * MRD_TORQUE_NM_PER_COUNT)
     jaw = JawStream(t_s=t, jaw_angle_deg=jaw_deg)
     warnings = []
     for gl in glitches:
@@ -305,6 +330,7 @@ def import_mrd(
         warnings.append(f"{path.name}: {gl.kind} at samples {gl.first_sample}-{gl.last_sample} ({gl.size_deg:.2f} deg): {'kept' if kept else 'trimmed'}")
     if note:
         warnings.append(f"{path.name}: {note}")
+    warnings += [f"{path.name}: {w}" for w in _header_disagreements(header_info)]
     # the target's units, checked on the data: it spans what the spindle spans
     units_check = _target_check(target_deg, spindle_deg)
     meta = _mrd_meta(path, header, t, tr, g, offset, chosen, units_check, glitches, trimmed)
@@ -419,12 +445,14 @@ def _mrd_meta(path: Path, header: list[str], t, tr: Transmission, g: float, offs
             "drive.motor_angle_deg": "column 2 back-end CUI spindle encoder, 8192 counts/rev, made jaw-equivalent",
             "drive.motor_current_A": "column 4 measured motor current [A] (Maxon controller)",
             "drive.command_deg": "column 10 trajectory target, in spindle encoder counts (8192/rev), made jaw-equivalent like the spindle",
+            "drive.spindle_torque_Nm": f"column 3 back-end Futek torque [counts] x {MRD_TORQUE_NM_PER_COUNT} N*m/count: the spindle (drive side) torque, the sensor's zero as in the file",
+            "drive.load_torque_Nm": f"column 6 front-end Futek torque [counts] x {MRD_TORQUE_NM_PER_COUNT} N*m/count: the jaw side (load) torque, the sensor's zero as in the file",
             "jaw.jaw_angle_deg": "column 5 front-end Maxon encoder, 4000 counts/rev: the jaw angle (ground truth)",
         },
         "command_units_check": units_check,
         "glitches": [gl.to_json() for gl in glitches],
         "trimmed": trimmed,
-        "notes": "jaw.csv is the jaw encoder on the drive clock (same sampling as drive.csv). Not imported: torques (columns 3, 6), load command (7), drive command (8), motor-shaft encoder (9).",
+        "notes": "jaw.csv is the jaw encoder on the drive clock (same sampling as drive.csv). Not imported: load command (7), drive command (8), motor-shaft encoder (9).",
     }
     jumps = [gl for gl in glitches if gl.kind == "jump"]
     if jumps:
