@@ -32,6 +32,7 @@ from jawgauge.pipeline.batch import (
     run_item,
 )
 from jawgauge.pipeline.simulate import SimulationSpec, simulate_recording
+from jawgauge.recording import load_recording
 
 distributed = pytest.importorskip("distributed", reason="jawgauge batch needs the `batch` extra (dask[distributed])")
 
@@ -134,9 +135,14 @@ def test_resume_skips_valid_outputs_and_redoes_the_rest(mrd_batch, cluster, caps
     drive = out / "22" / "drive.csv"
     drive.write_bytes(drive.read_bytes()[: drive.stat().st_size // 2])
     (out / ".batch" / "41.json").unlink()
+    # an output of an older import (no torque columns), its record intact: done again, not kept
+    old = out / "09" / "drive.csv"
+    old.write_text("\n".join(",".join(ln.split(",")[:-2]) for ln in old.read_text().splitlines()) + "\n")
     assert main(["batch", "import", "mrd", *map(str, files), "--out", str(out), *addr]) == 0
     rows = _rows(out)
-    assert rows["00"]["status"] == rows["09"]["status"] == "skipped"
+    assert rows["00"]["status"] == "skipped"
+    assert rows["09"]["status"] == "ok" and "no torque columns" in rows["09"]["message"]
+    assert load_recording(out / "09").drive.load_torque_Nm is not None
     assert rows["22"]["status"] == "ok" and "does not validate" in rows["22"]["message"] and "drive.csv" in rows["22"]["message"]
     assert rows["41"]["status"] == "ok" and "no readable record" in rows["41"]["message"]
 

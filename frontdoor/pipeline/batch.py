@@ -125,7 +125,11 @@ class ImportMrdStep:
     def check_output(self, path: Path) -> None:
         from ..recording import load_recording
 
-        load_recording(path)
+        drive = load_recording(path).drive
+        # an output of an import that predates the torque columns: made again on resume
+        if drive.spindle_torque_Nm is None or drive.load_torque_Nm is None:
+            raise InputError(path / "drive.csv", "it has no torque columns (an import mrd older than spindle_torque_Nm/load_torque_Nm)",
+                             "run the batch again: the import is redone")
 
 
 @dataclass(frozen=True)
