@@ -34,7 +34,7 @@ import numpy as np
 from jawgauge.vision.camera import CAMERA_FORMAT, CameraModel
 
 from jawgauge.frames import read_image
-from jawgauge.io import InputError, write_json
+from jawgauge.io import InputError, ParameterError, write_json
 from jawgauge.progress import progress
 from jawgauge.recording import IMAGE_SUFFIXES
 
@@ -109,8 +109,8 @@ class BoardSpec:
         return cv2.aruco.CharucoBoard((self.cols, self.rows), self.square_m, self.marker_m, dictionary)
 
 
-def _spec_error(spec: str, problem: str) -> InputError:
-    return InputError(f"--board {spec}", problem, _SPEC_HELP)
+def _spec_error(spec: str, problem: str) -> ParameterError:
+    return ParameterError("board", problem, _SPEC_HELP, path=f"{{name}} {spec}")
 
 
 def parse_board(spec: str) -> BoardSpec:
@@ -118,8 +118,8 @@ def parse_board(spec: str) -> BoardSpec:
 
     Raises
     ------
-    InputError
-        For anything else, with the expected form as the fix.
+    ParameterError
+        For anything else (parameter ``board``), with the expected form as the fix.
 
     Examples
     --------
@@ -385,16 +385,19 @@ def calibrate_detections(
 
     Raises
     ------
+    ParameterError
+        Too few views show the board (parameter ``board``: is it the printed one?).
     InputError
-        Too few views, or views of different image size.
+        Views of different image size.
     """
     dets = list(detections)
     if len(dets) < min_views:
         names = ", ".join(n for n, _ in skipped) or "none"
-        raise InputError(
-            dets[0].name if dets else (skipped[0][0] if skipped else None),
+        raise ParameterError(
+            "board",
             f"only {len(dets)} image(s) show the board (skipped: {names}); calibration needs at least {min_views}",
-            "check that --board matches the printed board (a chessboard counts inner corners) and add views from several angles",
+            "check that {name} matches the printed board (a chessboard counts inner corners) and add views from several angles",
+            path=dets[0].name if dets else (skipped[0][0] if skipped else None),
         )
     size = dets[0].image_size
     for d in dets:
@@ -496,7 +499,7 @@ def calibrate_images(
     ...     calibrate_images([np.zeros((48, 64), np.uint8)] * 3, "chessboard:4x3:0.01", show_progress=False)
     ... except Exception as e:
     ...     print(type(e).__name__)
-    InputError
+    ParameterError
     """
     if isinstance(board, str):
         board = parse_board(board)

@@ -38,7 +38,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from jawgauge.io import InputError
+from jawgauge.io import InputError, ParameterError
 
 from .intrinsics import BoardSpec, detect_board, load_gray, parse_board
 
@@ -158,7 +158,9 @@ def estimate_plane_pose(
     Raises
     ------
     InputError
-        When the image cannot be read or holds no board.
+        When the image cannot be read.
+    ParameterError
+        When it holds no ``board`` (the parameter: is it the printed target?).
     """
     if isinstance(board, str):
         board = parse_board(board)
@@ -169,5 +171,6 @@ def estimate_plane_pose(
     kw = {"subpix_window_px": subpix_window_px} if board.kind == "chessboard" else {}
     det = detect_board(image, board, name=name, **kw)
     if det is None:
-        raise InputError(name, f"no {board.spec} target found in the plane image", "photograph the target flat in the jaw's plane, fully visible, and check --plane-board")
+        raise ParameterError("board", f"no {board.spec} target found in the plane image",
+                             "photograph the target flat in the jaw's plane, fully visible, and check {name}", path=name)
     return plane_pose_from_points(det.object_points, det.image_points, K, dist, offset_m=offset_m, image=name, board=board.spec)

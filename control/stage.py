@@ -209,8 +209,14 @@ def save_model(model: StageModel, out_dir) -> Path:
     return write_json(out / "model.json", model.to_dict())
 
 
-def load_model(path) -> StageModel:
+#: how to make a model again, in the library's words; the front door passes its command's (``load_model(path, retrain=...)``)
+RETRAIN = "retrain with this version (StageClassifier.fit, then save_model)"
+
+
+def load_model(path, *, retrain: str = RETRAIN) -> StageModel:
     """Load a model folder (or its ``model.json``), checking format, version and checksum.
+
+    ``retrain`` is the fix the errors give for a model that cannot be used.
 
     Raises
     ------
@@ -224,15 +230,15 @@ def load_model(path) -> StageModel:
     obj = read_json(p)
     fmt = obj.get("format")
     if fmt != MODEL_FORMAT:
-        raise InputError(p, f"format is {fmt!r}, not {MODEL_FORMAT!r}", "retrain with this version: jawgauge train RECORDING --out DIR")
+        raise InputError(p, f"format is {fmt!r}, not {MODEL_FORMAT!r}", retrain)
     body = {k: v for k, v in obj.items() if k != "checksum"}
     want = obj.get("checksum")
     try:
         got = "sha256:" + _digest(body)
     except (TypeError, ValueError):
-        raise InputError(p, "the model holds values JSON cannot represent", "retrain: jawgauge train RECORDING --out DIR") from None
+        raise InputError(p, "the model holds values JSON cannot represent", retrain) from None
     if want != got:
-        raise InputError(p, "checksum mismatch: the model file was changed after training", "retrain (jawgauge train RECORDING --out DIR) or restore the original file")
+        raise InputError(p, "checksum mismatch: the model file was changed after training", f"{retrain}, or restore the original file")
     try:
         decisions = {}
         for name in DIRECTIONS:
@@ -258,7 +264,7 @@ def load_model(path) -> StageModel:
             info=dict(body.get("info", {})),
         )
     except (KeyError, ValueError, TypeError) as exc:
-        raise InputError(p, f"the model is incomplete or malformed ({exc})", "retrain: jawgauge train RECORDING --out DIR") from None
+        raise InputError(p, f"the model is incomplete or malformed ({exc})", retrain) from None
 
 
 # ---------------------------------------------------------- statistics

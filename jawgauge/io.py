@@ -135,7 +135,10 @@ class ParameterError(ValueError):
         super().__init__(text)
 
     def _input_error(self, name: str) -> InputError:
-        return InputError(self.where["path"], self.problem.replace("{name}", name), self.fix.replace("{name}", name), self.where["line"], self.where["what"])
+        path = self.where["path"]
+        if isinstance(path, str):  # a path may name the parameter too (``{name} chessboard:9x6``)
+            path = path.replace("{name}", name)
+        return InputError(path, self.problem.replace("{name}", name), self.fix.replace("{name}", name), self.where["line"], self.where["what"])
 
     def as_input_error(self, flag: str | None = None) -> InputError:
         """The same error for the command line: ``{name}`` becomes ``flag`` (default ``--`` + the parameter, '_' → '-')."""

@@ -242,6 +242,25 @@ def test_an_unexpected_error_is_a_failed_row_with_its_traceback(tmp_path):
     assert r.worker == "local" and r.worker_peak_rss_MiB > 10
 
 
+def test_a_frame_the_roi_cannot_measure_is_a_failed_row_naming_the_flag(tmp_path):
+    import numpy as np
+
+    from jawgauge.frames import write_image_folder
+    from jawgauge.io import ParameterError
+    from jawgauge.vision.measure import MeasureConfig, measure_frames
+
+    config = MeasureConfig(roi_px=(1000, 1000, 5, 5))  # outside the 80x60 frames
+    frame = np.full((60, 80), 100, np.uint8)
+    with pytest.raises(ParameterError, match="outside the 80x60 image") as e:  # from Python: the library's words
+        measure_frames([(0, 0.0, frame)], config, show_progress=False)
+    assert e.value.parameter == "roi" and "--" not in str(e.value)
+    write_image_folder(tmp_path / "frames", [frame] * 2, [0, 1], show_progress=False)
+    (item,) = make_items(MeasureStep(config=config), [tmp_path / "frames"], tmp_path / "out")
+    r = run_item(MeasureStep(config=config), item)
+    assert r.status == "failed" and r.traceback is None  # a bad option, not a bug
+    assert "frame 0 cannot be measured" in r.message and "Fix: check the frame source and --roi" in r.message
+
+
 def test_output_names_and_refusals(tmp_path):
     a, b = tmp_path / "tool4" / "00.TXT", tmp_path / "tool5" / "00.TXT"
     assert [i.name for i in make_items(ImportMrdStep(), [a, b], tmp_path / "o")] == ["tool4_00", "tool5_00"]

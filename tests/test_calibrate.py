@@ -19,7 +19,7 @@ from jawgauge.calibration.intrinsics import (
 )
 from jawgauge.calibration.plane import estimate_plane_pose, plane_pose_from_points
 from jawgauge.cli import main
-from jawgauge.io import InputError
+from jawgauge.io import InputError, ParameterError
 from jawgauge.vision.camera import CameraModel, image_to_plane, project_plane_points
 
 DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
@@ -62,10 +62,12 @@ def test_parse_board_accepts_the_documented_forms(spec, kind, n):
     ],
 )
 def test_parse_board_rejects_bad_specs_with_the_fix(spec, words):
-    with pytest.raises(InputError) as e:
+    with pytest.raises(ParameterError) as e:
         parse_board(spec)
     msg = str(e.value)
     assert words in msg and "Fix:" in msg and spec in msg
+    # from Python the library's words; the command line's flag only in the front door's wording
+    assert e.value.parameter == "board" and "--board" not in msg and f"--board {spec}: " in str(e.value.as_input_error())
 
 
 # ------------------------------------------------------------- real photos
@@ -208,7 +210,7 @@ def test_charuco_recovers_known_intrinsics_from_warped_board_images():
 
 
 def test_too_few_views_is_an_input_error_naming_the_fix():
-    with pytest.raises(InputError, match="at least 3"):
+    with pytest.raises(ParameterError, match="at least 3.*Fix: check that board matches the printed board"):
         calibrate_images([np.full((240, 320), 128, np.uint8)] * 2 + _chessboard_views(1, seed=3)[0], BOARD, show_progress=False)
 
 
@@ -264,6 +266,14 @@ def test_cli_calibrate_writes_camera_json_with_plane(tmp_path, capsys):
     out2 = tmp_path / "camera2.json"
     assert main(["calibrate", "--camera", str(out), "--board", "chessboard:9x6:0.025", "--plane-image", str(files[2]), "--out", str(out2)]) == 0
     d2 = json.loads(out2.read_text())
+    # a plane image without the target: the library says the parameter, the command its flag
+    blank = tmp_path / "blank.png"
+    cv2.imwrite(str(blank), np.full((480, 640), 128, np.uint8))
+    assert main(["calibrate", "--camera", str(out), "--board", "chessboard:9x6:0.025", "--plane-image", str(blank), "--out", str(tmp_path / "c3.json")]) == 2
+    err = capsys.readouterr().err
+    assert "no chessboard:9x6:0.025 target found in the plane image" in err and "check --plane-board" in err
+    with pytest.raises(ParameterError, match="fully visible, and check board$"):
+        estimate_plane_pose(str(blank), "chessboard:9x6:0.025", cam.K, cam.dist)
     assert d2["K"] == d["K"] and d2["plane"]["image"] != d["plane"]["image"]
 
 
@@ -273,7 +283,8 @@ def test_cli_calibrate_bad_input_exits_2_and_names_the_problem(tmp_path, capsys)
     assert main(["calibrate", str(empty), "--board", "chessboard:9x6:0.025", "--out", str(tmp_path / "c.json")]) == 2
     assert "holds no images" in capsys.readouterr().err
     assert main(["calibrate", str(empty), "--board", "chessboard:9x6", "--out", str(tmp_path / "c.json")]) == 2
-    assert "chessboard:COLSxROWS:SQUARE_M" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "chessboard:COLSxROWS:SQUARE_M" in err and "--board chessboard:9x6: " in err
     txt = tmp_path / "notes.png"
     txt.write_text("not an image")
     assert main(["calibrate", str(txt), "--board", "chessboard:9x6:0.025", "--out", str(tmp_path / "c.json")]) == 2

@@ -10,7 +10,7 @@ import pytest
 
 from jawgauge.cli import main
 from jawgauge.frames import write_image_folder
-from jawgauge.io import InputError, read_csv_columns
+from jawgauge.io import InputError, ParameterError, read_csv_columns
 from jawgauge.rerun_log import read_rrd
 from jawgauge.validation.chessboard import chessboard_folder
 from jawgauge.validation.markers import (
@@ -60,8 +60,9 @@ def _corner_sigma(scene: MarkerScene, side_px: float, noise_dn: float, blur_px: 
 
 
 def test_unknown_dictionary_is_refused_with_names():
-    with pytest.raises(InputError, match="DICT_4X4_50"):
+    with pytest.raises(ParameterError, match="DICT_4X4_50") as e:
         aruco_dictionary("DICT_4X4_49")
+    assert e.value.parameter == "dictionary" and "--dict" not in str(e.value)  # the CLI's flag is the front door's
     assert aruco_dictionary("dict_6x6_250").markerSize == 6
 
 
@@ -219,7 +220,8 @@ def test_bad_inputs_exit_2_with_the_fix(tmp_path, capsys):
     write_image_folder(blank, [np.full((480, 640), 128, np.uint8)] * 2, [0, 1])
     args = ["--camera", str(tmp_path / "camera.json"), "--size-m", "0.04", "--out", str(tmp_path / "t.csv")]
     assert main(["track-markers", str(blank), "--dict", "DICT_4X4_50"] + args) == 2
-    assert "no DICT_4X4_50 marker was found in any of the 2 frames" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "no DICT_4X4_50 marker was found in any of the 2 frames" in err and "Fix: check --dict (the printed marker's dictionary) and --ids" in err
     # a marker of another dictionary: the message names the family it belongs to
     other = tmp_path / "other"
     img = np.full((480, 640), 255, np.uint8)
@@ -229,15 +231,17 @@ def test_bad_inputs_exit_2_with_the_fix(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "DICT_6X6_1000 (ids [17])" in err and "Fix: pass --dict" in err
     assert main(["track-markers", str(other), "--dict", "DICT_4X4_51"] + args) == 2
-    assert "unknown ArUco dictionary" in capsys.readouterr().err
+    err = capsys.readouterr().err
+    assert "unknown ArUco dictionary" in err and "Fix: give --dict one of OpenCV's names" in err
     small = tmp_path / "small"
     write_image_folder(small, [np.full((240, 320), 128, np.uint8)], [0])
     assert main(["track-markers", str(small), "--dict", "DICT_4X4_50"] + args) == 2
     assert "frame 0: the frame is 320x240 px but the camera model is for 640x480" in capsys.readouterr().err
     assert main(["track-markers", str(other), "--dict", "DICT_4X4_50", "--camera", str(tmp_path / "camera.json"), "--size-m", "-1"]) == 2
     assert main(["track-markers", str(other), "--dict", "DICT_6X6_250", "--ids", "x"] + args) == 2
-    with pytest.raises(NoMarkerError):
+    with pytest.raises(NoMarkerError, match="check the dictionary .* and the ids") as e:
         track_markers([(0, 0.0, img)], CAM, MarkerConfig(dictionary="DICT_6X6_250", size_m=0.04, ids=(3,)), show_progress=False)
+    assert "--" not in e.value.fix  # the flags are the front door's
     assert not (tmp_path / "t.csv").exists()  # no output for bad input
 
 

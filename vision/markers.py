@@ -60,7 +60,7 @@ Examples
 4
 >>> try:
 ...     aruco_dictionary("DICT_4X4_51")
-... except InputError as exc:
+... except ValueError as exc:
 ...     print(exc.problem)
 unknown ArUco dictionary 'DICT_4X4_51'
 """
@@ -133,12 +133,16 @@ _FAMILY_PROBES = (
 
 
 def aruco_dictionary(name: str) -> "cv2.aruco.Dictionary":
-    """OpenCV's predefined dictionary ``name`` (e.g. ``DICT_4X4_50``); an unknown name is an :class:`InputError`."""
+    """OpenCV's predefined dictionary ``name`` (e.g. ``DICT_4X4_50``); an unknown name is a :class:`~jawgauge.io.ParameterError`."""
     key = str(name).strip().upper()
     if key not in DICTIONARY_NAMES:
         close = [n for n in DICTIONARY_NAMES if n.startswith(key.rsplit("_", 1)[0])] or list(DICTIONARY_NAMES[:6])
-        raise InputError(None, f"unknown ArUco dictionary '{name}'", f"pass --dict with one of OpenCV's names, e.g. {', '.join(close[:6])}")
+        raise ParameterError("dictionary", f"unknown ArUco dictionary '{name}'", f"give {{name}} one of OpenCV's names, e.g. {', '.join(close[:6])}")
     return cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, key))
+
+
+#: what to check when no marker is found; the front door names its own flags for ``dictionary`` and ``ids``
+NO_MARKER_FIX = "check {dictionary} (the printed marker's dictionary) and {ids}, and that the marker is in view, in focus and lit"
 
 
 class NoMarkerError(InputError):
@@ -773,7 +777,7 @@ class MarkerTrack:
         """The same track in the frame of the camera model's joint plane (the board of ``calibrate --plane-image``)."""
         if camera.plane_rvec is None:
             raise InputError(None, "the camera model has no joint plane (no 'plane' in camera.json)",
-                             "measure one with jawgauge calibrate --plane-image, or use --frame camera")
+                             "measure one (calibration.plane.estimate_plane_pose, CameraModel.with_plane), or keep the track in the camera's frame")
         Rp = camera.plane_rotation
         tp = np.asarray(camera.plane_tvec, float)
         pos = (self.position_m - tp) @ Rp  # rows: Rp^T (x - tp)
@@ -923,7 +927,7 @@ def track_markers(frames: Iterable, camera: CameraModel, config: MarkerConfig = 
     if not dets:
         which = f"with ids {list(config.ids)} " if config.ids is not None else ""
         raise NoMarkerError(path, f"no {config.dictionary} marker {which}was found in any of the {len(numbers)} frames",
-                         "check --dict (the printed marker's dictionary) and --ids, and that the marker is in view, in focus and lit")
+                         NO_MARKER_FIX.format(dictionary="the dictionary", ids="the ids"))
     if config.edge_shift and config.corners == "edges":
         dets = _input_shift(dets, config, camera)
     return _assemble(np.array(numbers), np.array(times), dets, config, camera)

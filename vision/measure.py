@@ -21,7 +21,7 @@ import numpy as np
 
 from jawgauge.angles import ANGLE_COLUMNS
 from jawgauge.frames import UNREADABLE, UnreadableFrame
-from jawgauge.io import InputError, write_csv
+from jawgauge.io import InputError, ParameterError, write_csv
 from jawgauge.progress import progress
 
 from .background import StaticScene, static_scene
@@ -441,6 +441,8 @@ def measure_frames(frames, config: MeasureConfig = MeasureConfig(), *, show_prog
     ------
     InputError
         When ``config.zero_frame`` is not among the frames or has no ok edge.
+    ParameterError
+        When a frame cannot be measured with this ``roi`` (parameter ``roi``).
 
     Examples
     --------
@@ -467,7 +469,7 @@ def measure_frames(frames, config: MeasureConfig = MeasureConfig(), *, show_prog
         try:
             m = measure_image(image, config, state)
         except ValueError as exc:
-            raise InputError(None, f"frame {n} cannot be measured ({exc})", "check the frame source and the --roi", line=int(n), what="frame") from None
+            raise ParameterError("roi", f"frame {n} cannot be measured ({exc})", "check the frame source and {name}", line=int(n), what="frame") from None
         busy += time.perf_counter() - t0
         state = m.state
         m = dataclasses.replace(m, frame=int(n), time_s=float(t), state=None)

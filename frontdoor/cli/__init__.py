@@ -69,6 +69,16 @@ def _check_rrd_option(args) -> None:
         raise InputError(rrd, "a Rerun recording file ends in .rrd", f"name it e.g. {args.command}.rrd")
 
 
+def _flag(parser: argparse.ArgumentParser, command: str, parameter: str) -> str | None:
+    """The command's flag whose value is the library's ``parameter`` (``dest``), e.g. ``--dict`` for ``dictionary``; None if none."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction) and command in action.choices:
+            for option in action.choices[command]._actions:
+                if option.dest == parameter and option.option_strings:
+                    return max(option.option_strings, key=len)
+    return None
+
+
 def main(argv=None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -79,7 +89,7 @@ def main(argv=None) -> int:
         print(f"jawgauge {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except ParameterError as exc:  # a library's bad parameter: said with its command-line flag
-        print(f"jawgauge {args.command}: error: {exc.as_input_error()}", file=sys.stderr)
+        print(f"jawgauge {args.command}: error: {exc.as_input_error(_flag(parser, args.command, exc.parameter))}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"jawgauge {args.command}: interrupted; nothing was written", file=sys.stderr)

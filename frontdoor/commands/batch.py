@@ -110,6 +110,7 @@ def _step(args):
 def _evaluate_step(args):
     from ..control.stage import load_model
     from ..pipeline import batch
+    from ..pipeline.train import RETRAIN
     from ..pipeline.evaluate import closed_loop_config
 
     config = closed_loop_config(cycles=args.cycles, measured_by=args.measured_by, camera_fps=args.camera_fps)
@@ -117,7 +118,7 @@ def _evaluate_step(args):
     if args.profile or args.seed:
         closed_loop_config(profiles=args.profile or ["sine"])  # an unknown profile stops the batch before it starts
         cases += batch.sweep_cases(args.profile or ["sine"], args.seed or ["0"])
-    return batch.EvaluateStep(config=config, model_path=_checked(args.model, load_model)), cases
+    return batch.EvaluateStep(config=config, model_path=_checked(args.model, lambda p: load_model(p, retrain=RETRAIN))), cases
 
 
 def _absolute(path):

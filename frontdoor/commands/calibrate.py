@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import sys
 
-from ..io import InputError, read_json, write_json
+from ..io import InputError, ParameterError, read_json, write_json
 
 
 def register(sub):
@@ -78,8 +78,11 @@ def run(args) -> int:
         )
     plane_txt = ""
     if args.plane_image:
-        pboard = parse_board(args.plane_board) if args.plane_board else board
-        pose = estimate_plane_pose(args.plane_image, pboard, K, dist, offset_m=args.plane_offset_m)
+        try:
+            pboard = parse_board(args.plane_board) if args.plane_board else board
+            pose = estimate_plane_pose(args.plane_image, pboard, K, dist, offset_m=args.plane_offset_m)
+        except ParameterError as exc:  # the plane's board is --plane-board's (its default is --board's)
+            raise exc.as_input_error("--plane-board") from None
         content["plane"] = pose.to_json()
         plane_txt = f", plane tilt {pose.tilt_deg:.2f} deg at {pose.distance_m:.4f} m (rms {pose.rms_px:.3f} px)"
     # the written file must load as the shared camera model

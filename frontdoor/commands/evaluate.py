@@ -62,13 +62,14 @@ def run(args) -> int:
 def _closed_loop(args, rec) -> int:
     from ..control.stage import load_model
     from ..pipeline.evaluate import closed_loop_config, run_closed_loop_evaluation
+    from ..pipeline.train import RETRAIN
 
     if args.baseline or args.as_recorded:
         raise InputError(None, "--baseline and --as-recorded evaluate recorded runs, not the simulated closed loop", "give the recordings, not --simulate")
     profiles = tuple(args.profile or ["sine"])
     config = closed_loop_config(profiles=profiles, cycles=args.cycles, seed=args.seed, measured_by=args.measured_by, camera_fps=args.camera_fps,
                                 warmup_cycles=args.warmup_cycles)
-    model = load_model(args.model) if args.model else None
+    model = load_model(args.model, retrain=RETRAIN) if args.model else None
     res = run_closed_loop_evaluation(rec, args.out, model=model, config=config, log=lambda m: print(f"evaluate: {m}"), rrd=args.rrd,
                                      overwrite=args.overwrite)
     out = Path(args.out)

@@ -60,7 +60,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import ClassVar
 
-from ..io import InputError, atomic_directory, atomic_write_text, check_outside_input, read_json, write_json
+from ..io import InputError, ParameterError, atomic_directory, atomic_write_text, check_outside_input, read_json, write_json
 from ..progress import progress
 
 __all__ = [
@@ -255,6 +255,7 @@ class EvaluateStep:
 
     def run(self, item: BatchItem) -> str:
         from ..control.stage import load_model
+        from .train import RETRAIN
         from .evaluate import ClosedLoopConfig, evaluate_closed_loop, write_evaluation
 
         profile, seed = parse_case(item.source)
@@ -263,7 +264,7 @@ class EvaluateStep:
             config = dataclasses.replace(base, profiles=(profile,), seed=seed)
         except ValueError as exc:
             raise InputError(None, f"case {item.source!r}: {exc}", "give cases as PROFILE:SEED with a profile of sine, uniform, accel, variable, mixed") from None
-        model = load_model(self.model_path) if self.model_path else None
+        model = load_model(self.model_path, retrain=RETRAIN) if self.model_path else None
         res = evaluate_closed_loop(model, config)
         write_evaluation(item.output, res, overwrite=True)
         return f"{profile}, {res['profiles'][profile]['cycles']} cycles, measured by {res['measured_by']}: " + ", ".join(
@@ -467,7 +468,8 @@ def run_item(step, item: BatchItem, force: bool = False) -> ItemResult:
 
     Skips the input when its output exists, validates and was made from this
     input with these options (unless ``force``); otherwise runs the step,
-    then writes the provenance record. An :class:`InputError` or any other
+    then writes the provenance record. An :class:`InputError`, a
+    :class:`~jawgauge.io.ParameterError` (said with its flag) or any other
     exception becomes a ``failed`` result with its message (and, for an
     unexpected one, the traceback).
     """
@@ -486,6 +488,8 @@ def run_item(step, item: BatchItem, force: bool = False) -> ItemResult:
         return _result(item, "ok", t0, message + note)
     except InputError as exc:
         return _result(item, "failed", t0, str(exc))
+    except ParameterError as exc:  # a bad option, said with its flag (the single command's wording)
+        return _result(item, "failed", t0, str(exc.as_input_error()))
     except Exception as exc:  # a bug, not a bad input: keep going, keep the traceback
         return _result(item, "failed", t0, f"unexpected {type(exc).__name__}: {exc} (a bug: please report it with summary.json)",
                        traceback.format_exc())

@@ -28,7 +28,7 @@ from ..frames import open_source
 from ..io import InputError
 from ..rerun_log import CAMERA_MARKERS, MARKERS, WORLD_PATHS, as_points_px, as_times, marker_path, open_run_log, run_logger, spatial_blueprint, viewer_image
 from ..vision.camera import CameraModel
-from ..vision.markers import MarkerConfig, MarkerTrack, NoMarkerError, suggest_dictionaries, track_markers
+from ..vision.markers import NO_MARKER_FIX, MarkerConfig, MarkerTrack, NoMarkerError, suggest_dictionaries, track_markers
 from .scene import log_world
 
 __all__ = ["track_input", "MarkerConfig", "log_marker_outlines", "log_marker_track"]
@@ -81,7 +81,7 @@ def _with_suggestion(exc: NoMarkerError, source, config: MarkerConfig) -> InputE
     except InputError:
         found = {}
     if not found:
-        return exc
+        return InputError(exc.path, exc.problem, NO_MARKER_FIX.format(dictionary="--dict", ids="--ids"), line=exc.line)
     names = "; ".join(f"{name} (ids {ids})" for name, ids in found.items())
     return InputError(exc.path, exc.problem + f"; the frames do show markers of {names}",
                       f"pass --dict with the printed marker's dictionary (one of the family found, e.g. {next(iter(found))})", line=exc.line)

@@ -50,7 +50,11 @@ __all__ = [
     "predict_recording_stages",
     "log_training",
     "log_stages",
+    "RETRAIN",
 ]
+
+#: the fix for a model file that cannot be used, in the command line's words (``control.stage.load_model(path, retrain=RETRAIN)``)
+RETRAIN = "retrain with this version: jawgauge train RECORDING --out DIR"
 
 #: the motor's travel from its turn as a share of the play the drive's current shows online, and whether
 #: it moves (see control.features; benchmarks/bench_cross_session.py and bench_cross_instrument.py for the figures)
