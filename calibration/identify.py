@@ -50,6 +50,7 @@ from jawgauge.control.wire import (
     ratio_groups,
 )
 from jawgauge.io import InputError
+from jawgauge.report import JsonReport
 
 __all__ = [
     "Identifiability",
@@ -59,6 +60,7 @@ __all__ = [
     "ParticleSwarm",
     "WireIdentifier",
     "identify",
+    "Identification",
     "FORMAT",
     "whitening",
 ]
@@ -490,8 +492,15 @@ def rms(r) -> float:
 
 
 # ------------------------------------------------------------------ the report
+@dataclass(frozen=True, eq=False)
+class Identification(JsonReport):
+    """:func:`identify`'s result: reads as identification.json (``result["rank"]``); ``estimator`` is the fitted :class:`WireIdentifier`."""
+
+    estimator: "WireIdentifier" = field(default=None, repr=False)
+
+
 def identify(table, *, method: str = "lm", nominal: WireModel | None = None, seed: int | None = 0, heldout=None,
-             pso: ParticleSwarm | None = None) -> dict:
+             pso: ParticleSwarm | None = None) -> "Identification":
     """Identify the wire model from a poses table: the content of ``identification.json``.
 
     Parameters
@@ -505,11 +514,11 @@ def identify(table, *, method: str = "lm", nominal: WireModel | None = None, see
 
     Returns
     -------
-    dict
-        Format ``jawgauge-identification/1`` (docs/identification.md): ``parameters``,
+    Identification
+        Reads as format ``jawgauge-identification/1`` (docs/identification.md): ``parameters``,
         ``rank``, ``n_parameters``, ``identifiable_combinations``, ``fit``,
         ``methods``; and ``singular_values``, ``null_directions``, ``gauge``,
-        ``noise_motor_deg``, ``heldout``, ``warnings``.
+        ``noise_motor_deg``, ``heldout``, ``warnings``; ``.estimator`` the fitted model.
     """
     nominal = nominal or WireModel.nominal()
     fit_rows = table.subset(~table.heldout)
@@ -541,7 +550,7 @@ def identify(table, *, method: str = "lm", nominal: WireModel | None = None, see
         held = {"n_poses": int(len(hq)), "motor_rms_deg_nominal": rms(motor_angles_deg(hq, nom) - hm),
                 "motor_rms_deg_identified": rms(predicted - hm),
                 "per_motor_rms_deg_identified": [rms(predicted[:, j] - hm[:, j]) for j in range(N_JOINTS)]}
-    return {
+    return Identification({
         "format": FORMAT,
         "parameters": params,
         "rank": int(ident.rank),
@@ -557,12 +566,11 @@ def identify(table, *, method: str = "lm", nominal: WireModel | None = None, see
         "noise_scale": est.noise_scale_,
         "heldout": held,
         "warnings": list(ident.warnings),
-        "_estimator": est,
-    }
+    }, estimator=est)
 
 
-def public(result: dict) -> dict:
-    """The JSON-ready part of :func:`identify`'s result (private keys dropped)."""
+def public(result) -> dict:
+    """The JSON-ready part of :func:`identify`'s result (a plain dict's private ``_`` keys dropped)."""
     return {k: v for k, v in result.items() if not k.startswith("_")}
 
 

@@ -264,8 +264,8 @@ class SyncResult:
                 "Fix: record the camera trigger (drive.csv trigger column: --method trigger, to the drive tick), "
                 "or pass --lag-s S with the lag measured on a triggered run (apparent_transmission_lag_s)")
 
-    def to_dict(self) -> dict:
-        """Plain data for sync.json (the ``used`` mask is left out)."""
+    def to_json(self) -> dict:
+        """The sync.json document (docs/sync.md; the ``used`` mask is left out); the front door adds the recording's fields."""
         d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "used"}
         d["direction_offsets_deg"] = {"up": float(self.direction_offsets_deg[0]), "down": float(self.direction_offsets_deg[1])}
         d["transmission_lag_bound_s"] = [float(v) for v in self.transmission_lag_bound_s]

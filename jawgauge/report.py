@@ -10,7 +10,7 @@ Examples
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 __all__ = ["JsonReport"]
 
@@ -39,3 +39,11 @@ class JsonReport(Mapping):
     def to_json(self) -> dict:
         """The JSON document (a shallow copy of ``report``)."""
         return dict(self.report)
+
+    def with_entries(self, **entries):
+        """The same result with these document entries set (an existing key keeps its place): never changed in place.
+
+        >>> JsonReport({"a": 1}).with_entries(b=2).to_json()
+        {'a': 1, 'b': 2}
+        """
+        return replace(self, report={**self.report, **entries})

@@ -510,7 +510,7 @@ def test_an_unknown_lag_is_bounded_by_the_instrument_class_and_said():
     assert r.drift_sigma_ppm == pytest.approx(math.hypot(r.clock_drift_sigma_ppm, r.lag_drift_sigma_ppm))
     assert abs(err) <= math.sqrt(3) * r.offset_sigma_s
     assert r.lag_limited and "--lag-s" in r.lag_warning() and "trigger" in r.lag_warning()
-    d = r.to_dict()
+    d = r.to_json()
     assert d["lag_limited"] and d["transmission_lag_source"] == "instrument class" and d["transmission_lag_bound_s"][1] == pytest.approx(bound.bound_s[1])
 
 
@@ -537,7 +537,7 @@ def test_trigger_match_is_not_fooled_by_a_lag_below_a_frame_period():
     assert r.method == "trigger" and not r.lag_limited
     # the clock within the drive tick (1 ms); the old nearest-to-the-angles rule took the edge one period (20 ms) early
     assert abs(r.offset_s - 0.0123) < 1e-3
-    assert r.to_dict()["apparent_transmission_lag_s"] == pytest.approx(LAG_S, abs=1e-3)
+    assert r.to_json()["apparent_transmission_lag_s"] == pytest.approx(LAG_S, abs=1e-3)
 
 
 def test_sync_command_says_when_it_cannot_be_trusted(tmp_path, capsys):

@@ -28,7 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from ..calibration.arm_discrepancy import diagnose_arm
-from ..calibration.identify import identify, public
+from ..calibration.identify import identify
 from ..control.wire import WireModel, motor_angles_deg
 from ..io import InputError, read_json, write_csv, write_json
 from ..poses import read_poses_csv
@@ -71,13 +71,13 @@ def run_identification(poses, out, *, method: str = "lm", nominal=None, seed: in
     result = identify(table, method=method, nominal=nom, seed=seed, heldout=test, pso=pso)
     diag = diagnose_arm(table, nominal=nom, heldout=test) if diagnose and np.count_nonzero(~table.heldout) >= 10 else None
     if diag is not None:
-        result["diagnosis"] = {"verdict": diag["verdict"], "found": diag["found"], "file": "diagnosis.json"}
+        result = result.with_entries(diagnosis={"verdict": diag["verdict"], "found": diag["found"], "file": "diagnosis.json"})
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    write_json(out / "identification.json", public(result))
+    write_json(out / "identification.json", result)
     if diag is not None:
         write_json(out / "diagnosis.json", {k: v for k, v in diag.items() if not k.startswith("_")})
-    est = result["_estimator"]
+    est = result.estimator
     fit = table.subset(~table.heldout)
     before = motor_angles_deg(fit.joint_deg, nom.vector) - fit.motor_deg
     after = est.predict(fit.joint_deg) - fit.motor_deg

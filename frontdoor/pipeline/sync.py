@@ -93,7 +93,7 @@ def sync_recording(recording, out_path=None, *, force: bool = False, angles=None
         notes.append("angles time_s differ from frames.csv t_s; frames.csv times were used")
     if replaced:
         notes.append(f"replaced existing {', '.join(replaced)} (--force)")
-    doc = res.to_dict()
+    doc = res.to_json()
     doc["notes"] = notes
     doc.update({
         "recording": str(rec_path),

@@ -4,7 +4,7 @@ Recordings (or in-memory runs) with a measured, synchronised jaw angle →
 labels ξ (:mod:`jawgauge.control.labels`) → streaming-equal features
 (:mod:`jawgauge.control.features`) → MI ranking, 70/30 split, RBF classifier
 (:mod:`jawgauge.control.stage`) → a :class:`~jawgauge.control.stage.StageModel`
-and the report dict (:func:`train_recordings`). :func:`train_simulated` trains
+and its :class:`TrainReport` (:func:`train_recordings`; report.json). :func:`train_simulated` trains
 on simulated open- and closed-loop runs and calibrates the detection bias the
 compensator corrects with (:mod:`jawgauge.control.engagement`). The Rerun
 logging of a training recording (:func:`log_training`) and the classifier's
@@ -35,12 +35,14 @@ from ..control.profiles import motion_profile
 from ..control.stage import StageClassifier, StageModel, error_rates, normal_target, save_model, with_direction
 from ..io import InputError, atomic_directory, write_json
 from ..recording import JAW_FILE, Recording, load_recording
+from ..report import JsonReport
 from ..rerun_log import log_recording, log_stage
 
 __all__ = [
     "DEFAULT_FEATURES",
     "SEED_FEATURES",
     "TrainingRun",
+    "TrainReport",
     "simulated_run",
     "run_from_recording",
     "train_recordings",
@@ -181,6 +183,20 @@ def _split(direction: np.ndarray, rng, how: str = "random", test_fraction: float
     return ~test, test
 
 
+@dataclass(frozen=True, eq=False)
+class TrainReport(JsonReport):
+    """What a training found, read as report.json (docs/train.md): ``report["error_rates"]`` etc.
+
+    Examples
+    --------
+    >>> r = TrainReport({"n_samples": 10, "error_rates": {}})
+    >>> r.with_entries(training_runs=["sim:sine"]).to_json()
+    {'n_samples': 10, 'error_rates': {}, 'training_runs': ['sim:sine']}
+    >>> r["n_samples"], len(r)
+    (10, 2)
+    """
+
+
 def train_recordings(
     recordings,
     *,
@@ -230,7 +246,7 @@ def train_recordings(
     -------
     model : StageModel (with ``info`` holding the identified play width and the
         detection bias the compensator corrects with).
-    report : dict — ``n_samples``, ``train_seconds``, ``features`` (Table 1),
+    report : TrainReport (report.json) — ``n_samples``, ``train_seconds``, ``features`` (Table 1),
         ``error_rates`` (Table 2), ``labels`` (their floor, and their agreement
         with the true stage where known), ``error_rates_vs_true_stage`` (where
         the simulator's stage is known), ``split``, ``hyper_parameters``.
@@ -277,7 +293,7 @@ def train_recordings(
         {**row, "symbol": SEED_SYMBOLS.get(row["name"], row["name"]), "selected": row["name"] in selected}
         for row in clf.mutual_information_
     ]
-    report = {
+    report = {  # report.json, in this order
         "n_samples": int(len(xk)),
         "train_seconds": float(train_seconds),
         "total_seconds": float(time.perf_counter() - t_all),
@@ -297,7 +313,7 @@ def train_recordings(
         report["error_rates_vs_true_stage"] = {part: error_rates(normal_target(truth[sel], dk[sel]), normal[part], dk[sel]) for part, sel in parts.items()}
     if held_lab is not None:
         report["heldout"] = {"recordings": [r.name for r in held], "n_samples": n_held, "per_run": held_per_run}
-    return model, report
+    return model, TrainReport(report)
 
 
 def _heldout_rates(model: StageModel, held_lab) -> tuple[dict, int, list]:
@@ -562,9 +578,8 @@ def train_simulated(
             log(f"training round {k + 1}: {report['n_samples']} samples")
     if rounds > 1:
         model = _calibrate_play_bias(model, closed_loop_profiles, seed=seed + 1900, duration_s=closed_loop_duration_s, plant_config=plant_config, compensator_config=compensator_config)
-        report["play"] = model.info
-    report["training_runs"] = [r.name for r in runs]
-    return model, report
+        report = report.with_entries(play=model.info)
+    return model, report.with_entries(training_runs=[r.name for r in runs])
 
 
 def _calibrate_play_bias(model, profiles, *, seed, duration_s, plant_config, compensator_config):
@@ -596,7 +611,7 @@ def _calibrate_play_bias(model, profiles, *, seed, duration_s, plant_config, com
     return replace(model, info=info)
 
 
-def write_training(out, model: StageModel, report: dict, *, overwrite: bool = False) -> Path:
+def write_training(out, model: StageModel, report: TrainReport, *, overwrite: bool = False) -> Path:
     """Write ``out/model.json`` and ``out/report.json`` (whole folder or nothing)."""
     out = Path(out)
     with atomic_directory(out, overwrite=overwrite) as tmp:
