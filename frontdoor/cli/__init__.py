@@ -36,6 +36,7 @@ COMMANDS = (
     "track-markers",
     "repeatability",
     "filter-tremor",
+    "teleop",
     "view",
 )
 

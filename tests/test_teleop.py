@@ -1,0 +1,118 @@
+"""The master–slave loop: mapping, clutch, zones' force, tremor, and the teleop command measured by the tracked marker.
+
+Tolerances: the IK stops within 1e-6 mm of its command (so a loop without a
+filter follows its reference to that); a tremor of 0.3 mm RMS per master axis
+is 0.15 mm at scale 0.5, so a path that removed none would miss the
+reference by ~0.26 mm RMS in 3-D; the marker's depth from a 48 px square at
+0.2 m with corner noise ~0.05 px is good to ≈ 0.2 m·0.05/48·√2 ≈ 0.3 mm.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from jawgauge.cli import main
+from jawgauge.control.safety import SphericalZone
+from jawgauge.control.teleop import TeleopConfig, default_zone, loop_figures, reach_and_grasp, rotation_about_z, run_teleop, simulate_operator
+from jawgauge.io import InputError
+from jawgauge.pipeline.teleop import read_master_csv, run_teleop_step, write_master_csv
+from jawgauge.rerun_log import read_rrd
+
+
+def _line(n=120, axis=0, amp=0.01):
+    t = np.arange(n) / 100.0
+    m = np.zeros((n, 3))
+    m[:, axis] = amp * (1 - np.cos(np.pi * t / t[-1])) / 2
+    return t, m
+
+
+def test_increments_are_rotated_scaled_and_followed():
+    t, m = _line()
+    cfg = TeleopConfig(tremor_filter="none", rotation=rotation_about_z(90.0), motion_scale=0.4, zones=())
+    run = run_teleop(t, m, np.ones(len(t), bool), cfg)
+    moved = run.reference_mm[-1] - run.reference_mm[0]
+    assert np.allclose(moved, [0.0, 0.4 * 10.0, 0.0], atol=1e-9)  # master +x 10 mm -> slave +y 4 mm
+    assert np.max(np.linalg.norm(run.slave_mm - run.reference_mm, axis=1)) < 1e-5 and run.reached.all()
+    # the motors are the wire model's for the IK's joints
+    assert np.allclose(cfg.arm.wire.joint_angles_deg(run.motor_deg), run.joint_deg, atol=1e-9)
+
+
+def test_the_clutch_reindexes():
+    t, m = _line(200)
+    clutch = np.ones(200, bool)
+    clutch[60:140] = False  # let go: the hand goes on, the slave stays
+    run = run_teleop(t, m, clutch, TeleopConfig(tremor_filter="none", rotation=np.eye(3), motion_scale=1.0, zones=()))
+    assert np.allclose(run.reference_mm[60:140], run.reference_mm[59], atol=1e-12)
+    # after re-engaging only the increments from there on count: the master's motion while open is dropped
+    expected = (m[59, 0] - m[0, 0]) + (m[-1, 0] - m[140, 0])
+    assert run.reference_mm[-1, 0] - run.reference_mm[0, 0] == pytest.approx(expected * 1e3, abs=1e-9)
+
+
+def test_the_zone_pushes_the_master_back():
+    cfg = TeleopConfig(tremor_filter="none", rotation=rotation_about_z(90.0), motion_scale=0.5, zones=())
+    home = run_teleop(np.arange(2) / 100.0, np.zeros((2, 3)), np.ones(2, bool), cfg).reference_mm[0] * 1e-3
+    zone = SphericalZone(tuple(home), 0.002)  # 2 mm about the home tip, slave frame
+    cfg = TeleopConfig(tremor_filter="none", rotation=rotation_about_z(90.0), motion_scale=0.5, zones=(zone,), zone_damping_n_s_per_m=0.0)
+    t, m = _line(100, axis=0, amp=0.01)  # master +x 10 mm -> slave +y 5 mm: 3 mm outside
+    run = run_teleop(t, m, np.ones(100, bool), cfg)
+    f = run.force_n[-1]
+    # P at the slave is +y 3 mm; at the master R^T P / scale = +x... 6 mm, so F = -K * 6 mm along master x
+    assert f == pytest.approx([-cfg.zone_stiffness_n_per_m * 0.006, 0.0, 0.0], abs=1e-9)
+    assert np.allclose(run.force_n[:10], 0.0)
+
+
+@pytest.fixture(scope="module")
+def session():
+    cfg = TeleopConfig(tremor_filter="wflc")
+    cfg = TeleopConfig(tremor_filter="wflc", zones=(default_zone(cfg),))
+    return cfg, simulate_operator(reach_and_grasp(cfg), cfg, np.random.default_rng(3))
+
+
+def test_the_simulated_reach_and_grasp_is_followed_and_the_tremor_removed(session):
+    cfg, s = session
+    run = s.run
+    assert run.reached.all()
+    f = loop_figures(run.t_s, run.reference_mm, run.slave_mm, rate_hz=cfg.rate_hz, zones=cfg.zones)
+    assert f.rms_mm < 1.0 and f.tremor_power_removed >= 0.9
+    none = loop_figures(run.t_s, run.reference_mm, run.reference_mm + 0.0, rate_hz=cfg.rate_hz)
+    assert none.tremor_power_removed == pytest.approx(0.0, abs=1e-12)
+    # the operator was pushed back: the intent went beyond the zone, the slave less far
+    assert np.max(np.linalg.norm(run.force_n, axis=1)) > 0.1 and 0 < f.zone_depth_mm[0]
+
+
+def test_master_csv_round_trip_and_errors(tmp_path):
+    t, m = _line(50)
+    clutch = np.ones(50, int)
+    write_master_csv(tmp_path / "m.csv", t, m, clutch)
+    t2, m2, c2 = read_master_csv(tmp_path / "m.csv", 100.0)
+    assert np.allclose(m2, m) and c2.all()
+    text = (tmp_path / "m.csv").read_text().splitlines()
+    text[5] = text[5].rsplit(",", 1)[0] + ",3"
+    (tmp_path / "bad.csv").write_text("\n".join(text) + "\n")
+    with pytest.raises(InputError, match="clutch is 3") as e:
+        read_master_csv(tmp_path / "bad.csv", 100.0)
+    assert "line 6" in str(e.value) and "bad.csv" in str(e.value)
+    with pytest.raises(InputError, match="rate"):
+        read_master_csv(tmp_path / "m.csv", 50.0)
+
+
+def test_the_command_measures_the_slave_by_its_tracked_marker(tmp_path):
+    t, m = _line(300, axis=1, amp=0.02)
+    m[:, 2] = 0.004 * np.sin(2 * np.pi * 0.7 * t)
+    write_master_csv(tmp_path / "master.csv", t, m, np.ones(300, int))
+    before = (tmp_path / "master.csv").read_bytes()
+    assert main(["teleop", str(tmp_path / "master.csv"), "--out", str(tmp_path / "run"), "--camera-fps", "25", "--filter", "seed"]) == 0
+    assert (tmp_path / "master.csv").read_bytes() == before
+    import json
+    rep = json.loads((tmp_path / "run" / "teleop.json").read_text())
+    assert rep["camera"]["tracked_ok"] == rep["camera"]["frames"] == 75
+    assert rep["tracking_error_mm"]["rms"] < 0.3
+    assert rep["consistency"]["tracked"]["rms_mm"] < 1.0
+    data = read_rrd(tmp_path / "run" / "teleop.rrd")
+    assert data["world/slave"].rows == 300 and data["world/reference"].rows == 300 and "world/zones/zone0" in data
+    assert data["camera/image"].rows == 75
+    # bad input: exit 2, nothing written
+    (tmp_path / "bad.csv").write_text("t_s,x_m,y_m\n0,0,0\n")
+    assert main(["teleop", str(tmp_path / "bad.csv"), "--out", str(tmp_path / "run2")]) == 2
+    assert not (tmp_path / "run2").exists()
