@@ -247,7 +247,7 @@ def run_teleop(t_s, master_m, clutch, config: TeleopConfig = TeleopConfig()) -> 
     >>> run = run_teleop(t, m, np.ones(200, bool), TeleopConfig(tremor_filter="none", rotation=np.eye(3)))
     >>> bool(np.abs(run.slave_mm - run.reference_mm).max() < 1e-5)   # no filter: the slave follows to the IK's tolerance
     True
-    >>> round(float(run.reference_mm[-1, 0] - run.reference_mm[0, 0]), 6) == round(0.5 * (m[-1, 0] - m[0, 0]) * 1e3, 6)   # scale 0.5
+    >>> bool(abs(run.reference_mm[-1, 0] - run.reference_mm[0, 0] - 0.5 * (m[-1, 0] - m[0, 0]) * 1e3) < 1e-9)   # scale 0.5
     True
     """
     t = np.asarray(t_s, float)
