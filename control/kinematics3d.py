@@ -80,6 +80,13 @@ JOINT_KINDS = (("rigid", "x"), ("rigid", "z"), ("rigid", "y"), ("rigid", "y"), (
 HOME_JOINTS_DEG = (0.0, 0.0, 20.0, -35.0, 10.0, 15.0)
 
 _AXES = {"x": np.array([1.0, 0.0, 0.0]), "y": np.array([0.0, 1.0, 0.0]), "z": np.array([0.0, 0.0, 1.0])}
+#: a × x per bending axis: the direction a section's tip leaves its tangent towards
+_BEND = {"y": np.array([0.0, 0.0, -1.0]), "z": np.array([0.0, 1.0, 0.0])}
+
+
+def _cross(a, b) -> np.ndarray:
+    """a × b of two 3-vectors (np.cross is slow on single vectors: the loop's inner step)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
 @dataclass(frozen=True)
@@ -117,7 +124,10 @@ class HybridArm:
 def _rot(axis: np.ndarray, angle_rad: float) -> np.ndarray:
     """Rotation about a unit axis (Rodrigues)."""
     k = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
-    return np.eye(3) + math.sin(angle_rad) * k + (1.0 - math.cos(angle_rad)) * (k @ k)
+    return _EYE3 + math.sin(angle_rad) * k + (1.0 - math.cos(angle_rad)) * (k @ k)
+
+
+_EYE3 = np.eye(3)
 
 
 def _arc_coefficients(theta: float) -> tuple[float, float, float, float]:
@@ -159,7 +169,7 @@ def joint_frames(joint_deg, arm: HybridArm = HybridArm()) -> np.ndarray:
         else:
             sinc, cosc, _, _ = _arc_coefficients(q[i])
             step[:3, :3] = _rot(a, q[i])
-            step[:3, 3] = L[i] * (sinc * _AXES["x"] + cosc * np.cross(a, _AXES["x"]))
+            step[:3, 3] = L[i] * (sinc * _AXES["x"] + cosc * _BEND[axis_name])
         T = T @ step
     frames[N_JOINTS] = T
     tool = np.eye(4)
@@ -194,21 +204,23 @@ def position_jacobian(joint_deg, arm: HybridArm = HybridArm()) -> np.ndarray:
     continuum section: the derivative of its own arc in the world plus
     ``a × (p − o_end)`` for everything beyond it (o_end: the section's end).
     """
-    q = np.radians(_check_joints(joint_deg).reshape(N_JOINTS))
-    frames = joint_frames(np.degrees(q), arm)
+    q_deg = _check_joints(joint_deg).reshape(N_JOINTS)
+    return _jacobian(joint_frames(q_deg, arm), np.radians(q_deg), arm.link_lengths_mm)
+
+
+def _jacobian(frames: np.ndarray, q: np.ndarray, L) -> np.ndarray:
     p = frames[-1, :3, 3]
-    L = arm.link_lengths_mm
     J = np.empty((3, N_JOINTS))
     for i, (kind, axis_name) in enumerate(JOINT_KINDS):
         R_b, o_b = frames[i, :3, :3], frames[i, :3, 3]
         a_loc = _AXES[axis_name]
         a_w = R_b @ a_loc
         if kind == "rigid":
-            J[:, i] = np.cross(a_w, p - o_b)
+            J[:, i] = _cross(a_w, p - o_b)
         else:
             _, _, dsinc, dcosc = _arc_coefficients(q[i])
-            d_arc = L[i] * (dsinc * _AXES["x"] + dcosc * np.cross(a_loc, _AXES["x"]))
-            J[:, i] = R_b @ d_arc + np.cross(a_w, p - frames[i + 1, :3, 3])
+            d_arc = L[i] * (dsinc * _AXES["x"] + dcosc * _BEND[axis_name])
+            J[:, i] = R_b @ d_arc + _cross(a_w, p - frames[i + 1, :3, 3])
     return J
 
 
@@ -270,14 +282,14 @@ def solve_position(target_mm, start_deg, arm: HybridArm = HybridArm(), *, tol_mm
     best_q, best_err = q.copy(), math.inf
     it = 0
     for it in range(1, max_iter + 1):
-        p = tip_position_mm(np.degrees(q), arm)
-        e = target - p
+        frames = joint_frames(np.degrees(q), arm)
+        e = target - frames[-1, :3, 3]
         err = float(np.linalg.norm(e))
         if err < best_err:
             best_q, best_err = q.copy(), err
         if err < tol_mm:
             break
-        J = position_jacobian(np.degrees(q), arm)
+        J = _jacobian(frames, q, arm.link_lengths_mm)
         # joints at a limit that the step would push further are frozen for this step (their column dropped)
         free = ~(((q >= limit - 1e-12) & (J.T @ e > 0)) | ((q <= -limit + 1e-12) & (J.T @ e < 0)))
         Jf = J[:, free]

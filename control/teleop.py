@@ -25,6 +25,8 @@ At the master's rate (the seed's Omega.7: 100 Hz), every sample k:
    the operator re-indexes); its penetration P is taken at the reference and
    brought back to the master (Rᵀ·P/scale), V is the master's backward-difference
    velocity, and the force goes to the master (zero while the clutch is open).
+   ``zone_on="filtered"`` takes P at the slave's command and V from the
+   filtered increments instead.
 
 :func:`run_teleop` runs a recorded master trajectory (the force is computed
 and returned, but cannot act on a recording); :func:`simulate_operator` closes
@@ -103,6 +105,9 @@ class TeleopConfig:
         edges ``filter_band_hz``) or ``none``
     zones : safety zones in the slave's base frame (metres)
     zone_stiffness_n_per_m, zone_damping_n_s_per_m : K and C at the master
+    zone_on : ``raw`` (default, the seed's zone on the device's own reading): P at the reference (the
+        unfiltered scaled master), V the raw master velocity; ``filtered``: P at the slave's command, V the
+        filtered master velocity (the tremor does not shake the force; no smaller depths on the reach-and-grasp)
     arm : the slave arm; ``home_deg`` its joints at the start
     """
 
@@ -115,6 +120,7 @@ class TeleopConfig:
     zones: tuple = ()
     zone_stiffness_n_per_m: float = 300.0
     zone_damping_n_s_per_m: float = 2.0
+    zone_on: str = "raw"
     arm: HybridArm = field(default_factory=HybridArm)
     home_deg: tuple = HOME_JOINTS_DEG
 
@@ -128,6 +134,8 @@ class TeleopConfig:
             raise ValueError(f"motion_scale must be positive, got {self.motion_scale}")
         if self.tremor_filter not in TREMOR_FILTERS:
             raise ValueError(f"tremor_filter must be one of {TREMOR_FILTERS}, got {self.tremor_filter!r}")
+        if self.zone_on not in ("filtered", "raw"):
+            raise ValueError(f"zone_on must be 'filtered' or 'raw', got {self.zone_on!r}")
         if self.zone_stiffness_n_per_m < 0 or self.zone_damping_n_s_per_m < 0:
             raise ValueError("zone stiffness and damping must be >= 0")
         object.__setattr__(self, "zones", tuple(self.zones))
@@ -185,12 +193,13 @@ class _Loop:
         self.prev_clutch = False
 
     def force(self, m, v, clutch: bool) -> np.ndarray:
-        """The zones' force on the master (N) at master position m, velocity v, given the current reference."""
+        """The zones' force on the master (N) at master position m, velocity v, at the command (or the reference)."""
         f = np.zeros(3)
         if not clutch:
             return f
+        at = self.command if self.cfg.zone_on == "filtered" else self.reference
         for zone in self.cfg.zones:
-            seen = _ZoneAtMaster(zone, self.reference * 1e-3, self.cfg.R, self.cfg.motion_scale)
+            seen = _ZoneAtMaster(zone, at * 1e-3, self.cfg.R, self.cfg.motion_scale)
             f += zone_force(seen, m, v, stiffness_n_per_m=self.cfg.zone_stiffness_n_per_m, damping_n_s_per_m=self.cfg.zone_damping_n_s_per_m)[0]
         return f
 
@@ -207,6 +216,8 @@ class _Loop:
         self.q = r.joint_deg
         if not r.reached:
             self.command = r.position_mm.copy()  # re-anchor: the slave cannot follow further
+        if self.cfg.zone_on == "filtered":
+            v = df * self.cfg.rate_hz
         return r, self.force(m, v, clutch)
 
 
