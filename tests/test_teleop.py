@@ -109,6 +109,11 @@ def test_the_command_measures_the_slave_by_its_tracked_marker(tmp_path):
     assert rep["camera"]["tracked_ok"] == rep["camera"]["frames"] == 75
     assert rep["tracking_error_mm"]["rms"] < 0.3
     assert rep["consistency"]["tracked"]["rms_mm"] < 1.0
+    # markers.csv is the track-markers output, on the loop's clock (every 4th master sample at 25 fps)
+    from jawgauge.io import read_csv_columns
+    mk = read_csv_columns(tmp_path / "run" / "markers.csv", ["frame", "time_s"], integer=["frame"],
+                          known_extra=lambda c: True)
+    assert np.allclose(mk["time_s"], t[::4])
     data = read_rrd(tmp_path / "run" / "teleop.rrd")
     assert data["world/slave"].rows == 300 and data["world/reference"].rows == 300 and "world/zones/zone0" in data
     assert data["camera/image"].rows == 75

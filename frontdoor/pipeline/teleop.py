@@ -179,15 +179,16 @@ def run_teleop_step(master_csv, out_dir, config: TeleopConfig = TeleopConfig(), 
         if session is not None:
             write_master_csv(tmp / "master.csv", run.t_s, run.master_m, run.clutch)
         camera.to_json(tmp / "camera.json")
-        write_image_folder(tmp / "frames", _frames(rv, tv, scene, camera, rng), idx.tolist(), show_progress=False)
+        # camera frames numbered 0, 1, 2 … so that the folder's times (number / fps) are the loop's times
+        write_image_folder(tmp / "frames", _frames(rv, tv, scene, camera, rng), list(range(len(idx))), show_progress=False)
         track = track_input(tmp / "frames", camera, MarkerConfig(size_m=scene.marker_size_m, ids=(scene.marker_id,)), fps=camera_fps,
                             frame_ref="plane", out=tmp / "markers.csv", show_progress=show_progress)
         tracked = np.full((len(idx), 3), np.nan)
         ok = track.ok.astype(bool)
         pos = {int(f): p for f, p, g in zip(track.frame, track.position_m, ok) if g}
-        for k, f in enumerate(idx):
-            if int(f) in pos:
-                tracked[k] = pos[int(f)] * 1e3
+        for k in range(len(idx)):
+            if k in pos:
+                tracked[k] = pos[k] * 1e3
         report = _make_report(run, config, scene, camera_fps, idx, tracked, session, master_csv)
         _write_slave_csv(tmp / "slave.csv", run, idx, tracked)
         write_json(tmp / "teleop.json", report.to_json())
@@ -311,5 +312,5 @@ def _log_rrd(path, run: TeleopRun, idx, tracked, config: TeleopConfig, camera: C
         for k, zone in enumerate(config.zones):
             log_zone(log, f"zone{k}", zone)
         for k, (_, _, img) in enumerate(open_source(frames_dir, fps=config.rate_hz)):
-            log.log_frame(int(idx[k]), float(run.t_s[idx[k]]), viewer_image(img))
+            log.log_frame(k, float(run.t_s[idx[k]]), viewer_image(img))
         log.log_text("teleop: master and slave paths in the slave's base frame; the marker's camera view")
