@@ -146,6 +146,9 @@ def print_markers(quick):
             print(f"{s:5d} {rep['camera']['tracked_ok']:5d}/{rep['camera']['frames']:<4d} {te['rms']:10.3f} / {te['max']:.3f}    | "
                   f"{c['rms_mm']:13.3f} {c['max_mm']:7.3f} {100 * c['tremor_power_removed']:7.1f}% {c['delay_ms']:5.1f}ms | "
                   f"{tr['rms_mm']:16.3f} {tr['max_mm']:7.3f} {100 * tr['tremor_power_removed']:7.1f}% {tr['delay_ms']:5.1f}ms")
+            v = rep["consistency"]["tremor_free"]
+            print(f"      against the scaled master without its tremor: tracked {v['tracked_rms_mm']:.3f} mm RMS (max {v['tracked_max_mm']:.3f}), "
+                  f"true slave {v['true_slave_rms_mm']:.3f} (max {v['true_slave_max_mm']:.3f})")
             z = rep["zones"][0]
             print(f"      zone: tracked depth {z['tracked_depth_mm']:.3f} mm, true {z['slave_depth_mm']:.3f} mm, static {z['static_depth_mm']:.3f} mm "
                   f"({'within' if z['within_static_depth'] else 'BEYOND'})")

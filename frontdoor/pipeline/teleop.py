@@ -22,8 +22,10 @@ Examples
 >>> res = run_teleop_step(None, d / "out", TeleopConfig(zones=()), simulate_seed=0, camera_fps=10.0, duration_s=2.0, show_progress=False)
 >>> sorted(p.name for p in (d / "out").iterdir() if p.suffix in (".csv", ".json"))
 ['camera.json', 'markers.csv', 'master.csv', 'slave.csv', 'teleop.json']
->>> res["format"]
-'jawgauge-teleop/1'
+>>> res["format"], sorted(res["consistency"])
+('jawgauge-teleop/1', ['tracked', 'tremor_free', 'true_slave'])
+>>> bool(res["consistency"]["tremor_free"]["true_slave_rms_mm"] < 0.1)   # WFLC, 2 s: the hand's own motion followed
+True
 """
 
 from __future__ import annotations
@@ -143,7 +145,7 @@ def _frames(rv, tv, scene: MasterScene, camera: CameraModel, rng):
 
 
 def _intent_in_slave(run: TeleopRun, intent_m, config: TeleopConfig) -> np.ndarray:
-    """Where the reference would be with the hand at its intent (the same anchoring): r + scale·R·(intent − master), mm."""
+    """Where the reference would be with the master at ``intent_m`` instead (the same clutch anchoring): r + scale·R·(intent − master), mm."""
     return run.reference_mm + config.motion_scale * ((np.asarray(intent_m, float) - run.master_m) @ config.R.T) * 1e3
 
 
@@ -208,6 +210,13 @@ def _make_report(run: TeleopRun, config: TeleopConfig, scene: MasterScene, camer
         consistency["tracked"] = {"rms_mm": math.nan, "max_mm": math.nan, "tremor_power_removed": math.nan, "delay_ms": math.nan,
                                   "n_samples": int(good.sum()), "zone_depth_mm": []}
     consistency["true_slave"] = loop_figures(run.t_s, run.reference_mm, run.slave_mm, rate_hz=config.rate_hz, zones=config.zones).to_dict()
+    if session is not None:  # against the scaled master without its tremor (the hand's own motion): what the filter should leave
+        voluntary = _intent_in_slave(run, session.hand_m, config)
+        d_tr = np.linalg.norm(tracked[good] - voluntary[idx][good], axis=1)
+        d_sl = np.linalg.norm(run.slave_mm - voluntary, axis=1)
+        consistency["tremor_free"] = {"tracked_rms_mm": float(np.sqrt(np.mean(d_tr ** 2))) if len(d_tr) else math.nan,
+                                      "tracked_max_mm": float(d_tr.max()) if len(d_tr) else math.nan,
+                                      "true_slave_rms_mm": float(np.sqrt(np.mean(d_sl ** 2))), "true_slave_max_mm": float(d_sl.max())}
     track_err = np.linalg.norm(tracked[good] - run.slave_mm[idx][good], axis=1)
     zones = []
     for k, zone in enumerate(config.zones):
