@@ -86,6 +86,11 @@ __all__ = [
     "model_to_dict",
     "model_from_dict",
     "plant_effects",
+    "plain_play_model",
+    "guard_model",
+    "heldout_cost",
+    "model_label",
+    "misfit_share",
 ]
 
 FORMAT = "jawgauge-diagnosis/1"
@@ -1114,7 +1119,7 @@ def _outside_vocabulary(name: str, params: dict) -> bool:
     return v is not None and name != "coulomb_friction" and not (lo <= abs(v) <= hi)
 
 
-def _settle(current: Model, found: list, dropped: list, baseline: Model, d: DiagnosisData) -> Model:
+def _settle(current: Model, found: list, dropped: list, baseline: Model, d: DiagnosisData, compared: list | None = None) -> Model:
     """After the forward/backward search: drop what the vocabulary does not name, exchange look-alikes.
 
     1. An adopted effect whose final parameter left the vocabulary's range (a
@@ -1134,6 +1139,8 @@ def _settle(current: Model, found: list, dropped: list, baseline: Model, d: Diag
         name = f["effect"]
         if name in current.effects and name not in baseline.effects and _outside_vocabulary(name, current.effects[name]):
             without = _polish(fit_model(d, {k: v for k, v in current.effects.items() if k != name}), d)
+            if compared is not None:
+                compared.append(without)
             found.remove(f)
             dropped.append({"effect": name, "params": _public_params(name, current.effects[name]),
                             "reason": f"its fitted {EFFECTS[name]} left the vocabulary's range {EFFECT_REGISTRY[name].range}"})
@@ -1146,6 +1153,8 @@ def _settle(current: Model, found: list, dropped: list, baseline: Model, d: Diag
         w = current.effects["backlash"]["width_deg"]
         eff["coulomb_friction"]["stretch_deg"] = min(STRETCH_MAX_DEG, eff["coulomb_friction"].get("stretch_deg", 0.0) + w)
         merged = _polish(fit_model(d, eff), d)
+        if compared is not None:
+            compared.append(merged)
         c = compare(current, merged, d)
         found.remove(fb)
         dropped.append({"effect": "backlash", "params": _public_params("backlash", current.effects["backlash"]),
@@ -1161,6 +1170,8 @@ def _settle(current: Model, found: list, dropped: list, baseline: Model, d: Diag
                 continue
             rest = {k: v for k, v in current.effects.items() if k != name}
             swapped = _polish(fit_model(d, rest, new_effect=alt, refit_all=True), d)
+            if compared is not None:
+                compared.append(swapped)
             c = compare(current, swapped, d)
             fewer = _n_params(swapped) < _n_params(current)
             if _n_params(swapped) <= _n_params(current) and c["noise_gain"] > -PARSIMONY_MARGIN and (fewer or c["bic_gain"] > 0):
@@ -1172,6 +1183,182 @@ def _settle(current: Model, found: list, dropped: list, baseline: Model, d: Diag
                 break
     return current
 
+# ------------------------------------------------------------------ the guard
+PLAIN_PLAY = "plain_play"
+
+
+def model_label(model: Model) -> str:
+    """A model's effects in words: ``rigid`` or ``backlash+scale_error`` (vocabulary order)."""
+    return "+".join(model.names) or BASELINE
+
+
+def heldout_cost(model: Model, d: DiagnosisData, score: dict | None = None) -> float:
+    """Held-out misfit in units of the noise: Σ over the channels used of MSE/σ² on the held-out cycles.
+
+    The quantity whose differences :func:`compare` calls ``noise_gain``; 1 per
+    channel is a model that meets the noise exactly.
+    """
+    sc = score or score_model(model, d)
+    sig = {"angle": d.sigma_angle_deg, "current": d.sigma_current_A}
+    return float(sum(mse / sig[ch] ** 2 for ch, mse in sc["_mse"].items()))
+
+
+def plain_play_model(d: DiagnosisData) -> Model | None:
+    """The plain play, jaw = gain·play(motor, width) + offset: the simplest loop, and the reference a diagnosis must not lose to.
+
+    Its three angle parameters (``backlash`` width, ``scale_error`` gain, the
+    offset) are fitted on the fitting cycles' angle alone; its current is the
+    linear part on the same regressors as every model's (solved exactly). None
+    without an angle channel.
+
+    Examples
+    --------
+    >>> t = np.arange(0, 12, 1e-3)
+    >>> motor = 30 * np.sin(2 * np.pi * 0.5 * t)
+    >>> from jawgauge.control.effects import play_operator
+    >>> jaw = 0.9 * play_operator(motor, 3.0) + 1.0 + np.random.default_rng(0).normal(0, 0.01, t.size)
+    >>> d = prepare_data(t, motor, np.gradient(motor, t), t, jaw)
+    >>> m = plain_play_model(d)
+    >>> round(m.effects["backlash"]["width_deg"], 1), round(m.effects["scale_error"]["gain"], 2)
+    (3.0, 0.9)
+    """
+    if not d.use_angle:
+        return None
+    angle_only = replace(d, use_current=False)
+    gain = fit_model(angle_only, {}, new_effect="scale_error")
+    fitted = fit_model(angle_only, gain.effects, new_effect="backlash", refit_all=True)
+    return _finish(fitted.effects, d)
+
+
+def guard_model(final: Model, compared, d: DiagnosisData, *, plain: Model | None = None) -> tuple[Model, dict]:
+    """The model a diagnosis may end with: never worse on the held-out cycles than a simpler one it compared.
+
+    ``compared`` are every model the search scored (the baseline, each
+    candidate of each round, each adopted and each reduced model, the plain
+    play). The result is the model of ``{final} ∪ compared`` such that no model
+    with as many parameters or fewer has a lower held-out cost
+    (:func:`heldout_cost`), and no model with more parameters is better by the
+    margins an effect must pass to be added (held-out BIC gain >
+    :data:`BIC_MARGIN` and removed noise variance > :data:`NOISE_MARGIN`).
+    It is reached by moving to the best violating model until none is left;
+    each move lowers the held-out cost, so this ends, and it holds whatever
+    order the search took.
+
+    Returns ``(model, report)``; ``report`` holds ``replaced`` (the models the
+    guard moved away from, in order), ``runners_up`` (every other distinct
+    model, best first, with its held-out gap and its ``cost_gap``: how much
+    more noise variance it leaves than the final) and the ``rule``.
+    """
+    scored = {}
+    for m in [final, *compared]:
+        if m is None:
+            continue
+        label = PLAIN_PLAY if m is plain else model_label(m)
+        sc = score_model(m, d)
+        cost = heldout_cost(m, d, sc)
+        if label not in scored or cost < scored[label][2]:
+            scored[label] = (m, sc, cost)
+    # the jaw's angle is what the instrument is judged by, and the plain play predicts only it: a model whose held-out
+    # angle misfit exceeds the plain play's by more than the noise margin (in units of the angle noise variance) is
+    # not admissible, whatever it gains in the current
+    plain_mse = scored[PLAIN_PLAY][1]["_mse"].get("angle") if PLAIN_PLAY in scored else None
+
+    def admissible(lab):
+        mse = scored[lab][1]["_mse"].get("angle")
+        return plain_mse is None or mse is None or (mse - plain_mse) / d.sigma_angle_deg**2 <= NOISE_MARGIN
+
+    # the final is scored under its effects' label; a compared fit of the same effects that predicts better takes its place
+    cur_label = model_label(final)
+    replaced = []
+    if not admissible(cur_label):
+        best = min((lab for lab in scored if admissible(lab)), key=lambda lab: scored[lab][2])
+        replaced.append({"model": cur_label, "by": best, "cost_gap": float(scored[cur_label][2] - scored[best][2]),
+                         "why": "its held-out angle misfit exceeds the plain play's"})
+        cur_label = best
+    while True:
+        cur, cur_sc, cur_cost = scored[cur_label]
+        k = _n_params(cur)
+        beaten = []
+        for lab, (m, sc, cost) in scored.items():
+            if lab == cur_label or cost >= cur_cost or not admissible(lab):
+                continue
+            if _n_params(m) <= k:
+                beaten.append(lab)
+            else:
+                c = compare(cur, m, d, cur_sc, sc)
+                if c["bic_gain"] > BIC_MARGIN and c["noise_gain"] > NOISE_MARGIN:
+                    beaten.append(lab)
+        if not beaten:
+            break
+        best = min(beaten, key=lambda lab: scored[lab][2])
+        replaced.append({"model": cur_label, "by": best, "cost_gap": float(cur_cost - scored[best][2]),
+                         "why": "it predicts the held-out cycles better" + (" with no more parameters" if _n_params(scored[best][0]) <= k
+                                                                          else " by the selection margins")})
+        cur_label = best
+    cur, cur_sc, cur_cost = scored[cur_label]
+    runners = sorted((lab for lab in scored if lab != cur_label), key=lambda lab: scored[lab][2])
+    report = {
+        "model": cur_label,
+        "gap": _gap(cur_sc),
+        "replaced": replaced,
+        "runners_up": [{
+            "model": lab, "effects": list(scored[lab][0].names), "n_params": _n_params(scored[lab][0]),
+            "gap": _gap(scored[lab][1]), "cost_gap": float(scored[lab][2] - cur_cost),
+            "simpler": bool(_n_params(scored[lab][0]) <= _n_params(cur)), "admissible": bool(admissible(lab)),
+        } for lab in runners],
+        "rule": "the final model's held-out angle misfit exceeds the plain play's (jaw = gain*play(motor, width) + offset, fitted "
+                "on the fitting cycles' angle) by at most noise_margin of the angle noise variance; among such models, none the "
+                "search compared with as many parameters or fewer (the rigid baseline, each single effect, each smaller set, the "
+                "plain play) has a lower held-out misfit (sum over channels of MSE / noise variance), and none with more "
+                "parameters beats it by the selection margins; cost_gap: the noise variance a runner-up leaves more than the final",
+    }
+    return cur, report
+
+
+def _rebuild_found(found: list, dropped: list, final: Model, baseline: Model, d: DiagnosisData, guard: dict) -> None:
+    """After the guard moved the final model: ``found`` lists its effects, ``dropped`` the search's others, with the reason."""
+    r0 = guard["replaced"][0]
+    why = f"the guard: {r0['model']} was replaced by {guard['model']} ({r0['why']})"
+    for f in list(found):
+        if f["effect"] not in final.effects:
+            found.remove(f)
+            dropped.append({"effect": f["effect"], "params": f["params"], "reason": why})
+    have = {f["effect"] for f in found}
+    new = [e for e in final.names if e not in have and e not in baseline.effects]
+    if not new:
+        return
+    after = score_model(final, d)
+    for e in new:
+        # each effect's own share: the final model without it (its other parameters as they are, the linear part re-solved)
+        without = _finish({k: v for k, v in final.effects.items() if k != e}, d)
+        before = score_model(without, d)
+        c = compare(without, final, d, before, after)
+        words = "; ".join(a["words"] for a in analyse_model(without, d).values())
+        found.append({"effect": e, "params": _public_params(e, final.effects[e]), "where": words,
+                      "gap_before": _gap(before), "gap_after": _gap(after),
+                      "evidence": {"bic_gain": c["bic_gain"], "noise_gain": c["noise_gain"]}, "added_by": "guard"})
+
+
+def misfit_share(f: dict, base_gap: dict, noise: dict) -> float:
+    """The share of the baseline's held-out misfit above the noise that a found effect removed, in its best channel.
+
+    From the entry's ``gap_before``/``gap_after``: (before² − after²) /
+    (baseline² − noise²), over the channels whose baseline misfit is above the
+    noise by the selection's noise margin. A scale-free size: the current's
+    sample count and noise estimate do not weigh it against the angle.
+    """
+    best = 0.0
+    for key, nkey in (("angle_rms_deg", "angle_deg"), ("current_rms_A", "current_A")):
+        b0, s = base_gap.get(key), noise.get(nkey)
+        gb, ga = f["gap_before"].get(key), f["gap_after"].get(key)
+        if None in (b0, s, gb, ga) or not s:
+            continue
+        excess = b0 * b0 - s * s
+        if excess <= NOISE_MARGIN * s * s:
+            continue
+        best = max(best, (gb * gb - ga * ga) / excess)
+    return float(best)
+
 
 def _diagnose_loop(d: DiagnosisData, *, model=None, max_effects=3, progress=None) -> Diagnosis:
     if not d.test.any() or not d.train.any():
@@ -1181,6 +1368,7 @@ def _diagnose_loop(d: DiagnosisData, *, model=None, max_effects=3, progress=None
     base_score = score_model(baseline, d)
     current = baseline
     found, rounds, dropped = [], [], []
+    compared = [baseline]  # every model the search scored on the held-out cycles: the guard's field
     for _ in range(max_effects + 2):
         if len(current.effects) - len(baseline.effects) >= max_effects:
             break
@@ -1192,9 +1380,11 @@ def _diagnose_loop(d: DiagnosisData, *, model=None, max_effects=3, progress=None
                 "params": _public_params(n, c["model"].effects[n]), "gap": _gap(c["score"])}
             for n, c in table.items()
         })
+        compared.extend(c["model"] for c in table.values())
         if winner is None:
             break
         cand = _polish(table[winner]["model"], d)
+        compared.append(cand)
         if cand is not table[winner]["model"]:
             table[winner] = {**table[winner], **compare(current, cand, d), "model": cand}
         before = score_model(current, d)
@@ -1213,26 +1403,39 @@ def _diagnose_loop(d: DiagnosisData, *, model=None, max_effects=3, progress=None
             if name not in current.effects or name in baseline.effects:
                 continue
             without = _polish(fit_model(d, {k: v for k, v in current.effects.items() if k != name}), d)
+            compared.append(without)
             keep = compare(without, current, d)
             if not (keep["bic_gain"] > BIC_MARGIN and keep["noise_gain"] > NOISE_MARGIN):
                 found.remove(f)
                 dropped.append({"effect": name, "params": f["params"],
                                 "reason": f"redundant once {winner} was added (held-out BIC gain of keeping it {keep['bic_gain']:.1f})"})
                 current = without
-    current = _settle(current, found, dropped, baseline, d)
+    current = _settle(current, found, dropped, baseline, d, compared)
+    plain = plain_play_model(d)
+    if plain is not None:
+        compared.append(plain)
+        if d.use_current and "coulomb_friction" not in plain.effects:
+            # the plain play's angle with a friction force in the current: the force is linear, so the angle is the plain play's
+            compared.append(_finish({**plain.effects, "coulomb_friction": {"current_A": 0.0, "stretch_deg": 1e-5}}, d))
+    current, guard = guard_model(current, compared, d, plain=plain)
+    if guard["replaced"]:
+        _rebuild_found(found, dropped, current, baseline, d, guard)
     for f in found:
         # later joint refits move earlier effects' parameters: report the final ones
         f["params_at_step"] = f["params"]
         f["params"] = _public_params(f["effect"], current.effects[f["effect"]])
     final_analysis = analyse_model(current, d)
+    noise = {"angle_deg": d.sigma_angle_deg if d.use_angle else None, "current_A": d.sigma_current_A if d.use_current else None}
+    for f in found:
+        f["misfit_share"] = misfit_share(f, _gap(base_score), noise)
     report = {
         "format": FORMAT,
         "baseline": BASELINE,
-        "verdict": max(found, key=lambda f: f["evidence"]["bic_gain"])["effect"] if found else "none",
+        "verdict": _verdict(found, _gap(base_score), noise),
         "found": found,
         "model": model_to_dict(current),
         "start_model": model_to_dict(baseline),
-        "noise": {"angle_deg": d.sigma_angle_deg if d.use_angle else None, "current_A": d.sigma_current_A if d.use_current else None},
+        "noise": noise,
         "baseline_gap": _gap(base_score),
         "final_gap": _gap(score_model(current, d)),
         "where_after": "; ".join(a["words"] for a in final_analysis.values()),
@@ -1243,9 +1446,17 @@ def _diagnose_loop(d: DiagnosisData, *, model=None, max_effects=3, progress=None
         "selection": {"bic_margin": BIC_MARGIN, "noise_margin": NOISE_MARGIN, "parsimony_margin": PARSIMONY_MARGIN,
                       "rule": "significant: held-out BIC gain (noise level from the data) > bic_margin and removed noise variance > noise_margin; "
                               "among candidates within parsimony_margin of the best removed noise variance, the fewest parameters wins"},
+        "guard": guard,
         "notes": list(d.notes),
     }
     return Diagnosis(report, d, baseline, current)
+
+
+def _verdict(found: list, base_gap: dict, noise: dict) -> str:
+    """The found effect that removed the largest share of the baseline's held-out misfit (:func:`misfit_share`), or ``none``."""
+    if not found:
+        return "none"
+    return max(found, key=lambda f: (misfit_share(f, base_gap, noise), f["evidence"]["bic_gain"]))["effect"]
 
 
 @dataclass(frozen=True, eq=False)
