@@ -82,6 +82,15 @@ def plain_play_gap(t_s, motor_deg, jaw_t_s, jaw_deg, train, test) -> tuple[float
     return float(math.sqrt(np.mean(r**2))), w
 
 
+def loses(row) -> bool:
+    """The final model's held-out angle misfit exceeds the plain play's by more than a tenth of the angle noise variance (the guard's tolerance)."""
+    return (row["final_deg"] ** 2 - row["plain_play_deg"] ** 2) / row["noise_deg"] ** 2 > 0.1
+
+
+def verdict_vs_play(row) -> str:
+    return "LOSES" if loses(row) else ("worse" if row["final_deg"] > row["plain_play_deg"] else "ok")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", default=str(ROOT / ".." / "shared" / "data"))
@@ -111,23 +120,24 @@ def main(argv=None):
                         "freq_hz": meta.get("sine_frequency_hz"), "torque_pct": meta.get("reaction_torque_percent"),
                         "verdict": d["verdict"], "found": [x["effect"] for x in d["found"]],
                         "rigid_deg": d["baseline_gap"]["angle_rms_deg"], "final_deg": d["final_gap"]["angle_rms_deg"],
-                        "plain_play_deg": pp, "plain_play_width_deg": w, "seconds": sec,
+                        "plain_play_deg": pp, "plain_play_width_deg": w, "seconds": sec, "noise_deg": d["noise"]["angle_deg"],
                         "guard": d.report.get("guard"),
                     }
                     rows.append(row)
                     print(f"{session:6s} {folder[12:]:18s} {f.stem:4s} {row['freq_hz'] or 0:4.1f} Hz {row['torque_pct'] or 0:4.0f} %  "
                           f"verdict {row['verdict']:17s} rigid {row['rigid_deg']:.3f}  final {row['final_deg']:.3f}  plain play {pp:.3f} "
-                          f"(w {w:.2f})  {'LOSES' if row['final_deg'] > pp else 'ok   '} found {'+'.join(row['found']) or '-'}  {sec:.0f} s", flush=True)
+                          f"(w {w:.2f})  {verdict_vs_play(row):5s} found {'+'.join(row['found']) or '-'}  {sec:.0f} s", flush=True)
                     g = row["guard"]
                     if g:
                         print("        runners-up: " + "; ".join(f"{r['model']} {r['gap']['angle_rms_deg']:.3f} deg" for r in g["runners_up"][:4]), flush=True)
     n = len(rows)
-    loses = sum(r["final_deg"] > r["plain_play_deg"] for r in rows)
+    worse = sum(r["final_deg"] > r["plain_play_deg"] for r in rows)
     loops = sum(r["verdict"] in LOOPS for r in rows)
-    print(f"\n{n} runs: final model worse than the plain play on {loses}; verdict a loop ({'/'.join(LOOPS)}) on {loops}")
+    print(f"\n{n} runs: final model's held-out angle gap above the plain play's on {worse} (LOSES, by more than a tenth of the angle "
+          f"noise variance: {sum(map(loses, rows))}); verdict a loop ({'/'.join(LOOPS)}) on {loops}")
     for s in dict.fromkeys(r["session"] for r in rows):
         rs = [r for r in rows if r["session"] == s]
-        print(f"  {s:6s}: {len(rs)} runs, loses to plain play {sum(r['final_deg'] > r['plain_play_deg'] for r in rs)}, "
+        print(f"  {s:6s}: {len(rs)} runs, above plain play {sum(r['final_deg'] > r['plain_play_deg'] for r in rs)} (LOSES {sum(map(loses, rs))}), "
               f"loop verdicts {sum(r['verdict'] in LOOPS for r in rs)}, median final/plain {np.median([r['final_deg'] / r['plain_play_deg'] for r in rs]):.3f}")
     if args.json:
         Path(args.json).write_text(json.dumps(rows, indent=1))

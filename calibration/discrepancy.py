@@ -1010,19 +1010,31 @@ def _swap_start(model: Model, name: str):
     return None
 
 
-def select_effect(model: Model, d: DiagnosisData, candidates=EFFECT_ORDER, progress=None):
-    """Fit every candidate not yet in ``model``; return ``(winner or None, table)``."""
+def select_effect(model: Model, d: DiagnosisData, candidates=EFFECT_ORDER, progress=None, *, fixed=()):
+    """Fit every candidate not yet in ``model``; return ``(winner or None, table)``.
+
+    A candidate whose look-alike (:data:`_LOOK_ALIKES`) is in ``model`` is
+    fitted in its place, never beside it (``table[name]["replaces"]`` names the
+    look-alike): two look-alikes in series explain each other's residue, not a
+    second effect. One whose look-alike is in ``fixed`` (a starting model's
+    effects) is not tried.
+    """
     sb = score_model(model, d)
-    fitted = {}
+    fitted, replaces = {}, {}
     for name in candidates:
         if name in model.effects:
             continue
         if not d.use_angle and name in _ANGLE_ONLY:
             continue  # angle-only effects cannot be seen without an angle channel
+        twins = [t for t in _LOOK_ALIKES.get(name, ()) if t in model.effects]
+        if any(t in fixed for t in twins):
+            continue
+        rest = {k: v for k, v in model.effects.items() if k not in twins}
+        replaces[name] = twins
         # every parameter is refit with the new effect: an adopted effect that absorbed part of
         # a second one gives it back only in a joint fit
-        cand = fit_model(d, model.effects, new_effect=name, refit_all=True)
-        swap = _swap_start(model, name)
+        cand = fit_model(d, rest, new_effect=name, refit_all=True)
+        swap = _swap_start(model, name) if not twins else None
         if swap is not None:
             # plays in series add their widths, so a play already taken by one effect can
             # only pass to another by a joint refit from the swapped start
@@ -1037,6 +1049,7 @@ def select_effect(model: Model, d: DiagnosisData, candidates=EFFECT_ORDER, progr
         c = compare(model, cand, d, sb, sc=sc)
         c["significant"] = bool(c["bic_gain"] > BIC_MARGIN and c["noise_gain"] > NOISE_MARGIN)
         c["model"] = cand
+        c["replaces"] = replaces[name]
         table[name] = c
     sig = [n for n, c in table.items() if c["significant"]]
     if not sig:
@@ -1374,7 +1387,8 @@ def _diagnose_loop(d: DiagnosisData, *, model=None, max_effects=3, progress=None
             break
         analysis = analyse_model(current, d)
         skip = tuple(x["effect"] for x in dropped)
-        winner, table = select_effect(current, d, candidates=tuple(e for e in EFFECT_ORDER if e not in skip), progress=progress)
+        winner, table = select_effect(current, d, candidates=tuple(e for e in EFFECT_ORDER if e not in skip), progress=progress,
+                                      fixed=tuple(baseline.effects))
         rounds.append({
             n: {"bic_gain": c["bic_gain"], "noise_gain": c["noise_gain"], "significant": c["significant"],
                 "params": _public_params(n, c["model"].effects[n]), "gap": _gap(c["score"])}
@@ -1396,6 +1410,10 @@ def _diagnose_loop(d: DiagnosisData, *, model=None, max_effects=3, progress=None
             "gap_after": _gap(table[winner]["score"]),
             "evidence": {"bic_gain": table[winner]["bic_gain"], "noise_gain": table[winner]["noise_gain"]},
         })
+        for f in [f for f in found[:-1] if f["effect"] in table[winner]["replaces"]]:
+            found.remove(f)
+            dropped.append({"effect": f["effect"], "params": f["params"],
+                            "reason": f"exchanged for its look-alike {winner} (held-out BIC gain {table[winner]['bic_gain']:.1f})"})
         current = cand
         # backward step: an effect adopted earlier that the new one makes redundant is dropped
         for f in list(found[:-1]):
