@@ -91,6 +91,7 @@ __all__ = [
     "heldout_cost",
     "model_label",
     "misfit_share",
+    "lag_signature",
 ]
 
 FORMAT = "jawgauge-diagnosis/1"
@@ -1446,10 +1447,15 @@ def _diagnose_loop(d: DiagnosisData, *, model=None, max_effects=3, progress=None
     noise = {"angle_deg": d.sigma_angle_deg if d.use_angle else None, "current_A": d.sigma_current_A if d.use_current else None}
     for f in found:
         f["misfit_share"] = misfit_share(f, _gap(base_score), noise)
+        if f["effect"] == "cable_elasticity":
+            sig = lag_signature(current, d)
+            f["beyond_delay_deg"] = sig
+            # a resonance whose mark beyond a delay is below the angle noise is not named (it stays in the model)
+            f["nameable"] = bool(sig is None or sig > d.sigma_angle_deg)
     report = {
         "format": FORMAT,
         "baseline": BASELINE,
-        "verdict": _verdict(found, _gap(base_score), noise),
+        "verdict": _verdict(found, _gap(base_score), noise, lambda f: f.get("nameable", True)),
         "found": found,
         "model": model_to_dict(current),
         "start_model": model_to_dict(baseline),
@@ -1470,11 +1476,40 @@ def _diagnose_loop(d: DiagnosisData, *, model=None, max_effects=3, progress=None
     return Diagnosis(report, d, baseline, current)
 
 
-def _verdict(found: list, base_gap: dict, noise: dict) -> str:
-    """The found effect that removed the largest share of the baseline's held-out misfit (:func:`misfit_share`), or ``none``."""
+def lag_signature(model: Model, d: DiagnosisData) -> float | None:
+    """What a fitted ``cable_elasticity`` does to this motion beyond a pure delay: RMS (deg) on the held-out cycles.
+
+    Far below its natural frequency a second-order lag is a delay
+    (τ ≈ 2ζ/ω_n) and its only other mark, a gain error of order (f/f_n)², is
+    all that tells a cable resonance from a rigid transmission read late. The
+    lag's response to the recorded motor is compared with the best pure delay
+    of the motor (τ fitted); below the angle noise the resonance cannot be told
+    apart on this motion. None without the effect or an angle channel.
+    """
+    p = model.effects.get("cable_elasticity")
+    if p is None or not d.use_angle:
+        return None
+    ops = _ops()
+    y = ops.second_order_lag(d.t_s, d.motor_deg, p["natural_hz"], p["damping_ratio"])
+    tau0 = 2.0 * p["damping_ratio"] / (2 * math.pi * p["natural_hz"])
+
+    def rms(tau):
+        r = (y - ops.delay_signal(d.t_s, d.motor_deg, max(tau, 0.0)))[d.test]
+        return float(np.sqrt(np.mean((r - r.mean()) ** 2)))
+
+    best = optimize.minimize_scalar(rms, bounds=(0.0, 3.0 * tau0 + 10 * d.dt_s), method="bounded", options={"xatol": 1e-5})
+    return float(min(best.fun, rms(tau0)))
+
+
+def _verdict(found: list, base_gap: dict, noise: dict, nameable=lambda f: True) -> str:
+    """The found effect that removed the largest share of the baseline's held-out misfit (:func:`misfit_share`), or ``none``.
+
+    Only effects the data can tell apart (``nameable``) may be the verdict; with none of those, the largest of all.
+    """
     if not found:
         return "none"
-    return max(found, key=lambda f: (misfit_share(f, base_gap, noise), f["evidence"]["bic_gain"]))["effect"]
+    pool = [f for f in found if nameable(f)] or found
+    return max(pool, key=lambda f: (misfit_share(f, base_gap, noise), f["evidence"]["bic_gain"]))["effect"]
 
 
 @dataclass(frozen=True, eq=False)
