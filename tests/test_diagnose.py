@@ -220,3 +220,90 @@ def test_real_bench_run_hysteretic_verdict_and_the_plant_reproduces_it(tmp_path)
     assert before == pytest.approx(d["baseline_gap"]["angle_rms_deg"], rel=0.05)
     assert after < 1.1 * d["final_gap"]["angle_rms_deg"]
     assert 1 - after / before > 0.75 and lumped > 0.75
+
+
+# ------------------------------------------------------------------ the guard (#26)
+def _independent_plain_play_mse(d):
+    """jaw = g·play(motor, w) + c fitted on the fitting cycles, held-out MSE: its own play loop and least squares, apart from jawgauge's operators."""
+    from scipy import optimize
+
+    x = np.interp(d.jaw_t_s, d.t_s, d.motor_deg)
+
+    def fitted(w):
+        y, prev = np.empty_like(x), float(x[0])
+        for i, xi in enumerate(x.tolist()):
+            prev = min(max(prev, xi - w / 2), xi + w / 2)
+            y[i] = prev
+        A = np.column_stack([y, np.ones_like(y)])
+        coef, *_ = np.linalg.lstsq(A[d.jaw_train], d.jaw_deg[d.jaw_train], rcond=None)
+        return d.jaw_deg - A @ coef
+
+    ws = np.linspace(0, 0.2 * np.ptp(x), 21)
+    i = int(np.argmin([np.mean(fitted(w)[d.jaw_train] ** 2) for w in ws]))
+    w = optimize.minimize_scalar(lambda w: np.mean(fitted(w)[d.jaw_train] ** 2), bounds=(ws[max(i - 1, 0)], ws[min(i + 1, 20)]),
+                                 method="bounded").x
+    return float(np.mean(fitted(w)[d.jaw_test] ** 2))
+
+
+def _assert_guard_holds(d):
+    g = d["guard"]
+    assert g["model"] == (("+".join(f for f in d.final_model.names)) or "rigid") or g["model"] == "plain_play"
+    labels = {r["model"] for r in g["runners_up"]}
+    assert "plain_play" in labels or g["model"] == "plain_play"
+    assert "rigid" in labels or g["model"] == "rigid"
+    for r in g["runners_up"]:
+        if r["simpler"] and r["admissible"]:
+            assert r["cost_gap"] >= 0, r  # no compared model with as many parameters or fewer predicts the held-out cycles better
+    # the final against a plain play fitted apart from the diagnosis: not worse by more than a tenth of the angle noise variance
+    final_mse = d["final_gap"]["angle_rms_deg"] ** 2
+    assert (final_mse - _independent_plain_play_mse(d.data)) / d["noise"]["angle_deg"] ** 2 <= 0.1 + 1e-6
+
+
+def test_guard_holds_and_lists_the_runners_up(tmp_path):
+    rec = make_recording(tmp_path / "hy", [("hysteresis", 1.0)], profile="sine")
+    d = diagnose_recording(rec)
+    assert d["verdict"] == "hysteresis"
+    _assert_guard_holds(d)
+    # the plain play is a worse loop than the hidden Bouc-Wen one: the verdict beat it by many noise variances
+    pp = next(r for r in d["guard"]["runners_up"] if r["model"] == "plain_play")
+    assert pp["cost_gap"] > 10 and pp["gap"]["angle_rms_deg"] > 2 * d["final_gap"]["angle_rms_deg"]
+    doc = d.to_json()
+    assert json.loads(json.dumps(doc))["guard"]["runners_up"][0]["model"] == d["guard"]["runners_up"][0]["model"]
+
+
+def test_guard_moves_a_bad_final_whatever_the_search_did(tmp_path):
+    from jawgauge.calibration.discrepancy import Model, fit_model, guard_model, heldout_cost, plain_play_model
+
+    rec = make_recording(tmp_path / "bl", [("backlash", 2.0)], profile="sine")
+    d = diagnose_recording(rec).data
+    rigid = fit_model(d)
+    plain = plain_play_model(d)
+    # a final that a broken search order could leave: the right effect at a wrong width, its linear part unfitted
+    bad = Model(effects={"backlash": {"width_deg": 0.3}}, offset_deg=0.0, current_coef=dict(rigid.current_coef))
+    model, report = guard_model(bad, [rigid, plain], d, plain=plain)
+    assert report["replaced"] and report["replaced"][0]["model"] == "backlash"
+    assert heldout_cost(model, d) <= min(heldout_cost(m, d) for m in (rigid, plain, bad))
+    assert model.effects["backlash"]["width_deg"] == pytest.approx(2.0, rel=0.05)
+
+
+def test_real_run_guard_and_a_loop_verdict(tmp_path):
+    """Tool 4 L_4 run 09 (0.1 Hz, 100 %): before the guard the final model lost to the plain play (0.252 against 0.172 deg)."""
+    src = DATA / "mrd-davinci-tool4-left" / "09.TXT"
+    if not src.exists():
+        pytest.skip(f"real bench data not present ({src})")
+    from jawgauge.importers.mrd import import_mrd
+
+    d = diagnose_recording(import_mrd(src, tmp_path / "rec").path)
+    _assert_guard_holds(d)
+    assert d["verdict"] in ("backlash", "hysteresis")
+
+
+@pytest.mark.parametrize("effects, profile", [
+    ((("coulomb_friction", 0.05), ("hysteresis", 1.0)), "uniform"),
+])
+def test_a_look_alike_is_not_added_beside_its_twin(tmp_path, effects, profile):
+    rec = make_recording(tmp_path / "rec", effects, profile=profile, seed=5)
+    d = diagnose_recording(rec)
+    names = [f["effect"] for f in d["found"]]
+    assert sorted(names) == sorted(e for e, _ in effects), names
+    assert not ({"backlash", "hysteresis"} <= set(d.final_model.names))

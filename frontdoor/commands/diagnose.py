@@ -35,7 +35,7 @@ def add_diagnose_options(p) -> None:
 
 
 def run(args) -> int:
-    from ..pipeline.diagnose import format_params, read_start_model, run_diagnosis
+    from ..pipeline.diagnose import format_params, format_runners_up, read_start_model, run_diagnosis
 
     rec = load_recording(args.recording)
     model = read_start_model(args.model) if args.model else None
@@ -48,6 +48,7 @@ def run(args) -> int:
     found = ", ".join(f"{f['effect']} {format_params(f['params'])}" for f in diag["found"]) or "nothing beyond the noise"
     gb, ga = diag["baseline_gap"], diag["final_gap"]
     print(f"  where: {diag['found'][0]['where'] if diag['found'] else diag['where_after']}")
+    print(f"  held-out runners-up: {format_runners_up(diag)}")
     print(
         f"diagnose: {rec.path.name}: verdict {diag['verdict']}; found {found}; held-out gap "
         f"angle {_num(gb['angle_rms_deg'])} -> {_num(ga['angle_rms_deg'])} deg, "

@@ -40,6 +40,7 @@ __all__ = [
     "log_diagnosis",
     "write_diagnosis_rrd",
     "format_params",
+    "format_runners_up",
 ]
 
 
@@ -151,6 +152,28 @@ def run_diagnosis(recording, out, *, model=None, max_effects: int = 3, rrd=None)
 def format_params(p: dict) -> str:
     """An effect's parameters in words, e.g. ``(width_deg=1.5)``."""
     return "(" + ", ".join(f"{k}={v:.4g}" for k, v in p.items()) + ")"
+
+
+def format_runners_up(diag, n: int = 3) -> str:
+    """What the verdict beat, in words: the guard's best ``n`` runners-up with their held-out angle gaps and noise-variance gaps.
+
+    Examples
+    --------
+    >>> g = {"model": "backlash", "gap": {"angle_rms_deg": 0.01, "current_rms_A": None},
+    ...      "runners_up": [{"model": "hysteresis", "gap": {"angle_rms_deg": 0.2, "current_rms_A": None}, "cost_gap": 399.0}]}
+    >>> format_runners_up({"guard": g})
+    'final backlash 0.01 deg; beat hysteresis 0.2 deg (+399 noise variance)'
+    """
+    g = diag.get("guard") if hasattr(diag, "get") else None
+    if not g:
+        return ""
+
+    def gap(x):
+        a = x["gap"]["angle_rms_deg"]
+        return f"{a:.4g} deg" if a is not None else f"{x['gap']['current_rms_A']:.4g} A"
+
+    beat = ", ".join(f"{r['model']} {gap(r)} ({r['cost_gap']:+.3g} noise variance)" for r in g["runners_up"][:n])
+    return f"final {g['model']} {gap(g)}; beat {beat or 'nothing else'}"
 
 
 def residual_series(diag):
