@@ -52,6 +52,12 @@ MAGNITUDES = {
 }
 PAIRS = [(("backlash", 2.0), ("coulomb_friction", 0.05)), (("time_delay", 0.01), ("coulomb_friction", 0.05)),
          (("scale_error", 1.02), ("backlash", 1.0)), (("hysteresis", 1.0), ("time_delay", 0.005))]
+# two effects at once, magnitudes/profiles/seeds apart from PAIRS (chosen before any run): a hysteresis beside a delay or a
+# Coulomb friction, where a backlash, its look-alike, must not be added beside it (#26 item 4)
+HELD_OUT_PAIRS = [((("hysteresis", 3.0), ("time_delay", 0.02)), "sine", 1), ((("hysteresis", 0.3), ("time_delay", 0.002)), "uniform", 2),
+                  ((("hysteresis", 1.0), ("time_delay", 0.01)), "accel", 3), ((("hysteresis", 2.0), ("time_delay", 0.005)), "variable", 4),
+                  ((("coulomb_friction", 0.1), ("hysteresis", 3.0)), "sine", 1), ((("coulomb_friction", 0.02), ("hysteresis", 0.3)), "uniform", 2),
+                  ((("coulomb_friction", 0.05), ("hysteresis", 1.0)), "accel", 3), ((("coulomb_friction", 0.2), ("hysteresis", 2.0)), "variable", 4)]
 CHANNEL = {e: EFFECT_REGISTRY[e].channels[0] for e in EFFECT_NAMES}  # the channel each effect acts on most
 
 
@@ -118,7 +124,12 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="one profile (sine), fewer magnitudes, fewer clean seeds")
     ap.add_argument("--json", help="write every case as JSON here")
+    ap.add_argument("--set", choices=("sweep", "pairs", "single15"), default="sweep",
+                    help="sweep: the whole sweep (default); pairs: PAIRS on sine and uniform plus HELD_OUT_PAIRS, exactly the two "
+                         "effects named?; single15: each effect at its two largest magnitudes on the sine plus three clean seeds")
     args = ap.parse_args(argv)
+    if args.set != "sweep":
+        return small_sets(args.set, args.json)
     profiles = ["sine"] if args.quick else ["sine", "uniform", "mixed"]
     mags = {k: (v[::2] if args.quick else v) for k, v in MAGNITUDES.items()}
     clean_seeds = [0, 1] if args.quick else [0, 1, 2, 3]
@@ -194,6 +205,34 @@ def main(argv=None):
           f"no false alarm): {'met' if target_ok and fa == 0 else 'NOT met'}")
     if args.json:
         with open(args.json, "w") as fh:
+            json.dump(cases, fh, indent=1)
+
+
+def small_sets(which: str, json_path=None):
+    """The two-effect pairs or the 15 single-run cases, one line each, and the count right."""
+    if which == "pairs":
+        jobs = [(pair, p, 5) for p in ("sine", "uniform") for pair in PAIRS] + HELD_OUT_PAIRS
+    else:
+        jobs = [(((e, m),), "sine", 11) for e, ms in MAGNITUDES.items() for m in sorted(ms, key=lambda v: strength(e, v))[-2:]]
+        jobs += [((), "sine", s) for s in (0, 1, 2)]
+    cases = []
+    for effects, profile, seed in jobs:
+        c = run_case(effects, profile, seed)
+        c["ok"] = sorted(c["found"]) == sorted(e for e, _ in effects) if which == "pairs" else \
+            c["verdict"] == (effects[0][0] if effects else "none")
+        cases.append(c)
+        what = " + ".join(f"{n}={v:g}" for n, v in effects) or "clean"
+        print(f"  {profile:9s} seed {seed:2d} {what:42s} verdict {c['verdict']:17s} found {'+'.join(c['found']) or '-':40s} "
+              f"{'ok' if c['ok'] else 'WRONG'}  {c['seconds']:.0f} s", flush=True)
+    right = sum(c["ok"] for c in cases)
+    if which == "pairs":
+        twins = sum({"backlash", "hysteresis"} <= set(c["found"]) or {"cable_elasticity", "time_delay"} <= set(c["found"]) for c in cases)
+        print(f"two effects at once, exactly the two named: {right}/{len(cases)}; a look-alike beside its twin: {twins}")
+    else:
+        fa = sum(c["verdict"] != "none" for c in cases if not c["effects"])
+        print(f"single-run cases named right: {right}/{len(cases)}; false alarms on clean runs: {fa}")
+    if json_path:
+        with open(json_path, "w") as fh:
             json.dump(cases, fh, indent=1)
 
 
