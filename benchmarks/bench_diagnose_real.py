@@ -91,13 +91,38 @@ def verdict_vs_play(row) -> str:
     return "LOSES" if loses(row) else ("worse" if row["final_deg"] > row["plain_play_deg"] else "ok")
 
 
+def compare(before_path, after_path):
+    """Per run, before -> after: verdict, final gap, plain play gap, and whether the final loses to it (the guard's tolerance)."""
+    before = {(r["folder"], r["run"]): r for r in json.loads(Path(before_path).read_text())}
+    after = {(r["folder"], r["run"]): r for r in json.loads(Path(after_path).read_text())}
+    print(f"{'session':6s} {'run':22s} {'Hz':>4s} {'%':>4s}  {'rigid':>6s} {'plain':>6s}  {'final before -> after':>22s}  "
+          f"{'vs plain before -> after':>25s}  verdict before -> after")
+    keys = [k for k in after if k in before]
+    for k in keys:
+        b, a = before[k], after[k]
+        b.setdefault("noise_deg", a["noise_deg"])  # the same prepare_data in both trees; an older --json has no noise
+        print(f"{a['session']:6s} {k[0][12:] + ' ' + k[1]:22s} {a['freq_hz'] or 0:4.1f} {a['torque_pct'] or 0:4.0f}  {a['rigid_deg']:6.3f} "
+              f"{a['plain_play_deg']:6.3f}  {b['final_deg']:9.3f} -> {a['final_deg']:.3f}  {verdict_vs_play(b):>12s} -> {verdict_vs_play(a):5s}  "
+              f"  {b['verdict']} -> {a['verdict']}")
+    for s in dict.fromkeys(after[k]["session"] for k in keys):
+        ks = [k for k in keys if after[k]["session"] == s]
+        for label, rows in (("before", [before[k] for k in ks]), ("after", [after[k] for k in ks])):
+            print(f"  {s:6s} {label:6s}: {len(rows)} runs, final gap above the plain play's on {sum(r['final_deg'] > r['plain_play_deg'] for r in rows)}, "
+                  f"LOSES (by > 0.1 angle noise variance) on {sum(map(loses, rows))}, loop verdicts {sum(r['verdict'] in LOOPS for r in rows)}, "
+                  f"max final - plain {max(r['final_deg'] - r['plain_play_deg'] for r in rows):+.3f} deg")
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", default=str(ROOT / ".." / "shared" / "data"))
     ap.add_argument("--sessions", default="tool4,tool5,roll", help="comma-separated: tool4 (tuning), tool5, roll (report)")
     ap.add_argument("--runs", help="only these run names (file stems), comma-separated")
     ap.add_argument("--json", help="write the rows here")
+    ap.add_argument("--compare", nargs=2, metavar=("BEFORE.json", "AFTER.json"),
+                    help="print two runs' rows side by side (e.g. /work/base's and this tree's --json), then stop")
     args = ap.parse_args(argv)
+    if args.compare:
+        return compare(*args.compare)
     data = Path(args.data)
     only = set(args.runs.split(",")) if args.runs else None
     rows = []
