@@ -172,8 +172,10 @@ def format_runners_up(diag, n: int = 3) -> str:
         a = x["gap"]["angle_rms_deg"]
         return f"{a:.4g} deg" if a is not None else f"{x['gap']['current_rms_A']:.4g} A"
 
-    beat = ", ".join(f"{r['model']} {gap(r)} ({r['cost_gap']:+.3g} noise variance)" for r in g["runners_up"][:n])
-    return f"final {g['model']} {gap(g)}; beat {beat or 'nothing else'}"
+    beat = ", ".join([f"{r['model']} {gap(r)} ({r['cost_gap']:+.3g} noise variance)" for r in g["runners_up"] if r["cost_gap"] >= 0][:n])
+    close = [f"{r['model']} {gap(r)} ({r['cost_gap']:+.3g})" for r in g["runners_up"] if r["cost_gap"] < 0][:2]
+    tail = f"; more parameters, better by less than the margins: {', '.join(close)}" if close else ""
+    return f"final {g['model']} {gap(g)}; beat {beat or 'nothing else'}{tail}"
 
 
 def residual_series(diag):
