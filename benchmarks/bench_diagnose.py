@@ -124,9 +124,9 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="one profile (sine), fewer magnitudes, fewer clean seeds")
     ap.add_argument("--json", help="write every case as JSON here")
-    ap.add_argument("--set", choices=("sweep", "pairs", "single15"), default="sweep",
-                    help="sweep: the whole sweep (default); pairs: PAIRS on sine and uniform plus HELD_OUT_PAIRS, exactly the two "
-                         "effects named?; single15: each effect at its two largest magnitudes on the sine plus three clean seeds")
+    ap.add_argument("--set", choices=("sweep", "pairs", "all-pairs", "single15"), default="sweep",
+                    help="sweep: the whole sweep (default); pairs: HELD_OUT_PAIRS, exactly the two effects named?; all-pairs: "
+                         "PAIRS on sine and uniform too; single15: each effect at its two largest magnitudes on the sine plus three clean seeds")
     args = ap.parse_args(argv)
     if args.set != "sweep":
         return small_sets(args.set, args.json)
@@ -210,22 +210,22 @@ def main(argv=None):
 
 def small_sets(which: str, json_path=None):
     """The two-effect pairs or the 15 single-run cases, one line each, and the count right."""
-    if which == "pairs":
-        jobs = [(pair, p, 5) for p in ("sine", "uniform") for pair in PAIRS] + HELD_OUT_PAIRS
+    if which in ("pairs", "all-pairs"):
+        jobs = list(HELD_OUT_PAIRS) + ([(pair, p, 5) for p in ("sine", "uniform") for pair in PAIRS] if which == "all-pairs" else [])
     else:
         jobs = [(((e, m),), "sine", 11) for e, ms in MAGNITUDES.items() for m in sorted(ms, key=lambda v: strength(e, v))[-2:]]
         jobs += [((), "sine", s) for s in (0, 1, 2)]
     cases = []
     for effects, profile, seed in jobs:
         c = run_case(effects, profile, seed)
-        c["ok"] = sorted(c["found"]) == sorted(e for e, _ in effects) if which == "pairs" else \
+        c["ok"] = sorted(c["found"]) == sorted(e for e, _ in effects) if which != "single15" else \
             c["verdict"] == (effects[0][0] if effects else "none")
         cases.append(c)
         what = " + ".join(f"{n}={v:g}" for n, v in effects) or "clean"
         print(f"  {profile:9s} seed {seed:2d} {what:42s} verdict {c['verdict']:17s} found {'+'.join(c['found']) or '-':40s} "
               f"{'ok' if c['ok'] else 'WRONG'}  {c['seconds']:.0f} s", flush=True)
     right = sum(c["ok"] for c in cases)
-    if which == "pairs":
+    if which != "single15":
         twins = sum({"backlash", "hysteresis"} <= set(c["found"]) or {"cable_elasticity", "time_delay"} <= set(c["found"]) for c in cases)
         print(f"two effects at once, exactly the two named: {right}/{len(cases)}; a look-alike beside its twin: {twins}")
     else:
