@@ -116,13 +116,14 @@ def _run_arm(args) -> int:
 
 def _run_like(args) -> int:
     from ..io import InputError
-    from ..pipeline.diagnose import read_start_model
     from ..pipeline.simulate import simulate_like
+    from .diagnose import start_model
     from ..rerun_log import log_recording_rrd
 
     if args.like is None:
         raise InputError(None, "--model needs --like RECORDING (the run to re-simulate)", "add --like RECORDING")
-    model = read_start_model(args.model) if args.model else None
+    # a session's model (diagnose REC1 REC2 ...) takes its parameters at the replayed run's conditions
+    model = start_model(args.model, args.like) if args.model else None
     t0 = time.perf_counter()
     rec, replay = simulate_like(args.out, args.like, model, model_source=args.model, seed=args.seed)
     if args.rrd:
