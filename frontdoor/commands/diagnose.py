@@ -97,7 +97,7 @@ def run_session(args) -> int:
         raise InputError(args.rrd, "--rrd names one run's Rerun recording; a session writes one per run under OUT/runs/NAME/",
                          "leave out --rrd")
     diag = run_session_diagnosis(args.recording, args.out, scheduler=args.scheduler, workers=args.workers,
-                                 max_effects=args.session_effects)
+                                 max_effects=args.session_effects, alone_max_effects=args.max_effects)
     ses = diag["session"]
     print(f"diagnose: session of {len(ses['runs'])} runs, each predicted from the others: verdict {diag['verdict']}; model {ses['model']}")
     for r in ses["runs"]:

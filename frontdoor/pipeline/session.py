@@ -39,11 +39,10 @@ from ..calibration.session import (
     alone_parameters,
     current_gaps,
     predict_run,
-    rigid_gaps,
     select_session_model,
     session_run,
 )
-from ..io import InputError, atomic_directory, atomic_write_bytes, write_json
+from ..io import InputError, atomic_directory, atomic_write_bytes, read_json, write_json
 from ..recording import load_recording
 from ..report import JsonReport
 from .figures import png_bytes, pyplot
@@ -113,15 +112,10 @@ def _gap(angle, current):
     return {"angle_rms_deg": None if angle is None else float(angle), "current_rms_A": None if current is None else float(current)}
 
 
-def _reference_run(sel, runs):
-    """A stand-in run at the session's mean conditions (what the top-level model's values are)."""
-    return {k: p["base"] for k, p in sel.model.params.items()}
-
-
-def _single_model_dict(sel, runs) -> dict:
+def _single_model_dict(sel) -> dict:
     """The session's model as a single-run ``model`` (values at the session's mean conditions) plus how they vary."""
     effects = []
-    ref = _reference_run(sel, runs)
+    ref = {k: p["base"] for k, p in sel.model.params.items()}  # the values at the session's mean conditions
     for e in sel.model.effects:
         params = {k.split(".")[1]: float(v) for k, v in ref.items() if k.startswith(e + ".")}
         if e == "hysteresis":
@@ -178,7 +172,7 @@ def _build_report(sel, runs, alone: dict, loro_current: dict, rigid_current: dic
         "baseline": "rigid",
         "verdict": sel.verdict,
         "found": found,
-        "model": _single_model_dict(sel, runs),
+        "model": _single_model_dict(sel),
         "baseline_gap": _gap(rigid_score, _mean(rigid_current)),
         "final_gap": _gap(final_score, _mean(loro_current)),
         "session": {
@@ -210,7 +204,7 @@ def _dask_map(client):
     return map_fn
 
 
-def run_session_diagnosis(recordings, out, *, scheduler=None, workers=None, max_effects: int = 2, alone: bool = True,
+def run_session_diagnosis(recordings, out, *, scheduler=None, workers=None, max_effects: int = 2, alone: bool = True, alone_max_effects: int = 3,
                           show_progress=None, dashboard_address: str = ":0") -> SessionDiagnosis:
     """Diagnose the recordings of one instrument together into ``out``.
 
@@ -226,7 +220,7 @@ def run_session_diagnosis(recordings, out, *, scheduler=None, workers=None, max_
     max_effects : int
         At most this many effects in the session model.
     alone : bool
-        Also diagnose each run alone (``runs/NAME/``, ``verdict_alone``).
+        Also diagnose each run alone (``runs/NAME/``, ``verdict_alone``), with at most ``alone_max_effects`` effects.
 
     Raises
     ------
@@ -257,13 +251,11 @@ def run_session_diagnosis(recordings, out, *, scheduler=None, workers=None, max_
 
         def fit():
             try:
-                holder["sel"] = select_session_model(runs, max_effects=max_effects, map_fn=_dask_map(engine.client))
-                from ..calibration.session import SessionModel as _SM, fit_best_start, loro, _starts
-
-                holder["plain"] = next((c for c in holder["sel"].candidates if c.model.effects == ("backlash",)
+                sel = select_session_model(runs, max_effects=max_effects, map_fn=_dask_map(engine.client))
+                holder["sel"] = sel
+                # the plain play: one constant width for every run (a candidate the search scored first)
+                holder["plain"] = next((c for c in sel.candidates if c.model.effects == ("backlash",)
                                         and all(p["varies_with"] is None for p in c.model.params.values())), None)
-                if holder["plain"] is None:
-                    holder["plain"] = loro(fit_best_start(_starts(("backlash",), runs), runs), runs, map_fn=_dask_map(engine.client))
             except BaseException as exc:  # handed to the main thread
                 holder["error"] = exc
 
@@ -272,14 +264,12 @@ def run_session_diagnosis(recordings, out, *, scheduler=None, workers=None, max_
         alone_rows = {}
         with atomic_directory(out, overwrite=True) as tmp:
             if alone:
-                step = DiagnoseStep(max_effects=3)
+                step = DiagnoseStep(max_effects=alone_max_effects)
                 items = make_items(step, [str(r.path) for r in recs], Path(tmp) / "runs")
                 res = run_batch(engine, step, items, Path(tmp) / "runs", show_progress=show_progress)
                 for item, row in zip(items, res.rows):
                     if row.status == "ok":
-                        import json
-
-                        doc = json.loads((item.output / "diagnosis.json").read_text())
+                        doc = read_json(item.output / "diagnosis.json")
                         alone_rows[item.name] = {"verdict": doc["verdict"], "path": f"runs/{item.name}/diagnosis.json"}
                     else:
                         notes.append(f"{item.name}: the single-run diagnosis failed ({row.message})")
