@@ -259,7 +259,7 @@ def run_session_diagnosis(recordings, out, *, scheduler=None, workers=None, max_
             except BaseException as exc:  # handed to the main thread
                 holder["error"] = exc
 
-        worker = threading.Thread(target=fit, name="session-fit")
+        worker = threading.Thread(target=fit, name="session-fit", daemon=True)  # Ctrl-C must not wait for the fit
         worker.start()
         alone_rows = {}
         with atomic_directory(out, overwrite=True) as tmp:
