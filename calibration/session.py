@@ -644,7 +644,7 @@ def select_session_model(runs, *, effects=SESSION_EFFECTS, max_effects: int = 2,
         final = SessionModel()
     else:
         chosen = min(ok, key=lambda r: (r.model.n_params, r.score))
-        final = fit_session(chosen.model, runs)
+        final = chosen.model  # fitted on every run before its LORO
         evidence = {}
         for e in chosen.model.effects:
             rest = tuple(x for x in chosen.model.effects if x != e)
