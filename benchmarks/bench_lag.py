@@ -83,6 +83,21 @@ def _sync_kwargs(lag=None):
         return {"config": SyncConfig(transmission_lag_s=lag[0])}
 
 
+def _torque_sync():
+    """sync_with_torque_lag on this tree (None on /work/base, which has no calibration.lag)."""
+    try:
+        from jawgauge.calibration.lag import Compliance, sync_with_torque_lag
+    except ImportError:
+        return None
+
+    def run(tc, th, td, m, tau, stiffness_Nm_per_rad):
+        return sync_with_torque_lag(tc, th, None, td, m, tau, Compliance.from_stiffness(stiffness_Nm_per_rad, 0.10))[0]
+    return run
+
+
+torque_sync = _torque_sync()
+
+
 def sweep(quick: bool) -> None:
     """Sync error and stated σ across cable mode and damping: no trigger, trigger, --lag-s from a triggered calibration run."""
     fns = (5.0, 25.0, 100.0) if quick else (5.0, 10.0, 25.0, 50.0, 100.0)
@@ -93,7 +108,8 @@ def sweep(quick: bool) -> None:
             instruments.append((f"{fn:g} Hz ζ {z:g}", dataclasses.replace(PlantConfig.seed_instrument(), elastic_damping_ratio=z).with_effects(f"cable_elasticity={fn}")))
     t, e = motion_profile("sine", duration_s=12.0, frequency_hz=0.47, amplitude_deg=30.0)
     tcal, ecal = motion_profile("mixed", duration_s=12.0)
-    print(f"{'instrument':16s} {'2ζ/ωn':>8s} | {'no trigger: err':>15s} {'σ':>9s} | {'trigger: err':>12s} {'σ':>6s} | {'--lag-s: err':>12s} {'σ':>6s} | ok (|err| <= 2σ + 20 us)")
+    print(f"{'instrument':16s} {'2ζ/ωn':>8s} | {'no trigger: err':>15s} {'σ':>9s} | {'trigger: err':>12s} {'σ':>6s} | {'--lag-s: err':>12s} {'σ':>6s} | "
+          f"{'torque: err':>12s} {'σ':>6s} | ok (|err| <= 2σ + 20 us)")
     worst = 0.0
     for k, (name, cfg) in enumerate(instruments):
         r = simulate_plant(t, e, cfg, rng=np.random.default_rng(100 + k))
@@ -112,13 +128,21 @@ def sweep(quick: bool) -> None:
             if cal is not None:
                 print(f"  {name}: the calibration run's angle fit failed ({cal.notes[1] if len(cal.notes) > 1 else cal.notes})")
             cal_lag = None
-        for kw in ({}, {"trigger": trig, "frame": fr, "exposure_s": 0.002}, _sync_kwargs(cal_lag)):
+        for kw in ({}, {"trigger": trig, "frame": fr, "exposure_s": 0.002}, _sync_kwargs(cal_lag), "torque"):
             if kw == {} and rows:  # no calibration lag: leave the column out
                 rows.append((float("nan"), float("nan")))
                 oks.append(True)
                 continue
             try:
-                s = estimate_clock_sync(tc, th, None, r.t_s, r.motor_angle_deg, **kw)
+                if kw == "torque":  # the drum's cable torque, measured to 1 mN·m, and the stiffness known to 10 %
+                    if torque_sync is None:
+                        rows.append((float("nan"), float("nan")))
+                        oks.append(True)
+                        continue
+                    tau = r.cable_torque_Nm + np.random.default_rng(600 + k).normal(0.0, 1e-3, r.t_s.size)
+                    s = torque_sync(tc, th, r.t_s, r.motor_angle_deg, tau, cfg.effective_parameters()["drive_stiffness_Nm_per_rad"])
+                else:
+                    s = estimate_clock_sync(tc, th, None, r.t_s, r.motor_angle_deg, **kw)
             except (ValueError, np.linalg.LinAlgError) as exc:  # sync refuses: nothing stated (a LinAlgError is a bug: counted)
                 print(f"  {name}: sync refused ({type(exc).__name__}: {exc})")
                 rows.append((float("nan"), float("nan")))
@@ -130,13 +154,30 @@ def sweep(quick: bool) -> None:
             worst = max(worst, abs(err) / (2 * s.offset_sigma_s + 20e-6))
         fe = cfg.effect("cable_elasticity")
         pred = second_order_lag_s(fe, cfg.elastic_damping_ratio) if fe else float("nan")
-        (e0, s0), (e1, s1), (e2, s2) = rows
+        (e0, s0), (e1, s1), (e2, s2), (e3, s3) = rows
         print(f"{name:16s} {pred * 1e6:8.0f} | {e0 * 1e6:13.1f}us {s0 * 1e6:9.1f} | {e1 * 1e6:10.1f}us {s1 * 1e6:6.1f} | {e2 * 1e6:10.1f}us {s2 * 1e6:6.1f} | "
+              f"{e3 * 1e6:10.1f}us {s3 * 1e6:6.1f} | "
               + " ".join("yes" if o else "NO" for o in oks))
     print(f"worst |error| / (2σ + 20 us): {worst:.3f} (<= 1 passes)")
 
 
-def mrd(data_dir: str) -> None:
+def _mrd_torque():
+    """Torque-lag sync with the compliance identified on the run's encoders (None on /work/base)."""
+    try:
+        from jawgauge.calibration.lag import identify_compliance, sync_with_torque_lag
+    except ImportError:
+        return None
+
+    def run(tc, th, td, m, jaw, tau, floor_s):
+        c = identify_compliance(m, jaw, tau)
+        return sync_with_torque_lag(tc, th, None, td, m, tau, c, model_floor_s=floor_s)[0], c.deg_per_Nm
+    return run
+
+
+mrd_torque = _mrd_torque()
+
+
+def mrd(data_dir: str, floor_s: float = 0.0, only: str | None = None) -> None:
     """The same on the real MRD runs: the jaw encoder (drive clock) filmed by a 50 fps camera on its own clock, synced.
 
     The true lag is the angle method's on the drive clock itself (jaw encoder
@@ -150,7 +191,10 @@ def mrd(data_dir: str) -> None:
     from jawgauge.recording import load_recording
 
     files = sorted(Path(data_dir).glob("mrd-davinci-*/*.TXT"))
-    print(f"{'run':34s} {'true lag':>9s} | {'no trigger: err':>15s} {'σ':>9s} {'drift err':>9s} {'σ':>7s} | {'trigger: err':>12s} {'σ':>6s} | ok (offset, drift, trigger)")
+    if only:
+        files = [f for f in files if only in f"{f.parent.name}/{f.stem}"]
+    print(f"{'run':34s} {'true lag':>9s} | {'no trigger: err':>15s} {'σ':>9s} {'drift err':>9s} {'σ':>7s} | {'trigger: err':>12s} {'σ':>6s} | "
+          f"{'torque: err':>12s} {'σ':>7s} {'b deg/Nm':>8s} | ok (offset, drift, trigger, torque)")
     with tempfile.TemporaryDirectory() as tmp:
         for k, f in enumerate(files):
             name = f"{f.parent.name.removeprefix('mrd-davinci-')}/{f.stem}"
@@ -173,9 +217,21 @@ def mrd(data_dir: str) -> None:
                 except (ValueError, np.linalg.LinAlgError) as exc:
                     print(f"  {name}: sync refused ({type(exc).__name__}: {exc})")
                     rows.append((float("nan"), float("nan")))
-            ok = " ".join("yes" if not abs(e) > 2 * sg + tol else "NO" for (e, sg), tol in zip([rows[0], drift, rows[1]], (20e-6, 0.0, 20e-6)))
-            (e0, s0), (e1, s1) = rows
-            print(f"{name:34s} {true_lag * 1e6:7.0f}us | {e0 * 1e6:13.1f}us {s0 * 1e6:9.1f} {drift[0]:7.1f}ppm {drift[1]:7.1f} | {e1 * 1e6:10.1f}us {s1 * 1e6:6.1f} | {ok}")
+            b = float("nan")
+            if mrd_torque is not None and rec.drive.spindle_torque_Nm is not None:
+                try:  # the spindle torque, the compliance from this run's two encoders (drive clock)
+                    s, b = mrd_torque(tc, th, td, m, jaw, np.asarray(rec.drive.spindle_torque_Nm), floor_s)
+                    rows.append((s.offset_s - o_true, s.offset_sigma_s))
+                except ValueError as exc:
+                    print(f"  {name}: torque sync refused ({exc})")
+                    rows.append((float("nan"), float("nan")))
+            else:
+                rows.append((float("nan"), float("nan")))
+            ok = " ".join("yes" if not abs(e) > 2 * sg + tol else "NO"
+                          for (e, sg), tol in zip([rows[0], drift, rows[1], rows[2]], (20e-6, 0.0, 20e-6, 20e-6)))
+            (e0, s0), (e1, s1), (e3, s3) = rows
+            print(f"{name:34s} {true_lag * 1e6:7.0f}us | {e0 * 1e6:13.1f}us {s0 * 1e6:9.1f} {drift[0]:7.1f}ppm {drift[1]:7.1f} | {e1 * 1e6:10.1f}us {s1 * 1e6:6.1f} | "
+                  f"{e3 * 1e6:10.1f}us {s3 * 1e6:7.1f} {b:8.1f} | {ok}")
 
 
 def main(argv=None):
@@ -183,9 +239,11 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="three frequencies (with --sweep: 6 instruments and the seed)")
     ap.add_argument("--sweep", action="store_true", help="sync error and stated sigma across cable mode and damping (issue 23)")
     ap.add_argument("--mrd", metavar="DATA", help="the real MRD runs under DATA (e.g. /work/shared/data) filmed by a camera on its own clock")
+    ap.add_argument("--model-floor-s", type=float, default=0.0, help="with --mrd: lag_from_torque's model_floor_s (default 0)")
+    ap.add_argument("--only", metavar="TEXT", help="with --mrd: only the runs whose name contains TEXT")
     args = ap.parse_args(argv)
     if args.mrd:
-        return mrd(args.mrd)
+        return mrd(args.mrd, args.model_floor_s, args.only)
     if args.sweep:
         return sweep(args.quick)
     cfg = PlantConfig.seed_instrument()

@@ -127,6 +127,10 @@ class SyncConfig:
         lag and its σ takes the instrument class's bound.
     transmission_lag_sigma_s : float
         1-σ of a given ``transmission_lag_s``.
+    transmission_lag_source : str
+        Where a given ``transmission_lag_s`` comes from (sync.json's
+        ``transmission_lag_source``): ``"given"``, or ``"drive streams: …"``
+        from :func:`jawgauge.calibration.lag.lag_from_torque`.
     lag_class_min_natural_hz, lag_class_max_damping_ratio, lag_class_max_lead_s : float
         The instrument class whose worst plausible cable bounds an unknown lag,
         and how far a loop's shape may make the jaw appear to lead
@@ -158,6 +162,7 @@ class SyncConfig:
     trigger_reference: str = "rise"
     transmission_lag_s: float | None = None
     transmission_lag_sigma_s: float = 0.0
+    transmission_lag_source: str = "given"
     lag_class_min_natural_hz: float = 5.0
     lag_class_max_damping_ratio: float = 1.0
     lag_class_max_lead_s: float = 0.010
@@ -181,7 +186,7 @@ class SyncConfig:
     def transmission_lag(self) -> TransmissionLag:
         """The lag the angle method adds back: the given one, else the instrument class's bound."""
         if self.transmission_lag_s is not None:
-            return TransmissionLag(float(self.transmission_lag_s), float(self.transmission_lag_sigma_s), "given")
+            return TransmissionLag(float(self.transmission_lag_s), float(self.transmission_lag_sigma_s), self.transmission_lag_source)
         return instrument_class_lag(self.lag_class_min_natural_hz, self.lag_class_max_damping_ratio, self.lag_class_max_lead_s)
 
 

@@ -1,0 +1,109 @@
+"""The transmission lag from the drive's streams (calibration/lag.py, issue 23 item 2).
+
+Tolerances come from the physics of a viscous cable (stretch = compliance ×
+torque, torque = c·speed ⇒ lag = compliance·c at first order) and from the
+least-squares noise, not from observed luck.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from jawgauge.calibration.lag import Compliance, identify_compliance, lag_from_torque, sync_with_torque_lag
+from jawgauge.calibration.timesync import estimate_clock_sync
+
+OFFSET_S, DRIFT_PPM = 0.0123, 35.0
+
+
+def _viscous_cable(lag_s, *, seed, duration_s=20.0, compliance=50.0):
+    """Drive clock at 1 kHz; a jaw behind the motor by a viscous cable's stretch; the spindle torque that stretches it."""
+    rng = np.random.default_rng(seed)
+    td = np.arange(0.0, duration_s, 1e-3)
+    m = 30 * np.sin(2 * np.pi * 0.47 * td) + 6 * np.sin(2 * np.pi * 1.3 * td + 0.4)
+    c_v = lag_s / compliance  # N·m per deg/s, so that compliance·c_v = lag
+    tau = c_v * np.gradient(m, td) + rng.normal(0.0, 1e-4, td.size)
+    jaw = 0.9 * (m - compliance * c_v * np.gradient(m, td))
+    return td, m, jaw, tau
+
+
+def _film(td, jaw, *, seed, fps=50.0, noise_deg=0.005):
+    rng = np.random.default_rng(seed)
+    tc = np.arange(0.5, td[-1] - 0.5, 1.0 / fps)
+    t_true = tc * (1 + DRIFT_PPM * 1e-6) + OFFSET_S
+    return tc, np.interp(t_true, td, jaw) + rng.normal(0.0, noise_deg, tc.size)
+
+
+def test_compliance_is_identified_to_the_least_squares_noise():
+    rng = np.random.default_rng(3)
+    td = np.arange(0.0, 20.0, 1e-3)
+    m = 30 * np.sin(2 * np.pi * 0.3 * td)
+    tau = 0.02 * np.sin(2 * np.pi * 1.7 * td) + 0.01 * np.sign(np.cos(2 * np.pi * 0.3 * td))
+    noise = 0.01
+    jaw = 0.9 * (m - 40.0 * tau) + 1.5 * np.sign(np.cos(2 * np.pi * 0.3 * td)) + rng.normal(0.0, noise, td.size)
+    c = identify_compliance(m, jaw, tau)
+    se = noise / (0.9 * np.std(0.02 * np.sin(2 * np.pi * 1.7 * td)) * math.sqrt(c.n_samples))
+    assert abs(c.deg_per_Nm - 40.0) < 5 * se
+    assert c.source == "encoders" and math.isfinite(c.sigma_deg_per_Nm)
+
+
+@pytest.mark.parametrize("lag_s", [0.002, 0.008])
+def test_the_lag_of_a_viscous_cable_is_the_compliance_times_the_viscous_load(lag_s):
+    td, m, jaw, tau = _viscous_cable(lag_s, seed=1)
+    tc, th = _film(td, jaw, seed=2)
+    plain = estimate_clock_sync(tc, th, None, td, m)
+    assert abs(plain.offset_s - OFFSET_S) > lag_s / 2  # the plain angle fit keeps the lag in its offset
+    est = lag_from_torque(tc, th, None, td, m, tau, Compliance(50.0, 0.0))
+    # first order: stretch = L·ṁ is m(t) − m(t − L) up to L²·m̈/2 (< 1 µs here); the two fits share the frames
+    assert abs(est.lag_s - lag_s) < 3 * math.sqrt(2) * plain.clock_offset_ref_sigma_s + 20e-6
+    assert est.model_sigma_s == pytest.approx(0.3 * abs(est.lag_s) / math.sqrt(3))
+
+
+def test_a_compliance_known_to_20_percent_is_covered_by_its_sigma():
+    lag_s = 0.006
+    td, m, jaw, tau = _viscous_cable(lag_s, seed=4)
+    tc, th = _film(td, jaw, seed=5)
+    s, est = sync_with_torque_lag(tc, th, None, td, m, tau, Compliance(60.0, 12.0), model_fraction=0.0)
+    assert est.compliance_sigma_s == pytest.approx(abs(est.lag_s) * 0.2)
+    # the lag comes out 20 % large (60 for 50): one σ of the compliance
+    assert abs(s.offset_s - OFFSET_S) <= 2 * s.offset_sigma_s + 20e-6
+    assert abs(s.offset_s - OFFSET_S) > 0.5 * 0.2 * lag_s
+    doc = s.to_json()
+    assert doc["transmission_lag_source"] == "drive streams: spindle_torque_Nm" and not doc["lag_limited"]
+    assert doc["transmission_lag_sigma_s"] == pytest.approx(est.sigma_s)
+
+
+def test_seed_instrument_with_its_cable_torque_is_covered_and_overshoots_by_at_most_the_idlers_share():
+    from jawgauge.control.plant import PlantConfig, simulate_plant
+    from jawgauge.control.profiles import motion_profile
+
+    t, e = motion_profile("sine", duration_s=12.0, frequency_hz=0.47, amplitude_deg=30.0)
+    cfg = PlantConfig.seed_instrument()
+    r = simulate_plant(t, e, cfg, rng=np.random.default_rng(100))
+    rng = np.random.default_rng(200)
+    tc = np.arange(0.5, r.t_s[-1] - 0.5, 0.02)
+    th = np.interp(tc * (1 + DRIFT_PPM * 1e-6) + OFFSET_S, r.t_s, r.jaw_angle_deg) + rng.normal(0, 0.005, tc.size)
+    tau = r.cable_torque_Nm + rng.normal(0.0, 1e-3, r.t_s.size)
+    K = cfg.effective_parameters()["drive_stiffness_Nm_per_rad"]
+    s, est = sync_with_torque_lag(tc, th, None, r.t_s, r.motor_angle_deg, tau, Compliance.from_stiffness(K, 0.10))
+    err = s.offset_s - OFFSET_S
+    # the seed's jaw mode (54 Hz, ζ 0.08 by its pulleys' viscous load) lags the motor by ~0.6 ms
+    assert 0.3e-3 < est.lag_s < 1.0e-3
+    assert abs(err) <= 2 * s.offset_sigma_s + 20e-6
+    # the drum's torque also holds the idlers' loads, which do not stretch the span to the jaw: the
+    # correction can overshoot by at most their share of the viscous load (no more than the model allowance)
+    B = cfg.effective_parameters()["pulley_viscous_Nms"]
+    idler_share = 1 - B[cfg.effective_parameters()["jaw_index"]] / sum(B)
+    assert idler_share <= est.model_fraction
+    assert abs(err) <= idler_share * est.lag_s + 2 * est.fit_sigma_s + 20e-6
+
+
+def test_a_torque_column_of_the_wrong_length_is_refused_by_name():
+    td, m, jaw, tau = _viscous_cable(0.002, seed=6)
+    tc, th = _film(td, jaw, seed=7)
+    with pytest.raises(ValueError, match="spindle_torque_Nm"):
+        lag_from_torque(tc, th, None, td, m, tau[:-5], Compliance(50.0, 0.0))
+    with pytest.raises(ValueError, match="compliance cannot be identified"):
+        identify_compliance(m, jaw, np.zeros_like(m))
