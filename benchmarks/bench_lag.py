@@ -91,7 +91,7 @@ def _torque_sync():
         return None
 
     def run(tc, th, td, m, tau, stiffness_Nm_per_rad):
-        return sync_with_torque_lag(tc, th, None, td, m, tau, Compliance.from_stiffness(stiffness_Nm_per_rad, 0.10))[0]
+        return sync_with_torque_lag(tc, th, None, td, m, tau, Compliance.from_stiffness(stiffness_Nm_per_rad, 0.10), model_floor_s=0.0)[0]
     return run
 
 
@@ -168,8 +168,8 @@ def _mrd_torque():
     except ImportError:
         return None
 
-    def run(tc, th, td, m, jaw, tau, floor_s):
-        c = identify_compliance(m, jaw, tau)
+    def run(tc, th, td, m, jaw, tau, floor_s, exclusion_deg=6.0):
+        c = identify_compliance(m, jaw, tau, exclusion_travel_deg=exclusion_deg)
         return sync_with_torque_lag(tc, th, None, td, m, tau, c, model_floor_s=floor_s)[0], c.deg_per_Nm
     return run
 
@@ -177,7 +177,7 @@ def _mrd_torque():
 mrd_torque = _mrd_torque()
 
 
-def mrd(data_dir: str, floor_s: float = 0.0, only: str | None = None) -> None:
+def mrd(data_dir: str, floor_s: float = 0.015, only: str | None = None, exclusion_deg: float = 6.0) -> None:
     """The same on the real MRD runs: the jaw encoder (drive clock) filmed by a 50 fps camera on its own clock, synced.
 
     The true lag is the angle method's on the drive clock itself (jaw encoder
@@ -220,7 +220,7 @@ def mrd(data_dir: str, floor_s: float = 0.0, only: str | None = None) -> None:
             b = float("nan")
             if mrd_torque is not None and rec.drive.spindle_torque_Nm is not None:
                 try:  # the spindle torque, the compliance from this run's two encoders (drive clock)
-                    s, b = mrd_torque(tc, th, td, m, jaw, np.asarray(rec.drive.spindle_torque_Nm), floor_s)
+                    s, b = mrd_torque(tc, th, td, m, jaw, np.asarray(rec.drive.spindle_torque_Nm), floor_s, exclusion_deg)
                     rows.append((s.offset_s - o_true, s.offset_sigma_s))
                 except ValueError as exc:
                     print(f"  {name}: torque sync refused ({exc})")
@@ -239,11 +239,13 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="three frequencies (with --sweep: 6 instruments and the seed)")
     ap.add_argument("--sweep", action="store_true", help="sync error and stated sigma across cable mode and damping (issue 23)")
     ap.add_argument("--mrd", metavar="DATA", help="the real MRD runs under DATA (e.g. /work/shared/data) filmed by a camera on its own clock")
-    ap.add_argument("--model-floor-s", type=float, default=0.0, help="with --mrd: lag_from_torque's model_floor_s (default 0)")
+    X
+    ap.add_argument("--compliance-exclusion-deg", type=float, default=6.0,
+                    help="with --mrd: identify_compliance's exclusion_travel_deg (default 6)")
     ap.add_argument("--only", metavar="TEXT", help="with --mrd: only the runs whose name contains TEXT")
     args = ap.parse_args(argv)
     if args.mrd:
-        return mrd(args.mrd, args.model_floor_s, args.only)
+        return mrd(args.mrd, args.model_floor_s, args.only, args.compliance_exclusion_deg)
     if args.sweep:
         return sweep(args.quick)
     cfg = PlantConfig.seed_instrument()

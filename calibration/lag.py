@@ -49,7 +49,7 @@ from scipy.ndimage import uniform_filter1d
 from .timesync import SyncConfig, SyncResult, estimate_clock_sync
 from .transmission import TransmissionLag
 
-__all__ = ["Compliance", "TorqueLag", "identify_compliance", "stretch_corrected_motor", "lag_from_torque", "sync_with_torque_lag"]
+__all__ = ["Compliance", "TorqueLag", "TorqueLagConfig", "identify_compliance", "stretch_corrected_motor", "lag_from_torque", "sync_with_torque_lag"]
 
 
 @dataclass(frozen=True)
@@ -64,6 +64,10 @@ class Compliance:
     sigma_deg_per_Nm: float
     source: str = "given"
     n_samples: int = 0
+
+    def __post_init__(self):
+        if not math.isfinite(self.deg_per_Nm) or not (self.sigma_deg_per_Nm >= 0):
+            raise ValueError(f"a compliance needs a finite deg_per_Nm and sigma_deg_per_Nm >= 0, not {self.deg_per_Nm!r} ± {self.sigma_deg_per_Nm!r}")
 
     @classmethod
     def from_stiffness(cls, stiffness_Nm_per_rad: float, rel_sigma: float = 0.0) -> "Compliance":
@@ -107,6 +111,31 @@ class TorqueLag:
         d = dataclasses.asdict(self)
         d["compliance"] = self.compliance.to_json()
         return d
+
+
+@dataclass(frozen=True)
+class TorqueLagConfig:
+    """How :func:`sync_with_torque_lag` takes the lag from a drive.csv torque column (the front door's ``sync --cable-compliance``).
+
+    ``model_floor_s`` 15 ms: chosen on the MRD tool 4 runs 00, 09, 22, 41,
+    whose angle-method errors the spindle torque's stretch leaves up to 15 ms
+    (run 00); 0 for an instrument whose lag is a pure cable stretch.
+    """
+
+    compliance: Compliance
+    torque_column: str = "spindle_torque_Nm"
+    model_fraction: float = 0.3
+    model_floor_s: float = 0.015
+    torque_smoothing_s: float = 0.025
+
+    def __post_init__(self):
+        if self.torque_column not in ("spindle_torque_Nm", "load_torque_Nm"):
+            raise ValueError(f"torque_column must be spindle_torque_Nm or load_torque_Nm, not {self.torque_column!r}")
+
+    def lag_options(self) -> dict:
+        """The keyword arguments of :func:`lag_from_torque`."""
+        return {"model_fraction": self.model_fraction, "model_floor_s": self.model_floor_s,
+                "torque_smoothing_s": self.torque_smoothing_s, "torque_column": self.torque_column}
 
 
 def identify_compliance(motor_deg, jaw_deg, torque_Nm, *, exclusion_travel_deg: float = 6.0, reversal_threshold_deg: float = 0.05,
@@ -169,7 +198,7 @@ def stretch_corrected_motor(motor_angle_deg, torque_Nm, compliance_deg_per_Nm: f
 
 def lag_from_torque(t_cam_s, theta_deg, ok, drive_t_s, motor_angle_deg, torque_Nm, compliance: Compliance, *,
                     sigma_deg=None, config: SyncConfig = SyncConfig(), model_fraction: float = 0.3,
-                    model_floor_s: float = 0.0, torque_smoothing_s: float = 0.025,
+                    model_floor_s: float = 0.015, torque_smoothing_s: float = 0.025,
                     torque_column: str = "spindle_torque_Nm") -> TorqueLag:
     """The jaw's lag behind the motor that the measured torque's stretch explains, with its σ.
 
@@ -189,7 +218,8 @@ def lag_from_torque(t_cam_s, theta_deg, ok, drive_t_s, motor_angle_deg, torque_N
         Share of the correction that may be wrong because part of the torque
         loads pulleys before the jaw (0–1).
     model_floor_s : float
-        An absolute allowance for a lag that is no cable stretch, seconds.
+        An absolute allowance for a lag that is no cable stretch, seconds
+        (15 ms: see :class:`TorqueLagConfig`; 0 for a pure cable).
     torque_smoothing_s : float
         Length of the centred moving average the torque is smoothed with
         before it corrects the motor angle (centred: it adds no lag). A
@@ -226,13 +256,18 @@ def sync_with_torque_lag(t_cam_s, theta_deg, ok, drive_t_s, motor_angle_deg, tor
     """Angle-method sync with the lag of :func:`lag_from_torque` added back; its σ goes into ``offset_sigma_s``.
 
     ``transmission_lag_source`` is ``"drive streams: <torque column>"``. The
-    lag is treated as given for the lag-change allowance (``lag_change_s``
-    defaults to 0, as with ``--lag-s``): the stretch follows the load along
-    the run.
+    stretch follows the load along the run, so only what it does not explain
+    may change: ``config.lag_change_s`` defaults to ``model_floor_s`` here (a
+    lag changing during the run fakes a drift; see
+    :class:`~jawgauge.calibration.timesync.SyncConfig`).
     """
+    if config.transmission_lag_s is not None:
+        raise ValueError(f"config already gives transmission_lag_s = {config.transmission_lag_s!r}: take the lag either "
+                         "from it or from the torque, not both")
     est = lag_from_torque(t_cam_s, theta_deg, ok, drive_t_s, motor_angle_deg, torque_Nm, compliance,
                           sigma_deg=sigma_deg, config=config, **lag_options)
     tl = est.transmission_lag()
+    change = config.lag_change_s if config.lag_change_s is not None else est.model_floor_s
     cfg = dataclasses.replace(config, method="angle", transmission_lag_s=tl.lag_s, transmission_lag_sigma_s=tl.sigma_s,
-                              transmission_lag_source=tl.source)
+                              transmission_lag_source=tl.source, lag_change_s=change)
     return estimate_clock_sync(t_cam_s, theta_deg, ok, drive_t_s, motor_angle_deg, sigma_deg, config=cfg), est

@@ -55,7 +55,7 @@ def test_the_lag_of_a_viscous_cable_is_the_compliance_times_the_viscous_load(lag
     tc, th = _film(td, jaw, seed=2)
     plain = estimate_clock_sync(tc, th, None, td, m)
     assert abs(plain.offset_s - OFFSET_S) > lag_s / 2  # the plain angle fit keeps the lag in its offset
-    est = lag_from_torque(tc, th, None, td, m, tau, Compliance(50.0, 0.0))
+    est = lag_from_torque(tc, th, None, td, m, tau, Compliance(50.0, 0.0), model_floor_s=0.0)
     # first order: stretch = L·ṁ is m(t) − m(t − L) up to L²·m̈/2 (< 1 µs here); the two fits share the frames
     assert abs(est.lag_s - lag_s) < 3 * math.sqrt(2) * plain.clock_offset_ref_sigma_s + 20e-6
     assert est.model_sigma_s == pytest.approx(0.3 * abs(est.lag_s) / math.sqrt(3))
@@ -65,7 +65,7 @@ def test_a_compliance_known_to_20_percent_is_covered_by_its_sigma():
     lag_s = 0.006
     td, m, jaw, tau = _viscous_cable(lag_s, seed=4)
     tc, th = _film(td, jaw, seed=5)
-    s, est = sync_with_torque_lag(tc, th, None, td, m, tau, Compliance(60.0, 12.0), model_fraction=0.0)
+    s, est = sync_with_torque_lag(tc, th, None, td, m, tau, Compliance(60.0, 12.0), model_fraction=0.0, model_floor_s=0.0)
     assert est.compliance_sigma_s == pytest.approx(abs(est.lag_s) * 0.2)
     # the lag comes out 20 % large (60 for 50): one σ of the compliance
     assert abs(s.offset_s - OFFSET_S) <= 2 * s.offset_sigma_s + 20e-6
@@ -87,7 +87,7 @@ def test_seed_instrument_with_its_cable_torque_is_covered_and_overshoots_by_at_m
     th = np.interp(tc * (1 + DRIFT_PPM * 1e-6) + OFFSET_S, r.t_s, r.jaw_angle_deg) + rng.normal(0, 0.005, tc.size)
     tau = r.cable_torque_Nm + rng.normal(0.0, 1e-3, r.t_s.size)
     K = cfg.effective_parameters()["drive_stiffness_Nm_per_rad"]
-    s, est = sync_with_torque_lag(tc, th, None, r.t_s, r.motor_angle_deg, tau, Compliance.from_stiffness(K, 0.10))
+    s, est = sync_with_torque_lag(tc, th, None, r.t_s, r.motor_angle_deg, tau, Compliance.from_stiffness(K, 0.10), model_floor_s=0.0)
     err = s.offset_s - OFFSET_S
     # the seed's jaw mode (54 Hz, ζ 0.08 by its pulleys' viscous load) lags the motor by ~0.6 ms
     assert 0.3e-3 < est.lag_s < 1.0e-3
@@ -107,3 +107,60 @@ def test_a_torque_column_of_the_wrong_length_is_refused_by_name():
         lag_from_torque(tc, th, None, td, m, tau[:-5], Compliance(50.0, 0.0))
     with pytest.raises(ValueError, match="compliance cannot be identified"):
         identify_compliance(m, jaw, np.zeros_like(m))
+
+
+def _torque_recording(tmp_path, lag_s, *, with_torque=True):
+    """A frames-only recording folder whose drive.csv has the viscous cable's spindle torque, and its angles.csv."""
+    import cv2
+
+    from jawgauge.io import write_csv
+    from jawgauge.recording import DriveStream, FramesStream, Recording, write_recording
+
+    td, m, jaw, tau = _viscous_cable(lag_s, seed=8, duration_s=14.0)
+    tc, th = _film(td, jaw, seed=9)
+    frame = np.arange(tc.size)
+    rec = Recording(meta={"notes": "test_lag"},
+                    drive=DriveStream(t_s=td, motor_angle_deg=m, motor_current_A=np.zeros(td.size), command_deg=m,
+                                      spindle_torque_Nm=tau if with_torque else None),
+                    frames=FramesStream(frame=frame, t_s=tc, image_dir=tmp_path / "unused"))
+
+    def frame_writer(folder):
+        (folder / "frames").mkdir()
+        for n in frame:
+            cv2.imwrite(str(folder / "frames" / f"{int(n):06d}.png"), np.zeros((4, 4), np.uint8))
+
+    path = write_recording(tmp_path / "rec", rec, frame_writer=frame_writer)
+    write_csv(path / "angles.csv", {"frame": frame, "time_s": tc, "angle_deg": th, "theta_deg": th,
+                                    "sigma_deg": np.full(tc.size, 0.005), "ok": np.ones(tc.size, np.int64)},
+              {"frame": "%d", "time_s": "%.9f", "ok": "%d"})
+    return path
+
+
+def test_cli_sync_takes_the_lag_from_the_drive_torque(tmp_path, capsys):
+    import json
+
+    from jawgauge.cli import main
+
+    lag_s = 0.005
+    path = _torque_recording(tmp_path, lag_s)
+    assert main(["sync", str(path), "--out", str(tmp_path / "plain")]) == 0
+    plain = json.loads((tmp_path / "plain" / "sync.json").read_text())
+    assert plain["lag_limited"] and abs(plain["offset_s"] - OFFSET_S) > lag_s / 2
+    assert main(["sync", str(path), "--cable-compliance", "50", "--cable-compliance-sigma", "5", "--lag-model-floor-s", "0"]) == 0
+    out = capsys.readouterr().out
+    assert "NOT TRUSTED" not in out.splitlines()[-1]
+    doc = json.loads((path / "sync.json").read_text())
+    assert doc["transmission_lag_source"] == "drive streams: spindle_torque_Nm" and not doc["lag_limited"]
+    assert doc["torque_lag"]["compliance"]["deg_per_Nm"] == 50.0
+    assert abs(doc["offset_s"] - OFFSET_S) <= 2 * doc["offset_sigma_s"] + 20e-6
+    assert doc["offset_sigma_s"] < 0.2 * plain["offset_sigma_s"]
+
+
+def test_cli_sync_without_a_torque_column_names_drive_csv(tmp_path, capsys):
+    from jawgauge.cli import main
+
+    path = _torque_recording(tmp_path, 0.002, with_torque=False)
+    assert main(["sync", str(path), "--cable-compliance", "50"]) == 2
+    err = capsys.readouterr().err
+    assert "drive.csv" in err and "spindle_torque_Nm" in err
+    assert not (path / "sync.json").exists()

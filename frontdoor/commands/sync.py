@@ -24,6 +24,15 @@ def register(sub):
     p.add_argument("--out", metavar="DIR", help="write jaw.csv and sync.json here instead of into the recording")
     p.add_argument("--force", action="store_true", help="replace an existing jaw.csv / sync.json")
     add_sync_options(p)
+    p.add_argument("--cable-compliance", type=float, default=None, metavar="DEG_PER_NM",
+                   help="angle method: take the transmission lag from drive.csv's torque (--lag-torque-column) and this cable "
+                        "stretch per N*m (jaw-equivalent degrees; e.g. identify_compliance on a bench run with a jaw encoder)")
+    p.add_argument("--cable-compliance-sigma", type=float, default=0.0, metavar="DEG_PER_NM", help="1-sigma of --cable-compliance")
+    p.add_argument("--lag-torque-column", default="spindle_torque_Nm", choices=("spindle_torque_Nm", "load_torque_Nm"),
+                   help="the drive.csv torque that stretches the cable (default spindle_torque_Nm)")
+    p.add_argument("--lag-model-floor-s", type=float, default=0.015, metavar="S",
+                   help="with --cable-compliance: the lag the stretch may leave unexplained (default 0.015, chosen on real "
+                        "MRD runs; 0 for a pure cable)")
     p.add_argument("--rrd", metavar="FILE", help="also write a Rerun recording: drive streams, the synced jaw angle, truth if any, frames")
     p.set_defaults(func=run)
 
@@ -57,7 +66,14 @@ def run(args) -> int:
     from ..pipeline.sync import sync_recording, write_sync_rrd
 
     cfg = sync_config(args)
-    res, doc = sync_recording(args.recording, out_path=args.out, force=args.force, angles=args.angles, config=cfg)
+    torque_lag = None
+    if args.cable_compliance is not None:
+        from ..calibration.lag import Compliance, TorqueLagConfig
+
+        torque_lag = TorqueLagConfig(Compliance(args.cable_compliance, args.cable_compliance_sigma), args.lag_torque_column,
+                                     model_floor_s=args.lag_model_floor_s)
+    res, doc = sync_recording(args.recording, out_path=args.out, force=args.force, angles=args.angles, config=cfg,
+                              torque_lag=torque_lag)
     if args.rrd:
         write_sync_rrd(args.rrd, args.recording, res, out_path=args.out)
     for note in doc["notes"]:

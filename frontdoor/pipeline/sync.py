@@ -38,7 +38,7 @@ SIGMA_NOTE = ("jaw.csv sigma_deg is the vision 1-sigma per frame (the fit's resi
 
 
 def sync_recording(recording, out_path=None, *, force: bool = False, angles=None, config: SyncConfig = SyncConfig(),
-                   measure_config=None) -> tuple[SyncResult, dict]:
+                   measure_config=None, torque_lag=None) -> tuple[SyncResult, dict]:
     """Sync a recording folder: write ``jaw.csv`` (drive clock) and ``sync.json``.
 
     Parameters
@@ -55,6 +55,12 @@ def sync_recording(recording, out_path=None, *, force: bool = False, angles=None
         exists, else the frames are measured now (vision.measure).
     config : SyncConfig
     measure_config : vision.measure.MeasureConfig, optional
+    torque_lag : calibration.lag.TorqueLagConfig, optional
+        Angle method: take the transmission lag from a drive.csv torque
+        column and the cable's compliance
+        (:func:`jawgauge.calibration.lag.sync_with_torque_lag`); sync.json
+        then holds the estimate under ``torque_lag``. Ignored, with a note,
+        when the trigger is used.
 
     Returns
     -------
@@ -78,23 +84,36 @@ def sync_recording(recording, out_path=None, *, force: bool = False, angles=None
     theta, sigma, ok, agree = join_angles(rec.frames, ang, source)
     tc = np.asarray(rec.frames.t_s)
     sig_arg = sigma if np.isfinite(sigma[ok]).all() and ok.any() else None
+    uses_trigger = config.method == "trigger" or (config.method == "auto" and rec.drive.trigger is not None)
+    torque_est, notes = None, []
+    tau = _torque_column(rec_path, rec, torque_lag) if torque_lag is not None and not uses_trigger else None
     try:
-        res = estimate_clock_sync(
-            tc, theta, ok, rec.drive.t_s, rec.drive.motor_angle_deg, sigma_deg=sig_arg,
-            trigger=rec.drive.trigger, frame=rec.frames.frame, exposure_s=rec.frames.exposure_s, config=config,
-        )
+        if tau is not None:
+            from ..calibration.lag import sync_with_torque_lag
+
+            res, torque_est = sync_with_torque_lag(tc, theta, ok, rec.drive.t_s, rec.drive.motor_angle_deg, tau, torque_lag.compliance,
+                                                   sigma_deg=sig_arg, config=config, **torque_lag.lag_options())
+        else:
+            if torque_lag is not None:
+                notes.append("the torque's lag was not used: the trigger edges give the clock without any transmission lag")
+            res = estimate_clock_sync(
+                tc, theta, ok, rec.drive.t_s, rec.drive.motor_angle_deg, sigma_deg=sig_arg,
+                trigger=rec.drive.trigger, frame=rec.frames.frame, exposure_s=rec.frames.exposure_s, config=config,
+            )
     except ValueError as exc:
         raise InputError(rec_path, f"cannot sync the clocks: {exc}",
                          "check that the frames and drive.csv cover the same motion (the motor must move, with reversals and changing speed); "
                          "a soft cable whose lag swallows the strokes needs the camera trigger (drive.csv trigger column, --method trigger)") from None
     t_s, jaw_deg, sg = synced_jaw(tc, theta, ok, sig_arg, res)
-    notes = list(res.notes)
+    notes = list(res.notes) + notes
     if not agree:
         notes.append("angles time_s differ from frames.csv t_s; frames.csv times were used")
     if replaced:
         notes.append(f"replaced existing {', '.join(replaced)} (--force)")
     doc = res.to_json()
     doc["notes"] = notes
+    if torque_est is not None:
+        doc["torque_lag"] = torque_est.to_json()
     doc.update({
         "recording": str(rec_path),
         "angle_source": angle_source,
@@ -106,6 +125,16 @@ def sync_recording(recording, out_path=None, *, force: bool = False, angles=None
                            {"t_s": "%.9f", "jaw_angle_deg": "%.6f", "sigma_deg": "%.6g"}).encode()
     _write_both(out_dir, doc, jaw_bytes)
     return res, doc
+
+
+def _torque_column(rec_path: Path, rec: Recording, torque_lag) -> np.ndarray:
+    """The drive.csv torque column the lag is taken from; drive.csv named, with the fix, when it is absent."""
+    tau = getattr(rec.drive, torque_lag.torque_column)
+    if tau is None:
+        raise InputError(rec_path / "drive.csv", f"there is no {torque_lag.torque_column} column to take the transmission lag from",
+                         "record the drive's torque (jawgauge import mrd writes spindle_torque_Nm and load_torque_Nm), "
+                         "or sync without the torque (the lag is then bounded by the instrument class)")
+    return np.asarray(tau, dtype=float)
 
 
 def _recording_angles(rec_path: Path, angles, measure_config) -> tuple[dict, Path, str]:
