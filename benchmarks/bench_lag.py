@@ -24,7 +24,18 @@ rendered; ``jawgauge sync`` on rendered frames of two of these instruments is
 in the note). Run it with /work/base's Python for the "before" σ (the same
 code path, σ of the fit alone). The test: |error| ≤ 2σ + 20 µs.
 
-Run: ``python benchmarks/bench_lag.py [--quick] [--sweep]``
+The ``torque`` column (issue 23 item 2, :mod:`jawgauge.calibration.lag`): the
+lag from the drive's streams, the drum's cable torque (``PlantResult.cable_torque_Nm``,
+measured to 1 mN·m) and the drum→jaw stiffness known to 10 %
+(``effective_parameters()["drive_stiffness_Nm_per_rad"]``), no trigger, no
+calibration run; ``model_floor_s = 0`` (the simulator's lag is a pure cable
+stretch). On ``--mrd`` the spindle torque (drive.csv ``spindle_torque_Nm``)
+with the compliance identified on the run's own two encoders
+(:func:`~jawgauge.calibration.lag.identify_compliance`) and the default 15 ms
+model floor (``--model-floor-s``; chosen on tool4-left 00, 09, 22, 41).
+/work/base has no ``calibration.lag``: the column is empty there.
+
+Run: ``python benchmarks/bench_lag.py [--quick] [--sweep] [--mrd DATA [--only TEXT]]``
 """
 
 from __future__ import annotations
@@ -239,7 +250,8 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="three frequencies (with --sweep: 6 instruments and the seed)")
     ap.add_argument("--sweep", action="store_true", help="sync error and stated sigma across cable mode and damping (issue 23)")
     ap.add_argument("--mrd", metavar="DATA", help="the real MRD runs under DATA (e.g. /work/shared/data) filmed by a camera on its own clock")
-    X
+    ap.add_argument("--model-floor-s", type=float, default=0.015,
+                    help="with --mrd: lag_from_torque's model_floor_s (default 0.015, chosen on tool4-left 00, 09, 22, 41)")
     ap.add_argument("--compliance-exclusion-deg", type=float, default=6.0,
                     help="with --mrd: identify_compliance's exclusion_travel_deg (default 6)")
     ap.add_argument("--only", metavar="TEXT", help="with --mrd: only the runs whose name contains TEXT")
