@@ -530,6 +530,14 @@ def test_a_given_lag_is_added_back_with_its_sigma():
     assert 0.35 < rms < 1.75, rms
 
 
+def test_a_given_lag_keeps_the_source_it_is_given_in_sync_json():
+    cfg = SyncConfig(transmission_lag_s=LAG_S, transmission_lag_sigma_s=1e-4, transmission_lag_source="drive streams: spindle_torque_Nm")
+    r = fit(lagged(60), config=cfg)
+    doc = r.to_json()
+    assert doc["transmission_lag_source"] == "drive streams: spindle_torque_Nm" and not doc["lag_limited"]
+    assert r.transmission_lag_sigma_s == 1e-4 and abs(r.offset_ref_s - (0.0123 + r.t_ref_cam_s * 35e-6)) < 5 * r.offset_ref_sigma_s
+
+
 def test_trigger_match_is_not_fooled_by_a_lag_below_a_frame_period():
     c = lagged(32, drop=0.0)
     trig = trigger_column(c["td"], c["t_clock"], 0.002)
