@@ -29,9 +29,12 @@ lag from the drive's streams, the drum's cable torque (``PlantResult.cable_torqu
 measured to 1 mN·m) and the drum→jaw stiffness known to 10 %
 (``effective_parameters()["drive_stiffness_Nm_per_rad"]``), no trigger, no
 calibration run; ``model_floor_s = 0`` (the simulator's lag is a pure cable
-stretch). On ``--mrd`` the spindle torque (drive.csv ``spindle_torque_Nm``)
+stretch). ``B from frames``: the same with the compliance identified from the
+camera's own angles after a plain angle sync
+(:func:`~jawgauge.calibration.lag.identify_compliance_from_frames`): nothing
+about the instrument known. On ``--mrd`` the spindle torque (drive.csv ``spindle_torque_Nm``)
 with the compliance identified on the run's own two encoders
-(:func:`~jawgauge.calibration.lag.identify_compliance`) and the default 15 ms
+(:func:`~jawgauge.calibration.lag.identify_compliance`), or from the frames, and the default 15 ms
 model floor (``--model-floor-s``; chosen on tool4-left 00, 09, 22, 41).
 /work/base has no ``calibration.lag``: the column is empty there.
 
@@ -102,7 +105,13 @@ def _torque_sync():
         return None
 
     def run(tc, th, td, m, tau, stiffness_Nm_per_rad):
-        return sync_with_torque_lag(tc, th, None, td, m, tau, Compliance.from_stiffness(stiffness_Nm_per_rad, 0.10), model_floor_s=0.0)[0]
+        if stiffness_Nm_per_rad is None:  # the compliance from the frames themselves (after a plain angle sync)
+            from jawgauge.calibration.lag import identify_compliance_from_frames
+
+            c = identify_compliance_from_frames(tc, th, None, td, m, tau, estimate_clock_sync(tc, th, None, td, m))
+        else:
+            c = Compliance.from_stiffness(stiffness_Nm_per_rad, 0.10)
+        return sync_with_torque_lag(tc, th, None, td, m, tau, c, model_floor_s=0.0)[0]
     return run
 
 
@@ -120,7 +129,7 @@ def sweep(quick: bool) -> None:
     t, e = motion_profile("sine", duration_s=12.0, frequency_hz=0.47, amplitude_deg=30.0)
     tcal, ecal = motion_profile("mixed", duration_s=12.0)
     print(f"{'instrument':16s} {'2ζ/ωn':>8s} | {'no trigger: err':>15s} {'σ':>9s} | {'trigger: err':>12s} {'σ':>6s} | {'--lag-s: err':>12s} {'σ':>6s} | "
-          f"{'torque: err':>12s} {'σ':>6s} | ok (|err| <= 2σ + 20 us)")
+          f"{'torque: err':>12s} {'σ':>6s} | {'B from frames':>13s} {'σ':>6s} | ok (|err| <= 2σ + 20 us)")
     worst = 0.0
     for k, (name, cfg) in enumerate(instruments):
         r = simulate_plant(t, e, cfg, rng=np.random.default_rng(100 + k))
@@ -139,19 +148,20 @@ def sweep(quick: bool) -> None:
             if cal is not None:
                 print(f"  {name}: the calibration run's angle fit failed ({cal.notes[1] if len(cal.notes) > 1 else cal.notes})")
             cal_lag = None
-        for kw in ({}, {"trigger": trig, "frame": fr, "exposure_s": 0.002}, _sync_kwargs(cal_lag), "torque"):
+        for kw in ({}, {"trigger": trig, "frame": fr, "exposure_s": 0.002}, _sync_kwargs(cal_lag), "torque", "torque, frames"):
             if kw == {} and rows:  # no calibration lag: leave the column out
                 rows.append((float("nan"), float("nan")))
                 oks.append(True)
                 continue
             try:
-                if kw == "torque":  # the drum's cable torque, measured to 1 mN·m, and the stiffness known to 10 %
+                if isinstance(kw, str):  # the drum's cable torque, measured to 1 mN·m; the stiffness known to 10 % or from the frames
                     if torque_sync is None:
                         rows.append((float("nan"), float("nan")))
                         oks.append(True)
                         continue
                     tau = r.cable_torque_Nm + np.random.default_rng(600 + k).normal(0.0, 1e-3, r.t_s.size)
-                    s = torque_sync(tc, th, r.t_s, r.motor_angle_deg, tau, cfg.effective_parameters()["drive_stiffness_Nm_per_rad"])
+                    s = torque_sync(tc, th, r.t_s, r.motor_angle_deg, tau,
+                                    cfg.effective_parameters()["drive_stiffness_Nm_per_rad"] if kw == "torque" else None)
                 else:
                     s = estimate_clock_sync(tc, th, None, r.t_s, r.motor_angle_deg, **kw)
             except (ValueError, np.linalg.LinAlgError) as exc:  # sync refuses: nothing stated (a LinAlgError is a bug: counted)
@@ -165,9 +175,9 @@ def sweep(quick: bool) -> None:
             worst = max(worst, abs(err) / (2 * s.offset_sigma_s + 20e-6))
         fe = cfg.effect("cable_elasticity")
         pred = second_order_lag_s(fe, cfg.elastic_damping_ratio) if fe else float("nan")
-        (e0, s0), (e1, s1), (e2, s2), (e3, s3) = rows
+        (e0, s0), (e1, s1), (e2, s2), (e3, s3), (e4, s4) = rows
         print(f"{name:16s} {pred * 1e6:8.0f} | {e0 * 1e6:13.1f}us {s0 * 1e6:9.1f} | {e1 * 1e6:10.1f}us {s1 * 1e6:6.1f} | {e2 * 1e6:10.1f}us {s2 * 1e6:6.1f} | "
-              f"{e3 * 1e6:10.1f}us {s3 * 1e6:6.1f} | "
+              f"{e3 * 1e6:10.1f}us {s3 * 1e6:6.1f} | {e4 * 1e6:11.1f}us {s4 * 1e6:6.1f} | "
               + " ".join("yes" if o else "NO" for o in oks))
     print(f"worst |error| / (2σ + 20 us): {worst:.3f} (<= 1 passes)")
 
@@ -180,8 +190,13 @@ def _mrd_torque():
         return None
 
     def run(tc, th, td, m, jaw, tau, floor_s, exclusion_deg=6.0):
+        from jawgauge.calibration.lag import identify_compliance_from_frames
+
         c = identify_compliance(m, jaw, tau, exclusion_travel_deg=exclusion_deg)
-        return sync_with_torque_lag(tc, th, None, td, m, tau, c, model_floor_s=floor_s)[0], c.deg_per_Nm
+        cf = identify_compliance_from_frames(tc, th, None, td, m, tau, estimate_clock_sync(tc, th, None, td, m),
+                                             exclusion_travel_deg=exclusion_deg)
+        return ([sync_with_torque_lag(tc, th, None, td, m, tau, cc, model_floor_s=floor_s)[0] for cc in (c, cf)],
+                (c.deg_per_Nm, cf.deg_per_Nm))
     return run
 
 
@@ -205,7 +220,7 @@ def mrd(data_dir: str, floor_s: float = 0.015, only: str | None = None, exclusio
     if only:
         files = [f for f in files if only in f"{f.parent.name}/{f.stem}"]
     print(f"{'run':34s} {'true lag':>9s} | {'no trigger: err':>15s} {'σ':>9s} {'drift err':>9s} {'σ':>7s} | {'trigger: err':>12s} {'σ':>6s} | "
-          f"{'torque: err':>12s} {'σ':>7s} {'b deg/Nm':>8s} | ok (offset, drift, trigger, torque)")
+          f"{'torque: err':>12s} {'σ':>7s} {'B enc.':>6s} | {'B frames: err':>13s} {'σ':>7s} {'B':>6s} | ok (offset, drift, trigger, torque, frames)")
     with tempfile.TemporaryDirectory() as tmp:
         for k, f in enumerate(files):
             name = f"{f.parent.name.removeprefix('mrd-davinci-')}/{f.stem}"
@@ -228,21 +243,21 @@ def mrd(data_dir: str, floor_s: float = 0.015, only: str | None = None, exclusio
                 except (ValueError, np.linalg.LinAlgError) as exc:
                     print(f"  {name}: sync refused ({type(exc).__name__}: {exc})")
                     rows.append((float("nan"), float("nan")))
-            b = float("nan")
+            b = (float("nan"), float("nan"))
             if mrd_torque is not None and rec.drive.spindle_torque_Nm is not None:
-                try:  # the spindle torque, the compliance from this run's two encoders (drive clock)
-                    s, b = mrd_torque(tc, th, td, m, jaw, np.asarray(rec.drive.spindle_torque_Nm), floor_s, exclusion_deg)
-                    rows.append((s.offset_s - o_true, s.offset_sigma_s))
+                try:  # the spindle torque; the compliance from this run's two encoders (drive clock), or from the frames
+                    ss, b = mrd_torque(tc, th, td, m, jaw, np.asarray(rec.drive.spindle_torque_Nm), floor_s, exclusion_deg)
+                    rows += [(s.offset_s - o_true, s.offset_sigma_s) for s in ss]
                 except ValueError as exc:
                     print(f"  {name}: torque sync refused ({exc})")
-                    rows.append((float("nan"), float("nan")))
+                    rows += [(float("nan"), float("nan"))] * 2
             else:
-                rows.append((float("nan"), float("nan")))
+                rows += [(float("nan"), float("nan"))] * 2
             ok = " ".join("yes" if not abs(e) > 2 * sg + tol else "NO"
-                          for (e, sg), tol in zip([rows[0], drift, rows[1], rows[2]], (20e-6, 0.0, 20e-6, 20e-6)))
-            (e0, s0), (e1, s1), (e3, s3) = rows
+                          for (e, sg), tol in zip([rows[0], drift, rows[1], rows[2], rows[3]], (20e-6, 0.0, 20e-6, 20e-6, 20e-6)))
+            (e0, s0), (e1, s1), (e3, s3), (e4, s4) = rows
             print(f"{name:34s} {true_lag * 1e6:7.0f}us | {e0 * 1e6:13.1f}us {s0 * 1e6:9.1f} {drift[0]:7.1f}ppm {drift[1]:7.1f} | {e1 * 1e6:10.1f}us {s1 * 1e6:6.1f} | "
-                  f"{e3 * 1e6:10.1f}us {s3 * 1e6:7.1f} {b:8.1f} | {ok}")
+                  f"{e3 * 1e6:10.1f}us {s3 * 1e6:7.1f} {b[0]:6.1f} | {e4 * 1e6:11.1f}us {s4 * 1e6:7.1f} {b[1]:6.1f} | {ok}")
 
 
 def main(argv=None):

@@ -49,15 +49,16 @@ from scipy.ndimage import uniform_filter1d
 from .timesync import SyncConfig, SyncResult, estimate_clock_sync
 from .transmission import TransmissionLag
 
-__all__ = ["Compliance", "TorqueLag", "TorqueLagConfig", "identify_compliance", "stretch_corrected_motor", "lag_from_torque", "sync_with_torque_lag"]
+__all__ = ["Compliance", "TorqueLag", "TorqueLagConfig", "identify_compliance", "identify_compliance_from_frames", "stretch_corrected_motor", "lag_from_torque", "sync_with_torque_lag"]
 
 
 @dataclass(frozen=True)
 class Compliance:
     """The cable's stretch per N·m of drive-side torque (jaw-equivalent degrees per N·m), with its 1-σ.
 
-    ``source``: ``"given"`` or ``"encoders"`` (identified on a run with the jaw
-    angle on the drive clock).
+    ``source``: ``"given"``, ``"encoders"`` (identified on a run with the jaw
+    angle on the drive clock) or ``"frames"`` (from the camera's angles:
+    :func:`identify_compliance_from_frames`).
     """
 
     deg_per_Nm: float
@@ -139,7 +140,7 @@ class TorqueLagConfig:
 
 
 def identify_compliance(motor_deg, jaw_deg, torque_Nm, *, exclusion_travel_deg: float = 6.0, reversal_threshold_deg: float = 0.05,
-                        n_blocks: int = 5) -> Compliance:
+                        n_blocks: int = 5, t_s=None, min_independent_share: float = 0.05) -> Compliance:
     """The stretch per N·m from ``jaw ≈ g·(motor − b·torque) + c + h·direction`` on one clock.
 
     ``motor_deg``, ``jaw_deg`` and ``torque_Nm`` must be sampled at the same
@@ -160,6 +161,16 @@ def identify_compliance(motor_deg, jaw_deg, torque_Nm, *, exclusion_travel_deg: 
         Jaw-equivalent motor angle and the jaw angle, degrees, same length.
     torque_Nm : ndarray
         The drive-side torque into the cable, N·m.
+    t_s : ndarray, optional
+        The samples' times. Given, the fit also has a free lag term
+        ``L·g·motor velocity``, so that a jaw angle on a clock known only up to
+        the transmission lag (an angle-method sync) still gives the
+        compliance, from the torque's changes that do not follow the speed
+        (:func:`identify_compliance_from_frames`).
+    min_independent_share : float
+        With ``t_s``: refuse (ValueError) when the part of the torque that
+        follows neither the speed nor the direction is smaller than this
+        share of it (its RMS): the compliance then rests on noise.
     """
     from .timesync import reversal_travel
 
@@ -174,17 +185,57 @@ def identify_compliance(motor_deg, jaw_deg, torque_Nm, *, exclusion_travel_deg: 
         raise ValueError(f"too few samples beyond {exclusion_travel_deg:g}° of travel after a reversal, or a torque that does not "
                          "change there: the compliance cannot be identified from this run")
 
+    cols = [m, np.ones_like(m), direction, tau]
+    if t_s is not None:
+        t = np.asarray(t_s, dtype=float)
+        if t.shape != m.shape:
+            raise ValueError(f"t_s must have one time per sample ({m.size}), not shape {t.shape}")
+        cols.append(np.gradient(m, t))
+
     def fit(sel):
-        A = np.c_[m, np.ones_like(m), direction, tau][sel]
+        A = np.c_[tuple(cols)][sel]
         coef = np.linalg.lstsq(A, j[sel], rcond=None)[0]
         return -coef[3] / coef[0]
 
+    if t_s is not None:
+        # with a free lag term the compliance rests on the torque's part that does not follow the speed
+        others = np.c_[tuple(cols[:3] + cols[4:])][keep]
+        t_perp = tau[keep] - others @ np.linalg.lstsq(others, tau[keep], rcond=None)[0]
+        if np.std(t_perp) < min_independent_share * np.std(tau[keep]):
+            raise ValueError(f"the torque follows the motor's speed and direction (only {np.std(t_perp) / np.std(tau[keep]):.1%} of it does not, "
+                             f"< {min_independent_share:.0%}): with the lag free, the compliance cannot be identified from this run")
     b = fit(keep)
     edges = np.linspace(0, len(m), n_blocks + 1).astype(int)
     idx = np.arange(len(m))
     blocks = [fit(keep & (idx >= lo) & (idx < hi)) for lo, hi in zip(edges[:-1], edges[1:]) if np.sum(keep[lo:hi]) >= 20]
     sd = float(np.std(blocks, ddof=1) / math.sqrt(len(blocks))) if len(blocks) >= 2 else float("inf")
-    return Compliance(float(b), sd, "encoders", int(keep.sum()))
+    return Compliance(float(b), sd, "encoders" if t_s is None else "frames", int(keep.sum()))
+
+
+def identify_compliance_from_frames(t_cam_s, theta_deg, ok, drive_t_s, motor_angle_deg, torque_Nm, sync: SyncResult, *,
+                                    torque_smoothing_s: float = 0.025, **options) -> Compliance:
+    """The compliance from the camera's own angles, when nothing else gives it.
+
+    The frames are put on the drive clock by an angle-method ``sync`` (known
+    up to the transmission lag), the motor angle and the torque (smoothed as
+    in :func:`lag_from_torque`) are interpolated there, and
+    :func:`identify_compliance` is fitted with a free lag term: the compliance
+    comes from the torque's changes that do not follow the speed (friction
+    breakaway, inertia, a load that changes), and cannot be identified where
+    the torque only follows the speed (a ValueError then, or a large σ).
+    ``options`` go to :func:`identify_compliance`.
+    """
+    tc, th = np.asarray(t_cam_s, dtype=float), np.asarray(theta_deg, dtype=float)
+    okm = np.isfinite(th) if ok is None else (np.asarray(ok, dtype=bool) & np.isfinite(th))
+    td, tau = np.asarray(drive_t_s, dtype=float), np.asarray(torque_Nm, dtype=float)
+    n = int(round(torque_smoothing_s / float(np.median(np.diff(td))))) if td.size > 1 else 0
+    if n > 1:
+        tau = uniform_filter1d(tau, size=n, mode="nearest")
+    t_drive = tc[okm] * (1 + sync.drift_ppm * 1e-6) + sync.offset_s
+    inside = (t_drive >= td[0]) & (t_drive <= td[-1])
+    t_drive = t_drive[inside]
+    m = np.interp(t_drive, td, np.asarray(motor_angle_deg, dtype=float))
+    return identify_compliance(m, th[okm][inside], np.interp(t_drive, td, tau), t_s=t_drive, **options)
 
 
 def stretch_corrected_motor(motor_angle_deg, torque_Nm, compliance_deg_per_Nm: float):
