@@ -164,3 +164,26 @@ def test_cli_sync_without_a_torque_column_names_drive_csv(tmp_path, capsys):
     err = capsys.readouterr().err
     assert "drive.csv" in err and "spindle_torque_Nm" in err
     assert not (path / "sync.json").exists()
+
+
+def test_the_compliance_comes_from_the_frames_when_the_torque_does_more_than_follow_the_speed():
+    from jawgauge.calibration.lag import identify_compliance_from_frames
+
+    lag_s, compliance, noise = 0.004, 50.0, 0.005
+    td, m, _, tau_v = _viscous_cable(lag_s, seed=10, compliance=compliance)
+    tau_x = 0.01 * np.sin(2 * np.pi * 1.7 * td + 0.3)  # a load that does not follow the speed
+    tau = tau_v + tau_x
+    jaw = 0.9 * (m - compliance * tau)
+    tc, th = _film(td, jaw, seed=11, noise_deg=noise)
+    plain = estimate_clock_sync(tc, th, None, td, m)
+    c = identify_compliance_from_frames(tc, th, None, td, m, tau, plain)
+    assert c.source == "frames"
+    # least squares on ~n frames: se = noise / (g · RMS of the independent torque · √n)
+    se = noise / (0.9 * 0.01 / math.sqrt(2) * math.sqrt(c.n_samples))
+    assert abs(c.deg_per_Nm - compliance) < 5 * se + 0.01 * compliance  # 1 %: the 25 ms smoothing of the 1.7 Hz load
+    s, est = sync_with_torque_lag(tc, th, None, td, m, tau, c, model_floor_s=0.0)
+    assert abs(s.offset_s - OFFSET_S) <= 2 * s.offset_sigma_s + 20e-6
+    # a torque that only follows the speed leaves the compliance to the noise: refused
+    _, th_v = _film(td, 0.9 * (m - compliance * tau_v), seed=12, noise_deg=noise)
+    with pytest.raises(ValueError, match="cannot be identified"):
+        identify_compliance_from_frames(tc, th_v, None, td, m, tau_v, estimate_clock_sync(tc, th_v, None, td, m))
