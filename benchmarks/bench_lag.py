@@ -190,13 +190,19 @@ def _mrd_torque():
         return None
 
     def run(tc, th, td, m, jaw, tau, floor_s, exclusion_deg=6.0):
+        """(sync, compliance) with B from the encoders and with B from the frames; (None, reason) where refused."""
         from jawgauge.calibration.lag import identify_compliance_from_frames
 
-        c = identify_compliance(m, jaw, tau, exclusion_travel_deg=exclusion_deg)
-        cf = identify_compliance_from_frames(tc, th, None, td, m, tau, estimate_clock_sync(tc, th, None, td, m),
-                                             exclusion_travel_deg=exclusion_deg)
-        return ([sync_with_torque_lag(tc, th, None, td, m, tau, cc, model_floor_s=floor_s)[0] for cc in (c, cf)],
-                (c.deg_per_Nm, cf.deg_per_Nm))
+        out = []
+        for source in ("encoders", "frames"):
+            try:
+                c = (identify_compliance(m, jaw, tau, exclusion_travel_deg=exclusion_deg) if source == "encoders" else
+                     identify_compliance_from_frames(tc, th, None, td, m, tau, estimate_clock_sync(tc, th, None, td, m),
+                                                     exclusion_travel_deg=exclusion_deg))
+                out.append((sync_with_torque_lag(tc, th, None, td, m, tau, c, model_floor_s=floor_s)[0], c.deg_per_Nm))
+            except ValueError as exc:
+                out.append((None, f"B from the {source} refused: {exc}"))
+        return out
     return run
 
 
@@ -243,14 +249,16 @@ def mrd(data_dir: str, floor_s: float = 0.015, only: str | None = None, exclusio
                 except (ValueError, np.linalg.LinAlgError) as exc:
                     print(f"  {name}: sync refused ({type(exc).__name__}: {exc})")
                     rows.append((float("nan"), float("nan")))
-            b = (float("nan"), float("nan"))
+            b = [float("nan"), float("nan")]
             if mrd_torque is not None and rec.drive.spindle_torque_Nm is not None:
-                try:  # the spindle torque; the compliance from this run's two encoders (drive clock), or from the frames
-                    ss, b = mrd_torque(tc, th, td, m, jaw, np.asarray(rec.drive.spindle_torque_Nm), floor_s, exclusion_deg)
-                    rows += [(s.offset_s - o_true, s.offset_sigma_s) for s in ss]
-                except ValueError as exc:
-                    print(f"  {name}: torque sync refused ({exc})")
-                    rows += [(float("nan"), float("nan"))] * 2
+                # the spindle torque; the compliance from this run's two encoders (drive clock), or from the frames
+                for i, (s, bi) in enumerate(mrd_torque(tc, th, td, m, jaw, np.asarray(rec.drive.spindle_torque_Nm), floor_s, exclusion_deg)):
+                    if s is None:
+                        print(f"  {name}: {bi}")
+                        rows.append((float("nan"), float("nan")))
+                    else:
+                        rows.append((s.offset_s - o_true, s.offset_sigma_s))
+                        b[i] = bi
             else:
                 rows += [(float("nan"), float("nan"))] * 2
             ok = " ".join("yes" if not abs(e) > 2 * sg + tol else "NO"
