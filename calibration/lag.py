@@ -14,7 +14,10 @@ fits' offsets on the same frames (:func:`lag_from_torque`).
 The compliance (jaw-equivalent degrees of stretch per N·m) is either given
 (a lab's measurement, or ``(180/π)/K`` from a known drum→jaw stiffness ``K``)
 or identified on a run where the jaw angle is on the drive clock (the jaw
-encoder of a bench, a triggered run): :func:`identify_compliance`.
+encoder of a bench, a triggered run): :func:`identify_compliance`; or, with
+nothing known, from the camera's own angles with the lag left free
+(:func:`identify_compliance_from_frames`; it refuses where the torque only
+follows the speed).
 
 What the stretch does not explain is the model's error, stated in the lag's σ:
 
@@ -23,7 +26,12 @@ What the stretch does not explain is the model's error, stated in the lag's σ:
   0.3 by default, the idlers' share of the seed instrument's viscous load is
   29 %);
 * a loop that is not a cable stretch (friction hysteresis, a play that changes
-  with load): ``model_floor_s`` (real runs; see the note on the MRD bench).
+  with load): ``model_floor_s``, 15 ms by default (chosen on the MRD tool 4
+  runs 00, 09, 22, 41; 0 for a pure cable).
+
+The cable's ringing in the motor current is not used: on the simulator it
+does not reach the current above the controller's dither, on stiff or soft
+cables (docs/sync.md).
 
 Examples
 --------
