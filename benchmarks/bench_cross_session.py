@@ -2,8 +2,9 @@
 
 Run ``python benchmarks/bench_cross_session.py [--data ../shared/data] [--max-samples N] [--json FILE]``;
 for the figures before this branch run the same file with the base tree's Python
-(``cd /work/base && /work/venvs/base/bin/python /work/wt-i28/benchmarks/bench_cross_session.py``):
-it trains with the defaults of whatever ``jawgauge`` is installed.
+(``cd /work/base && /work/venvs/base/bin/python /work/wt-j28/benchmarks/bench_cross_session.py``):
+it trains with the defaults of whatever ``jawgauge`` is installed (with the spindle torque in
+the recordings, ``load_take_up`` joins the default features from j28 on).
 
 Sessions (``jawgauge import mrd`` into a temporary folder):
 
@@ -98,9 +99,9 @@ def main(argv=None):
     for name, r in res.items():
         print(f"  {name:26s} {fmt(r['rates'])}   | floor {fmt(r['floor'])}")
     cross = [mean_rate(r["rates"]) for n, r in res.items() if "->" in n]
-    worst = max(max(r["rates"][k][s] for k, s in KINDS) for n, r in res.items() if "->" in n)
+    worst, where = max((r["rates"][k][s], f"{n}, {k} {s}") for n, r in res.items() if "->" in n for k, s in KINDS)
     print(f"across sessions: mean of the four rates {100 * min(cross):.1f}-{100 * max(cross):.1f} % over the {len(cross)} pairings, worst single rate {100 * worst:.1f} %"
-          f" ({time.perf_counter() - t0:.0f} s)")
+          f" ({where}) ({time.perf_counter() - t0:.0f} s)")
     if args.json:
         write_json(args.json, res)
 

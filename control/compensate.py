@@ -130,6 +130,10 @@ class StageFeedforward:
         self.play_bias_deg = float(play_bias_deg)
         self.play_bias_curve = _bias_curve(play_bias_curve)
         self.prior_play_deg = None if prior_play_deg is None or not math.isfinite(prior_play_deg) else float(prior_play_deg)
+        if feature_config.load_stream != "current":
+            # stage_at is fed the motor current only (the plant and the loop have no torque sensor)
+            raise ValueError(f"the stage model's features follow the {feature_config.load_stream} (load_stream), which the compensator is not given: "
+                             "use a model trained on runs without a spindle torque, or with features that do not include load_take_up")
         self._features = StreamingFeatures(feature_config)
         self.reset()
 

@@ -24,6 +24,12 @@ expected angle ``θe`` sampled at a fixed rate, each sample gets
                           run's own earlier strokes showed in the current
                           (:class:`PlayTracker`), so a model carries over to
                           an instrument of another play
+``load_take_up``          tanh(k / k_ref), k = s·ΔL / max(s·Δθm, floor) over
+                          ``take_up_span_s``: how fast the drive's load L
+                          (the spindle torque where the drive logs it, else
+                          the current; ``load_stream``) rises per degree of
+                          motor travel. While the cable takes up the play it
+                          rises steeply; once the jaw moves it stays flat
 ========================  ==================================================
 
 plus the direction ``s`` (±1, 0 before the first reversal): by default the
@@ -39,6 +45,11 @@ of 10–100 %) the first-harmonic features F1–F3 carry little: the current's
 load of the run. What tells the play from normal movement is how far the
 motor has come back from its turn and whether it moves at all: the drive
 stalls at each turn and pauses under load, and a paused motor drives no jaw.
+On the MRD bench the spindle torque rises 20–120 mN·m per degree of motor
+travel while the jaw rests in the play, and about 1 mN·m/deg once it moves,
+in every run of all three shared sessions, whereas where the engagement
+lies in θmx moves by a degree from one session (or wrist configuration) to
+the next: ``load_take_up`` tells the stages apart without knowing the play.
 The speed is clipped because the classifier needs "moving or not", and an RBF
 decision far outside the training speeds falls back to its intercept: a
 model trained at 0.1–0.3 Hz then calls every sample of a 0.5 Hz run
@@ -81,6 +92,7 @@ __all__ = [
     "turning_points",
     "PlayTracker",
     "current_plays",
+    "load_stream",
     "StreamingFeatures",
     "CurrentFeatures",
 ]
@@ -96,6 +108,7 @@ FEATURE_NAMES = (
     "theta_mx_deg",
     "motor_speed_deg_per_s",
     "theta_mx_rel",
+    "load_take_up",
 )
 SEED_SYMBOLS = {  # the seed's names, for tables
     "F1_A": "F1",
@@ -108,10 +121,16 @@ SEED_SYMBOLS = {  # the seed's names, for tables
     "theta_mx_deg": "θmx",
     "motor_speed_deg_per_s": "s·θ̇m",
     "theta_mx_rel": "θmx/ŵ",
+    "load_take_up": "tanh(s·ΔL/s·Δθm)",
 }
 
 
 REVERSAL_SOURCES = ("expected", "current", "motor")
+LOAD_STREAMS = ("current", "spindle_torque")
+# k_ref of ``load_take_up`` per load stream, per degree of motor travel. The torque's was
+# chosen on the tool 4 L_4 session only (in the play 20–116 mN·m/deg, moving ≈ 1); the
+# current's on the simulator's seed instrument
+TAKE_UP_REF_PER_DEG = {"current": 0.01, "spindle_torque": 0.005}
 
 
 @dataclass(frozen=True)
@@ -143,6 +162,13 @@ class FeatureConfig:
         median its runs measured. None: 1° (``theta_mx_rel`` = θmx until then).
     play_memory : strokes per direction whose measured plays are medianed.
     current_smooth_s : running mean of the current before its rise is found.
+    load_stream : the drive's load L of ``load_take_up``: ``"current"`` (A)
+        or ``"spindle_torque"`` (N·m, the drive's spindle torque sensor).
+    take_up_span_s : span of the differences ΔL and Δθm of ``load_take_up``.
+    take_up_min_travel_deg : the least motor travel s·Δθm divided by (a
+        stalled or backing motor gives no slope).
+    take_up_ref_per_deg : k_ref, the slope (load units per degree) mapped to
+        tanh(1) = 0.76; None: :data:`TAKE_UP_REF_PER_DEG` of the load stream.
     """
 
     rate_hz: float = 1000.0
@@ -157,8 +183,18 @@ class FeatureConfig:
     play_prior_deg: float | None = None
     play_memory: int = 5
     current_smooth_s: float = 0.01
+    load_stream: str = "current"
+    take_up_span_s: float = 0.02
+    take_up_min_travel_deg: float = 0.05
+    take_up_ref_per_deg: float | None = None
 
     def __post_init__(self):
+        if self.load_stream not in LOAD_STREAMS:
+            raise ValueError(f"load_stream must be one of {', '.join(LOAD_STREAMS)}")
+        if not (self.take_up_span_s > 0 and self.take_up_min_travel_deg > 0):
+            raise ValueError("take_up_span_s and take_up_min_travel_deg must be > 0")
+        if self.take_up_ref_per_deg is not None and not (self.take_up_ref_per_deg > 0 and np.isfinite(self.take_up_ref_per_deg)):
+            raise ValueError("take_up_ref_per_deg must be a finite number > 0 (or None)")
         if self.reversal_source not in REVERSAL_SOURCES:
             raise ValueError(f"reversal_source must be one of {', '.join(REVERSAL_SOURCES)}")
         if not (self.rate_hz > 0 and self.window_s > 0 and self.diff_s > 0 and self.speed_span_s > 0):
@@ -181,6 +217,14 @@ class FeatureConfig:
     @property
     def speed_n(self) -> int:
         return max(1, int(round(self.speed_span_s * self.rate_hz)))
+
+    @property
+    def take_up_n(self) -> int:
+        return max(1, int(round(self.take_up_span_s * self.rate_hz)))
+
+    @property
+    def take_up_ref(self) -> float:
+        return TAKE_UP_REF_PER_DEG[self.load_stream] if self.take_up_ref_per_deg is None else self.take_up_ref_per_deg
 
     @property
     def smooth_n(self) -> int:
@@ -218,10 +262,15 @@ class FeatureConfig:
 
 
 # ------------------------------------------------------------------ batch
+def _lagged_diff(x: np.ndarray, h: int) -> np.ndarray:
+    """x[n] − x[n−h], with x[n<0] = x[0] (a constant past)."""
+    past = np.concatenate([np.full(h, x[0]), x[:-h]]) if len(x) > h else np.full(len(x), x[0])
+    return x - past
+
+
 def _backward_diff(x: np.ndarray, h: int, dt: float) -> np.ndarray:
     """(x[n] − x[n−h]) / (h·dt), with x[n<0] = x[0] (a constant past)."""
-    past = np.concatenate([np.full(h, x[0]), x[:-h]]) if len(x) > h else np.full(len(x), x[0])
-    return (x - past) / (h * dt)
+    return _lagged_diff(x, h) / (h * dt)
 
 
 def reversal_state(current_A: np.ndarray, threshold_A: float) -> tuple[np.ndarray, np.ndarray]:
@@ -340,17 +389,40 @@ def _travel_from_extreme(th_m: np.ndarray, direction: np.ndarray, anchor: np.nda
     return out
 
 
-def batch_features(current_A, motor_angle_deg, expected_deg, config: FeatureConfig = FeatureConfig()):
+def _take_up(dL: float | np.ndarray, dm: float | np.ndarray, s, config: FeatureConfig):
+    """``load_take_up`` from the differences ΔL, Δθm over ``take_up_span_s`` and the direction s."""
+    return np.tanh(s * dL / np.maximum(s * dm, config.take_up_min_travel_deg) / config.take_up_ref)
+
+
+def load_stream(config: FeatureConfig, current_A, spindle_torque_Nm=None):
+    """The load L that ``load_take_up`` follows: the current, or the spindle torque when ``config.load_stream`` asks for it.
+
+    Raises
+    ------
+    ValueError
+        When the config asks for the spindle torque and none is given.
+    """
+    if config.load_stream == "current":
+        return current_A
+    if spindle_torque_Nm is None:
+        raise ValueError("these features follow the spindle torque (load_stream='spindle_torque'), and none was given: "
+                         "give the drive's spindle_torque_Nm, or use features trained with load_stream='current'")
+    return spindle_torque_Nm
+
+
+def batch_features(current_A, motor_angle_deg, expected_deg, config: FeatureConfig = FeatureConfig(), spindle_torque_Nm=None):
     """All features for whole arrays at once (vectorised; equals streaming).
 
     Parameters
     ----------
     current_A, motor_angle_deg, expected_deg : 1-D arrays of equal length,
         sampled at ``config.rate_hz``.
+    spindle_torque_Nm : 1-D array of the same length, needed when
+        ``config.load_stream == "spindle_torque"`` (ignored otherwise).
 
     Returns
     -------
-    features : (n, 10) float array, columns :data:`FEATURE_NAMES`.
+    features : (n, 11) float array, columns :data:`FEATURE_NAMES`.
     direction : (n,) int array, −1/0/+1 (see :func:`reversal_state`).
 
     Examples
@@ -366,6 +438,9 @@ def batch_features(current_A, motor_angle_deg, expected_deg, config: FeatureConf
     th_e = np.asarray(expected_deg, dtype=float)
     if not (cur.shape == th_m.shape == th_e.shape) or cur.ndim != 1:
         raise ValueError("current, motor angle and expected angle must be 1-D arrays of equal length")
+    load = np.asarray(load_stream(config, cur, spindle_torque_Nm), dtype=float)
+    if load.shape != cur.shape:
+        raise ValueError(f"the spindle torque has {load.size} samples, the current {cur.size}: give them on the same clock")
     n = len(cur)
     if n == 0:
         return np.zeros((0, len(FEATURE_NAMES))), np.zeros(0, dtype=np.int64)
@@ -397,7 +472,9 @@ def batch_features(current_A, motor_angle_deg, expected_deg, config: FeatureConf
     lim = config.speed_clip_deg_per_s
     speed = np.clip(s * _backward_diff(th_m, config.speed_n, dt), -lim, lim)
     play, _ = current_plays(cur, th_mx, direction, config)
-    return np.column_stack([f1, f2, f3, vel, acc, th_er, th_mr, th_mx, speed, th_mx / play]), direction
+    hT = config.take_up_n
+    take_up = _take_up(_lagged_diff(load, hT), _lagged_diff(th_m, hT), s, config)
+    return np.column_stack([f1, f2, f3, vel, acc, th_er, th_mr, th_mx, speed, th_mx / play, take_up]), direction
 
 
 # ------------------------------------------------------------ the play, online
@@ -620,8 +697,8 @@ class _MotorTurns:
 class StreamingFeatures:
     """O(1)-per-sample feature extractor for the 1 kHz control loop.
 
-    ``update(current_A, motor_angle_deg, expected_deg)`` returns the feature
-    row of the new sample (the same numbers :func:`batch_features` gives at
+    ``update(current_A, motor_angle_deg, expected_deg[, spindle_torque_Nm])``
+    returns the feature row of the new sample (the same numbers :func:`batch_features` gives at
     that index); ``direction`` holds the present direction s.
     """
 
@@ -645,6 +722,8 @@ class StreamingFeatures:
         self._d_m = _Delay(self._h)
         self._d_v = _Delay(self._h)
         self._d_speed = _Delay(self.config.speed_n)
+        self._d_load = _Delay(self.config.take_up_n)
+        self._d_m_take_up = _Delay(self.config.take_up_n)
         self._turns = _MotorTurns(self.config.motor_deadband_deg)
         self.play_tracker = PlayTracker(self.config.play_prior_deg, self.config.play_memory, self.config.smooth_n)
         self.direction = 0
@@ -653,8 +732,9 @@ class StreamingFeatures:
         self._prev_e = None
         self._m_ext = None
 
-    def update(self, current_A: float, motor_angle_deg: float, expected_deg: float) -> np.ndarray:
+    def update(self, current_A: float, motor_angle_deg: float, expected_deg: float, spindle_torque_Nm: float | None = None) -> np.ndarray:
         x = float(current_A)
+        load = float(load_stream(self.config, x, spindle_torque_Nm))
         N = self._N
         th_m, e = float(motor_angle_deg), float(expected_deg)
         if self._n == 0:
@@ -685,7 +765,10 @@ class StreamingFeatures:
         speed = min(max(s * speed, -lim), lim)
         mx = th_m - self._m_ext
         play = self.play_tracker.update(self.direction, mx, x)
-        return np.array([f1, f2, f3, vel, acc, e - self._th_ek, th_m - self._th_mk, mx, speed, mx / play])
+        dL = load - self._d_load.push(load)
+        dm = th_m - self._d_m_take_up.push(th_m)
+        take_up = float(_take_up(dL, dm, s, self.config))
+        return np.array([f1, f2, f3, vel, acc, e - self._th_ek, th_m - self._th_mk, mx, speed, mx / play, take_up])
 
     def _update_direction(self, x: float, th_m: float, e: float) -> None:
         """The direction s and the anchors (θm, θe, the extreme for θmx) after this sample."""
@@ -726,9 +809,9 @@ class CurrentFeatures(TransformerMixin, BaseEstimator):
     >>> import numpy as np
     >>> X = np.zeros((300, 3))
     >>> CurrentFeatures().fit_transform(X).shape
-    (300, 10)
-    >>> CurrentFeatures(with_direction=True).fit_transform(X).shape
     (300, 11)
+    >>> CurrentFeatures(with_direction=True).fit_transform(X).shape
+    (300, 12)
     """
 
     def __init__(self, rate_hz=1000.0, window_s=0.1, diff_s=0.01, reversal_threshold_A=0.02, reversal_source="expected", reversal_deadband_deg=1e-6,

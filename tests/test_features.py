@@ -34,7 +34,7 @@ def _tolerances(cfg, current, motor):
     base = 8 * N * EPS * np.max(np.abs(current))
     ang = 8 * EPS * np.max(np.abs(motor))
     hs = cfg.speed_n / cfg.rate_hz
-    return np.array([base, 2 * base / hd, 4 * base / hd**2, 2 * ang / hd, 4 * ang / hd**2, 0.0, 0.0, 0.0, 2 * ang / hs, 0.0])
+    return np.array([base, 2 * base / hd, 4 * base / hd**2, 2 * ang / hd, 4 * ang / hd**2, 0.0, 0.0, 0.0, 2 * ang / hs, 0.0, 0.0])
 
 
 @pytest.mark.parametrize("source", ["expected", "current", "motor"])
@@ -189,3 +189,41 @@ def test_play_tracker_keeps_its_prior_without_a_take_up():
     assert np.allclose(F[:, 9], F[:, 7] / 2.5)
     tr = PlayTracker(prior_deg=2.5)
     assert tr.play_for(1) == tr.play_for(-1) == 2.5
+
+
+def test_take_up_follows_the_spindle_torque_and_streams_as_batch():
+    """``load_take_up`` from the spindle torque: streaming equals batch, and it reads the torque's slope per degree."""
+    cfg = FeatureConfig(load_stream="spindle_torque")
+    cur, mot, exp = _signals()
+    # a torque that rises 40 mN·m/deg over the first 1.5° of each stroke, then stays flat (a cable taking up its play)
+    F0, d = batch_features(cur, mot, exp, FeatureConfig())
+    torque = np.where(np.abs(F0[:, 7]) < 1.5, 0.04 * np.abs(F0[:, 7]), 0.06) * np.where(d >= 0, 1, -1)
+    batch, direction = batch_features(cur, mot, exp, cfg, spindle_torque_Nm=torque)
+    s = StreamingFeatures(cfg)
+    rows = np.array([s.update(a, b, c, t) for a, b, c, t in zip(cur, mot, exp, torque)])
+    col = FEATURE_NAMES.index("load_take_up")
+    assert np.array_equal(rows[:, col], batch[:, col])
+    # inside the take-up and past it by more than the span's travel (≤ 150 deg/s · 20 ms = 3°):
+    # tanh(40/5) ≈ 1 and tanh(0) = 0, up to the quantised encoder's jitter in Δθm
+    x = np.abs(batch[:, 7])
+    speed = batch[:, 8]
+    inside, past = (x > 0.5) & (x < 1.2) & (speed > 2), (x > 1.5 + 3.5) & (speed > 2)
+    assert inside.sum() > 100 and past.sum() > 1000
+    assert np.median(batch[inside, col]) > 0.95
+    assert np.max(np.abs(batch[past, col])) < 0.05
+    # the current is not looked at for this column: another current gives the same column
+    other, _ = batch_features(2 * cur + 0.3, mot, exp, cfg, spindle_torque_Nm=torque)
+    assert np.array_equal(other[:, col], batch[:, col])
+
+
+def test_take_up_from_the_torque_needs_the_torque():
+    cur, mot, exp = _signals(500)
+    cfg = FeatureConfig(load_stream="spindle_torque")
+    with pytest.raises(ValueError, match="spindle_torque_Nm"):
+        batch_features(cur, mot, exp, cfg)
+    with pytest.raises(ValueError, match="spindle_torque_Nm"):
+        StreamingFeatures(cfg).update(cur[0], mot[0], exp[0])
+    with pytest.raises(ValueError, match="same clock"):
+        batch_features(cur, mot, exp, cfg, spindle_torque_Nm=np.zeros(499))
+    with pytest.raises(ValueError, match="load_stream"):
+        FeatureConfig(load_stream="torque")

@@ -28,7 +28,7 @@ import numpy as np
 
 from ..control.compensate import make_compensator
 from ..control.engagement import engagement_plays, play_bias_curves
-from ..control.features import REVERSAL_SOURCES, SEED_SYMBOLS, FeatureConfig, batch_features, current_plays
+from ..control.features import FEATURE_NAMES, REVERSAL_SOURCES, SEED_SYMBOLS, FeatureConfig, batch_features, current_plays
 from ..control.labels import label_agreement, label_floor, stage_labels
 from ..control.plant import PlantConfig, simulate_plant
 from ..control.profiles import motion_profile
@@ -40,6 +40,7 @@ from ..rerun_log import log_recording, log_stage
 
 __all__ = [
     "DEFAULT_FEATURES",
+    "TORQUE_FEATURES",
     "SEED_FEATURES",
     "TrainingRun",
     "TrainReport",
@@ -66,6 +67,9 @@ DEFAULT_FEATURES = ("theta_mx_deg", "motor_speed_deg_per_s")
 #: the travel as a share of the play the drive's current shows online (control.features.PlayTracker)
 PLAY_FEATURES = ("theta_mx_rel", "motor_speed_deg_per_s")
 TRAVEL_FEATURES = DEFAULT_FEATURES
+#: where every run logs the spindle torque (MRD): the travel, the speed, and how fast the torque rises per degree of
+#: travel (control.features, ``load_take_up``; benchmarks/bench_cross_session.py for the figures)
+TORQUE_FEATURES = DEFAULT_FEATURES + ("load_take_up",)
 #: the default before: the seed's current features F1-F3 and θmr, kept for comparison
 SEED_FEATURES = ("F1_A", "F2_A_per_s", "F3_A_per_s2", "theta_mr_deg")
 
@@ -88,6 +92,7 @@ class TrainingRun:
     rate_hz: float = 1000.0
     closed_loop: bool = False
     jaw_noise_deg: float | None = None
+    spindle_torque_Nm: np.ndarray | None = None
 
 
 def simulated_run(profile="mixed", *, duration_s=40.0, seed=0, plant_config=None, controller=None, name=None) -> TrainingRun:
@@ -155,6 +160,7 @@ def run_from_recording(rec) -> TrainingRun:
         true_stage=stage,
         rate_hz=float(d.rate_hz),
         jaw_noise_deg=noise,
+        spindle_torque_Nm=None if d.spindle_torque_Nm is None else np.asarray(d.spindle_torque_Nm)[sl],
     )
 
 
@@ -201,7 +207,7 @@ def train_recordings(
     recordings,
     *,
     feature_config: FeatureConfig | None = None,
-    features=DEFAULT_FEATURES,
+    features="default",
     method: str = "exact",
     max_samples: int | None = None,
     seed: int = 0,
@@ -218,8 +224,10 @@ def train_recordings(
     recordings : iterable of recording paths, :class:`Recording` or :class:`TrainingRun`.
     feature_config : defaults to :class:`FeatureConfig` at the drive rate,
         with the direction source ``direction``.
-    features : feature names for the classifier, or ``"auto"`` (MI ranking,
-        see :class:`StageClassifier`). The default is the motor's travel from
+    features : feature names for the classifier, ``"auto"`` (MI ranking,
+        see :class:`StageClassifier`), or ``"default"``: :data:`TORQUE_FEATURES`
+        when every run (held-out ones too) logs the spindle torque, else
+        :data:`DEFAULT_FEATURES`. The latter is the motor's travel from
         where it turned (θmx; :data:`PLAY_FEATURES` has it as a share of the
         play the run's current showed, θmx/ŵ) and its clipped speed in the direction s: on
         real sessions the seed's current features F1–F3 carry little, and the
@@ -266,6 +274,8 @@ def train_recordings(
     _check_rates(runs, held)
     lab = _label_runs(runs, fc, label_params)
     fc, play_note = _with_play_prior(runs, fc, lab)
+    if isinstance(features, str) and features == "default":
+        features = TORQUE_FEATURES if fc.load_stream == "spindle_torque" else DEFAULT_FEATURES
     F, xi, d = np.vstack(lab.features), np.concatenate(lab.labels), np.concatenate(lab.directions)
     keep = _thinned(d != 0, max_samples)  # before the first reversal there is no stroke to classify
     Fk, xk, dk = F[keep], xi[keep], d[keep]
@@ -357,10 +367,14 @@ def _feature_config(runs, feature_config: FeatureConfig | None, direction: str) 
         fc = FeatureConfig(rate_hz=runs[0].rate_hz, reversal_source=chosen)
     else:
         fc, chosen, why = FeatureConfig(rate_hz=runs[0].rate_hz, reversal_source=direction), direction, "asked for"
+    if feature_config is None:
+        # the spindle torque shows the cable taking up the play far more plainly than the current
+        # (control.features, load_take_up); it must be there in every run, held-out ones included
+        fc = replace(fc, load_stream="spindle_torque" if all(r.spindle_torque_Nm is not None for r in runs) else "current")
     if chosen == "expected" and flat:
         raise InputError(flat[0], "theta_e (expected_deg, else command_deg) never moves: it gives no motor direction to classify the stages in",
                          "record or import the command (e.g. `jawgauge import mrd --command header`), add expected_deg, or train with --direction motor")
-    return fc, {"source": chosen, "why": why}
+    return fc, {"source": chosen, "why": why, "load_stream": fc.load_stream}
 
 
 def _with_play_prior(runs, fc: FeatureConfig, lab) -> tuple[FeatureConfig, dict]:
@@ -384,8 +398,11 @@ def _with_play_prior(runs, fc: FeatureConfig, lab) -> tuple[FeatureConfig, dict]
         prior, source = (float(np.median(engaged)), "the labels' engagements (the training runs' current shows no take-up)") if engaged.size else (1.0, "none found: 1 deg")
     fc = replace(fc, play_prior_deg=prior)
     for F, d, r in zip(lab.features, lab.directions, runs):
-        F[:, -1] = F[:, 7] / current_plays(r.motor_current_A, F[:, 7], d, fc)[0]
+        F[:, _REL] = F[:, 7] / current_plays(r.motor_current_A, F[:, 7], d, fc)[0]
     return fc, {"prior_deg": prior, "prior_from": source, "measured_strokes": len(measured)}
+
+
+_REL = FEATURE_NAMES.index("theta_mx_rel")
 
 
 def _check_rates(runs, held) -> None:
@@ -470,7 +487,7 @@ def _label_runs(runs, fc: FeatureConfig, label_params: dict | None) -> _Labelled
             xi, info = stage_labels(r.motor_angle_deg, r.jaw_angle_deg, rate_hz=r.rate_hz, **rp)
         except ValueError as exc:
             raise InputError(r.name, f"cannot label movement stages ({exc})", "record a run in which the motor reverses several times") from None
-        F, d = batch_features(r.motor_current_A, r.motor_angle_deg, r.expected_deg, fc)
+        F, d = batch_features(r.motor_current_A, r.motor_angle_deg, r.expected_deg, fc, spindle_torque_Nm=r.spindle_torque_Nm)
         features.append(F)
         labels.append(xi)
         directions.append(d)
@@ -641,7 +658,10 @@ def predict_recording_stages(model: StageModel, recording) -> tuple[np.ndarray, 
     d = rec.drive
     expected = d.expected_deg if d.expected_deg is not None else d.command_deg
     fc = FeatureConfig.from_model(model, rate_hz=d.rate_hz)
-    F, direction = batch_features(d.motor_current_A, d.motor_angle_deg, expected, fc)
+    try:
+        F, direction = batch_features(d.motor_current_A, d.motor_angle_deg, expected, fc, spindle_torque_Nm=d.spindle_torque_Nm)
+    except ValueError as exc:
+        raise InputError(Path(rec.path or "<recording>") / "drive.csv", str(exc), "use a model trained on recordings with the same drive columns") from None
     return np.asarray(d.t_s), np.asarray(model.predict(F, direction), dtype=np.int64)
 
 
