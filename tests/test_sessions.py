@@ -10,13 +10,13 @@ import pytest
 
 from jawgauge.cli import main
 from jawgauge.control.evaluate import cycle_bounds, cycle_errors
-from jawgauge.control.features import FeatureConfig, batch_features
+from jawgauge.control.features import FEATURE_NAMES, FeatureConfig, batch_features
 from jawgauge.control.labels import stage_labels
 from jawgauge.control.stage import error_rates, normal_target
 from jawgauge.importers.mrd import import_mrd
 from jawgauge.io import InputError
 from jawgauge.pipeline.evaluate import run_recorded_evaluation
-from jawgauge.pipeline.train import simulated_run, train_recordings
+from jawgauge.pipeline.train import predict_recording_stages, run_from_recording, simulated_run, train_recordings
 from jawgauge.recording import DriveStream, JawStream, Recording, load_jaw, load_recording, write_recording
 from jawgauge.rerun_log import EVAL_CYCLE_ERROR, read_rrd
 from jawgauge.validation.mrd_reference import raw_mrd_cycle_mae
@@ -171,6 +171,42 @@ def test_train_test_cli_across_the_two_real_sessions(tmp_path, capsys):
     # the labels hold both stages in both directions, and a classifier far better than the majority class
     mean = np.mean([held[k][s] for k in ("B->N", "N->B") for s in ("positive", "negative")])
     assert mean < 0.25, held
+
+
+ROLL = DATA / "mrd-davinci-tool4-left-roll-1"
+
+
+@pytest.mark.parametrize("folder, run", [(TOOL4, "22"), (TOOL5, "17"), (ROLL, "203")])
+def test_spindle_torque_rises_in_the_play_and_stays_flat_once_the_jaw_moves(tmp_path, folder, run):
+    """``load_take_up`` on the lab's own runs, labelled from the jaw encoder: the rule (k_ref 5 mN·m/deg) was read off
+    tool 4 L_4 (the torque rises 20-116 mN·m/deg in the play there, ≈ 1 once the jaw moves); tool 5 and the roll only check it."""
+    r = run_from_recording(import_mrd(_mrd(folder, run), tmp_path / "r").path)
+    cfg = FeatureConfig(rate_hz=r.rate_hz, load_stream="spindle_torque")
+    F, s = batch_features(r.motor_current_A, r.motor_angle_deg, r.expected_deg, cfg, spindle_torque_Nm=r.spindle_torque_Nm)
+    xi, _ = stage_labels(r.motor_angle_deg, r.jaw_angle_deg, rate_hz=r.rate_hz)
+    on = s != 0
+    normal = normal_target(xi, s)
+    moving = on & (F[:, 8] >= 2.0)  # the motor moves (a stalled motor gives no slope: the speed tells that stage)
+    col = FEATURE_NAMES.index("load_take_up")
+    # 20 mN·m/deg gives tanh(4) ≈ 1; 2 mN·m/deg gives tanh(0.4) = 0.38
+    assert np.median(F[moving & ~normal, col]) > 0.9
+    assert np.median(F[moving & normal, col]) < 0.5
+
+
+def test_torque_recordings_train_on_the_torque_and_a_torque_model_refuses_a_run_without_it(tmp_path):
+    rec = import_mrd(_mrd(TOOL4, "22"), tmp_path / "r22").path
+    model, rep = train_recordings([rec], max_samples=5000)
+    assert rep["direction"]["load_stream"] == "spindle_torque" and model.feature_config["load_stream"] == "spindle_torque"
+    assert "load_take_up" in model.features
+    r = load_recording(rec)
+    bare = tmp_path / "bare"
+    write_recording(bare, Recording(meta=r.meta, drive=DriveStream(t_s=r.drive.t_s, motor_angle_deg=r.drive.motor_angle_deg,
+                                                                   motor_current_A=r.drive.motor_current_A, command_deg=r.drive.command_deg), jaw=r.jaw))
+    with pytest.raises(InputError, match="spindle_torque"):
+        predict_recording_stages(model, bare)
+    # trained with a run that has no torque, the model follows the current and serves both
+    model2, rep2 = train_recordings([rec], test_recordings=[bare], max_samples=5000)
+    assert rep2["direction"]["load_stream"] == "current" and "load_take_up" not in model2.features
 
 
 # ------------------------------------------------------------ recorded runs
