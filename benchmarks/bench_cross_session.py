@@ -3,8 +3,8 @@
 Run ``python benchmarks/bench_cross_session.py [--data ../shared/data] [--max-samples N] [--json FILE]``;
 for the figures before this branch run the same file with the base tree's Python
 (``cd /work/base && /work/venvs/base/bin/python /work/wt-j28/benchmarks/bench_cross_session.py``):
-it trains with the defaults of whatever ``jawgauge`` is installed (with the spindle torque in
-the recordings, ``load_take_up`` joins the default features from j28 on).
+it trains with the defaults of whatever ``jawgauge`` is installed (``--features torque`` adds
+``load_take_up``, from the spindle torque the recordings carry).
 
 Sessions (``jawgauge import mrd`` into a temporary folder):
 
@@ -66,8 +66,8 @@ def import_sessions(data: Path, work: Path) -> dict:
     return out
 
 
-def table(sessions: dict, *, max_samples) -> dict:
-    kw = {"max_samples": max_samples}
+def table(sessions: dict, *, max_samples, features="default") -> dict:
+    kw = {"max_samples": max_samples, "features": features}
     res = {}
     for a, runs in sessions.items():
         within = [train_recordings(runs, split="strokes", seed=seed, **kw)[1] for seed in range(STROKE_SPLITS)]
@@ -89,12 +89,13 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--data", default=str(ROOT / ".." / "shared" / "data"), help="the shared data folder (MRD sessions)")
     ap.add_argument("--max-samples", type=int, default=60_000, help="at most this many training samples (evenly thinned)")
+    ap.add_argument("--features", default="default", help="the classifier's features: default, torque (adds load_take_up), auto")
     ap.add_argument("--json", help="write the figures here")
     args = ap.parse_args(argv)
     t0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="bench-cross-") as tmp:
         sessions = import_sessions(Path(args.data), Path(tmp))
-        res = table(sessions, max_samples=args.max_samples)
+        res = table(sessions, max_samples=args.max_samples, features=args.features)
     print(f"Table 2 [%] (B->N pos, neg, N->B pos, neg, mean) | the labels' floor; jawgauge from {__import__('jawgauge').__file__}")
     for name, r in res.items():
         print(f"  {name:26s} {fmt(r['rates'])}   | floor {fmt(r['floor'])}")

@@ -195,7 +195,9 @@ def test_spindle_torque_rises_in_the_play_and_stays_flat_once_the_jaw_moves(tmp_
 
 def test_torque_recordings_train_on_the_torque_and_a_torque_model_refuses_a_run_without_it(tmp_path):
     rec = import_mrd(_mrd(TOOL4, "22"), tmp_path / "r22").path
-    model, rep = train_recordings([rec], max_samples=5000)
+    plain, _ = train_recordings([rec], max_samples=5000)
+    assert "load_take_up" not in plain.features  # opt-in: the default features stay the drive's travel and speed
+    model, rep = train_recordings([rec], features="torque", max_samples=5000)
     assert rep["direction"]["load_stream"] == "spindle_torque" and model.feature_config["load_stream"] == "spindle_torque"
     assert "load_take_up" in model.features
     r = load_recording(rec)
@@ -205,8 +207,10 @@ def test_torque_recordings_train_on_the_torque_and_a_torque_model_refuses_a_run_
     with pytest.raises(InputError, match="spindle_torque"):
         predict_recording_stages(model, bare)
     # trained with a run that has no torque, the model follows the current and serves both
-    model2, rep2 = train_recordings([rec], test_recordings=[bare], max_samples=5000)
-    assert rep2["direction"]["load_stream"] == "current" and "load_take_up" not in model2.features
+    model2, rep2 = train_recordings([rec], test_recordings=[bare], features="torque", max_samples=5000)
+    assert rep2["direction"]["load_stream"] == "current" and model2.feature_config["load_stream"] == "current"
+    t_s, xi = predict_recording_stages(model2, bare)  # a current-following model serves a run without torque
+    assert len(xi) == len(t_s) == len(r.drive.t_s) and {0, 1} <= set(np.unique(xi).tolist()) <= {-1, 0, 1}
 
 
 # ------------------------------------------------------------ recorded runs

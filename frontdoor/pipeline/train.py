@@ -225,9 +225,10 @@ def train_recordings(
     feature_config : defaults to :class:`FeatureConfig` at the drive rate,
         with the direction source ``direction``.
     features : feature names for the classifier, ``"auto"`` (MI ranking,
-        see :class:`StageClassifier`), or ``"default"``: :data:`TORQUE_FEATURES`
-        when every run (held-out ones too) logs the spindle torque, else
-        :data:`DEFAULT_FEATURES`. The latter is the motor's travel from
+        see :class:`StageClassifier`), ``"default"``: :data:`DEFAULT_FEATURES`,
+        or ``"torque"``: :data:`TORQUE_FEATURES` (adds ``load_take_up``; opt-in, since on the
+        shared sessions it moved the rates within their spread and a torque model
+        cannot run in the current-only compensator). :data:`DEFAULT_FEATURES` is the motor's travel from
         where it turned (θmx; :data:`PLAY_FEATURES` has it as a share of the
         play the run's current showed, θmx/ŵ) and its clipped speed in the direction s: on
         real sessions the seed's current features F1–F3 carry little, and the
@@ -274,8 +275,8 @@ def train_recordings(
     _check_rates(runs, held)
     lab = _label_runs(runs, fc, label_params)
     fc, play_note = _with_play_prior(runs, fc, lab)
-    if isinstance(features, str) and features == "default":
-        features = TORQUE_FEATURES if fc.load_stream == "spindle_torque" else DEFAULT_FEATURES
+    if isinstance(features, str) and features in ("default", "torque"):
+        features = TORQUE_FEATURES if features == "torque" else DEFAULT_FEATURES
     F, xi, d = np.vstack(lab.features), np.concatenate(lab.labels), np.concatenate(lab.directions)
     keep = _thinned(d != 0, max_samples)  # before the first reversal there is no stroke to classify
     Fk, xk, dk = F[keep], xi[keep], d[keep]
