@@ -95,9 +95,11 @@ def read_trajectory(path, marker_id: int | None = None) -> Trajectory:
     Raises
     ------
     InputError
-        Missing columns, bad cells, several markers without ``marker_id``, a
-        marker that is not in the file, ok rows without a position, frames out
-        of order, no times, or no ok row at all.
+        Missing columns, bad cells, ok rows without a position, frames out of
+        order, or no ok row at all.
+    ParameterError
+        Several markers without ``marker_id``, a marker that is not in the
+        file, or no times (``fps``: the tracking had no frame rate).
     """
     path = Path(path)
     cols = read_csv_columns(path, list(TRAJECTORY_COLUMNS), integer=("frame", "marker_id", "ok"),
@@ -122,8 +124,8 @@ def read_trajectory(path, marker_id: int | None = None) -> Trajectory:
     if not np.any(good):
         raise InputError(path, f"marker {marker_id} has no ok row", "track a sequence in which the marker is seen (ok = 1)")
     if not np.all(np.isfinite(t[good])):
-        raise InputError(path, "time_s is empty", "re-run track-markers with --fps (an image folder has no times of its own)",
-                         line=int(lines[np.flatnonzero(good & ~np.isfinite(t))[0]]))
+        raise ParameterError("fps", "time_s is empty", "re-run the tracking with {name} (an image folder has no times of its own)",
+                             path=path, line=int(lines[np.flatnonzero(good & ~np.isfinite(t))[0]]))
     check_rows(path, not_increasing(t[good]), "time_s does not increase", "give each frame its own, increasing time",
                lines=lines[good])
     return Trajectory(t[good], frame[good], xyz[good], int(marker_id), int(mine.sum()), path)
@@ -207,8 +209,8 @@ def find_dwells(t_s, position_m, *, min_dwell_s: float = 0.5, speed_m_per_s: flo
 
     Raises
     ------
-    InputError
-        When the trajectory has no stop.
+    ParameterError
+        When the trajectory has no stop (``min_dwell_s`` / ``speed_m_per_s``).
 
     Examples
     --------
@@ -246,8 +248,9 @@ def find_dwells(t_s, position_m, *, min_dwell_s: float = 0.5, speed_m_per_s: flo
             p = xyz[lo:hi].mean(axis=0)
             dwells.append(Dwell(float(t[lo]), float(t[hi - 1]), int(hi - lo), p, float(np.linalg.norm(xyz[lo:hi] - p, axis=1).max())))
     if not dwells:
-        raise InputError(path, f"the trajectory has no stop of {min_dwell_s:g} s or longer (slower than {_mm_per_s(limits)})",
-                         "record the robot resting at each target, or lower --min-dwell-s / raise --speed-m-per-s")
+        raise ParameterError("min_dwell_s", f"the trajectory has no stop of {min_dwell_s:g} s or longer (slower than {_mm_per_s(limits)})",
+                             "record the robot resting at each target, or lower {name} / raise {speed_m_per_s}", path=path,
+                             others=("speed_m_per_s",))
     return dwells, limits
 
 

@@ -46,7 +46,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from .io import InputError, atomic_write_bytes
+from .io import InputError, ParameterError, atomic_write_bytes
 from .progress import progress
 from .recording import IMAGE_SUFFIXES, FramesStream, load_frames
 
@@ -523,7 +523,7 @@ def open_source(path, fps: float | None = None, *, order: str = "natural", unrea
 
 def _open_source(path: Path, fps: float | None, order: str) -> FrameSource:
     if fps is not None and not (np.isfinite(fps) and fps > 0):
-        raise InputError(path, f"--fps must be a positive number, got {fps}", "pass the camera frame rate in frames per second")
+        raise ParameterError("fps", f"{{name}} must be a positive number, got {fps}", "pass the camera frame rate in frames per second", path=path)
     if not path.exists():
         raise InputError(path, "the input does not exist", "point to a recording folder, a video file or a folder of images")
     if path.is_dir():

@@ -115,7 +115,8 @@ class ParameterError(ValueError):
     reads as the parameter itself (``rate_hz``); the front door turns the
     error into an :class:`InputError` with the command-line flag there
     (:meth:`as_input_error`, ``--rate-hz``), which is where the wording of the
-    CLI lives.
+    CLI lives. A text that names further parameters lists them in ``others``
+    and writes each as ``{parameter}`` (``{speed_m_per_s}``).
 
     Examples
     --------
@@ -124,25 +125,55 @@ class ParameterError(ValueError):
     'rate_hz 0 is not a positive sample rate. Fix: give the rate in Hz'
     >>> str(e.as_input_error())
     '<input>: --rate-hz 0 is not a positive sample rate. Fix: give the rate in Hz'
+    >>> e = ParameterError("min_dwell_s", "no stop", "lower {name} or raise {speed_m_per_s}", others=("speed_m_per_s",))
+    >>> str(e)
+    'no stop. Fix: lower min_dwell_s or raise speed_m_per_s'
+    >>> str(e.as_input_error(flag_of={"speed_m_per_s": "--speed"}.get))
+    '<input>: no stop. Fix: lower --min-dwell-s or raise --speed'
     """
 
-    def __init__(self, parameter: str, problem: str, fix: str, *, path=None, line: int | None = None, what: str = "line"):
+    def __init__(self, parameter: str, problem: str, fix: str, *, path=None, line: int | None = None, what: str = "line",
+                 others: tuple[str, ...] = ()):
         self.parameter, self.problem, self.fix = parameter, problem, fix
+        self.others = tuple(others)  # further parameters the text names, each as {parameter}
         self.where = {"path": path, "line": line, "what": what}  # the file (and line or frame) the value was used on, if any
-        text = f"{problem.replace('{name}', parameter)}. Fix: {fix.replace('{name}', parameter)}"
+        text = f"{self._said(problem, _same_name)}. Fix: {self._said(fix, _same_name)}"
         if path is not None or line is not None:
-            text = str(self._input_error(parameter))
+            text = str(self._input_error(_same_name))
         super().__init__(text)
 
-    def _input_error(self, name: str) -> InputError:
+    @property
+    def parameters(self) -> tuple[str, ...]:
+        """Every parameter the text names, the one at fault first."""
+        return (self.parameter, *self.others)
+
+    def _said(self, text: str, name_of) -> str:
+        text = text.replace("{name}", name_of(self.parameter))
+        for other in self.others:
+            text = text.replace("{" + other + "}", name_of(other))
+        return text
+
+    def _input_error(self, name_of) -> InputError:
         path = self.where["path"]
         if isinstance(path, str):  # a path may name the parameter too (``{name} chessboard:9x6``)
-            path = path.replace("{name}", name)
-        return InputError(path, self.problem.replace("{name}", name), self.fix.replace("{name}", name), self.where["line"], self.where["what"])
+            path = self._said(path, name_of)
+        return InputError(path, self._said(self.problem, name_of), self._said(self.fix, name_of), self.where["line"], self.where["what"])
 
-    def as_input_error(self, flag: str | None = None) -> InputError:
-        """The same error for the command line: ``{name}`` becomes ``flag`` (default ``--`` + the parameter, '_' → '-')."""
-        return self._input_error(flag or "--" + self.parameter.replace("_", "-"))
+    def as_input_error(self, flag: str | None = None, *, flag_of=None) -> InputError:
+        """The same error for the command line: each parameter becomes its flag.
+
+        ``flag`` is the flag of :attr:`parameter`, ``flag_of(parameter)`` that of
+        any parameter (None where there is none); the default is ``--`` + the
+        parameter, '_' → '-'.
+        """
+        def name_of(parameter: str) -> str:
+            given = flag if parameter == self.parameter and flag else (flag_of(parameter) if flag_of is not None else None)
+            return given or "--" + parameter.replace("_", "-")
+        return self._input_error(name_of)
+
+
+def _same_name(parameter: str) -> str:
+    return parameter
 
 
 # --------------------------------------------------------------------- output

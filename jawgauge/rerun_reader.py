@@ -62,7 +62,7 @@ def _open_reader(path):
 
     path = Path(path)
     if not path.is_file():
-        raise InputError(path, "no such .rrd file", "pass the path of a recording written with --rrd (or by Rerun)")
+        raise InputError(path, "no such .rrd file", "pass the path of a recording a jawgauge step wrote (its rrd) or Rerun wrote")
     try:
         with warnings.catch_warnings():  # a file without footer is still readable by stream(); say nothing
             warnings.simplefilter("ignore")

@@ -90,12 +90,33 @@ CHROMIUM_NAMES = ("chromium", "chromium-browser", "google-chrome", "google-chrom
 #: How to get a Chromium, printed when none is found.
 CHROMIUM_FIX = (
     "install Chromium (Debian/Ubuntu: `apt-get install -y chromium`), "
-    "or pass its executable with --chromium PATH"
+    "or pass its executable with {name}"
 )
 
 
 class ViewerError(RuntimeError):
-    """The viewer or the headless browser could not be started or did not answer; the message names the fix."""
+    """The viewer or the headless browser could not be started or did not answer; the message names the fix.
+
+    A fix that is to give a parameter (``chromium``) writes it as ``{name}``:
+    from Python that reads as the parameter, and :meth:`said` gives the text
+    with the front door's flag there.
+
+    Examples
+    --------
+    >>> e = ViewerError("no Chromium. Fix: pass it as {name}", parameter="chromium")
+    >>> str(e), e.said()
+    ('no Chromium. Fix: pass it as chromium', 'no Chromium. Fix: pass it as --chromium')
+    """
+
+    def __init__(self, message: str, *, parameter: str | None = None):
+        self.message, self.parameter = message, parameter
+        super().__init__(message.replace("{name}", parameter) if parameter else message)
+
+    def said(self, flag: str | None = None) -> str:
+        """The message for the command line: the parameter becomes ``flag`` (default ``--`` + the parameter)."""
+        if not self.parameter:
+            return str(self)
+        return self.message.replace("{name}", flag or "--" + self.parameter.replace("_", "-"))
 
 
 @dataclass(frozen=True)
@@ -284,7 +305,7 @@ def find_chromium(explicit=None) -> Path:
         p = Path(explicit)
         found = shutil.which(str(p)) if not p.is_file() else str(p)
         if found is None:
-            raise ViewerError(f"no Chromium executable at {explicit}. Fix: {CHROMIUM_FIX}")
+            raise ViewerError(f"no Chromium executable at {explicit}. Fix: {CHROMIUM_FIX}", parameter="chromium")
         return Path(found)
     for name in CHROMIUM_NAMES:
         found = shutil.which(name)
@@ -292,7 +313,7 @@ def find_chromium(explicit=None) -> Path:
             return Path(found)
     raise ViewerError(
         f"no Chromium found on the PATH (tried {', '.join(CHROMIUM_NAMES)}); a screenshot needs a headless "
-        f"Chromium. Fix: {CHROMIUM_FIX}"
+        f"Chromium. Fix: {CHROMIUM_FIX}", parameter="chromium"
     )
 
 
@@ -529,7 +550,7 @@ def check_rrd(path) -> dict:
 
     path = Path(path)
     if path.suffix != ".rrd":
-        raise InputError(path, "not a .rrd file", "pass a Rerun recording ending in .rrd (written with --rrd)")
+        raise InputError(path, "not a .rrd file", "pass a Rerun recording ending in .rrd (a jawgauge step's rrd, or one Rerun wrote)")
     info = rrd_info(path)  # InputError for a missing, truncated or foreign file
     if not info["recordings"]:
         raise InputError(path, "the file holds no recording (only a blueprint?)", "pass the .rrd of a run, not a .rbl layout")

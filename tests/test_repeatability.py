@@ -8,10 +8,10 @@ import math
 import numpy as np
 import pytest
 
-from jawgauge.calibration.repeatability import find_dwells, pose_statistics, repeatability, trajectory_repeatability
+from jawgauge.calibration.repeatability import find_dwells, pose_statistics, read_trajectory, repeatability, trajectory_repeatability
 from jawgauge.cli import main
 from jawgauge.frames import write_image_folder
-from jawgauge.io import InputError, write_csv
+from jawgauge.io import InputError, ParameterError, write_csv
 from jawgauge.validation.markers import MarkerScene, facing_rvec, render_sequence
 from jawgauge.validation.trajectories import iso_rp_m, population_rp_m, visit_targets
 from jawgauge.vision.camera import CameraModel
@@ -99,9 +99,13 @@ def test_bad_trajectories_exit_2(tmp_path, capsys):
     t = np.arange(0, 5, 1 / 30)
     moving = np.column_stack([0.02 * t, 0 * t, 0.5 + 0 * t]) + np.random.default_rng(0).normal(0, 1e-5, (t.size, 3))
     assert main(["repeatability", str(_traj_csv(tmp_path / "moving.csv", t, moving)), "--out", str(tmp_path / "o")]) == 2
-    assert "no stop of 0.5 s or longer" in capsys.readouterr().err
-    with pytest.raises(InputError, match="no stop"):
+    err = capsys.readouterr().err
+    assert "no stop of 0.5 s or longer" in err and "lower --min-dwell-s / raise --speed-m-per-s" in err
+    with pytest.raises(ParameterError, match="no stop") as e:
         find_dwells(t, moving)
+    # from Python the fix names the parameters; the flags are the front door's
+    assert e.value.parameters == ("min_dwell_s", "speed_m_per_s") and "--" not in str(e.value)
+    assert "lower min_dwell_s / raise speed_m_per_s" in str(e.value)
     still = np.tile([0.0, 0.0, 0.5], (t.size, 1))
     two = tmp_path / "two.csv"
     a, b = _traj_csv(tmp_path / "a.csv", t, still, marker_id=1), _traj_csv(tmp_path / "b.csv", t, still, marker_id=2)
@@ -116,7 +120,10 @@ def test_bad_trajectories_exit_2(tmp_path, capsys):
     lines = a.read_text().splitlines()
     no_time.write_text("\n".join([lines[0]] + [",".join(f if i != 1 else "" for i, f in enumerate(ln.split(","))) for ln in lines[1:]]) + "\n")
     assert main(["repeatability", str(no_time), "--out", str(tmp_path / "o")]) == 2
-    assert "--fps" in capsys.readouterr().err
+    assert "re-run the tracking with track-markers --fps" in capsys.readouterr().err
+    with pytest.raises(ParameterError, match="time_s is empty") as e:
+        read_trajectory(no_time)
+    assert e.value.parameter == "fps" and "--" not in str(e.value) and "notime.csv, line 2" in str(e.value)
     bad_targets = tmp_path / "targets.csv"
     bad_targets.write_text("x_m,y_m,z_m\n0,0,0.5\n")
     assert main(["repeatability", str(a), "--targets", str(bad_targets), "--out", str(tmp_path / "o")]) == 2

@@ -89,7 +89,8 @@ def main(argv=None) -> int:
         print(f"jawgauge {args.command}: error: {exc}", file=sys.stderr)
         return 2
     except ParameterError as exc:  # a library's bad parameter: said with its command-line flag
-        print(f"jawgauge {args.command}: error: {exc.as_input_error(_flag(parser, args.command, exc.parameter))}", file=sys.stderr)
+        said = exc.as_input_error(flag_of=lambda parameter: _flag(parser, args.command, parameter))
+        print(f"jawgauge {args.command}: error: {said}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"jawgauge {args.command}: interrupted; nothing was written", file=sys.stderr)

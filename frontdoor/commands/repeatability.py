@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from ..io import InputError
+from ..io import InputError, ParameterError
 
 _EPILOG = """\
 TRAJ.csv is a track-markers output. The stops (the robot at rest for at least
@@ -44,8 +44,13 @@ def run(args) -> int:
     out = Path(args.out)
     if out.exists() and not out.is_dir():
         raise InputError(out, "--out is a file, not a folder", "give a folder for the results (it is created if needed)")
-    result = run_repeatability(args.trajectory, out, marker_id=args.marker, targets_path=args.targets, min_dwell_s=args.min_dwell_s,
-                               speed_m_per_s=args.speed_m_per_s, group_radius_m=args.group_radius_m, rrd=rrd)
+    try:
+        result = run_repeatability(args.trajectory, out, marker_id=args.marker, targets_path=args.targets, min_dwell_s=args.min_dwell_s,
+                                   speed_m_per_s=args.speed_m_per_s, group_radius_m=args.group_radius_m, rrd=rrd)
+    except ParameterError as exc:
+        if exc.parameter != "fps":
+            raise  # one of this command's own options: cli.main says its flag
+        raise exc.as_input_error("track-markers --fps") from None  # the frame rate is the tracking's option
     print(f"repeatability: {Path(args.trajectory).name}: {result.summary()} -> {out / 'repeatability.json'}")
     for note in result.notes:
         print(f"repeatability: {note}")

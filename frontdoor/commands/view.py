@@ -106,7 +106,7 @@ def _run_screenshot(args, path: Path) -> int:
         print(f"jawgauge view: stopped by {signal.Signals(stop.signum).name}; the viewer and Chromium were stopped too, no screenshot was written", file=sys.stderr)
         return 128 + stop.signum
     except ViewerError as exc:
-        print(f"jawgauge view: error: {exc}", file=sys.stderr)
+        print(f"jawgauge view: error: {exc.said('--chromium PATH')}", file=sys.stderr)  # the only parameter a ViewerError names
         return 1
     summary = {"file": str(path), "screenshot": str(out), "size": [width, height], "analytics": args.analytics}
     if args.json:
