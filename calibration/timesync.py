@@ -61,7 +61,9 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from types import MappingProxyType
 
 import numpy as np
 from scipy import optimize, signal
@@ -185,6 +187,10 @@ class SyncConfig:
         return instrument_class_lag(self.lag_class_min_natural_hz, self.lag_class_max_damping_ratio, self.lag_class_max_lead_s)
 
 
+#: how :meth:`SyncResult.lag_warning` names what lifts the lag's limit: the library's parameters (the CLI passes its flags)
+LAG_FIX_NAMES = MappingProxyType({"method": "method='trigger'", "lag_s": "lag_s"})
+
+
 @dataclass(frozen=True)
 class SyncResult:
     """Clock model and how well it is known (1-σ).
@@ -253,19 +259,27 @@ class SyncResult:
         """
         return self.method == "angle" and self.transmission_lag_source == "instrument class"
 
-    def lag_warning(self) -> str:
-        """The sentence a summary line carries when the offset cannot be trusted beyond the lag's bound ("" otherwise)."""
+    def lag_warning(self, names: Mapping[str, str] = LAG_FIX_NAMES) -> str:
+        """The sentence a summary line carries when the offset cannot be trusted beyond the lag's bound ("" otherwise).
+
+        The facts (the bound, the σ) and the fix; ``names`` says how the fix
+        names what to change (``method``, ``lag_s``): the library's parameters
+        by default, the front door passes its flags.
+        """
         if not self.lag_limited:
             return ""
         hi = self.transmission_lag_bound_s[1]
         lo = self.transmission_lag_bound_s[0]
         return (f"offset includes the transmission lag (anything in {lo * 1e3:.3g}…{hi * 1e3:.3g} ms for the instrument class), "
                 f"which the angles cannot tell from the clock: sigma {self.offset_sigma_s * 1e3:.3g} ms. "
-                "Fix: record the camera trigger (drive.csv trigger column: --method trigger, to the drive tick), "
-                "or pass --lag-s S with the lag measured on a triggered run (apparent_transmission_lag_s)")
+                f"Fix: record the camera trigger (drive.csv trigger column: {names['method']}, to the drive tick), "
+                f"or pass {names['lag_s']} with the lag measured on a triggered run (apparent_transmission_lag_s)")
 
-    def to_json(self) -> dict:
-        """The sync.json document (docs/sync.md; the ``used`` mask is left out); the front door adds the recording's fields."""
+    def to_json(self, names: Mapping[str, str] = LAG_FIX_NAMES) -> dict:
+        """The sync.json document (docs/sync.md; the ``used`` mask is left out); the front door adds the recording's fields.
+
+        ``names``: how ``lag_warning`` names what to change (see :meth:`lag_warning`).
+        """
         d = {f.name: getattr(self, f.name) for f in dataclasses.fields(self) if f.name != "used"}
         d["direction_offsets_deg"] = {"up": float(self.direction_offsets_deg[0]), "down": float(self.direction_offsets_deg[1])}
         d["transmission_lag_bound_s"] = [float(v) for v in self.transmission_lag_bound_s]
@@ -275,7 +289,7 @@ class SyncResult:
             "t_ref_cam_s * lag_drift_sigma_ppm (a lag that changes during the run fakes a drift)" if self.method == "angle"
             else "clock offset alone (trigger edges): no transmission lag in it")
         d["lag_limited"] = self.lag_limited
-        d["lag_warning"] = self.lag_warning() or None
+        d["lag_warning"] = self.lag_warning(names) or None
         d["notes"] = list(self.notes)
         if self.method == "trigger" and math.isfinite(self.angle_offset_ref_s):
             # jaw behind motor: the angles see the drive clock early by the lag
@@ -1092,7 +1106,7 @@ def _trigger_notes(tf: dict, tick_s: float) -> list[str]:
     if tf["n_ambiguous"] > 1:
         notes.append(f"frame-to-edge match chosen by {tf['match']} among {tf['n_ambiguous']} equally good shifts "
                      "(a regular frame rate leaves the offset ambiguous by whole frame periods; the angles are late by the "
-                     "transmission lag: without the first frame's edge a lag over half a period picks a wrong period, pass --lag-s)")
+                     "transmission lag: without the first frame's edge a lag over half a period picks a wrong period, unless the lag is given)")
     notes.append("trigger edges indexed by " + ("frame number (dropped frames fired the trigger)" if tf["index_mode"] == "frame numbers"
                                                  else "row (dropped frames never fired)"))
     if tf["resid_rms"] > 5 * tick_s + 1e-3:

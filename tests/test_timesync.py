@@ -31,7 +31,7 @@ from jawgauge.calibration.timesync import (
     synced_jaw,
 )
 from jawgauge.io import InputError, write_csv
-from jawgauge.pipeline.sync import sync_recording
+from jawgauge.pipeline.sync import LAG_FIX_FLAGS, sync_recording
 from jawgauge.recording import DriveStream, FramesStream, Recording, load_recording, write_recording
 
 OFFSET_TARGET_S = 1e-4
@@ -509,7 +509,10 @@ def test_an_unknown_lag_is_bounded_by_the_instrument_class_and_said():
     assert r.offset_sigma_s == pytest.approx(math.hypot(r.clock_offset_sigma_s, bound.sigma_s, r.t_ref_cam_s * r.lag_drift_sigma_ppm * 1e-6))
     assert r.drift_sigma_ppm == pytest.approx(math.hypot(r.clock_drift_sigma_ppm, r.lag_drift_sigma_ppm))
     assert abs(err) <= math.sqrt(3) * r.offset_sigma_s
-    assert r.lag_limited and "--lag-s" in r.lag_warning() and "trigger" in r.lag_warning()
+    assert r.lag_limited and "--lag-s" in r.lag_warning(LAG_FIX_FLAGS) and "trigger" in r.lag_warning(LAG_FIX_FLAGS)
+    # from Python the same facts name the parameters, no flag
+    assert "--" not in r.lag_warning() and "pass lag_s with the lag" in r.lag_warning() and "method='trigger'" in r.lag_warning()
+    assert r.to_json()["lag_warning"] == r.lag_warning() and r.to_json(LAG_FIX_FLAGS)["lag_warning"] == r.lag_warning(LAG_FIX_FLAGS)
     d = r.to_json()
     assert d["lag_limited"] and d["transmission_lag_source"] == "instrument class" and d["transmission_lag_bound_s"][1] == pytest.approx(bound.bound_s[1])
 
@@ -550,6 +553,7 @@ def test_sync_command_says_when_it_cannot_be_trusted(tmp_path, capsys):
     assert "NOT TRUSTED" in line and "--lag-s" in line and "trigger" in line
     sj = json.loads((path / "sync.json").read_text())
     assert sj["lag_limited"] and sj["offset_sigma_s"] > sj["clock_offset_sigma_s"]
+    assert "pass --lag-s S with the lag" in sj["lag_warning"] and "--method trigger" in sj["lag_warning"]  # the CLI's words in its file
     assert abs(sj["offset_s"] - 0.0123) <= 2 * sj["offset_sigma_s"]
     assert main(["sync", str(path), "--force", "--lag-s", str(LAG_S), "--lag-sigma-s", "5e-5"]) == 0
     line = capsys.readouterr().out.strip().splitlines()[-1]

@@ -54,7 +54,7 @@ def sync_config(args) -> SyncConfig:
 
 
 def run(args) -> int:
-    from ..pipeline.sync import sync_recording, write_sync_rrd
+    from ..pipeline.sync import LAG_FIX_FLAGS, sync_recording, write_sync_rrd
 
     cfg = sync_config(args)
     res, doc = sync_recording(args.recording, out_path=args.out, force=args.force, angles=args.angles, config=cfg)
@@ -66,6 +66,6 @@ def run(args) -> int:
         f"sync: {args.recording}: {res.method}, offset {res.offset_s * 1e3:.4f} ± {res.offset_sigma_s * 1e3:.4f} ms, "
         f"drift {res.drift_ppm:.2f} ± {res.drift_sigma_ppm:.2f} ppm, {res.n_used}/{res.n_frames} frames used, "
         f"residual {res.residual_rms_deg:.4f} deg; wrote jaw.csv ({doc['jaw_rows']} rows) and sync.json"
-        + (f". NOT TRUSTED beyond the lag bound: {res.lag_warning()}" if res.lag_limited else "")
+        + (f". NOT TRUSTED beyond the lag bound: {res.lag_warning(LAG_FIX_FLAGS)}" if res.lag_limited else "")
     )
     return 0

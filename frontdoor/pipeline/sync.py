@@ -28,7 +28,10 @@ from ..calibration.timesync import SyncConfig, SyncResult, estimate_clock_sync, 
 from ..io import InputError, atomic_write_bytes, format_csv, write_json
 from ..recording import JAW_FILE, SYNC_FILE, Recording, load_jaw, load_recording
 
-__all__ = ["sync_recording", "measure_angles", "join_angles", "synced_recording", "with_measured_jaw", "write_sync_rrd"]
+__all__ = ["sync_recording", "measure_angles", "join_angles", "synced_recording", "with_measured_jaw", "write_sync_rrd", "LAG_FIX_FLAGS"]
+
+#: the flags that lift the lag's limit, as sync.json's lag_warning and the summary line name them (timesync.LAG_FIX_NAMES)
+LAG_FIX_FLAGS = {"method": "--method trigger", "lag_s": "--lag-s S"}
 
 #: what sync.json says about the two columns of jaw.csv beside the numbers
 JAW_ZERO_OFFSET_NOTE = ("jaw.csv jaw_angle_deg = vision theta_deg + jaw_zero_offset_deg: unscaled vision angle, "
@@ -93,7 +96,7 @@ def sync_recording(recording, out_path=None, *, force: bool = False, angles=None
         notes.append("angles time_s differ from frames.csv t_s; frames.csv times were used")
     if replaced:
         notes.append(f"replaced existing {', '.join(replaced)} (--force)")
-    doc = res.to_json()
+    doc = res.to_json(LAG_FIX_FLAGS)
     doc["notes"] = notes
     doc.update({
         "recording": str(rec_path),
