@@ -38,16 +38,19 @@ Examples
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
+
 import numpy as np
 
 from jawgauge.control.arm import ARM_EFFECTS
+from jawgauge.report import JsonReport
 from jawgauge.control.wire import N_JOINTS, WireModel
 from jawgauge.poses import approach_signs
 
 from .discrepancy import FORMAT  # one diagnosis.json format for the instrument and the arm
 from .identify import WireIdentifier, rms
 
-__all__ = ["DIAGNOSED_EFFECTS", "effect_basis", "diagnose_arm", "FORMAT"]
+__all__ = ["DIAGNOSED_EFFECTS", "effect_basis", "diagnose_arm", "ArmDiagnosis", "FORMAT"]
 
 #: the effects a diagnosis tests → (parameter name, what it does); the dead band's parameter is the
 #: simulator's own (:data:`jawgauge.control.arm.ARM_EFFECTS`, the effects a simulated arm can hide)
@@ -101,7 +104,26 @@ def _where(effect: str, resid, signs) -> str:
     return "the motor residuals have a constant part (" + ", ".join(f"motor {j + 1} {mean[j]:+.3f} deg" for j in worst) + ")"
 
 
-def diagnose_arm(table, *, nominal: WireModel | None = None, heldout=None, folds: int = 5, min_shrink: float = 0.2) -> dict:
+@dataclass(frozen=True, eq=False)
+class ArmDiagnosis(JsonReport):
+    """What :func:`diagnose_arm` found: read as its ``diagnosis.json`` (``jawgauge-diagnosis/1``), plus the residuals.
+
+    ``residual_before_deg`` / ``residual_after_deg`` are the fitted poses'
+    motor residuals (pose × motor, deg) of the wire model alone and with the
+    named effect (the same array when none is named); they are not written.
+
+    Examples
+    --------
+    >>> d = ArmDiagnosis({"format": FORMAT, "verdict": "none"}, np.zeros((2, 6)), np.zeros((2, 6)))
+    >>> d["verdict"], sorted(d.to_json())
+    ('none', ['format', 'verdict'])
+    """
+
+    residual_before_deg: np.ndarray = field(default=None, repr=False)
+    residual_after_deg: np.ndarray = field(default=None, repr=False)
+
+
+def diagnose_arm(table, *, nominal: WireModel | None = None, heldout=None, folds: int = 5, min_shrink: float = 0.2) -> ArmDiagnosis:
     """Fit the wire model, test each effect of :data:`DIAGNOSED_EFFECTS` on unseen poses, name the one that closes the gap.
 
     Parameters
@@ -117,8 +139,8 @@ def diagnose_arm(table, *, nominal: WireModel | None = None, heldout=None, folds
 
     Returns
     -------
-    dict
-        ``jawgauge-diagnosis/1``: ``baseline`` ``"wire"``, ``verdict``,
+    ArmDiagnosis
+        Reads as ``jawgauge-diagnosis/1``: ``baseline`` ``"wire"``, ``verdict``,
         ``found`` [{``effect``, ``params``, ``where``, ``gap_before``,
         ``gap_after``}], ``candidates`` (every effect's gaps), ``model``;
         gaps are ``{"motor_rms_deg": x, "on": ...}``.
@@ -169,7 +191,7 @@ def diagnose_arm(table, *, nominal: WireModel | None = None, heldout=None, folds
                       "where": _where(best, resid, s), "gap_before": before, "gap_after": c["gap_after"]})
         final = _fit(q, m, nominal, effect_basis(best, s))
         model = {"wire": dict(zip(nominal.to_dict(), final.params_.tolist())), "effects": {best: found[0]["params"]}}
-    return {
+    return ArmDiagnosis({
         "format": FORMAT,
         "baseline": "wire",
         "verdict": best or "none",
@@ -180,6 +202,4 @@ def diagnose_arm(table, *, nominal: WireModel | None = None, heldout=None, folds
         "candidates": candidates,
         "where_after": "" if found else f"the residuals show no structure the vocabulary explains (RMS {rms(resid):.4f} deg)",
         "model": model,
-        "_residual_before": resid,
-        "_residual_after": (final.predict(q, effect_basis(best, s)) - m) if best else resid,
-    }
+    }, residual_before_deg=resid, residual_after_deg=(final.predict(q, effect_basis(best, s)) - m) if best else resid)

@@ -27,8 +27,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..calibration.arm_discrepancy import diagnose_arm
-from ..calibration.identify import identify
+from ..calibration.arm_discrepancy import ArmDiagnosis, diagnose_arm
+from ..calibration.identify import Identification, identify
 from ..control.wire import WireModel, motor_angles_deg
 from ..io import InputError, read_json, write_csv, write_json
 from ..poses import read_poses_csv
@@ -49,8 +49,8 @@ def read_nominal(path) -> WireModel:
 class IdentificationRun:
     """What :func:`run_identification` did: the result, the diagnosis, and the files written."""
 
-    result: dict
-    diagnosis: dict | None
+    result: Identification
+    diagnosis: ArmDiagnosis | None
     json_path: Path
     rrd_path: Path | None
 
@@ -76,7 +76,7 @@ def run_identification(poses, out, *, method: str = "lm", nominal=None, seed: in
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / "identification.json", result)
     if diag is not None:
-        write_json(out / "diagnosis.json", {k: v for k, v in diag.items() if not k.startswith("_")})
+        write_json(out / "diagnosis.json", diag)
     est = result.estimator
     fit = table.subset(~table.heldout)
     before = motor_angles_deg(fit.joint_deg, nom.vector) - fit.motor_deg
