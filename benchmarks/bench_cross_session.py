@@ -69,7 +69,7 @@ def table(sessions: dict, *, max_samples) -> dict:
     kw = {"max_samples": max_samples}
     res = {}
     for a, runs in sessions.items():
-        within = [train_recordings(runs, split="strokes", seed=seed, **kw)[1] for seed in range(STROKE_SPLITS)]
+        within = [train_recordings(runs, split="strokes", seed=seed, **kw).report for seed in range(STROKE_SPLITS)]
         res[f"within {a}"] = {"rates": pooled([w["error_rates"]["test"] for w in within]), "floor": within[0]["labels"]["floor"]}
         for b, held in sessions.items():
             if b == a:

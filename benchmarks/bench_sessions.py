@@ -105,10 +105,10 @@ def real_table2(sessions: dict, config: dict, *, max_samples) -> dict:
         runs = sessions[name]
         _, rep = train_recordings(runs, **kw)
         # a session has a few dozen strokes: one 70/30 draw of them is a noisy figure, so several are pooled
-        strokes = [train_recordings(runs, split="strokes", seed=seed, **kw)[1]["error_rates"]["test"] for seed in range(STROKE_SPLITS)]
+        strokes = [train_recordings(runs, split="strokes", seed=seed, **kw).report["error_rates"]["test"] for seed in range(STROKE_SPLITS)]
         other = [n for n in names if n != name][0]
         _, rep_x = train_recordings(runs, test_recordings=sessions[other], **kw)
-        folds = [train_recordings([r for r in runs if r != held], test_recordings=[held], **kw)[1]["error_rates"]["heldout"] for held in runs]
+        folds = [train_recordings([r for r in runs if r != held], test_recordings=[held], **kw).report["error_rates"]["heldout"] for held in runs]
         res[name] = {
             "within_random": rep["error_rates"]["test"],
             f"within_strokes (x{STROKE_SPLITS})": pooled(strokes),
@@ -171,7 +171,7 @@ def rig_runs(work: Path, *, quick: bool, seed: int = 0) -> dict:
         r = simulate_plant(t, e, PlantConfig.seed_instrument(), rng=np.random.default_rng(seed + 5), controller=c)
         rec = Recording(meta={"notes": "a closed-loop run recorded as a rig records it: no simulated instrument named"},
                         drive=DriveStream(**r.drive_columns()), truth=TruthStream(**r.truth_columns()))
-        paths[name] = add_camera(rec, work / f"rig-{name}", SimulationSpec(camera_fps=50.0, seed=seed + 7, duration_s=float(t[-1])))[0].path
+        paths[name] = add_camera(rec, work / f"rig-{name}", SimulationSpec(camera_fps=50.0, seed=seed + 7, duration_s=float(t[-1]))).recording.path
         truth[name] = cycle_errors(t, e, t, r.jaw_angle_deg, cycle_bounds(t, e), warmup_cycles=1)
     res = evaluate_recorded([paths["svm"]], baseline=paths["none"], warmup_cycles=1, work_dir=work / "eval-rig")
     out = {}

@@ -76,6 +76,8 @@ def small_model():
 
 def test_train_report_contract(small_model):
     model, report = small_model
+    # the typed result unpacks as the pair, and writes report.json
+    assert small_model.model is model and small_model.report is report and small_model.to_json() == report.to_json()
     assert report["n_samples"] > 20000 and report["train_seconds"] > 0
     for part in ("train", "test"):
         for kind in ("B->N", "N->B"):

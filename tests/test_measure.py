@@ -9,8 +9,9 @@ from scipy.special import erf
 from jawgauge.cli import main as cli_main
 from jawgauge.frames import open_source
 from jawgauge.io import InputError, read_csv_columns
+from jawgauge.pipeline.measure import measure_input
 from jawgauge.vision.linefit import edge_angle_bound_deg
-from jawgauge.vision.measure import MeasureConfig, measure_frames, measure_image, measure_path
+from jawgauge.vision.measure import MeasureConfig, measure_frames, measure_image
 
 
 def bar_image(angle_deg, *, h=480, w=640, length_px=300.0, width_px=80.0, blur_px=1.0, contrast=150.0,
@@ -196,7 +197,7 @@ def test_image_folders_8_16_bit_and_colour(tmp_path):
         d.mkdir()
         for n in (3, 4, 6):  # frame 5 dropped: numbers come from the names
             cv2.imwrite(str(d / f"{n:06d}{ext}"), img)
-        r = measure_path(d, MeasureConfig(edge="lower"), fps=20.0)
+        r = measure_input(d, MeasureConfig(edge="lower"), fps=20.0, strict=True)
         assert list(r.frame) == [3, 4, 6]
         np.testing.assert_allclose(r.time_s, [0.15, 0.2, 0.3])
         assert r.ok.all() and np.all(np.abs(r.angle_deg - a) < 0.005)
@@ -211,7 +212,7 @@ def test_recording_folder_uses_frames_csv(tmp_path):
     (rec / "frames.csv").write_text("frame,t_s\n0,10.000\n2,10.080\n")
     for n, a in ((0, 2.0), (2, 3.0)):
         cv2.imwrite(str(rec / "frames" / f"{n:06d}.png"), bar_image(a))
-    r = measure_path(rec, MeasureConfig(edge="lower"))
+    r = measure_input(rec, MeasureConfig(edge="lower"), strict=True)
     assert list(r.frame) == [0, 2] and list(r.time_s) == [10.0, 10.08]
     np.testing.assert_allclose(r.theta_deg, [0.0, 1.0], atol=0.005)
 
@@ -231,7 +232,7 @@ def test_mp4_round_trip_and_its_loss(tmp_path):
     frames = [bar_image(a, noise=1.0, rng=rng) for a in truth]
     lossless = measure_frames([(k, 0.0, f) for k, f in enumerate(frames)], MeasureConfig(edge="lower"))
     _write_video(tmp_path / "jaw.mp4", frames, "mp4v")
-    r = measure_path(tmp_path / "jaw.mp4", MeasureConfig(edge="lower"))
+    r = measure_input(tmp_path / "jaw.mp4", MeasureConfig(edge="lower"), strict=True)
     assert len(r) == len(truth) and r.ok.all()
     np.testing.assert_allclose(r.time_s, np.arange(6) / 30.0, atol=1e-6)
     loss = np.sqrt(np.mean((r.angle_deg - lossless.angle_deg) ** 2))
@@ -245,17 +246,17 @@ def test_bad_videos_raise_input_error_naming_file_and_frame(tmp_path):
     empty = tmp_path / "empty.mp4"
     empty.write_bytes(b"")
     with pytest.raises(InputError, match="empty"):
-        measure_path(empty)
+        measure_input(empty, strict=True)
     junk = tmp_path / "junk.avi"
     junk.write_bytes(np.random.default_rng(0).integers(0, 255, 5000, dtype=np.uint8).tobytes())
     with pytest.raises(InputError, match="junk.avi"):
-        measure_path(junk)
+        measure_input(junk, strict=True)
     frames = [bar_image(5.0 + k) for k in range(10)]
     _write_video(tmp_path / "full.mkv", frames, "FFV1")
     data = (tmp_path / "full.mkv").read_bytes()
     (tmp_path / "cut.mkv").write_bytes(data[: len(data) // 2])
     with pytest.raises(InputError, match=r"cut\.mkv, frame \d+: the video ends after"):
-        measure_path(tmp_path / "cut.mkv")
+        measure_input(tmp_path / "cut.mkv", strict=True)
     # a recording whose frames.csv promises more frames than its video holds
     rec = tmp_path / "rec"
     rec.mkdir()
@@ -263,13 +264,13 @@ def test_bad_videos_raise_input_error_naming_file_and_frame(tmp_path):
     (rec / "frames.csv").write_text("frame,t_s\n" + "".join(f"{k},{k / 30:.6f}\n" for k in range(12)))
     (rec / "video.mkv").write_bytes(data)
     with pytest.raises(InputError, match="frame 10"):
-        measure_path(rec)
+        measure_input(rec, strict=True)
     bad_png = tmp_path / "imgs"
     bad_png.mkdir()
     cv2.imwrite(str(bad_png / "000000.png"), frames[0])
     (bad_png / "000001.png").write_bytes(b"not a png")
     with pytest.raises(InputError, match="frame 1"):
-        measure_path(bad_png)
+        measure_input(bad_png, strict=True)
 
 
 # --------------------------------------------------------------------- CLI

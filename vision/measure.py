@@ -51,7 +51,6 @@ __all__ = [
     "MeasureResult",
     "measure_image",
     "measure_frames",
-    "measure_path",
     "parse_roi",
     "parse_point",
     "EDGES",
@@ -673,17 +672,3 @@ def _sigma_for_jaw(images, config: MeasureConfig, seed: TrackState, jaw: JawTarg
         if best > 0:
             choices.append(min(s for s, n in lengths.items() if n >= 0.85 * best))
     return float(np.median(choices)) if choices else sigma
-
-
-def measure_path(path, config: MeasureConfig = MeasureConfig(), fps: float | None = None, *, show_progress: bool | None = None) -> MeasureResult:
-    """Open ``path`` (recording folder, video or image folder) and measure it.
-
-    Raises
-    ------
-    InputError
-        From :func:`jawgauge.frames.open_source` and while reading.
-    """
-    from jawgauge.frames import open_source
-
-    src = open_source(path, fps=fps)
-    return measure_frames(src, config, show_progress=show_progress, total=src.n_frames)

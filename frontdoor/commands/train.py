@@ -54,10 +54,11 @@ def run(args) -> int:
     if Path(args.out).exists() and not args.overwrite:
         raise InputError(args.out, "the output folder already exists", "choose a new --out or pass --overwrite")
     label_params = {"method": args.labels} if args.labels == "strokes" else {"method": args.labels, "jaw_span_s": args.jaw_span_s}
-    model, report = train_recordings(
+    training = train_recordings(
         [Path(r) for r in args.recordings], features=features, method=args.method, max_samples=args.max_samples, seed=args.seed,
         label_params=label_params, test_recordings=[Path(r) for r in args.test], split=args.split, direction=args.direction,
     )
+    model, report = training.model, training.report
     out = write_training(args.out, model, report, overwrite=args.overwrite)
     if args.rrd:
         write_training_rrd(args.rrd, model, args.recordings, label_params=label_params)

@@ -62,6 +62,7 @@ from typing import ClassVar
 
 from ..io import InputError, ParameterError, atomic_directory, atomic_write_text, check_outside_input, read_json, write_json
 from ..progress import progress
+from ..report import JsonReport
 
 __all__ = [
     "BATCH_FORMAT",
@@ -70,6 +71,7 @@ __all__ = [
     "BatchItem",
     "ItemResult",
     "BatchResult",
+    "BatchSummary",
     "Engine",
     "ImportMrdStep",
     "MeasureStep",
@@ -713,14 +715,23 @@ def _has_dashboard(info: dict) -> bool:
 
 
 # ------------------------------------------------------------------ a batch
+@dataclass(frozen=True, eq=False)
+class BatchSummary(JsonReport):
+    """A batch's ``summary.json`` (``jawgauge-batch/1``, docs/batch.md): counts, seconds, engine, workers, failures, versions."""
+
+
 @dataclass(frozen=True)
 class BatchResult:
     """A finished batch: one row per input (in input order), the summary, and where both were written."""
 
     rows: tuple
-    summary: dict
+    summary: BatchSummary
     csv_path: Path
     json_path: Path
+
+    def to_json(self) -> dict:
+        """summary.json."""
+        return self.summary.to_json()
 
     @property
     def failed(self) -> list[ItemResult]:
@@ -818,7 +829,7 @@ def _write_outputs(engine: Engine, step, items, rows, out_dir: Path, seconds: tu
     writer.writerow(BATCH_COLUMNS)
     writer.writerows(r.row() for r in rows)
     csv_path = atomic_write_text(out_dir / "batch.csv", buf.getvalue())
-    summary = _summary(engine, step, rows, out_dir, seconds, force)
+    summary = BatchSummary(_summary(engine, step, rows, out_dir, seconds, force))
     json_path = write_json(out_dir / "summary.json", summary)
     return BatchResult(rows, summary, csv_path, json_path)
 

@@ -14,6 +14,7 @@ into one report folder and one Rerun recording.
 from __future__ import annotations
 
 import time
+from collections.abc import Mapping
 from dataclasses import dataclass
 from importlib import resources
 from pathlib import Path
@@ -26,15 +27,17 @@ from ..frames import open_frames
 from ..io import InputError, atomic_write_bytes, write_json
 from ..progress import progress
 from ..recording import load_recording
+from ..report import JsonReport
 from ..rerun_log import RunLog, log_recording
-from ..vision.measure import MeasureConfig, measure_path
+from ..vision.measure import MeasureConfig
 from .diagnose import diagnose_recording, log_diagnosis, plot_diagnosis
 from .evaluate import ClosedLoopConfig, evaluate_closed_loop, log_cycle_errors, plot_cycle_errors, write_evaluation
+from .measure import measure_input
 from .simulate import SimulationSpec, add_camera, true_clock
 from .sync import sync_recording
 from .train import log_stages, train_recordings
 
-__all__ = ["sample_path", "run_demo", "DemoConfig", "DemoResult", "format_summary", "SAMPLE_COMMAND"]
+__all__ = ["sample_path", "run_demo", "DemoConfig", "DemoResult", "DemoSummary", "format_summary", "SAMPLE_COMMAND"]
 
 SAMPLE = "seed_sine"
 #: how the shipped sample was made (tests check that it reproduces bit for bit)
@@ -49,11 +52,23 @@ def sample_path(name: str = SAMPLE) -> Path:
     return p
 
 
+@dataclass(frozen=True, eq=False)
+class DemoSummary(JsonReport):
+    """The demo's ``summary.json``: ``sample``, ``out``, one entry per step (``vision``, ``sync``, ``train``,
+    ``evaluate``, ``diagnose``), ``timings_s``, ``rrd``, ``seconds`` (:func:`format_summary` prints it)."""
+
+
 @dataclass(frozen=True)
 class DemoResult:
+    """A finished demo: its folder, its summary (summary.json) and how long it took."""
+
     out: Path
-    summary: dict
+    summary: DemoSummary
     seconds: float
+
+    def to_json(self) -> dict:
+        """summary.json."""
+        return self.summary.to_json()
 
 
 def _clock_error(rec, sync) -> dict:
@@ -184,7 +199,7 @@ def run_demo(out, *, sample: Path | None = None, config: DemoConfig = DemoConfig
 
         # 2. measure every frame
         step("measure")
-        m = measure_path(rec.path, MeasureConfig(), show_progress=False)
+        m = measure_input(rec.path, MeasureConfig(), show_progress=False, strict=True)
         m.to_csv(out / "angles.csv")
         summary["vision"] = _vision_error(rec, m)
         done("measure")
@@ -198,9 +213,10 @@ def run_demo(out, *, sample: Path | None = None, config: DemoConfig = DemoConfig
 
         # 4. train the stage classifier on the vision-measured, synced jaw angle
         step("train")
-        model, report = train_recordings([rec])
+        training = train_recordings([rec])
+        model, report = training.model, training.report
         save_model(model, out / "model")
-        write_json(out / "model" / "report.json", report)
+        write_json(out / "model" / "report.json", training)
         summary["train"] = {k: report[k] for k in ("n_samples", "train_seconds", "error_rates", "features")}
         summary["train"]["labels"] = report.get("labels")
         done("train")
@@ -253,11 +269,12 @@ def run_demo(out, *, sample: Path | None = None, config: DemoConfig = DemoConfig
     summary["timings_s"] = {k: round(v, 2) for k, v in timings.items()}
     summary["rrd"] = str(rrd)
     summary["seconds"] = time.perf_counter() - t_start
-    write_json(out / "summary.json", summary)
-    return DemoResult(out=out, summary=summary, seconds=summary["seconds"])
+    result = DemoResult(out=out, summary=DemoSummary(summary), seconds=summary["seconds"])
+    write_json(out / "summary.json", result)
+    return result
 
 
-def format_summary(s: dict) -> str:
+def format_summary(s: Mapping) -> str:
     """The demo's summary table (plain text)."""
     v, sy, tr, ev = s["vision"], s["sync"], s["train"], s["evaluate"]
     crb = v.get("cramer_rao_sigma_deg") or {}

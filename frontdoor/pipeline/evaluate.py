@@ -271,7 +271,8 @@ def evaluate_closed_loop(model: StageModel | None = None, config: ClosedLoopConf
     train_report = None
     if trained_here:
         say("no --model given: training first on separate simulated runs (open loop + closed-loop rounds)")
-        model, train_report = train_simulated(seed=cfg.seed, plant_config=plant, compensator_config=cfg.compensator_config, **(cfg.train_kwargs or {}))
+        training = train_simulated(seed=cfg.seed, plant_config=plant, compensator_config=cfg.compensator_config, **(cfg.train_kwargs or {}))
+        model, train_report = training.model, training.report
     info = model.info if model is not None else {}
     width = cfg.inverse_width_deg if cfg.inverse_width_deg is not None else info.get("width_deg")
     out_profiles = {}
@@ -739,7 +740,7 @@ def run_closed_loop_evaluation(recording=None, out=None, *, model=None, config: 
         if model is None:
             if log is not None:
                 log(f"training on {recording.path} first (no --model given)")
-            model, _ = train_recordings([recording])
+            model = train_recordings([recording]).model
     with open_run_log(rrd, recording_name="evaluate") as run_log:
         res = evaluate_closed_loop(model, replace(config, plant_config=plant), log=log, run_log=None if rrd is None else run_log)
     if out is not None:

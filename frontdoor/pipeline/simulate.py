@@ -31,10 +31,11 @@ from ..control.profiles import PROFILES, motion_profile
 from ..frames import write_image_folder, write_video
 from ..io import InputError
 from ..recording import DriveStream, FramesStream, JawStream, Recording, TruthStream, load_recording, write_recording
+from ..report import JsonReport
 from ..vision.camera import CameraModel
 from ..vision.render import CameraClock, RenderConfig, camera_timestamps, render_frames
 
-__all__ = ["resimulate", "replay_gap", "simulate_like", "SimulationSpec", "SimulationTiming", "simulate_recording", "simulate_streams", "add_camera", "observed_jaw_deg", "true_clock", "render_config_for"]
+__all__ = ["resimulate", "replay_gap", "simulate_like", "Simulation", "Replay", "Resimulation", "SimulationSpec", "SimulationTiming", "simulate_recording", "simulate_streams", "add_camera", "observed_jaw_deg", "true_clock", "render_config_for"]
 
 _VIDEO = {"png": None, "mkv": ("video.mkv", "FFV1"), "mp4": ("video.mp4", "mp4v")}
 
@@ -131,6 +132,44 @@ class SimulationTiming:
         return self.plant_s + self.camera_s + self.write_s
 
 
+@dataclass(frozen=True, eq=False)
+class Simulation:
+    """A simulated recording as loaded back from its folder, and the time each part took.
+
+    It unpacks as ``(recording, timing)``, the pair the step returned before it had a type.
+
+    Examples
+    --------
+    >>> s = Simulation(None, SimulationTiming(1.0, 2.0, 0.5))
+    >>> rec, timing = s
+    >>> s.timing.total_s
+    3.5
+    """
+
+    recording: Recording
+    timing: SimulationTiming
+
+    def __iter__(self):
+        return iter((self.recording, self.timing))
+
+
+@dataclass(frozen=True, eq=False)
+class Replay(JsonReport):
+    """What a re-simulation did, read as ``meta.json``'s ``replay`` (docs/recording.md, docs/diagnosis.md): ``like``, ``model``,
+    ``effects``, ``notes``, ``drive`` and, when the run holds enough cycles, ``gap_before`` / ``gap_after`` / ``shrink``."""
+
+
+@dataclass(frozen=True, eq=False)
+class Resimulation:
+    """The re-simulated recording (:func:`simulate_like`) and its :class:`Replay`; unpacks as ``(recording, replay)``."""
+
+    recording: Recording
+    replay: Replay
+
+    def __iter__(self):
+        return iter((self.recording, self.replay))
+
+
 def render_config_for(spec: SimulationSpec) -> RenderConfig:
     """The synthetic camera of a simulation: an ideal pinhole looking straight at the joint plane."""
     return RenderConfig(
@@ -171,12 +210,12 @@ def simulate_streams(spec: SimulationSpec) -> tuple[PlantResult, Recording]:
     return res, Recording(meta=meta, drive=drive, truth=truth, jaw=jaw)
 
 
-def simulate_recording(out, spec: SimulationSpec = SimulationSpec(), *, overwrite: bool = False) -> tuple[Recording, SimulationTiming]:
+def simulate_recording(out, spec: SimulationSpec = SimulationSpec(), *, overwrite: bool = False) -> Simulation:
     """Simulate ``spec`` into the recording folder ``out``, whole or not at all.
 
     Returns
     -------
-    (Recording, SimulationTiming)
+    Simulation
         The recording as loaded back from ``out`` and the time each part took.
     """
     out = Path(out)
@@ -186,11 +225,11 @@ def simulate_recording(out, spec: SimulationSpec = SimulationSpec(), *, overwrit
     _, rec = simulate_streams(spec)
     plant_s = time.perf_counter() - t0
     if spec.video:
-        rec, timing = add_camera(rec, out, spec, overwrite=overwrite)
-        return rec, dataclasses.replace(timing, plant_s=plant_s)
+        filmed = add_camera(rec, out, spec, overwrite=overwrite)
+        return dataclasses.replace(filmed, timing=dataclasses.replace(filmed.timing, plant_s=plant_s))
     tw = time.perf_counter()
     write_recording(out, rec, overwrite=overwrite)
-    return load_recording(out), SimulationTiming(plant_s=plant_s, camera_s=0.0, write_s=time.perf_counter() - tw)
+    return Simulation(load_recording(out), SimulationTiming(plant_s=plant_s, camera_s=0.0, write_s=time.perf_counter() - tw))
 
 
 def observed_jaw_deg(rec: Recording) -> np.ndarray:
@@ -206,7 +245,7 @@ def true_clock(rec: Recording) -> ClockModel:
     return ClockModel(cam["true_offset_s"], cam["true_drift_ppm"])
 
 
-def add_camera(rec: Recording, out, spec: SimulationSpec, *, overwrite: bool = False) -> tuple[Recording, SimulationTiming]:
+def add_camera(rec: Recording, out, spec: SimulationSpec, *, overwrite: bool = False) -> Simulation:
     """Film a simulated recording with the synthetic camera of ``spec`` into ``out``.
 
     ``rec`` needs its truth stream (a simulated recording). The frames show
@@ -257,7 +296,7 @@ def add_camera(rec: Recording, out, spec: SimulationSpec, *, overwrite: bool = F
     tw = time.perf_counter()
     write_recording(out, filmed, overwrite=overwrite, frame_writer=frame_writer)
     write_s = time.perf_counter() - tw - timings["camera_s"]
-    return load_recording(out), SimulationTiming(plant_s=0.0, camera_s=timings["camera_s"], write_s=write_s)
+    return Simulation(load_recording(out), SimulationTiming(plant_s=0.0, camera_s=timings["camera_s"], write_s=write_s))
 
 
 def _trigger_column(t_drive_s: np.ndarray, frame_mid_drive_s: np.ndarray, exposure_s: float) -> np.ndarray:
@@ -324,7 +363,7 @@ def replay_gap(recording, result: PlantResult) -> dict | None:
     return {"angle_rms_deg": float(np.sqrt(np.mean(diff[m] ** 2))), "samples": int(m.sum()), "cycles": "held out (odd motion cycles)"}
 
 
-def simulate_like(out, recording, model=None, *, model_source=None, seed: int = 0, overwrite: bool = False) -> tuple[Recording, dict]:
+def simulate_like(out, recording, model=None, *, model_source=None, seed: int = 0, overwrite: bool = False) -> Resimulation:
     """``jawgauge simulate OUT --like RECORDING [--model diagnosis.json]``: the re-simulated run as a recording.
 
     ``out`` holds the replayed drive (the recorded motor angle, the plant's
@@ -363,4 +402,4 @@ def simulate_like(out, recording, model=None, *, model_source=None, seed: int = 
     }
     streams = Recording(meta=meta, drive=DriveStream(**res.drive_columns()), truth=TruthStream(**res.truth_columns()), jaw=JawStream(**res.jaw_columns()))
     write_recording(out, streams, overwrite=overwrite)
-    return load_recording(out), replay
+    return Resimulation(load_recording(out), Replay(replay))

@@ -123,7 +123,7 @@ def _recording_angles(rec_path: Path, angles, measure_config) -> tuple[dict, Pat
     if (rec_path / "angles.csv").exists():
         source = rec_path / "angles.csv"
         return read_angles_csv(source), source, "angles.csv"
-    return measure_angles(rec_path, measure_config), rec_path, "measured now (vision.measure_path, default MeasureConfig)"
+    return measure_angles(rec_path, measure_config), rec_path, "measured now (pipeline.measure.measure_input, default MeasureConfig)"
 
 
 def _write_both(out_dir: Path, doc: dict, jaw_bytes: bytes) -> None:
@@ -160,11 +160,12 @@ def measure_angles(rec_path, measure_config=None) -> dict[str, np.ndarray]:
     """
     rec_path = Path(rec_path)
     try:
-        from ..vision.measure import MeasureConfig, measure_path
+        from ..vision.measure import MeasureConfig
+        from .measure import measure_input
     except ImportError as exc:  # pragma: no cover - depends on the vision wing being installed
         raise InputError(rec_path, f"no angles.csv and the vision measurement is unavailable ({exc})",
                          "run `jawgauge measure RECORDING --out RECORDING/angles.csv` first, or pass --angles") from None
-    res = measure_path(rec_path, measure_config or MeasureConfig())
+    res = measure_input(rec_path, measure_config or MeasureConfig(), strict=True)
     return {
         "frame": np.asarray(res.frame, np.int64),
         "time_s": np.asarray(res.time_s, float),

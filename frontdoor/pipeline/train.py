@@ -39,6 +39,7 @@ from ..report import JsonReport
 from ..rerun_log import log_recording, log_stage
 
 __all__ = [
+    "Training",
     "DEFAULT_FEATURES",
     "SEED_FEATURES",
     "TrainingRun",
@@ -197,6 +198,34 @@ class TrainReport(JsonReport):
     """
 
 
+@dataclass(frozen=True, eq=False)
+class Training:
+    """A trained stage classifier and what its training found: the result of :func:`train_recordings`.
+
+    ``model`` is the :class:`~jawgauge.control.stage.StageModel` (``save_model``
+    writes it), ``report`` its :class:`TrainReport` (report.json, which
+    :meth:`to_json` writes). It unpacks as ``(model, report)``, the pair the
+    step returned before it had a type.
+
+    Examples
+    --------
+    >>> t = Training(None, TrainReport({"n_samples": 10}))
+    >>> t.to_json(), t.report["n_samples"]
+    ({'n_samples': 10}, 10)
+    >>> model, report = t
+    """
+
+    model: StageModel
+    report: TrainReport
+
+    def __iter__(self):
+        return iter((self.model, self.report))
+
+    def to_json(self) -> dict:
+        """report.json."""
+        return self.report.to_json()
+
+
 def train_recordings(
     recordings,
     *,
@@ -210,7 +239,7 @@ def train_recordings(
     test_recordings=(),
     split: str = "random",
     direction: str = "auto",
-):
+) -> Training:
     """Train the stage classifier on recordings (or :class:`TrainingRun` objects).
 
     Parameters
@@ -244,9 +273,9 @@ def train_recordings(
 
     Returns
     -------
-    model : StageModel (with ``info`` holding the identified play width and the
-        detection bias the compensator corrects with).
-    report : TrainReport (report.json) — ``n_samples``, ``train_seconds``, ``features`` (Table 1),
+    Training
+        ``model``, a StageModel (with ``info`` holding the identified play width and the
+        detection bias the compensator corrects with), and ``report``, a TrainReport (report.json) — ``n_samples``, ``train_seconds``, ``features`` (Table 1),
         ``error_rates`` (Table 2), ``labels`` (their floor, and their agreement
         with the true stage where known), ``error_rates_vs_true_stage`` (where
         the simulator's stage is known), ``split``, ``hyper_parameters``.
@@ -313,7 +342,7 @@ def train_recordings(
         report["error_rates_vs_true_stage"] = {part: error_rates(normal_target(truth[sel], dk[sel]), normal[part], dk[sel]) for part, sel in parts.items()}
     if held_lab is not None:
         report["heldout"] = {"recordings": [r.name for r in held], "n_samples": n_held, "per_run": held_per_run}
-    return model, TrainReport(report)
+    return Training(model, TrainReport(report))
 
 
 def _heldout_rates(model: StageModel, held_lab) -> tuple[dict, int, list]:
@@ -554,8 +583,8 @@ def train_simulated(
     max_samples=None,
     feature_config=None,
     log=None,
-):
-    """Train on separate simulated runs: open loop first, then closed-loop runs with the model itself.
+) -> Training:
+    """Train on separate simulated runs: open loop first, then closed-loop runs with the model itself (a :class:`Training`).
 
     The compensator changes how the motor crosses the play (it drives it
     faster than θe), so a classifier trained on open-loop runs alone meets
@@ -579,7 +608,7 @@ def train_simulated(
     if rounds > 1:
         model = _calibrate_play_bias(model, closed_loop_profiles, seed=seed + 1900, duration_s=closed_loop_duration_s, plant_config=plant_config, compensator_config=compensator_config)
         report = report.with_entries(play=model.info)
-    return model, report.with_entries(training_runs=[r.name for r in runs])
+    return Training(model, report.with_entries(training_runs=[r.name for r in runs]))
 
 
 def _calibrate_play_bias(model, profiles, *, seed, duration_s, plant_config, compensator_config):
