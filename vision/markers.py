@@ -115,7 +115,7 @@ DICTIONARY_NAMES = tuple(sorted(n for n in dir(cv2.aruco) if n.startswith("DICT_
 CORNER_METHODS = ("edges", "subpix", "contour", "apriltag", "none")
 #: the track-markers CSV (docs/markers.md, "The trajectory CSV")
 TRAJECTORY_COLUMNS = ("frame", "time_s", "marker_id", "x_m", "y_m", "z_m", "rx_rad", "ry_rad", "rz_rad", "reproj_px", "ok")
-#: the column after them (DESIGN.md): the odds of the IPPE pose not taken; files without it are still read
+#: the column after them (docs/markers.md, "The trajectory CSV"): the odds of the IPPE pose not taken; files without it are still read
 FLIP_COLUMN = "flip_ratio"
 
 _OPENCV_REFINE = {

@@ -8,7 +8,7 @@ measured jaw angle and the residuals of both channels before and after.
 
 from __future__ import annotations
 
-from ..recording import load_recording
+from ..recording import JAW_FILE, SYNC_FILE, load_recording
 
 
 def register(sub):
@@ -44,7 +44,7 @@ def run(args) -> int:
     if done.sync is not None:
         res = done.sync
         print(f"diagnose: the recording has frames but no jaw.csv: measured and synced them first ({res.method}, "
-              f"offset {res.offset_s * 1e3:.3f} ms, drift {res.drift_ppm:.2f} ppm) -> {out / 'jaw.csv'}, {out / 'sync.json'}")
+              f"offset {res.offset_s * 1e3:.3f} ms, drift {res.drift_ppm:.2f} ppm) -> {out / JAW_FILE}, {out / SYNC_FILE}")
     found = ", ".join(f"{f['effect']} {format_params(f['params'])}" for f in diag["found"]) or "nothing beyond the noise"
     gb, ga = diag["baseline_gap"], diag["final_gap"]
     print(f"  where: {diag['found'][0]['where'] if diag['found'] else diag['where_after']}")
