@@ -254,7 +254,7 @@ class SyncResult:
         """Whether the offset is known only as well as an unmeasured transmission lag allows.
 
         True when the lag's σ is the instrument class's bound rather than a
-        measurement (angle method, no ``--lag-s``): the offset may then be off
+        measurement (angle method, no ``lag_s`` given): the offset may then be off
         by anything in ``transmission_lag_bound_s``.
         """
         return self.method == "angle" and self.transmission_lag_source == "instrument class"

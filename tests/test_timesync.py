@@ -315,6 +315,7 @@ def test_sync_recording_writes_jaw_and_sync_json(tmp_path):
     rec = load_recording(path)  # jaw.csv is a valid drive-clock stream
     assert rec.jaw is not None and len(rec.jaw) == c["tc"].size - 1  # the ok=0 frame is left out
     sj = json.loads((path / "sync.json").read_text())
+    assert list(sj) == list(doc.to_json()) and sj["jaw_rows"] == doc["jaw_rows"]  # the typed report is the file written
     for key in ("offset_s", "drift_ppm", "offset_sigma_s", "drift_sigma_ppm", "model", "jaw_zero_offset_deg"):
         assert key in sj
     assert sj["model"] == "t_drive = t_cam*(1 + drift_ppm*1e-6) + offset_s"

@@ -19,6 +19,7 @@ jawgauge.io.InputError: .../missing: the recording folder does not exist. Fix: .
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -27,8 +28,9 @@ from ..angles import read_angles_csv
 from ..calibration.timesync import SyncConfig, SyncResult, estimate_clock_sync, synced_jaw
 from ..io import InputError, atomic_write_bytes, format_csv, write_json
 from ..recording import JAW_FILE, SYNC_FILE, Recording, load_jaw, load_recording
+from ..report import JsonReport
 
-__all__ = ["sync_recording", "measure_angles", "join_angles", "synced_recording", "with_measured_jaw", "write_sync_rrd", "LAG_FIX_FLAGS"]
+__all__ = ["SyncRun", "SyncReport", "sync_recording", "measure_angles", "join_angles", "synced_recording", "with_measured_jaw", "write_sync_rrd", "LAG_FIX_FLAGS"]
 
 #: the flags that lift the lag's limit, as sync.json's lag_warning and the summary line name them (timesync.LAG_FIX_NAMES)
 LAG_FIX_FLAGS = {"method": "--method trigger", "lag_s": "--lag-s S"}
@@ -40,8 +42,31 @@ SIGMA_NOTE = ("jaw.csv sigma_deg is the vision 1-sigma per frame (the fit's resi
               "clock uncertainty is not included")
 
 
+@dataclass(frozen=True, eq=False)
+class SyncReport(JsonReport):
+    """``sync.json`` as :func:`sync_recording` wrote it: the clock part (:meth:`SyncResult.to_json`) and the recording's keys."""
+
+
+@dataclass(frozen=True, eq=False)
+class SyncRun:
+    """What :func:`sync_recording` did: the fitted clock (``result``) and the ``sync.json`` it wrote (``report``).
+
+    It unpacks as ``(result, report)``, the pair the step returned before it had a type.
+    """
+
+    result: SyncResult
+    report: SyncReport
+
+    def __iter__(self):
+        return iter((self.result, self.report))
+
+    def to_json(self) -> dict:
+        """sync.json."""
+        return self.report.to_json()
+
+
 def sync_recording(recording, out_path=None, *, force: bool = False, angles=None, config: SyncConfig = SyncConfig(),
-                   measure_config=None) -> tuple[SyncResult, dict]:
+                   measure_config=None) -> SyncRun:
     """Sync a recording folder: write ``jaw.csv`` (drive clock) and ``sync.json``.
 
     Parameters
@@ -61,8 +86,8 @@ def sync_recording(recording, out_path=None, *, force: bool = False, angles=None
 
     Returns
     -------
-    (SyncResult, dict)
-        The fit and the sync.json content that was written.
+    SyncRun
+        The fit (``result``) and the sync.json content that was written (``report``); unpacks as the pair.
     """
     rec = recording if isinstance(recording, Recording) else load_recording(recording)
     if rec.path is None:
@@ -108,7 +133,7 @@ def sync_recording(recording, out_path=None, *, force: bool = False, angles=None
     jaw_bytes = format_csv({"t_s": t_s, "jaw_angle_deg": jaw_deg, "sigma_deg": sg},
                            {"t_s": "%.9f", "jaw_angle_deg": "%.6f", "sigma_deg": "%.6g"}).encode()
     _write_both(out_dir, doc, jaw_bytes)
-    return res, doc
+    return SyncRun(res, SyncReport(doc))
 
 
 def _recording_angles(rec_path: Path, angles, measure_config) -> tuple[dict, Path, str]:
