@@ -10,9 +10,9 @@ Examples
 from __future__ import annotations
 
 from collections.abc import Mapping
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 
-__all__ = ["JsonReport"]
+__all__ = ["JsonReport", "Unpacks"]
 
 
 @dataclass(frozen=True, eq=False)
@@ -47,3 +47,19 @@ class JsonReport(Mapping):
         {'a': 1, 'b': 2}
         """
         return replace(self, report={**self.report, **entries})
+
+
+class Unpacks:
+    """For a frozen dataclass result that still unpacks as the tuple its step returned before it had a type: its fields, in order.
+
+    >>> @dataclass(frozen=True)
+    ... class Pair(Unpacks):
+    ...     model: str
+    ...     report: dict
+    >>> model, report = Pair("m", {})
+    >>> model
+    'm'
+    """
+
+    def __iter__(self):
+        return iter(tuple(getattr(self, f.name) for f in fields(self)))

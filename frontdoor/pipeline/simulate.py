@@ -31,7 +31,7 @@ from ..control.profiles import PROFILES, motion_profile
 from ..frames import write_image_folder, write_video
 from ..io import InputError
 from ..recording import DriveStream, FramesStream, JawStream, Recording, TruthStream, load_recording, write_recording
-from ..report import JsonReport
+from ..report import JsonReport, Unpacks
 from ..vision.camera import CameraModel
 from ..vision.render import CameraClock, RenderConfig, camera_timestamps, render_frames
 
@@ -133,7 +133,7 @@ class SimulationTiming:
 
 
 @dataclass(frozen=True, eq=False)
-class Simulation:
+class Simulation(Unpacks):
     """A simulated recording as loaded back from its folder, and the time each part took.
 
     It unpacks as ``(recording, timing)``, the pair the step returned before it had a type.
@@ -149,9 +149,6 @@ class Simulation:
     recording: Recording
     timing: SimulationTiming
 
-    def __iter__(self):
-        return iter((self.recording, self.timing))
-
 
 @dataclass(frozen=True, eq=False)
 class Replay(JsonReport):
@@ -160,14 +157,11 @@ class Replay(JsonReport):
 
 
 @dataclass(frozen=True, eq=False)
-class Resimulation:
+class Resimulation(Unpacks):
     """The re-simulated recording (:func:`simulate_like`) and its :class:`Replay`; unpacks as ``(recording, replay)``."""
 
     recording: Recording
     replay: Replay
-
-    def __iter__(self):
-        return iter((self.recording, self.replay))
 
 
 def render_config_for(spec: SimulationSpec) -> RenderConfig:

@@ -28,7 +28,7 @@ from ..angles import read_angles_csv
 from ..calibration.timesync import SyncConfig, SyncResult, estimate_clock_sync, synced_jaw
 from ..io import InputError, atomic_write_bytes, format_csv, write_json
 from ..recording import JAW_FILE, SYNC_FILE, Recording, load_jaw, load_recording
-from ..report import JsonReport
+from ..report import JsonReport, Unpacks
 
 __all__ = ["SyncRun", "SyncReport", "sync_recording", "measure_angles", "join_angles", "synced_recording", "with_measured_jaw", "write_sync_rrd", "LAG_FIX_FLAGS"]
 
@@ -48,7 +48,7 @@ class SyncReport(JsonReport):
 
 
 @dataclass(frozen=True, eq=False)
-class SyncRun:
+class SyncRun(Unpacks):
     """What :func:`sync_recording` did: the fitted clock (``result``) and the ``sync.json`` it wrote (``report``).
 
     It unpacks as ``(result, report)``, the pair the step returned before it had a type.
@@ -56,9 +56,6 @@ class SyncRun:
 
     result: SyncResult
     report: SyncReport
-
-    def __iter__(self):
-        return iter((self.result, self.report))
 
     def to_json(self) -> dict:
         """sync.json."""

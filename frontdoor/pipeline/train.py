@@ -35,7 +35,7 @@ from ..control.profiles import motion_profile
 from ..control.stage import StageClassifier, StageModel, error_rates, normal_target, save_model, with_direction
 from ..io import InputError, atomic_directory, write_json
 from ..recording import JAW_FILE, Recording, load_recording
-from ..report import JsonReport
+from ..report import JsonReport, Unpacks
 from ..rerun_log import log_recording, log_stage
 
 __all__ = [
@@ -199,7 +199,7 @@ class TrainReport(JsonReport):
 
 
 @dataclass(frozen=True, eq=False)
-class Training:
+class Training(Unpacks):
     """A trained stage classifier and what its training found: the result of :func:`train_recordings`.
 
     ``model`` is the :class:`~jawgauge.control.stage.StageModel` (``save_model``
@@ -217,9 +217,6 @@ class Training:
 
     model: StageModel
     report: TrainReport
-
-    def __iter__(self):
-        return iter((self.model, self.report))
 
     def to_json(self) -> dict:
         """report.json."""
