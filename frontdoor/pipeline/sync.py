@@ -19,6 +19,7 @@ jawgauge.io.InputError: .../missing: the recording folder does not exist. Fix: .
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -27,8 +28,12 @@ from ..angles import read_angles_csv
 from ..calibration.timesync import SyncConfig, SyncResult, estimate_clock_sync, synced_jaw
 from ..io import InputError, atomic_write_bytes, format_csv, write_json
 from ..recording import JAW_FILE, SYNC_FILE, Recording, load_jaw, load_recording
+from ..report import JsonReport, Unpacks
 
-__all__ = ["sync_recording", "measure_angles", "join_angles", "synced_recording", "with_measured_jaw", "write_sync_rrd"]
+__all__ = ["SyncRun", "SyncReport", "sync_recording", "measure_angles", "join_angles", "synced_recording", "with_measured_jaw", "write_sync_rrd", "LAG_FIX_FLAGS"]
+
+#: the flags that lift the lag's limit, as sync.json's lag_warning and the summary line name them (timesync.LAG_FIX_NAMES)
+LAG_FIX_FLAGS = {"method": "--method trigger", "lag_s": "--lag-s S"}
 
 #: what sync.json says about the two columns of jaw.csv beside the numbers
 JAW_ZERO_OFFSET_NOTE = ("jaw.csv jaw_angle_deg = vision theta_deg + jaw_zero_offset_deg: unscaled vision angle, "
@@ -37,8 +42,28 @@ SIGMA_NOTE = ("jaw.csv sigma_deg is the vision 1-sigma per frame (the fit's resi
               "clock uncertainty is not included")
 
 
+@dataclass(frozen=True, eq=False)
+class SyncReport(JsonReport):
+    """``sync.json`` as :func:`sync_recording` wrote it: the clock part (:meth:`SyncResult.to_json`) and the recording's keys."""
+
+
+@dataclass(frozen=True, eq=False)
+class SyncRun(Unpacks):
+    """What :func:`sync_recording` did: the fitted clock (``result``) and the ``sync.json`` it wrote (``report``).
+
+    It unpacks as ``(result, report)``, the pair the step returned before it had a type.
+    """
+
+    result: SyncResult
+    report: SyncReport
+
+    def to_json(self) -> dict:
+        """sync.json."""
+        return self.report.to_json()
+
+
 def sync_recording(recording, out_path=None, *, force: bool = False, angles=None, config: SyncConfig = SyncConfig(),
-                   measure_config=None, torque_lag=None) -> tuple[SyncResult, dict]:
+                   measure_config=None, torque_lag=None) -> SyncRun:
     """Sync a recording folder: write ``jaw.csv`` (drive clock) and ``sync.json``.
 
     Parameters
@@ -64,8 +89,8 @@ def sync_recording(recording, out_path=None, *, force: bool = False, angles=None
 
     Returns
     -------
-    (SyncResult, dict)
-        The fit and the sync.json content that was written.
+    SyncRun
+        The fit (``result``) and the sync.json content that was written (``report``); unpacks as the pair.
     """
     rec = recording if isinstance(recording, Recording) else load_recording(recording)
     if rec.path is None:
@@ -110,7 +135,7 @@ def sync_recording(recording, out_path=None, *, force: bool = False, angles=None
         notes.append("angles time_s differ from frames.csv t_s; frames.csv times were used")
     if replaced:
         notes.append(f"replaced existing {', '.join(replaced)} (--force)")
-    doc = res.to_json()
+    doc = res.to_json(LAG_FIX_FLAGS)
     doc["notes"] = notes
     if torque_est is not None:
         doc["torque_lag"] = torque_est.to_json()
@@ -124,7 +149,7 @@ def sync_recording(recording, out_path=None, *, force: bool = False, angles=None
     jaw_bytes = format_csv({"t_s": t_s, "jaw_angle_deg": jaw_deg, "sigma_deg": sg},
                            {"t_s": "%.9f", "jaw_angle_deg": "%.6f", "sigma_deg": "%.6g"}).encode()
     _write_both(out_dir, doc, jaw_bytes)
-    return res, doc
+    return SyncRun(res, SyncReport(doc))
 
 
 def _torque_column(rec_path: Path, rec: Recording, torque_lag) -> np.ndarray:
@@ -149,7 +174,7 @@ def _recording_angles(rec_path: Path, angles, measure_config) -> tuple[dict, Pat
     if (rec_path / "angles.csv").exists():
         source = rec_path / "angles.csv"
         return read_angles_csv(source), source, "angles.csv"
-    return measure_angles(rec_path, measure_config), rec_path, "measured now (vision.measure_path, default MeasureConfig)"
+    return measure_angles(rec_path, measure_config), rec_path, "measured now (pipeline.measure.measure_input, default MeasureConfig)"
 
 
 def _write_both(out_dir: Path, doc: dict, jaw_bytes: bytes) -> None:
@@ -186,11 +211,12 @@ def measure_angles(rec_path, measure_config=None) -> dict[str, np.ndarray]:
     """
     rec_path = Path(rec_path)
     try:
-        from ..vision.measure import MeasureConfig, measure_path
+        from ..vision.measure import MeasureConfig
+        from .measure import measure_input
     except ImportError as exc:  # pragma: no cover - depends on the vision wing being installed
         raise InputError(rec_path, f"no angles.csv and the vision measurement is unavailable ({exc})",
                          "run `jawgauge measure RECORDING --out RECORDING/angles.csv` first, or pass --angles") from None
-    res = measure_path(rec_path, measure_config or MeasureConfig())
+    res = measure_input(rec_path, measure_config or MeasureConfig(), strict=True)
     return {
         "frame": np.asarray(res.frame, np.int64),
         "time_s": np.asarray(res.time_s, float),
