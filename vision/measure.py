@@ -595,22 +595,22 @@ def _acquire(frames, config: MeasureConfig, total):
 def _jaw_state(images, config: MeasureConfig) -> TrackState:
     """The jaw found in ``images`` (the first is the sequence's first frame) and the
     tracking state that starts the measurement on it."""
-    sigma = config.sigma_px
     channel = choose_channel(images) if config.colour else None
     seed = TrackState(channel=channel)
-    per_frame, first_segs = [], None
-    for img in images:
-        crop = _crop(np.asarray(img), config, seed)
-        sig, pts, segs = _filter_and_points(crop, config, TrackState(sigma_px=sigma), crop.boxes[0][0])
-        sigma = sig
-        # many segments: a cluttered scene's long static edges can fill the first places
-        segs = straight_candidates(pts, config, sig, max_segments=24) if len(pts) >= 3 else []
-        if first_segs is None:
-            first_segs = segs
-        # only segments long enough to pass as the jaw's edge (the clevis's arc breaks into
-        # short straight pieces, all tangent to one circle about the pivot)
-        per_frame.append([edge_line(s, k) for k, s in enumerate(segs) if s.length_px >= 0.5 * config.min_edge_length_px])
+    sigma, per_frame, first_segs = _lines_in(images, config, seed, config.sigma_px)
     jaw = find_jaw(per_frame, pivot_px=config.pivot_px, min_turn_deg=config.min_turn_deg)
+    if config.sigma_px is None:
+        # the noise's filter can break a lossy real edge (JPEG blocks, chroma at half
+        # resolution) into pieces too short to count, and the pivot fit then rests on a
+        # coincidence of the scene's lines: where fewer than four in five sampled frames
+        # back the pivot, wider filters are tried and the best-backed jaw is kept
+        for wider in (s for s in SIGMA_CHOICES_PX if s > sigma):
+            if _backing(jaw) >= 0.8 * len(images):
+                break
+            trial = _lines_in(images, config, seed, wider)
+            other = find_jaw(trial[1], pivot_px=config.pivot_px, min_turn_deg=config.min_turn_deg)
+            if _backing(other) > _backing(jaw):
+                jaw, (sigma, per_frame, first_segs) = other, trial
     if channel is not None:
         jaw = dataclasses.replace(jaw, note=f"{jaw.note}; measured in the {channel.describe()}")
     if config.sigma_px is None and jaw.first:
@@ -639,15 +639,42 @@ def _jaw_state(images, config: MeasureConfig) -> TrackState:
     return TrackState(sides=sides, sigma_px=sigma, jaw=jaw, scene=scene, channel=channel)
 
 
+def _lines_in(images, config: MeasureConfig, seed: TrackState, sigma):
+    """``(sigma, lines per frame, the first frame's segments)``: the straight segments of the
+    sampled frames with the derivative filter ``sigma`` (None: the first frame's noise chooses)."""
+    per_frame, first_segs = [], None
+    for img in images:
+        crop = _crop(np.asarray(img), config, seed)
+        sig, pts, segs = _filter_and_points(crop, config, TrackState(sigma_px=sigma), crop.boxes[0][0])
+        sigma = sig
+        # many segments: a cluttered scene's long static edges can fill the first places
+        segs = straight_candidates(pts, config, sig, max_segments=24) if len(pts) >= 3 else []
+        if first_segs is None:
+            first_segs = segs
+        # only segments long enough to pass as the jaw's edge (the clevis's arc breaks into
+        # short straight pieces, all tangent to one circle about the pivot)
+        per_frame.append([edge_line(s, k) for k, s in enumerate(segs) if s.length_px >= 0.5 * config.min_edge_length_px])
+    return sigma, per_frame, first_segs
+
+
+def _backing(jaw: JawTarget) -> int:
+    """How many sampled frames back the jaw's fitted pivot (0 without one, or when the jaw is
+    not found in the first frame)."""
+    return len(jaw.frame_sides) if jaw.pivot_px is not None and jaw.first else 0
+
+
 def _sigma_for_jaw(images, config: MeasureConfig, seed: TrackState, jaw: JawTarget, sigma: float) -> float:
     """The smallest derivative filter, from ``sigma`` (the noise's choice) up, at which the
-    jaw's side comes out whole, in up to three sampled frames that showed it (the median
-    of their choices): JPEG blocks and chroma at half resolution are not white noise and
-    break a real edge into pieces at a filter the noise level alone would allow."""
+    jaw's side comes out whole in three quarters of up to twelve sampled frames that showed
+    it: JPEG blocks and chroma at half resolution are not white noise and break a real edge
+    into pieces at a filter the noise level alone would allow. Frame by frame the choice
+    wanders by a step or two (where the jaw crosses the servo's body or the wall, how the
+    JPEG blocks fall), so a median of a few frames decided by which frames were sampled:
+    the filter must hold the edge in most frames, not in a typical one."""
     shown = sorted(jaw.frame_sides)
     if not shown:
         return sigma
-    picks = [shown[i] for i in np.unique(np.linspace(0, len(shown) - 1, min(3, len(shown))).round().astype(int))]
+    picks = [shown[i] for i in np.unique(np.linspace(0, len(shown) - 1, min(12, len(shown))).round().astype(int))]
     choices = []
     for fi in picks:
         line = jaw.frame_sides[fi][0]
@@ -672,7 +699,7 @@ def _sigma_for_jaw(images, config: MeasureConfig, seed: TrackState, jaw: JawTarg
         best = max(lengths.values(), default=0.0)
         if best > 0:
             choices.append(min(s for s, n in lengths.items() if n >= 0.85 * best))
-    return float(np.median(choices)) if choices else sigma
+    return float(np.quantile(choices, 0.75, method="higher")) if choices else sigma
 
 
 def measure_path(path, config: MeasureConfig = MeasureConfig(), fps: float | None = None, *, show_progress: bool | None = None) -> MeasureResult:

@@ -257,6 +257,8 @@ def find_jaw(
     if n_f == 0 or not frames[0]:
         return JawTarget(None, note="no straight edge in the first frame")
     static_mask = _static_by_chains(frames, static_share, static_deg, static_px, min_turn_deg)
+    counted = _static_by_count(frames, static_share, static_deg, static_px, min_turn_deg)
+    static_mask = [[a or b for a, b in zip(m, c)] for m, c in zip(static_mask, counted)]
     static = _static_lines(frames, static_mask)
     moving = [[line for line, st in zip(f, m) if not st] for f, m in zip(frames, static_mask)]
     pivot = np.asarray(pivot_px, float) if pivot_px is not None else None
@@ -350,7 +352,68 @@ def _static_by_chains(frames, share, angle_deg, offset_px, min_turn_deg):
         if _spread_deg(normals) < min_turn_deg:
             for i, k in members:
                 mask[i][k] = True
+            continue
+        # links are transitive: one piece of the jaw lying along a scene edge in one frame,
+        # or a short noisy piece within its wide 5-sigma tolerance, joins the chain and makes
+        # the whole edge "turn". The edge is still static where most frames see it in one
+        # place: the chain's core, the members on its median line
+        core = _chain_core([frames[i][k] for i, k in members], angle_deg, offset_px)
+        kept = [key for key, c in zip(members, core) if c]
+        if len({i for i, _ in kept}) >= max(2, share * len(frames)) and \
+                _spread_deg([frames[i][k].normal for i, k in sorted(kept)]) < min_turn_deg:
+            for i, k in kept:
+                mask[i][k] = True
     return mask
+
+
+def _static_by_count(frames, share, angle_deg, offset_px, min_turn_deg):
+    """Per frame and line, whether the same line (as :func:`_same_line`) is seen in ``share``
+    of the sampled frames: a scene edge, wherever the frames come from in the sequence. The
+    chains of :func:`_static_by_chains` link consecutive sampled frames only, so a scene edge
+    that the jaw hides, or that drops out of the strongest segments, in two frames running
+    breaks into short chains, none spanning enough frames (the sampled frames of a reordered
+    folder jump about)."""
+    lines = [(fi, line) for fi, f in enumerate(frames) for line in f]
+    mask = [[False] * len(f) for f in frames]
+    if not lines:
+        return mask
+    N = np.array([line.normal for _, line in lines])
+    C = np.array([line.offset_px for _, line in lines])
+    sa = np.array([line.sigma_deg for _, line in lines])
+    sc = np.array([line.sigma_offset_px for _, line in lines])
+    fr = np.array([fi for fi, _ in lines])
+    tol_deg = np.maximum(angle_deg, 5.0 * np.hypot(sa[:, None], sa[None, :]))
+    tol_c = np.maximum(offset_px, 5.0 * np.hypot(sc[:, None], sc[None, :]))
+    same = (N @ N.T >= np.cos(np.radians(tol_deg))) & (np.abs(C[:, None] - C[None, :]) <= tol_c)
+    seen = np.zeros((len(lines), len(frames)), bool)
+    for fi in range(len(frames)):
+        seen[:, fi] = same[:, fr == fi].any(axis=1)
+    # a line known no better than the turn that makes it move cannot be called still (a
+    # short noisy piece: its wide 5-sigma tolerance would take the jaw's edge for a scene edge)
+    static = (seen.sum(axis=1) >= max(2, share * len(frames))) & (sa <= min_turn_deg)
+    k = 0
+    for fi, f in enumerate(frames):
+        for j in range(len(f)):
+            mask[fi][j] = bool(static[k])
+            k += 1
+    return mask
+
+
+def _chain_core(lines, angle_deg, offset_px) -> np.ndarray:
+    """Which of a chain's lines lie on its median line (same polarity as most of them, within
+    ``angle_deg`` and ``offset_px``, or five of the line's own 1-sigma)."""
+    n = np.array([line.normal for line in lines])
+    ref = np.median(n, axis=0)
+    ref /= max(float(np.linalg.norm(ref)), 1e-12)
+    same = n @ ref > 0
+    ang = np.degrees(np.arctan2(n[:, 1], n[:, 0]))
+    a0 = float(np.median(ang[same]))
+    c0 = float(np.median(np.array([line.offset_px for line in lines])[same]))
+    d_ang = np.abs((ang - a0 + 180.0) % 360.0 - 180.0)
+    d_off = np.abs(np.array([line.offset_px for line in lines]) - c0)
+    tol_a = np.maximum(angle_deg, 5.0 * np.array([line.sigma_deg for line in lines]))
+    tol_c = np.maximum(offset_px, 5.0 * np.array([line.sigma_offset_px for line in lines]))
+    return same & (d_ang <= tol_a) & (d_off <= tol_c)
 
 
 def _static_lines(frames, mask) -> tuple:

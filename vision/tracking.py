@@ -265,11 +265,17 @@ def choose_fresh(segs, config: MeasureConfig, jaw: JawTarget | None, n_sides: in
             if not fitting:
                 what = "the jaw's side" if n_sides == 1 else f"the jaw's side {k + 1}"
                 return None, f"{what} is not found among the {total} straight edge(s) (none keeps its distance, hand and stretch about the pivot)"
+            # pieces too short to pass as the jaw's edge only when nothing longer fits; the
+            # lost track only breaks ties among the strong candidates: after a jump (a
+            # reordered folder, a big step) it sits on whatever lies where the jaw was
+            whole = [s for s in fitting if s.length_px >= config.min_edge_length_px] or fitting
+            best = max(whole, key=salience)
+            ties = [s for s in whole if salience(s) >= 0.5 * salience(best)]
             seg = None
             if previous and k < len(previous) and previous[k].fit is not None:
                 shift, turn = track_gates(config, previous[k])
-                seg = select_segment(fitting, "auto", previous=previous[k].fit, previous_polarity=None, max_turn_deg=turn, max_shift_px=shift)
-            out.append(seg if seg is not None else max(fitting, key=salience))
+                seg = select_segment(ties, "auto", previous=previous[k].fit, previous_polarity=None, max_turn_deg=turn, max_shift_px=shift)
+            out.append(seg if seg is not None else best)
         return out, f"took the jaw's {'side' if n_sides == 1 else 'two sides'} about the pivot among {total} straight edge(s)"
     if jaw is not None:
         segs = [s for s in segs if jaw.keeps_distance(edge_line(s))]
