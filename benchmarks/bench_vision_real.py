@@ -1,6 +1,6 @@
 """Vision on real footage: the servo-webcam photos, with no options, against the command.
 
-    python benchmarks/bench_vision_real.py [--quick] [--no-cli] [--data DIR]
+    python benchmarks/bench_vision_real.py [--quick] [--no-cli] [--data DIR] [--docs-image]
 
 The photos (``../shared/data/servo-webcam/``: 181 real 640x480 webcam JPEGs of a
 green tapered pointer on a hobby servo, ``N_degree.jpg`` commanded to N deg) are
@@ -178,6 +178,8 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="every other photo in the variants")
     ap.add_argument("--no-cli", action="store_true", help="skip the CLI run on the folder as given")
     ap.add_argument("--data", type=Path, default=DATA)
+    ap.add_argument("--docs-image", action="store_true",
+                    help="also write the photos with the edge taken to docs/img/servo_edge.png (the README's and docs/measure.md's figure)")
     args = ap.parse_args(argv)
     if not args.data.is_dir():
         raise SystemExit(f"no servo photos at {args.data} (the real data folder is not part of the project)")
@@ -192,7 +194,7 @@ def main(argv=None):
     print(f"  ours: {r.note}")
     print(f"  ours: {r.summary()}")
     curves = [("ours, commanded order", commanded, s_ours[4]), ("mask + fitLine", commanded, s_ref[4])]
-    _edge_figure(images, commanded, r)
+    _edge_figure(images, commanded, r, docs=args.docs_image)
     if not args.no_cli:
         th, ok, cmd_cli, secs, text = cli(args.data)
         s_cli = score(th, ok, cmd_cli)
@@ -221,7 +223,7 @@ def main(argv=None):
     _plot(curves)
 
 
-def _edge_figure(images, commanded, r, shown=(0, 60, 120)):
+def _edge_figure(images, commanded, r, shown=(0, 60, 120), docs=False):
     """Photos with the edge the tool took (red: the fitted line; green dots: its edge points)."""
     OUT.mkdir(parents=True, exist_ok=True)
     tiles = []
@@ -237,9 +239,10 @@ def _edge_figure(images, commanded, r, shown=(0, 60, 120)):
         label = f"cmd {n} deg: theta {r.theta_deg[i]:.1f}" if r.ok[i] else f"cmd {n} deg: {r.reasons[i]}"
         cv2.putText(im, label, (10, 25), cv2.FONT_HERSHEY_SIMPLEX, 0.7, (0, 0, 255), 2)
         tiles.append(im[90:390, 140:620])
-    path = OUT / "vision_real_edge.png"
-    cv2.imwrite(str(path), np.hstack(tiles))
-    print(f"wrote {path}")
+    paths = [OUT / "vision_real_edge.png"] + ([ROOT / "docs" / "img" / "servo_edge.png"] if docs else [])
+    for path in paths:
+        cv2.imwrite(str(path), np.hstack(tiles))
+        print(f"wrote {path}")
 
 
 def _plot(curves):

@@ -603,8 +603,9 @@ def _jaw_state(images, config: MeasureConfig) -> TrackState:
         # the noise's filter can break a lossy real edge (JPEG blocks, chroma at half
         # resolution) into pieces too short to count, and the pivot fit then rests on a
         # coincidence of the scene's lines: where fewer than four in five sampled frames
-        # back the pivot, wider filters are tried and the best-backed jaw is kept
-        for wider in (s for s in SIGMA_CHOICES_PX if s > sigma):
+        # back the pivot, the next two filters at least twice as wide are tried and the best-backed jaw
+        # is kept
+        for wider in [s for s in SIGMA_CHOICES_PX if s >= 2.0 * sigma][:2]:
             if _backing(jaw) >= 0.8 * len(images):
                 break
             trial = _lines_in(images, config, seed, wider)
@@ -686,10 +687,13 @@ def _sigma_for_jaw(images, config: MeasureConfig, seed: TrackState, jaw: JawTarg
         x1, y1 = min(w, int(e[:, 0].max()) + 13), min(h, int(e[:, 1].max()) + 13)
         if x1 - x0 < 8 or y1 - y0 < 8:
             continue
-        crop = _crop(image, config, seed)
+        # only the side's neighbourhood is converted (room for the widest filter around it)
+        pad = int(np.ceil(4 * SIGMA_CHOICES_PX[-1])) + 4
+        ox, oy = max(0, x0 - pad), max(0, y0 - pad)
+        img = to_channel(image[oy:min(h, y1 + pad), ox:min(w, x1 + pad)], seed.channel)[0]
         lengths = {}
         for s in (c for c in SIGMA_CHOICES_PX if c >= sigma):
-            pts = edge_points(crop.img, _local((x0, y0, x1 - x0, y1 - y0), crop.off), config, s, (int(crop.off[0]), int(crop.off[1])))
+            pts = edge_points(img, (x0 - ox, y0 - oy, x1 - x0, y1 - y0), config, s, (ox, oy))
             segs = straight_candidates(pts, config, s, max_segments=4) if len(pts) >= 3 else []
             # the side's segment, counted only when straight enough to pass (as measure_segment checks)
             along = [c.length_px for c in segs if abs(wrap_line_deg(c.fit.angle_deg - line.angle_deg)) < 5.0
