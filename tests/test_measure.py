@@ -317,3 +317,30 @@ def test_tracking_follows_a_sudden_start_and_reversal():
     r = measure_frames(frames, MeasureConfig(edge="lower"))
     assert r.ok.all(), r.reasons
     np.testing.assert_allclose(r.angle_deg, truth, atol=0.005)
+
+
+def test_a_scene_edge_seen_in_every_other_pair_of_frames_is_static():
+    # a reordered folder's sampled frames jump about: a scene edge the jaw hides (or that
+    # drops out of the strongest segments) two frames running breaks the frame-to-frame
+    # chains, yet it lies in one place in half the frames and must stay out of the jaw
+    from jawgauge.vision.target import EdgeLine, find_jaw
+
+    pivot, dist = np.array([300.0, 200.0]), 20.0
+
+    def side(k, a_deg):
+        a = np.radians(a_deg)
+        u, n = np.array([np.cos(a), -np.sin(a)]), np.array([np.sin(a), np.cos(a)])
+        mid = pivot - dist * n + 80.0 * u
+        return EdgeLine(k, a_deg, n, float(n @ pivot - dist), 120.0, 0.5, mid, 0.05, 0.05)
+
+    scene = EdgeLine(1, 0.0, np.array([0.0, 1.0]), 400.0, 300.0, 0.8, np.array([300.0, 400.0]), 0.02, 0.02)
+    frames = []
+    for i, a in enumerate(np.linspace(-40.0, 60.0, 12)):
+        lines = [side(0, float(a))]
+        if i % 4 < 2:  # seen in frames 0, 1, 4, 5, 8, 9: no chain spans half of them
+            lines.append(scene)
+        frames.append(lines)
+    jaw = find_jaw(frames)
+    assert jaw.pivot_px is not None and np.hypot(*(jaw.pivot_px - pivot)) < 1.0
+    assert any(abs(s.offset_px - 400.0) < 1.0 and abs(s.angle_deg) < 0.1 for s in jaw.static)
+    assert not any(abs(s.offset_px - 400.0) >= 1.0 for s in jaw.static)  # the jaw's side is not static
