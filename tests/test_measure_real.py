@@ -73,3 +73,28 @@ def test_servo_photos_rotated_mirrored_or_reversed(variant):
     assert share >= 0.95, (variant, share, r.summary())
     assert sense == (-1.0 if variant == "mirror" else 1.0)
     assert rms <= 2.0 and worst <= 7.0, (variant, rms, worst)
+
+
+def _jpeg(im, quality):
+    return cv2.imdecode(cv2.imencode(".jpg", im, [cv2.IMWRITE_JPEG_QUALITY, quality])[1], cv2.IMREAD_COLOR)
+
+
+@pytest.mark.parametrize("variant", ["text order", "jpeg q50", "crop"])
+def test_servo_photos_reordered_recompressed_or_cropped(variant):
+    # the failure classes of the previous round: a folder read as text (0, 1, 10, 100, ...:
+    # the jaw jumps between frames and tracking lands on whatever lies where it was),
+    # a second JPEG pass (the noise's filter broke the jaw's edge, the pivot was a
+    # coincidence of scene lines) and a crop (the filter chosen on three frames)
+    cmd, images = _photos(3)
+    if variant == "text order":
+        order = sorted(range(len(cmd)), key=lambda i: str(int(cmd[i])))
+        cmd, images = cmd[order], [images[i] for i in order]
+    elif variant == "jpeg q50":
+        images = [_jpeg(im, 50) for im in images]
+    else:
+        images = [im[40:340, 160:580].copy() for im in images]
+    r = _measure(images)
+    share, rms, worst, sense = _against_command(r, cmd)
+    assert share >= 0.95, (variant, share, r.summary())
+    assert sense == 1.0
+    assert rms <= 2.0 and worst <= 7.0, (variant, rms, worst, r.note)
