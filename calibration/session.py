@@ -53,7 +53,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import optimize
 
-from jawgauge.control.effects import EFFECTS, TRANSMISSION_ORDER, bouc_wen, delay_signal, second_order_lag
+from jawgauge.control.effects import EFFECTS, TRANSMISSION_ORDER, bouc_wen, delay_signal, play_operator, second_order_lag
 
 from .discrepancy import _savgol, motion_cycles, noise_level
 
@@ -208,7 +208,7 @@ def varying_play(x_deg, width_deg) -> np.ndarray:
     """The play operator with a width that may change sample by sample.
 
     ``y[k] = clip(y[k-1], x[k] − w[k]/2, x[k] + w[k]/2)``, starting centred;
-    with a constant width it is :func:`jawgauge.control.effects.play_operator`.
+    :func:`jawgauge.control.effects.play_operator` with the width clipped at zero.
 
     Examples
     --------
@@ -216,18 +216,8 @@ def varying_play(x_deg, width_deg) -> np.ndarray:
     [0.0, 0.0, 1.0, 1.0, 0.0]
     """
     x = np.asarray(x_deg, float)
-    h = 0.5 * np.broadcast_to(np.maximum(np.asarray(width_deg, float), 0.0), x.shape)
-    out = np.empty_like(x)
-    if x.size == 0:
-        return out
-    y = float(x[0])
-    for k, (xk, hk) in enumerate(zip(x.tolist(), h.tolist())):
-        if xk - hk > y:
-            y = xk - hk
-        elif xk + hk < y:
-            y = xk + hk
-        out[k] = y
-    return out
+    # a dependence extrapolated below zero width means no play there, not an error
+    return play_operator(x, np.broadcast_to(np.maximum(np.asarray(width_deg, float), 0.0), x.shape).copy())
 
 
 # ------------------------------------------------------------------ model

@@ -262,7 +262,7 @@ def play_step(y_prev: float, x: float, half_width: float) -> float:
     return y_prev
 
 
-def play_operator(x_deg, width_deg: float, initial_deg: float | None = None) -> np.ndarray:
+def play_operator(x_deg, width_deg, initial_deg: float | None = None) -> np.ndarray:
     """Backlash (play, dead band) operator.
 
     The output stays put until the input has travelled the whole width after a
@@ -273,8 +273,9 @@ def play_operator(x_deg, width_deg: float, initial_deg: float | None = None) -> 
     ----------
     x_deg : (N,) array
         Input (motor, jaw-equivalent), degrees.
-    width_deg : float
-        Total play ``w`` >= 0: the motor travel lost at each reversal.
+    width_deg : float or (N,) array
+        Total play ``w`` >= 0: the motor travel lost at each reversal; an array
+        gives a width that changes sample by sample (``w[k]`` in the clip).
     initial_deg : float, optional
         Output before the first sample (clipped into the band around
         ``x_deg[0]``); by default ``x_deg[0]``, i.e. centred in the play.
@@ -289,19 +290,18 @@ def play_operator(x_deg, width_deg: float, initial_deg: float | None = None) -> 
     [0.0, 0.0, 1.0, 1.0, 1.0]
     """
     x = _as_1d(x_deg, "x_deg")
-    w = float(width_deg)
-    if not math.isfinite(w) or w < 0:
-        raise ValueError(f"width_deg must be >= 0, got {width_deg!r}")
+    w = np.asarray(width_deg, dtype=float)
+    if w.ndim > 1 or (w.ndim == 1 and w.shape != x.shape) or not np.all(np.isfinite(w)) or np.any(w < 0):
+        raise ValueError(f"width_deg must be >= 0, a number or one per sample of x_deg, got {width_deg!r}")
     if x.size == 0:
         return x.copy()
-    h = 0.5 * w
+    half = 0.5 * np.broadcast_to(w, x.shape)
     y0 = x[0] if initial_deg is None else float(initial_deg)
-    y = min(max(y0, x[0] - h), x[0] + h)
+    y = min(max(y0, x[0] - half[0]), x[0] + half[0])
     out = np.empty_like(x)
     # A scalar loop over plain floats: ~10 ms per 60 000 samples, fast enough to
     # sit inside scipy.optimize; the recursion has no closed vectorised form.
-    xs = x.tolist()
-    for k, xk in enumerate(xs):
+    for k, (xk, h) in enumerate(zip(x.tolist(), half.tolist())):
         if xk - h > y:
             y = xk - h
         elif xk + h < y:

@@ -63,6 +63,8 @@ STANDALONE_CASES = {
     "repeatability": [(lambda d: ["repeatability", _junk(d), "--out", d / "r0"], 2), 
                       # one stop reached once: written, RP n/a with a note; a trajectory that never stops: refused
                       (lambda d: ["repeatability", _trajectory(d, 0.0), "--out", d / "r1"], 0), (lambda d: ["repeatability", _trajectory(d, 0.05), "--out", d / "r2"], 2)],
+    "teleop": [(lambda d: ["teleop", _junk(d), "--out", d / "t0"], 2), (lambda d: ["teleop", _signal_csv(d), "--out", d / "t1"], 2),
+               (lambda d: ["teleop", "--out", d / "t2"], 2), (lambda d: ["teleop", "--simulate", 0, "--scale", 0, "--out", d / "t3"], 2)],
     "filter-tremor": [(lambda d: ["filter-tremor", _junk(d), "--rate-hz", 100, "--out", d / "f0.csv"], 2),
                       (lambda d: ["filter-tremor", _signal_csv(d), "--rate-hz", 20, "--out", d / "f1.csv"], 2)],
 }
