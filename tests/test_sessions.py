@@ -196,7 +196,8 @@ def test_spindle_torque_rises_in_the_play_and_stays_flat_once_the_jaw_moves(tmp_
 def test_torque_recordings_train_on_the_torque_and_a_torque_model_refuses_a_run_without_it(tmp_path):
     rec = import_mrd(_mrd(TOOL4, "22"), tmp_path / "r22").path
     plain, _ = train_recordings([rec], max_samples=5000)
-    assert "load_take_up" not in plain.features  # opt-in: the default features stay the drive's travel and speed
+    # opt-in: the default features stay the drive's travel and speed, and follow no torque, so the compensator can run them
+    assert "load_take_up" not in plain.features and plain.feature_config["load_stream"] == "current"
     model, rep = train_recordings([rec], features="torque", max_samples=5000)
     assert rep["direction"]["load_stream"] == "spindle_torque" and model.feature_config["load_stream"] == "spindle_torque"
     assert "load_take_up" in model.features

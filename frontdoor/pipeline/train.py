@@ -297,7 +297,10 @@ def train_recordings(
         raise InputError(None, f"unknown split {split!r}", f"use one of {', '.join(SPLITS)}")
     runs = _training_runs(recordings)
     held = [r if isinstance(r, TrainingRun) else run_from_recording(r) for r in test_recordings]
-    fc, direction_note = _feature_config(runs + held, feature_config, direction)
+    # the torque is followed only where the features use it: a model that needs it cannot run in the
+    # compensator, which sees only the current
+    wants_torque = features in ("torque", "auto") or (not isinstance(features, str) and "load_take_up" in tuple(features))
+    fc, direction_note = _feature_config(runs + held, feature_config, direction, wants_torque=wants_torque)
     _check_rates(runs, held)
     lab = _label_runs(runs, fc, label_params)
     fc, play_note = _with_play_prior(runs, fc, lab)
@@ -376,7 +379,7 @@ def _names(runs) -> str:
     return runs[0].name + (f" (and {len(runs) - 1} more)" if len(runs) > 1 else "")
 
 
-def _feature_config(runs, feature_config: FeatureConfig | None, direction: str) -> tuple[FeatureConfig, dict]:
+def _feature_config(runs, feature_config: FeatureConfig | None, direction: str, *, wants_torque: bool = True) -> tuple[FeatureConfig, dict]:
     """The feature extractor and where its direction comes from, checked on every run.
 
     A run whose θe never moves gives the θe direction nothing to follow: with
@@ -397,7 +400,7 @@ def _feature_config(runs, feature_config: FeatureConfig | None, direction: str) 
     if feature_config is None:
         # the spindle torque shows the cable taking up the play far more plainly than the current
         # (control.features, load_take_up); it must be there in every run, held-out ones included
-        fc = replace(fc, load_stream="spindle_torque" if all(r.spindle_torque_Nm is not None for r in runs) else "current")
+        fc = replace(fc, load_stream="spindle_torque" if wants_torque and all(r.spindle_torque_Nm is not None for r in runs) else "current")
     if chosen == "expected" and flat:
         raise InputError(flat[0], "theta_e (expected_deg, else command_deg) never moves: it gives no motor direction to classify the stages in",
                          "record or import the command (e.g. `jawgauge import mrd --command header`), add expected_deg, or train with --direction motor")
