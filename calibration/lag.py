@@ -116,6 +116,10 @@ class TorqueLag:
         """As the :class:`~jawgauge.calibration.transmission.TransmissionLag` sync adds back (source ``"<column> × compliance"``)."""
         return TransmissionLag(self.lag_s, self.sigma_s, f"drive streams: {self.torque_column}")
 
+    def sigma_parts(self) -> dict:
+        """The parts of ``sigma_s`` by the names of :func:`~jawgauge.calibration.timesync.offset_sigma_budget`, seconds."""
+        return {"lag_model": self.model_sigma_s, "compliance": self.compliance_sigma_s, "lag_fit": self.fit_sigma_s}
+
     def to_json(self) -> dict:
         d = dataclasses.asdict(self)
         d["compliance"] = self.compliance.to_json()

@@ -83,6 +83,10 @@ __all__ = [
     "reversal_travel",
     "coarse_offset_xcorr",
     "SYNC_FORMAT",
+    "OffsetSigmaBudget",
+    "offset_sigma_budget",
+    "OFFSET_TARGET_S",
+    "OFFSET_SIGMA_PARTS",
 ]
 
 SYNC_FORMAT = "jawgauge-sync/1"
@@ -300,6 +304,109 @@ class SyncResult:
             # jaw behind motor: the angles see the drive clock early by the lag
             d["apparent_transmission_lag_s"] = float(self.offset_ref_s - self.angle_offset_ref_s)
         return {"format": SYNC_FORMAT, "model": MODEL, **d}
+
+
+# ------------------------------------------------------------------ what the offset's sigma is made of
+#: the error a sync without a trigger is asked to reach (issue #23: the seed instrument, |error| ≤ 100 µs)
+OFFSET_TARGET_S = 100e-6
+#: the stated σ assures an error bound only at this many σ (≈ 95 % for a normal error; the same 2σ the
+#: project's coverage check |error| ≤ 2σ + 20 µs uses): a sync stands behind ``target`` only when 2σ ≤ target
+OFFSET_COVERAGE_FACTOR = 2.0
+
+#: the parts of ``offset_sigma_s``: what each is, and what lifts it (keys of LAG_FIX_NAMES / the front door's flags)
+OFFSET_SIGMA_PARTS = MappingProxyType({
+    "fit": ("the clock fit's own noise (the angles' noise and timing jitter over the motion)", ("method",)),
+    "trigger_fit": ("the trigger edges' own timing (the drive tick and the frames' jitter, over the run's span)", ()),
+    "lag_change": ("the allowance for a lag that changes during the run (it fakes a drift, which moves the offset at camera "
+                   "time 0)", ("method",)),
+    "instrument_class_lag": ("the instrument class's bound on the unmeasured transmission lag", ("method", "lag_s")),
+    "given_lag": ("the given transmission lag's own sigma", ("method", "lag_s")),
+    "lag_model": ("the torque lag's model allowance (part of the drum's torque loads pulleys before the jaw, "
+                  "and a lag that is no cable stretch)", ("method", "lag_s")),
+    "compliance": ("the cable compliance's uncertainty", ("method", "lag_s", "compliance")),
+    "lag_fit": ("the noise of the fit against the stretch-corrected motor (the torque's noise)", ("method", "lag_s")),
+})
+
+
+@dataclass(frozen=True)
+class OffsetSigmaBudget:
+    """What a sync's stated ``offset_sigma_s`` is made of, and whether it assures ``target_error_s``.
+
+    ``parts_s``: (name, σ in seconds) pairs of :data:`OFFSET_SIGMA_PARTS`,
+    independent, so ``sigma_s² = Σ part²``. ``dominant`` is the largest part;
+    ``fixes`` what lifts it (``"method"``: the camera trigger; ``"lag_s"``: a
+    lag measured on a triggered calibration run; ``"compliance"``: a better
+    compliance; none for the trigger's own timing). The sync assures ``target_error_s`` only when
+    ``coverage_factor × sigma_s ≤ target_error_s``.
+
+    >>> b = OffsetSigmaBudget((("fit", 30e-6), ("lag_model", 140e-6)), 100e-6)
+    >>> b.dominant, b.fixes, b.assures_target, round(b.sigma_s * 1e6, 1)
+    ('lag_model', ('method', 'lag_s'), False, 143.2)
+    """
+
+    parts_s: tuple
+    target_error_s: float = OFFSET_TARGET_S
+    coverage_factor: float = OFFSET_COVERAGE_FACTOR
+
+    def __post_init__(self):
+        unknown = [k for k, _ in self.parts_s if k not in OFFSET_SIGMA_PARTS]
+        if unknown or not self.parts_s:
+            raise ValueError(f"parts_s needs names among {sorted(OFFSET_SIGMA_PARTS)}, not {unknown or 'none'}")
+
+    @property
+    def sigma_s(self) -> float:
+        return float(math.sqrt(sum(float(v) ** 2 for _, v in self.parts_s)))
+
+    @property
+    def dominant(self) -> str:
+        return max(self.parts_s, key=lambda kv: kv[1])[0]
+
+    @property
+    def dominant_share(self) -> float:
+        """The dominant part's share of the variance (0–1)."""
+        s2 = self.sigma_s ** 2
+        return float(dict(self.parts_s)[self.dominant] ** 2 / s2) if s2 > 0 else 1.0
+
+    @property
+    def fixes(self) -> tuple:
+        return OFFSET_SIGMA_PARTS[self.dominant][1]
+
+    @property
+    def assures_target(self) -> bool:
+        return bool(self.coverage_factor * self.sigma_s <= self.target_error_s)
+
+    def to_json(self) -> dict:
+        return {"parts_s": {k: float(v) for k, v in self.parts_s}, "sigma_s": self.sigma_s, "target_error_s": float(self.target_error_s),
+                "coverage_factor": float(self.coverage_factor), "assures_target": self.assures_target,
+                "dominant": self.dominant, "dominant_description": OFFSET_SIGMA_PARTS[self.dominant][0],
+                "dominant_share_of_variance": self.dominant_share, "fixes": list(self.fixes)}
+
+
+def offset_sigma_budget(result: SyncResult, lag_parts_s=None, *, target_error_s: float = OFFSET_TARGET_S,
+                        coverage_factor: float = OFFSET_COVERAGE_FACTOR) -> OffsetSigmaBudget:
+    """Split a sync's ``offset_sigma_s`` into its parts (:class:`OffsetSigmaBudget`).
+
+    The parts are those :func:`estimate_clock_sync` adds in quadrature: the
+    clock fit's own σ (``clock_offset_sigma_s``), the transmission lag's σ
+    (named by ``transmission_lag_source``) and the lag change's
+    ``t_ref_cam_s × lag_drift_sigma_ppm``. ``lag_parts_s`` replaces the lag's
+    σ by its own parts when they are known (a mapping with the names
+    ``lag_model``, ``compliance``, ``lag_fit``: :meth:`TorqueLag.sigma_parts
+    <jawgauge.calibration.lag.TorqueLag.sigma_parts>`); they must add up to it.
+    """
+    parts = [("fit" if result.method == "angle" else "trigger_fit", float(result.clock_offset_sigma_s))]
+    if result.method == "angle":
+        if lag_parts_s is not None:
+            lp = [(k, float(v)) for k, v in dict(lag_parts_s).items()]
+            total = math.sqrt(sum(v * v for _, v in lp))
+            if not math.isclose(total, result.transmission_lag_sigma_s, rel_tol=1e-6, abs_tol=1e-12):
+                raise ValueError(f"lag_parts_s add up to {total!r} s, not the result's transmission_lag_sigma_s {result.transmission_lag_sigma_s!r}")
+            parts += lp
+        else:
+            name = "instrument_class_lag" if result.transmission_lag_source == "instrument class" else "given_lag"
+            parts.append((name, float(result.transmission_lag_sigma_s)))
+        parts.append(("lag_change", float(abs(result.t_ref_cam_s) * result.lag_drift_sigma_ppm * 1e-6)))
+    return OffsetSigmaBudget(tuple(parts), float(target_error_s), float(coverage_factor))
 
 
 # ------------------------------------------------------------------ drive-side helpers

@@ -187,3 +187,59 @@ def test_the_compliance_comes_from_the_frames_when_the_torque_does_more_than_fol
     _, th_v = _film(td, 0.9 * (m - compliance * tau_v), seed=12, noise_deg=noise)
     with pytest.raises(ValueError, match="cannot be identified"):
         identify_compliance_from_frames(tc, th_v, None, td, m, tau_v, estimate_clock_sync(tc, th_v, None, td, m))
+
+
+def test_cli_sync_summary_names_the_part_of_sigma_that_keeps_it_from_the_target(tmp_path, capsys):
+    """The torque route (#23 done-when): when 2σ exceeds the 100 µs target, the line says which part of σ and the fix."""
+    import json
+
+    from jawgauge.calibration.timesync import OFFSET_SIGMA_PARTS
+    from jawgauge.cli import main
+
+    path = _torque_recording(tmp_path, 0.005)
+    cases = {  # the options → the part that must dominate: a 20 % compliance gives 1 ms; the 15 ms floor gives 8.7 ms
+        "compliance": ["--cable-compliance", "50", "--cable-compliance-sigma", "10", "--lag-model-floor-s", "0"],
+        "lag_model": ["--cable-compliance", "50", "--cable-compliance-sigma", "0.5"],
+    }
+    for dominant, opts in cases.items():
+        out_dir = tmp_path / dominant
+        assert main(["sync", str(path), "--out", str(out_dir)] + opts) == 0
+        line = capsys.readouterr().out.strip().splitlines()[-1]
+        doc = json.loads((out_dir / "sync.json").read_text())
+        b = doc["offset_sigma_budget"]
+        # the parts are the ones sync added in quadrature: they make up the stated σ
+        assert math.sqrt(sum(v * v for v in b["parts_s"].values())) == pytest.approx(doc["offset_sigma_s"], rel=1e-9)
+        assert set(b["parts_s"]) == {"fit", "lag_model", "compliance", "lag_fit", "lag_change"}
+        assert b["dominant"] == dominant and not b["assures_target"]
+        assert max(b["parts_s"], key=b["parts_s"].get) == dominant
+        assert "NOT ASSURED" in line and OFFSET_SIGMA_PARTS[dominant][0] in line and "--method trigger" in line and "--lag-s S" in line
+        assert doc["offset_sigma_warning"] in line
+        assert ("--cable-compliance-sigma" in line) == (dominant == "compliance")
+        assert abs(doc["offset_s"] - OFFSET_S) <= 2 * doc["offset_sigma_s"] + 20e-6
+    # the class-bound route keeps its NOT TRUSTED sentence; its budget names the class bound
+    assert main(["sync", str(path), "--out", str(tmp_path / "plain")]) == 0
+    line = capsys.readouterr().out.strip().splitlines()[-1]
+    doc = json.loads((tmp_path / "plain" / "sync.json").read_text())
+    assert "NOT TRUSTED" in line and doc["offset_sigma_budget"]["dominant"] == "instrument_class_lag"
+
+
+def test_the_seed_instrument_budget_says_what_keeps_its_torque_lag_above_100_us():
+    """The seed without a trigger: σ ≈ 150 µs from the torque's model allowance (the idlers' share), so 100 µs is not assured."""
+    from jawgauge.calibration.timesync import offset_sigma_budget
+    from jawgauge.control.plant import PlantConfig, simulate_plant
+    from jawgauge.control.profiles import motion_profile
+
+    t, e = motion_profile("sine", duration_s=12.0, frequency_hz=0.47, amplitude_deg=30.0)
+    cfg = PlantConfig.seed_instrument()
+    r = simulate_plant(t, e, cfg, rng=np.random.default_rng(100))
+    rng = np.random.default_rng(200)
+    tc = np.arange(0.5, r.t_s[-1] - 0.5, 0.02)
+    th = np.interp(tc * (1 + DRIFT_PPM * 1e-6) + OFFSET_S, r.t_s, r.jaw_angle_deg) + rng.normal(0, 0.005, tc.size)
+    tau = r.cable_torque_Nm + rng.normal(0.0, 1e-3, r.t_s.size)
+    K = cfg.effective_parameters()["drive_stiffness_Nm_per_rad"]
+    s, est = sync_with_torque_lag(tc, th, None, r.t_s, r.motor_angle_deg, tau, Compliance.from_stiffness(K, 0.10), model_floor_s=0.0)
+    b = offset_sigma_budget(s, est.sigma_parts())
+    assert b.sigma_s == pytest.approx(s.offset_sigma_s, rel=1e-9)
+    # 2σ > 100 µs: not assured, and it says so; the lag's model allowance (0.3·lag/√3) outweighs the compliance's 10 %
+    assert not b.assures_target and b.dominant == "lag_model" and b.fixes == ("method", "lag_s")
+    assert dict(b.parts_s)["lag_model"] > dict(b.parts_s)["compliance"] > dict(b.parts_s)["fit"]

@@ -354,6 +354,12 @@ def test_cli_sync_trigger_column(tmp_path):
     assert abs(sj["offset_s"] - 0.0123) < 1e-3
     assert "apparent_transmission_lag_s" in sj
     assert not (path / "jaw.csv").exists()
+    # the trigger's σ is the edges' alone (a 1 ms drive tick here): assured exactly when 2σ ≤ 100 µs, and no flag is offered
+    b = sj["offset_sigma_budget"]
+    assert set(b["parts_s"]) == {"trigger_fit"} and b["sigma_s"] == pytest.approx(sj["offset_sigma_s"]) and b["fixes"] == []
+    assert b["assures_target"] == (2 * sj["offset_sigma_s"] <= 100e-6)
+    assert (sj["offset_sigma_warning"] is None) == b["assures_target"]
+    assert sj["offset_sigma_warning"] is None or "--method trigger" not in sj["offset_sigma_warning"]
 
 
 def test_sync_without_frames_is_an_input_error(tmp_path):
@@ -602,3 +608,25 @@ def test_the_lag_change_allowance_is_the_class_default_and_off_with_a_given_lag(
     assert SyncConfig().lag_drift_sigma_ppm(10.0) == pytest.approx(0.020 / (math.sqrt(3) * 10.0) * 1e6)
     assert SyncConfig(transmission_lag_s=0.001).lag_drift_sigma_ppm(10.0) == 0.0
     assert SyncConfig(transmission_lag_s=0.001, lag_change_s=0.002).lag_drift_sigma_ppm(10.0) > 0
+
+
+def test_sync_with_a_given_lag_says_when_its_sigma_cannot_assure_the_target(tmp_path, capsys):
+    """The --lag-s route: a lag known to 1 ms cannot assure 100 µs and the line says the lag's σ is why; 10 µs can."""
+    from jawgauge.calibration.timesync import OFFSET_SIGMA_PARTS
+    from jawgauge.cli import main
+
+    path = _tiny_recording(tmp_path, lagged(33, drop=0.02))
+    assert main(["sync", str(path), "--lag-s", str(LAG_S), "--lag-sigma-s", "1e-3"]) == 0
+    line = capsys.readouterr().out.strip().splitlines()[-1]
+    sj = json.loads((path / "sync.json").read_text())
+    b = sj["offset_sigma_budget"]
+    assert math.sqrt(sum(v * v for v in b["parts_s"].values())) == pytest.approx(sj["offset_sigma_s"], rel=1e-9)
+    assert b["dominant"] == "given_lag" and not b["assures_target"] and b["fixes"] == ["method", "lag_s"]
+    assert "NOT TRUSTED" not in line and "NOT ASSURED" in line and OFFSET_SIGMA_PARTS["given_lag"][0] in line
+    assert "--method trigger" in line and "calibration.lag" not in line
+    assert main(["sync", str(path), "--force", "--lag-s", str(LAG_S), "--lag-sigma-s", "1e-5"]) == 0
+    line = capsys.readouterr().out.strip().splitlines()[-1]
+    sj = json.loads((path / "sync.json").read_text())
+    # assured exactly when 2σ ≤ 100 µs; then the line carries no warning
+    assert sj["offset_sigma_budget"]["assures_target"] == (2 * sj["offset_sigma_s"] <= 100e-6)
+    assert ("NOT ASSURED" in line) == (not sj["offset_sigma_budget"]["assures_target"])

@@ -82,6 +82,7 @@ def run(args) -> int:
         f"sync: {args.recording}: {res.method}, offset {res.offset_s * 1e3:.4f} ± {res.offset_sigma_s * 1e3:.4f} ms, "
         f"drift {res.drift_ppm:.2f} ± {res.drift_sigma_ppm:.2f} ppm, {res.n_used}/{res.n_frames} frames used, "
         f"residual {res.residual_rms_deg:.4f} deg; wrote jaw.csv ({doc['jaw_rows']} rows) and sync.json"
-        + (f". NOT TRUSTED beyond the lag bound: {res.lag_warning(LAG_FIX_FLAGS)}" if res.lag_limited else "")
+        + (f". NOT TRUSTED beyond the lag bound: {res.lag_warning(LAG_FIX_FLAGS)}" if res.lag_limited
+           else f". OFFSET NOT ASSURED to the target: {doc['offset_sigma_warning']}" if doc["offset_sigma_warning"] else "")
     )
     return 0

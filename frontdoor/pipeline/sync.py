@@ -25,15 +25,16 @@ from pathlib import Path
 import numpy as np
 
 from ..angles import read_angles_csv
-from ..calibration.timesync import SyncConfig, SyncResult, estimate_clock_sync, synced_jaw
+from ..calibration.timesync import OFFSET_SIGMA_PARTS, OffsetSigmaBudget, SyncConfig, SyncResult, estimate_clock_sync, offset_sigma_budget, synced_jaw
 from ..io import InputError, atomic_write_bytes, format_csv, write_json
 from ..recording import JAW_FILE, SYNC_FILE, Recording, load_jaw, load_recording
 from ..report import JsonReport, Unpacks
 
-__all__ = ["SyncRun", "SyncReport", "sync_recording", "measure_angles", "join_angles", "synced_recording", "with_measured_jaw", "write_sync_rrd", "LAG_FIX_FLAGS"]
+__all__ = ["SyncRun", "SyncReport", "sync_recording", "measure_angles", "join_angles", "synced_recording", "with_measured_jaw", "write_sync_rrd", "LAG_FIX_FLAGS", "offset_sigma_warning"]
 
 #: the flags that lift the lag's limit, as sync.json's lag_warning and the summary line name them (timesync.LAG_FIX_NAMES)
-LAG_FIX_FLAGS = {"method": "--method trigger", "lag_s": "--lag-s S"}
+LAG_FIX_FLAGS = {"method": "--method trigger", "lag_s": "--lag-s S", "compliance": "--cable-compliance",
+                 "compliance_sigma": "--cable-compliance-sigma"}
 
 #: what sync.json says about the two columns of jaw.csv beside the numbers
 JAW_ZERO_OFFSET_NOTE = ("jaw.csv jaw_angle_deg = vision theta_deg + jaw_zero_offset_deg: unscaled vision angle, "
@@ -139,6 +140,9 @@ def sync_recording(recording, out_path=None, *, force: bool = False, angles=None
     doc["notes"] = notes
     if torque_est is not None:
         doc["torque_lag"] = torque_est.to_json()
+    budget = offset_sigma_budget(res, torque_est.sigma_parts() if torque_est is not None else None)
+    doc["offset_sigma_budget"] = budget.to_json()
+    doc["offset_sigma_warning"] = offset_sigma_warning(budget) or None
     doc.update({
         "recording": str(rec_path),
         "angle_source": angle_source,
@@ -150,6 +154,25 @@ def sync_recording(recording, out_path=None, *, force: bool = False, angles=None
                            {"t_s": "%.9f", "jaw_angle_deg": "%.6f", "sigma_deg": "%.6g"}).encode()
     _write_both(out_dir, doc, jaw_bytes)
     return SyncRun(res, SyncReport(doc))
+
+
+def offset_sigma_warning(budget: OffsetSigmaBudget, names=LAG_FIX_FLAGS) -> str:
+    """The sentence the summary line carries when the stated σ does not assure the target error ("" when it does).
+
+    The facts are the budget's (:func:`jawgauge.calibration.timesync.offset_sigma_budget`): 2σ against the
+    target, the part of σ that dominates it, and what lifts that part, worded here with ``names`` (the flags).
+    """
+    if budget.assures_target:
+        return ""
+    words = {"method": f"record the camera trigger (drive.csv trigger column, {names['method']}: the clocks to the drive tick, no lag in them)",
+             "lag_s": f"pass {names['lag_s']} with the lag measured on a triggered calibration run of the same rig (apparent_transmission_lag_s)",
+             "compliance": f"identify the compliance on a bench run with a jaw encoder (a smaller {names['compliance_sigma']})"}
+    part_s = dict(budget.parts_s)[budget.dominant]
+    fixes = "; or ".join(words[k] for k in budget.fixes)
+    return (f"{budget.coverage_factor:g} sigma = {budget.coverage_factor * budget.sigma_s * 1e6:.0f} us exceeds the "
+            f"{budget.target_error_s * 1e6:.0f} us target; sigma is dominated by {OFFSET_SIGMA_PARTS[budget.dominant][0]} "
+            f"({part_s * 1e6:.0f} us, {budget.dominant_share:.0%} of the variance)"
+            + (f". Fix: {fixes}" if fixes else ". No option lifts it: it is the trigger's own precision (a finer drive tick or a longer run would)"))
 
 
 def _torque_column(rec_path: Path, rec: Recording, torque_lag) -> np.ndarray:
