@@ -205,3 +205,29 @@ def test_play_drift_from_the_command_line(tmp_path, capsys):
     assert 1.1 < np.ptp(gap[t > 15]) / np.ptp(gap[t < 5]) < 1.3
     assert main(["simulate", str(tmp_path / "e"), "--no-video", "--play-drift", "wobble=1"]) == 2
     assert "unknown --play-drift field 'wobble'" in capsys.readouterr().err
+
+
+def test_drive_csv_carries_the_drum_torque_with_its_sensor_noise_and_nothing_else_changes(tmp_path):
+    """spindle_torque_Nm = the plant's cable moment on the drum + N(0, torque_noise_Nm); the other streams are as without it."""
+    from jawgauge.pipeline.simulate import simulate_streams
+
+    spec = SimulationSpec(duration_s=3.0, seed=5, video=False, drive_torque=True)
+    res, _ = simulate_streams(spec)
+    rec, _ = simulate_recording(tmp_path / "n", spec)
+    quiet, _ = simulate_recording(tmp_path / "q", SimulationSpec(duration_s=3.0, seed=5, video=False, drive_torque=True, torque_noise_Nm=0.0))
+    without, _ = simulate_recording(tmp_path / "w", SimulationSpec(duration_s=3.0, seed=5, video=False))
+    assert without.drive.spindle_torque_Nm is None  # opt-in: train would otherwise switch its load stream to the torque
+    noise = rec.drive.spindle_torque_Nm - res.cable_torque_Nm
+    n = noise.size
+    # white noise of 1 mN·m: its sample σ within 4 standard errors (σ/√(2n)), its mean within 4 σ/√n
+    assert abs(np.std(noise) - spec.torque_noise_Nm) <= 4 * spec.torque_noise_Nm / np.sqrt(2 * n)
+    assert abs(np.mean(noise)) <= 4 * spec.torque_noise_Nm / np.sqrt(n)
+    assert np.allclose(quiet.drive.spindle_torque_Nm, res.cable_torque_Nm, rtol=1e-9, atol=1e-12)
+    # the torque pulls the cable back while the motor drives the jaw up: it is not a zero column
+    assert np.std(res.cable_torque_Nm) > 10 * spec.torque_noise_Nm
+    for f in ("truth.csv", "jaw.csv"):
+        assert (tmp_path / "n" / f).read_bytes() == (tmp_path / "w" / f).read_bytes()
+    # drive.csv is the one without the torque plus that last column, byte for byte
+    lines_n = [ln.rsplit(",", 1)[0] for ln in (tmp_path / "n" / "drive.csv").read_text().splitlines()]
+    assert lines_n == (tmp_path / "w" / "drive.csv").read_text().splitlines()
+    assert (tmp_path / "n" / "drive.csv").read_text().splitlines()[0].endswith(",spindle_torque_Nm")

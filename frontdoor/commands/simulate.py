@@ -40,6 +40,10 @@ def register(sub):
     p.add_argument("--clock-jitter", type=float, default=50e-6, metavar="S", help="timestamp jitter (1-sigma), seconds")
     p.add_argument("--drop-rate", type=float, default=0.01, metavar="P", help="probability that a frame is dropped")
     p.add_argument("--trigger", action="store_true", help="log camera trigger edges in drive.csv (hardware-triggered camera)")
+    p.add_argument("--drive-torque", action="store_true",
+                   help="log the drive's torque on the drum in drive.csv (spindle_torque_Nm, 1 mN*m sensor noise), as a bench with a "
+                        "torque sensor does: `sync --cable-compliance` takes the transmission lag from it; `train` then classifies "
+                        "from the torque, which `compensate` does not take")
     p.add_argument("--rrd", metavar="FILE", help="also write a Rerun recording of the run (drive, truth, stages, frames)")
     p.add_argument("--like", metavar="RECORDING", help="replay this recording's motor angle through the plant (the profile, duration and "
                    "camera options are then not used); prints the angle gap to its measured jaw before and after")
@@ -72,6 +76,7 @@ def run(args) -> int:
         clock_jitter_s=args.clock_jitter,
         drop_probability=args.drop_rate,
         trigger=args.trigger,
+        drive_torque=args.drive_torque,
         play_drift=tuple(_drift_pairs(args.play_drift or ())),
     )
     t0 = time.perf_counter()

@@ -65,6 +65,11 @@ class SimulationSpec:
     frequency_hz: float = 0.47
     #: ``(field, value)`` pairs of :data:`~jawgauge.control.plant.DRIFT_FIELDS`: a play that drifts during the run
     play_drift: tuple = ()
+    #: log the drive's torque on the drum as drive.csv ``spindle_torque_Nm`` (off by default: ``train`` takes its
+    #: load from a torque present in every run, and the compensator works from the current)
+    drive_torque: bool = False
+    #: 1-σ white noise of that torque sensor, jaw-equivalent N·m
+    torque_noise_Nm: float = 1e-3
 
     def __post_init__(self):
         if self.profile not in PROFILES:
@@ -83,6 +88,8 @@ class SimulationSpec:
                 raise InputError(None, f"unknown --play-drift field {name!r}", f"use one of {', '.join(DRIFT_FIELDS)}, e.g. clearance_growth_per_s=0.015")
             if not math.isfinite(value) or (value < 0 and name not in ("clearance_growth_per_s", "clearance_load_per_Nm")):
                 raise InputError(None, f"--play-drift {name}={value:g} is not a usable value", "give a finite number (frequencies, amplitudes and times >= 0)")
+        if not (self.torque_noise_Nm >= 0 and math.isfinite(self.torque_noise_Nm)):
+            raise InputError(None, f"torque noise {self.torque_noise_Nm!r} N*m is not >= 0", "give a finite torque_noise_Nm >= 0")
 
     def plant_config(self) -> PlantConfig:
         base = PlantConfig.seed_instrument() if self.effects is None else PlantConfig.clean(effects=tuple(e for e in self.effects if e.name != "none"))
@@ -181,7 +188,13 @@ def simulate_streams(spec: SimulationSpec) -> tuple[PlantResult, Recording]:
     t, expected = motion_profile(spec.profile, duration_s=spec.duration_s, amplitude_deg=spec.amplitude_deg, frequency_hz=spec.frequency_hz)
     config = spec.plant_config()
     res = simulate_plant(t, expected, config, rng=plant_rng)
-    drive = DriveStream(**res.drive_columns())
+    # the drive's torque sensor on the drum: the plant's cable moment plus white noise, from a third child so
+    # that the plant's and the jaw sensor's draws (and so every other column) stay as they were
+    torque = None
+    if spec.drive_torque:
+        torque_rng = rng.spawn(1)[0]
+        torque = res.cable_torque_Nm + (torque_rng.normal(0.0, spec.torque_noise_Nm, len(t)) if spec.torque_noise_Nm > 0 else 0.0)
+    drive = DriveStream(**res.drive_columns(), spindle_torque_Nm=torque)
     truth = TruthStream(**res.truth_columns())
     jaw = None
     if not spec.video:
@@ -194,6 +207,8 @@ def simulate_streams(spec: SimulationSpec) -> tuple[PlantResult, Recording]:
         "synthetic": True,
         "notes": "Synthetic recording: drive on the 1 kHz drive clock, frames on the camera clock; truth.csv holds the true jaw angle and stage.",
         "rates_hz": {"drive": float(config.rate_hz), **({"camera": spec.camera_fps} if spec.video else {})},
+        **({"drive_torque": ("drive.csv spindle_torque_Nm: the plant's cable moment on the drum (jaw-equivalent N*m, > 0 pulling it "
+                             "back) plus white noise of simulation.torque_noise_Nm")} if spec.drive_torque else {}),
         "simulation": spec.to_dict(),
         "instrument": "seed" if spec.effects is None else "clean",
         "effects": [str(e) for e in config.effects],
