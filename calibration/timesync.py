@@ -320,7 +320,7 @@ OFFSET_SIGMA_PARTS = MappingProxyType({
     "lag_change": ("the allowance for a lag that changes during the run (it fakes a drift, which moves the offset at camera "
                    "time 0)", ("method",)),
     "instrument_class_lag": ("the instrument class's bound on the unmeasured transmission lag", ("method", "lag_s")),
-    "given_lag": ("the given transmission lag's own sigma", ("method", "lag_s")),
+    "given_lag": ("the given transmission lag's own sigma", ("method", "lag_sigma")),
     "lag_model": ("the torque lag's model allowance (part of the drum's torque loads pulleys before the jaw, "
                   "and a lag that is no cable stretch)", ("method", "lag_s")),
     "compliance": ("the cable compliance's uncertainty", ("method", "lag_s", "compliance")),
@@ -335,8 +335,9 @@ class OffsetSigmaBudget:
     ``parts_s``: (name, σ in seconds) pairs of :data:`OFFSET_SIGMA_PARTS`,
     independent, so ``sigma_s² = Σ part²``. ``dominant`` is the largest part;
     ``fixes`` what lifts it (``"method"``: the camera trigger; ``"lag_s"``: a
-    lag measured on a triggered calibration run; ``"compliance"``: a better
-    compliance; none for the trigger's own timing). The sync assures ``target_error_s`` only when
+    lag measured on a triggered calibration run; ``"lag_sigma"``: that lag
+    measured more precisely; ``"compliance"``: a better compliance; none for
+    the trigger's own timing). The sync assures ``target_error_s`` only when
     ``coverage_factor × sigma_s ≤ target_error_s``.
 
     >>> b = OffsetSigmaBudget((("fit", 30e-6), ("lag_model", 140e-6)), 100e-6)

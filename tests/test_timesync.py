@@ -621,7 +621,8 @@ def test_sync_with_a_given_lag_says_when_its_sigma_cannot_assure_the_target(tmp_
     sj = json.loads((path / "sync.json").read_text())
     b = sj["offset_sigma_budget"]
     assert math.sqrt(sum(v * v for v in b["parts_s"].values())) == pytest.approx(sj["offset_sigma_s"], rel=1e-9)
-    assert b["dominant"] == "given_lag" and not b["assures_target"] and b["fixes"] == ["method", "lag_s"]
+    assert b["dominant"] == "given_lag" and not b["assures_target"] and b["fixes"] == ["method", "lag_sigma"]
+    assert "a smaller --lag-sigma-s" in line
     assert "NOT TRUSTED" not in line and "NOT ASSURED" in line and OFFSET_SIGMA_PARTS["given_lag"][0] in line
     assert "--method trigger" in line and "calibration.lag" not in line
     assert main(["sync", str(path), "--force", "--lag-s", str(LAG_S), "--lag-sigma-s", "1e-5"]) == 0

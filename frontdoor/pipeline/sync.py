@@ -33,7 +33,7 @@ from ..report import JsonReport, Unpacks
 __all__ = ["SyncRun", "SyncReport", "sync_recording", "measure_angles", "join_angles", "synced_recording", "with_measured_jaw", "write_sync_rrd", "LAG_FIX_FLAGS", "offset_sigma_warning"]
 
 #: the flags that lift the lag's limit, as sync.json's lag_warning and the summary line name them (timesync.LAG_FIX_NAMES)
-LAG_FIX_FLAGS = {"method": "--method trigger", "lag_s": "--lag-s S", "compliance": "--cable-compliance",
+LAG_FIX_FLAGS = {"method": "--method trigger", "lag_s": "--lag-s S", "lag_sigma": "--lag-sigma-s", "compliance": "--cable-compliance",
                  "compliance_sigma": "--cable-compliance-sigma"}
 
 #: what sync.json says about the two columns of jaw.csv beside the numbers
@@ -166,6 +166,7 @@ def offset_sigma_warning(budget: OffsetSigmaBudget, names=LAG_FIX_FLAGS) -> str:
         return ""
     words = {"method": f"record the camera trigger (drive.csv trigger column, {names['method']}: the clocks to the drive tick, no lag in them)",
              "lag_s": f"pass {names['lag_s']} with the lag measured on a triggered calibration run of the same rig (apparent_transmission_lag_s)",
+             "lag_sigma": f"measure the lag more precisely (a smaller {names['lag_sigma']}: a longer triggered calibration run, a finer drive tick)",
              "compliance": f"identify the compliance on a bench run with a jaw encoder (a smaller {names['compliance_sigma']})"}
     part_s = dict(budget.parts_s)[budget.dominant]
     fixes = "; or ".join(words[k] for k in budget.fixes)
