@@ -75,7 +75,8 @@ def test_a_compliance_known_to_20_percent_is_covered_by_its_sigma():
     assert doc["transmission_lag_sigma_s"] == pytest.approx(est.sigma_s)
 
 
-def test_seed_instrument_with_its_cable_torque_is_covered_and_overshoots_by_at_most_the_idlers_share():
+def _seed_instrument_torque_sync():
+    """The seed instrument's 0.47 Hz sine filmed at 50 fps, synced with its drum torque (1 mN·m noise) and K known to 10 %."""
     from jawgauge.control.plant import PlantConfig, simulate_plant
     from jawgauge.control.profiles import motion_profile
 
@@ -88,6 +89,11 @@ def test_seed_instrument_with_its_cable_torque_is_covered_and_overshoots_by_at_m
     tau = r.cable_torque_Nm + rng.normal(0.0, 1e-3, r.t_s.size)
     K = cfg.effective_parameters()["drive_stiffness_Nm_per_rad"]
     s, est = sync_with_torque_lag(tc, th, None, r.t_s, r.motor_angle_deg, tau, Compliance.from_stiffness(K, 0.10), model_floor_s=0.0)
+    return s, est, cfg
+
+
+def test_seed_instrument_with_its_cable_torque_is_covered_and_overshoots_by_at_most_the_idlers_share():
+    s, est, cfg = _seed_instrument_torque_sync()
     err = s.offset_s - OFFSET_S
     # the seed's jaw mode (54 Hz, ζ 0.08 by its pulleys' viscous load) lags the motor by ~0.6 ms
     assert 0.3e-3 < est.lag_s < 1.0e-3
@@ -226,18 +232,8 @@ def test_cli_sync_summary_names_the_part_of_sigma_that_keeps_it_from_the_target(
 def test_the_seed_instrument_budget_says_what_keeps_its_torque_lag_above_100_us():
     """The seed without a trigger: σ ≈ 150 µs from the torque's model allowance (the idlers' share), so 100 µs is not assured."""
     from jawgauge.calibration.timesync import offset_sigma_budget
-    from jawgauge.control.plant import PlantConfig, simulate_plant
-    from jawgauge.control.profiles import motion_profile
 
-    t, e = motion_profile("sine", duration_s=12.0, frequency_hz=0.47, amplitude_deg=30.0)
-    cfg = PlantConfig.seed_instrument()
-    r = simulate_plant(t, e, cfg, rng=np.random.default_rng(100))
-    rng = np.random.default_rng(200)
-    tc = np.arange(0.5, r.t_s[-1] - 0.5, 0.02)
-    th = np.interp(tc * (1 + DRIFT_PPM * 1e-6) + OFFSET_S, r.t_s, r.jaw_angle_deg) + rng.normal(0, 0.005, tc.size)
-    tau = r.cable_torque_Nm + rng.normal(0.0, 1e-3, r.t_s.size)
-    K = cfg.effective_parameters()["drive_stiffness_Nm_per_rad"]
-    s, est = sync_with_torque_lag(tc, th, None, r.t_s, r.motor_angle_deg, tau, Compliance.from_stiffness(K, 0.10), model_floor_s=0.0)
+    s, est, _ = _seed_instrument_torque_sync()
     b = offset_sigma_budget(s, est.sigma_parts())
     assert b.sigma_s == pytest.approx(s.offset_sigma_s, rel=1e-9)
     # 2σ > 100 µs: not assured, and it says so; the lag's model allowance (0.3·lag/√3) outweighs the compliance's 10 %
