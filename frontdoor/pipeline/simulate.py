@@ -123,6 +123,9 @@ class SimulationSpec:
         d = dataclasses.asdict(self)
         d["effects"] = None if self.effects is None else [str(e) for e in self.effects]
         d["image_size"] = list(self.image_size)
+        if not self.drive_torque:
+            # a run without the torque writes the meta.json it wrote before the option existed (the shipped sample)
+            del d["drive_torque"], d["torque_noise_Nm"]
         return d
 
 
