@@ -9,8 +9,10 @@ B-D. The simulated reach-and-grasp (control.teleop.reach_and_grasp: reach, grasp
    master axis, 8-12 Hz, the tremor bench's hand model) through the loop; the true slave tip against the
    scaled master path (the reference): RMS and max distance (mm), share of the 8-12 Hz power removed,
    delay added (ms), the slave's largest depth outside the zone against the stated static depth
-   k_h d / (k_h + K) (d: the intent's depth beyond the zone, mapped to the slave). Mean over seeds, the
-   spread (max - min) in brackets.
+   k_h d / (k_h + K) (d: the intent's depth beyond the zone, mapped to the slave), the hand's own (tremor-free)
+   depth, and the dynamic bound k_h d int|h| + m v0 max h of a hand arriving at speed v0
+   (control.safety.dynamic_depth_bound_m, control.teleop.zone_depths). Mean over seeds, the
+   spread (max - min) in brackets. The zone's damping C is by default critical for the hand (27.6 N s/m).
    B: against the motion scale (WFLC); C: against the tremor filter (scale 0.5); D: against the zone's
    stiffness K and damping C (WFLC, scale 0.5).
 E. Through the user's path: `jawgauge teleop --simulate SEED --out DIR` (the slave's 12 mm marker rendered at
@@ -37,7 +39,8 @@ from pathlib import Path
 import numpy as np
 
 from jawgauge.control.kinematics3d import HOME_JOINTS_DEG, HybridArm, motor_commands_deg, round_trip_error_mm, solve_position, tip_from_motors_mm, tip_position_mm
-from jawgauge.control.teleop import TeleopConfig, default_zone, loop_figures, reach_and_grasp, simulate_operator, static_depth_m
+from jawgauge.control.safety import contact_damping_ratio, critical_damping_n_s_per_m
+from jawgauge.control.teleop import TeleopConfig, default_zone, loop_figures, reach_and_grasp, simulate_operator, zone_depths
 from jawgauge.validation import arm3d
 
 ARM = HybridArm()
@@ -69,16 +72,14 @@ def print_kinematics(quick):
     print(f"   inverse on the 27 targets home +- 25 mm: {verdicts}; a point 400 mm out: {far}")
 
 
-def _session(cfg, seed):
+def _session(cfg, seed, tremor_rms_m=3e-4):
     plan = reach_and_grasp(cfg)
-    s = simulate_operator(plan, cfg, np.random.default_rng(seed))
+    s = simulate_operator(plan, cfg, np.random.default_rng(seed), tremor_rms_m=tremor_rms_m)
     r = s.run
     f = loop_figures(r.t_s, r.reference_mm, r.slave_mm, rate_hz=cfg.rate_hz, zones=cfg.zones)
-    intent = (r.reference_mm + cfg.motion_scale * ((plan.intent_m - r.master_m) @ cfg.R.T) * 1e3)[r.clutch]
-    z = cfg.zones[0]
-    d_int = float(np.max(np.linalg.norm(z.penetration(intent * 1e-3), axis=1)) * 1e3)
-    static = static_depth_m(d_int, hand_stiffness_n_per_m=s.operator.stiffness_n_per_m, zone_stiffness_n_per_m=cfg.zone_stiffness_n_per_m)
-    return [f.rms_mm, f.max_mm, 100 * f.tremor_power_removed, f.delay_ms, f.zone_depth_mm[0], static, float(r.reached.mean() * 100)]
+    z = zone_depths(s, cfg)[0]
+    return [f.rms_mm, f.max_mm, 100 * f.tremor_power_removed, f.delay_ms, z["slave_depth_mm"], z["static_depth_mm"], z["hand_depth_mm"],
+            z["dynamic_depth_mm"], z["approach_speed_mm_per_s"]]
 
 
 def _cfg(**kw):
@@ -86,20 +87,25 @@ def _cfg(**kw):
     return TeleopConfig(**kw, zones=(default_zone(cfg),))
 
 
-HEAD = f"{'':34s} {'RMS mm':>14s} {'max mm':>14s} {'8-12Hz removed':>16s} {'delay ms':>12s} {'depth mm':>14s} {'static mm':>10s} {'reached':>8s}"
+HEAD = (f"{'':34s} {'RMS mm':>14s} {'max mm':>14s} {'8-12Hz removed':>16s} {'delay ms':>12s} {'slave depth':>14s} {'static':>7s} "
+        f"{'hand':>6s} {'dynamic':>8s} {'v0 mm/s':>8s}  verdicts (all seeds)")
 
 
 def _row(name, rows):
     a = np.array(rows)
     mean, spread = a.mean(axis=0), a.max(axis=0) - a.min(axis=0)
     cell = lambda k, w, p: f"{mean[k]:{w - 8}.{p}f} ({spread[k]:.{p}f})"
-    met = "depth<=static" if np.all(a[:, 4] <= a[:, 5] + 1e-9) else "DEPTH>STATIC"
-    print(f"{name:34s} {cell(0, 14, 3)} {cell(1, 14, 3)} {mean[2]:9.1f}% ({spread[2]:.1f}) {cell(3, 12, 1)} {cell(4, 14, 3)} {mean[5]:10.3f} {mean[6]:7.1f}%  {met}")
+    static = "slave<=static" if np.all(a[:, 4] <= a[:, 5] + 1e-9) else "SLAVE>STATIC"
+    dyn = "slave<=dynamic" if np.all(a[:, 4] <= a[:, 7] + 1e-9) else "SLAVE>DYNAMIC"
+    hand = "hand<=dynamic" if np.all(a[:, 6] <= a[:, 7] + 1e-9) else "HAND>DYNAMIC"
+    print(f"{name:34s} {cell(0, 14, 3)} {cell(1, 14, 3)} {mean[2]:9.1f}% ({spread[2]:.1f}) {cell(3, 12, 1)} {cell(4, 14, 3)} {mean[5]:7.3f} "
+          f"{mean[6]:6.3f} {mean[7]:8.3f} {mean[8]:8.1f}  {static} {dyn} {hand}")
 
 
 def print_loop(quick):
     seeds = [0] if quick else [0, 1, 2]
-    print(f"\nB. consistency against the motion scale (WFLC, K 300 N/m, C 2 N s/m; {len(seeds)} seed(s))")
+    C0 = TeleopConfig().zone_damping_n_s_per_m
+    print(f"\nB. consistency against the motion scale (WFLC, K 300 N/m, C {C0:.1f} N s/m = critical for the hand; {len(seeds)} seed(s))")
     print(HEAD)
     for scale in (0.25, 0.5, 1.0):
         _row(f"scale {scale:g}", [_session(_cfg(motion_scale=scale), s) for s in seeds])
@@ -111,24 +117,18 @@ def print_loop(quick):
                      ("butterworth order 4, 7-13 Hz", dict(tremor_filter="butterworth", filter_order=4, filter_band_hz=(7.0, 13.0))),
                      ("WFLC-FLC canceller", dict(tremor_filter="wflc"))):
         _row(name, [_session(_cfg(**kw), s) for s in seeds])
-    print(f"\nD. against the zone's stiffness and damping (WFLC, scale 0.5; the hand: 0.5 kg, 200 N/m, 4 N s/m)")
+    print(f"\nD. against the zone's stiffness and damping (WFLC, scale 0.5; the hand: 0.5 kg, 200 N/m, 4 N s/m); "
+          f"zeta = contact damping ratio, crit = 2 sqrt(m (k_h + K)) - b")
     print(HEAD)
     for K in (100.0, 300.0, 800.0):
-        for C in (2.0, 10.0, 20.0):
-            _row(f"K {K:g} N/m, C {C:g} N s/m", [_session(_cfg(zone_stiffness_n_per_m=K, zone_damping_n_s_per_m=C), s) for s in seeds])
-    for C in (2.0, 28.0):
-        rows = []
-        for s in seeds:
-            cfg = _cfg(zone_damping_n_s_per_m=C)
-            plan = reach_and_grasp(cfg)
-            sess = simulate_operator(plan, cfg, np.random.default_rng(s), tremor_rms_m=0.0)
-            run = sess.run
-            intent = (run.reference_mm + cfg.motion_scale * ((plan.intent_m - run.master_m) @ cfg.R.T) * 1e3)[run.clutch]
-            d_int = float(np.max(np.linalg.norm(cfg.zones[0].penetration(intent * 1e-3), axis=1)) * 1e3)
-            rows.append((float(np.max(np.linalg.norm(cfg.zones[0].penetration(run.slave_mm * 1e-3), axis=1)) * 1e3),
-                         static_depth_m(d_int, hand_stiffness_n_per_m=sess.operator.stiffness_n_per_m, zone_stiffness_n_per_m=cfg.zone_stiffness_n_per_m)))
-        a = np.array(rows).mean(axis=0)
-        print(f"   without tremor (WFLC, K 300, C {C:g}{', about critical' if C > 20 else ''}): slave depth {a[0]:.3f} mm, static {a[1]:.3f} mm")
+        crit = critical_damping_n_s_per_m(K)
+        for label, C in (("2", 2.0), ("crit", crit), ("2 crit", 2 * crit)):
+            name = f"K {K:g}, C {label} = {C:.1f} (zeta {contact_damping_ratio(K, C):.2f})"
+            _row(name, [_session(_cfg(zone_stiffness_n_per_m=K, zone_damping_n_s_per_m=C), s) for s in seeds])
+    print("   without tremor (tremor_rms_m = 0):")
+    for C in (2.0, None):
+        cfg = _cfg(zone_damping_n_s_per_m=C)
+        _row(f"K 300, C {cfg.zone_damping_n_s_per_m:.1f}, no tremor", [_session(cfg, s, tremor_rms_m=0.0) for s in seeds])
 
 
 def print_markers(quick):
@@ -150,8 +150,10 @@ def print_markers(quick):
             print(f"      against the scaled master without its tremor: tracked {v['tracked_rms_mm']:.3f} mm RMS (max {v['tracked_max_mm']:.3f}), "
                   f"true slave {v['true_slave_rms_mm']:.3f} (max {v['true_slave_max_mm']:.3f})")
             z = rep["zones"][0]
-            print(f"      zone: tracked depth {z['tracked_depth_mm']:.3f} mm, true {z['slave_depth_mm']:.3f} mm, static {z['static_depth_mm']:.3f} mm "
-                  f"({'within' if z['within_static_depth'] else 'BEYOND'})")
+            print(f"      zone: tracked depth {z['tracked_depth_mm']:.3f} mm, true {z['slave_depth_mm']:.3f} mm, hand {z['hand_depth_mm']:.3f} mm; "
+                  f"static {z['static_depth_mm']:.3f} mm (true slave {'within' if z['within_static_depth'] else 'BEYOND'}, tracked "
+                  f"{'within' if z['tracked_within_static_depth'] else 'BEYOND'}), dynamic {z['dynamic_depth_mm']:.3f} mm "
+                  f"(v0 {z['approach_speed_mm_per_s']:.1f} mm/s; true slave {'within' if z['within_dynamic_depth'] else 'BEYOND'})")
 
 
 def main():

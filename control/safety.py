@@ -27,6 +27,17 @@ oscillation dies away. The static penetration of a steady push is
 k_h·d/(k_h + K) for an intent d beyond the boundary (the two springs in
 series), which the simulation must reach.
 
+In contact the hand obeys m·y'' + (b + C)·y' + (k_h + K)·y = k_h·d(t) (y the
+depth, m, k_h, b the hand's, :class:`Operator`). The seed leaves C open;
+:func:`critical_damping_n_s_per_m` chooses b + C = 2·√(m·(k_h + K)), the
+smallest C whose impulse response h(t) never turns negative. Then a push that
+*starts at rest* on the boundary never goes deeper than the static depth of its
+largest intent (y = ∫h·k_h·d ≤ k_h·d_max·∫h = k_h·d_max/(k_h + K)). A hand
+that *arrives* at speed v0 adds its free response m·v0·h(t):
+:func:`dynamic_depth_bound_m` is k_h·d_max·∫|h| + m·v0·max h, the depth no
+contact of the continuous hand can exceed (for ζ ≥ 1 the first term is the
+static depth).
+
 Examples
 --------
 >>> zone = SphericalZone(centre_m=(0, 0, 0), radius_m=0.05)
@@ -52,6 +63,9 @@ __all__ = [
     "simulate_push",
     "contact_spectral_radius",
     "growing_oscillation",
+    "critical_damping_n_s_per_m",
+    "contact_damping_ratio",
+    "dynamic_depth_bound_m",
 ]
 
 
@@ -264,3 +278,72 @@ def growing_oscillation(result: PushResult, *, settle_s: float | None = None, fl
     a3, a4 = (float(np.std(result.depth_m[q])) for q in (q3, q4))
     return a4 > floor_m and a4 >= 0.8 * a3
 
+
+
+def critical_damping_n_s_per_m(stiffness_n_per_m: float, operator: Operator = Operator()) -> float:
+    """The zone damping C that makes the hand's contact critically damped: b + C = 2·√(m·(k_h + K)) (0 if b alone does).
+
+    With it the contact's impulse response is never negative, so a push from
+    rest on the boundary stays within the static depth k_h·d/(k_h + K).
+
+    Examples
+    --------
+    >>> round(critical_damping_n_s_per_m(300.0), 2)   # 0.5 kg, 200 N/m, 4 N s/m: 2*sqrt(0.5*500) - 4
+    27.62
+    """
+    m, k_h, b = operator.mass_kg, operator.stiffness_n_per_m, operator.damping_n_s_per_m
+    return max(0.0, 2.0 * float(np.sqrt(m * (k_h + float(stiffness_n_per_m)))) - b)
+
+
+def contact_damping_ratio(stiffness_n_per_m: float, damping_n_s_per_m: float, operator: Operator = Operator()) -> float:
+    """ζ = (b + C) / (2·√(m·(k_h + K))) of the hand in contact.
+
+    >>> round(contact_damping_ratio(300.0, 2.0), 3)
+    0.19
+    """
+    m, k_h, b = operator.mass_kg, operator.stiffness_n_per_m, operator.damping_n_s_per_m
+    return (b + float(damping_n_s_per_m)) / (2.0 * float(np.sqrt(m * (k_h + float(stiffness_n_per_m)))))
+
+
+def _contact_impulse(stiffness_n_per_m, damping_n_s_per_m, operator):
+    """h(t) of 1/(m s² + (b + C) s + (k_h + K)) on a grid fine against its fastest time scale, to 30 slow time constants."""
+    m = operator.mass_kg
+    k = operator.stiffness_n_per_m + float(stiffness_n_per_m)
+    c = operator.damping_n_s_per_m + float(damping_n_s_per_m)
+    roots = np.roots([m, c, k])
+    fast, slow = np.max(np.abs(roots)), np.min(np.abs(roots.real))
+    t = np.linspace(0.0, 30.0 / slow, 200_001)
+    if abs(roots[0] - roots[1]) < 1e-9 * fast:  # critical: a double root
+        h = t * np.exp(roots[0].real * t) / m
+    else:
+        h = np.real((np.exp(roots[0] * t) - np.exp(roots[1] * t)) / (m * (roots[0] - roots[1])))
+    return t, h
+
+
+def dynamic_depth_bound_m(intent_depth_m: float, approach_speed_m_per_s: float, *, stiffness_n_per_m: float, damping_n_s_per_m: float,
+                          operator: Operator = Operator()) -> float:
+    """The deepest a contact of the continuous hand can go: k_h·d_max·∫|h| + m·v0·max h.
+
+    ``intent_depth_m`` is the largest intent depth d_max during the contact
+    (the intent no deeper inside the zone than that either), ``approach_speed_m_per_s``
+    the hand's speed along the zone's normal as it crosses the boundary; h the
+    contact's impulse response (module docstring). The y = 0, y' = v0 start
+    and the intent's forcing add (the contact is linear). For ζ ≥ 1 the first
+    term is the static depth; the second is v0/(e·ω) at ζ = 1. The sampled
+    device (force held over a sample, V by backward difference) and the
+    tremor are not in it.
+
+    Examples
+    --------
+    >>> static = 0.003 * 200 / (200 + 300)
+    >>> C = critical_damping_n_s_per_m(300.0)
+    >>> round(dynamic_depth_bound_m(0.003, 0.0, stiffness_n_per_m=300.0, damping_n_s_per_m=C) / static, 4)   # at rest: the static depth
+    1.0
+    >>> round((dynamic_depth_bound_m(0.003, 0.05, stiffness_n_per_m=300.0, damping_n_s_per_m=C) - static) * 1e3, 3)   # + v0/(e·ω), ω = √(500/0.5)
+    0.582
+    """
+    if intent_depth_m < 0 or approach_speed_m_per_s < 0:
+        raise ValueError("intent depth and approach speed must be >= 0")
+    t, h = _contact_impulse(stiffness_n_per_m, damping_n_s_per_m, operator)
+    integral_abs = float(np.sum((np.abs(h[1:]) + np.abs(h[:-1])) * 0.5 * np.diff(t)))
+    return operator.stiffness_n_per_m * float(intent_depth_m) * integral_abs + operator.mass_kg * float(approach_speed_m_per_s) * float(np.max(h))

@@ -62,7 +62,7 @@ import numpy as np
 from scipy import signal
 
 from .kinematics3d import HOME_JOINTS_DEG, HybridArm, motor_commands_deg, solve_position, tip_position_mm
-from .safety import Operator, SphericalZone, zone_force
+from .safety import Operator, SphericalZone, critical_damping_n_s_per_m, dynamic_depth_bound_m, zone_force
 from .tremor import TREMOR_BAND_HZ, WFLC, StreamingFilter, butterworth_bandstop, check_rate, seed_bandstop, simulate_hand_motion, tf2sos
 
 __all__ = [
@@ -80,6 +80,7 @@ __all__ = [
     "band_power",
     "best_lag_s",
     "static_depth_m",
+    "zone_depths",
 ]
 
 TREMOR_FILTERS = ("seed", "butterworth", "wflc", "none")
@@ -104,7 +105,13 @@ class TeleopConfig:
         one that removes >= 90 % of the 8–12 Hz power without delay, ``benchmarks/bench_teleop.py``), ``seed`` (the seed's band-stop, 8–12 Hz), ``butterworth`` (prototype order ``filter_order``, −3 dB
         edges ``filter_band_hz``) or ``none``
     zones : safety zones in the slave's base frame (metres)
-    zone_stiffness_n_per_m, zone_damping_n_s_per_m : K and C at the master
+    zone_stiffness_n_per_m, zone_damping_n_s_per_m : K and C at the master. C ``None`` (default) is derived:
+        critical damping of the hand in contact, b + C = 2·√(m·(k_h + K)) for the hand ``hand``
+        (:func:`jawgauge.control.safety.critical_damping_n_s_per_m`; 27.6 N s/m at K 300 N/m with the default
+        hand). The seed leaves C open; below it the contact rings (ζ 0.19 at C 2) and a push overshoots its
+        static depth k_h·d/(k_h + K); at or above it a push from rest cannot.
+    hand : the operator's hand the zone's damping is chosen for (:class:`jawgauge.control.safety.Operator`;
+        the simulated operator's by default)
     zone_on : ``raw`` (default, the seed's zone on the device's own reading): P at the reference (the
         unfiltered scaled master), V the raw master velocity; ``filtered``: P at the slave's command, V the
         filtered master velocity (the tremor does not shake the force; no smaller depths on the reach-and-grasp)
@@ -119,8 +126,9 @@ class TeleopConfig:
     filter_band_hz: tuple = (7.0, 13.0)
     zones: tuple = ()
     zone_stiffness_n_per_m: float = 300.0
-    zone_damping_n_s_per_m: float = 2.0
+    zone_damping_n_s_per_m: float | None = None
     zone_on: str = "raw"
+    hand: Operator = field(default_factory=Operator)
     arm: HybridArm = field(default_factory=HybridArm)
     home_deg: tuple = HOME_JOINTS_DEG
 
@@ -136,6 +144,8 @@ class TeleopConfig:
             raise ValueError(f"tremor_filter must be one of {TREMOR_FILTERS}, got {self.tremor_filter!r}")
         if self.zone_on not in ("filtered", "raw"):
             raise ValueError(f"zone_on must be 'filtered' or 'raw', got {self.zone_on!r}")
+        if self.zone_damping_n_s_per_m is None:
+            object.__setattr__(self, "zone_damping_n_s_per_m", critical_damping_n_s_per_m(self.zone_stiffness_n_per_m, self.hand))
         if self.zone_stiffness_n_per_m < 0 or self.zone_damping_n_s_per_m < 0:
             raise ValueError("zone stiffness and damping must be >= 0")
         object.__setattr__(self, "zones", tuple(self.zones))
@@ -383,6 +393,48 @@ def static_depth_m(intent_depth_m: float, *, hand_stiffness_n_per_m: float, zone
     0.004
     """
     return float(intent_depth_m) * hand_stiffness_n_per_m / (hand_stiffness_n_per_m + zone_stiffness_n_per_m)
+
+
+def zone_depths(session: OperatorSession, config: TeleopConfig) -> list[dict]:
+    """Per zone of a simulated session (slave frame, mm): how deep the intent, the hand and the slave went, against
+    the static depth k_h·d/(k_h + K) and the dynamic bound (:func:`jawgauge.control.safety.dynamic_depth_bound_m`).
+
+    The intent and the hand are mapped to the slave as the master is (the reference plus scale·R·(x − master)),
+    so depths compare in one frame; the bound is linear in depth and speed, so it holds there too. Each contact
+    (a run of clutched samples with the hand outside) is bounded by its own largest intent depth and its entry
+    speed: the hand's speed along the normal, the larger backward difference of its first two samples outside.
+    The hand's depth is of its own position (the master's reading without the tremor added to it), which
+    includes its response to the part of the zone's force the tremor drives; the slave's adds the filter's
+    residual tremor. Neither tremor effect is a term of the bound.
+    """
+    run, plan = session.run, session.plan
+    to_slave = lambda x: run.reference_mm + config.motion_scale * ((x - run.master_m) @ config.R.T) * 1e3
+    intent, hand = to_slave(plan.intent_m), to_slave(session.hand_m)
+    K, C = config.zone_stiffness_n_per_m, config.zone_damping_n_s_per_m
+    out = []
+    for zone in config.zones:
+        depth = lambda p: np.linalg.norm(zone.penetration(p * 1e-3), axis=1) * 1e3
+        d_int, d_hand = depth(intent) * run.clutch, depth(hand) * run.clutch
+        P = zone.penetration(hand * 1e-3)
+        normal = P / np.maximum(np.linalg.norm(P, axis=1, keepdims=True), 1e-300)
+        speed = np.zeros(len(hand))
+        speed[1:] = np.sum(np.diff(hand, axis=0) * normal[1:], axis=1) * config.rate_hz  # mm/s along the normal, into the zone's outside
+        outside = d_hand > 0
+        starts = np.flatnonzero(outside & ~np.r_[False, outside[:-1]])
+        bound, v_max = 0.0, 0.0
+        for i0 in starts:
+            i1 = i0 + int(np.argmin(outside[i0:])) if not outside[i0:].all() else len(outside)
+            v0 = max(0.0, float(np.max(speed[i0:min(i0 + 2, i1)])))
+            v_max = max(v_max, v0)
+            bound = max(bound, dynamic_depth_bound_m(float(d_int[i0:i1].max()) * 1e-3, v0 * 1e-3, stiffness_n_per_m=K, damping_n_s_per_m=C,
+                                                     operator=session.operator) * 1e3)
+        static = static_depth_m(float(d_int.max()), hand_stiffness_n_per_m=session.operator.stiffness_n_per_m, zone_stiffness_n_per_m=K)
+        slave = float(np.max(depth(run.slave_mm)))
+        out.append({"intent_depth_mm": float(d_int.max()), "static_depth_mm": static, "hand_depth_mm": float(d_hand.max()),
+                    "slave_depth_mm": slave, "approach_speed_mm_per_s": v_max, "dynamic_depth_mm": bound,
+                    "within_static_depth": bool(slave <= static + 1e-9), "within_dynamic_depth": bool(slave <= bound + 1e-9),
+                    "hand_within_dynamic_depth": bool(float(d_hand.max()) <= bound + 1e-9)})
+    return out
 
 
 def band_power(x, rate_hz: float, band_hz=TREMOR_BAND_HZ) -> float:

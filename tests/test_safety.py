@@ -70,3 +70,29 @@ def test_zones_and_the_hand_in_rerun(tmp_path):
     assert data["world/zones/tumour"].static["Ellipsoids3D:half_sizes"][0] == pytest.approx([0.05] * 3)
     assert "Capsules3D:lengths" in data["world/zones/insertion"].static
     assert data["world/hand"].rows == len(r.t_s) and data["world/hand/force"].rows == len(r.t_s)
+
+
+def test_critical_damping_and_the_dynamic_depth_bound():
+    """A hand arriving at speed: never deeper than k_h·d·∫|h| + m·v0·max h (+ the one sample it travels before the force starts);
+    at critical damping the first term is the static depth, and the ringing contact (C 2) goes beyond the static depth."""
+    from jawgauge.control.safety import contact_damping_ratio, critical_damping_n_s_per_m, dynamic_depth_bound_m
+
+    op = Operator()
+    K = 300.0
+    C = critical_damping_n_s_per_m(K, op)
+    assert contact_damping_ratio(K, C, op) == pytest.approx(1.0, abs=1e-9)
+    static = 0.02 * op.stiffness_n_per_m / (op.stiffness_n_per_m + K)
+    assert dynamic_depth_bound_m(0.02, 0.0, stiffness_n_per_m=K, damping_n_s_per_m=2 * C) == pytest.approx(static, rel=1e-6)  # h >= 0: ∫|h| = 1/(k_h + K)
+    zone = SphericalZone((0, 0, 0), 0.05)
+    rate = 1000.0
+    over = []
+    for damping in (2.0, C, 2 * C):
+        for reach_s in (0.3, 0.6, 1.5):
+            r = simulate_push(zone, (0, 0, 0), (0.07, 0, 0), stiffness_n_per_m=K, damping_n_s_per_m=damping, rate_hz=rate, reach_s=reach_s)
+            i0 = int(np.argmax(r.depth_m > 0))
+            v0 = float(r.velocity_m_per_s[i0, 0])
+            bound = dynamic_depth_bound_m(0.02, v0, stiffness_n_per_m=K, damping_n_s_per_m=damping, operator=op)
+            assert r.max_depth_m <= bound + v0 / rate, (damping, reach_s)
+            over.append(r.max_depth_m > static + 1e-9)
+    assert over[:3] == [True, True, True]  # C 2 (zeta 0.19): beyond the static depth, so the bound is not idle
+    assert over[3:] == [True, False, False, False, False, False]  # critical: only the fast arrival (0.3 s) goes beyond it; 2x critical: none

@@ -121,3 +121,22 @@ def test_the_command_measures_the_slave_by_its_tracked_marker(tmp_path):
     (tmp_path / "bad.csv").write_text("t_s,x_m,y_m\n0,0,0\n")
     assert main(["teleop", str(tmp_path / "bad.csv"), "--out", str(tmp_path / "run2")]) == 2
     assert not (tmp_path / "run2").exists()
+
+
+def test_zone_depths_against_the_static_and_dynamic_bounds():
+    """Without tremor, at the default (critical) damping, the hand stays within the dynamic bound and the static depth's
+    sampled margin (one sample's travel at the entry speed); at C 2 it rings beyond the static depth. The slave adds the
+    filter's error on the voluntary path (WFLC: < 0.05 mm here), so it is checked against the dynamic bound only."""
+    from jawgauge.control.teleop import zone_depths
+
+    out = {}
+    for C in (None, 2.0):
+        cfg = TeleopConfig(zone_damping_n_s_per_m=C)
+        cfg = TeleopConfig(zone_damping_n_s_per_m=C, zones=(default_zone(cfg),))
+        s = simulate_operator(reach_and_grasp(cfg), cfg, np.random.default_rng(0), tremor_rms_m=0.0)
+        out[C] = z = zone_depths(s, cfg)[0]
+        assert z["intent_depth_mm"] > z["static_depth_mm"] > 0 and z["approach_speed_mm_per_s"] > 0
+        assert z["hand_depth_mm"] <= z["dynamic_depth_mm"] and z["slave_depth_mm"] <= z["dynamic_depth_mm"]
+    crit = out[None]
+    assert crit["hand_depth_mm"] <= crit["static_depth_mm"] + crit["approach_speed_mm_per_s"] / 100.0
+    assert out[2.0]["hand_depth_mm"] > out[2.0]["static_depth_mm"] + 0.05

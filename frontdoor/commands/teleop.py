@@ -34,7 +34,8 @@ def register(sub):
     p.add_argument("--band-hz", default="7,13", metavar="LOW,HIGH", help="--filter butterworth: -3 dB edges (default 7,13)")
     p.add_argument("--zone-radius-mm", type=float, default=24.0, help="the spherical safety zone about the slave's home tip, mm (0: none; default 24)")
     p.add_argument("--stiffness", type=float, default=300.0, help="zone stiffness K at the master, N/m (default 300)")
-    p.add_argument("--damping", type=float, default=2.0, help="zone damping C at the master, N s/m (default 2)")
+    p.add_argument("--damping", type=float, default=None,
+                   help="zone damping C at the master, N s/m (default: critical for the assumed hand, 2*sqrt(m*(k_h+K)) - b; 27.6 at K 300)")
     p.add_argument("--rate-hz", type=float, default=100.0, help="the master's sample rate (default 100, the seed's)")
     p.add_argument("--camera-fps", type=float, default=50.0, help="frames of the slave's marker per second (a divisor of --rate-hz; default 50)")
     p.add_argument("--no-rrd", action="store_true", help="do not write teleop.rrd")

@@ -39,7 +39,7 @@ import numpy as np
 
 from ..control.kinematics3d import end_pose, joint_frames, tip_position_mm
 from ..control.safety import Operator
-from ..control.teleop import TeleopConfig, TeleopRun, loop_figures, reach_and_grasp, run_teleop, simulate_operator, static_depth_m
+from ..control.teleop import TeleopConfig, TeleopRun, loop_figures, reach_and_grasp, run_teleop, simulate_operator, zone_depths
 from ..frames import write_image_folder
 from ..io import InputError, atomic_directory, check_outside_input, read_csv_columns, write_csv, write_json
 from ..report import JsonReport
@@ -93,7 +93,8 @@ class TeleopReport(JsonReport):
     def summary(self) -> str:
         c = self.report["consistency"]
         z = self.report["zones"]
-        zs = "; ".join(f"{q['name']} depth {q['slave_depth_mm']:.2f} mm (static {q['static_depth_mm']:.2f})" for q in z) or "no zones"
+        zs = "; ".join(f"{q['name']} depth {q['slave_depth_mm']:.2f} mm (static {q['static_depth_mm']:.2f}, dynamic {q.get('dynamic_depth_mm', math.nan):.2f})"
+                       for q in z) or "no zones"
         return (f"{self.report['n_samples']} samples, {self.report['config']['tremor_filter']} filter, scale {self.report['config']['motion_scale']:g}: "
                 f"tracked slave vs scaled master {c['tracked']['rms_mm']:.3f} mm RMS (max {c['tracked']['max_mm']:.3f}), "
                 f"{100 * c['tracked']['tremor_power_removed']:.1f} % of 8-12 Hz power removed, delay {c['tracked']['delay_ms']:.1f} ms; {zs}")
@@ -219,18 +220,15 @@ def _make_report(run: TeleopRun, config: TeleopConfig, scene: MasterScene, camer
                                       "true_slave_rms_mm": float(np.sqrt(np.mean(d_sl ** 2))), "true_slave_max_mm": float(d_sl.max())}
     track_err = np.linalg.norm(tracked[good] - run.slave_mm[idx][good], axis=1)
     zones = []
+    depths = zone_depths(session, config) if session is not None else None
     for k, zone in enumerate(config.zones):
         entry = {"name": f"zone{k}", "kind": "sphere" if hasattr(zone, "radius_m") else "line",
                  "reference_depth_mm": float(np.max(np.linalg.norm(zone.penetration(run.reference_mm * 1e-3), axis=1)) * 1e3),
                  "slave_depth_mm": consistency["true_slave"]["zone_depth_mm"][k],
                  "tracked_depth_mm": (consistency["tracked"]["zone_depth_mm"] or [math.nan] * len(config.zones))[k]}
-        if session is not None:
-            intent = _intent_in_slave(run, session.plan.intent_m, config)[run.clutch]
-            d = float(np.max(np.linalg.norm(zone.penetration(intent * 1e-3), axis=1)) * 1e3) if len(intent) else 0.0
-            entry["intent_depth_mm"] = d
-            entry["static_depth_mm"] = static_depth_m(d, hand_stiffness_n_per_m=session.operator.stiffness_n_per_m,
-                                                      zone_stiffness_n_per_m=config.zone_stiffness_n_per_m)
-            entry["within_static_depth"] = bool(entry["slave_depth_mm"] <= entry["static_depth_mm"] + 1e-9)
+        if depths is not None:
+            entry.update(depths[k])  # intent, hand, static and dynamic depths (control.teleop.zone_depths)
+            entry["tracked_within_static_depth"] = bool(entry["tracked_depth_mm"] <= entry["static_depth_mm"] + 1e-9)
         else:
             entry["static_depth_mm"] = math.nan  # a recording has no intent: the depth a steady push would reach is unknown
         zones.append(entry)
