@@ -556,16 +556,36 @@ def _free_params(effects: dict, only=None, angle: bool = True):
     """The nonlinear parameters to fit, as a list of (effect, name, lo, hi, log).
 
     Without an angle channel the cable stretch of Coulomb friction is not
-    identifiable and stays at its start (a rigid cable).
+    identifiable and stays at its start (a rigid cable). Beside a
+    ``hysteresis`` and no ``backlash``, the stretch may take the play's whole
+    range (:func:`_stretch_upper_deg`).
     """
     out = []
     for e in EFFECT_ORDER:
         if e in effects and (only is None or e == only):
             for (name, lo, hi, log) in _PARAMS[e]:
-                if name == "stretch_deg" and not angle:
-                    continue
+                if name == "stretch_deg":
+                    if not angle:
+                        continue
+                    hi = _stretch_upper_deg(effects)
                 out.append((e, name, lo, hi, log))
     return out
+
+
+def _stretch_upper_deg(effects: dict) -> float:
+    """Upper bound of the friction's cable stretch in a model with these effects.
+
+    :data:`STRETCH_MAX_DEG` leaves a dead band wider than a cable's stretch to
+    ``backlash``, the play that can sit beside the friction. Beside its
+    look-alike ``hysteresis`` a backlash is never fitted (:func:`select_effect`),
+    so that bound would leave the part of a stretch above it with no term to
+    explain it, and a delay, a gain or a narrower loop would be fitted to its
+    trace. There the stretch is the chain's only sharp play and takes the
+    play's range.
+    """
+    if "hysteresis" in effects and "backlash" not in effects:
+        return _PARAMS["backlash"][0][2]
+    return STRETCH_MAX_DEG
 
 
 def _pack(effects, free):
