@@ -58,6 +58,16 @@ HELD_OUT_PAIRS = [((("hysteresis", 3.0), ("time_delay", 0.02)), "sine", 1), ((("
                   ((("hysteresis", 1.0), ("time_delay", 0.01)), "accel", 3), ((("hysteresis", 2.0), ("time_delay", 0.005)), "variable", 4),
                   ((("coulomb_friction", 0.1), ("hysteresis", 3.0)), "sine", 1), ((("coulomb_friction", 0.02), ("hysteresis", 0.3)), "uniform", 2),
                   ((("coulomb_friction", 0.05), ("hysteresis", 1.0)), "accel", 3), ((("coulomb_friction", 0.2), ("hysteresis", 2.0)), "variable", 4)]
+# a fresh set for checking a rule chosen on HELD_OUT_PAIRS (#26 item 4, j26c): the same pairs, each on the next profile of
+# the cycle below and a seed 20 higher (chosen before any run)
+_NEXT_PROFILE = {"sine": "uniform", "uniform": "accel", "accel": "variable", "variable": "sine"}
+FRESH_PAIRS = [(pair, _NEXT_PROFILE[p], seed + 20) for pair, p, seed in HELD_OUT_PAIRS]
+# the friction's cable stretch beside a hysteresis (j26c): Coulomb forces whose stretch on the clean instrument (0.354 deg/A)
+# exceeds the 0.05 deg cap, and a hysteresis alone, where the stretch's wider range must not add a play beside it
+STRETCH_CASES = [((("coulomb_friction", f), ("hysteresis", a)), p, 31 + i)
+                 for i, (f, a, p) in enumerate([(0.15, 0.5, "sine"), (0.15, 3.0, "variable"), (0.3, 0.5, "variable"), (0.3, 3.0, "sine"),
+                                                (0.15, 0.5, "accel"), (0.3, 3.0, "uniform")])]
+STRETCH_CASES += [((("hysteresis", a),), p, 41 + i) for i, (a, p) in enumerate([(0.3, "uniform"), (3.0, "accel"), (1.0, "variable")])]
 CHANNEL = {e: EFFECT_REGISTRY[e].channels[0] for e in EFFECT_NAMES}  # the channel each effect acts on most
 
 
@@ -124,8 +134,8 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--quick", action="store_true", help="one profile (sine), fewer magnitudes, fewer clean seeds")
     ap.add_argument("--json", help="write every case as JSON here")
-    ap.add_argument("--set", choices=("sweep", "pairs", "all-pairs", "single15"), default="sweep",
-                    help="sweep: the whole sweep (default); pairs: HELD_OUT_PAIRS, exactly the two effects named?; all-pairs: "
+    ap.add_argument("--set", choices=("sweep", "pairs", "fresh-pairs", "stretch", "all-pairs", "single15"), default="sweep",
+                    help="sweep: the whole sweep (default); pairs: HELD_OUT_PAIRS, exactly the two effects named?; fresh-pairs: FRESH_PAIRS; stretch: STRETCH_CASES; all-pairs: "
                          "PAIRS on sine and uniform too; single15: each effect at its two largest magnitudes on the sine plus three clean seeds")
     args = ap.parse_args(argv)
     if args.set != "sweep":
@@ -210,7 +220,11 @@ def main(argv=None):
 
 def small_sets(which: str, json_path=None):
     """The two-effect pairs or the 15 single-run cases, one line each, and the count right."""
-    if which in ("pairs", "all-pairs"):
+    if which == "fresh-pairs":
+        jobs = list(FRESH_PAIRS)
+    elif which == "stretch":
+        jobs = list(STRETCH_CASES)
+    elif which in ("pairs", "all-pairs"):
         jobs = list(HELD_OUT_PAIRS) + ([(pair, p, 5) for p in ("sine", "uniform") for pair in PAIRS] if which == "all-pairs" else [])
     else:
         jobs = [(((e, m),), "sine", 11) for e, ms in MAGNITUDES.items() for m in sorted(ms, key=lambda v: strength(e, v))[-2:]]

@@ -113,7 +113,8 @@ _ANGLE_ONLY = tuple(e for e in EFFECT_ORDER if EFFECT_REGISTRY[e].channels == ("
 # surgical cable stretches by hundredths of a degree under the friction force (the
 # simulator's clean instrument: 0.019 deg); a wider band is play, i.e. backlash, and is
 # left to that candidate, which otherwise shares the band with this one (both are play
-# operators in series, so only their sum is seen in the angle channel).
+# operators in series, so only their sum is seen in the angle channel). Beside hysteresis,
+# where a backlash is never fitted, the bound is lifted (_stretch_upper_deg).
 STRETCH_MAX_DEG = 0.05
 
 # Nonlinear parameters of each candidate: (name, lower, upper, log-scaled).

@@ -307,3 +307,25 @@ def test_a_look_alike_is_not_added_beside_its_twin(tmp_path, effects, profile):
     names = [f["effect"] for f in d["found"]]
     assert sorted(names) == sorted(e for e, _ in effects), names
     assert not ({"backlash", "hysteresis"} <= set(d.final_model.names))
+
+
+def test_a_friction_stretch_wider_than_the_cap_beside_hysteresis_is_the_friction_not_a_delay(tmp_path):
+    """#26 item 4: beside a hysteresis a backlash is never fitted, so the friction's own stretch must take a band above
+    STRETCH_MAX_DEG; capped, a delay or a gain was fitted to what it left (a spurious third effect)."""
+    from jawgauge.calibration.discrepancy import STRETCH_MAX_DEG
+
+    effects = (("coulomb_friction", 0.2), ("hysteresis", 2.0))
+    rec = make_recording(tmp_path / "rec", effects, profile="sine", seed=5)
+    d = diagnose_recording(rec)
+    assert sorted(f["effect"] for f in d["found"]) == sorted(e for e, _ in effects)
+    cfg = PlantConfig.clean(effects=tuple(Effect(n, v) for n, v in effects))
+    r = cfg._resolved()
+    n_up = r.jaw
+    drive_stiffness = r.ks * (1.0 / (n_up + 1) + 1.0 / (len(r.J) - n_up))  # both strands, drum to jaw (N·m/rad)
+    stretch = float(np.degrees(2.0 * r.F[r.jaw] / drive_stiffness))  # the jaw's friction moment on that spring, both ways
+    assert stretch > STRETCH_MAX_DEG  # the case the cap could not hold
+    fitted = d.final_model.effects["coulomb_friction"]["stretch_deg"]
+    # the plant's stretch ends in a Bouc-Wen rounded turn, the model's ramp is linear: a tenth either way
+    assert fitted == pytest.approx(stretch, rel=0.1)
+    # and what is left in the angle is the camera's noise (the mean square within the noise margin's tenth)
+    assert d["final_gap"]["angle_rms_deg"] ** 2 <= 1.1 * d["noise"]["angle_deg"] ** 2
