@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..io import InputError
+from . import parse_band_hz
 
 _EPILOG = """\
 INPUT has a t_s column, uniform at --rate-hz, and any numeric columns; OUT has
@@ -38,12 +39,7 @@ def register(sub):
 def run(args) -> int:
     from jawgauge.pipeline.filter_tremor import filter_tremor_csv
 
-    try:
-        band = tuple(float(v) for v in args.band_hz.split(","))
-    except ValueError:
-        band = ()
-    if len(band) != 2:
-        raise InputError(None, f"--band-hz {args.band_hz!r} is not LOW,HIGH", "give the band's edges in Hz, e.g. --band-hz 8,12")
+    band = parse_band_hz(args.band_hz, "8,12")
     src, out = Path(args.input), Path(args.out)
     if out.resolve() == src.resolve():
         raise InputError(out, "the output would overwrite the input", "choose another --out (the input is never modified)")

@@ -6,6 +6,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from ..io import InputError
+from . import parse_band_hz
 
 _EPILOG = """\
 MASTER.csv: t_s (uniform at --rate-hz), x_m, y_m, z_m (the master's position in its
@@ -49,12 +50,7 @@ def run(args) -> int:
 
     if (args.master is None) == (args.simulate is None):
         raise InputError(None, "give MASTER.csv or --simulate SEED (exactly one)", "e.g. jawgauge teleop master.csv --out run, or jawgauge teleop --simulate 0 --out run")
-    try:
-        band = tuple(float(v) for v in args.band_hz.split(","))
-    except ValueError:
-        band = ()
-    if len(band) != 2:
-        raise InputError(None, f"--band-hz {args.band_hz!r} is not LOW,HIGH", "give the band's edges in Hz, e.g. --band-hz 7,13")
+    band = parse_band_hz(args.band_hz, "7,13")
     if not args.scale > 0:
         raise InputError(None, f"--scale {args.scale:g} is not positive", "give the slave's motion per master motion, e.g. --scale 0.5")
     if args.master is not None and not Path(args.master).is_file():
