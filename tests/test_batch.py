@@ -181,10 +181,14 @@ def test_measure_then_sync_batches_match_the_single_commands(engine, sims, tmp_p
     assert main(["batch", "sync", str(sims["v1"]), str(sims["v2"]), "--angles-dir", str(tmp_path / "M"), "--out", str(tmp_path / "S"),
                  "--scheduler", engine.scheduler]) == 0
     assert {k: _snapshot(sims[k]) for k in ("v1", "v2")} == untouched
-    sync_recording(sims["v1"], out_path=tmp_path / "single", angles=tmp_path / "M" / "v1_angles.csv", config=SyncConfig())
+    single = sync_recording(sims["v1"], out_path=tmp_path / "single", angles=tmp_path / "M" / "v1_angles.csv", config=SyncConfig())
     assert (tmp_path / "S" / "v1" / "jaw.csv").read_bytes() == (tmp_path / "single" / "jaw.csv").read_bytes()
     doc = json.loads((tmp_path / "S" / "v1" / "sync.json").read_text())
     assert doc["offset_s"] == json.loads((tmp_path / "single" / "sync.json").read_text())["offset_s"]
+    # no trigger: the row says what the single command's summary line says of the offset's trust
+    warning = single.trust_warning()
+    assert warning.startswith(("NOT TRUSTED", "OFFSET NOT ASSURED"))
+    assert " ".join(warning.split()) in _rows(tmp_path / "S")["v1"]["message"]
 
 
 def test_diagnose_batch(engine, sims, tmp_path):

@@ -63,7 +63,7 @@ def sync_config(args) -> SyncConfig:
 
 
 def run(args) -> int:
-    from ..pipeline.sync import LAG_FIX_FLAGS, sync_recording, write_sync_rrd
+    from ..pipeline.sync import sync_recording, write_sync_rrd
 
     cfg = sync_config(args)
     torque_lag = None
@@ -72,8 +72,10 @@ def run(args) -> int:
 
         torque_lag = TorqueLagConfig(Compliance(args.cable_compliance, args.cable_compliance_sigma), args.lag_torque_column,
                                      model_floor_s=args.lag_model_floor_s)
-    res, doc = sync_recording(args.recording, out_path=args.out, force=args.force, angles=args.angles, config=cfg,
-                              torque_lag=torque_lag)
+    run = sync_recording(args.recording, out_path=args.out, force=args.force, angles=args.angles, config=cfg,
+                         torque_lag=torque_lag)
+    res, doc = run
+    warning = run.trust_warning()
     if args.rrd:
         write_sync_rrd(args.rrd, args.recording, res, out_path=args.out)
     for note in doc["notes"]:
@@ -82,7 +84,6 @@ def run(args) -> int:
         f"sync: {args.recording}: {res.method}, offset {res.offset_s * 1e3:.4f} ± {res.offset_sigma_s * 1e3:.4f} ms, "
         f"drift {res.drift_ppm:.2f} ± {res.drift_sigma_ppm:.2f} ppm, {res.n_used}/{res.n_frames} frames used, "
         f"residual {res.residual_rms_deg:.4f} deg; wrote jaw.csv ({doc['jaw_rows']} rows) and sync.json"
-        + (f". NOT TRUSTED beyond the lag bound: {res.lag_warning(LAG_FIX_FLAGS)}" if res.lag_limited
-           else f". OFFSET NOT ASSURED to the target: {doc['offset_sigma_warning']}" if doc["offset_sigma_warning"] else "")
+        + (f". {warning}" if warning else "")
     )
     return 0

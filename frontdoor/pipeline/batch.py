@@ -187,9 +187,12 @@ class SyncStep:
         if angles is not None and not angles.exists():
             raise InputError(angles, "no angles for this recording", f"run `jawgauge batch measure ... --out {self.angles_dir}` first, or leave out --angles-dir")
         with atomic_directory(item.output, overwrite=True) as tmp:
-            res, doc = sync_recording(item.source, out_path=tmp, angles=angles, config=self.config or SyncConfig())
+            run = sync_recording(item.source, out_path=tmp, angles=angles, config=self.config or SyncConfig())
+        res, doc = run
+        warning = run.trust_warning()
         return (f"{res.method}, offset {res.offset_s * 1e3:.4f} ± {res.offset_sigma_s * 1e3:.4f} ms, drift {res.drift_ppm:.2f} ± "
-                f"{res.drift_sigma_ppm:.2f} ppm, {res.n_used}/{res.n_frames} frames used, {doc['jaw_rows']} jaw rows")
+                f"{res.drift_sigma_ppm:.2f} ppm, {res.n_used}/{res.n_frames} frames used, {doc['jaw_rows']} jaw rows"
+                + (f"; {warning}" if warning else ""))
 
     def check_output(self, path: Path) -> None:
         from ..recording import JAW_FILE, SYNC_FILE, load_jaw

@@ -62,6 +62,16 @@ class SyncRun(Unpacks):
         """sync.json."""
         return self.report.to_json()
 
+    def trust_warning(self) -> str:
+        """What the summary line adds when the offset is not trusted to its σ or not assured to the target ("" else).
+
+        The same words for ``jawgauge sync`` and each row of ``jawgauge batch sync``, worded with the flags.
+        """
+        if self.result.lag_limited:
+            return f"NOT TRUSTED beyond the lag bound: {self.result.lag_warning(LAG_FIX_FLAGS)}"
+        warning = self.report["offset_sigma_warning"]
+        return f"OFFSET NOT ASSURED to the target: {warning}" if warning else ""
+
 
 def sync_recording(recording, out_path=None, *, force: bool = False, angles=None, config: SyncConfig = SyncConfig(),
                    measure_config=None, torque_lag=None) -> SyncRun:
