@@ -160,6 +160,17 @@ def test_cli_sync_takes_the_lag_from_the_drive_torque(tmp_path, capsys):
     assert doc["torque_lag"]["compliance"]["deg_per_Nm"] == 50.0
     assert abs(doc["offset_s"] - OFFSET_S) <= 2 * doc["offset_sigma_s"] + 20e-6
     assert doc["offset_sigma_s"] < 0.2 * plain["offset_sigma_s"]
+    # evaluate on the synced recording: the torque route's lag σ (from its sync.json) moves each cycle's MAE,
+    # by at most |dθe/dt|max·σ
+    assert main(["evaluate", str(path), "--out", str(tmp_path / "ev")]) == 0
+    e = json.loads((tmp_path / "ev" / "evaluation.json").read_text())["recorded"][path.name]
+    assert e["measured_by"] == "jaw.csv" and e["sync"]["from"] == "sync.json"
+    shift = e["lag_mae_shift_deg"]
+    assert shift["sigma_s"] == doc["transmission_lag_sigma_s"] > 0
+    from jawgauge.recording import load_recording
+
+    rec = load_recording(path)
+    assert 0 < shift["max"] <= np.max(np.abs(np.gradient(rec.drive.command_deg, rec.drive.t_s))) * shift["sigma_s"] * 1.01
 
 
 def test_cli_sync_without_a_torque_column_names_drive_csv(tmp_path, capsys):

@@ -33,7 +33,7 @@ from ..control.profiles import PROFILES, motion_profile
 from ..control.stage import StageModel
 from ..io import InputError, atomic_directory, atomic_write_bytes, write_csv, write_json
 from ..progress import progress
-from ..recording import JAW_FILE, Recording, load_recording
+from ..recording import JAW_FILE, SYNC_FILE, Recording, load_recording
 from ..report import JsonReport
 from ..rerun_log import (
     CONTROL_COMPENSATION,
@@ -518,14 +518,37 @@ def recorded_run(recording, work_dir) -> RecordedRun:
                          "add jaw.csv (the jaw angle on the drive clock) or the camera's frames (frames.csv with video.* or frames/)")
     d = rec.drive
     from_expected = d.expected_deg is not None
+    if sync is not None:
+        sync_keys = {"method": sync.method, "offset_s": sync.offset_s, "drift_ppm": sync.drift_ppm, "jaw_csv": f"{path.name}/{JAW_FILE}",
+                     "offset_sigma_s": sync.offset_sigma_s, "transmission_lag_sigma_s": sync.transmission_lag_sigma_s,
+                     "lag_limited": sync.lag_limited}
+    else:
+        sync_keys = _recorded_sync(path)
     return RecordedRun(
         name=path.name, path=path, t_s=np.asarray(d.t_s), expected_deg=np.asarray(d.expected_deg if from_expected else d.command_deg),
         jaw_t_s=np.asarray(rec.jaw.t_s), jaw_deg=np.asarray(rec.jaw.jaw_angle_deg), measured_by="vision" if sync is not None else JAW_FILE,
-        theta_e_from="expected_deg" if from_expected else "command_deg",
-        sync=None if sync is None else {"method": sync.method, "offset_s": sync.offset_s, "drift_ppm": sync.drift_ppm, "jaw_csv": f"{path.name}/{JAW_FILE}",
-                                        "offset_sigma_s": sync.offset_sigma_s, "transmission_lag_sigma_s": sync.transmission_lag_sigma_s,
-                                        "lag_limited": sync.lag_limited},
+        theta_e_from="expected_deg" if from_expected else "command_deg", sync=sync_keys,
     )
+
+
+def _recorded_sync(path: Path) -> dict | None:
+    """The clock keys of the ``sync.json`` that ``jawgauge sync`` wrote beside the recording's own ``jaw.csv`` (None without one).
+
+    Its jaw angle then came from the camera on a fitted clock, so the lag's σ stated there (the torque
+    route's, a given lag's, or the class bound) moves the per-cycle MAE as it does for frames measured here.
+    """
+    from ..io import read_json
+
+    if not (path / SYNC_FILE).is_file():
+        return None
+    doc = read_json(path / SYNC_FILE)
+    keys = ("method", "offset_s", "drift_ppm", "offset_sigma_s", "transmission_lag_sigma_s", "lag_limited")
+    out = {k: doc[k] for k in keys if k in doc}
+    sigma = out.get("transmission_lag_sigma_s", 0.0)
+    if not isinstance(sigma, (int, float)) or isinstance(sigma, bool) or not np.isfinite(sigma) or sigma < 0:
+        raise InputError(path / SYNC_FILE, f"transmission_lag_sigma_s is {sigma!r}, not a non-negative number of seconds",
+                         "run `jawgauge sync` on the recording again (--force) to rewrite jaw.csv and sync.json")
+    return {**out, "jaw_csv": f"{path.name}/{JAW_FILE}", "from": SYNC_FILE}
 
 
 def lag_mae_shift(t_s, expected_deg, jaw_t_s, jaw_deg, bounds, sigma_s: float, *, warmup_cycles: int = 0) -> dict:
