@@ -20,8 +20,11 @@ RMS, max and frames/s, and the spread over them. Writes a plot of the error
 against the commanded angle to benchmarks/out/vision_real_error.png.
 
 Which part chose the rules: the colour channel and the tolerances were chosen on
-the independent renderer and on the photos in commanded order; the variants were
-only reported on.
+the independent renderer and on the photos in commanded order. The variants were
+only reported on in the round that made them; the next round's acquisition rules
+(the jaw's filter, scene edges in any order, wider filters when few frames back the
+pivot) were made after looking at three failing ones (text order, JPEG q50, crop),
+so those three are no longer held out.
 """
 
 from __future__ import annotations
@@ -203,7 +206,7 @@ def main(argv=None):
             print(f"  cli: {line}")
         curves.append(("ours, CLI on the folder", cmd_cli, s_cli[4]))
     print()
-    print("variants (made here from the photos; only reported on, never tuned to)")
+    print("variants (made here from the photos; text order, JPEG q50 and crop were looked at when rules were made, the others only reported)")
     print(head)
     rows = []
     for name, cmd, imgs in variants(commanded, images, args.quick):
