@@ -34,10 +34,12 @@ from __future__ import annotations
 
 import dataclasses
 import os
+import queue
 import re
 import tempfile
+import threading
 from collections import deque
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -63,9 +65,14 @@ __all__ = [
     "IMAGE_ORDERS",
     "write_image_folder",
     "write_video",
+    "read_ahead",
+    "READ_AHEAD_FRAMES",
     "LOSSLESS_CODECS",
     "VIDEO_CODECS",
 ]
+
+#: frames decoded ahead of the consumer by the reader thread (:meth:`FrameSource.__iter__`)
+READ_AHEAD_FRAMES = 4
 
 #: codec → default container suffix
 VIDEO_CODECS = {"FFV1": ".mkv", "mp4v": ".mp4", "MJPG": ".avi"}
@@ -293,6 +300,11 @@ class FrameSource:
         return tuple(f.name for f in self._files) if self.kind == "images" else None
 
     def __iter__(self):
+        # OpenCV's decoders release the GIL: a reader thread decodes the next frames while the
+        # consumer measures this one; the frames, their order and any error are those of a plain read
+        yield from read_ahead(self._iter_in_order(), READ_AHEAD_FRAMES)
+
+    def _iter_in_order(self):
         if self._video is not None:
             yield from self._iter_video()
         else:
@@ -353,6 +365,63 @@ class FrameSource:
                 )
         finally:
             cap.release()
+
+
+_DONE = object()
+
+
+def read_ahead(items: Iterator, depth: int) -> Iterator:
+    """Yield what ``items`` yields, while a thread already takes the next ``depth`` items from it.
+
+    The items come in the same order; an exception ``items`` raises is raised here where its
+    item would have come. Stopping early (``break``, ``close()``) stops the thread and closes
+    ``items`` (a video is released) before this generator returns.
+
+    Examples
+    --------
+    >>> list(read_ahead(iter(range(5)), 2))
+    [0, 1, 2, 3, 4]
+    """
+    if depth < 1:
+        raise ValueError(f"depth must be >= 1, not {depth}")
+    ready: queue.Queue = queue.Queue(maxsize=depth)
+    stop = threading.Event()
+
+    def hand_over(entry) -> bool:
+        while not stop.is_set():
+            try:
+                ready.put(entry, timeout=0.05)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    def reader():
+        try:
+            for item in items:
+                if not hand_over((item, None)):
+                    return
+            hand_over((_DONE, None))
+        except BaseException as exc:  # raised in the consumer, at the item it replaces
+            hand_over((_DONE, exc))
+        finally:
+            close = getattr(items, "close", None)
+            if close is not None:
+                close()
+
+    thread = threading.Thread(target=reader, name="jawgauge-read-ahead", daemon=True)
+    thread.start()
+    try:
+        while True:
+            item, exc = ready.get()
+            if item is _DONE:
+                if exc is not None:
+                    raise exc
+                return
+            yield item
+    finally:
+        stop.set()
+        thread.join()
 
 
 @contextmanager
