@@ -5,7 +5,7 @@ tracking, the CSV written) at least as fast as a plain OpenCV loop over the same
 ``cv2.Canny``, ``cv2.fitLine`` on the edge pixels, in a fresh process too), and 1.5x it as a goal.
 
 The frames are the user's: ``jawgauge simulate REC --duration 6 --camera-fps 50 --video-format png``
-(300 clean 640x480 PNG frames of the synthetic camera). Each command runs ``--runs`` times, this tree,
+(296 clean 640x480 PNG frames of the synthetic camera). Each command runs ``--runs`` times, this tree,
 the baseline tree (``--baseline-python``: the Python that has the baseline's jawgauge installed) and
 the plain loop interleaved run by run, so that all meet the same load on a shared machine; the median
 wall time is printed as frames/s. The two trees' ``angles.csv`` are compared byte for byte.
@@ -89,7 +89,11 @@ def main(argv=None) -> int:
     sides = {"this tree": sys.executable}
     if args.baseline_python:
         sides["baseline"] = args.baseline_python
-    work = Path(tempfile.mkdtemp(prefix="bench_measure_speed_"))
+    with tempfile.TemporaryDirectory(prefix="bench_measure_speed_") as td:
+        return _run(args, sides, Path(td))
+
+
+def _run(args, sides: dict, work: Path) -> int:
     rec = args.frames or make_frames(sys.executable, work)
     frames_dir = rec / "frames"
     n = len(list(frames_dir.glob("*.png")))
