@@ -1,4 +1,4 @@
-"""The suite's end check: no test leaves a process or a listening port behind.
+"""The suite's end check: no test leaves a process or a listening port behind; Ctrl-C as a terminal has it.
 
 Tests start real children (the Rerun viewer, Chromium, Dask clusters, the
 jawgauge command itself). At the end of the session every child of this test
@@ -10,9 +10,22 @@ multiprocessing resource tracker and fork server.
 
 from __future__ import annotations
 
+import signal
 import time
 
 import pytest
+
+
+def pytest_configure(config):
+    """Children start with Ctrl-C as a terminal's foreground job has it.
+
+    A suite started in the background of a script (``cmd &``) inherits SIGINT ignored, and a
+    Python child keeps it ignored, so the tests that press Ctrl-C on a child (tests/test_faults.py)
+    would test the launcher, not the command. A handler set here makes every exec'd child start
+    with SIGINT at its default.
+    """
+    if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 #: children that Python itself keeps for the interpreter's lifetime and ends at exit
 _INTERPRETER_HELPERS = ("multiprocessing.resource_tracker", "multiprocessing.forkserver")
