@@ -538,6 +538,47 @@ def stop_child(proc: subprocess.Popen | None, timeout_s: float = 10.0) -> None:
     _signal_group(proc, signal.SIGKILL)  # helpers left in its group once it has gone
 
 
+def _processes_naming(marker: str) -> list[int]:
+    """Live processes whose command line contains ``marker`` (Linux ``/proc``; elsewhere none are found)."""
+    found = []
+    for entry in Path("/proc").glob("[0-9]*"):
+        try:
+            if marker.encode() in (entry / "cmdline").read_bytes():
+                found.append(int(entry.name))
+        except OSError:  # gone meanwhile, or not ours to read
+            continue
+    return [pid for pid in found if pid != os.getpid()]
+
+
+def end_stragglers(marker: str, timeout_s: float = 5.0) -> None:
+    """Wait for the processes naming ``marker`` to end, and end those still there after a second.
+
+    Chromium starts some helpers in process groups of their own, which :func:`stop_child` does not
+    reach; they end when they notice the browser has gone, and meanwhile still write into its profile.
+    """
+    t0 = time.monotonic()
+    while (pids := _processes_naming(marker)) and time.monotonic() - t0 < timeout_s:
+        if time.monotonic() - t0 > 1.0:
+            for pid in pids:
+                with contextlib.suppress(ProcessLookupError, PermissionError):
+                    os.kill(pid, signal.SIGKILL)
+        time.sleep(0.05)
+
+
+def _remove_tree(path: Path, attempts: int = 50) -> None:
+    """``shutil.rmtree(path)``, again while a helper that was just ended still adds files to it (ENOTEMPTY)."""
+    for k in range(attempts):
+        try:
+            shutil.rmtree(path)
+            return
+        except FileNotFoundError:
+            return
+        except OSError:
+            if k == attempts - 1:
+                raise
+            time.sleep(0.1)
+
+
 def check_rrd(path) -> dict:
     """``path`` is a readable .rrd holding a recording; returns its :func:`~jawgauge.rerun_log.rrd_info`.
 
@@ -617,8 +658,8 @@ def screenshot(rrd, out, config: ScreenshotConfig = ScreenshotConfig(), *, bluep
     out.parent.mkdir(parents=True, exist_ok=True)
 
     viewer = browser = devtools = None
-    with tempfile.TemporaryDirectory(prefix="jawgauge-shot-") as tmp:
-        tmp = Path(tmp)
+    tmp = Path(tempfile.mkdtemp(prefix="jawgauge-shot-"))
+    try:
         viewer_log, browser_log = tmp / "viewer.log", tmp / "chromium.log"
         try:
             viewer, grpc_port, web_port, viewer_alive = _start_viewer(rrd, blueprint, tmp, viewer_log, config)
@@ -638,6 +679,9 @@ def screenshot(rrd, out, config: ScreenshotConfig = ScreenshotConfig(), *, bluep
                 devtools.close()
             stop_child(browser)
             stop_child(viewer)
+            end_stragglers(str(tmp))  # Chromium's helpers outside its group still name its profile here
+    finally:
+        _remove_tree(tmp)
     return out
 
 

@@ -319,6 +319,10 @@ def test_sigterm_during_a_screenshot_ends_the_viewer_and_chromium(small_rrd, tmp
                 pass
         return any("chrom" in n for n in names)  # the viewer is up, Chromium started
 
+    import tempfile
+
+    shot_folders = lambda: set(Path(tempfile.gettempdir()).glob("jawgauge-shot-*"))  # noqa: E731
+    before = shot_folders()
     try:
         _wait_for(browser_started, 120, "the viewer and Chromium")
         started = _descendants(child.pid)
@@ -333,6 +337,8 @@ def test_sigterm_during_a_screenshot_ends_the_viewer_and_chromium(small_rrd, tmp
     _wait_for(lambda: not _still_running(started), 30,
               f"the viewer, Chromium and its helpers ({len(started)} processes) to end")
     assert not out.exists()
+    # its working folder (Chromium's profile) went with it: no helper outside Chromium's group wrote it back
+    assert shot_folders() <= before, shot_folders() - before
 
 
 # ------------------------------------------------------------------ 3. other libraries' terminal output
