@@ -163,6 +163,8 @@ def test_cli_sync_takes_the_lag_from_the_drive_torque(tmp_path, capsys):
     # evaluate on the synced recording: the torque route's lag σ (from its sync.json) moves each cycle's MAE,
     # by at most |dθe/dt|max·σ
     assert main(["evaluate", str(path), "--out", str(tmp_path / "ev")]) == 0
+    out = capsys.readouterr().out
+    assert "measured and synced them first" not in out and "from its sync.json" in out and "moves a cycle's MAE by up to" in out
     e = json.loads((tmp_path / "ev" / "evaluation.json").read_text())["recorded"][path.name]
     assert e["measured_by"] == "jaw.csv" and e["sync"]["from"] == "sync.json"
     shift = e["lag_mae_shift_deg"]

@@ -95,10 +95,17 @@ def _recorded(args, recs) -> int:
     baseline = load_recording(args.baseline) if args.baseline else None
     res = run_recorded_evaluation(recs, args.out, baseline=baseline, warmup_cycles=args.warmup_cycles or 0, overwrite=args.overwrite, rrd=args.rrd)
     for name, e in res["recorded"].items():
-        if e.get("sync"):
-            s = e["sync"]
+        s = e.get("sync")
+        if s and s.get("from"):  # its own jaw.csv, synced earlier by `jawgauge sync`
+            print(f"evaluate: {name}: jaw.csv on the clock that `jawgauge sync` fitted ({s.get('method')}, offset {s.get('offset_s', float('nan')) * 1e3:.3f} ms, "
+                  f"lag sigma {s.get('transmission_lag_sigma_s', 0.0) * 1e6:.0f} us, from its {s['from']})")
+        elif s:
             print(f"evaluate: {name} has frames but no jaw.csv: measured and synced them first ({s['method']}, offset {s['offset_s'] * 1e3:.3f} ms, "
                   f"drift {s['drift_ppm']:.2f} ppm) -> {Path(args.out) / s['jaw_csv']}")
+        if e.get("lag_mae_shift_deg"):
+            shift = e["lag_mae_shift_deg"]
+            print(f"evaluate: {name}: the lag's sigma ({shift['sigma_s'] * 1e6:.0f} us) moves a cycle's MAE by up to {shift['max']:.4f} deg "
+                  f"(the overall MAE by {shift['overall']:.4f} deg)")
     parts = []
     for name, e in res["recorded"].items():
         err = "" if e["err"] is None else (" (baseline)" if name == res["baseline"] else f" ERR {e['err']:.3f}")
