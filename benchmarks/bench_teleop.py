@@ -109,7 +109,7 @@ def print_loop(quick):
     print(HEAD)
     for scale in (0.25, 0.5, 1.0):
         _row(f"scale {scale:g}", [_session(_cfg(motion_scale=scale), s) for s in seeds])
-    print(f"\nC. against the tremor filter (scale 0.5)")
+    print("\nC. against the tremor filter (scale 0.5)")
     print(HEAD)
     for name, kw in (("none", dict(tremor_filter="none")), ("seed (butter(1, [8, 12]))", dict(tremor_filter="seed")),
                      ("butterworth order 2, 8-12 Hz", dict(tremor_filter="butterworth", filter_order=2, filter_band_hz=(8.0, 12.0))),
@@ -117,8 +117,8 @@ def print_loop(quick):
                      ("butterworth order 4, 7-13 Hz", dict(tremor_filter="butterworth", filter_order=4, filter_band_hz=(7.0, 13.0))),
                      ("WFLC-FLC canceller", dict(tremor_filter="wflc"))):
         _row(name, [_session(_cfg(**kw), s) for s in seeds])
-    print(f"\nD. against the zone's stiffness and damping (WFLC, scale 0.5; the hand: 0.5 kg, 200 N/m, 4 N s/m); "
-          f"zeta = contact damping ratio, crit = 2 sqrt(m (k_h + K)) - b")
+    print("\nD. against the zone's stiffness and damping (WFLC, scale 0.5; the hand: 0.5 kg, 200 N/m, 4 N s/m); "
+          "zeta = contact damping ratio, crit = 2 sqrt(m (k_h + K)) - b")
     print(HEAD)
     for K in (100.0, 300.0, 800.0):
         crit = critical_damping_n_s_per_m(K)

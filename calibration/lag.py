@@ -57,6 +57,12 @@ from scipy.ndimage import uniform_filter1d
 from .timesync import SyncConfig, SyncResult, estimate_clock_sync
 from .transmission import TransmissionLag
 
+#: defaults of the torque route (see :class:`TorqueLagConfig`): the share of the correction that may load pulleys
+#: before the jaw, the allowance for a lag that is no cable stretch (s), the torque's centred smoothing (s)
+MODEL_FRACTION = 0.3
+MODEL_FLOOR_S = 0.015
+TORQUE_SMOOTHING_S = 0.025
+
 __all__ = ["Compliance", "TorqueLag", "TorqueLagConfig", "identify_compliance", "identify_compliance_from_frames", "stretch_corrected_motor", "lag_from_torque", "sync_with_torque_lag"]
 
 
@@ -137,9 +143,9 @@ class TorqueLagConfig:
 
     compliance: Compliance
     torque_column: str = "spindle_torque_Nm"
-    model_fraction: float = 0.3
-    model_floor_s: float = 0.015
-    torque_smoothing_s: float = 0.025
+    model_fraction: float = MODEL_FRACTION
+    model_floor_s: float = MODEL_FLOOR_S
+    torque_smoothing_s: float = TORQUE_SMOOTHING_S
 
     def __post_init__(self):
         if self.torque_column not in ("spindle_torque_Nm", "load_torque_Nm"):
@@ -225,7 +231,7 @@ def identify_compliance(motor_deg, jaw_deg, torque_Nm, *, exclusion_travel_deg: 
 
 
 def identify_compliance_from_frames(t_cam_s, theta_deg, ok, drive_t_s, motor_angle_deg, torque_Nm, sync: SyncResult, *,
-                                    torque_smoothing_s: float = 0.025, **options) -> Compliance:
+                                    torque_smoothing_s: float = TORQUE_SMOOTHING_S, **options) -> Compliance:
     """The compliance from the camera's own angles, when nothing else gives it.
 
     The frames are put on the drive clock by an angle-method ``sync`` (known
@@ -239,15 +245,20 @@ def identify_compliance_from_frames(t_cam_s, theta_deg, ok, drive_t_s, motor_ang
     """
     tc, th = np.asarray(t_cam_s, dtype=float), np.asarray(theta_deg, dtype=float)
     okm = np.isfinite(th) if ok is None else (np.asarray(ok, dtype=bool) & np.isfinite(th))
-    td, tau = np.asarray(drive_t_s, dtype=float), np.asarray(torque_Nm, dtype=float)
-    n = int(round(torque_smoothing_s / float(np.median(np.diff(td))))) if td.size > 1 else 0
-    if n > 1:
-        tau = uniform_filter1d(tau, size=n, mode="nearest")
+    td = np.asarray(drive_t_s, dtype=float)
+    tau = _smoothed_torque(td, torque_Nm, torque_smoothing_s)
     t_drive = tc[okm] * (1 + sync.drift_ppm * 1e-6) + sync.offset_s
     inside = (t_drive >= td[0]) & (t_drive <= td[-1])
     t_drive = t_drive[inside]
     m = np.interp(t_drive, td, np.asarray(motor_angle_deg, dtype=float))
     return identify_compliance(m, th[okm][inside], np.interp(t_drive, td, tau), t_s=t_drive, **options)
+
+
+def _smoothed_torque(drive_t_s: np.ndarray, torque_Nm, smoothing_s: float) -> np.ndarray:
+    """The torque's centred moving average over ``smoothing_s`` (centred: it adds no lag); as it is below two samples."""
+    tau = np.asarray(torque_Nm, dtype=float)
+    n = int(round(smoothing_s / float(np.median(np.diff(drive_t_s))))) if smoothing_s > 0 and tau.size > 1 else 0
+    return uniform_filter1d(tau, size=n, mode="nearest") if n > 1 else tau
 
 
 def stretch_corrected_motor(motor_angle_deg, torque_Nm, compliance_deg_per_Nm: float):
@@ -260,8 +271,8 @@ def stretch_corrected_motor(motor_angle_deg, torque_Nm, compliance_deg_per_Nm: f
 
 
 def lag_from_torque(t_cam_s, theta_deg, ok, drive_t_s, motor_angle_deg, torque_Nm, compliance: Compliance, *,
-                    sigma_deg=None, config: SyncConfig = SyncConfig(), model_fraction: float = 0.3,
-                    model_floor_s: float = 0.015, torque_smoothing_s: float = 0.025,
+                    sigma_deg=None, config: SyncConfig = SyncConfig(), model_fraction: float = MODEL_FRACTION,
+                    model_floor_s: float = MODEL_FLOOR_S, torque_smoothing_s: float = TORQUE_SMOOTHING_S,
                     torque_column: str = "spindle_torque_Nm") -> TorqueLag:
     """The jaw's lag behind the motor that the measured torque's stretch explains, with its σ.
 
@@ -297,10 +308,7 @@ def lag_from_torque(t_cam_s, theta_deg, ok, drive_t_s, motor_angle_deg, torque_N
     if tau.shape != np.shape(motor_angle_deg) or not np.all(np.isfinite(tau)):
         raise ValueError(f"{torque_column}: needs one finite value per drive sample ({np.shape(motor_angle_deg)[0]}), "
                          f"has shape {tau.shape}" + ("" if np.all(np.isfinite(tau)) else " with non-finite values"))
-    if torque_smoothing_s > 0 and tau.size > 1:
-        n = int(round(torque_smoothing_s / float(np.median(np.diff(td)))))
-        if n > 1:
-            tau = uniform_filter1d(tau, size=n, mode="nearest")
+    tau = _smoothed_torque(td, tau, torque_smoothing_s)
     cfg = dataclasses.replace(config, method="angle", transmission_lag_s=0.0, transmission_lag_sigma_s=0.0)
     plain = estimate_clock_sync(t_cam_s, theta_deg, ok, drive_t_s, motor_angle_deg, sigma_deg, config=cfg)
     corrected = estimate_clock_sync(t_cam_s, theta_deg, ok, drive_t_s,

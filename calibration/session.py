@@ -53,7 +53,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import optimize
 
-from jawgauge.control.effects import EFFECTS, TRANSMISSION_ORDER, bouc_wen, delay_signal, play_operator, second_order_lag
+from jawgauge.control.effects import TRANSMISSION_ORDER, bouc_wen, delay_signal, play_operator, second_order_lag
 
 from .discrepancy import _savgol, motion_cycles, noise_level
 
@@ -299,11 +299,11 @@ def _bounds(key: str):
     raise KeyError(key)
 
 
-def _chain(model: SessionModel, run: SessionRun) -> np.ndarray:
-    """The modelled jaw at ``run.jaw_t_s`` before the run's own gain and offset."""
+def _through(model: SessionModel, run: SessionRun, effects) -> np.ndarray:
+    """The motor angle through the model's transmission effects among ``effects``, in the transmission's order, on ``run.t_s``."""
     x = run.motor_deg
     for e in TRANSMISSION_ORDER:
-        if e not in model.effects or e == "time_delay":
+        if e not in model.effects or e not in effects or e == "time_delay":
             continue
         if e == "backlash":
             x = varying_play(x, model.value("backlash.width_deg", run))
@@ -311,6 +311,12 @@ def _chain(model: SessionModel, run: SessionRun) -> np.ndarray:
             x = bouc_wen(run.t_s, x, model.value("hysteresis.amplitude_deg", run))
         elif e == "cable_elasticity":
             x = second_order_lag(run.t_s, x, model.value("cable_elasticity.natural_hz", run), model.value("cable_elasticity.damping_ratio", run))
+    return x
+
+
+def _chain(model: SessionModel, run: SessionRun) -> np.ndarray:
+    """The modelled jaw at ``run.jaw_t_s`` before the run's own gain and offset."""
+    x = _through(model, run, model.effects)
     if "time_delay" in model.effects:
         x = delay_signal(run.t_s, x, model.value("time_delay.delay_s", run))
     return np.interp(run.jaw_t_s, run.t_s, x)
@@ -486,14 +492,7 @@ def current_gaps(model: SessionModel | None, runs) -> dict:
     with_load = model is not None and all(r.load_abs_Nm is not None for r in runs)
     designs = []
     for r in runs:
-        jt = None
-        if model is not None:
-            x = r.motor_deg
-            if "backlash" in model.effects:
-                x = varying_play(x, model.value("backlash.width_deg", r))
-            if "hysteresis" in model.effects:
-                x = bouc_wen(r.t_s, x, model.value("hysteresis.amplitude_deg", r))
-            jt = x
+        jt = None if model is None else _through(model, r, ("backlash", "hysteresis"))  # the jaw's own motion, before the cable
         m = r.current_scored if r.current_scored is not None else slice(None)
         designs.append((_current_design(r, jt, with_load)[m], r.current_A[m]))
     out = {}

@@ -63,7 +63,7 @@ from scipy import signal
 
 from .kinematics3d import HOME_JOINTS_DEG, HybridArm, motor_commands_deg, solve_position, tip_position_mm
 from .safety import Operator, SphericalZone, critical_damping_n_s_per_m, dynamic_depth_bound_m, zone_force
-from .tremor import TREMOR_BAND_HZ, WFLC, StreamingFilter, butterworth_bandstop, check_rate, seed_bandstop, simulate_hand_motion, tf2sos
+from .tremor import TREMOR_BAND_HZ, WFLC, StreamingFilter, butterworth_bandstop, check_rate, seed_bandstop, simulate_hand_motion, slow_lag, tf2sos
 
 __all__ = [
     "TREMOR_FILTERS",
@@ -81,6 +81,7 @@ __all__ = [
     "best_lag_s",
     "static_depth_m",
     "zone_depths",
+    "in_slave_frame",
 ]
 
 TREMOR_FILTERS = ("seed", "butterworth", "wflc", "none")
@@ -230,6 +231,10 @@ class _Loop:
             v = df * self.cfg.rate_hz
         return r, self.force(m, v, clutch)
 
+    def record(self, r, f) -> tuple:
+        """This sample's row of the run: the reference and command after it, the IK's result, the force."""
+        return (self.reference.copy(), self.command.copy(), r.joint_deg, r.position_mm, f, r.reached, r.singular)
+
 
 @dataclass(frozen=True)
 class TeleopRun:
@@ -253,9 +258,10 @@ class TeleopRun:
         return len(self.t_s)
 
 
-def _collect(t, master, clutch, rows):
+def _teleop_run(t, master, clutch, rows, config: TeleopConfig) -> TeleopRun:
+    """The run from the loop's rows (:meth:`_Loop.record`), the motor commands from its joints."""
     ref, cmd, q, tip, f, reached, sing = (np.array(v) for v in zip(*rows))
-    return ref, cmd, q, tip, f, reached.astype(bool), sing.astype(bool)
+    return TeleopRun(t, master, clutch, ref, cmd, q, motor_commands_deg(q, config.arm), tip, f, reached.astype(bool), sing.astype(bool))
 
 
 def run_teleop(t_s, master_m, clutch, config: TeleopConfig = TeleopConfig()) -> TeleopRun:
@@ -279,10 +285,8 @@ def run_teleop(t_s, master_m, clutch, config: TeleopConfig = TeleopConfig()) -> 
     loop = _Loop(config, m[0])
     rows = []
     for k in range(len(t)):
-        r, f = loop.step(m[k], c[k])
-        rows.append((loop.reference.copy(), loop.command.copy(), r.joint_deg, r.position_mm, f, r.reached, r.singular))
-    ref, cmd, q, tip, f, reached, sing = _collect(t, m, c, rows)
-    return TeleopRun(t, m, c, ref, cmd, q, motor_commands_deg(q, config.arm), tip, f, reached, sing)
+        rows.append(loop.record(*loop.step(m[k], c[k])))
+    return _teleop_run(t, m, c, rows, config)
 
 
 # ------------------------------------------------------------------ the simulated operator
@@ -376,16 +380,20 @@ def simulate_operator(plan: ReachPlan, config: TeleopConfig, rng: np.random.Gene
         hand[k] = x
         master[k] = x + tremor[k]
         r, f = loop.step(master[k], plan.clutch[k])
-        rows.append((loop.reference.copy(), loop.command.copy(), r.joint_deg, r.position_mm, f, r.reached, r.singular))
+        rows.append(loop.record(r, f))
         u = operator.stiffness_n_per_m * plan.intent_m[k] + f  # the force is held until the next sample
         state = Ad @ np.vstack([x, v]) + Bd @ u[None, :]
         x, v = state[0].copy(), state[1].copy()
-    ref, cmd, q, tip, f, reached, sing = _collect(t, master, plan.clutch, rows)
-    run = TeleopRun(t, master, plan.clutch.copy(), ref, cmd, q, motor_commands_deg(q, config.arm), tip, f, reached, sing)
-    return OperatorSession(plan, hand, tremor, run, operator)
+    return OperatorSession(plan, hand, tremor, _teleop_run(t, master, plan.clutch.copy(), rows, config), operator)
 
 
 # ------------------------------------------------------------------ figures
+def in_slave_frame(run: TeleopRun, position_m, config: TeleopConfig) -> np.ndarray:
+    """Where the reference would be with the master at ``position_m`` (N, 3, master frame, m) instead, with the same
+    clutch anchoring: r + scale·R·(x − master), slave frame, mm (the intent's or the hand's path beside the reference)."""
+    return run.reference_mm + config.motion_scale * ((np.asarray(position_m, float) - run.master_m) @ config.R.T) * 1e3
+
+
 def static_depth_m(intent_depth_m: float, *, hand_stiffness_n_per_m: float, zone_stiffness_n_per_m: float) -> float:
     """The depth a steady push settles at: the hand's spring and the zone's in series, k_h·d/(k_h + K).
 
@@ -408,8 +416,7 @@ def zone_depths(session: OperatorSession, config: TeleopConfig) -> list[dict]:
     residual tremor. Neither tremor effect is a term of the bound.
     """
     run, plan = session.run, session.plan
-    to_slave = lambda x: run.reference_mm + config.motion_scale * ((x - run.master_m) @ config.R.T) * 1e3
-    intent, hand = to_slave(plan.intent_m), to_slave(session.hand_m)
+    intent, hand = in_slave_frame(run, plan.intent_m, config), in_slave_frame(run, session.hand_m, config)
     K, C = config.zone_stiffness_n_per_m, config.zone_damping_n_s_per_m
     out = []
     for zone in config.zones:
@@ -446,15 +453,11 @@ def band_power(x, rate_hz: float, band_hz=TREMOR_BAND_HZ) -> float:
 
 
 def best_lag_s(t_s, reference, output, *, slow_hz: float = 3.0, max_s: float = 0.1, step_s: float = 0.0005, rate_hz: float | None = None) -> float:
-    """The lag that best aligns ``output``'s slow part (below ``slow_hz``) with ``reference``'s (s; positive: output late)."""
+    """The lag that best aligns ``output``'s slow part (below ``slow_hz``) with ``reference``'s (s; positive: output late):
+    :func:`jawgauge.control.tremor.slow_lag`, the tremor bench's delay."""
     t = np.asarray(t_s, float)
     rate = rate_hz or 1.0 / float(np.median(np.diff(t)))
-    lp = signal.butter(4, slow_hz, fs=rate, output="sos")
-    a = signal.sosfiltfilt(lp, np.asarray(reference, float).reshape(len(t), -1), axis=0)
-    b = signal.sosfiltfilt(lp, np.asarray(output, float).reshape(len(t), -1), axis=0)
-    lags = np.arange(-0.02, max_s, step_s)
-    errs = [np.mean(np.sum((b - np.column_stack([np.interp(t - lag, t, col) for col in a.T])) ** 2, axis=1)) for lag in lags]
-    return float(lags[int(np.argmin(errs))])
+    return slow_lag(t, reference, output, rate_hz=rate, slow_hz=slow_hz, max_s=max_s, step_s=step_s)[0]
 
 
 @dataclass(frozen=True)

@@ -71,6 +71,7 @@ __all__ = [
     "simulate_hand_motion",
     "FilterScore",
     "score_filter",
+    "slow_lag",
 ]
 
 #: the seed's printed coefficients (§2.4.1), minus signs of b1 and a1 restored
@@ -406,10 +407,28 @@ def score_filter(motion: HandMotion, output_m, *, rate_hz: float, skip_s: float 
     bp = signal.butter(4, band_hz, btype="bandpass", fs=rate_hz, output="sos")
     resid = signal.sosfiltfilt(bp, y)[keep]
     before = signal.sosfiltfilt(bp, motion.position_m)[keep]
+    lag, err = slow_lag(motion.t_s, motion.voluntary_m, y, rate_hz=rate_hz, slow_hz=slow_hz, max_s=max_delay_s, keep=keep)
+    return FilterScore(float(1.0 - np.std(resid) / np.std(before)), float(lag * 1e3), err, float(np.std(resid)))
+
+
+def slow_lag(t_s, reference, output, *, rate_hz: float, slow_hz: float = 3.0, max_s: float = 0.1, step_s: float = 0.0005, keep=None):
+    """The lag that best aligns ``output``'s slow part with ``reference``'s, and the RMS distance left at it.
+
+    Both (N,) or (N, d) on ``t_s`` go through the same zero-phase low-pass below ``slow_hz`` (so only the
+    output's own error is left); lags from −20 ms to ``max_s`` in steps of ``step_s`` (s; positive: the output
+    late); the distance is over the samples ``keep`` (all by default), summed over columns.
+
+    >>> t = np.arange(0, 10, 0.01); x = np.sin(2 * np.pi * 0.5 * t)
+    >>> round(slow_lag(t, x, np.sin(2 * np.pi * 0.5 * (t - 0.03)), rate_hz=100.0)[0], 4)
+    0.03
+    """
+    t = np.asarray(t_s, float)
+    keep = np.ones(len(t), bool) if keep is None else np.asarray(keep, bool)
     lp = signal.butter(4, slow_hz, fs=rate_hz, output="sos")
-    slow, slow_true = signal.sosfiltfilt(lp, y), signal.sosfiltfilt(lp, motion.voluntary_m)  # the same low-pass on both: only the filter's own error is left
-    lags = np.arange(-0.02, max_delay_s, 0.0005)
-    t = motion.t_s
-    errs = [np.sqrt(np.mean((slow[keep] - np.interp(t[keep] - lag, t, slow_true)) ** 2)) for lag in lags]
+    a = signal.sosfiltfilt(lp, np.asarray(reference, float).reshape(len(t), -1), axis=0)
+    b = signal.sosfiltfilt(lp, np.asarray(output, float).reshape(len(t), -1), axis=0)
+    lags = np.arange(-0.02, max_s, step_s)
+    errs = [np.sqrt(np.mean(np.sum((b[keep] - np.column_stack([np.interp(t[keep] - lag, t, col) for col in a.T])) ** 2, axis=1)))
+            for lag in lags]
     k = int(np.argmin(errs))
-    return FilterScore(float(1.0 - np.std(resid) / np.std(before)), float(lags[k] * 1e3), float(errs[k]), float(np.std(resid)))
+    return float(lags[k]), float(errs[k])

@@ -11,7 +11,7 @@ import pytest
 from jawgauge.calibration.repeatability import find_dwells, pose_statistics, read_trajectory, repeatability, trajectory_repeatability
 from jawgauge.cli import main
 from jawgauge.frames import write_image_folder
-from jawgauge.io import InputError, ParameterError, write_csv
+from jawgauge.io import ParameterError, write_csv
 from jawgauge.validation.markers import MarkerScene, facing_rvec, render_sequence
 from jawgauge.validation.trajectories import iso_rp_m, population_rp_m, visit_targets
 from jawgauge.vision.camera import CameraModel

@@ -16,7 +16,7 @@ from jawgauge.cli import main
 from jawgauge.control.safety import SphericalZone
 from jawgauge.control.teleop import TeleopConfig, default_zone, loop_figures, reach_and_grasp, rotation_about_z, run_teleop, simulate_operator
 from jawgauge.io import InputError
-from jawgauge.pipeline.teleop import read_master_csv, run_teleop_step, write_master_csv
+from jawgauge.pipeline.teleop import read_master_csv, write_master_csv
 from jawgauge.rerun_log import read_rrd
 
 

@@ -49,7 +49,7 @@ def add_diagnose_options(p) -> None:
 
 
 def run(args) -> int:
-    from ..pipeline.diagnose import format_params, format_runners_up, read_start_model, run_diagnosis
+    from ..pipeline.diagnose import format_params, format_runners_up, run_diagnosis
 
     if len(args.recording) > 1:
         return run_session(args)

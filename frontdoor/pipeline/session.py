@@ -112,18 +112,26 @@ def _gap(angle, current):
     return {"angle_rms_deg": None if angle is None else float(angle), "current_rms_A": None if current is None else float(current)}
 
 
-def _single_model_dict(sel) -> dict:
-    """The session's model as a single-run ``model`` (values at the session's mean conditions) plus how they vary."""
-    effects = []
-    ref = {k: p["base"] for k, p in sel.model.params.items()}  # the values at the session's mean conditions
-    for e in sel.model.effects:
-        params = {k.split(".")[1]: float(v) for k, v in ref.items() if k.startswith(e + ".")}
+def _single_run_effects(effects, values: dict) -> list:
+    """A single-run model's ``effects`` list from each effect's parameter values (a session has no hysteresis shape: 0.5)."""
+    out = []
+    for e in effects:
+        params = {n: float(v) for n, v in values[e].items()}
         if e == "hysteresis":
             params.setdefault("shape", 0.5)
-        effects.append({"effect": e, "params": params})
+        out.append({"effect": e, "params": params})
+    return out
+
+
+def _single_model_dict(sel) -> dict:
+    """The session's model as a single-run ``model`` (values at the session's mean conditions) plus how they vary."""
+    at_mean = {}  # base: the values at the session's mean conditions
+    for k, p in sel.model.params.items():
+        e, n = k.split(".")
+        at_mean.setdefault(e, {})[n] = p["base"]
     return {
         "baseline": "rigid",
-        "effects": effects,
+        "effects": _single_run_effects(sel.model.effects, at_mean),
         "offset_deg": 0.0,
         "current_coef": {},
         "structure": "jaw = " + " -> ".join(["motor"] + list(sel.model.effects)) + " (each run its own gain and offset_deg)",
@@ -131,7 +139,9 @@ def _single_model_dict(sel) -> dict:
     }
 
 
-def _build_report(sel, runs, alone: dict, loro_current: dict, rigid_current: dict, notes) -> dict:
+def _build_report(sel, runs, alone: dict, plain, alone_params: dict, loro_current: dict, rigid_current: dict, notes) -> dict:
+    """diagnosis.json of a session; ``alone``: run name → its single-run verdict and path, ``plain``: the plain play's LORO
+    result (or None), ``alone_params``: run name → the model's parameters fitted on that run alone."""
     rigid_score = sel.rigid_score
     final_score = sel.loro.score
     found = []
@@ -153,7 +163,7 @@ def _build_report(sel, runs, alone: dict, loro_current: dict, rigid_current: dic
             "conditions": {**r.conditions, **({"load_torque_abs_mean_Nm": r.mean_variable("load_torque_Nm")} if r.load_abs_Nm is not None else {})},
             "gap_before": _gap(sel.rigid[r.name], rigid_current.get(r.name)),
             "gap_after": _gap(sel.loro.gaps[r.name], loro_current.get(r.name)),
-            "plain_play": _gap(alone["_plain"].gaps[r.name], None) if alone.get("_plain") else None,
+            "plain_play": _gap(plain.gaps[r.name], None) if plain is not None else None,
             "verdict_alone": alone.get(r.name, {}).get("verdict"),
             "diagnosis_alone": alone.get(r.name, {}).get("path"),
         })
@@ -165,7 +175,7 @@ def _build_report(sel, runs, alone: dict, loro_current: dict, rigid_current: dic
             "base": p["base"], "slope": p["slope"], "x_ref": p["x_ref"],
             "per_run": {r.name: {"session": sel.model.at_run(r)[e][n],
                                  "held_out_fit": sel.loro.folds[r.name].at_run(r)[e][n] if r.name in sel.loro.folds else None,
-                                 "alone": alone.get("_params", {}).get(r.name, {}).get(e, {}).get(n)} for r in runs},
+                                 "alone": alone_params.get(r.name, {}).get(e, {}).get(n)} for r in runs},
         }
     return {
         "format": FORMAT,
@@ -280,11 +290,10 @@ def run_session_diagnosis(recordings, out, *, scheduler=None, workers=None, max_
                     raise InputError(None, f"cannot diagnose the session ({exc})", "pass three or more runs of one instrument, each with several reversals") from None
                 raise exc
             sel = holder["sel"]
-            alone_rows["_plain"] = holder["plain"]
-            alone_rows["_params"] = {r.name: alone_parameters(sel.model, r) for r in runs} if sel.model.effects else {}
+            alone_params = {r.name: alone_parameters(sel.model, r) for r in runs} if sel.model.effects else {}
             cur_before = current_gaps(None, runs)
             cur_after = current_gaps(sel.model, runs) if sel.model.effects else cur_before
-            report = _build_report(sel, runs, alone_rows, cur_after, cur_before, notes)
+            report = _build_report(sel, runs, alone_rows, holder["plain"], alone_params, cur_after, cur_before, notes)
             diag = SessionDiagnosis(report, sel, tuple(runs), tuple(recs))
             diag.write(tmp)
     return diag
@@ -317,15 +326,7 @@ def session_model_for(doc: dict, recording, *, source=None):
         if not isinstance(rec.meta.get(v), (int, float)):
             raise InputError(rec.path / "meta.json" if rec.path else None, f"it has no {v}, which the session model's parameters depend on",
                              f"add \"{v}\" to meta.json, or use a single-run model")
-    run = recording_run(rec)
-    values = smodel.at_run(run)
-    eff = []
-    for e in smodel.effects:
-        p = dict(values[e])
-        if e == "hysteresis":
-            p.setdefault("shape", 0.5)
-        eff.append({"effect": e, "params": p})
-    return model_from_dict({**m, "effects": eff}, source=source)
+    return model_from_dict({**m, "effects": _single_run_effects(smodel.effects, smodel.at_run(recording_run(rec)))}, source=source)
 
 
 # ------------------------------------------------------------------ figures and Rerun

@@ -39,14 +39,15 @@ import numpy as np
 
 from ..control.kinematics3d import end_pose, joint_frames, tip_position_mm
 from ..control.safety import Operator
-from ..control.teleop import TeleopConfig, TeleopRun, loop_figures, reach_and_grasp, run_teleop, simulate_operator, zone_depths
+from ..control.teleop import TeleopConfig, TeleopRun, in_slave_frame, loop_figures, reach_and_grasp, run_teleop, simulate_operator, zone_depths
 from ..frames import write_image_folder
-from ..io import InputError, atomic_directory, check_outside_input, read_csv_columns, write_csv, write_json
+from ..io import InputError, atomic_directory, atomic_write_bytes, check_outside_input, read_csv_columns, write_csv, write_json
 from ..report import JsonReport
 from ..rerun_log import WORLD, open_run_log, spatial_blueprint, viewer_image
 from ..validation.markers import MarkerScene, degrade, facing_rvec, render_marker
 from ..vision.camera import CameraModel
 from ..vision.markers import MarkerConfig
+from .figures import png_bytes, pyplot
 from .filter_tremor import check_uniform_rate
 from .scene import log_moving_point, log_zone
 from .track_markers import track_input
@@ -76,10 +77,6 @@ class MasterScene:
         t = -R_cb @ centre
         cam = CameraModel.ideal(tuple(self.image_size), self.focal_px)
         return cam.with_plane(cv2.Rodrigues(R_cb)[0].ravel(), t)
-
-
-def _report(d: dict) -> "TeleopReport":
-    return TeleopReport(d)
 
 
 @dataclass(frozen=True, eq=False)
@@ -145,11 +142,6 @@ def _frames(rv, tv, scene: MasterScene, camera: CameraModel, rng):
         yield degrade(img, blur_px=scene.blur_px, noise_dn=scene.noise_dn, rng=rng)
 
 
-def _intent_in_slave(run: TeleopRun, intent_m, config: TeleopConfig) -> np.ndarray:
-    """Where the reference would be with the master at ``intent_m`` instead (the same clutch anchoring): r + scale·R·(intent − master), mm."""
-    return run.reference_mm + config.motion_scale * ((np.asarray(intent_m, float) - run.master_m) @ config.R.T) * 1e3
-
-
 def run_teleop_step(master_csv, out_dir, config: TeleopConfig = TeleopConfig(), *, simulate_seed: int | None = None, duration_s: float | None = None,
                     scene: MasterScene = MasterScene(), camera_fps: float = 50.0, operator: Operator = Operator(), rrd: bool = True,
                     overwrite: bool = False, show_progress: bool | None = None) -> TeleopReport:
@@ -212,7 +204,7 @@ def _make_report(run: TeleopRun, config: TeleopConfig, scene: MasterScene, camer
                                   "n_samples": int(good.sum()), "zone_depth_mm": []}
     consistency["true_slave"] = loop_figures(run.t_s, run.reference_mm, run.slave_mm, rate_hz=config.rate_hz, zones=config.zones).to_dict()
     if session is not None:  # against the scaled master without its tremor (the hand's own motion): what the filter should leave
-        voluntary = _intent_in_slave(run, session.hand_m, config)
+        voluntary = in_slave_frame(run, session.hand_m, config)
         d_tr = np.linalg.norm(tracked[good] - voluntary[idx][good], axis=1)
         d_sl = np.linalg.norm(run.slave_mm - voluntary, axis=1)
         consistency["tremor_free"] = {"tracked_rms_mm": float(np.sqrt(np.mean(d_tr ** 2))) if len(d_tr) else math.nan,
@@ -274,15 +266,7 @@ def _write_slave_csv(path, run: TeleopRun, idx, tracked) -> None:
 
 
 def _plot(path, run: TeleopRun, idx, tracked, config: TeleopConfig) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from ..io import atomic_write_bytes
-    import io
-
-    fig, axes = plt.subplots(4, 1, figsize=(9, 10), sharex=True)
+    fig, axes = pyplot().subplots(4, 1, figsize=(9, 10), sharex=True)
     for a, axis in enumerate("xyz"):
         ax = axes[a]
         ax.plot(run.t_s, run.reference_mm[:, a], lw=0.8, label="scaled master (reference)")
@@ -297,10 +281,7 @@ def _plot(path, run: TeleopRun, idx, tracked, config: TeleopConfig) -> None:
     axes[3].set_xlabel("t (s)")
     axes[3].legend(fontsize=8)
     fig.suptitle(f"teleop: scale {config.motion_scale:g}, {config.tremor_filter} filter")
-    buf = io.BytesIO()
-    fig.savefig(buf, format="png", dpi=90)
-    plt.close(fig)
-    atomic_write_bytes(path, buf.getvalue())
+    atomic_write_bytes(path, png_bytes(fig, dpi=90))
 
 
 def _log_rrd(path, run: TeleopRun, idx, tracked, config: TeleopConfig, camera: CameraModel, frames_dir, session) -> None:
