@@ -13,11 +13,15 @@ B-D. The simulated reach-and-grasp (control.teleop.reach_and_grasp: reach, grasp
    depth, and the dynamic bound k_h d int|h| + m v0 max h of a hand arriving at speed v0
    (control.safety.dynamic_depth_bound_m, control.teleop.zone_depths). Mean over seeds, the
    spread (max - min) in brackets. The zone's damping C is by default critical for the hand (27.6 N s/m).
-   B: against the motion scale (WFLC); C: against the tremor filter (scale 0.5); D: against the zone's
-   stiffness K and damping C (WFLC, scale 0.5).
+   B: against the motion scale (WFLC); C: against the tremor filter (scale 1, the command's default); D: against
+   the zone's stiffness K and damping C (WFLC, scale 1). B-D are the seed's scheme: the zone's force on the master alone.
+F. The zone's depth limit (control.safety.hold_within): the slave held at the task's static depth, stated before the
+   run (control.teleop.task_static_depth_m: k_h d / (k_h + K) of the plan's intent, without tremor), beside the force
+   alone, per scale; the slave's depth against the stated depth and against the run's own static depth.
 E. Through the user's path: `jawgauge teleop --simulate SEED --out DIR` (the slave's 12 mm marker rendered at
    50 fps from 0.2 m, tracked by the track-markers step in the slave's base frame); teleop.json's figures
-   for the tracked path beside the true slave path (the shortcut), and the tracker's own error.
+   for the tracked path beside the true slave path (the shortcut), and the tracker's own error; the command holds the
+   slave at the task's static depth by default (--zone-depth-mm static).
 
 There is no "before": the loop and the 3-D kinematics are new (main at 19b0744 has neither).
 
@@ -40,7 +44,7 @@ import numpy as np
 
 from jawgauge.control.kinematics3d import HOME_JOINTS_DEG, HybridArm, motor_commands_deg, round_trip_error_mm, solve_position, tip_from_motors_mm, tip_position_mm
 from jawgauge.control.safety import contact_damping_ratio, critical_damping_n_s_per_m
-from jawgauge.control.teleop import TeleopConfig, default_zone, loop_figures, reach_and_grasp, simulate_operator, zone_depths
+from jawgauge.control.teleop import TeleopConfig, default_zone, loop_figures, reach_and_grasp, simulate_operator, task_static_depth_m, zone_depths
 from jawgauge.validation import arm3d
 
 ARM = HybridArm()
@@ -109,7 +113,7 @@ def print_loop(quick):
     print(HEAD)
     for scale in (0.25, 0.5, 1.0):
         _row(f"scale {scale:g}", [_session(_cfg(motion_scale=scale), s) for s in seeds])
-    print("\nC. against the tremor filter (scale 0.5)")
+    print(f"\nC. against the tremor filter (scale {TeleopConfig().motion_scale:g})")
     print(HEAD)
     for name, kw in (("none", dict(tremor_filter="none")), ("seed (butter(1, [8, 12]))", dict(tremor_filter="seed")),
                      ("butterworth order 2, 8-12 Hz", dict(tremor_filter="butterworth", filter_order=2, filter_band_hz=(8.0, 12.0))),
@@ -117,7 +121,7 @@ def print_loop(quick):
                      ("butterworth order 4, 7-13 Hz", dict(tremor_filter="butterworth", filter_order=4, filter_band_hz=(7.0, 13.0))),
                      ("WFLC-FLC canceller", dict(tremor_filter="wflc"))):
         _row(name, [_session(_cfg(**kw), s) for s in seeds])
-    print("\nD. against the zone's stiffness and damping (WFLC, scale 0.5; the hand: 0.5 kg, 200 N/m, 4 N s/m); "
+    print(f"\nD. against the zone's stiffness and damping (WFLC, scale {TeleopConfig().motion_scale:g}; the hand: 0.5 kg, 200 N/m, 4 N s/m); "
           "zeta = contact damping ratio, crit = 2 sqrt(m (k_h + K)) - b")
     print(HEAD)
     for K in (100.0, 300.0, 800.0):
@@ -129,6 +133,31 @@ def print_loop(quick):
     for C in (2.0, None):
         cfg = _cfg(zone_damping_n_s_per_m=C)
         _row(f"K 300, C {cfg.zone_damping_n_s_per_m:.1f}, no tremor", [_session(cfg, s, tremor_rms_m=0.0) for s in seeds])
+
+
+def print_held(quick):
+    seeds = [0] if quick else [0, 1, 2]
+    print(f"\nF. the zone's depth limit at the task's static depth, stated before the run, beside the force alone (WFLC, {len(seeds)} seed(s))")
+    print(f"{'':22s} {'RMS mm':>7s} {'max mm':>7s} {'removed':>8s} {'slave depth':>12s} {'stated':>7s} {'run static':>11s} {'held':>6s}  verdicts (all seeds)")
+    for scale in (0.5, 1.0):
+        cfg = TeleopConfig(motion_scale=scale)
+        zone = default_zone(cfg)
+        plan = reach_and_grasp(cfg)
+        stated = task_static_depth_m(plan, TeleopConfig(motion_scale=scale, zones=(zone,)), zone)
+        for name, limit in (("force alone", None), ("held at stated depth", stated)):
+            c = TeleopConfig(motion_scale=scale, zones=(default_zone(cfg, depth_limit_m=limit),))
+            rows = []
+            for sd in seeds:
+                ses = simulate_operator(plan, c, np.random.default_rng(sd))
+                r = ses.run
+                f = loop_figures(r.t_s, r.reference_mm, r.slave_mm, rate_hz=c.rate_hz, zones=c.zones)
+                z = zone_depths(ses, c)[0]
+                rows.append([f.rms_mm, f.max_mm, 100 * f.tremor_power_removed, z["slave_depth_mm"], z["static_depth_mm"], r.held.sum()])
+            a = np.array(rows)
+            within = "slave<=stated" if np.all(a[:, 3] <= stated * 1e3 + 1e-6) else "SLAVE>STATED"
+            run_static = "slave<=run static" if np.all(a[:, 3] <= a[:, 4] + 1e-9) else "SLAVE>RUN STATIC"
+            print(f"scale {scale:g}, {name:20s} {a[:, 0].mean():7.3f} {a[:, 1].mean():7.3f} {a[:, 2].mean():7.1f}% {a[:, 3].max():12.3f} "
+                  f"{stated * 1e3:7.3f} {a[:, 4].min():11.3f} {a[:, 5].mean():6.0f}  {within} {run_static}  (depth: the seeds' max; run static: their min)")
 
 
 def print_markers(quick):
@@ -150,6 +179,9 @@ def print_markers(quick):
             print(f"      against the scaled master without its tremor: tracked {v['tracked_rms_mm']:.3f} mm RMS (max {v['tracked_max_mm']:.3f}), "
                   f"true slave {v['true_slave_rms_mm']:.3f} (max {v['true_slave_max_mm']:.3f})")
             z = rep["zones"][0]
+            excess = z["tracked_depth_mm"] - z["depth_limit_mm"]
+            print(f"      held: limit {z['depth_limit_mm']:.3f} mm (the task's static depth) in {z['held_samples']} samples; true slave "
+                  f"{'within' if z['within_depth_limit'] else 'BEYOND'}; tracked {excess:+.3f} mm against it (tracker error RMS {te['rms']:.3f} mm)")
             print(f"      zone: tracked depth {z['tracked_depth_mm']:.3f} mm, true {z['slave_depth_mm']:.3f} mm, hand {z['hand_depth_mm']:.3f} mm; "
                   f"static {z['static_depth_mm']:.3f} mm (true slave {'within' if z['within_static_depth'] else 'BEYOND'}, tracked "
                   f"{'within' if z['tracked_within_static_depth'] else 'BEYOND'}), dynamic {z['dynamic_depth_mm']:.3f} mm "
@@ -163,6 +195,7 @@ def main():
     t0 = time.perf_counter()
     print_kinematics(args.quick)
     print_loop(args.quick)
+    print_held(args.quick)
     print_markers(args.quick)
     print(f"\n({time.perf_counter() - t0:.0f} s)")
 

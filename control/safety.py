@@ -58,6 +58,7 @@ __all__ = [
     "SphericalZone",
     "LinearZone",
     "zone_force",
+    "hold_within",
     "Operator",
     "PushResult",
     "simulate_push",
@@ -74,17 +75,28 @@ def _points(x) -> np.ndarray:
     return p.reshape(1, 3) if p.ndim == 1 else p.reshape(-1, 3)
 
 
+def _check_depth_limit(depth_limit_m) -> None:
+    if depth_limit_m is not None and not (np.isfinite(depth_limit_m) and depth_limit_m >= 0):
+        raise ValueError(f"a zone's depth limit must be >= 0 metres (or None for none), got {depth_limit_m}")
+
+
 @dataclass(frozen=True)
 class SphericalZone:
-    """A sphere the hand must stay inside (metres)."""
+    """A sphere the hand must stay inside (metres).
+
+    ``depth_limit_m``: the depth outside the zone a teleoperated slave is never commanded beyond
+    (:func:`hold_within`; ``None``: no limit, the force on the master alone, as in the seed).
+    """
 
     centre_m: tuple
     radius_m: float
+    depth_limit_m: float | None = None
 
     def __post_init__(self):
         object.__setattr__(self, "centre_m", tuple(float(v) for v in np.ravel(self.centre_m)))
         if len(self.centre_m) != 3 or not (self.radius_m > 0):
             raise ValueError("a spherical zone needs a 3-D centre and a positive radius")
+        _check_depth_limit(self.depth_limit_m)
 
     @classmethod
     def from_points(cls, centre_m, surface_m) -> "SphericalZone":
@@ -102,17 +114,20 @@ class SphericalZone:
 
 @dataclass(frozen=True)
 class LinearZone:
-    """A segment from ``a_m`` to ``b_m`` the hand must stay on, within ``tolerance_m`` (metres)."""
+    """A segment from ``a_m`` to ``b_m`` the hand must stay on, within ``tolerance_m`` (metres);
+    ``depth_limit_m`` as for :class:`SphericalZone`."""
 
     a_m: tuple
     b_m: tuple
     tolerance_m: float = 0.0
+    depth_limit_m: float | None = None
 
     def __post_init__(self):
         object.__setattr__(self, "a_m", tuple(float(v) for v in np.ravel(self.a_m)))
         object.__setattr__(self, "b_m", tuple(float(v) for v in np.ravel(self.b_m)))
         if len(self.a_m) != 3 or len(self.b_m) != 3 or np.allclose(self.a_m, self.b_m) or self.tolerance_m < 0:
             raise ValueError("a linear zone needs two distinct 3-D points and a tolerance >= 0")
+        _check_depth_limit(self.depth_limit_m)
 
     def nearest(self, x_m) -> np.ndarray:
         """The nearest point of the segment to each position, (N, 3)."""
@@ -133,6 +148,23 @@ class LinearZone:
         r = np.linalg.norm(d, axis=1, keepdims=True)
         out = np.clip(r - self.tolerance_m, 0.0, None)
         return np.where(r > 0, d / np.where(r > 0, r, 1.0), 0.0) * out
+
+
+def hold_within(zone, x_m, depth_m: float) -> np.ndarray:
+    """Each position moved back along its penetration P until it is at most ``depth_m`` outside the zone, (N, 3).
+
+    Positions within the depth are returned as they are.
+
+    Examples
+    --------
+    >>> hold_within(SphericalZone((0, 0, 0), 0.05), [[0.06, 0, 0], [0.0505, 0, 0]], 0.001).round(6).tolist()
+    [[0.051, 0.0, 0.0], [0.0505, 0.0, 0.0]]
+    """
+    x = _points(x_m)
+    P = zone.penetration(x)
+    depth = np.linalg.norm(P, axis=1, keepdims=True)
+    excess = np.clip(depth - float(depth_m), 0.0, None)
+    return x - np.where(depth > 0, P / np.where(depth > 0, depth, 1.0), 0.0) * excess
 
 
 def zone_force(zone, x_m, v_m_per_s, *, stiffness_n_per_m: float, damping_n_s_per_m: float, damping: str = "full") -> np.ndarray:

@@ -26,7 +26,12 @@ At the master's rate (the seed's Omega.7: 100 Hz), every sample k:
    brought back to the master (Rᵀ·P/scale), V is the master's backward-difference
    velocity, and the force goes to the master (zero while the clutch is open).
    ``zone_on="filtered"`` takes P at the slave's command and V from the
-   filtered increments instead.
+   filtered increments instead. A zone with a ``depth_limit_m`` also holds the
+   slave: a command deeper than that outside it is moved back to that depth
+   (:func:`jawgauge.control.safety.hold_within`) and re-anchored there, before
+   the inverse kinematics. The force alone cannot keep the slave within the
+   static depth of a push: a hand that arrives at speed overshoots it, and the
+   filter's residual tremor adds to it (``benchmarks/bench_teleop.py``).
 
 :func:`run_teleop` runs a recorded master trajectory (the force is computed
 and returned, but cannot act on a recording); :func:`simulate_operator` closes
@@ -62,7 +67,7 @@ import numpy as np
 from scipy import signal
 
 from .kinematics3d import HOME_JOINTS_DEG, HybridArm, motor_commands_deg, solve_position, tip_position_mm
-from .safety import Operator, SphericalZone, critical_damping_n_s_per_m, dynamic_depth_bound_m, zone_force
+from .safety import Operator, SphericalZone, critical_damping_n_s_per_m, dynamic_depth_bound_m, hold_within, zone_force
 from .tremor import TREMOR_BAND_HZ, WFLC, StreamingFilter, butterworth_bandstop, check_rate, seed_bandstop, simulate_hand_motion, slow_lag, tf2sos
 
 __all__ = [
@@ -80,6 +85,9 @@ __all__ = [
     "band_power",
     "best_lag_s",
     "static_depth_m",
+    "reference_path_mm",
+    "task_static_depth_m",
+    "depth_limit_check",
     "zone_depths",
     "in_slave_frame",
 ]
@@ -100,7 +108,7 @@ class TeleopConfig:
     Parameters
     ----------
     rate_hz : the master's sample rate (Hz)
-    motion_scale : slave motion per master motion (mm/mm)
+    motion_scale : slave motion per master motion (mm/mm; default 1, the command's contract)
     rotation : 3×3, master base → slave base
     tremor_filter : ``wflc`` (default: the adaptive canceller, no delay; on the simulated reach-and-grasp the only
         one that removes >= 90 % of the 8–12 Hz power without delay, ``benchmarks/bench_teleop.py``), ``seed`` (the seed's band-stop, 8–12 Hz), ``butterworth`` (prototype order ``filter_order``, −3 dB
@@ -120,7 +128,7 @@ class TeleopConfig:
     """
 
     rate_hz: float = 100.0
-    motion_scale: float = 0.5
+    motion_scale: float = 1.0
     rotation: tuple = rotation_about_z(90.0)
     tremor_filter: str = "wflc"
     filter_order: int = 4
@@ -202,6 +210,7 @@ class _Loop:
         self.reference = home.copy()
         self.prev_m = np.asarray(start_m, float)
         self.prev_clutch = False
+        self.held = False
 
     def force(self, m, v, clutch: bool) -> np.ndarray:
         """The zones' force on the master (N) at master position m, velocity v, at the command (or the reference)."""
@@ -223,6 +232,13 @@ class _Loop:
         scale_R = self.cfg.motion_scale * self.cfg.R
         self.reference = self.reference + scale_R @ dm * 1e3
         self.command = self.command + scale_R @ df * 1e3
+        held = False
+        for zone in self.cfg.zones:
+            if zone.depth_limit_m is not None:
+                kept = hold_within(zone, self.command * 1e-3, zone.depth_limit_m)[0] * 1e3
+                held = held or not np.array_equal(kept, self.command)
+                self.command = kept  # re-anchored: the slave resumes from the limit when the master turns back
+        self.held = held
         r = solve_position(self.command, self.q, self.cfg.arm, tol_mm=1e-6, max_iter=50)
         self.q = r.joint_deg
         if not r.reached:
@@ -233,13 +249,14 @@ class _Loop:
 
     def record(self, r, f) -> tuple:
         """This sample's row of the run: the reference and command after it, the IK's result, the force."""
-        return (self.reference.copy(), self.command.copy(), r.joint_deg, r.position_mm, f, r.reached, r.singular)
+        return (self.reference.copy(), self.command.copy(), r.joint_deg, r.position_mm, f, r.reached, r.singular, self.held)
 
 
 @dataclass(frozen=True)
 class TeleopRun:
     """One run of the loop, per master sample: the master, the scaled master path (reference, slave frame, mm), the
-    filtered command, the IK's joints and where they put the tip (slave, mm), the motor commands, the force on the master (N)."""
+    filtered command, the IK's joints and where they put the tip (slave, mm), the motor commands, the force on the master (N),
+    whether the IK reached the command and met a singularity, and whether a zone's depth limit held the command."""
 
     t_s: np.ndarray
     master_m: np.ndarray
@@ -252,6 +269,7 @@ class TeleopRun:
     force_n: np.ndarray
     reached: np.ndarray
     singular: np.ndarray
+    held: np.ndarray
 
     @property
     def n(self) -> int:
@@ -260,8 +278,9 @@ class TeleopRun:
 
 def _teleop_run(t, master, clutch, rows, config: TeleopConfig) -> TeleopRun:
     """The run from the loop's rows (:meth:`_Loop.record`), the motor commands from its joints."""
-    ref, cmd, q, tip, f, reached, sing = (np.array(v) for v in zip(*rows))
-    return TeleopRun(t, master, clutch, ref, cmd, q, motor_commands_deg(q, config.arm), tip, f, reached.astype(bool), sing.astype(bool))
+    ref, cmd, q, tip, f, reached, sing, held = (np.array(v) for v in zip(*rows))
+    return TeleopRun(t, master, clutch, ref, cmd, q, motor_commands_deg(q, config.arm), tip, f, reached.astype(bool), sing.astype(bool),
+                     held.astype(bool))
 
 
 def run_teleop(t_s, master_m, clutch, config: TeleopConfig = TeleopConfig()) -> TeleopRun:
@@ -271,7 +290,7 @@ def run_teleop(t_s, master_m, clutch, config: TeleopConfig = TeleopConfig()) -> 
     --------
     >>> t = np.arange(200) / 100.0
     >>> m = np.column_stack([0.01 * np.sin(np.pi * t), np.zeros(200), np.zeros(200)])
-    >>> run = run_teleop(t, m, np.ones(200, bool), TeleopConfig(tremor_filter="none", rotation=np.eye(3)))
+    >>> run = run_teleop(t, m, np.ones(200, bool), TeleopConfig(tremor_filter="none", rotation=np.eye(3), motion_scale=0.5))
     >>> bool(np.abs(run.slave_mm - run.reference_mm).max() < 1e-5)   # no filter: the slave follows to the IK's tolerance
     True
     >>> bool(abs(run.reference_mm[-1, 0] - run.reference_mm[0, 0] - 0.5 * (m[-1, 0] - m[0, 0]) * 1e3) < 1e-9)   # scale 0.5
@@ -403,6 +422,34 @@ def static_depth_m(intent_depth_m: float, *, hand_stiffness_n_per_m: float, zone
     return float(intent_depth_m) * hand_stiffness_n_per_m / (hand_stiffness_n_per_m + zone_stiffness_n_per_m)
 
 
+def reference_path_mm(master_m, clutch, config: TeleopConfig) -> np.ndarray:
+    """The scaled master path the loop builds (slave frame, mm): the home tip plus scale·R times the master's
+    increments while the clutch is held in a sample and the one before (the loop's reference, at once).
+
+    >>> cfg = TeleopConfig(rotation=np.eye(3), motion_scale=0.5)
+    >>> m = np.array([[0.0, 0, 0], [0.002, 0, 0], [0.004, 0, 0], [0.010, 0, 0]])
+    >>> r = reference_path_mm(m, [1, 1, 0, 1], cfg)
+    >>> (r - r[0])[:, 0].round(6).tolist()   # the let-go sample moves nothing, nor the sample that takes the clutch again
+    [0.0, 1.0, 1.0, 1.0]
+    """
+    m = np.asarray(master_m, float).reshape(-1, 3)
+    c = np.asarray(clutch).astype(bool).ravel()
+    dm = np.zeros_like(m)
+    held = c[1:] & c[:-1]
+    dm[1:][held] = np.diff(m, axis=0)[held]
+    home = tip_position_mm(np.asarray(config.home_deg, float), config.arm)
+    return home + np.cumsum(config.motion_scale * (dm @ config.R.T) * 1e3, axis=0)
+
+
+def task_static_depth_m(plan: ReachPlan, config: TeleopConfig, zone, *, operator: Operator = Operator()) -> float:
+    """The static depth of a task's push into ``zone`` (slave frame, m), stated before the run: k_h·d/(k_h + K), d the
+    deepest the intent goes outside the zone while the clutch is held, mapped to the slave as the loop maps the
+    master (:func:`reference_path_mm`, without tremor). ``jawgauge teleop --simulate`` holds the slave to it."""
+    ref = reference_path_mm(plan.intent_m, plan.clutch, config)
+    d = np.linalg.norm(zone.penetration(ref * 1e-3), axis=1) * np.asarray(plan.clutch, bool)
+    return static_depth_m(float(d.max()), hand_stiffness_n_per_m=operator.stiffness_n_per_m, zone_stiffness_n_per_m=config.zone_stiffness_n_per_m)
+
+
 def zone_depths(session: OperatorSession, config: TeleopConfig) -> list[dict]:
     """Per zone of a simulated session (slave frame, mm): how deep the intent, the hand and the slave went, against
     the static depth k_h·d/(k_h + K) and the dynamic bound (:func:`jawgauge.control.safety.dynamic_depth_bound_m`).
@@ -440,8 +487,17 @@ def zone_depths(session: OperatorSession, config: TeleopConfig) -> list[dict]:
         out.append({"intent_depth_mm": float(d_int.max()), "static_depth_mm": static, "hand_depth_mm": float(d_hand.max()),
                     "slave_depth_mm": slave, "approach_speed_mm_per_s": v_max, "dynamic_depth_mm": bound,
                     "within_static_depth": bool(slave <= static + 1e-9), "within_dynamic_depth": bool(slave <= bound + 1e-9),
-                    "hand_within_dynamic_depth": bool(float(d_hand.max()) <= bound + 1e-9)})
+                    "hand_within_dynamic_depth": bool(float(d_hand.max()) <= bound + 1e-9)} | depth_limit_check(zone, slave))
     return out
+
+
+def depth_limit_check(zone, slave_depth_mm: float, *, tolerance_mm: float = 1e-6) -> dict:
+    """The zone's stated depth limit (mm, or ``None``) and whether a slave depth keeps it (``None`` without a limit);
+    ``tolerance_mm``: the inverse kinematics' (the slave is placed at its command to 1e-6 mm)."""
+    if zone.depth_limit_m is None:
+        return {"depth_limit_mm": None, "within_depth_limit": None}
+    limit = zone.depth_limit_m * 1e3
+    return {"depth_limit_mm": limit, "within_depth_limit": bool(slave_depth_mm <= limit + tolerance_mm)}
 
 
 def band_power(x, rate_hz: float, band_hz=TREMOR_BAND_HZ) -> float:
@@ -492,10 +548,11 @@ def loop_figures(t_s, reference_mm, slave_mm, *, rate_hz: float, zones=(), band_
     return LoopFigures(float(np.sqrt(np.mean(d * d))), float(d.max()), float(removed), lag * 1e3, len(d), depths)
 
 
-def default_zone(config: TeleopConfig = TeleopConfig(), *, radius_mm: float = 24.0, centre_offset_mm=(-2.0, 4.0, 0.0)) -> SphericalZone:
+def default_zone(config: TeleopConfig = TeleopConfig(), *, radius_mm: float = 24.0, centre_offset_mm=(-2.0, 4.0, 0.0),
+                 depth_limit_m: float | None = None) -> SphericalZone:
     """The ring task's spherical zone (slave frame, m): about the slave's home tip, the tumour's region of the demo task."""
     home = tip_position_mm(np.asarray(config.home_deg, float), config.arm)
-    return SphericalZone(tuple((home + np.asarray(centre_offset_mm, float)) * 1e-3), radius_mm * 1e-3)
+    return SphericalZone(tuple((home + np.asarray(centre_offset_mm, float)) * 1e-3), radius_mm * 1e-3, depth_limit_m)
 
 
 __all__.append("default_zone")

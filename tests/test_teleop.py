@@ -2,8 +2,8 @@
 
 Tolerances: the IK stops within 1e-6 mm of its command (so a loop without a
 filter follows its reference to that); a tremor of 0.3 mm RMS per master axis
-is 0.15 mm at scale 0.5, so a path that removed none would miss the
-reference by ~0.26 mm RMS in 3-D; the marker's depth from a 48 px square at
+is 0.15 mm at scale 0.5 (0.3 mm at the default scale 1), so a path that removed none would miss the
+reference by ~0.26 mm (0.52 mm) RMS in 3-D; the marker's depth from a 48 px square at
 0.2 m with corner noise ~0.05 px is good to ≈ 0.2 m·0.05/48·√2 ≈ 0.3 mm.
 """
 
@@ -102,7 +102,7 @@ def test_the_command_measures_the_slave_by_its_tracked_marker(tmp_path):
     m[:, 2] = 0.004 * np.sin(2 * np.pi * 0.7 * t)
     write_master_csv(tmp_path / "master.csv", t, m, np.ones(300, int))
     before = (tmp_path / "master.csv").read_bytes()
-    assert main(["teleop", str(tmp_path / "master.csv"), "--out", str(tmp_path / "run"), "--camera-fps", "25", "--filter", "seed"]) == 0
+    assert main(["teleop", str(tmp_path / "master.csv"), "--out", str(tmp_path / "run"), "--camera-fps", "25", "--filter", "seed", "--scale", "0.5"]) == 0
     assert (tmp_path / "master.csv").read_bytes() == before
     import json
     rep = json.loads((tmp_path / "run" / "teleop.json").read_text())
@@ -140,3 +140,79 @@ def test_zone_depths_against_the_static_and_dynamic_bounds():
     crit = out[None]
     assert crit["hand_depth_mm"] <= crit["static_depth_mm"] + crit["approach_speed_mm_per_s"] / 100.0
     assert out[2.0]["hand_depth_mm"] > out[2.0]["static_depth_mm"] + 0.05
+
+
+def test_a_zones_depth_limit_holds_the_slave_where_the_force_alone_cannot():
+    """The force on the master alone leaves the slave beyond the task's static depth (a hand arriving at speed
+    overshoots it, the filter's residual tremor adds to it); with the zone's depth limit set to that static depth the
+    slave stays within it to the IK's tolerance (1e-6 mm), while the master still feels the zone."""
+    from dataclasses import replace
+
+    from jawgauge.control.teleop import reference_path_mm, task_static_depth_m, zone_depths
+
+    cfg = TeleopConfig()
+    zone = default_zone(cfg)
+    plan = reach_and_grasp(cfg)
+    stated = task_static_depth_m(plan, replace(cfg, zones=(zone,)), zone)
+    depths = {}
+    for limit in (None, stated):
+        c = replace(cfg, zones=(replace(zone, depth_limit_m=limit),))
+        s = simulate_operator(plan, c, np.random.default_rng(1))
+        depths[limit] = z = zone_depths(s, c)[0]
+        assert (z["depth_limit_mm"] is None) == (limit is None) and (s.run.held.any() == (limit is not None))
+        assert np.max(np.linalg.norm(s.run.force_n, axis=1)) > 0.1
+    assert depths[None]["slave_depth_mm"] > stated * 1e3 + 0.05 and depths[None]["within_depth_limit"] is None
+    assert depths[stated]["slave_depth_mm"] <= stated * 1e3 + 1e-6 and depths[stated]["within_depth_limit"]
+    # the stated depth is the plan's, mapped as the loop maps the master: the loop's own reference without tremor
+    run = run_teleop(plan.t_s, plan.intent_m, plan.clutch, replace(cfg, tremor_filter="none"))
+    assert np.allclose(reference_path_mm(plan.intent_m, plan.clutch, cfg), run.reference_mm, atol=1e-9)
+
+
+def test_zones_file_is_read_and_refused_with_the_zone_and_the_fix(tmp_path):
+    import json
+
+    from jawgauge.pipeline.teleop import read_zones
+
+    good = {"format": "jawgauge-zones/1", "zones": [{"kind": "sphere", "centre_m": [0.2, 0.0, 0.01], "radius_m": 0.02, "depth_limit_m": 0.001},
+                                                     {"kind": "line", "a_m": [0, 0, 0], "b_m": [0, 0, 0.1], "tolerance_m": 0.002}]}
+    (tmp_path / "z.json").write_text(json.dumps(good))
+    a, b = read_zones(tmp_path / "z.json")
+    assert a == SphericalZone((0.2, 0.0, 0.01), 0.02, 0.001) and b.tolerance_m == 0.002 and b.depth_limit_m is None
+    for zone, match in (({"kind": "sphere", "centre_m": [0, 0, 0], "radius_mm": 20}, "zone 0 .*missing radius_m"),
+                        ({"kind": "cube"}, "zone 0: kind is 'cube'"),
+                        ({"kind": "sphere", "centre_m": [0, 0], "radius_m": 0.02}, "zone 0 .*3-D centre"),
+                        ({"kind": "sphere", "centre_m": [0, 0, 0], "radius_m": 0.02, "depth_limit_m": -1}, "depth limit")):
+        (tmp_path / "bad.json").write_text(json.dumps({"format": "jawgauge-zones/1", "zones": [zone]}))
+        with pytest.raises(InputError, match=match) as e:
+            read_zones(tmp_path / "bad.json")
+        assert "bad.json" in str(e.value)
+
+
+def test_the_command_keeps_the_contract_and_takes_a_zones_file(tmp_path):
+    """teleop.json's contract keys (../shared/DESIGN.md), slave.csv's x_m, y_m, z_m from the start, --zones FILE."""
+    import json
+
+    from jawgauge.io import read_csv_columns
+
+    t, m = _line(200, axis=0, amp=0.02)
+    write_master_csv(tmp_path / "master.csv", t, m, np.ones(200, int))
+    cfg = TeleopConfig()
+    home = run_teleop(t[:2], m[:2], np.ones(2, bool), cfg).slave_mm[0] * 1e-3
+    zones = {"format": "jawgauge-zones/1", "zones": [{"kind": "sphere", "centre_m": list(home), "radius_m": 0.005, "depth_limit_m": 0.001}]}
+    (tmp_path / "zones.json").write_text(json.dumps(zones))
+    assert main(["teleop", str(tmp_path / "master.csv"), "--out", str(tmp_path / "run"), "--camera-fps", "25", "--zones", str(tmp_path / "zones.json"),
+                 "--filter", "none", "--no-rrd"]) == 0
+    rep = json.loads((tmp_path / "run" / "teleop.json").read_text())
+    assert rep["scale"] == 1.0 and rep["filter"] == "none" and set(rep["consistency_mm"]) == {"rms", "max"}
+    assert {"tremor_removed", "delay_ms"} <= set(rep) and set(rep["zone_penetration_mm"]) == {"zone0"}
+    z = rep["zones"][0]
+    assert z["depth_limit_mm"] == pytest.approx(1.0) and z["within_depth_limit"] and z["held_samples"] > 0
+    # master +y 20 mm through R (90 deg about z) at scale 1 -> slave -x 20 mm; 15 mm beyond the 5 mm sphere, held at 1 mm
+    assert z["reference_depth_mm"] > 14.0 and z["slave_depth_mm"] <= 1.0 + 1e-6
+    cols = read_csv_columns(tmp_path / "run" / "slave.csv", ["t_s", "x_m", "y_m", "z_m", "slave_x_mm"], known_extra=lambda c: True)
+    assert cols["x_m"][0] == 0.0 and np.allclose(cols["x_m"] * 1e3, cols["slave_x_mm"] - cols["slave_x_mm"][0], atol=1e-6)
+    # static needs an intent: a recorded master has none
+    assert main(["teleop", str(tmp_path / "master.csv"), "--out", str(tmp_path / "run2"), "--zone-depth-mm", "static"]) == 2
+    assert main(["teleop", str(tmp_path / "master.csv"), "--out", str(tmp_path / "run2"), "--zones", str(tmp_path / "zones.json"),
+                 "--zone-radius-mm", "10"]) == 2
+    assert not (tmp_path / "run2").exists()

@@ -19,7 +19,7 @@ Examples
 --------
 >>> import tempfile, pathlib
 >>> d = pathlib.Path(tempfile.mkdtemp())
->>> res = run_teleop_step(None, d / "out", TeleopConfig(zones=()), simulate_seed=0, camera_fps=10.0, duration_s=2.0, show_progress=False)
+>>> res = run_teleop_step(None, d / "out", TeleopConfig(zones=(), motion_scale=0.5), simulate_seed=0, camera_fps=10.0, duration_s=2.0, show_progress=False)
 >>> sorted(p.name for p in (d / "out").iterdir() if p.suffix in (".csv", ".json"))
 ['camera.json', 'markers.csv', 'master.csv', 'slave.csv', 'teleop.json']
 >>> res["format"], sorted(res["consistency"])
@@ -38,10 +38,11 @@ import cv2
 import numpy as np
 
 from ..control.kinematics3d import end_pose, joint_frames, tip_position_mm
-from ..control.safety import Operator
-from ..control.teleop import TeleopConfig, TeleopRun, in_slave_frame, loop_figures, reach_and_grasp, run_teleop, simulate_operator, zone_depths
+from ..control.safety import LinearZone, Operator, SphericalZone
+from ..control.teleop import (TeleopConfig, TeleopRun, depth_limit_check, in_slave_frame, loop_figures, reach_and_grasp, run_teleop, simulate_operator,
+                              task_static_depth_m, zone_depths)
 from ..frames import write_image_folder
-from ..io import InputError, atomic_directory, atomic_write_bytes, check_outside_input, read_csv_columns, write_csv, write_json
+from ..io import InputError, atomic_directory, atomic_write_bytes, check_outside_input, read_csv_columns, read_json, write_csv, write_json
 from ..report import JsonReport
 from ..rerun_log import WORLD, open_run_log, spatial_blueprint, viewer_image
 from ..validation.markers import MarkerScene, degrade, facing_rvec, render_marker
@@ -55,6 +56,8 @@ from .track_markers import track_input
 __all__ = ["MasterScene", "TeleopReport", "read_master_csv", "write_master_csv", "marker_poses", "run_teleop_step"]
 
 FORMAT = "jawgauge-teleop/1"
+ZONES_FORMAT = "jawgauge-zones/1"
+_ZONE_FIELDS = {"sphere": ({"centre_m", "radius_m"}, {"depth_limit_m"}), "line": ({"a_m", "b_m"}, {"tolerance_m", "depth_limit_m"})}
 
 
 @dataclass(frozen=True)
@@ -90,11 +93,45 @@ class TeleopReport(JsonReport):
     def summary(self) -> str:
         c = self.report["consistency"]
         z = self.report["zones"]
-        zs = "; ".join(f"{q['name']} depth {q['slave_depth_mm']:.2f} mm (static {q['static_depth_mm']:.2f}, dynamic {q.get('dynamic_depth_mm', math.nan):.2f})"
-                       for q in z) or "no zones"
+        zs = "; ".join(f"{q['name']} depth {q['slave_depth_mm']:.2f} mm ("
+                       + (f"held to {q['depth_limit_mm']:.2f} in {q['held_samples']} samples, " if q.get("depth_limit_mm") is not None else "no limit, ")
+                       + f"static {q['static_depth_mm']:.2f}, dynamic {q.get('dynamic_depth_mm', math.nan):.2f})" for q in z) or "no zones"
         return (f"{self.report['n_samples']} samples, {self.report['config']['tremor_filter']} filter, scale {self.report['config']['motion_scale']:g}: "
                 f"tracked slave vs scaled master {c['tracked']['rms_mm']:.3f} mm RMS (max {c['tracked']['max_mm']:.3f}), "
                 f"{100 * c['tracked']['tremor_power_removed']:.1f} % of 8-12 Hz power removed, delay {c['tracked']['delay_ms']:.1f} ms; {zs}")
+
+
+def read_zones(path) -> tuple:
+    """A zones file (``jawgauge-zones/1``, the slave's base frame, metres) → the zones; refused with the zone and the fix.
+
+    ``{"format": "jawgauge-zones/1", "zones": [{"kind": "sphere", "centre_m": [x, y, z], "radius_m": r},
+    {"kind": "line", "a_m": [...], "b_m": [...], "tolerance_m": t}]}``; each zone may state ``depth_limit_m``, the depth
+    outside it the slave is never commanded beyond (docs/teleop.md).
+    """
+    path = Path(path)
+    obj = read_json(path)
+    if obj.get("format") != ZONES_FORMAT:
+        raise InputError(path, f"format is {obj.get('format')!r}, not {ZONES_FORMAT!r}", f'write "format": "{ZONES_FORMAT}" (docs/teleop.md)')
+    items = obj.get("zones")
+    if not isinstance(items, list):
+        raise InputError(path, '"zones" is missing or not a list', 'write "zones": [{"kind": "sphere", "centre_m": [x, y, z], "radius_m": r}, ...]')
+    zones = []
+    for k, item in enumerate(items):
+        where = f"zone {k}"
+        kind = item.get("kind") if isinstance(item, dict) else None
+        if kind not in _ZONE_FIELDS:
+            raise InputError(path, f"{where}: kind is {kind!r}", 'give "kind": "sphere" or "line"')
+        required, optional = _ZONE_FIELDS[kind]
+        missing, unknown = required - set(item), set(item) - required - optional - {"kind"}
+        if missing or unknown:
+            raise InputError(path, f"{where} ({kind}): " + ("missing " + ", ".join(sorted(missing)) if missing else "unknown " + ", ".join(sorted(unknown))),
+                             f"a {kind} has {', '.join(sorted(required))} and optionally {', '.join(sorted(optional))} (metres, the slave's base frame)")
+        try:
+            fields = {key: value for key, value in item.items() if key != "kind"}
+            zones.append(SphericalZone(**fields) if kind == "sphere" else LinearZone(**fields))
+        except (TypeError, ValueError) as exc:
+            raise InputError(path, f"{where} ({kind}): {exc}", "give 3-D points as [x, y, z] and lengths as numbers, in metres") from None
+    return tuple(zones)
 
 
 def read_master_csv(path, rate_hz: float):
@@ -144,11 +181,17 @@ def _frames(rv, tv, scene: MasterScene, camera: CameraModel, rng):
 
 def run_teleop_step(master_csv, out_dir, config: TeleopConfig = TeleopConfig(), *, simulate_seed: int | None = None, duration_s: float | None = None,
                     scene: MasterScene = MasterScene(), camera_fps: float = 50.0, operator: Operator = Operator(), rrd: bool = True,
-                    overwrite: bool = False, show_progress: bool | None = None) -> TeleopReport:
+                    overwrite: bool = False, show_progress: bool | None = None, hold_at_static_depth: bool = False) -> TeleopReport:
     """Run the loop on ``master_csv`` (or, with ``simulate_seed``, on a simulated reach-and-grasp, written as master.csv),
-    film and track the slave's marker, and write ``out_dir`` whole or not at all."""
+    film and track the slave's marker, and write ``out_dir`` whole or not at all.
+
+    ``hold_at_static_depth`` (simulated operator only): a zone without a depth limit of its own gets the static depth
+    of the task's push into it (:func:`jawgauge.control.teleop.task_static_depth_m`), stated before the run."""
     if (master_csv is None) == (simulate_seed is None):
         raise InputError(None, "give a master trajectory or ask for a simulated one, not both or neither", "pass MASTER.csv, or --simulate SEED")
+    if hold_at_static_depth and master_csv is not None:
+        raise InputError(master_csv, "a recorded master has no intent, so the static depth of its push is unknown",
+                         "give the zones' depth limit in mm (--zone-depth-mm D), or none")
     rate = config.rate_hz
     step = int(round(rate / camera_fps))
     if step < 1 or abs(rate / step - camera_fps) > 1e-6 * camera_fps:
@@ -163,6 +206,9 @@ def run_teleop_step(master_csv, out_dir, config: TeleopConfig = TeleopConfig(), 
         if duration_s is not None:
             n = max(2, int(round(duration_s * rate)))
             plan = replace(plan, t_s=plan.t_s[:n], intent_m=plan.intent_m[:n], clutch=plan.clutch[:n])
+        if hold_at_static_depth:
+            config = replace(config, zones=tuple(z if z.depth_limit_m is not None else replace(z, depth_limit_m=task_static_depth_m(plan, config, z, operator=operator))
+                                                 for z in config.zones))
         session = simulate_operator(plan, config, np.random.default_rng(simulate_seed), operator=operator)
         run = session.run
     home_tip = tip_position_mm(np.asarray(config.home_deg, float), config.arm)
@@ -219,13 +265,24 @@ def _make_report(run: TeleopRun, config: TeleopConfig, scene: MasterScene, camer
                  "slave_depth_mm": consistency["true_slave"]["zone_depth_mm"][k],
                  "tracked_depth_mm": (consistency["tracked"]["zone_depth_mm"] or [math.nan] * len(config.zones))[k]}
         if depths is not None:
-            entry.update(depths[k])  # intent, hand, static and dynamic depths (control.teleop.zone_depths)
+            entry.update(depths[k])  # intent, hand, static and dynamic depths, the depth limit (control.teleop.zone_depths)
             entry["tracked_within_static_depth"] = bool(entry["tracked_depth_mm"] <= entry["static_depth_mm"] + 1e-9)
         else:
             entry["static_depth_mm"] = math.nan  # a recording has no intent: the depth a steady push would reach is unknown
+            entry.update(depth_limit_check(zone, entry["slave_depth_mm"]))
+        entry["held_samples"] = int(run.held.sum())
         zones.append(entry)
+    # the contract's keys (../shared/DESIGN.md, teleop): the slave as the seed measures it, by its tracked marker
+    measured = consistency["tracked"] if math.isfinite(consistency["tracked"]["rms_mm"]) else consistency["true_slave"]
     report = {
         "format": FORMAT,
+        "scale": config.motion_scale,
+        "filter": config.tremor_filter,
+        "consistency_mm": {"rms": measured["rms_mm"], "max": measured["max_mm"]},
+        "tremor_removed": measured["tremor_power_removed"],
+        "delay_ms": measured["delay_ms"],
+        "zone_penetration_mm": {z["name"]: z["tracked_depth_mm"] if measured is consistency["tracked"] else z["slave_depth_mm"] for z in zones} or None,
+        "measured_by": "tracked marker" if measured is consistency["tracked"] else "true slave (a frame without a trusted marker pose)",
         "master": str(master_csv) if master_csv is not None else "simulated reach-and-grasp",
         "n_samples": run.n,
         "rate_hz": config.rate_hz,
@@ -250,7 +307,9 @@ def _make_report(run: TeleopRun, config: TeleopConfig, scene: MasterScene, camer
 def _write_slave_csv(path, run: TeleopRun, idx, tracked) -> None:
     tr = np.full((run.n, 3), np.nan)
     tr[idx] = tracked
-    cols = {"t_s": run.t_s, "clutch": run.clutch.astype(np.int64)}
+    start = run.slave_mm[0]
+    cols = {"t_s": run.t_s, "x_m": (run.slave_mm[:, 0] - start[0]) * 1e-3, "y_m": (run.slave_mm[:, 1] - start[1]) * 1e-3,
+            "z_m": (run.slave_mm[:, 2] - start[2]) * 1e-3, "clutch": run.clutch.astype(np.int64)}
     for name, arr in (("ref", run.reference_mm), ("cmd", run.command_mm), ("slave", run.slave_mm), ("tracked", tr)):
         for a, axis in enumerate("xyz"):
             cols[f"{name}_{axis}_mm"] = arr[:, a]
@@ -262,7 +321,8 @@ def _write_slave_csv(path, run: TeleopRun, idx, tracked) -> None:
         cols[f"force_{axis}_n"] = run.force_n[:, a]
     cols["reached"] = run.reached.astype(np.int64)
     cols["singular"] = run.singular.astype(np.int64)
-    write_csv(path, cols, {c: "%.9g" for c in cols if c not in ("clutch", "reached", "singular")} | {"t_s": "%.6f"})
+    cols["held"] = run.held.astype(np.int64)
+    write_csv(path, cols, {c: "%.9g" for c in cols if c not in ("clutch", "reached", "singular", "held")} | {"t_s": "%.6f"})
 
 
 def _plot(path, run: TeleopRun, idx, tracked, config: TeleopConfig) -> None:
