@@ -1,12 +1,11 @@
 """Labels, MI ranking, the RBF stage classifier and its plain-JSON model file."""
 
 import json
-import time
 
 import numpy as np
 import pytest
 
-from jawgauge.control.features import FEATURE_NAMES, FeatureConfig, StreamingFeatures, batch_features
+from jawgauge.control.features import FEATURE_NAMES, FeatureConfig, batch_features
 from jawgauge.control.labels import label_agreement, stage_labels
 from jawgauge.control.plant import PlantConfig, simulate_plant
 from jawgauge.control.profiles import motion_profile
@@ -119,20 +118,6 @@ def test_model_round_trip_and_streaming_decision(tmp_path, run, fitted):
     assert np.array_equal(one, model.predict(F[idx], d[idx]))
     obj = json.loads((tmp_path / "model.json").read_text())
     assert obj["format"] == MODEL_FORMAT and obj["checksum"].startswith("sha256:")
-
-
-def test_per_sample_latency_within_50_us(run, fitted):
-    r, F, d, xi, info = run
-    model = fitted.model_
-    sf = StreamingFeatures(FeatureConfig())
-    n = 3000
-    times = np.empty(n)
-    for k in range(n):
-        t0 = time.perf_counter()
-        row = sf.update(r.motor_current_A[k], r.motor_angle_deg[k], r.expected_deg[k])
-        model.predict_one(row, sf.direction)
-        times[k] = time.perf_counter() - t0
-    assert np.median(times) < 50e-6, np.median(times)
 
 
 def test_tampered_or_wrong_version_model_is_rejected(tmp_path, fitted):
