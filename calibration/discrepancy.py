@@ -1473,10 +1473,13 @@ def _diagnose_loop(d: DiagnosisData, *, model=None, max_effects=3, progress=None
             f["beyond_delay_deg"] = sig
             # a resonance whose mark beyond a delay is below the angle noise is not named (it stays in the model)
             f["nameable"] = bool(sig is None or sig > d.sigma_angle_deg)
+    for k, f in enumerate(found):
+        f["step"] = k  # the search's order; ``found`` itself is in the verdict's order (DESIGN.md: the verdict is found[0])
+    found.sort(key=_verdict_key(_gap(base_score), noise, _nameable), reverse=True)
     report = {
         "format": FORMAT,
         "baseline": BASELINE,
-        "verdict": _verdict(found, _gap(base_score), noise, lambda f: f.get("nameable", True)),
+        "verdict": _verdict(found, _gap(base_score), noise, _nameable),
         "found": found,
         "model": model_to_dict(current),
         "start_model": model_to_dict(baseline),
@@ -1522,6 +1525,11 @@ def lag_signature(model: Model, d: DiagnosisData) -> float | None:
     return float(min(best.fun, rms(tau0)))
 
 
+def _nameable(f: dict) -> bool:
+    """Whether a found effect may be the verdict (a ``cable_elasticity`` the motion cannot tell from a delay may not)."""
+    return f.get("nameable", True)
+
+
 def _verdict(found: list, base_gap: dict, noise: dict, nameable=lambda f: True) -> str:
     """The found effect that removed the largest share of the baseline's held-out misfit (:func:`misfit_share`), or ``none``.
 
@@ -1529,8 +1537,15 @@ def _verdict(found: list, base_gap: dict, noise: dict, nameable=lambda f: True) 
     """
     if not found:
         return "none"
-    pool = [f for f in found if nameable(f)] or found
-    return max(pool, key=lambda f: (misfit_share(f, base_gap, noise), f["evidence"]["bic_gain"]))["effect"]
+    return max(found, key=_verdict_key(base_gap, noise, nameable))["effect"]
+
+
+def _verdict_key(base_gap: dict, noise: dict, nameable=lambda f: True):
+    """The verdict's ranking of a found effect: nameable first, then :func:`misfit_share`, then the held-out BIC gain.
+
+    ``found`` sorted by it (descending, stable) starts with the verdict.
+    """
+    return lambda f: (bool(nameable(f)), misfit_share(f, base_gap, noise), f["evidence"]["bic_gain"])
 
 
 @dataclass(frozen=True, eq=False)

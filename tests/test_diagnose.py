@@ -112,13 +112,29 @@ def test_two_effects_are_found_one_after_another(tmp_path):
     names = [f["effect"] for f in d["found"]]
     assert set(names[:2]) == {"backlash", "coulomb_friction"}, names
     # the first step takes the angle gap to the noise, the second shrinks the current gap further
-    f1, f2 = d["found"][:2]
+    f1, f2 = sorted(d["found"], key=lambda f: f["step"])[:2]
     assert f1["gap_after"]["angle_rms_deg"] < 1.5 * JAW_NOISE_DEG < 0.1 * f1["gap_before"]["angle_rms_deg"]
     assert f2["gap_after"]["current_rms_A"] < f2["gap_before"]["current_rms_A"] < f1["gap_before"]["current_rms_A"]
     # the final model holds the hidden play (as backlash) and the hidden friction force
     final = model_from_dict(d["model"])
     assert final.effects["backlash"]["width_deg"] == pytest.approx(2.0, rel=0.05)
     assert final.effects["coulomb_friction"]["current_A"] == pytest.approx(0.05, rel=0.15)
+
+
+def test_the_verdict_is_the_first_found_effect_whatever_the_search_order(tmp_path, capsys):
+    # the search adds the friction first (the current's BIC gain), but the play removes the larger share of the misfit
+    rec = make_recording(tmp_path / "rec", [("coulomb_friction", 0.2), ("backlash", 0.3)], profile="sine", duration_s=8.0, seed=5)
+    out = tmp_path / "out"
+    assert main(["diagnose", str(rec), "--out", str(out)]) == 0
+    d = json.loads((out / "diagnosis.json").read_text())
+    found = d["found"]
+    assert d["verdict"] == found[0]["effect"] == "backlash"
+    assert sorted(f["step"] for f in found) == list(range(len(found))) and found[0]["step"] > 0
+    shares = [f["misfit_share"] for f in found if f.get("nameable", True)]
+    assert shares == sorted(shares, reverse=True)
+    printed = capsys.readouterr().out
+    assert "verdict backlash; found backlash" in printed
+    assert f"  where: {found[0]['where']}" in printed  # where the data disagreed with the model without the verdict's effect
 
 
 def test_cli_writes_contract_outputs_and_takes_the_model_back(tmp_path):
