@@ -282,6 +282,20 @@ def test_recorded_runs_with_frames_only_are_measured_and_synced_first(tmp_path, 
     assert 0 < shift["max"] <= np.max(np.abs(np.gradient(th_e, t))) * shift["sigma_s"] * 1.01
 
 
+def test_runs_measured_in_different_ways_keep_the_contracts_measured_by(tmp_path, capsys):
+    filmed = tmp_path / "filmed"  # frames only: measured and synced here (vision)
+    assert main(["simulate", str(filmed), "--profile", "sine", "--duration", "5", "--camera-fps", "20", "--image-size", "320x240", "--seed", "3"]) == 0
+    comp = _known_run(tmp_path / "comp", [0.1, -0.2, 0.3, -0.4])  # its own jaw.csv
+    assert main(["evaluate", str(comp), "--baseline", str(filmed), "--out", str(tmp_path / "out")]) == 0
+    printed = capsys.readouterr().out
+    res = json.loads((tmp_path / "out" / "evaluation.json").read_text())
+    # one of the contract's two values, the baseline's (though the first run has its own jaw.csv), and each run's beside it
+    assert res["measured_by"] == "vision"
+    assert res["measured_by_runs"] == {"comp": "jaw.csv", "filmed": "vision"}
+    assert {k: e["measured_by"] for k, e in res["recorded"].items()} == res["measured_by_runs"]
+    assert "measured by comp jaw.csv, filmed vision:" in printed
+
+
 def test_recorded_mrd_runs_match_the_raw_files(tmp_path):
     """theta_e = the trajectory target (the header's sine on tool 5); the reference reads the .TXT apart from jawgauge."""
     pairs = [(TOOL4, "22"), (TOOL5, "46")]

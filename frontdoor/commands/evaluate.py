@@ -85,7 +85,7 @@ def _closed_loop(args, rec) -> int:
 
 
 def _recorded(args, recs) -> int:
-    from ..pipeline.evaluate import run_recorded_evaluation
+    from ..pipeline.evaluate import measured_by_words, run_recorded_evaluation
     from ..recording import load_recording
 
     given = [f"--{k.replace('_', '-')}" for k in CLOSED_LOOP_OPTIONS if getattr(args, k) is not None]
@@ -110,5 +110,5 @@ def _recorded(args, recs) -> int:
     for name, e in res["recorded"].items():
         err = "" if e["err"] is None else (" (baseline)" if name == res["baseline"] else f" ERR {e['err']:.3f}")
         parts.append(f"{name} MAE {e['mae_deg']['overall']:.3f} deg over {e['cycles'] - res['warmup_cycles']} cycle(s){err}")
-    print(f"evaluate: {len(res['recorded'])} recorded run(s), measured by {res['measured_by']}: " + ", ".join(parts) + f" -> {Path(args.out) / 'evaluation.json'}")
+    print(f"evaluate: {len(res['recorded'])} recorded run(s), measured by {measured_by_words(res)}: " + ", ".join(parts) + f" -> {Path(args.out) / 'evaluation.json'}")
     return 0

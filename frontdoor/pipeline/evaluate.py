@@ -75,6 +75,7 @@ __all__ = [
     "lag_mae_shift",
     "evaluate_recorded",
     "recorded_columns",
+    "measured_by_words",
     "plot_recorded_cycles",
     "run_recorded_evaluation",
 ]
@@ -637,7 +638,8 @@ def evaluate_recorded(recordings, *, baseline=None, warmup_cycles: int = 0, work
     Returns
     -------
     dict in the evaluation.json contract for recorded runs (``recorded``,
-    ``baseline``, ``measured_by``) plus ``warmup_cycles``.
+    ``baseline``, ``measured_by``: the baseline's, else the first run's) plus
+    ``measured_by_runs`` (each run's) and ``warmup_cycles``.
 
     Raises
     ------
@@ -664,8 +666,10 @@ def evaluate_recorded(recordings, *, baseline=None, warmup_cycles: int = 0, work
     base_name = None if base is None else Path(base.path).name
     for entry in out.values():
         entry["err"] = error_reduction(entry["mae_deg"]["overall"], out[base_name]["mae_deg"]["overall"]) if base_name else None
-    kinds = {run.measured_by for run in runs}
-    result = {"recorded": out, "baseline": base_name, "measured_by": kinds.pop() if len(kinds) == 1 else "mixed", "warmup_cycles": int(warmup_cycles)}
+    by_run = {run.name: run.measured_by for run in runs}
+    # the contract's one value: the baseline's way, else the first run's; each run's way beside it
+    result = {"recorded": out, "baseline": base_name, "measured_by": by_run[base_name or runs[0].name], "measured_by_runs": by_run,
+              "warmup_cycles": int(warmup_cycles)}
     if run_log is not None:
         log_recording(run_log, recs[0])
         if runs[0].measured_by == "vision":  # measured here: the jaw angle the errors were computed from
@@ -685,6 +689,14 @@ def recorded_columns(res: dict) -> dict:
             **{n: np.asarray(cols[n], dtype=float) for n in ("mae_deg", "start_s", "end_s")}}
 
 
+def measured_by_words(res: dict) -> str:
+    """How the recorded runs' θa was obtained, in words: the one way, or each run's where they differ."""
+    by_run = res["measured_by_runs"]
+    if len(set(by_run.values())) <= 1:
+        return res["measured_by"]
+    return ", ".join(f"{name} {how}" for name, how in by_run.items())
+
+
 def plot_recorded_cycles(res: dict) -> bytes:
     """Per-cycle MAE of every recorded run (and ERR against the baseline), as PNG bytes."""
     fig, ax = pyplot().subplots(figsize=(8, 4))
@@ -698,7 +710,7 @@ def plot_recorded_cycles(res: dict) -> bytes:
     values = np.array([v for e in res["recorded"].values() for v in e["mae_deg"]["per_cycle"]], dtype=float)
     if np.all(values[np.isfinite(values)] > 0):  # a log axis needs positive errors
         ax.set_yscale("log")
-    ax.set_title(f"per-cycle tracking error of recorded runs, θa from {res['measured_by']}")
+    ax.set_title(f"per-cycle tracking error of recorded runs, θa from {measured_by_words(res)}")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
     return png_bytes(fig)
