@@ -18,7 +18,8 @@ from jawgauge.io import InputError
 from jawgauge.pipeline.evaluate import run_recorded_evaluation
 from jawgauge.pipeline.train import predict_recording_stages, run_from_recording, simulated_run, train_recordings
 from jawgauge.recording import DriveStream, JawStream, Recording, load_jaw, load_recording, write_recording
-from jawgauge.rerun_log import EVAL_CYCLE_ERROR, read_rrd
+from jawgauge.rerun_log import EVAL_CYCLE_ERROR
+from jawgauge.rerun_reader import read_rrd
 from jawgauge.validation.mrd_reference import raw_mrd_cycle_mae
 
 DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
@@ -247,9 +248,17 @@ def test_recorded_runs_of_known_per_cycle_error_and_err(tmp_path):
     ent = read_rrd(tmp_path / "e.rrd")
     got = ent[f"{EVAL_CYCLE_ERROR}/comp"].scalars.ravel()
     assert got == pytest.approx([0.1, 0.2, 0.3, 0.4], abs=1e-9)
-    # the warm-up is listed and left out
-    res2 = run_recorded_evaluation([comp], tmp_path / "out2", warmup_cycles=1)
+    # the contract path itself holds the baseline's rows, at its cycles' end times
+    assert ent[EVAL_CYCLE_ERROR].scalars.ravel() == pytest.approx([2.0, 2.0, 2.0, 2.0], abs=1e-9)
+    assert ent[EVAL_CYCLE_ERROR].time_s == pytest.approx(r["base"]["cycle_end_s"])
+    assert list(np.ravel(ent[EVAL_CYCLE_ERROR].static["SeriesLines:names"])) == ["base (baseline)"]
+    # the warm-up is listed and left out; without a baseline the contract path holds the first run's rows
+    res2 = run_recorded_evaluation([comp], tmp_path / "out2", warmup_cycles=1, rrd=tmp_path / "e2.rrd")
     assert res2["recorded"]["comp"]["mae_deg"]["overall"] == pytest.approx(0.3, abs=0.01) and res2["recorded"]["comp"]["err"] is None
+    ent2 = read_rrd(tmp_path / "e2.rrd")
+    assert ent2[EVAL_CYCLE_ERROR].scalars.ravel() == pytest.approx([0.1, 0.2, 0.3, 0.4], abs=1e-9)
+    assert list(np.ravel(ent2[EVAL_CYCLE_ERROR].static["SeriesLines:names"])) == ["comp (first run)"]
+    assert ent2[f"{EVAL_CYCLE_ERROR}/comp"].rows == 4
 
 
 def test_recorded_runs_with_frames_only_are_measured_and_synced_first(tmp_path, capsys):

@@ -440,22 +440,29 @@ def log_cycle_error_series(log, t_s_cycle_end, mae_deg_by_name: Mapping[str, Seq
 
 
 @run_logger
-def log_recorded_cycle_error(log, name: str, t_s_cycle_end, mae_deg) -> str:
+def log_recorded_cycle_error(log, name: str, t_s_cycle_end, mae_deg, *, contract_label: str | None = None) -> str:
     """One recorded run's per-cycle MAE at ``eval/cycle_error/<entity>``, on that run's own drive clock.
 
     Recorded runs differ in their cycles' times and count, so each gets its
     own series beneath the contract path (the compensators of a simulated
     run share one entity, :func:`log_cycle_error_series`). ``name`` is the
-    series' label; the entity is ``name`` made path-safe. Cycles without a
-    valid sample (NaN) are left out. Returns the entity path.
+    series' label; the entity is ``name`` made path-safe. With
+    ``contract_label`` the same rows (and colour) also go to
+    ``eval/cycle_error`` itself, under that label: one run's, the
+    evaluation's reference. Cycles without a valid sample (NaN) are left
+    out. Returns the entity path.
     """
     t = as_times(t_s_cycle_end, "log_recorded_cycle_error")
     v = as_series(mae_deg, t.size, "mae_deg")
     path = f"{EVAL_CYCLE_ERROR}/{path_safe(name, 'run')}"
     ok = np.isfinite(v)
-    log.log_series_names(path, [name], [log.next_colour(EVAL_CYCLE_ERROR)])
-    if ok.any():
-        log.send_columns(path, t[ok], rr.Scalars.columns(scalars=v[ok]))
+    colour = log.next_colour(EVAL_CYCLE_ERROR)
+    for entity, label in ((path, name), (EVAL_CYCLE_ERROR, contract_label)):
+        if label is None:
+            continue
+        log.log_series_names(entity, [label], [colour])
+        if ok.any():
+            log.send_columns(entity, t[ok], rr.Scalars.columns(scalars=v[ok]))
     return path
 
 
@@ -633,7 +640,9 @@ def evaluate_recorded(recordings, *, baseline=None, warmup_cycles: int = 0, work
     work_dir : where recordings with frames only are measured and synced (a
         folder per recording, holding its ``jaw.csv`` and ``sync.json``).
     run_log : jawgauge.rerun_log.RunLog, optional
-        The first run's streams and every run's per-cycle error.
+        The first run's streams and every run's per-cycle error (at
+        ``eval/cycle_error/<NAME>``; the baseline's, else the first run's, at
+        ``eval/cycle_error`` too).
 
     Returns
     -------
@@ -667,15 +676,16 @@ def evaluate_recorded(recordings, *, baseline=None, warmup_cycles: int = 0, work
     for entry in out.values():
         entry["err"] = error_reduction(entry["mae_deg"]["overall"], out[base_name]["mae_deg"]["overall"]) if base_name else None
     by_run = {run.name: run.measured_by for run in runs}
-    # the contract's one value: the baseline's way, else the first run's; each run's way beside it
-    result = {"recorded": out, "baseline": base_name, "measured_by": by_run[base_name or runs[0].name], "measured_by_runs": by_run,
-              "warmup_cycles": int(warmup_cycles)}
+    ref = base_name or runs[0].name  # the reference run: the baseline, else the first
+    # the contract's one value: the reference run's way; each run's way beside it
+    result = {"recorded": out, "baseline": base_name, "measured_by": by_run[ref], "measured_by_runs": by_run, "warmup_cycles": int(warmup_cycles)}
     if run_log is not None:
         log_recording(run_log, recs[0])
         if runs[0].measured_by == "vision":  # measured here: the jaw angle the errors were computed from
             log_jaw_angle(run_log, runs[0].jaw_t_s, runs[0].jaw_deg)
         for name, entry in out.items():
-            log_recorded_cycle_error(run_log, name, entry["cycle_end_s"], entry["mae_deg"]["per_cycle"])
+            label = None if name != ref else f"{name} ({'baseline' if base_name else 'first run'})"  # also on the contract path itself
+            log_recorded_cycle_error(run_log, name, entry["cycle_end_s"], entry["mae_deg"]["per_cycle"], contract_label=label)
     return RecordedEvaluation(result)
 
 
