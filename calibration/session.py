@@ -512,7 +512,8 @@ class SessionSelection:
 
     ``model`` is the chosen model fitted on every run, ``loro`` its leave-one-run-out result, ``rigid`` each run's
     rigid-baseline gap, ``candidates`` every candidate's LORO result in the order tried, ``evidence`` each chosen
-    effect's LORO gap without it (the model refit on the rest), ``verdict`` the effect whose removal costs most.
+    effect's LORO gap without it (the model refit on the rest), ``verdict`` the effect whose removal costs most,
+    ``without`` each chosen effect's rest model, fitted on every run (no effects: the rigid baseline).
     """
 
     model: SessionModel
@@ -522,6 +523,7 @@ class SessionSelection:
     evidence: dict
     verdict: str
     variables: tuple
+    without: dict = field(default_factory=dict)
 
     @property
     def rigid_score(self) -> float:
@@ -629,22 +631,23 @@ def select_session_model(runs, *, effects=SESSION_EFFECTS, max_effects: int = 2,
     ok = [r for r in all_res if r.score <= top * (1 + margin) and r.score < rigid_score * (1 - margin)]
     if not ok:
         chosen = LoroResult(SessionModel(), dict(rigid), {})
-        evidence, verdict = {}, "none"
+        evidence, without, verdict = {}, {}, "none"
         final = SessionModel()
     else:
         chosen = min(ok, key=lambda r: (r.model.n_params, r.score))
         final = chosen.model  # fitted on every run before its LORO
-        evidence = {}
+        evidence, without = {}, {}
         for e in chosen.model.effects:
             rest = tuple(x for x in chosen.model.effects if x != e)
             if not rest:
-                evidence[e] = rigid_score
+                evidence[e], without[e] = rigid_score, SessionModel()
                 continue
             params = {k: dict(v) for k, v in chosen.model.params.items() if not k.startswith(e + ".")}
-            evidence[e] = score(fit_session(SessionModel(rest, params), runs)).score
+            without[e] = fit_session(SessionModel(rest, params), runs)
+            evidence[e] = score(without[e]).score
         verdict = max(evidence, key=evidence.get)
     return SessionSelection(model=final, loro=chosen, rigid=rigid, candidates=tuple(all_res), evidence=evidence, verdict=verdict,
-                            variables=variables)
+                            variables=variables, without=without)
 
 
 def alone_parameters(model: SessionModel, run: SessionRun) -> dict:

@@ -82,6 +82,7 @@ def test_loro_finds_a_play_that_widens_with_load():
     # held out, each run is predicted to the noise (the jaw's own noise plus the play's 1 ms steps)
     for name, g in sel.loro.gaps.items():
         assert g < 2.5 * NOISE_DEG, (name, g)
+    assert sel.without == {"backlash": SessionModel()}  # without its one effect, the model is the rigid baseline
     const = [c for c in sel.candidates if c.model.effects == ("backlash",) and c.model.params["backlash.width_deg"]["varies_with"] is None]
     assert const and const[0].score > 3 * sel.loro.score  # a constant play mispredicts the lightest and heaviest runs
     assert _guard_holds(sel)
@@ -135,6 +136,15 @@ def test_cli_session_end_to_end(tmp_path, capsys):
         assert (out / "runs" / r["name"] / "diagnosis.json").is_file() and (out / "runs" / r["name"] / "session.rrd").stat().st_size > 0
         assert (out / "runs" / r["name"] / "diagnosis.rrd").stat().st_size > 0
     assert set(ses["parameters"]["backlash.width_deg"]["per_run"]) == {"run0", "run1", "run2"}
+    # the top-level found's gaps are means over the runs of their LORO gaps, the current's as the angle's
+    assert doc["found"][0]["effect"] == doc["verdict"]
+    for f in doc["found"]:
+        assert f["gap_after"] == pytest.approx(doc["final_gap"])
+        assert f["gap_after"]["current_rms_A"] == pytest.approx(np.mean([r["gap_after"]["current_rms_A"] for r in ses["runs"]]))
+    # the one effect: the model without it is the rigid baseline, in both channels
+    assert [f["effect"] for f in doc["found"]] == ["backlash"]
+    assert doc["found"][0]["gap_before"] == pytest.approx(doc["baseline_gap"])
+    assert doc["found"][0]["gap_before"]["current_rms_A"] == pytest.approx(np.mean([r["gap_before"]["current_rms_A"] for r in ses["runs"]]))
     assert (out / "session.png").stat().st_size > 0
     # the session's model starts a single-run diagnosis, at that run's conditions
     assert main(["diagnose", str(paths[0]), "--model", str(out / "diagnosis.json"), "--out", str(tmp_path / "one")]) == 0

@@ -139,9 +139,11 @@ def _single_model_dict(sel) -> dict:
     }
 
 
-def _build_report(sel, runs, alone: dict, plain, alone_params: dict, loro_current: dict, rigid_current: dict, notes) -> dict:
+def _build_report(sel, runs, alone: dict, plain, alone_params: dict, loro_current: dict, rigid_current: dict, notes,
+                  without_current: dict) -> dict:
     """diagnosis.json of a session; ``alone``: run name → its single-run verdict and path, ``plain``: the plain play's LORO
-    result (or None), ``alone_params``: run name → the model's parameters fitted on that run alone."""
+    result (or None), ``alone_params``: run name → the model's parameters fitted on that run alone, ``without_current``:
+    effect → each run's LORO current gap of the model without it (as ``loro_current``)."""
     rigid_score = sel.rigid_score
     final_score = sel.loro.score
     found = []
@@ -153,8 +155,9 @@ def _build_report(sel, runs, alone: dict, plain, alone_params: dict, loro_curren
         found.append({
             "effect": e, "params": params,
             "where": f"across the session's {len(runs)} runs, each predicted from the others: " + (", ".join(dep) or "constant over the runs"),
-            "gap_before": {"angle_rms_deg": sel.evidence.get(e), "current_rms_A": None},
-            "gap_after": {"angle_rms_deg": final_score, "current_rms_A": None},
+            # as the angle's (means over the runs of the LORO gaps), the current's: without the effect, and the chosen model's
+            "gap_before": _gap(sel.evidence.get(e), _mean(without_current[e])),
+            "gap_after": _gap(final_score, _mean(loro_current)),
         })
     per_run = []
     for r in runs:
@@ -293,7 +296,8 @@ def run_session_diagnosis(recordings, out, *, scheduler=None, workers=None, max_
             alone_params = {r.name: alone_parameters(sel.model, r) for r in runs} if sel.model.effects else {}
             cur_before = current_gaps(None, runs)
             cur_after = current_gaps(sel.model, runs) if sel.model.effects else cur_before
-            report = _build_report(sel, runs, alone_rows, holder["plain"], alone_params, cur_after, cur_before, notes)
+            cur_without = {e: current_gaps(m, runs) if m.effects else cur_before for e, m in sel.without.items()}
+            report = _build_report(sel, runs, alone_rows, holder["plain"], alone_params, cur_after, cur_before, notes, cur_without)
             diag = SessionDiagnosis(report, sel, tuple(runs), tuple(recs))
             diag.write(tmp)
     return diag
