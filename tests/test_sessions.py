@@ -18,7 +18,8 @@ from jawgauge.io import InputError
 from jawgauge.pipeline.evaluate import run_recorded_evaluation
 from jawgauge.pipeline.train import predict_recording_stages, run_from_recording, simulated_run, train_recordings
 from jawgauge.recording import DriveStream, JawStream, Recording, load_jaw, load_recording, write_recording
-from jawgauge.rerun_log import EVAL_CYCLE_ERROR, read_rrd
+from jawgauge.rerun_log import EVAL_CYCLE_ERROR
+from jawgauge.rerun_reader import read_rrd
 from jawgauge.validation.mrd_reference import raw_mrd_cycle_mae
 
 DATA = Path(__file__).resolve().parents[1] / ".." / "shared" / "data"
@@ -247,9 +248,17 @@ def test_recorded_runs_of_known_per_cycle_error_and_err(tmp_path):
     ent = read_rrd(tmp_path / "e.rrd")
     got = ent[f"{EVAL_CYCLE_ERROR}/comp"].scalars.ravel()
     assert got == pytest.approx([0.1, 0.2, 0.3, 0.4], abs=1e-9)
-    # the warm-up is listed and left out
-    res2 = run_recorded_evaluation([comp], tmp_path / "out2", warmup_cycles=1)
+    # the contract path itself holds the baseline's rows, at its cycles' end times
+    assert ent[EVAL_CYCLE_ERROR].scalars.ravel() == pytest.approx([2.0, 2.0, 2.0, 2.0], abs=1e-9)
+    assert ent[EVAL_CYCLE_ERROR].time_s == pytest.approx(r["base"]["cycle_end_s"])
+    assert list(np.ravel(ent[EVAL_CYCLE_ERROR].static["SeriesLines:names"])) == ["base (baseline)"]
+    # the warm-up is listed and left out; without a baseline the contract path holds the first run's rows
+    res2 = run_recorded_evaluation([comp], tmp_path / "out2", warmup_cycles=1, rrd=tmp_path / "e2.rrd")
     assert res2["recorded"]["comp"]["mae_deg"]["overall"] == pytest.approx(0.3, abs=0.01) and res2["recorded"]["comp"]["err"] is None
+    ent2 = read_rrd(tmp_path / "e2.rrd")
+    assert ent2[EVAL_CYCLE_ERROR].scalars.ravel() == pytest.approx([0.1, 0.2, 0.3, 0.4], abs=1e-9)
+    assert list(np.ravel(ent2[EVAL_CYCLE_ERROR].static["SeriesLines:names"])) == ["comp (first run)"]
+    assert ent2[f"{EVAL_CYCLE_ERROR}/comp"].rows == 4
 
 
 def test_recorded_runs_with_frames_only_are_measured_and_synced_first(tmp_path, capsys):
@@ -280,6 +289,20 @@ def test_recorded_runs_with_frames_only_are_measured_and_synced_first(tmp_path, 
     assert e["sync"]["lag_limited"] and shift["sigma_s"] == e["sync"]["transmission_lag_sigma_s"] > 0.01
     assert len(shift["per_cycle"]) == len(e["mae_deg"]["per_cycle"])
     assert 0 < shift["max"] <= np.max(np.abs(np.gradient(th_e, t))) * shift["sigma_s"] * 1.01
+
+
+def test_runs_measured_in_different_ways_keep_the_contracts_measured_by(tmp_path, capsys):
+    filmed = tmp_path / "filmed"  # frames only: measured and synced here (vision)
+    assert main(["simulate", str(filmed), "--profile", "sine", "--duration", "5", "--camera-fps", "20", "--image-size", "320x240", "--seed", "3"]) == 0
+    comp = _known_run(tmp_path / "comp", [0.1, -0.2, 0.3, -0.4])  # its own jaw.csv
+    assert main(["evaluate", str(comp), "--baseline", str(filmed), "--out", str(tmp_path / "out")]) == 0
+    printed = capsys.readouterr().out
+    res = json.loads((tmp_path / "out" / "evaluation.json").read_text())
+    # one of the contract's two values, the baseline's (though the first run has its own jaw.csv), and each run's beside it
+    assert res["measured_by"] == "vision"
+    assert res["measured_by_runs"] == {"comp": "jaw.csv", "filmed": "vision"}
+    assert {k: e["measured_by"] for k, e in res["recorded"].items()} == res["measured_by_runs"]
+    assert "measured by comp jaw.csv, filmed vision:" in printed
 
 
 def test_recorded_mrd_runs_match_the_raw_files(tmp_path):

@@ -75,6 +75,7 @@ __all__ = [
     "lag_mae_shift",
     "evaluate_recorded",
     "recorded_columns",
+    "measured_by_words",
     "plot_recorded_cycles",
     "run_recorded_evaluation",
 ]
@@ -439,22 +440,29 @@ def log_cycle_error_series(log, t_s_cycle_end, mae_deg_by_name: Mapping[str, Seq
 
 
 @run_logger
-def log_recorded_cycle_error(log, name: str, t_s_cycle_end, mae_deg) -> str:
+def log_recorded_cycle_error(log, name: str, t_s_cycle_end, mae_deg, *, contract_label: str | None = None) -> str:
     """One recorded run's per-cycle MAE at ``eval/cycle_error/<entity>``, on that run's own drive clock.
 
     Recorded runs differ in their cycles' times and count, so each gets its
     own series beneath the contract path (the compensators of a simulated
     run share one entity, :func:`log_cycle_error_series`). ``name`` is the
-    series' label; the entity is ``name`` made path-safe. Cycles without a
-    valid sample (NaN) are left out. Returns the entity path.
+    series' label; the entity is ``name`` made path-safe. With
+    ``contract_label`` the same rows (and colour) also go to
+    ``eval/cycle_error`` itself, under that label: one run's, the
+    evaluation's reference. Cycles without a valid sample (NaN) are left
+    out. Returns the entity path.
     """
     t = as_times(t_s_cycle_end, "log_recorded_cycle_error")
     v = as_series(mae_deg, t.size, "mae_deg")
     path = f"{EVAL_CYCLE_ERROR}/{path_safe(name, 'run')}"
     ok = np.isfinite(v)
-    log.log_series_names(path, [name], [log.next_colour(EVAL_CYCLE_ERROR)])
-    if ok.any():
-        log.send_columns(path, t[ok], rr.Scalars.columns(scalars=v[ok]))
+    colour = log.next_colour(EVAL_CYCLE_ERROR)
+    for entity, label in ((path, name), (EVAL_CYCLE_ERROR, contract_label)):
+        if label is None:
+            continue
+        log.log_series_names(entity, [label], [colour])
+        if ok.any():
+            log.send_columns(entity, t[ok], rr.Scalars.columns(scalars=v[ok]))
     return path
 
 
@@ -632,12 +640,15 @@ def evaluate_recorded(recordings, *, baseline=None, warmup_cycles: int = 0, work
     work_dir : where recordings with frames only are measured and synced (a
         folder per recording, holding its ``jaw.csv`` and ``sync.json``).
     run_log : jawgauge.rerun_log.RunLog, optional
-        The first run's streams and every run's per-cycle error.
+        The first run's streams and every run's per-cycle error (at
+        ``eval/cycle_error/<NAME>``; the baseline's, else the first run's, at
+        ``eval/cycle_error`` too).
 
     Returns
     -------
     dict in the evaluation.json contract for recorded runs (``recorded``,
-    ``baseline``, ``measured_by``) plus ``warmup_cycles``.
+    ``baseline``, ``measured_by``: the baseline's, else the first run's) plus
+    ``measured_by_runs`` (each run's) and ``warmup_cycles``.
 
     Raises
     ------
@@ -664,14 +675,17 @@ def evaluate_recorded(recordings, *, baseline=None, warmup_cycles: int = 0, work
     base_name = None if base is None else Path(base.path).name
     for entry in out.values():
         entry["err"] = error_reduction(entry["mae_deg"]["overall"], out[base_name]["mae_deg"]["overall"]) if base_name else None
-    kinds = {run.measured_by for run in runs}
-    result = {"recorded": out, "baseline": base_name, "measured_by": kinds.pop() if len(kinds) == 1 else "mixed", "warmup_cycles": int(warmup_cycles)}
+    by_run = {run.name: run.measured_by for run in runs}
+    ref = base_name or runs[0].name  # the reference run: the baseline, else the first
+    # the contract's one value: the reference run's way; each run's way beside it
+    result = {"recorded": out, "baseline": base_name, "measured_by": by_run[ref], "measured_by_runs": by_run, "warmup_cycles": int(warmup_cycles)}
     if run_log is not None:
         log_recording(run_log, recs[0])
         if runs[0].measured_by == "vision":  # measured here: the jaw angle the errors were computed from
             log_jaw_angle(run_log, runs[0].jaw_t_s, runs[0].jaw_deg)
         for name, entry in out.items():
-            log_recorded_cycle_error(run_log, name, entry["cycle_end_s"], entry["mae_deg"]["per_cycle"])
+            label = None if name != ref else f"{name} ({'baseline' if base_name else 'first run'})"  # also on the contract path itself
+            log_recorded_cycle_error(run_log, name, entry["cycle_end_s"], entry["mae_deg"]["per_cycle"], contract_label=label)
     return RecordedEvaluation(result)
 
 
@@ -683,6 +697,14 @@ def recorded_columns(res: dict) -> dict:
     cols = {n: [r[i] for r in rows] for i, n in enumerate(names)}
     return {**cols, **{n: np.asarray(cols[n], dtype=np.int64) for n in ("cycle", "warmup", "samples")},
             **{n: np.asarray(cols[n], dtype=float) for n in ("mae_deg", "start_s", "end_s")}}
+
+
+def measured_by_words(res: dict) -> str:
+    """How the recorded runs' θa was obtained, in words: the one way, or each run's where they differ."""
+    by_run = res["measured_by_runs"]
+    if len(set(by_run.values())) <= 1:
+        return res["measured_by"]
+    return ", ".join(f"{name} {how}" for name, how in by_run.items())
 
 
 def plot_recorded_cycles(res: dict) -> bytes:
@@ -698,7 +720,7 @@ def plot_recorded_cycles(res: dict) -> bytes:
     values = np.array([v for e in res["recorded"].values() for v in e["mae_deg"]["per_cycle"]], dtype=float)
     if np.all(values[np.isfinite(values)] > 0):  # a log axis needs positive errors
         ax.set_yscale("log")
-    ax.set_title(f"per-cycle tracking error of recorded runs, θa from {res['measured_by']}")
+    ax.set_title(f"per-cycle tracking error of recorded runs, θa from {measured_by_words(res)}")
     ax.grid(alpha=0.3, which="both")
     ax.legend(fontsize=8)
     return png_bytes(fig)
