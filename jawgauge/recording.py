@@ -33,6 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .clock import ClockModel
 from .io import InputError, atomic_directory, check_rows, not_increasing, read_csv_columns, read_json, write_csv, write_json
 
 __all__ = [
@@ -51,6 +52,7 @@ __all__ = [
     "load_frames",
     "load_jaw",
     "load_truth",
+    "load_sync_clock",
     "IMAGE_SUFFIXES",
     "VIDEO_SUFFIXES",
 ]
@@ -258,6 +260,26 @@ def load_truth(path) -> TruthStream:
     if "stage" in c:
         check_rows(path, ~np.isin(c["stage"], (-1, 0, 1)), lambda i: f"stage {c['stage'][i]} is not one of -1, 0, +1", "label stages -1, 0 or 1")
     return TruthStream(**c)
+
+
+def load_sync_clock(folder) -> ClockModel | None:
+    """The camera → drive clock of the ``sync.json`` in a recording folder (``jawgauge sync`` wrote it), or None without one.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> load_sync_clock(tempfile.mkdtemp()) is None
+    True
+    """
+    path = Path(folder) / SYNC_FILE
+    if not path.is_file():
+        return None
+    doc = read_json(path)
+    try:
+        return ClockModel(float(doc["offset_s"]), float(doc["drift_ppm"]))
+    except (KeyError, TypeError, ValueError) as exc:
+        raise InputError(path, f"no usable clock (offset_s, drift_ppm): {exc}",
+                         "run `jawgauge sync` on the recording again (--force) to rewrite jaw.csv and sync.json") from None
 
 
 def _find_image(folder: Path, number: int) -> Path:

@@ -106,7 +106,7 @@ _BP_LOG_COLUMNS = ("LogLevel", "Body", "EntityPath")
 _BP_DIAGNOSIS_CHANNELS = (("angle", "deg"), ("current", "A"))
 
 
-def default_blueprint() -> rrb.Blueprint:
+def default_blueprint(timeline: str = TIME) -> rrb.Blueprint:
     """The layout every jawgauge .rrd opens with.
 
     Left: the camera frame with its edge points and fitted line; below it the
@@ -118,7 +118,9 @@ def default_blueprint() -> rrb.Blueprint:
     diagnosis residuals, one view per channel so degrees and amperes never share
     an axis. Legends sit in corners where they cover least, single-series views
     have none; Rerun's blueprint, selection and time panels start collapsed so
-    the views get the window. The time panel starts on the ``time`` timeline.
+    the views get the window. The time panel starts on ``timeline``: ``time``
+    (the drive clock) by default; a run that knows no drive clock (``measure
+    --rrd``) passes ``frame``, where its rows are, so its series and frames show.
 
     Examples
     --------
@@ -177,7 +179,7 @@ def default_blueprint() -> rrb.Blueprint:
         rrb.Horizontal(left, right, column_shares=list(_BP_COLUMN_SHARES)),
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
-        rrb.TimePanel(timeline=TIME, state="collapsed"),
+        rrb.TimePanel(timeline=timeline, state="collapsed"),
     )
 
 

@@ -39,6 +39,11 @@ entity path                what                                      timelines
 ``tremor/<col>/<which>``   a filter's ``input`` and ``output``       time
 =========================  ========================================  =================
 
+Where no drive clock is known (``measure --rrd`` of a video or image folder; a
+recording's frames with neither a ``sync.json`` nor a simulator's true clock), the
+``camera/*`` rows and ``jaw/angle``, ``jaw/sigma`` are on ``camera_time`` (camera
+clock, seconds) and ``frame`` instead: ``time`` only ever holds drive-clock seconds.
+
 An arm's run (seed 001) has one frame per static pose: ``frame`` is the pose
 
 Examples
@@ -54,6 +59,7 @@ import re
 __all__ = [
     "TIME",
     "FRAME",
+    "CAMERA_TIME",
     "CAMERA",
     "CAMERA_IMAGE",
     "CAMERA_EDGE_POINTS",
@@ -98,6 +104,9 @@ __all__ = [
 # ----------------------------------------------------------------- timelines
 TIME = "time"  # drive clock, seconds (duration timeline)
 FRAME = "frame"  # camera frame number (sequence timeline)
+#: camera clock, seconds (duration timeline): only where no drive clock is known (``measure --rrd`` of a
+#: video or image folder, a recording's frames before any sync); never mixed into ``time``
+CAMERA_TIME = "camera_time"
 
 # -------------------------------------------------------------- entity paths
 CAMERA = "camera"

@@ -33,6 +33,9 @@ class EntityData:
     is None when no row has it. ``columns`` maps a component (``"Scalars:scalars"``,
     ``"EncodedImage:blob"``, ``"Points2D:positions"``, ...) to one value per row;
     ``static`` holds the static components (e.g. ``"SeriesLines:names"``).
+    ``timelines`` maps every other timeline the entity is on (``"camera_time"``)
+    to one value per row: seconds (NaN where a row has none) for a duration
+    timeline, else integers (−1 where none).
     """
 
     path: str
@@ -41,6 +44,7 @@ class EntityData:
     frame: np.ndarray | None
     columns: dict = field(default_factory=dict)
     static: dict = field(default_factory=dict)
+    timelines: dict = field(default_factory=dict)
 
     @property
     def scalars(self) -> np.ndarray:
@@ -115,6 +119,14 @@ def _index_values(col) -> np.ndarray:
     return col.cast(pa.int64()).to_numpy(zero_copy_only=False)
 
 
+def _other_index(col, typ) -> np.ndarray:
+    """A timeline's values: seconds for a duration (or timestamp) timeline, else int64."""
+    import pyarrow as pa
+
+    values = _index_values(col)
+    return values / 1e9 if pa.types.is_duration(typ) or pa.types.is_timestamp(typ) else values
+
+
 def read_rrd(path) -> dict[str, EntityData]:
     """Read a recording back with Rerun's own reader (``rerun.chunk.RrdReader``).
 
@@ -146,7 +158,9 @@ def read_rrd(path) -> dict[str, EntityData]:
         t = _index_values(batch.column(TIME)) / 1e9 if TIME in names else np.full(batch.num_rows, np.nan)
         fr = _index_values(batch.column(FRAME)) if FRAME in names else None
         cols = {n: _row_values(batch.column(n)) for n in comps}
-        parts.setdefault(entity, []).append((rowid, t, fr, cols, batch.num_rows))
+        others = {f.name: _other_index(batch.column(f.name), f.type) for f in batch.schema
+                  if f.name not in (TIME, FRAME) and (f.metadata or {}).get(b"rerun:kind") == b"index"}
+        parts.setdefault(entity, []).append((rowid, t, fr, cols, batch.num_rows, others))
     out: dict[str, EntityData] = {}
     for entity, pieces in parts.items():
         if not pieces:
@@ -161,6 +175,12 @@ def read_rrd(path) -> dict[str, EntityData]:
             if has_frame
             else None
         )
+        timelines = {}
+        for name in sorted({n for p in pieces for n in p[5]}):
+            vals = [p[5].get(name) for p in pieces]
+            dtype = next(v.dtype for v in vals if v is not None)
+            missing = np.nan if dtype.kind == "f" else -1
+            timelines[name] = np.concatenate([v if v is not None else np.full(p[4], missing, dtype) for v, p in zip(vals, pieces)])[order]
         cols: dict[str, list] = {}
         comp_names = sorted({n for p in pieces for n in p[3]})
         for n in comp_names:
@@ -168,7 +188,7 @@ def read_rrd(path) -> dict[str, EntityData]:
             for p in pieces:
                 rows.extend(p[3].get(n, [None] * p[4]))
             cols[n] = [rows[i] for i in order]
-        out[entity] = EntityData(entity, int(rowid.shape[0]), t, frame, cols, statics.get(entity, {}))
+        out[entity] = EntityData(entity, int(rowid.shape[0]), t, frame, cols, statics.get(entity, {}), timelines)
     return out
 
 

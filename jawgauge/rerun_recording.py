@@ -25,7 +25,9 @@ from pathlib import Path
 import numpy as np
 
 from .frames import open_frames
+from .recording import SYNC_FILE, load_sync_clock
 from .rerun_paths import (
+    CAMERA_TIME,
     CONTROL_STAGE,
     DRIVE_COMMAND,
     DRIVE_CURRENT,
@@ -34,11 +36,12 @@ from .rerun_paths import (
     JAW_ANGLE,
     JAW_SIGMA,
     JAW_TRUTH,
+    TIME,
     stage_path,
 )
 from .rerun_writer import RunLog, as_series, as_times, run_logger, viewer_image
 
-__all__ = ["log_drive", "log_truth", "log_jaw_angle", "log_stage", "log_recording", "log_recording_rrd"]
+__all__ = ["log_drive", "log_truth", "log_jaw_angle", "log_stage", "log_recording", "log_recording_rrd", "drive_clock_note"]
 
 
 @run_logger
@@ -64,17 +67,19 @@ def log_truth(log, t_s, jaw_angle_deg) -> None:
 
 
 @run_logger
-def log_jaw_angle(log, t_s, jaw_angle_deg, sigma_deg=None, frame=None) -> None:
+def log_jaw_angle(log, t_s, jaw_angle_deg, sigma_deg=None, frame=None, *, timeline: str = TIME) -> None:
     """Measured jaw angle (drive clock), optionally its 1-sigma and the frame numbers.
 
     NaN angles (frames without a trustworthy edge) are left out, and so is their sigma.
+    Where no drive clock is known, ``timeline="camera_time"`` puts ``t_s`` (camera
+    clock) there, or ``t_s=None`` logs the angles on ``frame`` alone.
     """
-    t = as_times(t_s, "log_jaw_angle")
-    angle = as_series(jaw_angle_deg, t.size, "jaw_angle_deg")
-    log.log_series(JAW_ANGLE, t, angle, frame=frame, what="log_jaw_angle")
+    n = np.asarray(frame).size if t_s is None else as_times(t_s, "log_jaw_angle").size
+    angle = as_series(jaw_angle_deg, n, "jaw_angle_deg")
+    log.log_series(JAW_ANGLE, t_s, angle, frame=frame, timeline=timeline, what="log_jaw_angle")
     if sigma_deg is not None:
-        sigma = np.where(np.isfinite(angle), as_series(sigma_deg, t.size, "sigma_deg"), np.nan)  # none for a flagged frame
-        log.log_series(JAW_SIGMA, t, sigma, frame=frame, what="log_jaw_angle")
+        sigma = np.where(np.isfinite(angle), as_series(sigma_deg, n, "sigma_deg"), np.nan)  # none for a flagged frame
+        log.log_series(JAW_SIGMA, t_s, sigma, frame=frame, timeline=timeline, what="log_jaw_angle")
 
 
 @run_logger
@@ -108,23 +113,44 @@ def log_recording(log, recording) -> None:
             log_stage(log, recording.truth.t_s, recording.truth.stage, label="true")
 
 
-def log_recording_rrd(path, recording, *, name: str | None = None, clock=None, notes=(), max_frames: int | None = None) -> Path:
+def drive_clock_note(clock, clock_from: str) -> str:
+    """The text log's note that frames are on the drive clock ``clock`` (a :class:`jawgauge.clock.ClockModel`) from ``clock_from``.
+
+    Examples
+    --------
+    >>> from jawgauge.clock import ClockModel
+    >>> drive_clock_note(ClockModel(0.0123, 35.0), "sync.json")
+    "frames are placed on the drive clock ('time') with sync.json (offset 0.012300 s, drift 35.000 ppm)"
+    """
+    return f"frames are placed on the drive clock ('time') with {clock_from} (offset {clock.offset_s:.6f} s, drift {clock.drift_ppm:.3f} ppm)"
+
+
+def log_recording_rrd(path, recording, *, name: str | None = None, clock=None, clock_from: str | None = None, notes=(),
+                      max_frames: int | None = None) -> Path:
     """Write one .rrd of a recording folder: its drive-clock streams and, if it has frames, the frames.
 
-    Frames sit on the camera clock; with ``clock`` (a :class:`jawgauge.clock.ClockModel`,
-    e.g. a sync result's ``clock``) they are placed on the drive clock,
-    otherwise at their camera time (and a note says so).
+    Frames sit on the camera clock. With ``clock`` (a :class:`jawgauge.clock.ClockModel`:
+    a sync result's ``clock``, a simulator's true clock) they are placed on the drive
+    clock (``time``), and a note names ``clock_from`` (where the clock came from) if
+    given; without one, the recording's own ``sync.json`` gives the clock (and a
+    note says so); a recording with neither has its frames on ``camera_time``
+    (camera clock) and ``frame``, never on ``time`` (a note says so too).
     """
     with RunLog(path, recording_name=name) as log:
         log_recording(log, recording)
         fr = recording.frames
         if fr is not None:
+            if clock is None and recording.path is not None:
+                clock, clock_from = load_sync_clock(recording.path), f"the recording's {SYNC_FILE}"
+            if clock is not None and clock_from:
+                log.log_text(drive_clock_note(clock, clock_from))
             if clock is None:
-                log.log_text("frames are placed at their camera-clock time (no sync yet)")
+                log.log_text("no drive clock is known (no sync yet): frames are on 'camera_time' (camera clock, seconds) and 'frame', not on 'time'")
             for i, (n, t_cam, img) in enumerate(open_frames(fr)):
                 if max_frames is not None and i >= max_frames:
                     break
-                log.log_frame(int(n), float(clock.to_drive(t_cam)) if clock is not None else t_cam, viewer_image(img))
+                t = t_cam if clock is None else clock.to_drive(t_cam)
+                log.log_frame(int(n), float(t), viewer_image(img), timeline=CAMERA_TIME if clock is None else TIME)
         for note in notes:
             log.log_text(note)
     return Path(path)

@@ -34,7 +34,7 @@ import numpy as np
 import rerun as rr
 
 from .rerun_blueprint import PALETTE, SERIES_STYLE, default_blueprint
-from .rerun_paths import CAMERA_EDGE_LINE, CAMERA_EDGE_POINTS, CAMERA_IMAGE, FRAME, PIXEL_CENTRE_OFFSET_PX, TEXT_LOG, TIME
+from .rerun_paths import CAMERA_EDGE_LINE, CAMERA_EDGE_POINTS, CAMERA_IMAGE, CAMERA_TIME, FRAME, PIXEL_CENTRE_OFFSET_PX, TEXT_LOG, TIME
 
 __all__ = ["RunLog", "NullRunLog", "open_run_log", "run_logger", "viewer_image", "as_times", "as_series", "as_points_px", "as_points_m", "as_ns"]
 
@@ -142,7 +142,10 @@ class RunLog:
     The writer knows no domain: it logs scalar series, images with the edge
     overlays of the contract, any archetype at a time or static, and text; each
     front-door step logs its own data with these (``jawgauge.pipeline.*``: ``log_*``
-    functions taking the run log first). Times are drive-clock seconds. Series go through
+    functions taking the run log first). Times are drive-clock seconds on ``time``; a writer
+    that knows no drive clock passes ``timeline=CAMERA_TIME`` (camera-clock seconds), or
+    ``t_s=None`` with ``frame`` (no time at all), and never writes camera seconds into
+    ``time``. Series go through
     ``send_columns`` in one batch per call, so pass whole arrays, not samples.
     Frames use ``set_time`` right before they are logged; Rerun keeps that time
     per thread, so frames may be logged from several threads, but all threads
@@ -250,18 +253,32 @@ class RunLog:
         self.rec.log(path, style, static=True, strict=True)
         self._styled.add(path)
 
-    def _indexes(self, t_s: np.ndarray, frame=None) -> list:
-        indexes = [rr.TimeColumn(TIME, duration=as_ns(t_s))]
+    def _indexes(self, t_s, frame=None, timeline: str = TIME) -> list:
+        indexes = [] if t_s is None else [rr.TimeColumn(_seconds_timeline(timeline), duration=as_ns(t_s))]
         if frame is not None:
             indexes.append(rr.TimeColumn(FRAME, sequence=frame))
         return indexes
 
+    def _set_time(self, t_s: float | None, frame: int | None, timeline: str, what: str) -> None:
+        """Reset the stream's time, then set ``timeline`` to ``t_s`` and ``frame`` (at least one of them)."""
+        if t_s is None and frame is None:
+            raise ValueError(f"{what}: give t_s or frame")
+        if t_s is not None and not np.isfinite(t_s):
+            raise ValueError(f"{what}: t_s must be finite")
+        self.rec.reset_time()
+        if t_s is not None:
+            self.rec.set_time(_seconds_timeline(timeline), duration=as_ns(t_s)[()])
+        if frame is not None:
+            self.rec.set_time(FRAME, sequence=int(frame))
+
     # ------------------------------------------------------------ writers
     enabled = True  #: a :class:`NullRunLog` says False: loggers may skip preparing what it would drop
 
-    def log_series(self, path: str, t_s, values, *, frame=None, name: str | None = None, color=None,
+    def log_series(self, path: str, t_s, values, *, frame=None, timeline: str = TIME, name: str | None = None, color=None,
                    interpolation: str | None = None, what: str | None = None) -> int:
-        """A scalar series at ``path`` on ``time`` and, given, ``frame``; non-finite values are left out.
+        """A scalar series at ``path`` on ``time`` (or ``timeline``) and, given, ``frame``; non-finite values are left out.
+
+        ``t_s=None`` logs the series on ``frame`` alone (frames without a known time).
 
         The series is styled once (legend ``name``, ``color``, ``interpolation``
         "Linear", "StepAfter" or "points"; defaults from :data:`~jawgauge.rerun_blueprint.SERIES_STYLE`
@@ -270,13 +287,16 @@ class RunLog:
         """
         self._check_open()
         what = what or path
-        t = as_times(t_s, what)
-        v = as_series(values, t.size, what)
+        if t_s is None and frame is None:
+            raise ValueError(f"{what}: give t_s or frame")
+        t = None if t_s is None else as_times(t_s, what)
+        n = np.asarray(frame).size if t is None else t.size
+        v = as_series(values, n, what)
         frames = None
         if frame is not None:
             frames = np.asarray(frame).reshape(-1)
-            if frames.size != t.size or not np.issubdtype(frames.dtype, np.integer):
-                raise ValueError(f"{what}: frame must be {t.size} integers")
+            if frames.size != n or not np.issubdtype(frames.dtype, np.integer):
+                raise ValueError(f"{what}: frame must be {n} integers")
             frames = frames.astype(np.int64)
         if name is not None or color is not None or interpolation is not None:
             self._style(path, name=name, color=color, interpolation=interpolation)  # a named series has a legend even when empty
@@ -284,9 +304,10 @@ class RunLog:
         if not np.any(keep):
             return 0
         self._style(path)
-        self.rec.send_columns(path, indexes=self._indexes(t[keep], None if frames is None else frames[keep]),
+        self.rec.send_columns(path, indexes=self._indexes(None if t is None else t[keep], None if frames is None else frames[keep], timeline),
                               columns=rr.Scalars.columns(scalars=v[keep]), strict=True)
-        self._t_last_s = max(self._t_last_s, float(t[keep].max()))
+        if t is not None and timeline == TIME:
+            self._t_last_s = max(self._t_last_s, float(t[keep].max()))
         return int(keep.sum())
 
     def log_series_names(self, path: str, names, colors=None) -> None:
@@ -321,20 +342,19 @@ class RunLog:
         self._check_open()
         self.rec.log(path, archetype, static=True, strict=True)
 
-    def log_at(self, t_s: float, entries, *, frame: int | None = None) -> None:
-        """Each ``{path: archetype}`` of ``entries`` at one time ``t_s`` (and, given, ``frame``), in order."""
+    def log_at(self, t_s: float | None, entries, *, frame: int | None = None, timeline: str = TIME) -> None:
+        """Each ``{path: archetype}`` of ``entries`` at one time ``t_s`` on ``timeline`` (and, given, ``frame``), in order.
+
+        ``t_s=None`` logs them on ``frame`` alone.
+        """
         self._check_open()
-        t = float(t_s)
-        if not np.isfinite(t):
-            raise ValueError("log_at: t_s must be finite")
-        self.rec.reset_time()
-        self.rec.set_time(TIME, duration=as_ns(t)[()])
-        if frame is not None:
-            self.rec.set_time(FRAME, sequence=int(frame))
+        t = None if t_s is None else float(t_s)
+        self._set_time(t, frame, timeline, "log_at")
         for path, archetype in entries.items():
             self.rec.log(path, archetype, strict=True)
         self.rec.reset_time()
-        self._t_last_s = max(self._t_last_s, t)
+        if t is not None and timeline == TIME:
+            self._t_last_s = max(self._t_last_s, t)
 
     def log_frame(
         self,
@@ -346,6 +366,7 @@ class RunLog:
         jpeg_quality: int | None = 90,
         *,
         channel_order: str = "bgr",
+        timeline: str = TIME,
     ) -> None:
         """One camera frame with its overlays, on both timelines.
 
@@ -353,9 +374,10 @@ class RunLog:
         ----------
         frame : int
             Frame number (``frame`` timeline).
-        t_s : float
-            Exposure midpoint on the drive clock (``time`` timeline); use the
-            camera time if the clocks are not synchronised yet.
+        t_s : float or None
+            Exposure midpoint on the drive clock (``time`` timeline). If the
+            clocks are not synchronised, the camera time with
+            ``timeline=CAMERA_TIME``, or None when the frame has no time.
         image : ndarray or bytes
             uint8 H×W or H×W×3 array, or an already encoded JPEG/PNG (stored as is).
         edge_points_px : (N, 2) array, optional
@@ -366,6 +388,8 @@ class RunLog:
             JPEG quality 1–100; ``None`` logs the raw pixels (files get ~10–20× larger).
         channel_order : {"bgr", "rgb"}
             Channel order of a colour array (OpenCV gives BGR).
+        timeline : {"time", "camera_time"}
+            The timeline of ``t_s``: the drive clock's (default) or the camera clock's.
 
         Notes
         -----
@@ -373,8 +397,8 @@ class RunLog:
         shows the previous frame's edge on it.
         """
         self._check_open()
-        t = float(t_s)
-        if not np.isfinite(t):
+        t = None if t_s is None else float(t_s)
+        if t is not None and not np.isfinite(t):
             raise ValueError("log_frame: t_s must be finite")
         if int(frame) != frame or frame < 0:
             raise ValueError(f"log_frame: frame must be a non-negative integer, not {frame!r}")
@@ -386,17 +410,27 @@ class RunLog:
             CAMERA_IMAGE: img,
             CAMERA_EDGE_POINTS: rr.Points2D(points, radii=rr.components.Radius.ui_points(1.5), colors=[(255, 215, 0)]),
             CAMERA_EDGE_LINE: rr.LineStrips2D(strips, radii=rr.components.Radius.ui_points(1.0), colors=[(0, 200, 255)]),
-        }, frame=int(frame))
+        }, frame=int(frame), timeline=timeline)
 
 
-    def log_text(self, text: str, level: str = "INFO", t_s: float | None = None) -> None:
-        """A text message at ``t_s`` (default: the latest time logged so far)."""
+    def log_text(self, text: str, level: str = "INFO", t_s: float | None = None, *, frame: int | None = None,
+                 timeline: str = TIME) -> None:
+        """A text message at ``t_s`` (default on ``time``: the latest time logged so far) and, given, ``frame``.
+
+        On another ``timeline`` (``camera_time``) ``t_s=None`` logs it on ``frame`` alone.
+        """
         self._check_open()
-        t = self._t_last_s if t_s is None else float(t_s)
-        self.rec.reset_time()
-        self.rec.set_time(TIME, duration=as_ns(t)[()])
+        t = self._t_last_s if t_s is None and timeline == TIME else t_s
+        self._set_time(t, frame, timeline, "log_text")
         self.rec.log(TEXT_LOG, rr.TextLog(str(text), level=level), strict=True)
         self.rec.reset_time()
+
+
+def _seconds_timeline(timeline: str) -> str:
+    """``timeline`` if it is one of the two seconds timelines (``time``: drive clock, ``camera_time``: camera clock)."""
+    if timeline not in (TIME, CAMERA_TIME):
+        raise ValueError(f"timeline must be {TIME!r} (drive clock) or {CAMERA_TIME!r} (camera clock), not {timeline!r}")
+    return timeline
 
 
 def _nothing(*args, **kwargs) -> None:

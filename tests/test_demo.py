@@ -70,6 +70,12 @@ def test_demo_end_to_end_on_a_short_sample(tmp_path):
     rec = load_recording(out / "recording")
     assert data["drive/current"].rows == len(rec.drive)
     assert data["camera/image"].rows == len(rec.frames)
+    # the frames on `time` at their drive-clock instants, by the clock the demo's sync fitted (sync.json), and the log says so
+    from jawgauge.recording import load_sync_clock
+
+    t_drive = load_sync_clock(out / "recording").to_drive(rec.frames.t_s)
+    np.testing.assert_allclose(data["camera/image"].time_s, t_drive, rtol=0, atol=1e-9)
+    assert any("drive clock ('time') with the clock the demo's sync fitted" in r[0] for r in data["log"].columns["TextLog:text"])
     assert read_blueprint_views(out / "demo.rrd")
     text = format_summary(s)
     assert "Table 2" in text and "Table 3" in text and "diagnose verdict" in text

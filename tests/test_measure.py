@@ -310,6 +310,78 @@ def test_cli_measure_rrd_holds_frames_overlays_and_angles(tmp_path):
     np.testing.assert_allclose(angle[:3], [10.0, 11.0, 12.0], atol=0.01)
 
 
+def test_cli_measure_rrd_keeps_camera_seconds_off_the_drive_clock(tmp_path):
+    """Rerun contract: `time` is the drive clock, which measure does not know: its rows are on `frame` and `camera_time`."""
+    rerun_log = pytest.importorskip("jawgauge.rerun_log")
+    from jawgauge.io import read_csv_columns
+
+    d = tmp_path / "shots"
+    d.mkdir()
+    for n in range(3):
+        cv2.imwrite(str(d / f"{n + 5:06d}.png"), bar_image(10.0 + n))
+    paths = ("camera/image", "camera/edge_points", "camera/edge_line", "jaw/angle", "jaw/sigma")
+    for fps, rrd in ((10.0, tmp_path / "fps.rrd"), (None, tmp_path / "nofps.rrd")):
+        csv = rrd.with_suffix(".csv")
+        assert cli_main(["measure", str(d), "--out", str(csv), "--rrd", str(rrd), *(["--fps", str(fps)] if fps else [])]) == 0
+        cols = read_csv_columns(csv, ["frame", "time_s"], integer=["frame"], allow_empty_cells=["time_s"])
+        data = rerun_log.read_rrd(rrd)
+        for path in paths:
+            e = data[path]
+            assert e.rows == 3 and np.all(np.isnan(e.time_s)), f"{path}: camera seconds on `time`"
+            np.testing.assert_array_equal(e.frame, cols["frame"])
+            if fps:
+                np.testing.assert_allclose(e.timelines[rerun_log.CAMERA_TIME], cols["time_s"], atol=1e-9)
+                np.testing.assert_allclose(cols["time_s"], [0.5, 0.6, 0.7])
+            else:  # no times at all: frame alone, never the index as seconds
+                assert rerun_log.CAMERA_TIME not in e.timelines
+        log = data[rerun_log.TEXT_LOG]
+        assert np.all(np.isnan(log.time_s)) and "not on 'time'" in log.columns["TextLog:text"][0][0]
+        assert not any(np.isfinite(e.time_s).any() for e in data.values() if e.time_s is not None)
+        assert {v["name"] for v in rerun_log.read_blueprint_views(rrd)} >= {"Angles [deg]", "Camera: jaw edge"}  # the default layout
+        assert _time_panel_timeline(rrd) == rerun_log.FRAME  # ... starting on `frame`, where its series are
+
+
+def _time_panel_timeline(rrd):
+    """The timeline the stored blueprint's time panel starts on."""
+    from rerun.chunk import RrdReader
+
+    reader = RrdReader(rrd)
+    for chunk in reader.stream(store=reader.blueprints()[0]):
+        batch = chunk.to_record_batch()
+        if chunk.entity_path.lstrip("/") == "time_panel" and "TimePanelBlueprint:timeline" in batch.schema.names:
+            return batch.column("TimePanelBlueprint:timeline").to_pylist()[-1][0]
+    return None
+
+
+def test_measure_rrd_of_a_synced_recording_is_on_its_drive_clock(tmp_path):
+    """A recording with sync.json knows its drive clock: measure --rrd puts the frames and angles on `time` with it."""
+    rerun_log = pytest.importorskip("jawgauge.rerun_log")
+    from jawgauge.clock import ClockModel
+    from jawgauge.io import write_json
+    from jawgauge.recording import DriveStream, FramesStream, Recording, load_recording, write_recording
+
+    t = np.arange(400) * 1e-3
+    frames = tmp_path / "imgs"
+    frames.mkdir()
+    for n in range(3):
+        cv2.imwrite(str(frames / f"{n:06d}.png"), bar_image(10.0 + n))
+    rec_dir = tmp_path / "rec"
+    write_recording(rec_dir, Recording(meta={"notes": "synced"}, drive=DriveStream(t_s=t, motor_angle_deg=0 * t, motor_current_A=0 * t, command_deg=0 * t),
+                                       frames=FramesStream(frame=np.arange(3), t_s=np.arange(3) / 10.0, image_dir=frames)))
+    clock = ClockModel(0.0123, 35.0)
+    write_json(rec_dir / "sync.json", {"offset_s": clock.offset_s, "drift_ppm": clock.drift_ppm})
+    rrd = tmp_path / "m.rrd"
+    assert cli_main(["measure", str(rec_dir), "--out", str(tmp_path / "a.csv"), "--rrd", str(rrd)]) == 0
+    data = rerun_log.read_rrd(rrd)
+    for path in ("camera/image", "jaw/angle"):
+        np.testing.assert_allclose(data[path].time_s, clock.to_drive(np.arange(3) / 10.0), atol=1e-9)
+        assert rerun_log.CAMERA_TIME not in data[path].timelines
+    assert "the recording's sync.json" in data[rerun_log.TEXT_LOG].columns["TextLog:text"][0][0]
+    rerun_log.log_recording_rrd(tmp_path / "r.rrd", load_recording(rec_dir))  # simulate/sync/import's writer, given no clock
+    e = rerun_log.read_rrd(tmp_path / "r.rrd")["camera/image"]
+    np.testing.assert_allclose(e.time_s, clock.to_drive(np.arange(3) / 10.0), atol=1e-9)
+
+
 def test_tracking_follows_a_sudden_start_and_reversal():
     # a jaw at rest that starts at 3 deg/frame and turns back (backlash-like)
     truth = np.array([5.0, 5.05, 8.0, 11.0, 14.0, 14.0, 14.0, 11.0, 8.0])

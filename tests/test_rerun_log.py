@@ -255,6 +255,34 @@ def test_a_16_bit_recording_is_logged_with_its_top_8_bits(tmp_path):
     e = rl.read_rrd(tmp_path / "deep.rrd")[rl.CAMERA_IMAGE]
     grey = cv2.imdecode(np.frombuffer(e.columns["EncodedImage:blob"][0][0], np.uint8), cv2.IMREAD_UNCHANGED)
     assert e.rows == 3 and grey.dtype == np.uint8 and np.all(np.abs(grey.astype(int) - 200) <= 1)
+    # no sync.json, no clock given: the frames are not on the drive clock's `time`, but on `camera_time` and `frame`
+    assert np.all(np.isnan(e.time_s)) and list(e.frame) == [0, 1, 2]
+    np.testing.assert_allclose(e.timelines[rl.CAMERA_TIME], [0.0, 0.1, 0.2])
+    notes = [r[0] for r in rl.read_rrd(tmp_path / "deep.rrd")[rl.TEXT_LOG].columns["TextLog:text"]]
+    assert any("no drive clock is known" in n for n in notes), notes
+
+
+def test_camera_seconds_go_on_their_own_timeline(tmp_path):
+    """The writer keeps camera-clock seconds off `time`: `camera_time`, or `frame` alone."""
+    with rl.RunLog(tmp_path / "cam.rrd") as log:
+        log.log_frame(3, 0.25, np.zeros((4, 4), np.uint8), timeline=rl.CAMERA_TIME)
+        log.log_frame(4, None, np.zeros((4, 4), np.uint8))
+        assert log.log_series(rl.JAW_ANGLE, [0.25, 0.3], [1.0, 2.0], frame=[3, 4], timeline=rl.CAMERA_TIME) == 2
+        assert log.log_series(rl.JAW_SIGMA, None, [0.1, 0.2], frame=[3, 4]) == 2
+        log.log_text("camera clock", frame=3, timeline=rl.CAMERA_TIME)
+        with pytest.raises(ValueError, match="timeline"):
+            log.log_series(rl.JAW_TRUTH, [0.0], [1.0], timeline="wall")
+        with pytest.raises(ValueError, match="t_s or frame"):
+            log.log_series(rl.JAW_TRUTH, None, [1.0])
+    data = rl.read_rrd(tmp_path / "cam.rrd")
+    img, angle, sigma, text = data[rl.CAMERA_IMAGE], data[rl.JAW_ANGLE], data[rl.JAW_SIGMA], data[rl.TEXT_LOG]
+    for e in (img, angle, sigma, text):
+        assert np.all(np.isnan(e.time_s))
+    np.testing.assert_array_equal(img.frame, [3, 4])
+    np.testing.assert_allclose(img.timelines[rl.CAMERA_TIME], [0.25, np.nan])  # frame 4 has no time at all
+    np.testing.assert_allclose(angle.timelines[rl.CAMERA_TIME], [0.25, 0.3])
+    assert rl.CAMERA_TIME not in sigma.timelines and list(sigma.frame) == [3, 4]
+    assert list(text.frame) == [3] and rl.CAMERA_TIME not in text.timelines
 
 
 @pytest.mark.parametrize("jpeg_quality", [90, None])

@@ -143,6 +143,28 @@ def test_simulate_rrd_holds_the_run(tmp_path):
     np.testing.assert_allclose(data[DRIVE_CURRENT].scalars, rec.drive.motor_current_A)
 
 
+def test_simulate_rrd_puts_the_frames_on_the_drive_clock(tmp_path):
+    """Rerun contract: `time` is the drive clock; the frames sit at their true drive-clock instants, not frames.csv t_s."""
+    from jawgauge.pipeline.simulate import true_clock
+    from jawgauge.rerun_log import CAMERA_EDGE_LINE, CAMERA_EDGE_POINTS, CAMERA_IMAGE, CAMERA_TIME, TEXT_LOG, read_rrd
+
+    out, rrd = tmp_path / "rec", tmp_path / "run.rrd"
+    assert main(["simulate", str(out), "--duration", "1", "--image-size", "160x120", "--clock-offset", "0.0123",
+                 "--clock-drift", "35", "--rrd", str(rrd)]) == 0
+    rec = load_recording(out)
+    data = read_rrd(rrd)
+    t_drive = true_clock(rec).to_drive(rec.frames.t_s)
+    assert rec.meta["camera"]["true_offset_s"] == pytest.approx(0.0123)
+    for path in (CAMERA_IMAGE, CAMERA_EDGE_POINTS, CAMERA_EDGE_LINE):
+        e = data[path]
+        np.testing.assert_array_equal(e.frame, rec.frames.frame)
+        np.testing.assert_allclose(e.time_s, t_drive, rtol=0, atol=1e-9)  # stored to the nanosecond
+        assert CAMERA_TIME not in e.timelines
+    assert np.min(np.abs(data[CAMERA_IMAGE].time_s - rec.frames.t_s)) > 0.012  # not the camera clock's 12.3 ms off
+    notes = [r[0] for r in data[TEXT_LOG].columns["TextLog:text"]]
+    assert any("drive clock ('time') with the simulator's true camera clock" in n for n in notes), notes
+
+
 def _tree_bytes(folder):
     return {p.relative_to(folder): p.read_bytes() for p in sorted(folder.rglob("*")) if p.is_file()}
 

@@ -54,7 +54,7 @@ def register(sub):
 
 def run(args) -> int:
     # the simulator, scipy and rerun are imported here, when used: `jawgauge --help` stays quick (issue #24)
-    from ..pipeline.simulate import SimulationSpec, simulate_recording
+    from ..pipeline.simulate import SimulationSpec, simulate_recording, true_clock
     from ..rerun_log import log_recording_rrd
 
     if args.like is not None or args.model is not None:
@@ -82,7 +82,9 @@ def run(args) -> int:
     t0 = time.perf_counter()
     rec, timing = simulate_recording(args.out, spec)
     if args.rrd:
-        log_recording_rrd(args.rrd, rec, name=f"simulate {rec.path.name}")
+        # the frames on the drive clock ('time') with the simulator's true camera clock, beside the drive streams
+        clock = true_clock(rec) if rec.frames is not None else None
+        log_recording_rrd(args.rrd, rec, name=f"simulate {rec.path.name}", clock=clock, clock_from="the simulator's true camera clock")
     s = rec.summary()["streams"]
     frames = f", {s['frames']['samples']} frames @ {args.camera_fps:g} fps" if "frames" in s else ""
     effects = rec.meta["effects"]

@@ -28,7 +28,7 @@ from ..io import InputError, atomic_write_bytes, write_json
 from ..progress import progress
 from ..recording import load_recording
 from ..report import JsonReport
-from ..rerun_log import RunLog, log_recording
+from ..rerun_log import RunLog, drive_clock_note, log_recording
 from ..vision.measure import MeasureConfig
 from .diagnose import diagnose_recording, log_diagnosis, plot_diagnosis
 from .evaluate import ClosedLoopConfig, evaluate_closed_loop, log_cycle_errors, plot_cycle_errors, write_evaluation
@@ -144,6 +144,7 @@ def _plot_vision(rec, m, sync_result) -> bytes:
 
 def _log_frames(log, rec, m, sync_result):
     """Frames with their edge points and fitted line, on both timelines (drive clock after sync)."""
+    log.log_text(drive_clock_note(sync_result.clock, "the clock the demo's sync fitted (as jaw.csv)"))
     t = sync_result.clock.to_drive(m.time_s)
     row = {int(n): i for i, n in enumerate(m.frame)}
     for n, _, img in open_frames(rec.frames):

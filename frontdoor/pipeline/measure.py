@@ -25,7 +25,9 @@ import rerun as rr
 
 from ..frames import UNREADABLE, open_source
 from ..io import InputError
-from ..rerun_log import ARM_LINKS, PALETTE, as_points_px, check_name, log_jaw_angle, open_run_log, run_logger, viewer_image
+from ..recording import SYNC_FILE, load_sync_clock
+from ..rerun_log import (ARM_LINKS, CAMERA_TIME, FRAME, PALETTE, TIME, as_points_px, check_name, default_blueprint, drive_clock_note, log_jaw_angle, open_run_log,
+                         run_logger, viewer_image)
 from ..vision.measure import MeasureConfig, MeasureResult, measure_frames
 
 __all__ = ["measure_input", "measure_joints", "JointsRun", "log_arm_frame"]
@@ -60,18 +62,36 @@ def measure_input(path, config: MeasureConfig = MeasureConfig(), *, fps: float |
 
 
 def _measure_with_rerun(source, config: MeasureConfig, rrd: Path, show_progress) -> MeasureResult:
-    """Measure, logging each frame with its overlays into one Rerun recording."""
-    with open_run_log(rrd) as log:
-        count = [0]
+    """Measure, logging each frame with its overlays into one Rerun recording.
+
+    A recording folder synced by ``jawgauge sync`` (its ``sync.json``) has its
+    frames and angles on the drive clock (``time``). Otherwise no drive clock is
+    known: they go on ``camera_time`` (the source's seconds, camera clock) and
+    ``frame`` (frame alone where the source has no times: an image folder
+    without ``--fps``), never on ``time``; the layout's time panel then starts on ``frame``.
+    """
+    clock = load_sync_clock(source.path) if Path(source.path).is_dir() else None
+    timeline = TIME if clock is not None else CAMERA_TIME
+
+    def seconds(t_s):
+        t = np.asarray(t_s, dtype=float)
+        return None if not np.all(np.isfinite(t)) else (clock.to_drive(t) if clock is not None else t)
+
+    with open_run_log(rrd, blueprint=None if clock is not None else default_blueprint(timeline=FRAME)) as log:
 
         def log_one(image, m):
-            t = m.time_s if np.isfinite(m.time_s) else float(count[0])
-            log.log_frame(m.frame, t, viewer_image(image), edge_points_px=m.edge_points_px, edge_line_px=m.line_px if m.ok else None)
-            count[0] += 1
+            t = seconds(m.time_s)
+            log.log_frame(m.frame, None if t is None else float(t), viewer_image(image), edge_points_px=m.edge_points_px,
+                          edge_line_px=m.line_px if m.ok else None, timeline=timeline)
 
         result = measure_frames(source, config, total=source.n_frames, on_frame=log_one, show_progress=show_progress)
-        t = np.where(np.isfinite(result.time_s), result.time_s, np.arange(len(result), dtype=float))
-        log_jaw_angle(log, t, result.angle_deg, sigma_deg=result.sigma_deg, frame=result.frame)
+        t = seconds(result.time_s)
+        log_jaw_angle(log, t, result.angle_deg, sigma_deg=result.sigma_deg, frame=result.frame, timeline=timeline)
+        if len(result):  # the note at the first frame, on the timelines the frames are on
+            note = (drive_clock_note(clock, f"the recording's {SYNC_FILE}") if clock is not None else
+                    "no drive clock is known: frames and angles are on 'frame' and 'camera_time' (camera clock, seconds; "
+                    "an image folder without --fps has no seconds), not on 'time'")
+            log.log_text(note, t_s=None if t is None else float(t[0]), frame=int(result.frame[0]), timeline=timeline)
     return result
 
 
