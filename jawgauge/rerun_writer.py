@@ -188,7 +188,7 @@ class RunLog:
                 raise RuntimeError("Rerun logging is disabled in this environment (RERUN=off); unset RERUN to write .rrd files")
             self.rec.save(self._tmp, default_blueprint=blueprint if blueprint is not None else default_blueprint())
             self.rec.send_recording_name(self.recording_name)
-            # Only our two timelines: no log_tick / log_time columns on stateful logs.
+            # Only our own timelines (time, frame, camera_time): no log_tick / log_time columns on stateful logs.
             self.rec.set_log_tick_enabled(False)
             self.rec.set_log_time_enabled(False)
         except BaseException:
@@ -368,7 +368,7 @@ class RunLog:
         channel_order: str = "bgr",
         timeline: str = TIME,
     ) -> None:
-        """One camera frame with its overlays, on both timelines.
+        """One camera frame with its overlays, on ``frame`` and on ``time`` (or ``timeline``).
 
         Parameters
         ----------

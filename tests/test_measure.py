@@ -294,12 +294,17 @@ def test_cli_measure_writes_csv_outside_the_input(tmp_path, monkeypatch, capsys)
     assert list(cols["ok"]) == [0, 0, 0]
 
 
+def _bar_shots(folder, first: int = 0):
+    """Three bars at 10, 11, 12 deg as frames first, first + 1, first + 2 of an image folder."""
+    folder.mkdir()
+    for n in range(3):
+        cv2.imwrite(str(folder / f"{first + n:06d}.png"), bar_image(10.0 + n))
+    return folder
+
+
 def test_cli_measure_rrd_holds_frames_overlays_and_angles(tmp_path):
     rerun_log = pytest.importorskip("jawgauge.rerun_log")
-    d = tmp_path / "shots"
-    d.mkdir()
-    for n in range(3):
-        cv2.imwrite(str(d / f"{n:06d}.png"), bar_image(10.0 + n))
+    d = _bar_shots(tmp_path / "shots")
     cv2.imwrite(str(d / "000003.png"), np.full((480, 640), 90, np.uint8))  # a blank frame: ok = 0
     rrd = tmp_path / "m.rrd"
     assert cli_main(["measure", str(d), "--fps", "10", "--out", str(tmp_path / "a.csv"), "--rrd", str(rrd)]) == 0
@@ -315,10 +320,7 @@ def test_cli_measure_rrd_keeps_camera_seconds_off_the_drive_clock(tmp_path):
     rerun_log = pytest.importorskip("jawgauge.rerun_log")
     from jawgauge.io import read_csv_columns
 
-    d = tmp_path / "shots"
-    d.mkdir()
-    for n in range(3):
-        cv2.imwrite(str(d / f"{n + 5:06d}.png"), bar_image(10.0 + n))
+    d = _bar_shots(tmp_path / "shots", first=5)
     paths = ("camera/image", "camera/edge_points", "camera/edge_line", "jaw/angle", "jaw/sigma")
     for fps, rrd in ((10.0, tmp_path / "fps.rrd"), (None, tmp_path / "nofps.rrd")):
         csv = rrd.with_suffix(".csv")
@@ -361,10 +363,7 @@ def test_measure_rrd_of_a_synced_recording_is_on_its_drive_clock(tmp_path):
     from jawgauge.recording import DriveStream, FramesStream, Recording, load_recording, write_recording
 
     t = np.arange(400) * 1e-3
-    frames = tmp_path / "imgs"
-    frames.mkdir()
-    for n in range(3):
-        cv2.imwrite(str(frames / f"{n:06d}.png"), bar_image(10.0 + n))
+    frames = _bar_shots(tmp_path / "imgs")
     rec_dir = tmp_path / "rec"
     write_recording(rec_dir, Recording(meta={"notes": "synced"}, drive=DriveStream(t_s=t, motor_angle_deg=0 * t, motor_current_A=0 * t, command_deg=0 * t),
                                        frames=FramesStream(frame=np.arange(3), t_s=np.arange(3) / 10.0, image_dir=frames)))
