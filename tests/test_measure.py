@@ -345,3 +345,25 @@ def test_a_scene_edge_seen_in_every_other_pair_of_frames_is_static():
     assert jaw.pivot_px is not None and np.hypot(*(jaw.pivot_px - pivot)) < 1.0
     assert any(abs(s.offset_px - 400.0) < 1.0 and abs(s.angle_deg) < 0.1 for s in jaw.static)
     assert not any(abs(s.offset_px - 400.0) >= 1.0 for s in jaw.static)  # the jaw's side is not static
+
+
+def test_a_side_keeps_its_distance_from_the_pivot_between_frames():
+    """JawTarget.continues: between two frames the side's distance from the pivot may move by the
+    pivot's tolerance plus the turn's share of the sequence's third (all of it from 90 deg on)."""
+    from jawgauge.vision.linefit import fit_line
+    from jawgauge.vision.target import EdgeLine, JawTarget
+
+    jaw = JawTarget(pivot_px=np.array([0.0, 0.0]), sides=((np.array([0.0, 1.0]), 30.0),), pivot_tol_px=3.0)
+    x = np.linspace(20.0, 120.0, 50)
+    previous = fit_line(np.column_stack([x, np.full_like(x, -30.0)]))  # horizontal, 30 px from the pivot
+
+    def line(angle_deg, distance_px):
+        a = np.radians(angle_deg)
+        n = np.array([np.sin(a), np.cos(a)])  # image axes, y down: normal of a line at angle_deg (CCW, screen y up)
+        return EdgeLine(0, angle_deg, n, -distance_px, 60.0, 1.0, n * -distance_px)
+
+    assert jaw.continues(previous, line(2.0, 31.0))          # 1 px off after a 2 deg turn: the same side
+    assert not jaw.continues(previous, line(2.0, 40.0))      # 10 px off after 2 deg: another edge
+    assert jaw.continues(previous, line(90.0, 40.0))         # a quarter turn brings the whole third (3 + 9 px)
+    assert not jaw.continues(previous, line(90.0, 43.0))
+    assert JawTarget(pivot_px=None).continues(previous, line(2.0, 40.0))  # nothing to check against without a pivot

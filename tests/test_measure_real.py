@@ -98,3 +98,17 @@ def test_servo_photos_reordered_recompressed_or_cropped(variant):
     assert share >= 0.95, (variant, share, r.summary())
     assert sense == 1.0
     assert rms <= 2.0 and worst <= 7.0, (variant, rms, worst, r.note)
+
+
+def test_tracking_does_not_trade_the_jaw_for_a_static_edge_it_jumped_onto():
+    # every other photo read as text (0, 10, 100, 102, ..., 16, 160, ...): from 16 deg the jaw
+    # jumps to 160 deg and lies along the servo's top edge, which keeps the sequence's loose
+    # distance from the pivot and turns within the tracker's gate; its distance from the
+    # pivot jumps from the last frame's (38 px against 28), so it is not the jaw's side
+    cmd, images = _photos(2)
+    order = sorted(range(len(cmd)), key=lambda i: str(int(cmd[i])))
+    cmd, images = cmd[order], [images[i] for i in order]
+    r = _measure(images)
+    share, rms, worst, sense = _against_command(r, cmd)
+    assert share >= 0.95 and sense == 1.0, (share, r.summary())
+    assert rms <= 2.0 and worst <= 7.0, (rms, worst, r.note)

@@ -183,6 +183,21 @@ class JawTarget:
         half = 0.5 * line.length_px
         return along_now + half > along - 0.5 * length - self.pivot_tol_px and along_now - half < along + 0.5 * length + self.pivot_tol_px
 
+    def continues(self, previous, line: EdgeLine, side: int = 0) -> bool:
+        """Whether ``line`` can be jaw side ``side`` one frame after ``previous`` (the side's
+        :class:`~jawgauge.vision.linefit.LineFit` in that frame). A rigid side keeps its
+        distance from the pivot; what :meth:`fits_side` allows over the sequence (a third,
+        for a jaw seen at an angle or a wobbling horn) comes with the jaw's turn, so between
+        two frames only that share of it that the turn since ``previous`` brings (all of it
+        from a quarter turn on), plus the pivot's tolerance. True without a pivot."""
+        if self.pivot_px is None or not self.sides or side >= len(self.sides) or previous is None:
+            return True
+        pivot = np.asarray(self.pivot_px, float)
+        before = abs(float(previous.distance_px(pivot[None])[0]))
+        turn = abs(wrap_line_deg(line.angle_deg - previous.angle_deg))
+        allowed = self.pivot_tol_px + 0.3 * abs(self.sides[side][1]) * min(1.0, turn / 90.0)
+        return abs(abs(line.distance_to(pivot)) - before) <= allowed
+
     def is_static(self, line: EdgeLine, *, angle_deg: float = 0.5, offset_px: float = 2.0) -> bool:
         """Whether ``line`` is one of the scene's static lines."""
         return any(_same_line(line, s, angle_deg, offset_px) for s in self.static)

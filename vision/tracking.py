@@ -228,6 +228,12 @@ def continue_edge(pts: EdgePoints, config: MeasureConfig, sigma_px, track: EdgeT
         kept = [s for s in segs if fits(edge_line(s), side)]
         if not kept:
             return None, "the edge found does not keep the jaw's distance from the pivot", pts
+        # from one frame to the next the side's distance from the pivot hardly moves: an edge
+        # that keeps the sequence's loose distance but jumps from the last frame's is another
+        # edge the jaw came near (a static one), not the jaw
+        kept = [s for s in kept if jaw.continues(prev, edge_line(s), side)]
+        if not kept:
+            return None, "the edge found jumped in its distance from the pivot since the last frame", pts
         segs = kept
     seg = select_segment(segs, "auto", previous=prev, previous_polarity=track.polarity, max_turn_deg=turn_gate, max_shift_px=shift_gate)
     if seg is None:
