@@ -125,11 +125,12 @@ def _vision_theta(t_s, jaw_deg, *, camera_fps, seed):
     n = np.arange(len(t_drive))
     frames = render_frames(t_drive, (np.asarray(t_s), np.asarray(jaw_deg)), RenderConfig(exposure_s=clock.exposure_s), rng=np.random.default_rng(seed + 1))
     items = ((int(k), float(td), img) for k, td, img in zip(n, t_drive, frames))
-    # every frame measured on its own (no frame-to-frame tracking): after the
-    # jaw's dwell in the play it jumps by several degrees between frames at
-    # 25–50 fps and the tracker loses the edge for good; the lower edge is the
-    # one the seed measures (Fig. 13b)
-    res = measure_frames(items, MeasureConfig(track=False, edge="lower"), total=len(n))
+    # tracked frame to frame: the tracker now keeps (or re-acquires) the jaw
+    # through its jumps after a dwell in the play; on the seed's sine the
+    # angles agree with measuring every frame afresh to 0.0005 deg, all frames
+    # ok, in 0.6x the time (issue 24). The lower edge is the one the seed
+    # measures (Fig. 13b)
+    res = measure_frames(items, MeasureConfig(edge="lower"), total=len(n))
     # θ is relative to the reference frame: the jaw starts at rest at 0°
     # (θe(0) = 0, the motor inside the play)
     if not res.ok[0]:
