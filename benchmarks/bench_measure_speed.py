@@ -10,7 +10,7 @@ the baseline tree (``--baseline-python``: the Python that has the baseline's jaw
 the plain loop interleaved run by run, so that all meet the same load on a shared machine; the median
 wall time is printed as frames/s. The two trees' ``angles.csv`` are compared byte for byte.
 
-Then where the time goes: one in-process run of this tree's ``measure_input`` under cProfile, the
+Then the tracked steady state (the jaw found once, then frame after frame in memory), and where the time goes: one in-process run of this tree's ``measure_input`` under cProfile, the
 functions with the largest cumulative time (calls into the library's own modules and OpenCV).
 
     python benchmarks/bench_measure_speed.py [--runs N] [--baseline-python PY] [--frames DIR]
@@ -78,6 +78,31 @@ def profile_table(rec: Path, top: int) -> str:
     return "\n".join(lines[start:start + top + 1])
 
 
+def tracked_steady_state(frames_dir: Path) -> str:
+    """Issue #24's tracked steady state: frames decoded beforehand (grey, in memory), one OpenCV thread, the jaw found
+    over the sequence's sample as measure_frames finds it (its acquisition, a private step, called here alone); then
+    measure_image per frame with the previous frame's state, timed per frame (median and mean after the first ten)."""
+    import cv2
+    import numpy as np
+
+    from jawgauge.vision.measure import MeasureConfig, _acquire, measure_image
+
+    cv2.setNumThreads(1)
+    images = [cv2.imread(str(p), cv2.IMREAD_GRAYSCALE) for p in sorted(frames_dir.glob("*.png"))]
+    config = MeasureConfig()
+    _, state, acquire_s = _acquire([(k, k / 50.0, im) for k, im in enumerate(images)], config, len(images))
+    per_frame, ok = [], 0
+    for im in images:
+        t0 = time.perf_counter()
+        m = measure_image(im, config, state)
+        per_frame.append(time.perf_counter() - t0)
+        state, ok = m.state, ok + int(m.ok)
+    steady = np.array(per_frame[10:])
+    return (f"tracked steady state (in-process, frames in memory, one OpenCV thread): {len(per_frame)} frames, {ok} ok; "
+            f"median {1e3 * np.median(steady):.2f} ms/frame = {1 / np.median(steady):.0f} frames/s, mean {1 / steady.mean():.0f} frames/s; "
+            f"the jaw's acquisition before them {acquire_s:.2f} s (target (issue #24): >= 500 frames/s)")
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--runs", type=int, default=5, help="runs per command (median reported; default 5)")
@@ -122,6 +147,7 @@ def _run(args, sides: dict, work: Path) -> int:
     if len(sides) > 1:
         same = filecmp.cmp(work / "0_0.csv", work / "1_0.csv", shallow=False)
         print(f"angles.csv of this tree and the baseline: {'identical byte for byte' if same else 'DIFFERENT'}")
+    print("\n" + tracked_steady_state(frames_dir))
     print(f"\nwhere the time goes: measure_input in-process under cProfile (cumulative s, top {args.top})")
     print(profile_table(rec, args.top))
     print(f"\nload average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")
