@@ -183,13 +183,15 @@ def default_blueprint(timeline: str = TIME) -> rrb.Blueprint:
     )
 
 
-def spatial_blueprint() -> rrb.Blueprint:
+def spatial_blueprint(timeline: str = TIME) -> rrb.Blueprint:
     """The layout of the 3-D runs (track-markers, repeatability, safety zones, filter-tremor).
 
     Left, the 3-D scene (``world``: marker poses and paths, targets with their
     repeatability spheres, safety zones and the hand); right, the camera frame
     with the marker outlines, the markers' x, y, z over time, the tremor
     filter's input and output, and the text log. Views a run did not fill stay empty.
+    The time panel starts on ``timeline``: ``time`` (the drive clock) by default, ``frame``
+    for a run that knows no drive clock (track-markers of a video, repeatability).
 
     Examples
     --------
@@ -205,5 +207,5 @@ def spatial_blueprint() -> rrb.Blueprint:
         rrb.Horizontal(scene, rrb.Vertical(camera, rrb.Tabs(position, tremor, name="Series"), text, row_shares=[4, 3, 1]), column_shares=[3, 2]),
         rrb.BlueprintPanel(state="collapsed"),
         rrb.SelectionPanel(state="collapsed"),
-        rrb.TimePanel(timeline=TIME, state="collapsed"),
+        rrb.TimePanel(timeline=timeline, state="collapsed"),
     )

@@ -30,8 +30,8 @@ entity path                what                                      timelines
 ``arm/joint/<k>``          measured joint angle k (deg)              time, frame
 ``arm/joint/<k>/truth``    simulator's true joint angle k (deg)      time, frame
 ``arm/motor/<k>``          motor angle k at rest (deg)               time, frame
-``identify/<k>/before``    motor k's residual, nominal model (deg)   time, frame
-``identify/<k>/after``     motor k's residual, identified (deg)      time, frame
+``identify/<k>/before``    motor k's residual, nominal model (deg)   frame
+``identify/<k>/after``     motor k's residual, identified (deg)      frame
 ``camera/markers``         ArUco marker outlines (px)                time, frame
 ``world``                  3-D: marker poses and paths, targets,     static, time,
                            safety zones, the hand (m)                frame
@@ -39,12 +39,17 @@ entity path                what                                      timelines
 ``tremor/<col>/<which>``   a filter's ``input`` and ``output``       time
 =========================  ========================================  =================
 
-Where no drive clock is known (``measure --rrd`` of a video or image folder; a
-recording's frames with neither a ``sync.json`` nor a simulator's true clock), the
-``camera/*`` rows and ``jaw/angle``, ``jaw/sigma`` are on ``camera_time`` (camera
-clock, seconds) and ``frame`` instead: ``time`` only ever holds drive-clock seconds.
+Where no drive clock is known (``measure``, ``measure --joints`` and
+``track-markers`` of a video, an image folder or a recording without ``sync.json``;
+``repeatability``; a recording's frames with neither a ``sync.json`` nor a simulator's
+true clock), the ``camera/*`` rows and what was measured on them (``jaw/*``,
+``arm/*``, ``markers/*``, ``world/markers/*``, the tracked ``world/<name>``) are on
+``camera_time`` (camera clock, seconds) and ``frame`` instead (``frame`` alone for an
+input without times): ``time`` only ever holds drive-clock seconds
+(:class:`jawgauge.rerun_recording.FrameClock` decides).
 
 An arm's run (seed 001) has one frame per static pose: ``frame`` is the pose
+(``identify``: the poses table's row, on ``frame`` alone, since a pose has no time)
 
 Examples
 --------
@@ -104,8 +109,8 @@ __all__ = [
 # ----------------------------------------------------------------- timelines
 TIME = "time"  # drive clock, seconds (duration timeline)
 FRAME = "frame"  # camera frame number (sequence timeline)
-#: camera clock, seconds (duration timeline): only where no drive clock is known (``measure --rrd`` of a
-#: video or image folder, a recording's frames before any sync); never mixed into ``time``
+#: camera clock, seconds (duration timeline): only where no drive clock is known (``measure``, ``measure --joints``,
+#: ``track-markers`` without a ``sync.json``, ``repeatability``, a recording's frames before any sync); never mixed into ``time``
 CAMERA_TIME = "camera_time"
 
 # -------------------------------------------------------------- entity paths

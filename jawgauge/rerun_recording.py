@@ -20,6 +20,7 @@ Examples
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -33,6 +34,7 @@ from .rerun_paths import (
     DRIVE_CURRENT,
     DRIVE_EXPECTED,
     DRIVE_MOTOR_ANGLE,
+    FRAME,
     JAW_ANGLE,
     JAW_SIGMA,
     JAW_TRUTH,
@@ -41,7 +43,7 @@ from .rerun_paths import (
 )
 from .rerun_writer import RunLog, as_series, as_times, run_logger, viewer_image
 
-__all__ = ["log_drive", "log_truth", "log_jaw_angle", "log_stage", "log_recording", "log_recording_rrd", "drive_clock_note"]
+__all__ = ["log_drive", "log_truth", "log_jaw_angle", "log_stage", "log_recording", "log_recording_rrd", "drive_clock_note", "FrameClock"]
 
 
 @run_logger
@@ -113,8 +115,8 @@ def log_recording(log, recording) -> None:
             log_stage(log, recording.truth.t_s, recording.truth.stage, label="true")
 
 
-def drive_clock_note(clock, clock_from: str) -> str:
-    """The text log's note that frames are on the drive clock ``clock`` (a :class:`jawgauge.clock.ClockModel`) from ``clock_from``.
+def drive_clock_note(clock, clock_from: str, what: str = "frames") -> str:
+    """The text log's note that frames (or ``what``) are on the drive clock ``clock`` (a :class:`jawgauge.clock.ClockModel`) from ``clock_from``.
 
     Examples
     --------
@@ -122,7 +124,71 @@ def drive_clock_note(clock, clock_from: str) -> str:
     >>> drive_clock_note(ClockModel(0.0123, 35.0), "sync.json")
     "frames are placed on the drive clock ('time') with sync.json (offset 0.012300 s, drift 35.000 ppm)"
     """
-    return f"frames are placed on the drive clock ('time') with {clock_from} (offset {clock.offset_s:.6f} s, drift {clock.drift_ppm:.3f} ppm)"
+    return f"{what} are placed on the drive clock ('time') with {clock_from} (offset {clock.offset_s:.6f} s, drift {clock.drift_ppm:.3f} ppm)"
+
+
+@dataclass(frozen=True)
+class FrameClock:
+    """Where a run puts its camera-timed rows (frames, their overlays, what was measured on them).
+
+    With ``clock`` (camera → drive, a :class:`jawgauge.clock.ClockModel`; ``clock_from``
+    says where it came from) they go on the drive clock, ``time``. Without one no drive
+    clock is known: they go on ``camera_time`` (the camera clock's seconds) and ``frame``,
+    or on ``frame`` alone when the input has no times (an image folder without
+    ``--fps``), never on ``time``; a layout's time panel then starts on ``frame``.
+
+    Examples
+    --------
+    >>> import tempfile
+    >>> fc = FrameClock.of(tempfile.mkdtemp())   # a folder without sync.json
+    >>> fc.timeline, fc.panel_timeline, fc.seconds([0.5, 0.6]).tolist(), fc.seconds([float("nan")])
+    ('camera_time', 'frame', [0.5, 0.6], None)
+    """
+
+    clock: object = None
+    clock_from: str = ""
+
+    @classmethod
+    def of(cls, folder, clock=None, clock_from: str = "") -> "FrameClock":
+        """``clock`` if given, else the ``sync.json`` clock of the recording folder ``folder`` (``jawgauge sync`` wrote it), else none."""
+        if clock is None and folder is not None and Path(folder).is_dir():
+            found = load_sync_clock(folder)
+            if found is not None:
+                return cls(found, f"the recording's {SYNC_FILE}")
+        return cls(clock, clock_from)
+
+    @property
+    def timeline(self) -> str:
+        """The seconds timeline of the rows: ``time`` (drive clock) or ``camera_time`` (camera clock)."""
+        return TIME if self.clock is not None else CAMERA_TIME
+
+    @property
+    def panel_timeline(self) -> str:
+        """The timeline a layout's time panel starts on: ``time``, or ``frame`` where no drive clock is known."""
+        return TIME if self.clock is not None else FRAME
+
+    def seconds(self, t_s):
+        """Camera-clock ``t_s`` as seconds on :attr:`timeline` (drive clock with the clock), or None if any is not finite (no times)."""
+        t = np.asarray(t_s, dtype=float)
+        if not np.all(np.isfinite(t)):
+            return None
+        return t if self.clock is None else self.clock.to_drive(t)
+
+    def note(self, what: str = "frames", *, timed: bool = True) -> str:
+        """The text log's note saying which timelines ``what`` are on (``timed=False``: the input has no times)."""
+        if self.clock is not None:
+            return drive_clock_note(self.clock, self.clock_from, what)
+        if not timed:
+            return f"no drive clock is known and the input has no times: {what} are on 'frame' alone, not on 'time'"
+        return f"no drive clock is known: {what} are on 'camera_time' (camera clock, seconds) and 'frame', not on 'time'"
+
+    def log_note(self, log, t_s, frame, what: str = "frames") -> None:
+        """:meth:`note` at the first row (``t_s`` from :meth:`seconds`, or None; ``frame``), on the rows' timelines; nothing without rows."""
+        frames = np.asarray(frame).reshape(-1)
+        if not frames.size:
+            return
+        t = None if t_s is None else float(np.asarray(t_s, dtype=float).reshape(-1)[0])
+        log.log_text(self.note(what, timed=t_s is not None), t_s=t, frame=int(frames[0]), timeline=self.timeline)
 
 
 def log_recording_rrd(path, recording, *, name: str | None = None, clock=None, clock_from: str | None = None, notes=(),
@@ -140,17 +206,13 @@ def log_recording_rrd(path, recording, *, name: str | None = None, clock=None, c
         log_recording(log, recording)
         fr = recording.frames
         if fr is not None:
-            if clock is None and recording.path is not None:
-                clock, clock_from = load_sync_clock(recording.path), f"the recording's {SYNC_FILE}"
-            if clock is not None and clock_from:
-                log.log_text(drive_clock_note(clock, clock_from))
-            if clock is None:
-                log.log_text("no drive clock is known (no sync yet): frames are on 'camera_time' (camera clock, seconds) and 'frame', not on 'time'")
+            fc = FrameClock.of(recording.path, clock, clock_from or "")
+            if fc.clock is None or fc.clock_from:
+                log.log_text(fc.note())
             for i, (n, t_cam, img) in enumerate(open_frames(fr)):
                 if max_frames is not None and i >= max_frames:
                     break
-                t = t_cam if clock is None else clock.to_drive(t_cam)
-                log.log_frame(int(n), float(t), viewer_image(img), timeline=CAMERA_TIME if clock is None else TIME)
+                log.log_frame(int(n), float(fc.seconds(t_cam)), viewer_image(img), timeline=fc.timeline)
         for note in notes:
             log.log_text(note)
     return Path(path)

@@ -287,27 +287,15 @@ class RunLog:
         """
         self._check_open()
         what = what or path
-        if t_s is None and frame is None:
-            raise ValueError(f"{what}: give t_s or frame")
-        t = None if t_s is None else as_times(t_s, what)
-        n = np.asarray(frame).size if t is None else t.size
+        t, frames, n = self._rows(t_s, frame, what)
         v = as_series(values, n, what)
-        frames = None
-        if frame is not None:
-            frames = np.asarray(frame).reshape(-1)
-            if frames.size != n or not np.issubdtype(frames.dtype, np.integer):
-                raise ValueError(f"{what}: frame must be {n} integers")
-            frames = frames.astype(np.int64)
         if name is not None or color is not None or interpolation is not None:
             self._style(path, name=name, color=color, interpolation=interpolation)  # a named series has a legend even when empty
         keep = np.isfinite(v)
         if not np.any(keep):
             return 0
         self._style(path)
-        self.rec.send_columns(path, indexes=self._indexes(None if t is None else t[keep], None if frames is None else frames[keep], timeline),
-                              columns=rr.Scalars.columns(scalars=v[keep]), strict=True)
-        if t is not None and timeline == TIME:
-            self._t_last_s = max(self._t_last_s, float(t[keep].max()))
+        self._send(path, None if t is None else t[keep], None if frames is None else frames[keep], timeline, rr.Scalars.columns(scalars=v[keep]))
         return int(keep.sum())
 
     def log_series_names(self, path: str, names, colors=None) -> None:
@@ -328,13 +316,30 @@ class RunLog:
         self._colours[group] = k + 1
         return PALETTE[k % len(PALETTE)]
 
-    def send_columns(self, path: str, t_s, columns, *, frame=None, what: str | None = None) -> None:
-        """Rows of any archetype's ``columns`` (e.g. ``rr.Scalars.columns(...)``) at times ``t_s`` (and ``frame``)."""
+    def send_columns(self, path: str, t_s, columns, *, frame=None, timeline: str = TIME, what: str | None = None) -> None:
+        """Rows of any archetype's ``columns`` (e.g. ``rr.Scalars.columns(...)``) at times ``t_s`` on ``time`` (or
+        ``timeline``: ``camera_time``) and, given, ``frame``; ``t_s=None`` sends them on ``frame`` alone."""
         self._check_open()
-        t = as_times(t_s, what or path)
-        frames = None if frame is None else np.asarray(frame, dtype=np.int64).reshape(-1)
-        self.rec.send_columns(path, indexes=self._indexes(t, frames), columns=columns, strict=True)
-        if t.size:
+        t, frames, _ = self._rows(t_s, frame, what or path)
+        self._send(path, t, frames, timeline, columns)
+
+    def _rows(self, t_s, frame, what: str):
+        """``t_s`` as finite seconds (None: none), ``frame`` as int64 (None: none), and their row count."""
+        if t_s is None and frame is None:
+            raise ValueError(f"{what}: give t_s or frame")
+        t = None if t_s is None else as_times(t_s, what)
+        n = np.asarray(frame).size if t is None else t.size
+        frames = None
+        if frame is not None:
+            frames = np.asarray(frame).reshape(-1)
+            if frames.size != n or not np.issubdtype(frames.dtype, np.integer):
+                raise ValueError(f"{what}: frame must be {n} integers")
+            frames = frames.astype(np.int64)
+        return t, frames, n
+
+    def _send(self, path: str, t, frames, timeline: str, columns) -> None:
+        self.rec.send_columns(path, indexes=self._indexes(t, frames, timeline), columns=columns, strict=True)
+        if t is not None and t.size and timeline == TIME:
             self._t_last_s = max(self._t_last_s, float(t.max()))
 
     def log_static(self, path: str, archetype) -> None:
@@ -417,10 +422,11 @@ class RunLog:
                  timeline: str = TIME) -> None:
         """A text message at ``t_s`` (default on ``time``: the latest time logged so far) and, given, ``frame``.
 
-        On another ``timeline`` (``camera_time``) ``t_s=None`` logs it on ``frame`` alone.
+        With ``frame`` or on another ``timeline`` (``camera_time``), ``t_s=None`` logs it on ``frame`` alone
+        (a run that knows no drive clock).
         """
         self._check_open()
-        t = self._t_last_s if t_s is None and timeline == TIME else t_s
+        t = self._t_last_s if t_s is None and timeline == TIME and frame is None else t_s
         self._set_time(t, frame, timeline, "log_text")
         self.rec.log(TEXT_LOG, rr.TextLog(str(text), level=level), strict=True)
         self.rec.reset_time()

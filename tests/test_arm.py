@@ -12,9 +12,10 @@ from jawgauge.calibration.repeatability import repeatability
 from jawgauge.cli import main
 from jawgauge.control.arm import ArmConfig, planar_positions_mm, simulate_poses
 from jawgauge.control.wire import protocol_joint_angles_deg
+from jawgauge.io import read_csv_columns
 from jawgauge.pipeline.arm import load_arm_rig
 from jawgauge.poses import PosesTable, read_poses_csv
-from jawgauge.rerun_log import read_rrd
+from jawgauge.rerun_log import CAMERA_TIME, read_rrd
 
 
 @pytest.fixture(scope="module")
@@ -69,6 +70,18 @@ def test_rerun_has_each_links_line_and_the_angles(rig):
     assert main(["identify", str(rig / "poses.csv"), "--out", str(rig / "id2"), "--method", "lm"]) == 0
     ident = read_rrd(rig / "id2" / "identification.rrd")
     assert ident["identify/4/before"].rows == 54 and ident["identify/4/after"].rows == 54
+    # Rerun contract: `time` is the drive clock. The rig's frames (no sync.json) are on `camera_time`, frames.csv's t_s,
+    # and `frame`; a poses table has no time, so identify's rows are on `frame` alone, at their pose number
+    cam = read_csv_columns(rig / "rig" / "frames.csv", ["frame", "t_s"], integer=["frame"])
+    for path in ("camera/image", "camera/links/link3", "arm/joint/2", "arm/joint/2/truth", "arm/motor/6"):
+        np.testing.assert_array_equal(data[path].frame, cam["frame"])
+        np.testing.assert_allclose(data[path].timelines[CAMERA_TIME], cam["t_s"], rtol=0, atol=1e-9)
+    poses = read_poses_csv(rig / "poses.csv")
+    np.testing.assert_array_equal(ident["arm/joint/1"].frame, np.arange(len(poses)))
+    np.testing.assert_array_equal(ident["identify/4/before"].frame, np.flatnonzero(~poses.heldout))
+    for run in (data, ident):
+        assert not any(np.isfinite(e.time_s).any() for e in run.values() if e.time_s is not None), "camera seconds or pose numbers on `time`"
+    assert all(CAMERA_TIME not in e.timelines for e in ident.values())
     before = np.abs(ident["identify/4/before"].scalars).mean()
     after = np.abs(ident["identify/4/after"].scalars).mean()
     assert after < before / 3

@@ -11,7 +11,7 @@ import pytest
 from jawgauge.cli import main
 from jawgauge.frames import write_image_folder
 from jawgauge.io import InputError, ParameterError, read_csv_columns
-from jawgauge.rerun_log import read_rrd
+from jawgauge.rerun_log import CAMERA_TIME, TEXT_LOG, read_rrd
 from jawgauge.validation.chessboard import chessboard_folder
 from jawgauge.validation.markers import (
     MarkerScene,
@@ -198,6 +198,13 @@ def test_track_markers_cli_csv_ok_flags_and_rerun(tmp_path):
     assert data["world/markers/4"].rows == 7
     assert data["camera/markers"].rows == n and data["camera/image"].rows == n
     assert data["markers/4/position"].scalars.shape == (7, 3)
+    # Rerun contract: `time` is the drive clock, which an image folder does not know: the camera seconds are on `camera_time`
+    for path, rows in (("camera/image", slice(None)), ("camera/markers", slice(None)), ("world/markers/4", good), ("markers/4/position", good)):
+        e = data[path]
+        np.testing.assert_array_equal(e.frame, cols["frame"][rows])
+        np.testing.assert_allclose(e.timelines[CAMERA_TIME], cols["time_s"][rows], rtol=0, atol=1e-9)
+    assert not any(np.isfinite(e.time_s).any() for e in data.values() if e.time_s is not None), "camera seconds on `time`"
+    assert any("not on 'time'" in r[0] for r in data[TEXT_LOG].columns["TextLog:text"])
 
 
 def test_track_markers_in_the_plane_frame(tmp_path):

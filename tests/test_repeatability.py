@@ -12,6 +12,7 @@ from jawgauge.calibration.repeatability import find_dwells, pose_statistics, rea
 from jawgauge.cli import main
 from jawgauge.frames import write_image_folder
 from jawgauge.io import ParameterError, write_csv
+from jawgauge.rerun_log import CAMERA_TIME, TEXT_LOG, read_rrd
 from jawgauge.validation.markers import MarkerScene, facing_rvec, render_sequence
 from jawgauge.validation.trajectories import iso_rp_m, population_rp_m, visit_targets
 from jawgauge.vision.camera import CameraModel
@@ -92,7 +93,13 @@ def test_repeatability_cli_writes_the_contract(tmp_path):
     assert (out / "repeatability.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert len((out / "dwells.csv").read_text().splitlines()) == 21
     assert (out / "repeatability.csv").read_text().splitlines()[0] == "target,n,x_m,y_m,z_m,l_mean_m,s_l_m,rp_m,ap_m"
-    assert (tmp_path / "r.rrd").stat().st_size > 0
+    # Rerun contract: `time` is the drive clock; a trajectory's time_s is the camera's, so the path is on `camera_time` and `frame`
+    data = read_rrd(tmp_path / "r.rrd")
+    e, rows = data["world/marker_7"], read_trajectory(traj)
+    np.testing.assert_array_equal(e.frame, rows.frame)
+    np.testing.assert_allclose(e.timelines[CAMERA_TIME], rows.t_s, rtol=0, atol=1e-9)  # the CSV's time_s, to the nanosecond
+    assert not any(np.isfinite(e.time_s).any() for e in data.values() if e.time_s is not None), "camera seconds on `time`"
+    assert data["world/targets"].static and any("repeatability:" in r[0] for r in data[TEXT_LOG].columns["TextLog:text"])
 
 
 def test_bad_trajectories_exit_2(tmp_path, capsys):

@@ -11,6 +11,7 @@ import threading
 import cv2
 import numpy as np
 import pytest
+import rerun as rr
 
 from jawgauge import rerun_log as rl
 from jawgauge.cli import COMMANDS, main
@@ -270,6 +271,9 @@ def test_camera_seconds_go_on_their_own_timeline(tmp_path):
         assert log.log_series(rl.JAW_ANGLE, [0.25, 0.3], [1.0, 2.0], frame=[3, 4], timeline=rl.CAMERA_TIME) == 2
         assert log.log_series(rl.JAW_SIGMA, None, [0.1, 0.2], frame=[3, 4]) == 2
         log.log_text("camera clock", frame=3, timeline=rl.CAMERA_TIME)
+        log.send_columns("world/p", [0.25, 0.3], rr.Points3D.columns(positions=[[0, 0, 1], [0, 0, 2]]), frame=[3, 4], timeline=rl.CAMERA_TIME)
+        log.send_columns("world/q", None, rr.Points3D.columns(positions=[[0, 0, 1]]), frame=[7])
+        log.log_text("a pose", frame=7)  # frame given, no t_s: on `frame` alone, not at the last drive-clock time
         with pytest.raises(ValueError, match="timeline"):
             log.log_series(rl.JAW_TRUTH, [0.0], [1.0], timeline="wall")
         with pytest.raises(ValueError, match="t_s or frame"):
@@ -282,7 +286,10 @@ def test_camera_seconds_go_on_their_own_timeline(tmp_path):
     np.testing.assert_allclose(img.timelines[rl.CAMERA_TIME], [0.25, np.nan])  # frame 4 has no time at all
     np.testing.assert_allclose(angle.timelines[rl.CAMERA_TIME], [0.25, 0.3])
     assert rl.CAMERA_TIME not in sigma.timelines and list(sigma.frame) == [3, 4]
-    assert list(text.frame) == [3] and rl.CAMERA_TIME not in text.timelines
+    assert list(text.frame) == [3, 7] and rl.CAMERA_TIME not in text.timelines
+    p, q = data["world/p"], data["world/q"]
+    assert np.all(np.isnan(p.time_s)) and np.all(np.isnan(q.time_s)) and list(q.frame) == [7] and rl.CAMERA_TIME not in q.timelines
+    np.testing.assert_allclose(p.timelines[rl.CAMERA_TIME], [0.25, 0.3])
 
 
 @pytest.mark.parametrize("jpeg_quality", [90, None])

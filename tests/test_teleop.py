@@ -17,7 +17,7 @@ from jawgauge.control.safety import SphericalZone
 from jawgauge.control.teleop import TeleopConfig, default_zone, loop_figures, reach_and_grasp, rotation_about_z, run_teleop, simulate_operator
 from jawgauge.io import InputError
 from jawgauge.pipeline.teleop import read_master_csv, write_master_csv
-from jawgauge.rerun_log import read_rrd
+from jawgauge.rerun_log import CAMERA_TIME, read_rrd
 
 
 def _line(n=120, axis=0, amp=0.01):
@@ -117,6 +117,10 @@ def test_the_command_measures_the_slave_by_its_tracked_marker(tmp_path):
     data = read_rrd(tmp_path / "run" / "teleop.rrd")
     assert data["world/slave"].rows == 300 and data["world/reference"].rows == 300 and "world/zones/zone0" in data
     assert data["camera/image"].rows == 75
+    # the loop's clock is the master's, this run's drive clock: the frames stay on `time` at the loop instants they show
+    np.testing.assert_allclose(data["camera/image"].time_s, t[::4], rtol=0, atol=1e-9)
+    np.testing.assert_allclose(data["world/slave"].time_s, t, rtol=0, atol=1e-9)
+    assert all(CAMERA_TIME not in e.timelines for e in data.values())
     # bad input: exit 2, nothing written
     (tmp_path / "bad.csv").write_text("t_s,x_m,y_m\n0,0,0\n")
     assert main(["teleop", str(tmp_path / "bad.csv"), "--out", str(tmp_path / "run2")]) == 2

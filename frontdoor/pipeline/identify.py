@@ -94,23 +94,26 @@ def run_identification(poses, out, *, method: str = "lm", nominal=None, seed: in
 
 
 def write_identification_rrd(path, table, result: dict, before, after, diag=None) -> Path:
-    """A Rerun recording of the identification: joint and motor angles per pose, motor residuals before/after."""
+    """A Rerun recording of the identification: joint and motor angles per pose, motor residuals before/after.
+
+    A poses table has no time: every row is on the ``frame`` timeline alone, at its pose number (row), never on ``time``.
+    """
     from ..rerun_log import RunLog, arm_blueprint, arm_path
 
     rows = np.flatnonzero(~table.heldout)
-    t = rows.astype(float)
     with RunLog(path, recording_name=f"identify {table.path.name if table.path else ''}".strip(), blueprint=arm_blueprint()) as log:
-        all_t = np.arange(len(table), dtype=float)
+        poses = np.arange(len(table))
         for j in range(6):
-            log.log_series(arm_path("joint", j + 1), all_t, table.joint_deg[:, j], frame=np.arange(len(table)), name=f"joint {j + 1}")
-            log.log_series(arm_path("motor", j + 1), all_t, table.motor_deg[:, j], frame=np.arange(len(table)), name=f"motor {j + 1}")
-            log.log_series(arm_path("identify", j + 1, "before"), t, before[:, j], frame=rows, name=f"motor {j + 1}, nominal")
-            log.log_series(arm_path("identify", j + 1, "after"), t, after[:, j], frame=rows, name=f"motor {j + 1}, identified")
+            log.log_series(arm_path("joint", j + 1), None, table.joint_deg[:, j], frame=poses, name=f"joint {j + 1}")
+            log.log_series(arm_path("motor", j + 1), None, table.motor_deg[:, j], frame=poses, name=f"motor {j + 1}")
+            log.log_series(arm_path("identify", j + 1, "before"), None, before[:, j], frame=rows, name=f"motor {j + 1}, nominal")
+            log.log_series(arm_path("identify", j + 1, "after"), None, after[:, j], frame=rows, name=f"motor {j + 1}, identified")
         fit = result["fit"]
+        last = int(poses[-1])
         log.log_text(f"identified ({result['fit']['method']}): rank {result['rank']} of {result['n_parameters']}; motor RMS "
-                     f"{fit['motor_rms_deg_before']:.4f} -> {fit['motor_rms_deg_after']:.4f} deg", t_s=float(all_t[-1]))
+                     f"{fit['motor_rms_deg_before']:.4f} -> {fit['motor_rms_deg_after']:.4f} deg", frame=last)
         for words in result["null_directions"]:
-            log.log_text(words, t_s=float(all_t[-1]))
+            log.log_text(words, frame=last)
         if diag is not None:
-            log.log_text(f"diagnosis verdict: {diag['verdict']}", t_s=float(all_t[-1]))
+            log.log_text(f"diagnosis verdict: {diag['verdict']}", frame=last)
     return Path(path)

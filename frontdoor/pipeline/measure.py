@@ -25,9 +25,8 @@ import rerun as rr
 
 from ..frames import UNREADABLE, open_source
 from ..io import InputError
-from ..recording import SYNC_FILE, load_sync_clock
-from ..rerun_log import (ARM_LINKS, CAMERA_TIME, FRAME, PALETTE, TIME, as_points_px, check_name, default_blueprint, drive_clock_note, log_jaw_angle, open_run_log,
-                         run_logger, viewer_image)
+from ..rerun_log import (ARM_LINKS, PALETTE, TIME, FrameClock, as_points_px, check_name, default_blueprint, log_jaw_angle, open_run_log, run_logger,
+                         viewer_image)
 from ..vision.measure import MeasureConfig, MeasureResult, measure_frames
 
 __all__ = ["measure_input", "measure_joints", "JointsRun", "log_arm_frame"]
@@ -70,28 +69,18 @@ def _measure_with_rerun(source, config: MeasureConfig, rrd: Path, show_progress)
     ``frame`` (frame alone where the source has no times: an image folder
     without ``--fps``), never on ``time``; the layout's time panel then starts on ``frame``.
     """
-    clock = load_sync_clock(source.path) if Path(source.path).is_dir() else None
-    timeline = TIME if clock is not None else CAMERA_TIME
-
-    def seconds(t_s):
-        t = np.asarray(t_s, dtype=float)
-        return None if not np.all(np.isfinite(t)) else (clock.to_drive(t) if clock is not None else t)
-
-    with open_run_log(rrd, blueprint=None if clock is not None else default_blueprint(timeline=FRAME)) as log:
+    fc = FrameClock.of(source.path)
+    with open_run_log(rrd, blueprint=default_blueprint(timeline=fc.panel_timeline)) as log:
 
         def log_one(image, m):
-            t = seconds(m.time_s)
+            t = fc.seconds(m.time_s)
             log.log_frame(m.frame, None if t is None else float(t), viewer_image(image), edge_points_px=m.edge_points_px,
-                          edge_line_px=m.line_px if m.ok else None, timeline=timeline)
+                          edge_line_px=m.line_px if m.ok else None, timeline=fc.timeline)
 
         result = measure_frames(source, config, total=source.n_frames, on_frame=log_one, show_progress=show_progress)
-        t = seconds(result.time_s)
-        log_jaw_angle(log, t, result.angle_deg, sigma_deg=result.sigma_deg, frame=result.frame, timeline=timeline)
-        if len(result):  # the note at the first frame, on the timelines the frames are on
-            note = (drive_clock_note(clock, f"the recording's {SYNC_FILE}") if clock is not None else
-                    "no drive clock is known: frames and angles are on 'frame' and 'camera_time' (camera clock, seconds; "
-                    "an image folder without --fps has no seconds), not on 'time'")
-            log.log_text(note, t_s=None if t is None else float(t[0]), frame=int(result.frame[0]), timeline=timeline)
+        t = fc.seconds(result.time_s)
+        log_jaw_angle(log, t, result.angle_deg, sigma_deg=result.sigma_deg, frame=result.frame, timeline=fc.timeline)
+        fc.log_note(log, t, result.frame, "frames and angles")  # at the first frame, on the timelines the frames are on
     return result
 
 
@@ -149,34 +138,42 @@ def _joints_with_rerun(source, config, method, rrd: Path, rig, show_progress):
     from ..vision.joints import measure_joint_frames
 
     names = ["base"] + [f"link{k + 1}" for k in range(len(config.links))]
+    fc = FrameClock.of(source.path)  # the frames' seconds: the drive clock with a sync.json, else camera_time (or frame alone)
     with RunLog(rrd, recording_name=f"measure --joints {Path(source.path).name}", blueprint=arm_blueprint()) as log:
         def log_one(image, n, t, m):
-            t = t if np.isfinite(t) else float(n)
-            log_arm_frame(log, n, t, viewer_image(image), {nm: m.lines_px[k] if m.link_ok[k] else None for k, nm in enumerate(names)})
+            t = fc.seconds(t)
+            log_arm_frame(log, n, None if t is None else float(t), viewer_image(image),
+                          {nm: m.lines_px[k] if m.link_ok[k] else None for k, nm in enumerate(names)}, timeline=fc.timeline)
 
         result = measure_joint_frames(source, config, method=method, on_frame=log_one, total=source.n_frames, show_progress=show_progress)
-        t = np.where(np.isfinite(result.time_s), result.time_s, result.frame.astype(float))
+        t = fc.seconds(result.time_s)
         for j, name in enumerate(config.joints):
-            log.log_series(arm_path("joint", j + 1), t, result.joint_deg[:, j], frame=result.frame, name=f"{name} measured")
+            log.log_series(arm_path("joint", j + 1), t, result.joint_deg[:, j], frame=result.frame, timeline=fc.timeline, name=f"{name} measured")
         if rig is not None:
             index = {int(f): i for i, f in enumerate(rig.frame)}
             rows = [index.get(int(f)) for f in result.frame]
-            have = np.array([r is not None for r in rows])
+            have = np.array([r is not None for r in rows], dtype=bool)
             idx = [r for r in rows if r is not None]
+            t_have = None if t is None else t[have]
             for j in range(6):
-                log.log_series(arm_path("motor", j + 1), t[have], rig.motors[idx, j], frame=result.frame[have], name=f"motor {j + 1}")
+                log.log_series(arm_path("motor", j + 1), t_have, rig.motors[idx, j], frame=result.frame[have], timeline=fc.timeline, name=f"motor {j + 1}")
                 if rig.truth is not None:
-                    log.log_series(arm_path("joint", j + 1, "truth"), t[have], rig.truth[idx, j], frame=result.frame[have], name=f"joint {j + 1} true")
+                    log.log_series(arm_path("joint", j + 1, "truth"), t_have, rig.truth[idx, j], frame=result.frame[have], timeline=fc.timeline,
+                                   name=f"joint {j + 1} true")
+        fc.log_note(log, t, result.frame, "frames and joint angles")
     return result
 
 
 @run_logger
-def log_arm_frame(log, frame: int, t_s: float, image, link_lines_px, jpeg_quality: int | None = 90) -> None:
-    """One frame of an arm with each link's fitted line at ``camera/links/<name>`` (``{name: (2, 2) px or None}``)."""
-    log.log_frame(frame, t_s, image, jpeg_quality=jpeg_quality)
+def log_arm_frame(log, frame: int, t_s: float | None, image, link_lines_px, jpeg_quality: int | None = 90, *, timeline: str = TIME) -> None:
+    """One frame of an arm with each link's fitted line at ``camera/links/<name>`` (``{name: (2, 2) px or None}``).
+
+    ``t_s`` is on ``timeline`` (``time``, drive clock; ``camera_time``, camera clock), or None: on ``frame`` alone.
+    """
+    log.log_frame(frame, t_s, image, jpeg_quality=jpeg_quality, timeline=timeline)
     links = {}
     for k, (name, line) in enumerate(link_lines_px.items()):
         pts = as_points_px(line if line is not None and np.all(np.isfinite(line)) else [], f"link {name}")
         links[f"{ARM_LINKS}/{check_name('link', name)}"] = rr.LineStrips2D([pts] if len(pts) >= 2 else [], radii=rr.components.Radius.ui_points(1.5),
                                                                             colors=[PALETTE[k % len(PALETTE)]])
-    log.log_at(float(t_s), links, frame=int(frame))
+    log.log_at(None if t_s is None else float(t_s), links, frame=int(frame), timeline=timeline)

@@ -31,7 +31,7 @@ import rerun as rr
 
 from ..calibration.repeatability import RepeatabilityResult, read_targets, read_trajectory, trajectory_repeatability
 from ..io import atomic_write_bytes, write_csv, write_json
-from ..rerun_log import WORLD_TARGETS, as_points_m, open_run_log, run_logger, spatial_blueprint
+from ..rerun_log import WORLD_TARGETS, FrameClock, as_points_m, open_run_log, run_logger, spatial_blueprint
 from .figures import png_bytes, pyplot
 from .scene import log_moving_point, log_world
 
@@ -112,13 +112,16 @@ def repeatability_figure(traj, result: RepeatabilityResult):
 
 
 def _log_rrd(rrd, traj, result: RepeatabilityResult) -> None:
-    with open_run_log(rrd, recording_name=f"repeatability marker {result.marker_id}", blueprint=spatial_blueprint()) as log:
+    """The path on ``camera_time`` and ``frame``: a trajectory CSV's ``time_s`` is the camera clock (no drive clock is known)."""
+    fc = FrameClock()
+    with open_run_log(rrd, recording_name=f"repeatability marker {result.marker_id}", blueprint=spatial_blueprint(timeline=fc.panel_timeline)) as log:
         log_world(log, "camera")
-        log_moving_point(log, f"marker_{traj.marker_id}", traj.t_s, traj.position_m)
+        log_moving_point(log, f"marker_{traj.marker_id}", traj.t_s, traj.position_m, frame=traj.frame, timeline=fc.timeline)
+        fc.log_note(log, traj.t_s, traj.frame, "the tracked positions")
         ts = result.targets
         log_targets(log, [t.id for t in ts], [t.stats.barycentre_m for t in ts], [t.stats.rp_m if t.stats.n > 1 else np.nan for t in ts],
                     [d.position_m for d in result.dwells], [f"stop {i}" for i in range(len(result.dwells))])
-        log.log_text(f"repeatability: {result.summary()}")
+        log.log_text(f"repeatability: {result.summary()}", t_s=float(traj.t_s[-1]), frame=int(traj.frame[-1]), timeline=fc.timeline)
 
 
 @run_logger

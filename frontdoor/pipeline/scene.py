@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 import rerun as rr
 
-from ..rerun_paths import WORLD, WORLD_CAMERA, WORLD_ZONES, check_name
+from ..rerun_paths import TIME, WORLD, WORLD_CAMERA, WORLD_ZONES, check_name
 from ..rerun_writer import as_points_m, as_times, run_logger
 
 __all__ = ["log_world", "log_zone", "log_moving_point"]
@@ -57,14 +57,18 @@ def log_zone(log, name: str, zone) -> None:
 
 
 @run_logger
-def log_moving_point(log, name: str, t_s, position_m, force_n=None) -> None:
+def log_moving_point(log, name: str, t_s, position_m, force_n=None, *, frame=None, timeline: str = TIME) -> None:
     """A point moving over time (``world/<name>``, e.g. ``hand``), its path (static, ``world/<name>/path``)
-    and, with ``force_n``, the force on it as arrows (``world/<name>/force``, 1 mm per newton)."""
+    and, with ``force_n``, the force on it as arrows (``world/<name>/force``, 1 mm per newton).
+
+    ``t_s`` is on ``timeline``: ``time`` (drive clock) or, where no drive clock is known,
+    ``camera_time`` (camera clock); with ``frame`` the rows are on ``frame`` too.
+    """
     t = as_times(t_s, "log_moving_point")
     pos = as_points_m(position_m, "position_m")
     entity = f"{WORLD}/{check_name('point name', name)}"
-    log.send_columns(entity, t, rr.Points3D.columns(positions=pos))
+    log.send_columns(entity, t, rr.Points3D.columns(positions=pos), frame=frame, timeline=timeline)
     log.log_static(entity + "/path", rr.LineStrips3D([pos], colors=[(230, 85, 13)]))
     if force_n is not None:
         f = as_points_m(force_n, "force_n") * 1e-3
-        log.send_columns(entity + "/force", t, rr.Arrows3D.columns(origins=pos, vectors=f))
+        log.send_columns(entity + "/force", t, rr.Arrows3D.columns(origins=pos, vectors=f), frame=frame, timeline=timeline)
