@@ -92,6 +92,7 @@ __all__ = [
     "turning_points",
     "PlayTracker",
     "current_plays",
+    "load_residual",
     "load_stream",
     "StreamingFeatures",
     "CurrentFeatures",
@@ -160,8 +161,15 @@ class FeatureConfig:
     play_prior_deg : the play ``theta_mx_rel`` divides by until the run's own
         strokes have measured one (:class:`PlayTracker`); training stores the
         median its runs measured. None: 1° (``theta_mx_rel`` = θmx until then).
-    play_memory : strokes per direction whose measured plays are medianed.
-    current_smooth_s : running mean of the current before its rise is found.
+    play_memory : strokes per direction whose measured plays are medianed
+        (1, the last one: chosen on the constant-play seed instrument, where the
+        per-stroke spread of the take-up is ≈ 0.1° and a longer median only
+        lags a play that changes).
+    current_smooth_s : running mean of the current before its rise is found
+        (without the load observer).
+    load_observer_s : span of the motor-velocity differences of the load
+        observer the play is read from (:func:`load_residual`): the current
+        less what the motor's own acceleration takes. 0: the raw current.
     load_stream : the drive's load L of ``load_take_up``: ``"current"`` (A)
         or ``"spindle_torque"`` (N·m, the drive's spindle torque sensor).
     take_up_span_s : span of the differences ΔL and Δθm of ``load_take_up``.
@@ -181,8 +189,9 @@ class FeatureConfig:
     speed_clip_deg_per_s: float = 5.0
     motor_deadband_deg: float = 0.2
     play_prior_deg: float | None = None
-    play_memory: int = 5
+    play_memory: int = 1
     current_smooth_s: float = 0.01
+    load_observer_s: float = 0.004
     load_stream: str = "current"
     take_up_span_s: float = 0.02
     take_up_min_travel_deg: float = 0.05
@@ -203,6 +212,8 @@ class FeatureConfig:
             raise ValueError("speed_clip_deg_per_s and motor_deadband_deg must be > 0")
         if not (self.play_memory >= 1 and self.current_smooth_s > 0):
             raise ValueError("play_memory must be >= 1 and current_smooth_s > 0")
+        if not (self.load_observer_s >= 0 and np.isfinite(self.load_observer_s)):
+            raise ValueError("load_observer_s must be a finite number >= 0 (0: the raw current)")
         if self.play_prior_deg is not None and not (self.play_prior_deg > 0 and np.isfinite(self.play_prior_deg)):
             raise ValueError("play_prior_deg must be a finite number > 0 (or None)")
 
@@ -229,6 +240,11 @@ class FeatureConfig:
     @property
     def smooth_n(self) -> int:
         return max(1, int(round(self.current_smooth_s * self.rate_hz)))
+
+    @property
+    def observer_n(self) -> int:
+        """Samples of the load observer's spans (0: off, the raw current)."""
+        return 0 if self.load_observer_s == 0 else max(2, int(round(self.load_observer_s * self.rate_hz)))
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -471,7 +487,7 @@ def batch_features(current_A, motor_angle_deg, expected_deg, config: FeatureConf
     s = np.where(direction >= 0, 1.0, -1.0)
     lim = config.speed_clip_deg_per_s
     speed = np.clip(s * _backward_diff(th_m, config.speed_n, dt), -lim, lim)
-    play, _ = current_plays(cur, th_mx, direction, config)
+    play, _ = current_plays(cur, th_mx, direction, config, motor_angle_deg=th_m)
     hT = config.take_up_n
     take_up = _take_up(_lagged_diff(load, hT), _lagged_diff(th_m, hT), s, config)
     return np.column_stack([f1, f2, f3, vel, acc, th_er, th_mr, th_mx, speed, th_mx / play, take_up]), direction
@@ -523,6 +539,52 @@ def _stroke_play(travel: list, drive: list, smooth_n: int = 10) -> float | None:
 LOW_SHARE, HIGH_SHARE = 0.4, 0.6
 
 
+def _observer_gain(lsq) -> float:
+    """The slope of s·Ī on s·θ̈m (with an intercept) from the sums n, Σx, Σy, Σx², Σxy; 0 without spread."""
+    n, sx, sy, sxx, sxy = lsq
+    den = n * sxx - sx * sx
+    return float((n * sxy - sx * sy) / den) if n > 2 and den > 1e-12 * max(1.0, n * sxx) else 0.0
+
+
+def load_residual(travel, current_A, motor_angle_deg, direction: int, span_n: int, lsq=None):
+    """A load observer over one stroke: the current less what the motor's own acceleration takes.
+
+    While the motor crosses the play it moves only itself: its current is its
+    inertia times its acceleration (plus its friction). Once the cable takes
+    up the load, a torque the motor's motion does not explain appears: the
+    residual r = s·Ī − g·s·θ̈m steps up to the stroke's driving level, whether
+    the crossing was slow (the current itself steps) or driven fast (the
+    current is high throughout, spent on accelerating the motor). θ̈m is the
+    change over ``span_n`` samples of the motor velocity over ``span_n``
+    samples and Ī the current's mean over the same samples, so both describe
+    the same moment, ``span_n`` samples back: the travel returned is the one
+    of that moment. The gain g (current per unit of acceleration, per sample²)
+    comes from ``lsq`` (sums n, Σx, Σy, Σx², Σxy of earlier free-motion
+    samples; none: g = 0, the plain current).
+
+    Returns
+    -------
+    travel, residual, x = s·θ̈m, y = s·Ī : arrays over the stroke's samples
+    from index 2·span_n on (shorter strokes give empty arrays).
+    """
+    h = int(span_n)
+    tr = np.asarray(travel, float)
+    cur = np.asarray(current_A, float)
+    th = np.asarray(motor_angle_deg, float)
+    n = len(th)
+    if n <= 2 * h:
+        e = np.zeros(0)
+        return e, e, e, e
+    vel = th[h:] - th[:-h]  # index j ↔ sample j + h, describes j + h/2
+    acc = vel[h:] - vel[:-h]  # index i ↔ sample i + 2h, describes i + h
+    cs = np.concatenate([[0.0], np.cumsum(cur)])
+    i = np.arange(2 * h, n)
+    mean = (cs[i - h + 1 + h // 2] - cs[i - 2 * h + 1 + h // 2]) / h  # h samples centred on i − h
+    x, y = direction * acc, direction * mean
+    g = 0.0 if lsq is None else _observer_gain(lsq)
+    return tr[i - h], y - g * x, x, y
+
+
 class PlayTracker:
     """The play per stroke direction, measured online from the current where the cable takes up the load.
 
@@ -531,7 +593,12 @@ class PlayTracker:
     ``memory`` plays measured in that direction (:func:`_stroke_play`, once a
     stroke has ended), the other direction's before its own has one, and
     ``prior_deg`` before either has. Nothing here uses the jaw: it runs in the
-    controller on a new instrument as well as in training.
+    controller on a new instrument as well as in training. With ``observer_n``
+    > 0 (``FeatureConfig.load_observer_s``, the default) the take-up is read
+    from a load observer (:func:`load_residual`, the current less what the
+    motor's own acceleration takes) and ``update`` needs the motor angle: a
+    motor driven fast across the play draws as much current accelerating
+    itself as it later draws on the load, and the plain current shows no step.
 
     Examples
     --------
@@ -545,20 +612,25 @@ class PlayTracker:
     (1.55, 1.55)
     """
 
-    __slots__ = ("prior_deg", "memory", "smooth_n", "_plays", "_estimate", "_dir", "_strokes", "_travel", "_drive", "_ring", "_sum", "_pos", "_filled")
+    __slots__ = ("prior_deg", "memory", "smooth_n", "observer_n", "_plays", "_estimate", "_dir", "_strokes", "_travel", "_drive", "_ring", "_sum",
+                 "_pos", "_filled", "_raw", "_motor", "_lsq", "_history")
 
-    def __init__(self, prior_deg: float | None = None, memory: int = 5, smooth_n: int = 10):
+    def __init__(self, prior_deg: float | None = None, memory: int = 5, smooth_n: int = 10, observer_n: int = 0):
         self.prior_deg = 1.0 if prior_deg is None else float(prior_deg)
         self.memory = int(memory)
         self.smooth_n = int(smooth_n)
+        self.observer_n = int(observer_n)
         self.reset()
 
     def reset(self) -> None:
         self._plays = {1: [], -1: []}
+        self._history = []
         self._estimate = {1: self.prior_deg, -1: self.prior_deg}
         self._dir = 0
         self._strokes = 0
         self._travel, self._drive = [], []
+        self._raw, self._motor = [], []
+        self._lsq = np.zeros(5)  # the load observer's fit so far: n, Σx, Σy, Σx², Σxy over free-motion samples
         self._ring = [0.0] * self.smooth_n
         self._sum = 0.0
         self._pos = 0
@@ -579,11 +651,14 @@ class PlayTracker:
 
     @property
     def measured(self) -> list:
-        """Every play measured so far, positive strokes then negative."""
-        return self._plays[1] + self._plays[-1]
+        """Every play measured so far, in stroke order (the estimate keeps only the last ``memory`` per direction)."""
+        return list(self._history)
 
-    def update(self, direction: int, theta_mx_deg: float, current_A: float) -> float:
-        """One sample; returns the play the present stroke's θmx is to be divided by."""
+    def update(self, direction: int, theta_mx_deg: float, current_A: float, motor_angle_deg: float = 0.0) -> float:
+        """One sample; returns the play the present stroke's θmx is to be divided by.
+
+        ``motor_angle_deg`` is read only with the load observer (``observer_n`` > 0).
+        """
         # running mean of the current over smooth_n samples (plain floats: the 1 kHz loop)
         old = self._ring[self._pos]
         self._ring[self._pos] = current_A
@@ -594,21 +669,48 @@ class PlayTracker:
         if direction != self._dir:
             # the first stroke starts from an unknown place in the play: its travel is no play
             if self._dir != 0 and self._strokes > 1:
-                play = _stroke_play(self._travel, self._drive, self.smooth_n)
+                if self.observer_n:
+                    play = self._observed_play()
+                else:
+                    play = _stroke_play(self._travel, self._drive, self.smooth_n)
                 if play is not None and play > 0:
                     self._plays[self._dir].append(play)
+                    self._history.append(play)
                     del self._plays[self._dir][: -self.memory]
                     self._update_estimate()
             self._dir = direction
             self._strokes += 1
             self._travel, self._drive = [], []
+            self._raw, self._motor = [], []
         if direction != 0:
             self._travel.append(abs(theta_mx_deg))
             self._drive.append(direction * mean)
+            if self.observer_n:
+                self._raw.append(current_A)
+                self._motor.append(motor_angle_deg)
         return self.play_for(direction)
 
+    def _observed_play(self) -> float | None:
+        """The finished stroke's play read from the load observer's residual (:func:`load_residual`).
 
-def current_plays(current_A, theta_mx_deg, direction, config: "FeatureConfig") -> tuple[np.ndarray, list]:
+        The observer's gain (current per unit of motor acceleration) is fitted
+        over every stroke so far, on the samples whose travel lies between 10 %
+        and 50 % of the present estimate: whatever the play within ±50 %, the
+        motor moves only itself there.
+        """
+        s = self._dir
+        travel, res, x, y = load_residual(self._travel, self._raw, self._motor, s, self.observer_n, self._lsq)
+        w = self.play_for(s)
+        free = (travel > 0.1 * w) & (travel < 0.5 * w)
+        if free.any():
+            xf, yf = x[free], y[free]
+            self._lsq += (len(xf), xf.sum(), yf.sum(), xf @ xf, xf @ yf)
+            res = y - _observer_gain(self._lsq) * x
+        # the step is judged over the current's windows (smooth_n): at contact the observer rings for ~20 ms
+        return _stroke_play(travel, res, self.smooth_n)
+
+
+def current_plays(current_A, theta_mx_deg, direction, config: "FeatureConfig", motor_angle_deg=None) -> tuple[np.ndarray, list]:
     """The play estimate ŵ per sample (:class:`PlayTracker` over a run) and the plays measured.
 
     Examples
@@ -617,11 +719,13 @@ def current_plays(current_A, theta_mx_deg, direction, config: "FeatureConfig") -
     >>> float(w[0]), plays
     (3.0, [])
     """
-    tr = PlayTracker(config.play_prior_deg, config.play_memory, config.smooth_n)
+    observer = config.observer_n if motor_angle_deg is not None else 0
+    tr = PlayTracker(config.play_prior_deg, config.play_memory, config.smooth_n, observer_n=observer)
     cur = np.asarray(current_A, float).tolist()
     mx = np.asarray(theta_mx_deg, float).tolist()
     d = np.asarray(direction).tolist()
-    w = np.array([tr.update(d[k], mx[k], cur[k]) for k in range(len(cur))], dtype=float)
+    m = np.asarray(motor_angle_deg, float).tolist() if observer else [0.0] * len(cur)
+    w = np.array([tr.update(d[k], mx[k], cur[k], m[k]) for k in range(len(cur))], dtype=float)
     return w, tr.measured
 
 
@@ -725,7 +829,7 @@ class StreamingFeatures:
         self._d_load = _Delay(self.config.take_up_n)
         self._d_m_take_up = _Delay(self.config.take_up_n)
         self._turns = _MotorTurns(self.config.motor_deadband_deg)
-        self.play_tracker = PlayTracker(self.config.play_prior_deg, self.config.play_memory, self.config.smooth_n)
+        self.play_tracker = PlayTracker(self.config.play_prior_deg, self.config.play_memory, self.config.smooth_n, observer_n=self.config.observer_n)
         self.direction = 0
         self._th_ek = None
         self._th_mk = None
@@ -764,7 +868,7 @@ class StreamingFeatures:
         lim = self.config.speed_clip_deg_per_s
         speed = min(max(s * speed, -lim), lim)
         mx = th_m - self._m_ext
-        play = self.play_tracker.update(self.direction, mx, x)
+        play = self.play_tracker.update(self.direction, mx, x, th_m)
         dL = load - self._d_load.push(load)
         dm = th_m - self._d_m_take_up.push(th_m)
         take_up = float(_take_up(dL, dm, s, self.config))

@@ -157,7 +157,7 @@ def _play_runs(scale, growth_per_s=0.0, duration_s=20.0):
     r = simulated_run("sine", duration_s=duration_s, seed=5, plant_config=pc)
     cfg = FeatureConfig()
     F, d = batch_features(r.motor_current_A, r.motor_angle_deg, r.expected_deg, cfg)
-    w, measured = current_plays(r.motor_current_A, F[:, 7], d, cfg)
+    w, measured = current_plays(r.motor_current_A, F[:, 7], d, cfg, motor_angle_deg=r.motor_angle_deg)
     return w, measured, engagement_plays(r.motor_angle_deg, d, r.true_stage), F, d
 
 
@@ -166,10 +166,11 @@ def test_play_tracker_follows_the_clearance_without_the_jaw(scale):
     """The current's take-up of the load gives the play of a clearance ±30 % off the seed's,
     in a fixed ratio to the true engagement travel (the simulator's stage, never given to the tracker)."""
     w, measured, true_plays, _, _ = _play_runs(scale)
-    assert len(measured) == 2 * FeatureConfig().play_memory  # the last plays of each direction are kept: both measured
+    # every finished stroke after the first gives a play (true_plays also counts the last, unfinished one)
+    assert len(measured) >= len(true_plays) - 1, (len(measured), len(true_plays))
     ratio = np.median(measured) / np.median(true_plays)
-    # the running mean (10 ms) and the half-level crossing read the take-up ≈ 0.4 deg early at these speeds
-    assert 0.88 < ratio < 1.0, ratio
+    # the load rises as the cable stretches, before the jaw moves: the take-up reads ≈ 0.7 deg early
+    assert 0.85 < ratio < 1.0, ratio
     assert abs(w[-1] - np.median(measured)) < 0.05 * np.median(measured)
 
 
@@ -227,3 +228,28 @@ def test_take_up_from_the_torque_needs_the_torque():
         batch_features(cur, mot, exp, cfg, spindle_torque_Nm=np.zeros(499))
     with pytest.raises(ValueError, match="load_stream"):
         FeatureConfig(load_stream="torque")
+
+
+def test_play_tracker_load_observer_finds_a_take_up_the_current_hides():
+    """A motor driven ever harder across the play spends as much current accelerating itself as it
+    later spends on the load: the current rises through the crossing and reads a take-up far too
+    early (or none); the load observer's residual steps at the play."""
+    w, n1, load = 3.0, 80, 0.1  # play (deg), samples to cross it, load current (A)
+    jerk = 6 * w / n1**3  # deg/sample³: the acceleration grows linearly across the play
+    g = load / (jerk * n1)  # A per deg/sample²: the current at the contact equals the load's
+    k = np.arange(600)
+    v1 = 0.5 * jerk * n1**2
+    travel = np.where(k < n1, jerk * k**3 / 6, w + v1 * (k - n1))
+    current = np.where(k < n1, g * jerk * k, load)
+    raw = PlayTracker(prior_deg=2.5)
+    obs = PlayTracker(prior_deg=2.5, observer_n=4)
+    base = 0.0
+    for stroke in range(6):
+        s = 1 if stroke % 2 == 0 else -1
+        for tr_k, i_k in zip(travel, current):
+            m = base + s * tr_k
+            raw.update(s, s * tr_k, s * i_k, m)
+            obs.update(s, s * tr_k, s * i_k, m)
+        base += s * travel[-1]
+    assert all(abs(p - w) > 1.0 for p in raw.measured), raw.measured
+    assert len(obs.measured) == 4 and np.allclose(obs.measured, w, atol=0.3), obs.measured

@@ -60,10 +60,11 @@ __all__ = [
 #: the fix for a model file that cannot be used, in the command line's words (``control.stage.load_model(path, retrain=RETRAIN)``)
 RETRAIN = "retrain with this version: jawgauge train RECORDING --out DIR"
 
-#: the motor's travel from its turn as a share of the play the drive's current shows online, and whether
-#: it moves (see control.features; benchmarks/bench_cross_session.py and bench_cross_instrument.py for the figures)
-#: (the play-relative travel, PLAY_FEATURES, carries over to other clearances in simulation but not on the MRD
-#: bench, whose current shows no take-up: there it raised the cross-session rates, so it is opt-in)
+#: the motor's travel from its turn, in degrees, and whether it moves (see control.features;
+#: benchmarks/bench_cross_session.py and bench_cross_instrument.py for the figures). ``features="default"``
+#: uses it where the training runs' drive shows the take-up of the load in fewer than PLAY_SHARE_MIN of the
+#: strokes (the MRD bench: 10-30 %), else PLAY_FEATURES (the simulator: every stroke), whose travel follows a
+#: play that changes from run to run or within one (benchmarks/bench_drift.py)
 DEFAULT_FEATURES = ("theta_mx_deg", "motor_speed_deg_per_s")
 #: the travel as a share of the play the drive's current shows online (control.features.PlayTracker)
 PLAY_FEATURES = ("theta_mx_rel", "motor_speed_deg_per_s")
@@ -251,7 +252,9 @@ def train_recordings(
     feature_config : defaults to :class:`FeatureConfig` at the drive rate,
         with the direction source ``direction``.
     features : feature names for the classifier, ``"auto"`` (MI ranking,
-        see :class:`StageClassifier`), ``"default"``: :data:`DEFAULT_FEATURES`,
+        see :class:`StageClassifier`), ``"default"``: :data:`PLAY_FEATURES` where the
+        training runs' drive shows the take-up of the load in at least :data:`PLAY_SHARE_MIN`
+        of the strokes (``report["play_tracking"]``), else :data:`DEFAULT_FEATURES`,
         or ``"torque"``: :data:`TORQUE_FEATURES` (adds ``load_take_up``; opt-in, since on the
         shared sessions it moved the rates within their spread and a torque model
         cannot run in the current-only compensator). :data:`DEFAULT_FEATURES` is the motor's travel from
@@ -305,7 +308,8 @@ def train_recordings(
     lab = _label_runs(runs, fc, label_params)
     fc, play_note = _with_play_prior(runs, fc, lab)
     if isinstance(features, str) and features in ("default", "torque"):
-        features = TORQUE_FEATURES if features == "torque" else DEFAULT_FEATURES
+        features = TORQUE_FEATURES if features == "torque" else _default_features(play_note)
+        play_note = {**play_note, "features": list(features)}
     F, xi, d = np.vstack(lab.features), np.concatenate(lab.labels), np.concatenate(lab.directions)
     keep = _thinned(d != 0, max_samples)  # before the first reversal there is no stroke to classify
     Fk, xk, dk = F[keep], xi[keep], d[keep]
@@ -410,26 +414,44 @@ def _feature_config(runs, feature_config: FeatureConfig | None, direction: str, 
 def _with_play_prior(runs, fc: FeatureConfig, lab) -> tuple[FeatureConfig, dict]:
     """The extractor with the play ``theta_mx_rel`` starts from, and the training features recomputed with it.
 
-    The prior only serves a run's first strokes, until the current has shown
+    The prior only serves a run's first strokes, until the drive has shown
     the run's own play (:class:`~jawgauge.control.features.PlayTracker`). It is
     the median of the plays the tracker measured on the training runs; where
-    their current shows no take-up of the load (fewer than five strokes), the
-    median travel to the labels' engagement. The last feature column of every
-    training run is recomputed with it (as ``batch_features`` would give).
+    their drive shows no take-up of the load (fewer than five strokes), the
+    median travel to the labels' engagement. The tracker itself starts from
+    that labels' travel (its load observer fits the motor's own motion over
+    the first half of the play it expects). The last feature column of every
+    training run is recomputed with the prior (as ``batch_features`` would give).
     """
+    strokes = sum(max(0, int(np.count_nonzero(np.diff(d[d != 0]))) - 1) for d in lab.directions)  # each run's first stroke and its last (unfinished) give no play
+    engaged = np.concatenate([engagement_plays(r.motor_angle_deg, d, x) for r, d, x in zip(runs, lab.directions, lab.labels)])
+    engaged = engaged[engaged > 0]
+    guess = fc.play_prior_deg or (float(np.median(engaged)) if engaged.size else None)
+    fc_guess = replace(fc, play_prior_deg=guess)
+    measured = [p for F, d, r in zip(lab.features, lab.directions, runs) for p in current_plays(r.motor_current_A, F[:, 7], d, fc_guess, motor_angle_deg=r.motor_angle_deg)[1]]
     if fc.play_prior_deg is not None:
-        return fc, {"prior_deg": fc.play_prior_deg, "prior_from": "given"}
-    measured = [p for F, d, r in zip(lab.features, lab.directions, runs) for p in current_plays(r.motor_current_A, F[:, 7], d, fc)[1]]
+        return fc, {"prior_deg": fc.play_prior_deg, "prior_from": "given", "measured_strokes": len(measured), "strokes": strokes}
     if len(measured) >= 5:
-        prior, source = float(np.median(measured)), "the current's take-up of the load in the training runs"
+        prior, source = float(np.median(measured)), "the drive's take-up of the load in the training runs"
     else:
-        engaged = np.concatenate([engagement_plays(r.motor_angle_deg, d, x) for r, d, x in zip(runs, lab.directions, lab.labels)])
-        engaged = engaged[engaged > 0]
-        prior, source = (float(np.median(engaged)), "the labels' engagements (the training runs' current shows no take-up)") if engaged.size else (1.0, "none found: 1 deg")
+        prior, source = (guess, "the labels' engagements (the training runs' drive shows no take-up)") if guess else (1.0, "none found: 1 deg")
     fc = replace(fc, play_prior_deg=prior)
     for F, d, r in zip(lab.features, lab.directions, runs):
-        F[:, _REL] = F[:, 7] / current_plays(r.motor_current_A, F[:, 7], d, fc)[0]
-    return fc, {"prior_deg": prior, "prior_from": source, "measured_strokes": len(measured)}
+        F[:, _REL] = F[:, 7] / current_plays(r.motor_current_A, F[:, 7], d, fc, motor_angle_deg=r.motor_angle_deg)[0]
+    return fc, {"prior_deg": prior, "prior_from": source, "measured_strokes": len(measured), "strokes": strokes}
+
+
+#: the share of the training strokes whose drive showed the take-up of the load (PlayTracker) above which
+#: ``features="default"`` divides the travel by the play read online (PLAY_FEATURES); below it the play is
+#: mostly the prior and the travel in degrees serves (DEFAULT_FEATURES). The simulator shows it in ≈ every
+#: stroke, the three MRD sessions in 10-30 % (and at ≈ 1 deg, against plays of 2.4-4.8 deg fitted per run)
+PLAY_SHARE_MIN = 0.5
+
+
+def _default_features(play_note: dict) -> tuple:
+    """``features="default"``: the play-relative travel where the training runs' drive shows the play, else the travel in degrees."""
+    strokes = play_note.get("strokes") or 0
+    return PLAY_FEATURES if strokes and play_note.get("measured_strokes", 0) >= PLAY_SHARE_MIN * strokes else DEFAULT_FEATURES
 
 
 _REL = FEATURE_NAMES.index("theta_mx_rel")
@@ -597,7 +619,7 @@ def train_simulated(
     plant_config=None,
     compensator_config=None,
     method="exact",
-    features=DEFAULT_FEATURES,
+    features="default",
     max_samples=None,
     feature_config=None,
     log=None,
