@@ -17,7 +17,7 @@ simulator's jaw angle at 1 kHz instead) and ERR = 1 − MAE/MAE(none) is
 printed per compensator and profile, with the adaptive law's margin over the
 fixed inverse (svm − inverse).
 
-Run: ``python benchmarks/bench_drift.py [--quick] [--truth] [--json FILE]``
+Run: ``python benchmarks/bench_drift.py [--quick] [--truth] [--features default|play|...] [--json FILE]``
 """
 
 from __future__ import annotations
@@ -50,12 +50,16 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true", help="6 cycles, two profiles, a shorter training")
     ap.add_argument("--truth", action="store_true", help="measure θa from the simulator's truth at 1 kHz, not through vision")
     ap.add_argument("--json", help="write the figures here")
+    ap.add_argument("--features", default="default", help="the model's features, as train's --features: default, play (the travel as a share of "
+                    "the play read online), torque, auto, or comma-separated names (default: default)")
     args = ap.parse_args(argv)
     cycles = 6 if args.quick else 11
     profiles = ("sine", "uniform") if args.quick else ("sine", "uniform", "accel", "variable")
     t0 = time.perf_counter()
-    model, _ = train_simulated(seed=0, duration_s=20.0 if args.quick else 40.0)
-    print(f"model trained on the constant-play seed instrument in {time.perf_counter() - t0:.0f} s; trained play {model.info['width_deg']:.2f} deg")
+    features = args.features if args.features in ("default", "play", "torque", "auto") else tuple(f.strip() for f in args.features.split(","))
+    model, _ = train_simulated(seed=0, duration_s=20.0 if args.quick else 40.0, features=features)
+    print(f"model trained on the constant-play seed instrument in {time.perf_counter() - t0:.0f} s; trained play {model.info['width_deg']:.2f} deg; "
+          f"features {', '.join(model.features)}")
     run_s = (cycles + 0.05) / 0.47
     report = {}
     by = "truth" if args.truth else "vision"

@@ -89,6 +89,20 @@ def test_train_report_contract(small_model):
     assert 5.6 < model.info["width_deg"] < 10.0
 
 
+def test_features_play_is_opt_in_and_follows_the_drive():
+    """``features="play"`` takes the play-relative travel where the drive shows the take-up of the load in at least
+    PLAY_SHARE_MIN of the training strokes (the simulator: every stroke); the default keeps the travel in degrees."""
+    from jawgauge.pipeline.train import DEFAULT_FEATURES, PLAY_FEATURES, PLAY_SHARE_MIN
+
+    runs = [simulated_run("sine", duration_s=9.0, seed=6)]
+    params = {"max_search_samples": 800, "max_exact_samples": 2000}
+    default, _ = train_recordings(runs, seed=0, classifier_params=params)
+    play, report = train_recordings(runs, seed=0, classifier_params=params, features="play")
+    assert default.features == DEFAULT_FEATURES and play.features == PLAY_FEATURES
+    tracking = report["play_tracking"]
+    assert tracking["strokes"] > 0 and tracking["measured_strokes"] >= PLAY_SHARE_MIN * tracking["strokes"]
+
+
 def test_closed_loop_truth_svm_close_to_oracle(small_model):
     model, _ = small_model
     res = evaluate_closed_loop(model, ClosedLoopConfig(profiles=("sine",), cycles=4, measured_by="truth", seed=3))

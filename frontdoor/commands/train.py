@@ -19,7 +19,7 @@ def register(sub):
     p.add_argument("--test", nargs="+", default=[], metavar="REC", help="held-out recordings (e.g. another session), never trained on: report.json error_rates.heldout")
     p.add_argument("--out", required=True, help="output folder for model.json and report.json")
     p.add_argument("--method", choices=("exact", "nystroem"), default="exact", help="exact RBF SVC on a stratified subsample (default) or Nystroem + LinearSVC on all samples")
-    p.add_argument("--features", default=None, help="comma-separated feature names, or 'auto' (mutual-information ranking), or 'torque' (the default plus load_take_up, from the spindle torque where every recording logs it); default theta_mx_rel,motor_speed_deg_per_s where the drive shows the take-up of the load in at least half the training strokes, else theta_mx_deg,motor_speed_deg_per_s (report.json play_tracking says which)")
+    p.add_argument("--features", default=None, help="comma-separated feature names, or 'auto' (mutual-information ranking), or 'torque' (the default plus load_take_up, from the spindle torque where every recording logs it), or 'play' (the travel as a share of the play read online from the current, where the drive shows the take-up of the load in at least half the training strokes: follows a play that drifts; report.json play_tracking says which); default theta_mx_deg,motor_speed_deg_per_s")
     p.add_argument("--max-samples", type=int, default=None, help="use at most this many samples")
     p.add_argument("--seed", type=int, default=0, help="seed of the 70/30 split and subsampling")
     p.add_argument("--labels", choices=("strokes", "velocity"), default="strokes", help="how the labels tell a resting jaw: per motor stroke from the jaw's departure and the motor's motion (default), or from the jaw's velocity")
@@ -43,8 +43,8 @@ def run(args) -> int:
     features = "default"
     if args.features:
         named = args.features.strip()
-        features = named if named in ("auto", "torque") else tuple(f.strip() for f in args.features.split(",") if f.strip())
-        if features not in ("auto", "torque"):
+        features = named if named in ("auto", "torque", "play") else tuple(f.strip() for f in args.features.split(",") if f.strip())
+        if features not in ("auto", "torque", "play"):
             bad = [f for f in features if f not in FEATURE_NAMES]
             if bad:
                 raise InputError(None, f"unknown feature(s) {', '.join(bad)}", f"use names from {', '.join(FEATURE_NAMES)}, 'auto' or 'torque'")

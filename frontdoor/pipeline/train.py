@@ -61,10 +61,12 @@ __all__ = [
 RETRAIN = "retrain with this version: jawgauge train RECORDING --out DIR"
 
 #: the motor's travel from its turn, in degrees, and whether it moves (see control.features;
-#: benchmarks/bench_cross_session.py and bench_cross_instrument.py for the figures). ``features="default"``
-#: uses it where the training runs' drive shows the take-up of the load in fewer than PLAY_SHARE_MIN of the
-#: strokes (the MRD bench: 10-30 %), else PLAY_FEATURES (the simulator: every stroke), whose travel follows a
-#: play that changes from run to run or within one (benchmarks/bench_drift.py)
+#: benchmarks/bench_cross_session.py and bench_cross_instrument.py for the figures). ``features="play"``
+#: (opt-in) uses PLAY_FEATURES where the training runs' drive shows the take-up of the load in at least
+#: PLAY_SHARE_MIN of the strokes (the simulator: every stroke; the MRD bench: 10-30 %, so there it stays on
+#: these): their travel follows a play that changes from run to run or within one (benchmarks/bench_drift.py
+#: --features play). Not the default: under a play that swings within a run it loses to the fixed inverse by
+#: more than the default does, and on a constant play it gives up 0.01-0.02 of ERR
 DEFAULT_FEATURES = ("theta_mx_deg", "motor_speed_deg_per_s")
 #: the travel as a share of the play the drive's current shows online (control.features.PlayTracker)
 PLAY_FEATURES = ("theta_mx_rel", "motor_speed_deg_per_s")
@@ -252,9 +254,10 @@ def train_recordings(
     feature_config : defaults to :class:`FeatureConfig` at the drive rate,
         with the direction source ``direction``.
     features : feature names for the classifier, ``"auto"`` (MI ranking,
-        see :class:`StageClassifier`), ``"default"``: :data:`PLAY_FEATURES` where the
-        training runs' drive shows the take-up of the load in at least :data:`PLAY_SHARE_MIN`
-        of the strokes (``report["play_tracking"]``), else :data:`DEFAULT_FEATURES`,
+        see :class:`StageClassifier`), ``"default"``: :data:`DEFAULT_FEATURES`, ``"play"``:
+        :data:`PLAY_FEATURES` where the training runs' drive shows the take-up of the load in at
+        least :data:`PLAY_SHARE_MIN` of the strokes (``report["play_tracking"]``), else
+        :data:`DEFAULT_FEATURES` (opt-in),
         or ``"torque"``: :data:`TORQUE_FEATURES` (adds ``load_take_up``; opt-in, since on the
         shared sessions it moved the rates within their spread and a torque model
         cannot run in the current-only compensator). :data:`DEFAULT_FEATURES` is the motor's travel from
@@ -307,8 +310,8 @@ def train_recordings(
     _check_rates(runs, held)
     lab = _label_runs(runs, fc, label_params)
     fc, play_note = _with_play_prior(runs, fc, lab)
-    if isinstance(features, str) and features in ("default", "torque"):
-        features = TORQUE_FEATURES if features == "torque" else _default_features(play_note)
+    if isinstance(features, str) and features in ("default", "torque", "play"):
+        features = {"torque": TORQUE_FEATURES, "default": DEFAULT_FEATURES}.get(features) or _play_features(play_note)
         play_note = {**play_note, "features": list(features)}
     F, xi, d = np.vstack(lab.features), np.concatenate(lab.labels), np.concatenate(lab.directions)
     keep = _thinned(d != 0, max_samples)  # before the first reversal there is no stroke to classify
@@ -442,14 +445,14 @@ def _with_play_prior(runs, fc: FeatureConfig, lab) -> tuple[FeatureConfig, dict]
 
 
 #: the share of the training strokes whose drive showed the take-up of the load (PlayTracker) above which
-#: ``features="default"`` divides the travel by the play read online (PLAY_FEATURES); below it the play is
+#: ``features="play"`` divides the travel by the play read online (PLAY_FEATURES); below it the play is
 #: mostly the prior and the travel in degrees serves (DEFAULT_FEATURES). The simulator shows it in ≈ every
 #: stroke, the three MRD sessions in 10-30 % (and at ≈ 1 deg, against plays of 2.4-4.8 deg fitted per run)
 PLAY_SHARE_MIN = 0.5
 
 
-def _default_features(play_note: dict) -> tuple:
-    """``features="default"``: the play-relative travel where the training runs' drive shows the play, else the travel in degrees."""
+def _play_features(play_note: dict) -> tuple:
+    """``features="play"``: the play-relative travel where the training runs' drive shows the play, else the travel in degrees."""
     strokes = play_note.get("strokes") or 0
     return PLAY_FEATURES if strokes and play_note.get("measured_strokes", 0) >= PLAY_SHARE_MIN * strokes else DEFAULT_FEATURES
 
@@ -619,7 +622,7 @@ def train_simulated(
     plant_config=None,
     compensator_config=None,
     method="exact",
-    features="default",
+    features=DEFAULT_FEATURES,
     max_samples=None,
     feature_config=None,
     log=None,
