@@ -235,9 +235,12 @@ class _Loop:
         held = False
         for zone in self.cfg.zones:
             if zone.depth_limit_m is not None:
-                kept = hold_within(zone, self.command * 1e-3, zone.depth_limit_m)[0] * 1e3
-                held = held or not np.array_equal(kept, self.command)
-                self.command = kept  # re-anchored: the slave resumes from the limit when the master turns back
+                at_m = self.command * 1e-3
+                kept_m = hold_within(zone, at_m, zone.depth_limit_m)[0]
+                # compared in metres, where hold_within returns a point within the limit unchanged: the command is
+                # touched (and the sample flagged) only where the limit moved it, not by the mm -> m -> mm round trip
+                if not np.array_equal(kept_m, at_m):
+                    held, self.command = True, kept_m * 1e3  # re-anchored: the slave resumes from the limit when the master turns back
         self.held = held
         r = solve_position(self.command, self.q, self.cfg.arm, tol_mm=1e-6, max_iter=50)
         self.q = r.joint_deg

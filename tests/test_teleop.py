@@ -165,6 +165,9 @@ def test_a_zones_depth_limit_holds_the_slave_where_the_force_alone_cannot():
         depths[limit] = z = zone_depths(s, c)[0]
         assert (z["depth_limit_mm"] is None) == (limit is None) and (s.run.held.any() == (limit is not None))
         assert np.max(np.linalg.norm(s.run.force_n, axis=1)) > 0.1
+        if limit is not None:  # flagged exactly where the limit moved the command: there the command sits at the limit
+            at_limit = np.abs(np.linalg.norm(zone.penetration(s.run.command_mm * 1e-3), axis=1) - limit) < 1e-12
+            assert np.array_equal(s.run.held, at_limit)
     assert depths[None]["slave_depth_mm"] > stated * 1e3 + 0.05 and depths[None]["within_depth_limit"] is None
     assert depths[stated]["slave_depth_mm"] <= stated * 1e3 + 1e-6 and depths[stated]["within_depth_limit"]
     # the stated depth is the plan's, mapped as the loop maps the master: the loop's own reference without tremor
