@@ -57,10 +57,7 @@ def _zone_depth(text, *, simulated: bool):
     """--zone-depth-mm: a depth in mm (float), "static" or None (no limit)."""
     if text is None:
         return "static" if simulated else None
-    if text in ("static", "none"):
-        if text == "static" and not simulated:
-            raise InputError(None, "--zone-depth-mm static needs --simulate: a recorded master has no intent, so its push's static depth is unknown",
-                             "give the depth in mm, e.g. --zone-depth-mm 1.0, or none")
+    if text in ("static", "none"):  # static with a MASTER.csv is refused by the step (a recording has no intent)
         return None if text == "none" else "static"
     try:
         depth = float(text)

@@ -191,7 +191,7 @@ def run_teleop_step(master_csv, out_dir, config: TeleopConfig = TeleopConfig(), 
         raise InputError(None, "give a master trajectory or ask for a simulated one, not both or neither", "pass MASTER.csv, or --simulate SEED")
     if hold_at_static_depth and master_csv is not None:
         raise InputError(master_csv, "a recorded master has no intent, so the static depth of its push is unknown",
-                         "give the zones' depth limit in mm (--zone-depth-mm D), or none")
+                         "give the zones' depth limit in mm (--zone-depth-mm D), or --zone-depth-mm none (the force alone)")
     rate = config.rate_hz
     step = int(round(rate / camera_fps))
     if step < 1 or abs(rate / step - camera_fps) > 1e-6 * camera_fps:
