@@ -83,7 +83,7 @@ def _session(cfg, seed, tremor_rms_m=3e-4):
     f = loop_figures(r.t_s, r.reference_mm, r.slave_mm, rate_hz=cfg.rate_hz, zones=cfg.zones)
     z = zone_depths(s, cfg)[0]
     return [f.rms_mm, f.max_mm, 100 * f.tremor_power_removed, f.delay_ms, z["slave_depth_mm"], z["static_depth_mm"], z["hand_depth_mm"],
-            z["dynamic_depth_mm"], z["approach_speed_mm_per_s"]]
+            z["dynamic_depth_mm"], z["approach_speed_mm_per_s"], int(r.held.sum())]
 
 
 def _cfg(**kw):
@@ -146,14 +146,7 @@ def print_held(quick):
         stated = task_static_depth_m(plan, TeleopConfig(motion_scale=scale, zones=(zone,)), zone)
         for name, limit in (("force alone", None), ("held at stated depth", stated)):
             c = TeleopConfig(motion_scale=scale, zones=(default_zone(cfg, depth_limit_m=limit),))
-            rows = []
-            for sd in seeds:
-                ses = simulate_operator(plan, c, np.random.default_rng(sd))
-                r = ses.run
-                f = loop_figures(r.t_s, r.reference_mm, r.slave_mm, rate_hz=c.rate_hz, zones=c.zones)
-                z = zone_depths(ses, c)[0]
-                rows.append([f.rms_mm, f.max_mm, 100 * f.tremor_power_removed, z["slave_depth_mm"], z["static_depth_mm"], r.held.sum()])
-            a = np.array(rows)
+            a = np.array([_session(c, sd) for sd in seeds])[:, [0, 1, 2, 4, 5, 9]]  # RMS, max, removed, slave depth, static, held
             within = "slave<=stated" if np.all(a[:, 3] <= stated * 1e3 + 1e-6) else "SLAVE>STATED"
             run_static = "slave<=run static" if np.all(a[:, 3] <= a[:, 4] + 1e-9) else "SLAVE>RUN STATIC"
             print(f"scale {scale:g}, {name:20s} {a[:, 0].mean():7.3f} {a[:, 1].mean():7.3f} {a[:, 2].mean():7.1f}% {a[:, 3].max():12.3f} "

@@ -30,6 +30,7 @@ True
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -57,7 +58,8 @@ __all__ = ["MasterScene", "TeleopReport", "read_master_csv", "write_master_csv",
 
 FORMAT = "jawgauge-teleop/1"
 ZONES_FORMAT = "jawgauge-zones/1"
-_ZONE_FIELDS = {"sphere": ({"centre_m", "radius_m"}, {"depth_limit_m"}), "line": ({"a_m", "b_m"}, {"tolerance_m", "depth_limit_m"})}
+#: a zones file's kinds; each zone's keys are its class's fields (those without a default required)
+ZONE_KINDS = {"sphere": SphericalZone, "line": LinearZone}
 
 
 @dataclass(frozen=True)
@@ -119,16 +121,17 @@ def read_zones(path) -> tuple:
     for k, item in enumerate(items):
         where = f"zone {k}"
         kind = item.get("kind") if isinstance(item, dict) else None
-        if kind not in _ZONE_FIELDS:
+        if kind not in ZONE_KINDS:
             raise InputError(path, f"{where}: kind is {kind!r}", 'give "kind": "sphere" or "line"')
-        required, optional = _ZONE_FIELDS[kind]
+        fields = dataclasses.fields(ZONE_KINDS[kind])
+        required = {f.name for f in fields if f.default is dataclasses.MISSING}
+        optional = {f.name for f in fields} - required
         missing, unknown = required - set(item), set(item) - required - optional - {"kind"}
         if missing or unknown:
             raise InputError(path, f"{where} ({kind}): " + ("missing " + ", ".join(sorted(missing)) if missing else "unknown " + ", ".join(sorted(unknown))),
                              f"a {kind} has {', '.join(sorted(required))} and optionally {', '.join(sorted(optional))} (metres, the slave's base frame)")
         try:
-            fields = {key: value for key, value in item.items() if key != "kind"}
-            zones.append(SphericalZone(**fields) if kind == "sphere" else LinearZone(**fields))
+            zones.append(ZONE_KINDS[kind](**{key: value for key, value in item.items() if key != "kind"}))
         except (TypeError, ValueError) as exc:
             raise InputError(path, f"{where} ({kind}): {exc}", "give 3-D points as [x, y, z] and lengths as numbers, in metres") from None
     return tuple(zones)
